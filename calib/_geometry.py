@@ -1,0 +1,156 @@
+"""Geometry kernels: rigid transforms, Kabsch/SVD, plane fits and plane intersections.
+
+All arrays are float64 in metres unless a name says otherwise. A 4x4 transform
+is named ``target_from_source`` and maps source coordinates to target ones.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._errors import DegenerateGeometryError
+
+__all__ = [
+    "rigid_transform_kabsch",
+    "intersect_planes",
+    "fit_plane",
+    "invert_transform",
+    "apply_transform",
+    "transform_from_rt",
+    "rotation_angle_rad",
+]
+
+#: Smallest allowed ratio of the second to the first singular value of a centred point set.
+MIN_SPREAD_RATIO = 1e-6
+#: Largest allowed condition number of a 3x3 plane-normal matrix.
+MAX_PLANE_CONDITION = 1e6
+
+
+def _check_points(name: str, points: np.ndarray) -> np.ndarray:
+    points = np.asarray(points, dtype=float)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (N, 3), got {points.shape}")
+    if not np.all(np.isfinite(points)):
+        raise ValueError(f"{name} contains NaN or infinite values")
+    return points
+
+
+def transform_from_rt(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
+    """4x4 homogeneous transform from a (3,3) rotation and a (3,) translation."""
+    out = np.eye(4)
+    out[:3, :3] = rotation
+    out[:3, 3] = translation
+    return out
+
+
+def invert_transform(target_from_source: np.ndarray) -> np.ndarray:
+    """Inverse of a rigid 4x4 transform: returns ``source_from_target``."""
+    r = target_from_source[:3, :3]
+    return transform_from_rt(r.T, -r.T @ target_from_source[:3, 3])
+
+
+def apply_transform(target_from_source: np.ndarray, points_source: np.ndarray) -> np.ndarray:
+    """Map (N,3) points from the source frame to the target frame."""
+    points_source = np.asarray(points_source, dtype=float)
+    return points_source @ target_from_source[:3, :3].T + target_from_source[:3, 3]
+
+
+def rotation_angle_rad(rotation: np.ndarray) -> float:
+    """Angle of a rotation matrix, radians, accurate for small angles too."""
+    # atan2 of |skew| and trace is accurate near 0 and pi, unlike arccos((tr-1)/2).
+    skew = np.array([rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0], rotation[1, 0] - rotation[0, 1]])
+    return float(np.arctan2(np.linalg.norm(skew) / 2.0, (np.trace(rotation) - 1.0) / 2.0))
+
+
+def rigid_transform_kabsch(points_source: np.ndarray, points_target: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """Least-squares rigid transform with ``points_target ~ R points_source + t`` (Kabsch, with the reflection guard).
+
+    Parameters
+    ----------
+    points_source : (N, 3) float array, source frame (for the calibration: vertices in the camera frame)
+    points_target : (N, 3) float array, target frame (for the calibration: touched points in the robot base frame)
+    weights : (N,) float array, optional, non-negative
+
+    Returns
+    -------
+    (4, 4) float array ``target_from_source``. With S = sum (p - p_mean)(q - q_mean)^T = U diag V^T,
+    R = V diag(1, 1, det(V U^T)) U^T and t = q_mean - R p_mean.
+
+    Raises
+    ------
+    DegenerateGeometryError
+        Fewer than 3 points, or the source points are (nearly) collinear.
+    """
+    p = _check_points("points_source", points_source)
+    q = _check_points("points_target", points_target)
+    if p.shape != q.shape:
+        raise ValueError(f"point sets differ in shape: {p.shape} vs {q.shape}")
+    if len(p) < 3:
+        raise DegenerateGeometryError(f"a rigid transform needs at least 3 point pairs, got {len(p)}")
+    w = np.ones(len(p)) if weights is None else np.asarray(weights, dtype=float)
+    w = w / w.sum()
+    p_mean = w @ p
+    q_mean = w @ q
+    pc = p - p_mean
+    qc = q - q_mean
+    for name, c in (("source", pc), ("target", qc)):
+        sv = np.linalg.svd(c, compute_uv=False)
+        if sv[0] == 0 or sv[1] / sv[0] < MIN_SPREAD_RATIO:
+            raise DegenerateGeometryError(f"the {name} points are collinear or coincident (singular values {sv}); a rigid transform is not determined")
+    s = (pc * w[:, None]).T @ qc
+    u, _, vt = np.linalg.svd(s)
+    v = vt.T
+    d = np.sign(np.linalg.det(v @ u.T))
+    r = v @ np.diag([1.0, 1.0, d]) @ u.T
+    return transform_from_rt(r, q_mean - r @ p_mean)
+
+
+def intersect_planes(normals: np.ndarray, offsets: np.ndarray, *, max_condition: float = MAX_PLANE_CONDITION) -> tuple[np.ndarray, float]:
+    """Point common to three planes ``normals[i] . x = offsets[i]``.
+
+    Returns
+    -------
+    point : (3,) float array, same frame and unit as the offsets
+    condition : float, the 2-norm condition number of the normal matrix (1 for mutually orthogonal planes)
+
+    Raises
+    ------
+    DegenerateGeometryError
+        The planes are (nearly) parallel: condition above ``max_condition``.
+    """
+    n = np.asarray(normals, dtype=float)
+    d = np.asarray(offsets, dtype=float)
+    if n.shape != (3, 3) or d.shape != (3,):
+        raise ValueError(f"need 3 planes: normals (3,3) and offsets (3,), got {n.shape} and {d.shape}")
+    if not (np.all(np.isfinite(n)) and np.all(np.isfinite(d))):
+        raise ValueError("plane parameters contain NaN or infinite values")
+    n = n / np.linalg.norm(n, axis=1, keepdims=True)
+    cond = float(np.linalg.cond(n))
+    if not np.isfinite(cond) or cond > max_condition:
+        raise DegenerateGeometryError(f"planes are nearly parallel (condition number {cond:.3g} > {max_condition:.3g}); their intersection is not determined")
+    return np.linalg.solve(n, d), cond
+
+
+def fit_plane(points: np.ndarray, weights: np.ndarray | None = None) -> tuple[np.ndarray, float, float]:
+    """Total-least-squares plane through (N,3) points.
+
+    Returns ``(normal, offset, rms)``: unit normal (sign arbitrary), offset with
+    ``normal . x = offset`` and the RMS orthogonal residual, in the points' unit.
+    """
+    p = _check_points("points", points)
+    if len(p) < 3:
+        raise DegenerateGeometryError(f"a plane needs at least 3 points, got {len(p)}")
+    if weights is None:
+        c = p.mean(axis=0)
+        q = p - c
+        cov = q.T @ q / len(p)
+    else:
+        w = np.asarray(weights, float) / np.sum(weights)
+        c = w @ p
+        q = p - c
+        cov = (q * w[:, None]).T @ q
+    evals, evecs = np.linalg.eigh(cov)
+    if evals[1] <= 0 or evals[1] < 1e-12 * evals[2]:
+        raise DegenerateGeometryError("points are collinear; a plane is not determined")
+    n = evecs[:, 0]
+    return n, float(n @ c), float(np.sqrt(max(evals[0], 0.0)))

@@ -1,0 +1,44 @@
+"""Arm descriptions (URDF with primitive geometry) and their kinematics.
+
+Joint convention
+----------------
+Every :class:`Robot` method takes and returns **URDF joint angles in
+radians**. A FANUC controller shows different numbers: it couples J2 and J3,
+measuring J3 against the base, so ``joint_3 (URDF) = J3 + J2`` and the other
+joints map one to one. Convert controller angles explicitly, after
+``numpy.deg2rad``, with :func:`urdf_from_fanuc_joints`, and back with
+:func:`fanuc_from_urdf_joints`. Nothing converts them implicitly.
+
+Frames and units
+----------------
+Frames are URDF link names. ``base_link`` is the URDF root; ``base`` is the
+FANUC world frame (``base_link`` raised 0.330 m along z); ``tool0`` is the
+ROS-Industrial flange frame; ``tcp`` is the tool tip. A pose is returned as
+``reference_from_frame``, a (4, 4) transform in metres.
+
+Examples
+--------
+>>> import numpy as np
+>>> from robots import load_robot, urdf_from_fanuc_joints
+>>> robot = load_robot("lrmate200id")
+>>> q_rad = urdf_from_fanuc_joints(np.deg2rad([0, 0, 0, 0, -90, 0]))
+>>> base_from_tcp = robot.fk(q_rad, "tcp", reference="base")
+>>> result = robot.ik(base_from_tcp, q0_rad=np.zeros(6) + 0.1)
+>>> bool(result.converged)
+True
+"""
+
+from robots._errors import IKError
+from robots._ik import IKResult
+from robots._kinematics import fanuc_from_urdf_joints, urdf_from_fanuc_joints
+from robots._robot import Robot, available_robots, load_robot
+
+__all__ = [
+    "IKError",
+    "IKResult",
+    "Robot",
+    "available_robots",
+    "fanuc_from_urdf_joints",
+    "load_robot",
+    "urdf_from_fanuc_joints",
+]

@@ -1,0 +1,520 @@
+"""The ``Robot`` class: forward kinematics, Jacobians and IK through pinocchio."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from robots._errors import IKError
+from robots._ik import IKResult, solve_ik
+from robots._kinematics import N_JOINTS
+
+__all__ = ["Robot", "available_robots", "load_robot"]
+
+_PACKAGE_DIR = Path(__file__).resolve().parent
+
+# A target's rotation block must be orthonormal to this (max |R^T R - I|).
+ROTATION_ORTHONORMALITY_ATOL = 1e-9
+# q0_rad may lie outside the joint limits by this much (rounding), radians.
+JOINT_LIMIT_ATOL_RAD = 1e-9
+# Fixed seed of the generator used for IK restarts when none is passed.
+IK_DEFAULT_SEED = 20240611
+IK_DEFAULT_MAX_RESTARTS = 50
+
+
+@dataclass(frozen=True)
+class _RobotSpec:
+    urdf_relative_path: str
+    ready_rad: tuple[float, ...]
+
+
+_ROBOTS: dict[str, _RobotSpec] = {
+    # ready: forearm horizontal, wrist bent down (J5 = -90 deg): tool0 z points
+    # straight down in front of the robot, away from every singularity.
+    "lrmate200id": _RobotSpec(
+        urdf_relative_path="lrmate200id/lrmate200id.urdf",
+        ready_rad=(0.0, 0.0, 0.0, 0.0, -math.pi / 2, 0.0),
+    ),
+}
+
+
+def available_robots() -> tuple[str, ...]:
+    """Names accepted by :func:`load_robot`, sorted."""
+    return tuple(sorted(_ROBOTS))
+
+
+def load_robot(name: str) -> Robot:
+    """Load a robot description shipped with this package.
+
+    Parameters
+    ----------
+    name : str
+        One of :func:`available_robots`.
+
+    Returns
+    -------
+    Robot
+        A new object, with its own pinocchio model and data.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not a known robot.
+    """
+    spec = _ROBOTS.get(name)
+    if spec is None:
+        raise ValueError(
+            f"unknown robot {name!r}; available robots: {', '.join(available_robots())}"
+        )
+    return Robot(
+        name=name,
+        urdf_path=_PACKAGE_DIR / spec.urdf_relative_path,
+        ready_rad=np.array(spec.ready_rad),
+    )
+
+
+def _read_only(array: ArrayLike) -> NDArray[np.float64]:
+    copy = np.array(array, dtype=np.float64)
+    copy.setflags(write=False)
+    return copy
+
+
+def _skew(vector: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(3,) -> (3, 3) cross-product matrix, ``_skew(a) @ b == cross(a, b)``."""
+    x, y, z = vector
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+class Robot:
+    """A serial arm loaded from a URDF, with kinematics through pinocchio.
+
+    All joint angles are URDF angles in radians (see :mod:`robots` for the
+    FANUC controller convention). All lengths are metres. Frames are named by
+    URDF link name; ``base_link`` is the URDF root (pinocchio's world).
+
+    The object keeps one pinocchio ``Data`` as a workspace, so one ``Robot``
+    must not be used from several threads at once; load one per thread.
+
+    Parameters
+    ----------
+    name : str
+        Robot name, e.g. ``"lrmate200id"``.
+    urdf_path : pathlib.Path
+        The URDF to load. Only primitive geometry is used, so no mesh
+        directories are needed.
+    ready_rad : (6,) float array, radians, optional
+        Default IK start; the middle of the joint ranges if omitted.
+
+    Attributes
+    ----------
+    name : str
+    urdf_path : pathlib.Path
+    joint_names : tuple of str
+        The actuated joints, base to tip.
+    lower_rad, upper_rad : (6,) float arrays, radians, read-only
+        Joint position limits from the URDF.
+    velocity_limit_rad_s : (6,) float array, rad/s, read-only
+        Joint velocity limits from the URDF.
+    frame_names : tuple of str
+        Every URDF link name, in tree order starting with the root.
+    ready_rad : (6,) float array, radians, read-only
+        The default IK start.
+    model : pinocchio.Model
+        The kinematic model (treat it as read-only).
+    """
+
+    def __init__(
+        self, *, name: str, urdf_path: Path, ready_rad: ArrayLike | None = None
+    ) -> None:
+        self.name = name
+        self.urdf_path = Path(urdf_path)
+        if not self.urdf_path.is_file():
+            raise FileNotFoundError(f"URDF of robot {name!r} not found at {self.urdf_path}")
+        self.model = pin.buildModelFromUrdf(str(self.urdf_path))
+        self._data = self.model.createData()
+        if self.model.nq != N_JOINTS or self.model.nv != N_JOINTS:
+            raise ValueError(
+                f"{self.urdf_path} has nq={self.model.nq}, nv={self.model.nv}; "
+                f"expected {N_JOINTS} revolute joints"
+            )
+        self.joint_names = tuple(self.model.names[1:])
+        self.lower_rad = _read_only(self.model.lowerPositionLimit)
+        self.upper_rad = _read_only(self.model.upperPositionLimit)
+        self.velocity_limit_rad_s = _read_only(self.model.velocityLimit)
+        # Every URDF link is a BODY frame in pinocchio (fixed joints are merged
+        # into frames); joint frames share the namespace but are not links.
+        self.frame_names = tuple(
+            frame.name for frame in self.model.frames if frame.type == pin.FrameType.BODY
+        )
+        self._frame_ids = {
+            frame_name: self.model.getFrameId(frame_name, pin.FrameType.BODY)
+            for frame_name in self.frame_names
+        }
+        if ready_rad is None:
+            ready_rad = 0.5 * (self.lower_rad + self.upper_rad)
+        self.ready_rad = _read_only(self._check_q(ready_rad, name="ready_rad"))
+
+    def __repr__(self) -> str:
+        return f"Robot(name={self.name!r}, urdf_path={str(self.urdf_path)!r})"
+
+    # ------------------------------------------------------------------ checks
+
+    def _check_q(self, q_rad: ArrayLike, *, name: str = "q_rad") -> NDArray[np.float64]:
+        q = np.ascontiguousarray(q_rad, dtype=np.float64)
+        if q.shape != (N_JOINTS,):
+            raise ValueError(
+                f"{name} must have shape ({N_JOINTS},) (URDF angles, radians); got shape {q.shape}"
+            )
+        if not np.all(np.isfinite(q)):
+            raise ValueError(f"{name} must be finite; got {q}")
+        return q
+
+    def _frame_id(self, frame: str, *, role: str = "frame") -> int:
+        frame_id = self._frame_ids.get(frame)
+        if frame_id is None:
+            raise ValueError(
+                f"unknown {role} {frame!r} for robot {self.name!r}; "
+                f"valid frames: {', '.join(self.frame_names)}"
+            )
+        return frame_id
+
+    # ------------------------------------------------------------- kinematics
+
+    def _world_from(self, frame_id: int) -> pin.SE3:
+        """Placement of a frame in base_link after a forward pass (a copy)."""
+        return pin.SE3(pin.updateFramePlacement(self.model, self._data, frame_id))
+
+    def fk(self, q_rad: ArrayLike, frame: str = "tcp", *, reference: str = "base") -> NDArray[np.float64]:
+        """Forward kinematics of one frame.
+
+        Parameters
+        ----------
+        q_rad : (6,) float array, radians, URDF convention
+            Any finite angles; forward kinematics does not enforce the limits.
+        frame : str
+            URDF link name of the frame to place.
+        reference : str
+            URDF link name of the frame to express it in; ``"base"`` is the
+            FANUC world frame, ``"base_link"`` the URDF root.
+
+        Returns
+        -------
+        reference_from_frame : (4, 4) float array, metres
+            Maps coordinates in ``frame`` to coordinates in ``reference``.
+
+        Raises
+        ------
+        ValueError
+            On a bad ``q_rad`` or an unknown frame name.
+        """
+        q = self._check_q(q_rad)
+        frame_id = self._frame_id(frame)
+        reference_id = self._frame_id(reference, role="reference frame")
+        pin.forwardKinematics(self.model, self._data, q)
+        world_from_frame = self._world_from(frame_id)
+        world_from_reference = self._world_from(reference_id)
+        return world_from_reference.actInv(world_from_frame).homogeneous
+
+    def fk_all(self, q_rad: ArrayLike, *, reference: str = "base_link") -> dict[str, NDArray[np.float64]]:
+        """Forward kinematics of every link.
+
+        Parameters
+        ----------
+        q_rad : (6,) float array, radians, URDF convention
+        reference : str
+            URDF link name of the frame to express the poses in.
+
+        Returns
+        -------
+        dict of str to (4, 4) float array, metres
+            ``reference_from_link`` for every name in :attr:`frame_names`.
+        """
+        q = self._check_q(q_rad)
+        reference_id = self._frame_id(reference, role="reference frame")
+        pin.framesForwardKinematics(self.model, self._data, q)
+        reference_from_world = self._data.oMf[reference_id].inverse()
+        return {
+            frame_name: (reference_from_world * self._data.oMf[frame_id]).homogeneous
+            for frame_name, frame_id in self._frame_ids.items()
+        }
+
+    def _pose_and_jacobian(
+        self, q: NDArray[np.float64], frame_id: int, reference_id: int
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``reference_from_frame`` (4, 4) and its Jacobian (6, 6) in reference axes."""
+        model, data = self.model, self._data
+        pin.computeJointJacobians(model, data, q)  # also runs forward kinematics
+        world_from_frame = self._world_from(frame_id)
+        world_from_reference = self._world_from(reference_id)
+        world_rot_reference = world_from_reference.rotation
+        # LOCAL_WORLD_ALIGNED: velocity of the frame origin and angular
+        # velocity, both in base_link axes.
+        jac_frame_world = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)
+        linear_world = jac_frame_world[:3]
+        angular_world = jac_frame_world[3:]
+        if model.frames[reference_id].parentJoint != 0:
+            # A moving reference: take the motion of the frame relative to it,
+            # d/dt (p_f - p_r) = v_f - v_r - w_r x (p_f - p_r), w = w_f - w_r.
+            jac_reference_world = pin.getFrameJacobian(
+                model, data, reference_id, pin.LOCAL_WORLD_ALIGNED
+            )
+            offset_world = world_from_frame.translation - world_from_reference.translation
+            linear_world = (
+                linear_world
+                - jac_reference_world[:3]
+                + _skew(offset_world) @ jac_reference_world[3:]
+            )
+            angular_world = angular_world - jac_reference_world[3:]
+        jacobian = np.vstack(
+            [world_rot_reference.T @ linear_world, world_rot_reference.T @ angular_world]
+        )
+        return world_from_reference.actInv(world_from_frame).homogeneous, jacobian
+
+    def jacobian(self, q_rad: ArrayLike, frame: str = "tcp", *, reference: str = "base") -> NDArray[np.float64]:
+        """Geometric Jacobian of a frame, in the reference frame's axes.
+
+        Parameters
+        ----------
+        q_rad : (6,) float array, radians, URDF convention
+        frame : str
+            URDF link name of the moving frame.
+        reference : str
+            URDF link name of the frame whose axes express the velocities.
+
+        Returns
+        -------
+        (6, 6) float array
+            Rows 0-2: linear velocity of the frame origin (m/rad); rows 3-5:
+            angular velocity (rad/rad); columns: joints. For a reference fixed
+            to the base (``base``, ``base_link``) this is pinocchio's
+            LOCAL_WORLD_ALIGNED Jacobian rotated into the reference axes. For
+            a reference on a moving link it is the motion relative to that
+            link, so that it is always the derivative of
+            ``fk(q_rad, frame, reference=reference)``.
+
+        Raises
+        ------
+        ValueError
+            On a bad ``q_rad`` or an unknown frame name.
+        """
+        q = self._check_q(q_rad)
+        frame_id = self._frame_id(frame)
+        reference_id = self._frame_id(reference, role="reference frame")
+        return self._pose_and_jacobian(q, frame_id, reference_id)[1]
+
+    # ------------------------------------------------------ inverse kinematics
+
+    def _check_target(self, reference_from_target: ArrayLike) -> NDArray[np.float64]:
+        target = np.asarray(reference_from_target, dtype=np.float64)
+        if target.shape != (4, 4):
+            raise ValueError(
+                f"reference_from_target must be a (4, 4) rigid transform (metres); "
+                f"got shape {target.shape}"
+            )
+        if not np.all(np.isfinite(target)):
+            raise ValueError(f"reference_from_target must be finite; got\n{target}")
+        if not np.array_equal(target[3], [0.0, 0.0, 0.0, 1.0]):
+            raise ValueError(
+                f"reference_from_target must have last row [0, 0, 0, 1]; got {target[3]}"
+            )
+        rotation = target[:3, :3]
+        deviation = float(np.max(np.abs(rotation.T @ rotation - np.eye(3))))
+        if deviation > ROTATION_ORTHONORMALITY_ATOL or np.linalg.det(rotation) <= 0.0:
+            raise ValueError(
+                "reference_from_target's rotation block must be a proper rotation "
+                f"(max |R^T R - I| <= {ROTATION_ORTHONORMALITY_ATOL:g}, det +1); got "
+                f"deviation {deviation:.3g}, det {np.linalg.det(rotation):.6g}. "
+                "Orthonormalise it first (nearest rotation by SVD)."
+            )
+        return target
+
+    def ik(
+        self,
+        reference_from_target: ArrayLike,
+        *,
+        frame: str = "tcp",
+        reference: str = "base",
+        q0_rad: ArrayLike | None = None,
+        free_z_rotation: bool = False,
+        tol_m: float = 1e-10,
+        tol_rad: float = 1e-9,
+        max_iterations: int = 500,
+        damping: float = 1e-6,
+        max_restarts: int = IK_DEFAULT_MAX_RESTARTS,
+        rng: np.random.Generator | None = None,
+    ) -> IKResult:
+        """Joint angles that bring ``frame`` onto a target pose, within limits.
+
+        Damped least squares (Levenberg-Marquardt with adaptive damping).
+        Each step is clamped into the joint limits; an attempt that gets stuck
+        is restarted from joint angles drawn within the limits by ``rng``.
+
+        Parameters
+        ----------
+        reference_from_target : (4, 4) float array, metres
+            Desired pose of ``frame`` in ``reference``.
+        frame : str
+            URDF link name of the frame to place (default the tool tip).
+        reference : str
+            URDF link name of the frame the target is given in.
+        q0_rad : (6,) float array, radians, URDF convention, optional
+            First start, within the joint limits; default :attr:`ready_rad`.
+        free_z_rotation : bool
+            If True, the rotation about the frame's own z axis is free: only
+            the origin and the z-axis direction must match (a 5-DOF task, for
+            a pointed tool whose roll does not matter).
+        tol_m : float
+            Position tolerance, metres.
+        tol_rad : float
+            Rotation tolerance (z-axis angle if ``free_z_rotation``), radians.
+        max_iterations : int
+            Iteration budget, shared by all restarts.
+        damping : float
+            Initial Levenberg-Marquardt damping (m^2 ~ rad^2); it then adapts
+            (see ``robots._ik.solve_ik``).
+        max_restarts : int
+            Restarts from random joint angles after the first attempt.
+        rng : numpy.random.Generator, optional
+            Source of the restart angles; a generator seeded with
+            ``IK_DEFAULT_SEED`` if omitted, so the result is reproducible.
+
+        Returns
+        -------
+        IKResult
+            ``converged`` is False if no attempt met both tolerances; this
+            method does not raise then (see :meth:`ik_or_raise`).
+
+        Raises
+        ------
+        ValueError
+            On a bad target, start, option or frame name.
+        """
+        target = self._check_target(reference_from_target)
+        frame_id = self._frame_id(frame)
+        reference_id = self._frame_id(reference, role="reference frame")
+        if q0_rad is None:
+            q_start = np.array(self.ready_rad)
+        else:
+            q_start = self._check_q(q0_rad, name="q0_rad")
+            outside = (q_start < self.lower_rad - JOINT_LIMIT_ATOL_RAD) | (
+                q_start > self.upper_rad + JOINT_LIMIT_ATOL_RAD
+            )
+            if outside.any():
+                joints = ", ".join(
+                    f"{self.joint_names[i]}={q_start[i]:.6g} not in "
+                    f"[{self.lower_rad[i]:.6g}, {self.upper_rad[i]:.6g}]"
+                    for i in np.flatnonzero(outside)
+                )
+                raise ValueError(
+                    f"q0_rad is outside the joint limits (URDF radians): {joints}. "
+                    "Controller angles need urdf_from_fanuc_joints first."
+                )
+        for option, value in (("tol_m", tol_m), ("tol_rad", tol_rad), ("damping", damping)):
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{option} must be a positive number; got {value!r}")
+        if int(max_iterations) != max_iterations or max_iterations < 1:
+            raise ValueError(f"max_iterations must be a positive integer; got {max_iterations!r}")
+        if int(max_restarts) != max_restarts or max_restarts < 0:
+            raise ValueError(f"max_restarts must be a non-negative integer; got {max_restarts!r}")
+        if rng is None:
+            rng = np.random.default_rng(IK_DEFAULT_SEED)
+
+        target_position = target[:3, 3]
+        target_rotation = target[:3, :3]
+        target_z = target_rotation[:, 2]
+
+        def residual(
+            q: NDArray[np.float64],
+        ) -> tuple[NDArray[np.float64], NDArray[np.float64], float, float]:
+            reference_from_frame, jac = self._pose_and_jacobian(q, frame_id, reference_id)
+            position = reference_from_frame[:3, 3]
+            rotation = reference_from_frame[:3, :3]
+            position_error = position - target_position
+            if free_z_rotation:
+                frame_z = rotation[:, 2]
+                rotation_error = frame_z - target_z
+                # d z / dt = w x z = -[z]x w
+                rotation_jac = -_skew(frame_z) @ jac[3:]
+                angle_rad = math.atan2(
+                    float(np.linalg.norm(np.cross(frame_z, target_z))), float(frame_z @ target_z)
+                )
+            else:
+                target_from_frame_rot = target_rotation.T @ rotation
+                rotation_error = pin.log3(target_from_frame_rot)
+                # d log3(Rt^T R) = Jlog3 . (R^T w): angular velocity in frame axes
+                rotation_jac = pin.Jlog3(target_from_frame_rot) @ rotation.T @ jac[3:]
+                angle_rad = float(np.linalg.norm(rotation_error))
+            error = np.concatenate([position_error, rotation_error])
+            task_jac = np.vstack([jac[:3], rotation_jac])
+            return error, task_jac, float(np.linalg.norm(position_error)), angle_rad
+
+        return solve_ik(
+            residual,
+            q_start_rad=q_start,
+            lower_rad=np.asarray(self.lower_rad),
+            upper_rad=np.asarray(self.upper_rad),
+            tol_m=tol_m,
+            tol_rad=tol_rad,
+            max_iterations=int(max_iterations),
+            damping=damping,
+            max_restarts=int(max_restarts),
+            rng=rng,
+        )
+
+    def ik_or_raise(
+        self,
+        reference_from_target: ArrayLike,
+        *,
+        frame: str = "tcp",
+        reference: str = "base",
+        q0_rad: ArrayLike | None = None,
+        free_z_rotation: bool = False,
+        tol_m: float = 1e-10,
+        tol_rad: float = 1e-9,
+        max_iterations: int = 500,
+        damping: float = 1e-6,
+        max_restarts: int = IK_DEFAULT_MAX_RESTARTS,
+        rng: np.random.Generator | None = None,
+    ) -> IKResult:
+        """Like :meth:`ik`, but raise if it does not converge.
+
+        Returns
+        -------
+        IKResult
+            A converged result.
+
+        Raises
+        ------
+        IKError
+            If no attempt met both tolerances; its ``result`` is the best one.
+        ValueError
+            On a bad target, start, option or frame name.
+        """
+        result = self.ik(
+            reference_from_target,
+            frame=frame,
+            reference=reference,
+            q0_rad=q0_rad,
+            free_z_rotation=free_z_rotation,
+            tol_m=tol_m,
+            tol_rad=tol_rad,
+            max_iterations=max_iterations,
+            damping=damping,
+            max_restarts=max_restarts,
+            rng=rng,
+        )
+        if not result.converged:
+            what = "position and z axis" if free_z_rotation else "pose"
+            raise IKError(
+                f"IK for the {what} of frame {frame!r} in {reference!r} did not converge "
+                f"after {result.iterations} iterations: position error "
+                f"{result.position_error_m:.3g} m (tolerance {tol_m:g} m), rotation error "
+                f"{result.rotation_error_rad:.3g} rad (tolerance {tol_rad:g} rad)",
+                result=result,
+            )
+        return result

@@ -1,0 +1,156 @@
+"""The pybullet world of the twin: a table, the arm and the three-cube target.
+
+World frame: the robot's ``base_link`` (on the table top, z up). The FANUC
+``base`` frame is 0.330 m above it. Everything in metres and radians.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from calib import Target, transform_from_rt
+from robots import Robot
+
+from ._mesh import target_mesh, write_obj
+
+__all__ = ["TargetPlacement", "Scene"]
+
+
+def _rot_z(yaw_rad: float) -> np.ndarray:
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _quat_xyzw_from_matrix(r: np.ndarray) -> list[float]:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(r).as_quat().tolist()
+
+
+@dataclass(frozen=True)
+class TargetPlacement:
+    """Where the target stands on the table: its footprint centre (world x, y, metres) and yaw about z."""
+
+    center_xy_m: tuple[float, float] = (0.50, -0.10)
+    yaw_deg: float = 112.5
+
+    def world_from_target(self, target: Target) -> np.ndarray:
+        lo, hi = target.bounds_m()
+        r = _rot_z(np.radians(self.yaw_deg))
+        footprint = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
+        t = np.array([self.center_xy_m[0], self.center_xy_m[1], 0.0]) - r @ footprint
+        return transform_from_rt(r, t)
+
+
+class Scene:
+    """A headless pybullet world (DIRECT) holding the table, the robot and the target."""
+
+    TABLE_HALF_EXTENTS_M = (0.8, 0.8, 0.025)
+    TABLE_CENTER_M = (0.4, 0.0, -0.025)
+
+    def __init__(self, robot: Robot, target: Target, placement: TargetPlacement = TargetPlacement()):
+        import pybullet as p
+
+        self.robot = robot
+        self.target = target
+        self.placement = placement
+        self.client = p.connect(p.DIRECT)
+        cid = self.client
+        self.table_id = p.createMultiBody(
+            0,
+            p.createCollisionShape(p.GEOM_BOX, halfExtents=self.TABLE_HALF_EXTENTS_M, physicsClientId=cid),
+            p.createVisualShape(p.GEOM_BOX, halfExtents=self.TABLE_HALF_EXTENTS_M, rgbaColor=[0.55, 0.45, 0.35, 1], physicsClientId=cid),
+            basePosition=self.TABLE_CENTER_M,
+            physicsClientId=cid,
+        )
+        self.robot_id = p.loadURDF(str(robot.urdf_path), useFixedBase=True, physicsClientId=cid)
+        self.joint_indices = []
+        self.link_index: dict[str, int] = {}
+        for j in range(p.getNumJoints(self.robot_id, physicsClientId=cid)):
+            info = p.getJointInfo(self.robot_id, j, physicsClientId=cid)
+            self.link_index[info[12].decode()] = j
+            if info[1].decode() in robot.joint_names:
+                self.joint_indices.append(j)
+        order = [p.getJointInfo(self.robot_id, j, physicsClientId=cid)[1].decode() for j in self.joint_indices]
+        self.joint_indices = [self.joint_indices[order.index(n)] for n in robot.joint_names]
+
+        # The target: one static triangle mesh generated from its data, for collisions, rays and visuals.
+        # (Bullet's convex boxes carry a collision margin that rounds their edges; a static mesh is exact.)
+        self.world_from_target = placement.world_from_target(target)
+        self._mesh_dir = tempfile.TemporaryDirectory(prefix="cubecal-mesh-")
+        mesh_path = Path(self._mesh_dir.name) / "target.obj"
+        self.mesh_vertices, self.mesh_triangles = target_mesh(target)
+        write_obj(mesh_path, self.mesh_vertices, self.mesh_triangles)
+        col = p.createCollisionShape(
+            p.GEOM_MESH, vertices=self.mesh_vertices.tolist(), indices=self.mesh_triangles.reshape(-1).tolist(),
+            flags=p.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=cid,
+        )
+        vis = p.createVisualShape(p.GEOM_MESH, fileName=str(mesh_path), rgbaColor=[0.85, 0.85, 0.9, 1], physicsClientId=cid)
+        self.target_id = p.createMultiBody(
+            0, col, vis, basePosition=self.world_from_target[:3, 3].tolist(),
+            baseOrientation=_quat_xyzw_from_matrix(self.world_from_target[:3, :3]), physicsClientId=cid,
+        )
+        self.world_from_base = robot.fk(np.zeros(len(robot.joint_names)), "base", reference="base_link")
+
+    # -- robot state -----------------------------------------------------------------
+    def set_joints(self, q_rad: np.ndarray) -> None:
+        import pybullet as p
+
+        for j, a in zip(self.joint_indices, q_rad):
+            p.resetJointState(self.robot_id, j, float(a), physicsClientId=self.client)
+
+    def joints(self) -> np.ndarray:
+        import pybullet as p
+
+        return np.array([p.getJointState(self.robot_id, j, physicsClientId=self.client)[0] for j in self.joint_indices])
+
+    def world_from_link(self, link: str) -> np.ndarray:
+        import pybullet as p
+
+        st = p.getLinkState(self.robot_id, self.link_index[link], computeForwardKinematics=True, physicsClientId=self.client)
+        r = np.array(p.getMatrixFromQuaternion(st[5])).reshape(3, 3)
+        return transform_from_rt(r, np.array(st[4]))
+
+    def clearance_m(self, *, links: list[str] | None = None, max_distance_m: float = 0.05) -> dict[str, float]:
+        """Smallest distance from each robot link to the target and the table (negative = penetration)."""
+        import pybullet as p
+
+        self._update_collisions()
+        out = {}
+        names = links if links is not None else [n for n in self.link_index if self._has_collision(n)]
+        for name in names:
+            d = max_distance_m
+            for other in (self.target_id, self.table_id):
+                pts = p.getClosestPoints(self.robot_id, other, max_distance_m, linkIndexA=self.link_index[name], physicsClientId=self.client)
+                if pts:
+                    d = min(d, min(pt[8] for pt in pts))
+            out[name] = d
+        return out
+
+    def _update_collisions(self) -> None:
+        import pybullet as p
+
+        p.performCollisionDetection(physicsClientId=self.client)
+
+    def _has_collision(self, link: str) -> bool:
+        import pybullet as p
+
+        return bool(p.getCollisionShapeData(self.robot_id, self.link_index[link], physicsClientId=self.client))
+
+    def close(self) -> None:
+        import pybullet as p
+
+        if self.client is not None:
+            p.disconnect(physicsClientId=self.client)
+            self.client = None
+        self._mesh_dir.cleanup()
+
+    def __enter__(self) -> "Scene":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,195 @@
+"""The digital twin end to end: touch the vertices, capture the cloud, calibrate, compare with the truth.
+
+Data flows one way: the twin writes what a real cell would give (a points file
+and a cloud file), the calibrator reads those files back and answers, and only
+then is its answer compared with the twin's ground truth.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+import calib
+from calib import apply_transform, invert_transform, rotation_angle_rad
+from robots import load_robot
+
+from ._camera import CameraProfile, NoNoise, get_profile
+from ._raycast import render_depth_o3d
+from ._scene import Scene, TargetPlacement
+from ._touch import TouchOptions, TouchResult, touch_vertices
+
+__all__ = ["TwinConfig", "Capture", "TwinResult", "run_twin", "capture", "DEFAULT_CAPTURE_JOINTS_DEG"]
+
+#: Capture pose (URDF joint angles, degrees): the forearm camera sees the target from about 0.92 m.
+DEFAULT_CAPTURE_JOINTS_DEG = (-9.0, -32.0, -32.0, 0.0, 10.0, 0.0)
+#: Default robot repeatability: a 3D Gaussian whose mean all-vs-all distance is the paper's 0.006 mm
+#: (mean |X - Y| = 4 sigma / sqrt(pi) for two isotropic 3D draws).
+DEFAULT_REPEATABILITY_SIGMA_MM = 0.006 * np.sqrt(np.pi) / 4.0
+#: Default touch positioning error of an operator jogging the tip onto a corner (per axis, mm).
+DEFAULT_TOUCH_SIGMA_MM = 0.05
+
+
+@dataclass(frozen=True)
+class TwinConfig:
+    """Everything that defines one twin run. Lengths in the unit their name states."""
+
+    camera: str = "zivid-one-plus-m"
+    seed: int = 0
+    noise: bool = True
+    touch_sigma_mm: float = DEFAULT_TOUCH_SIGMA_MM
+    repeatability_sigma_mm: float = DEFAULT_REPEATABILITY_SIGMA_MM
+    capture_joints_deg: tuple[float, ...] = DEFAULT_CAPTURE_JOINTS_DEG
+    placement: TargetPlacement = TargetPlacement()
+    robot: str = "lrmate200id"
+    target_path: str | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Capture:
+    """One capture. depth_m (H,W) metres, 0 = no data; cloud_camera (N,3) metres, camera optical frame (x right, y down, z forward)."""
+
+    profile: CameraProfile
+    depth_m: np.ndarray
+    body: np.ndarray
+    cloud_camera: np.ndarray
+    pixel_index: np.ndarray
+    world_from_camera: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class TwinResult:
+    config: TwinConfig
+    calibration: calib.Calibration
+    base_from_camera_true: np.ndarray
+    vertices_camera_true: np.ndarray
+    capture_joints_rad: np.ndarray
+    touch: TouchResult
+    capture: Capture
+    errors: dict
+    timings_s: dict = field(default_factory=dict)
+
+
+def capture(scene: Scene, profile: CameraProfile, *, rng: np.random.Generator, noise: bool = True) -> Capture:
+    """Render the camera's depth at the scene's current joints and turn it into a cloud."""
+    from ._camera import cloud_from_depth
+
+    world_from_camera = scene.world_from_link("camera_optical")
+    depth, body = render_depth_o3d(scene, invert_transform(world_from_camera), profile.intrinsics, max_range_m=profile.max_range_m)
+    depth[(depth < profile.min_range_m) | (depth > profile.max_range_m)] = 0.0
+    body = np.where(depth > 0, body, -1)
+    model = profile.noise if noise else NoNoise()
+    depth = model.apply(depth, rng=rng)
+    cloud, pix = cloud_from_depth(depth, profile.intrinsics)
+    return Capture(profile, depth, body, cloud, pix, world_from_camera)
+
+
+def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, recording_path: str | Path | None = None, progress=None) -> TwinResult:
+    """Run the whole twin once.
+
+    Random streams: touch errors and sensor noise come from independent
+    children of ``SeedSequence(seed)``; the calibrator's RANSAC uses
+    ``default_rng(seed)``, exactly as ``cubecal calibrate --seed`` does, so the
+    files written reproduce the demo's matrix.
+    """
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    step = progress or (lambda msg: None)
+    touch_ss, sensor_ss = np.random.SeedSequence(config.seed).spawn(2)
+    robot = load_robot(config.robot)
+    target = calib.load_target(config.target_path)
+    profile = get_profile(config.camera)
+    scene = Scene(robot, target, config.placement)
+    try:
+        step("touching the 15 vertices")
+        opts = TouchOptions(
+            touch_sigma_m=config.touch_sigma_mm * 1e-3 if config.noise else 0.0,
+            repeatability_sigma_m=config.repeatability_sigma_mm * 1e-3 if config.noise else 0.0,
+        )
+        scene.set_joints(robot.ready_rad)
+        touch = touch_vertices(scene, q_start_rad=np.asarray(robot.ready_rad), rng=np.random.default_rng(touch_ss), options=opts)
+        timings["touch_s"] = time.perf_counter() - t0
+
+        step(f"capturing with {profile.name}")
+        t1 = time.perf_counter()
+        q_capture = np.radians(config.capture_joints_deg)
+        scene.set_joints(q_capture)
+        cap = capture(scene, profile, rng=np.random.default_rng(sensor_ss), noise=config.noise)
+        timings["capture_s"] = time.perf_counter() - t1
+
+        # Ground truth, kept here in the twin.
+        base_from_world = invert_transform(scene.world_from_base)
+        base_from_camera_true = base_from_world @ cap.world_from_camera
+        camera_from_target = invert_transform(cap.world_from_camera) @ scene.world_from_target
+        vertices_camera_true = apply_transform(camera_from_target, target.vertices_target)
+
+        # What a real cell hands to the calibrator: two files.
+        out = Path(out_dir) if out_dir is not None else None
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            points_path, cloud_path = out / "points.txt", out / "cloud.ply"
+            calib.write_points(points_path, touch.touched_base, comment=f"cubecal twin, camera {profile.name}, seed {config.seed}")
+            calib.write_cloud(cloud_path, cap.cloud_camera)
+            touched, cloud = calib.read_points(points_path), calib.read_cloud(cloud_path)
+        else:
+            touched, cloud = touch.touched_base, cap.cloud_camera
+
+        step("calibrating")
+        t2 = time.perf_counter()
+        cal = calib.calibrate(touched, cloud, target=target, rng=np.random.default_rng(config.seed))
+        timings["calibrate_s"] = time.perf_counter() - t2
+
+        # Only now: compare with the truth.
+        error = invert_transform(base_from_camera_true) @ cal.base_from_camera
+        vertex_err = np.linalg.norm(cal.vertices_camera - vertices_camera_true, axis=1)
+        errors = {
+            "rotation_error_deg": float(np.degrees(rotation_angle_rad(error[:3, :3]))),
+            "translation_error_mm": float(np.linalg.norm(cal.base_from_camera[:3, 3] - base_from_camera_true[:3, 3]) * 1e3),
+            "vertex_rms_mm": cal.rms_m * 1e3,
+            "vertex_max_mm": float(cal.residual_norms_m.max() * 1e3),
+            "vertex_detection_error_rms_mm": float(np.sqrt(np.mean(vertex_err**2)) * 1e3),
+            "vertex_detection_error_max_mm": float(vertex_err.max() * 1e3),
+            "target_mapping_error_max_mm": float(np.max(np.linalg.norm(apply_transform(cal.base_from_camera, vertices_camera_true) - apply_transform(base_from_camera_true, vertices_camera_true), axis=1)) * 1e3),
+        }
+        timings["total_s"] = time.perf_counter() - t0
+        result = TwinResult(config, cal, base_from_camera_true, vertices_camera_true, q_capture, touch, cap, errors, timings)
+        if out is not None:
+            calib.write_matrix(out / "base_from_camera.txt", cal.base_from_camera, comment=f"cubecal twin estimate, camera {profile.name}, seed {config.seed}")
+            calib.write_json(out / "report.json", twin_report(result))
+        if recording_path is not None:
+            step("writing the Rerun recording")
+            from ._recording import record_twin
+
+            record_twin(recording_path, scene=scene, result=result)
+        return result
+    finally:
+        scene.close()
+
+
+def _mm(m: np.ndarray) -> list:
+    m = np.array(m, float)
+    m[:3, 3] *= 1e3
+    return m.tolist()
+
+
+def twin_report(result: TwinResult) -> dict:
+    cfg = result.config
+    return {
+        "camera": cfg.camera,
+        "seed": cfg.seed,
+        "noise": cfg.noise,
+        **result.errors,
+        "base_from_camera_true": _mm(result.base_from_camera_true),
+        "base_from_camera_estimate": _mm(result.calibration.base_from_camera),
+        "capture_joints_rad": result.capture_joints_rad.tolist(),
+        "capture_joints_convention": "URDF joint angles, radians (FANUC controller J3 = joint_3 - J2)",
+        "config": {k: (asdict(v) if hasattr(v, "__dataclass_fields__") else v) for k, v in asdict(cfg).items()},
+        "sensor_model": (result.capture.profile.noise if cfg.noise else NoNoise()).describe(),
+        "cloud_points": int(len(result.capture.cloud_camera)),
+        "touch_min_clearance_mm": result.touch.min_clearance_m * 1e3,
+        "calibration": calib.report_dict(result.calibration),
+        "timings_s": result.timings_s,
+    }
