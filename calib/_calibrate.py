@@ -25,6 +25,7 @@ class FacePlane:
     n_inliers : points that support it (0 for a derived face)
     rms_m : RMS residual of its inliers (NaN for a derived face)
     derived_from : names of the parallel faces it was shifted from, empty if measured
+    inliers : (n_inliers,) indices into the cloud of the points of the final fit
     """
 
     name: str
@@ -33,6 +34,7 @@ class FacePlane:
     n_inliers: int
     rms_m: float
     derived_from: tuple[str, ...] = ()
+    inliers: np.ndarray = field(default_factory=lambda: np.zeros(0, int), repr=False)
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,7 +83,7 @@ def _face_planes(cloud: np.ndarray, planes: list[DetectedPlane], labelling: Face
             normals.append(planes[main].normal)
             offsets.append(planes[main].offset_m)
         for f, (n, d, idx, rms) in zip(seen, refit_planes(cloud, candidates, np.array(normals), np.array(offsets), edge_guard_m=edge_guard_m)):
-            measured[f] = FacePlane(target.face_names[f], n, d, len(idx), rms)
+            measured[f] = FacePlane(target.face_names[f], n, d, len(idx), rms, (), idx)
     out = list(measured)
     for f in range(target.n_faces):
         if measured[f] is not None:

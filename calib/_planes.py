@@ -7,8 +7,12 @@ Pipeline (all in the camera optical frame, x right, y down, z forward, metres):
 3. Remove the table: the dominant plane, if it is much larger than the target, with
    everything behind it and everything farther above it than the target is tall.
 4. Keep the cluster (DBSCAN) whose size matches the target's.
-5. Sequential RANSAC (Open3D's ``segment_plane``, whose iteration count adapts as
-   N = log(1 - p) / log(1 - u^3)) with a connectivity check on each plane's inliers.
+5. Sequential RANSAC with the paper's adaptive iteration count N = log(1 - p) / log(1 - u^3),
+   within groups of points whose normals agree, with a connectivity check on each plane.
+   The RANSAC is vectorised numpy (batches of hypotheses scored at once) drawing from the
+   caller's Generator: Open3D's ``segment_plane`` has the same adaptive count, but it is
+   multi-threaded and gave different planes for the same seed here, which breaks the
+   project's same-seed-same-numbers rule.
 6. After labelling, refit each face by total least squares on the full-resolution points
    of its planes (``refit_planes``), with a robust (MAD) band, leaving out the points near
    another face's plane (edges, judged on the point's projection so that the cut does
@@ -25,7 +29,7 @@ from ._errors import PlaneDetectionError
 from ._geometry import fit_plane
 from ._o3d import o3d
 
-__all__ = ["DetectedPlane", "PlaneDetectionOptions", "detect_planes", "refit_planes", "estimate_noise_sigma", "voxel_downsample"]
+__all__ = ["DetectedPlane", "PlaneDetectionOptions", "detect_planes", "ransac_plane", "refit_planes", "estimate_noise_sigma", "voxel_downsample"]
 
 
 @dataclass(frozen=True)
@@ -131,8 +135,47 @@ def _orient_to_camera(normal: np.ndarray, offset: float) -> tuple[np.ndarray, fl
     return (-normal, -offset) if offset > 0 else (normal, offset)
 
 
-def _seed(rng: np.random.Generator) -> None:
-    o3d.utility.random.seed(int(rng.integers(0, 2**31 - 1)))
+def ransac_plane(
+    points: np.ndarray, threshold_m: float, *, rng: np.random.Generator, probability: float = 0.99999, max_iterations: int = 20000, batch: int = 64
+) -> tuple[np.ndarray, float, np.ndarray, int]:
+    """RANSAC plane with the adaptive iteration count N = log(1 - p) / log(1 - u^3).
+
+    Parameters
+    ----------
+    points : (M, 3) float array, metres
+    threshold_m : inlier distance
+    probability : p, the chance that at least one sample of 3 is all inliers
+
+    Returns
+    -------
+    normal (3,), offset, inlier indices (K,), iterations run
+    """
+    m = len(points)
+    if m < 3:
+        return np.array([0.0, 0.0, 1.0]), 0.0, np.zeros(0, int), 0
+    best_count, best = -1, None
+    needed, done = max_iterations, 0
+    centre = points.mean(axis=0)
+    pc = points - centre  # better conditioned distances
+    while done < min(needed, max_iterations):
+        k = min(batch, max_iterations - done)
+        idx = rng.integers(0, m, size=(k, 3))
+        a, b, c = pc[idx[:, 0]], pc[idx[:, 1]], pc[idx[:, 2]]
+        n = np.cross(b - a, c - a)
+        norm = np.linalg.norm(n, axis=1)
+        ok = norm > 1e-12
+        n[ok] /= norm[ok, None]
+        d = np.einsum("ij,ij->i", n, a)
+        counts = np.where(ok, (np.abs(pc @ n.T - d) < threshold_m).sum(axis=0), -1)
+        j = int(np.argmax(counts))
+        if counts[j] > best_count:
+            best_count, best = int(counts[j]), (n[j], d[j])
+            u = best_count / m
+            needed = max_iterations if u <= 0 else (1 if u >= 1 else int(np.ceil(np.log(1 - probability) / np.log(1 - u**3))))
+        done += k
+    n, d = best
+    inliers = np.nonzero(np.abs(pc @ n - d) < threshold_m)[0]
+    return n, float(d + n @ centre), inliers, done
 
 
 def detect_planes(
@@ -165,11 +208,8 @@ def detect_planes(
 
     keep = np.arange(len(ds))
     if options.remove_table and len(ds) > 100:
-        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(ds))
-        _seed(rng)
-        model, inl = pcd.segment_plane(max(thr, 1.5 * spacing / 2), 3, options.max_iterations, options.probability)
-        inl = np.asarray(inl)
-        n, d = _orient_to_camera(np.asarray(model[:3]), float(-model[3]))
+        n, d, inl, _ = ransac_plane(ds, max(thr, 0.75 * spacing), rng=rng, probability=options.probability, max_iterations=options.max_iterations)
+        n, d = _orient_to_camera(n, d)
         extent = np.ptp(ds[inl], axis=0)
         if len(inl) and np.sort(extent)[-2] > 2.0 * target_size_m:
             height = ds @ n - d  # > 0 on the camera side of the table
@@ -206,10 +246,7 @@ def detect_planes(
     for group in _normal_groups(normals, cos_tol=np.cos(np.radians(options.normal_group_deg)), min_size=options.min_inliers, rng=rng):
         pool = cluster[group]
         while len(pool) >= options.min_inliers and len(found) < options.max_planes:
-            pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(ds[pool]))
-            _seed(rng)
-            model, inl = pcd.segment_plane(thr, 3, options.max_iterations, options.probability)
-            inl = np.asarray(inl)
+            _, _, inl, _ = ransac_plane(ds[pool], thr, rng=rng, probability=options.probability, max_iterations=options.max_iterations)
             if len(inl) < options.min_inliers:
                 break
             part = inl[_connected_largest(ds[pool[inl]], eps)]

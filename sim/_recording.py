@@ -100,13 +100,14 @@ def record_twin(path: str | Path, *, scene, result, trajectory_stride: int = 4) 
     rec.log("world/camera_true/cloud", rr.Points3D(cloud[sub], radii=0.0006, colors=[[170, 170, 170]]))
 
     cal = result.calibration
-    for fi, plane in enumerate(cal.planes):
-        face = cal.labelling.face_of_plane[fi]
-        name = scene.target.face_names[face] if face >= 0 else f"unlabelled_{fi}"
-        pts = cloud[plane.inliers] if plane.inliers.max(initial=-1) < len(cloud) else np.zeros((0, 3))
+    for fi, face in enumerate(cal.faces):
+        if not face.n_inliers:
+            continue
+        pts = cloud[face.inliers]
         if len(pts) > 40_000:
             pts = pts[rng.choice(len(pts), 40_000, replace=False)]
-        rec.log(f"world/camera_true/planes/{name}", rr.Points3D(pts, radii=0.0008, colors=[_PALETTE[max(face, 0) % len(_PALETTE)]]))
+        color = _PALETTE[scene.target.face_index(face.name) % len(_PALETTE)]
+        rec.log(f"world/camera_true/planes/{face.name}", rr.Points3D(pts, radii=0.0008, colors=[color]))
     rec.log("world/camera_true/vertices_detected", rr.Points3D(cal.vertices_camera, labels=ids, radii=0.002, colors=[[40, 200, 255]]))
 
     world_from_camera_est = scene.world_from_base @ cal.base_from_camera

@@ -7,6 +7,9 @@ then is its answer compared with the twin's ground truth.
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -87,8 +90,13 @@ def capture(scene: Scene, profile: CameraProfile, *, rng: np.random.Generator, n
     return Capture(profile, depth, body, cloud, pix, world_from_camera)
 
 
-def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, recording_path: str | Path | None = None, progress=None) -> TwinResult:
+def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: bool = False, progress=None) -> TwinResult:
     """Run the whole twin once.
+
+    With ``out_dir``, writes ``points.txt``, ``cloud.ply``, ``base_from_camera.txt``,
+    ``report.json`` (and ``recording.rrd`` if ``record``) there. They are written
+    into a hidden staging folder first and moved in only when the whole run has
+    succeeded, so a failed run leaves no partial output.
 
     Random streams: touch errors and sensor noise come from independent
     children of ``SeedSequence(seed)``; the calibrator's RANSAC uses
@@ -96,6 +104,7 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, recording
     files written reproduce the demo's matrix.
     """
     timings: dict[str, float] = {}
+    staging: Path | None = None
     t0 = time.perf_counter()
     step = progress or (lambda msg: None)
     touch_ss, sensor_ss = np.random.SeedSequence(config.seed).spawn(2)
@@ -130,7 +139,8 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, recording
         out = Path(out_dir) if out_dir is not None else None
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
-            points_path, cloud_path = out / "points.txt", out / "cloud.ply"
+            staging = Path(tempfile.mkdtemp(prefix=".cubecal-partial-", dir=out))
+            points_path, cloud_path = staging / "points.txt", staging / "cloud.ply"
             calib.write_points(points_path, touch.touched_base, comment=f"cubecal twin, camera {profile.name}, seed {config.seed}")
             calib.write_cloud(cloud_path, cap.cloud_camera)
             touched, cloud = calib.read_points(points_path), calib.read_cloud(cloud_path)
@@ -157,16 +167,20 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, recording
         timings["total_s"] = time.perf_counter() - t0
         result = TwinResult(config, cal, base_from_camera_true, vertices_camera_true, q_capture, touch, cap, errors, timings)
         if out is not None:
-            calib.write_matrix(out / "base_from_camera.txt", cal.base_from_camera, comment=f"cubecal twin estimate, camera {profile.name}, seed {config.seed}")
-            calib.write_json(out / "report.json", twin_report(result))
-        if recording_path is not None:
-            step("writing the Rerun recording")
-            from ._recording import record_twin
+            calib.write_matrix(staging / "base_from_camera.txt", cal.base_from_camera, comment=f"cubecal twin estimate, camera {profile.name}, seed {config.seed}")
+            calib.write_json(staging / "report.json", twin_report(result))
+            if record:
+                step("writing the Rerun recording")
+                from ._recording import record_twin
 
-            record_twin(recording_path, scene=scene, result=result)
+                record_twin(staging / "recording.rrd", scene=scene, result=result)
+            for f in sorted(staging.iterdir()):
+                os.replace(f, out / f.name)
         return result
     finally:
         scene.close()
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)
 
 
 def _mm(m: np.ndarray) -> list:

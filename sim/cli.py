@@ -33,7 +33,7 @@ def _run_demo(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     config = TwinConfig(camera=args.camera, seed=args.seed, noise=not args.no_noise)
     t0 = time.perf_counter()
-    result = run_twin(config, out_dir=out, recording_path=out / "recording.rrd", progress=_progress)
+    result = run_twin(config, out_dir=out, record=True, progress=_progress)
     wall = time.perf_counter() - t0
     e = result.errors
     print(f"cubecal demo: camera {config.camera}, seed {config.seed}, noise {'on' if config.noise else 'off'}, {len(result.capture.cloud_camera)} cloud points")

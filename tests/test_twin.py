@@ -1,0 +1,192 @@
+"""Ground-truth tests of the whole twin: noise-free runs are exact, noisy runs stay within bounds derived from the noise model."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import calib
+from sim._camera import get_profile, render_depth
+from sim._mesh import target_mesh
+from sim._raycast import render_depth_o3d
+from sim._scene import Scene
+from sim._twin import TwinConfig, run_twin
+from sim.cli import main
+
+#: Noise-free acceptance (issue): < 0.01 mm and < 0.001 deg.
+NOISE_FREE_TRANSLATION_MM = 0.01
+NOISE_FREE_ROTATION_DEG = 0.001
+#: A bound of K standard deviations: a 3D Gaussian exceeds 5 sigma with probability < 1e-4.
+K_SIGMA = 5.0
+CAMERAS = ("zivid-one-plus-m", "kinect360")
+
+
+@pytest.fixture(scope="module", params=CAMERAS)
+def noise_free(request):
+    return run_twin(TwinConfig(camera=request.param, seed=3, noise=False))
+
+
+@pytest.fixture(scope="module", params=CAMERAS)
+def noisy(request):
+    return run_twin(TwinConfig(camera=request.param, seed=11, noise=True))
+
+
+def test_noise_free_run_recovers_truth(noise_free):
+    e = noise_free.errors
+    assert e["translation_error_mm"] < NOISE_FREE_TRANSLATION_MM
+    assert e["rotation_error_deg"] < NOISE_FREE_ROTATION_DEG
+    assert noise_free.touch.min_clearance_m >= 1e-3
+    assert e["vertex_detection_error_max_mm"] < NOISE_FREE_TRANSLATION_MM
+
+
+def test_noise_free_touches_hit_the_vertices(noise_free):
+    truth_base = calib.apply_transform(noise_free.base_from_camera_true, noise_free.vertices_camera_true)
+    assert np.abs(noise_free.touch.touched_base - truth_base).max() < 1e-8
+
+
+def _face_offset_variance(face: calib.FacePlane, cloud: np.ndarray, sigma_n: float, x: np.ndarray) -> float:
+    """Variance of a least-squares plane's offset at point x under isotropic noise sigma_n along its normal."""
+    p = cloud[face.inliers]
+    c = p.mean(axis=0)
+    q = p - c
+    evals, evecs = np.linalg.eigh(q.T @ q)
+    u, v = evecs[:, 2], evecs[:, 1]
+    dx = x - c
+    return sigma_n**2 * (1.0 / len(p) + (dx @ u) ** 2 / evals[2] + (dx @ v) ** 2 / evals[1])
+
+
+def _predicted_vertex_sigma(result) -> np.ndarray:
+    """3D standard deviation of each detected vertex, propagated from the configured depth noise."""
+    cal = result.calibration
+    cloud = result.capture.cloud_camera
+    noise = result.capture.profile.noise
+    faces = {f.name: f for f in cal.faces}
+    target = calib.load_target()
+
+    def sigma_n(face):
+        p = cloud[face.inliers]
+        rays = p / p[:, 2:3]
+        # Depth noise moves a point along its ray: its normal component is sigma_z (n . ray).
+        return float(np.sqrt(np.mean((noise.sigma_m(p[:, 2]) * (rays @ face.normal)) ** 2)))
+
+    out = []
+    for k, fidx in enumerate(target.vertex_faces):
+        x = result.vertices_camera_true[k]
+        var = []
+        for f in fidx:
+            face = faces[target.face_names[f]]
+            if face.derived_from:
+                srcs = [faces[n] for n in face.derived_from]
+                w = np.array([s.n_inliers for s in srcs], float)
+                var.append(sum(wi**2 * _face_offset_variance(s, cloud, sigma_n(s), x) for wi, s in zip(w, srcs)) / w.sum() ** 2)
+            else:
+                var.append(_face_offset_variance(face, cloud, sigma_n(face), x))
+        n_inv = np.linalg.inv(np.array([faces[target.face_names[f]].normal for f in fidx]))
+        out.append(np.sqrt(np.trace(n_inv @ np.diag(var) @ n_inv.T)))
+    return np.array(out)
+
+
+def test_noisy_vertices_within_bound_from_noise_model(noisy):
+    sigma = _predicted_vertex_sigma(noisy)
+    err = np.linalg.norm(noisy.calibration.vertices_camera - noisy.vertices_camera_true, axis=1)
+    assert np.all(err < K_SIGMA * sigma), f"errors {err * 1e3} mm vs bounds {K_SIGMA * sigma * 1e3} mm"
+    # and the prediction is not vacuous: the errors use a fair share of it
+    assert np.sqrt(np.mean(err**2)) > 0.1 * np.sqrt(np.mean(sigma**2))
+
+
+def test_noisy_transform_within_bound_from_noise_model(noisy):
+    cfg = noisy.config
+    sigma_v = _predicted_vertex_sigma(noisy) / np.sqrt(3)  # per axis
+    sigma_p = np.hypot(cfg.touch_sigma_mm, cfg.repeatability_sigma_mm) * 1e-3
+    sigma = float(np.sqrt(sigma_p**2 + np.mean(sigma_v**2)))  # per axis, per point pair
+    touched = noisy.touch.touched_base
+    q = touched - touched.mean(axis=0)
+    n = len(q)
+    # Rotation information: the smallest eigenvalue of sum(|q|^2 I - q q^T).
+    mu = np.linalg.eigvalsh(np.sum(q**2) * np.eye(3) - q.T @ q)[0]
+    rot_bound = K_SIGMA * np.sqrt(3 * sigma**2 / mu)
+    e_rot = np.radians(noisy.errors["rotation_error_deg"])
+    assert e_rot < rot_bound
+    truth_base = calib.apply_transform(noisy.base_from_camera_true, noisy.vertices_camera_true)
+    mapped = calib.apply_transform(noisy.calibration.base_from_camera, noisy.vertices_camera_true)
+    lever = np.linalg.norm(truth_base - touched.mean(axis=0), axis=1)
+    bound = K_SIGMA * np.sqrt(3 * sigma**2 / n + 3 * sigma**2 * lever**2 / mu)
+    assert np.all(np.linalg.norm(mapped - truth_base, axis=1) < bound)
+
+
+def test_same_seed_same_numbers():
+    a = run_twin(TwinConfig(camera="kinect360", seed=5))
+    b = run_twin(TwinConfig(camera="kinect360", seed=5))
+    c = run_twin(TwinConfig(camera="kinect360", seed=6))
+    np.testing.assert_array_equal(a.calibration.base_from_camera, b.calibration.base_from_camera)
+    np.testing.assert_array_equal(a.touch.touched_base, b.touch.touched_base)
+    assert not np.array_equal(a.touch.touched_base, c.touch.touched_base)
+
+
+def test_demo_cli_files_and_calibrate_reproduce_the_matrix(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--camera", "kinect360", "--seed", "2", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "rotation of base_from_camera" in printed
+    for name in ("points.txt", "cloud.ply", "base_from_camera.txt", "report.json", "recording.rrd"):
+        assert (out / name).is_file(), name
+    assert not [p for p in out.iterdir() if p.name.startswith(".cubecal-partial")]
+    report = json.loads((out / "report.json").read_text())
+    for key in ("camera", "seed", "rotation_error_deg", "translation_error_mm", "vertex_rms_mm", "base_from_camera_true", "base_from_camera_estimate", "capture_joints_rad"):
+        assert key in report, key
+    assert np.array(report["base_from_camera_true"]).shape == (4, 4)
+    demo_matrix = np.loadtxt(out / "base_from_camera.txt")
+    np.testing.assert_allclose(demo_matrix, report["base_from_camera_estimate"], atol=1e-9)
+    # The real-data path on the demo's files gives the demo's matrix.
+    m = tmp_path / "m.txt"
+    assert main(["calibrate", "--points", str(out / "points.txt"), "--cloud", str(out / "cloud.ply"), "--out", str(m), "--seed", "2"]) == 0
+    np.testing.assert_allclose(np.loadtxt(m), demo_matrix, atol=1e-9)
+    # The truth in the report is the truth: the estimate is close to it.
+    t_err = np.linalg.norm(np.array(report["base_from_camera_estimate"])[:3, 3] - np.array(report["base_from_camera_true"])[:3, 3])
+    assert abs(t_err - report["translation_error_mm"]) < 1e-6
+
+
+def test_recording_holds_every_step(tmp_path):
+    import rerun as rr
+
+    out = tmp_path / "demo"
+    run_twin(TwinConfig(camera="kinect360", seed=1, noise=False), out_dir=out, record=True)
+    store = rr.chunk.RrdReader(out / "recording.rrd").store()
+    paths = set(store.schema().entity_paths())
+    expected = {
+        "/world/robot/link_2", "/world/robot/link_3", "/world/robot/torch_tip",  # the robot's links
+        "/world/camera_true", "/world/camera_true/image", "/world/camera_true/image/depth", "/world/camera_true/cloud",  # frustum, depth, cloud
+        "/world/camera_true/vertices_detected", "/world/touched", "/world/camera_estimated", "/world/vertex_errors_x100",
+    }
+    missing = {p for p in expected if p not in paths and p.lstrip("/") not in paths}
+    assert not missing, f"missing entities {missing}; have {sorted(paths)}"
+    planes = [p for p in paths if "/world/camera_true/planes/" in ("/" + p.lstrip("/"))]
+    assert len(planes) >= 9
+
+
+def test_o3d_render_agrees_with_pybullet_rays():
+    from robots import load_robot
+
+    target = calib.load_target()
+    with Scene(load_robot("lrmate200id"), target) as scene:
+        scene.set_joints(np.radians(TwinConfig().capture_joints_deg))
+        world_from_camera = scene.world_from_link("camera_optical")
+        prof = get_profile("kinect360")
+        d_o3d, b_o3d = render_depth_o3d(scene, np.linalg.inv(world_from_camera), prof.intrinsics, max_range_m=prof.max_range_m)
+        d_pb, b_pb = render_depth(scene.client, world_from_camera, prof.intrinsics, max_range_m=prof.max_range_m)
+        on_target = (b_o3d == scene.target_id) & (b_pb == scene.target_id)
+        assert on_target.sum() > 0.99 * (b_pb == scene.target_id).sum()
+        assert np.abs(d_o3d - d_pb)[on_target].max() < 2e-6  # float32 ray caster vs double pybullet
+
+
+def test_target_mesh_is_the_union_of_cubes():
+    target = calib.load_target()
+    v, t = target_mesh(target)
+    a, b, c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
+    volume = np.sum(np.einsum("ij,ij->i", a, np.cross(b, c))) / 6.0
+    assert volume == pytest.approx(sum(cu.edge_m**3 for cu in target.cubes), rel=1e-12)
+    # every vertex of the target is a vertex of the mesh
+    d = np.linalg.norm(target.vertices_target[:, None] - v[None], axis=2).min(axis=1)
+    assert d.max() < 1e-12
