@@ -39,7 +39,8 @@ def _run_demo(args: argparse.Namespace) -> int:
     print(f"cubecal demo: camera {config.camera}, seed {config.seed}, noise {'on' if config.noise else 'off'}, {len(result.capture.cloud_camera)} cloud points")
     print(f"  {'error against ground truth':<38} {'value':>12}")
     print(f"  {'rotation of base_from_camera (deg)':<38} {e['rotation_error_deg']:>12.6f}")
-    print(f"  {'translation of base_from_camera (mm)':<38} {e['translation_error_mm']:>12.6f}")
+    print(f"  {'camera origin position (mm)':<38} {e['translation_error_mm']:>12.6f}")
+    print(f"  {'mapping error at the target, max (mm)':<38} {e['target_mapping_error_max_mm']:>12.6f}")
     print(f"  {'vertex residual RMS (mm)':<38} {e['vertex_rms_mm']:>12.6f}")
     print(f"  {'vertex residual max (mm)':<38} {e['vertex_max_mm']:>12.6f}")
     print(f"  {'vertex detection error RMS (mm)':<38} {e['vertex_detection_error_rms_mm']:>12.6f}")
@@ -50,6 +51,22 @@ def _run_demo(args: argparse.Namespace) -> int:
 
         rr.spawn()
         rr.log_file_from_path(out / "recording.rrd")
+    return 0
+
+
+def _run_target(args: argparse.Namespace) -> int:
+    import calib
+
+    from ._figures import plot_target
+
+    target = calib.load_target(args.target)
+    print(f"{target.name}: {target.n_faces} faces, {target.n_vertices} vertices (target frame, mm)")
+    print(f"{'vertex':>6} {'x':>8} {'y':>8} {'z':>8}  faces")
+    for vid, p, f in zip(target.vertex_ids, target.vertices_target * 1e3, target.vertex_faces):
+        print(f"{vid:>6} {p[0]:>8.2f} {p[1]:>8.2f} {p[2]:>8.2f}  {', '.join(target.face_names[i] for i in f)}")
+    if args.figure:
+        plot_target(target, args.figure)
+        print(f"figure written to {args.figure}")
     return 0
 
 
@@ -68,6 +85,11 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--force", action="store_true", help="replace files in --out that a demo did not write")
     demo.set_defaults(func=_run_demo)
     add_calibrate_command(sub)
+    tgt = sub.add_parser("target", help="describe the calibration target and draw it with its numbered vertices",
+                         description="Print the target's vertices (touch order) and faces; with --figure, write a PNG of the piece with numbered vertices.")
+    tgt.add_argument("--target", help="target description JSON (default: assets/targets/three_cubes.json)")
+    tgt.add_argument("--figure", help="PNG to write")
+    tgt.set_defaults(func=_run_target)
     return parser
 
 

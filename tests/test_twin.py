@@ -129,7 +129,7 @@ def test_demo_cli_files_and_calibrate_reproduce_the_matrix(tmp_path, capsys):
     out = tmp_path / "demo"
     assert main(["demo", "--camera", "kinect360", "--seed", "2", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "rotation of base_from_camera" in printed
+    assert "rotation of base_from_camera" in printed and "camera origin position" in printed
     for name in ("points.txt", "cloud.ply", "base_from_camera.txt", "report.json", "recording.rrd"):
         assert (out / name).is_file(), name
     assert not [p for p in out.iterdir() if p.name.startswith(".cubecal-partial")]

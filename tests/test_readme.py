@@ -1,0 +1,25 @@
+"""The README's two commands are what CI runs, and the README's figures exist."""
+
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _readme_commands() -> list[str]:
+    text = (ROOT / "README.md").read_text()
+    blocks = text.split("```")
+    code = [b.split("\n", 1)[1].strip() for b in blocks[1::2] if b.startswith(("bash", "sh"))]
+    return code[:2]
+
+
+def test_ci_runs_the_readme_commands():
+    setup, tests = _readme_commands()
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    assert setup in ci and tests in ci, f"README commands {setup!r}, {tests!r} not in .ci/run"
+    assert "pytest" in tests and "cubecal demo" in setup
+
+
+def test_readme_pictures_exist():
+    text = (ROOT / "README.md").read_text()
+    assert "assets/target.png" in text
+    assert (ROOT / "assets" / "target.png").stat().st_size > 10_000
