@@ -7,13 +7,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._errors import InputError, PlaneDetectionError
-from ._geometry import apply_transform, intersect_planes, rigid_transform_kabsch
-from ._labelling import FaceLabelling, label_planes
+from ._errors import CalibrationError, InputError, PlaneDetectionError
+from ._geometry import apply_transform, intersect_planes, invert_transform, rigid_transform_kabsch
+from ._labelling import FaceLabelling, label_planes, pose_from_faces
 from ._planes import DetectedPlane, PlaneDetectionOptions, detect_planes, refit_planes
 from ._target import Target
 
 __all__ = ["FacePlane", "Calibration", "calibrate", "locate_vertices", "report_dict"]
+
+#: A measured face must have this share of its inliers on the target's face patch (under the fitted pose).
+MIN_ON_PATCH_FRACTION = 0.7
 
 
 @dataclass(frozen=True)
@@ -82,8 +85,10 @@ def _face_planes(cloud: np.ndarray, planes: list[DetectedPlane], labelling: Face
             main = max(js, key=lambda j: planes[j].n_inliers)
             normals.append(planes[main].normal)
             offsets.append(planes[main].offset_m)
-        for f, (n, d, idx, rms) in zip(seen, refit_planes(cloud, candidates, np.array(normals), np.array(offsets), edge_guard_m=edge_guard_m)):
+        fits = refit_planes(cloud, candidates, np.array(normals), np.array(offsets), edge_guard_m=edge_guard_m)
+        for f, (n, d, idx, rms) in zip(seen, fits):
             measured[f] = FacePlane(target.face_names[f], n, d, len(idx), rms, (), idx)
+        _reject_off_patch(cloud, measured, target, margin_m=max(3e-3, 1.5 * edge_guard_m))
     out = list(measured)
     for f in range(target.n_faces):
         if measured[f] is not None:
@@ -98,6 +103,38 @@ def _face_planes(cloud: np.ndarray, planes: list[DetectedPlane], labelling: Face
         offset = np.sum([wi * (target.face_offsets_m[f] + s * (measured[g].offset_m - target.face_offsets_m[g])) for wi, (g, s) in zip(w, sources)]) / w.sum()
         out[f] = FacePlane(target.face_names[f], normal, float(offset), 0, float("nan"), tuple(target.face_names[g] for g, _ in sources))
     return out
+
+
+def _on_patch_fraction(points_target: np.ndarray, face: int, target: Target, margin_m: float) -> float:
+    """Share of points whose projection on face ``face`` lies on that face of the solid (within ``margin_m``)."""
+    n, d = target.face_normals[face], target.face_offsets_m[face]
+    proj = points_target - (points_target @ n - d)[:, None] * n
+    step = 0.5e-3
+    inner = target.contains(proj - step * n, tol_m=margin_m)
+    outer = target.contains(proj + step * n, tol_m=-margin_m)
+    return float(np.mean(inner & ~outer)) if len(points_target) else 0.0
+
+
+def _reject_off_patch(cloud: np.ndarray, measured: list, target: Target, *, margin_m: float) -> None:
+    """Drop measured faces whose points do not lie on the target's face under the pose from all faces.
+
+    Guards against planes that match the faces' normals and offsets by chance
+    (clutter, noise): their points are not where the piece's face is.
+    """
+    for _ in range(target.n_faces):
+        idx = [f for f, m in enumerate(measured) if m is not None]
+        if len(idx) < 3:
+            return
+        normals = np.array([measured[f].normal for f in idx])
+        if np.linalg.matrix_rank(normals, tol=0.3) < 3:
+            return
+        pose = pose_from_faces(normals, np.array([measured[f].offset_m for f in idx]), np.array(idx), np.array([measured[f].n_inliers for f in idx], float), target)
+        target_from_camera = invert_transform(pose)
+        fractions = {f: _on_patch_fraction(apply_transform(target_from_camera, cloud[measured[f].inliers]), f, target, margin_m) for f in idx}
+        worst = min(fractions, key=fractions.get)
+        if fractions[worst] >= MIN_ON_PATCH_FRACTION:
+            return
+        measured[worst] = None
 
 
 def locate_vertices(
@@ -136,6 +173,18 @@ def locate_vertices(
         derived.append(tuple(p.name for p in fp if p.derived_from))
     n_measured = sum(p is not None and not p.derived_from for p in faces)
     info = dict(info, faces_measured=n_measured, vertices_missing=missing)
+    # The vertices must form the target's shape: compare with the target posed by its faces.
+    ok = np.isfinite(vertices[:, 0])
+    if ok.sum() >= 3:
+        fit = rigid_transform_kabsch(target.vertices_target[ok], vertices[ok])
+        deviation = np.linalg.norm(apply_transform(fit, target.vertices_target[ok]) - vertices[ok], axis=1)
+        limit = max(2e-3, 2.0 * info["threshold_m"])
+        info["shape_deviation_max_m"] = float(deviation.max())
+        if deviation.max() > limit:
+            worst = target.vertex_ids[ok][int(deviation.argmax())]
+            raise CalibrationError(
+                f"the vertices found in the cloud do not form the target's shape (vertex {worst} is {deviation.max() * 1e3:.2f} mm off, limit {limit * 1e3:.1f} mm)"
+            )
     return {"vertices_camera": vertices, "conditions": conditions, "derived": tuple(derived), "faces": tuple(faces),
             "planes": tuple(planes), "labelling": labelling, "detection_info": info}
 

@@ -87,14 +87,22 @@ def rigid_transform_kabsch(points_source: np.ndarray, points_target: np.ndarray,
         raise ValueError(f"point sets differ in shape: {p.shape} vs {q.shape}")
     if len(p) < 3:
         raise DegenerateGeometryError(f"a rigid transform needs at least 3 point pairs, got {len(p)}")
-    w = np.ones(len(p)) if weights is None else np.asarray(weights, dtype=float)
+    if weights is None:
+        w = np.ones(len(p))
+    else:
+        w = np.asarray(weights, dtype=float)
+        if w.shape != (len(p),) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
+            raise ValueError(f"weights must be {len(p)} finite non-negative numbers with a positive sum")
     w = w / w.sum()
     p_mean = w @ p
     q_mean = w @ q
     pc = p - p_mean
     qc = q - q_mean
+    support = w > 0
+    if support.sum() < 3:
+        raise DegenerateGeometryError(f"a rigid transform needs at least 3 point pairs with positive weight, got {int(support.sum())}")
     for name, c in (("source", pc), ("target", qc)):
-        sv = np.linalg.svd(c, compute_uv=False)
+        sv = np.linalg.svd(c[support] * np.sqrt(w[support])[:, None], compute_uv=False)
         if sv[0] == 0 or sv[1] / sv[0] < MIN_SPREAD_RATIO:
             raise DegenerateGeometryError(f"the {name} points are collinear or coincident (singular values {sv}); a rigid transform is not determined")
     s = (pc * w[:, None]).T @ qc
@@ -124,7 +132,11 @@ def intersect_planes(normals: np.ndarray, offsets: np.ndarray, *, max_condition:
         raise ValueError(f"need 3 planes: normals (3,3) and offsets (3,), got {n.shape} and {d.shape}")
     if not (np.all(np.isfinite(n)) and np.all(np.isfinite(d))):
         raise ValueError("plane parameters contain NaN or infinite values")
-    n = n / np.linalg.norm(n, axis=1, keepdims=True)
+    norms = np.linalg.norm(n, axis=1)
+    if np.any(norms == 0):
+        raise DegenerateGeometryError("a plane normal has zero length")
+    n = n / norms[:, None]
+    d = d / norms  # n . x = d and (n/|n|) . x = d/|n| are the same plane
     cond = float(np.linalg.cond(n))
     if not np.isfinite(cond) or cond > max_condition:
         raise DegenerateGeometryError(f"planes are nearly parallel (condition number {cond:.3g} > {max_condition:.3g}); their intersection is not determined")
@@ -153,4 +165,6 @@ def fit_plane(points: np.ndarray, weights: np.ndarray | None = None) -> tuple[np
     if evals[1] <= 0 or evals[1] < 1e-12 * evals[2]:
         raise DegenerateGeometryError("points are collinear; a plane is not determined")
     n = evecs[:, 0]
-    return n, float(n @ c), float(np.sqrt(max(evals[0], 0.0)))
+    r = q @ n
+    rms = np.sqrt(np.mean(r**2)) if weights is None else np.sqrt(w @ r**2)
+    return n, float(n @ c), float(rms)

@@ -40,6 +40,8 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> None:
     path = Path(path)
     if path.parent and not path.parent.exists():
         raise InputError(f"output {path}: folder {path.parent} does not exist")
+    if path.is_dir():
+        raise InputError(f"output {path}: is a folder, expected a file name")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent or ".")
     os.close(fd)
     tmp_path = Path(tmp)
@@ -113,10 +115,11 @@ def read_points(path: str | Path) -> np.ndarray:
 def write_points(path: str | Path, points_m: np.ndarray, *, frame: str = "base", units: str = "mm", comment: str = "") -> None:
     """Write points (N,3, metres) as a points file in ``units``."""
     scale = 1.0 / _UNITS[units]
+    decimals = 6 if units == "mm" else 9  # 1 nm either way
     head = f"# touched vertices in the robot {frame} frame, in touch order\n# units: {units}\n"
     if comment:
         head += "".join(f"# {c}\n" for c in comment.splitlines())
-    body = "".join(f"{x:.6f} {y:.6f} {z:.6f}\n" for x, y, z in np.asarray(points_m) * scale)
+    body = "".join(f"{x:.{decimals}f} {y:.{decimals}f} {z:.{decimals}f}\n" for x, y, z in np.asarray(points_m) * scale)
     _write_text(path, head + body)
 
 
@@ -152,6 +155,21 @@ def read_matrix(path: str | Path) -> np.ndarray:
 _CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts", ".npy")
 
 
+def _check_magic(path: Path, suffix: str) -> None:
+    """Refuse files that are not what their suffix says before Open3D's C reader prints to stderr."""
+    with open(path, "rb") as fh:
+        head = fh.read(512)
+    if suffix == ".ply" and not head.startswith(b"ply"):
+        raise InputError(f"cloud {path}: not a PLY file (it does not start with 'ply')")
+    if suffix == ".pcd" and not (b"VERSION" in head or head.startswith(b"#")):
+        raise InputError(f"cloud {path}: not a PCD file (no PCD header)")
+    if suffix in (".xyz", ".xyzn", ".xyzrgb", ".pts"):
+        try:
+            head.decode("ascii")
+        except UnicodeDecodeError:
+            raise InputError(f"cloud {path}: not a text point file (binary content)") from None
+
+
 def read_cloud(path: str | Path, *, units: str = "m") -> np.ndarray:
     """Read a point cloud. Returns (N, 3) float64, metres; NaN, infinite and all-zero points dropped."""
     from ._o3d import o3d
@@ -169,12 +187,14 @@ def read_cloud(path: str | Path, *, units: str = "m") -> np.ndarray:
     if suffix == ".npy":
         try:
             pts = np.load(path, allow_pickle=False)
-        except (ValueError, OSError) as exc:
-            raise InputError(f"cloud {path}: not a numpy array file ({exc})") from None
-        pts = np.asarray(pts, float).reshape(-1, pts.shape[-1]) if pts.ndim >= 2 else pts
+            pts = np.asarray(pts, float)
+        except (ValueError, OSError, TypeError) as exc:
+            raise InputError(f"cloud {path}: not a numeric numpy array file, expected an (N, 3) array of numbers ({str(exc).splitlines()[0][:80]})") from None
+        pts = pts.reshape(-1, pts.shape[-1]) if pts.ndim >= 2 else pts
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise InputError(f"cloud {path}: array of shape {pts.shape}, expected (N, 3)")
     else:
+        _check_magic(path, suffix)
         cloud = o3d.io.read_point_cloud(str(path), remove_nan_points=False, remove_infinite_points=False)
         pts = np.asarray(cloud.points, dtype=float)
         if len(pts) == 0:

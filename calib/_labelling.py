@@ -21,7 +21,7 @@ from ._geometry import transform_from_rt
 from ._planes import DetectedPlane
 from ._target import Target
 
-__all__ = ["FaceLabelling", "label_planes"]
+__all__ = ["FaceLabelling", "label_planes", "pose_from_faces"]
 
 #: Largest angle between a detected normal and a face normal under the pose (radians).
 ANGLE_TOL_RAD = np.radians(6.0)
@@ -82,6 +82,12 @@ def _fit_pose(m, e, face, weights, target):
     b = (e[sel] - target.face_offsets_m[face[sel]]) * np.sqrt(weights[sel])
     t, *_ = np.linalg.lstsq(a, b, rcond=None)
     return r, t
+
+
+def pose_from_faces(normals: np.ndarray, offsets: np.ndarray, faces: np.ndarray, weights: np.ndarray, target: Target) -> np.ndarray:
+    """``camera_from_target`` (4,4) that best maps the target's faces onto measured planes (normals toward the camera)."""
+    r, t = _fit_pose(np.asarray(normals), np.asarray(offsets), np.asarray(faces), np.asarray(weights, float), target)
+    return transform_from_rt(r, t)
 
 
 def label_planes(planes: list[DetectedPlane], target: Target, *, max_seed_triples: int = 30) -> FaceLabelling:

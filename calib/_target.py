@@ -118,6 +118,8 @@ def load_target(path: str | Path | None = None) -> Target:
         raise InputError(f"target file {path}: not found") from None
     except (OSError, json.JSONDecodeError) as exc:
         raise InputError(f"target file {path}: cannot be read as JSON ({exc})") from None
+    if not isinstance(doc, dict):
+        raise InputError(f"target file {path}: expected a JSON object with cubes, faces and vertices, got a {type(doc).__name__}")
     try:
         scale = _UNIT_TO_M[doc.get("units", "mm")]
         cubes = tuple(
@@ -126,13 +128,17 @@ def load_target(path: str | Path | None = None) -> Target:
         )
         names = tuple(str(f["name"]) for f in doc["faces"])
         normals = np.array([f["normal"] for f in doc["faces"]], float)
-        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
         offsets = np.array([f["offset"] for f in doc["faces"]], float) * scale
+        lengths = np.linalg.norm(normals, axis=1)
+        if normals.shape[1:] != (3,) or np.any(lengths == 0):
+            raise ValueError("every face needs a non-zero 3-vector normal")
+        normals /= lengths[:, None]
+        offsets /= lengths  # n . x = d is the same plane as (n/|n|) . x = d/|n|
         ids = np.array([int(v["id"]) for v in doc["vertices"]])
         vfaces = np.array([[names.index(n) for n in v["faces"]] for v in doc["vertices"]], int)
         approach = np.array([v["approach"] for v in doc["vertices"]], float)
         approach /= np.linalg.norm(approach, axis=1, keepdims=True)
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
         raise InputError(f"target file {path}: malformed ({exc!r}); expected cubes, faces and vertices as in assets/targets/three_cubes.json") from None
     if len(set(names)) != len(names):
         raise InputError(f"target file {path}: duplicate face names")

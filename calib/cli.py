@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ._calibrate import calibrate, report_dict
-from ._errors import InputError
+from ._errors import CalibrationError, InputError, PlaneDetectionError
 from ._io import read_cloud, read_points, write_json, write_matrix
 from ._target import load_target
 
@@ -20,15 +20,29 @@ def refuse_overwrite(path: Path, force: bool, what: str) -> None:
         raise InputError(f"{what} {path} already exists; pass --force to replace it")
 
 
+def check_output(path: Path, force: bool, what: str) -> None:
+    """Refuse an output that would replace a file without --force, or that cannot be written, before any work."""
+    refuse_overwrite(path, force, what)
+    if path.is_dir():
+        raise InputError(f"{what} {path}: is a folder, expected a file name")
+    if not path.parent.exists():
+        raise InputError(f"{what} {path}: folder {path.parent} does not exist")
+
+
 def _run_calibrate(args: argparse.Namespace) -> int:
     out = Path(args.out)
-    refuse_overwrite(out, args.force, "matrix file")
+    check_output(out, args.force, "matrix file")
     if args.report:
-        refuse_overwrite(Path(args.report), args.force, "report file")
+        check_output(Path(args.report), args.force, "report file")
     target = load_target(args.target)
     touched = read_points(args.points)
+    if len(touched) != target.n_vertices:
+        raise InputError(f"points file {args.points} has {len(touched)} rows; the target {target.name!r} needs {target.n_vertices}, one per vertex in touch order")
     cloud = read_cloud(args.cloud, units=args.cloud_units)
-    cal = calibrate(touched, cloud, target=target, rng=np.random.default_rng(args.seed))
+    try:
+        cal = calibrate(touched, cloud, target=target, rng=np.random.default_rng(args.seed))
+    except CalibrationError as exc:
+        raise type(exc)(f"cloud {args.cloud}: {exc}") if not isinstance(exc, PlaneDetectionError) else PlaneDetectionError(f"cloud {args.cloud}: {exc}", found=exc.found, needed=exc.needed) from None
     report = report_dict(cal) | {"points_file": str(args.points), "cloud_file": str(args.cloud), "seed": args.seed, "target": target.source}
     # Write the report first: if anything fails, no matrix claims a success.
     if args.report:

@@ -47,10 +47,10 @@ def _run_demo(args: argparse.Namespace) -> int:
     print(f"  wall time {wall:.2f} s (touch {result.timings_s['touch_s']:.2f}, capture {result.timings_s['capture_s']:.2f}, calibrate {result.timings_s['calibrate_s']:.2f})")
     print(f"  wrote {', '.join(mine)} to {out}")
     if args.spawn:
-        import rerun as rr
+        import subprocess
 
-        rr.spawn()
-        rr.log_file_from_path(out / "recording.rrd")
+        # The rerun-sdk wheel ships the viewer; `python -m rerun FILE` opens it on the recording.
+        subprocess.Popen([sys.executable, "-m", "rerun", str(out / "recording.rrd")])
     return 0
 
 

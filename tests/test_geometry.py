@@ -274,7 +274,7 @@ def test_kabsch_rejects_collinear_target_points() -> None:
         pytest.param(np.ones((5, 2)), np.ones((5, 2)), r"points_source must have shape \(N, 3\), got \(5, 2\)", id="two-columns"),
         pytest.param(np.ones(3), np.ones(3), r"must have shape \(N, 3\), got \(3,\)", id="one-dimensional"),
         pytest.param(np.r_[np.eye(3), [[np.nan, 0.0, 0.0]]], np.ones((4, 3)), "points_source contains NaN", id="nan-source"),
-        pytest.param(np.eye(3), np.r_[np.eye(2), [[0.0, np.inf, 0.0]]], "points_target contains NaN or infinite", id="inf-target"),
+        pytest.param(np.eye(3), np.r_[np.eye(3)[:2], [[0.0, np.inf, 0.0]]], "points_target contains NaN or infinite", id="inf-target"),
     ],
 )
 def test_kabsch_rejects_malformed_input(points_source: np.ndarray, points_target: np.ndarray, match: str) -> None:
@@ -282,7 +282,6 @@ def test_kabsch_rejects_malformed_input(points_source: np.ndarray, points_target
         rigid_transform_kabsch(points_source, points_target)
 
 
-@pytest.mark.xfail(strict=True, reason="bug: the spread check ignores the weights, so weights that leave only 2 points return an arbitrary rotation")
 def test_kabsch_rejects_weights_that_leave_collinear_support() -> None:
     # Only two points carry weight: the rotation about the line through them is not
     # determined, yet the unweighted points pass the spread check.
@@ -290,11 +289,10 @@ def test_kabsch_rejects_weights_that_leave_collinear_support() -> None:
     points_source = random_points(rng, 8)
     points_target = apply_transform(random_rigid_transform(rng), points_source)
     weights = np.r_[1.0, 1.0, np.zeros(6)]
-    with pytest.raises(DegenerateGeometryError, match="collinear"):
+    with pytest.raises(DegenerateGeometryError, match="positive weight|collinear"):
         rigid_transform_kabsch(points_source, points_target, weights=weights)
 
 
-@pytest.mark.xfail(strict=True, reason="bug: negative weights are documented as invalid but accepted silently")
 def test_kabsch_rejects_negative_weights() -> None:
     rng = np.random.default_rng(8)
     points_source = random_points(rng, 8)
@@ -375,7 +373,6 @@ def test_intersect_planes_condition_invariant_to_normal_scaling(seed: int, scale
     assert condition_scaled == pytest.approx(condition, rel=1e-9)
 
 
-@pytest.mark.xfail(strict=True, reason="bug: intersect_planes normalises the normals but not the offsets, so for non-unit normals it solves n_hat . x = d instead of n . x = d")
 @SETTINGS
 @given(seed=seeds, scales=st.tuples(*[st.floats(0.1, 10.0)] * 3))
 def test_intersect_planes_point_invariant_to_normal_scaling(seed: int, scales: tuple[float, float, float]) -> None:
@@ -640,7 +637,7 @@ def test_target_vertex_faces_are_mutually_orthogonal(target: calib.Target) -> No
         pytest.param("", "cannot be read as JSON", id="empty"),
         pytest.param('{"units": "mm", "cubes": []}', "malformed .*expected cubes, faces and vertices", id="missing-keys"),
         pytest.param('{"cubes": [{"name": "A", "edge": "sixty", "min_corner": [0, 0, 0]}], "faces": [], "vertices": []}', "malformed", id="non-numeric-edge"),
-        pytest.param('[1, 2, 3]', "malformed", id="not-an-object"),
+        pytest.param('[1, 2, 3]', "expected a JSON object", id="not-an-object"),
     ],
 )
 def test_load_target_rejects_malformed_json(tmp_path, text: str, match: str) -> None:
