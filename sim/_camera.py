@@ -166,7 +166,7 @@ def render_depth(client: int, world_from_camera: np.ndarray, intrinsics: CameraI
     depth_m : (H, W) float array, z in metres along the optical axis, 0 where the ray hits nothing
     body : (H, W) int array, the pybullet body id hit (-1 for none)
     """
-    import pybullet as p
+    from ._pybullet import p
 
     rays = pixel_rays(intrinsics).reshape(-1, 3)
     origin = world_from_camera[:3, 3]

@@ -16,6 +16,7 @@ from calib import Target, transform_from_rt
 from robots import Robot
 
 from ._mesh import target_mesh, write_obj
+from ._pybullet import p
 
 __all__ = ["TargetPlacement", "Scene"]
 
@@ -53,8 +54,6 @@ class Scene:
     TABLE_CENTER_M = (0.4, 0.0, -0.025)
 
     def __init__(self, robot: Robot, target: Target, placement: TargetPlacement = TargetPlacement()):
-        import pybullet as p
-
         self.robot = robot
         self.target = target
         self.placement = placement
@@ -98,27 +97,19 @@ class Scene:
 
     # -- robot state -----------------------------------------------------------------
     def set_joints(self, q_rad: np.ndarray) -> None:
-        import pybullet as p
-
         for j, a in zip(self.joint_indices, q_rad):
             p.resetJointState(self.robot_id, j, float(a), physicsClientId=self.client)
 
     def joints(self) -> np.ndarray:
-        import pybullet as p
-
         return np.array([p.getJointState(self.robot_id, j, physicsClientId=self.client)[0] for j in self.joint_indices])
 
     def world_from_link(self, link: str) -> np.ndarray:
-        import pybullet as p
-
         st = p.getLinkState(self.robot_id, self.link_index[link], computeForwardKinematics=True, physicsClientId=self.client)
         r = np.array(p.getMatrixFromQuaternion(st[5])).reshape(3, 3)
         return transform_from_rt(r, np.array(st[4]))
 
     def clearance_m(self, *, links: list[str] | None = None, max_distance_m: float = 0.05) -> dict[str, float]:
         """Smallest distance from each robot link to the target and the table (negative = penetration)."""
-        import pybullet as p
-
         self._update_collisions()
         out = {}
         names = links if links is not None else [n for n in self.link_index if self._has_collision(n)]
@@ -132,18 +123,12 @@ class Scene:
         return out
 
     def _update_collisions(self) -> None:
-        import pybullet as p
-
         p.performCollisionDetection(physicsClientId=self.client)
 
     def _has_collision(self, link: str) -> bool:
-        import pybullet as p
-
         return bool(p.getCollisionShapeData(self.robot_id, self.link_index[link], physicsClientId=self.client))
 
     def close(self) -> None:
-        import pybullet as p
-
         if self.client is not None:
             p.disconnect(physicsClientId=self.client)
             self.client = None

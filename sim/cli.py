@@ -31,7 +31,7 @@ def _run_demo(args: argparse.Namespace) -> int:
             raise CalibrationError(f"{out} holds {', '.join(existing)} not written by a cubecal demo; pass --force to replace them")
         print(f"[cubecal] replacing the previous demo's files in {out}", file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
-    config = TwinConfig(camera=args.camera, seed=args.seed, noise=not args.no_noise)
+    config = TwinConfig(camera=args.camera, seed=args.seed, noise=not args.no_noise, touch_sigma_mm=args.touch_sigma_mm, repeatability_sigma_mm=args.repeatability_sigma_mm)
     t0 = time.perf_counter()
     result = run_twin(config, out_dir=out, record=True, progress=_progress)
     wall = time.perf_counter() - t0
@@ -72,6 +72,7 @@ def _run_target(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from ._camera import PROFILES
+    from ._twin import DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM
 
     parser = argparse.ArgumentParser(prog="cubecal", description="Eye-to-hand calibration of a robot arm with a forearm 3D camera and a three-cube target, with its digital twin.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -81,6 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
     demo.add_argument("--out", default="cubecal-demo", help="output folder (default ./cubecal-demo)")
     demo.add_argument("--no-noise", action="store_true", help="turn off every error source: sensor noise, touch error and robot error")
+    demo.add_argument("--touch-sigma-mm", type=float, default=DEFAULT_TOUCH_SIGMA_MM, help=f"operator's touch positioning error, per axis (default {DEFAULT_TOUCH_SIGMA_MM} mm)")
+    demo.add_argument("--repeatability-sigma-mm", type=float, default=DEFAULT_REPEATABILITY_SIGMA_MM,
+                      help=f"robot repeatability, per axis (default {DEFAULT_REPEATABILITY_SIGMA_MM:.4f} mm: the paper's 0.006 mm mean all-vs-all distance)")
     demo.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the recording")
     demo.add_argument("--force", action="store_true", help="replace files in --out that a demo did not write")
     demo.set_defaults(func=_run_demo)
