@@ -1,4 +1,4 @@
-"""Camera profiles, depth rendering by ray casting through pybullet, and the sensor-model seam.
+"""Camera profiles (intrinsics + structured-light sensor model) and depth rendering with pybullet's rays.
 
 Camera optical frame: x right, y down, z forward (OpenCV/ROS "RDF"). Pixel
 (u, v) has its centre at integer coordinates (OpenCV convention); the ray
@@ -12,19 +12,17 @@ would hide the calibrator's micrometre behaviour.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Protocol
+from dataclasses import dataclass
 
 import numpy as np
+
+from ._sensor import StructuredLightModel
 
 __all__ = [
     "CameraIntrinsics",
     "CameraProfile",
     "PROFILES",
     "get_profile",
-    "SensorModel",
-    "GaussianDepthNoise",
-    "NoNoise",
     "pixel_rays",
     "render_depth",
     "cloud_from_depth",
@@ -49,84 +47,91 @@ class CameraIntrinsics:
         return (float(np.degrees(2 * np.arctan(self.width_px / 2 / self.fx_px))), float(np.degrees(2 * np.arctan(self.height_px / 2 / self.fy_px))))
 
 
-class SensorModel(Protocol):
-    """Turns a perfect depth image into a measured one (metres, 0 = no data)."""
-
-    def apply(self, depth_m: np.ndarray, *, rng: np.random.Generator) -> np.ndarray: ...
-
-    def describe(self) -> dict: ...
-
-
-@dataclass(frozen=True)
-class NoNoise:
-    """A perfect sensor."""
-
-    def apply(self, depth_m: np.ndarray, *, rng: np.random.Generator) -> np.ndarray:
-        return depth_m.copy()
-
-    def describe(self) -> dict:
-        return {"model": "none"}
-
-
-@dataclass(frozen=True)
-class GaussianDepthNoise:
-    """Independent Gaussian axial noise, sigma_z(z) = a + b (z - z0)^2 (metres).
-
-    The realistic structured-light models (shadows, quantisation, correlated
-    errors) replace this stage; see the sensor-model seam in ``SensorModel``.
-    """
-
-    sigma_a_m: float
-    sigma_b_per_m: float = 0.0
-    z0_m: float = 0.0
-
-    def sigma_m(self, z_m: np.ndarray) -> np.ndarray:
-        return self.sigma_a_m + self.sigma_b_per_m * (np.asarray(z_m) - self.z0_m) ** 2
-
-    def apply(self, depth_m: np.ndarray, *, rng: np.random.Generator) -> np.ndarray:
-        valid = depth_m > 0
-        out = depth_m.copy()
-        z = depth_m[valid]
-        out[valid] = z + rng.standard_normal(z.shape) * self.sigma_m(z)
-        return out
-
-    def describe(self) -> dict:
-        return {"model": "gaussian", "sigma_a_mm": self.sigma_a_m * 1e3, "sigma_b_mm_per_m2": self.sigma_b_per_m * 1e3, "z0_m": self.z0_m}
-
-
 @dataclass(frozen=True)
 class CameraProfile:
-    """A named camera: intrinsics, working range and its default sensor model."""
+    """A named camera: intrinsics and its structured-light sensor model (``sim._sensor``)."""
 
     name: str
     intrinsics: CameraIntrinsics
-    min_range_m: float
-    max_range_m: float
-    baseline_m: float
-    noise: SensorModel = field(default_factory=NoNoise)
+    sensor: StructuredLightModel
     description: str = ""
+    fusion: bool = False  # the capture is a KinectFusion scan
+    depth_scale_m: float = 1e-3  # unit of the 16-bit depth PNG
 
+    @property
+    def min_range_m(self) -> float:
+        return self.sensor.min_range_m
+
+    @property
+    def max_range_m(self) -> float:
+        return self.sensor.max_range_m
+
+    @property
+    def baseline_m(self) -> float:
+        return self.sensor.baseline_m
+
+
+# Parameter values and their reasons are in README.md ("Sensor models").
+KINECT360_SENSOR = StructuredLightModel(
+    baseline_m=0.075,
+    disparity_step_px=1.0 / 8.0,
+    min_range_m=0.8,
+    max_range_m=4.0,
+    sigma_a_m=1.2e-3,
+    sigma_b_per_m=1.9e-3,
+    z0_m=0.4,
+    sigma_grazing_m=0.1e-3,
+    lateral_sigma_px=0.8,
+    edge_window_px=4,
+    edge_jump_m=0.01,
+    edge_drop_prob=0.6,
+    edge_flying_prob=0.25,
+    grazing_soft_deg=70.0,
+    grazing_dropout_deg=80.0,
+    distortion_sigma_px=(0.045, 0.03, 0.03, 0.015, 0.015, 0.015),
+    pose_sigma_rad=0.6e-3,
+    pose_sigma_m=0.4e-3,
+    frame_distortion_sigma_px=0.01,
+)
+
+ZIVID_ONE_PLUS_M_SENSOR = StructuredLightModel(
+    baseline_m=0.135,
+    disparity_step_px=1.0 / 256.0,
+    min_range_m=0.6,
+    max_range_m=1.6,
+    sigma_a_m=0.06e-3,
+    sigma_b_per_m=0.12e-3,
+    z0_m=0.6,
+    sigma_grazing_m=0.01e-3,
+    lateral_sigma_px=0.15,
+    edge_window_px=1,
+    edge_jump_m=0.005,
+    edge_drop_prob=0.4,
+    edge_flying_prob=0.1,
+    grazing_soft_deg=75.0,
+    grazing_dropout_deg=85.0,
+    distortion_sigma_px=(0.02, 0.01, 0.01, 0.005, 0.005, 0.005),
+    pose_sigma_rad=0.05e-3,
+    pose_sigma_m=0.03e-3,
+    scale_sigma=60e-6,
+    planarity_sigma_m=0.03e-3,
+)
 
 PROFILES: dict[str, CameraProfile] = {
     "zivid-one-plus-m": CameraProfile(
         name="zivid-one-plus-m",
         intrinsics=CameraIntrinsics(1920, 1200, 2760.0, 2760.0, 959.5, 599.5),
-        min_range_m=0.6,
-        max_range_m=1.6,
-        baseline_m=0.135,
-        # Point precision in the 0.1 mm class near 1 m, growing with distance.
-        noise=GaussianDepthNoise(sigma_a_m=0.08e-3, sigma_b_per_m=0.12e-3, z0_m=0.6),
+        sensor=ZIVID_ONE_PLUS_M_SENSOR,
         description="Zivid ONE+ M industrial structured-light camera, single shot, 1920x1200",
+        depth_scale_m=1e-4,
     ),
     "kinect360": CameraProfile(
         name="kinect360",
         intrinsics=CameraIntrinsics(640, 480, 575.8, 575.8, 314.5, 235.5),
-        min_range_m=0.8,
-        max_range_m=4.0,
-        baseline_m=0.075,
-        # Nguyen, Izadi & Lovell 2012: sigma_z = 1.2 mm + 1.9 mm (z/m - 0.4)^2.
-        noise=GaussianDepthNoise(sigma_a_m=1.2e-3, sigma_b_per_m=1.9e-3, z0_m=0.4),
-        description="Microsoft Kinect 360 (v1) consumer structured-light camera, 640x480",
+        sensor=KINECT360_SENSOR,
+        description="Microsoft Kinect 360 (v1) consumer structured-light camera, 640x480, KinectFusion scan",
+        fusion=True,
+        depth_scale_m=1e-3,
     ),
 }
 

@@ -24,7 +24,7 @@ from calib._o3d import o3d
 
 from ._camera import CameraIntrinsics, pixel_rays
 
-__all__ = ["render_depth_o3d", "urdf_collision_shapes"]
+__all__ = ["RaycastWorld", "render_depth_o3d", "urdf_collision_shapes"]
 
 
 def _matrix_from_rpy(rpy: tuple[float, float, float]) -> np.ndarray:
@@ -69,6 +69,49 @@ def _primitive(kind: str, dims: tuple[float, ...]) -> "o3d.geometry.TriangleMesh
     return m
 
 
+class RaycastWorld:
+    """The scene's geometry in an Open3D ``RaycastingScene``, expressed in a given (camera) frame.
+
+    Built once per capture: the target (its exact mesh), the table, and the robot's
+    links at their current pybullet poses. Coordinates are float32 inside Embree;
+    building in the camera frame keeps them small, so rounding stays below 0.1 um at 1 m.
+    """
+
+    def __init__(self, scene, frame_from_world: np.ndarray):
+        self.rc = o3d.t.geometry.RaycastingScene()
+        self._bodies: list[int] = []
+        self._frame_from_world = frame_from_world
+        wt = scene.world_from_target
+        self._add(scene.mesh_vertices @ wt[:3, :3].T + wt[:3, 3], scene.mesh_triangles, scene.target_id)
+        table = _primitive("box", tuple(2 * np.asarray(scene.TABLE_HALF_EXTENTS_M)))
+        self._add(np.asarray(table.vertices) + np.asarray(scene.TABLE_CENTER_M), np.asarray(table.triangles), scene.table_id)
+        for link, link_from_shape, kind, dims in urdf_collision_shapes(str(scene.robot.urdf_path)):
+            world_from_link = scene.world_from_link(link) if link in scene.link_index else np.eye(4)  # the root link is the world
+            prim = _primitive(kind, dims)
+            w = world_from_link @ link_from_shape
+            self._add(np.asarray(prim.vertices) @ w[:3, :3].T + w[:3, 3], np.asarray(prim.triangles), scene.robot_id)
+        self._lookup = np.array(self._bodies + [-1])
+
+    def _add(self, vertices_world: np.ndarray, triangles: np.ndarray, body: int) -> None:
+        f = self._frame_from_world
+        v = vertices_world @ f[:3, :3].T + f[:3, 3]
+        self.rc.add_triangles(o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(triangles.astype(np.uint32)))
+        self._bodies.append(body)
+
+    def cast(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Cast rays (frame coordinates). Returns ``t`` (N,) in units of ``|direction|`` (inf on a miss),
+        the unit surface ``normal`` (N,3) and the pybullet ``body`` id (N,) (-1 on a miss)."""
+        rays = np.empty((len(directions), 6), np.float32)
+        rays[:, :3] = origins
+        rays[:, 3:] = directions
+        ans = self.rc.cast_rays(o3d.core.Tensor(rays), nthreads=0)
+        t = ans["t_hit"].numpy().astype(float)
+        gid = ans["geometry_ids"].numpy().astype(np.int64)
+        hit = np.isfinite(t)
+        body = np.where(hit, self._lookup[np.where(hit, gid, len(self._bodies))], -1)
+        return t, ans["primitive_normals"].numpy().astype(float), body
+
+
 def render_depth_o3d(scene, camera_from_world: np.ndarray, intrinsics: CameraIntrinsics, *, max_range_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Perfect depth image of ``scene`` (a ``sim.Scene``) seen from a camera.
 
@@ -81,39 +124,11 @@ def render_depth_o3d(scene, camera_from_world: np.ndarray, intrinsics: CameraInt
     depth_m : (H, W) float array, z in metres, 0 where nothing is hit within ``max_range_m``
     body : (H, W) int array, pybullet body id hit (-1 none)
     """
-    rc = o3d.t.geometry.RaycastingScene()
-    bodies: list[int] = []
-
-    def add(vertices_world: np.ndarray, triangles: np.ndarray, body: int) -> None:
-        v = vertices_world @ camera_from_world[:3, :3].T + camera_from_world[:3, 3]  # geometry in the camera frame: rays start at 0
-        rc.add_triangles(o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(triangles.astype(np.uint32)))
-        bodies.append(body)
-
-    # Target: the exact mesh generated from its data.
-    wt = scene.world_from_target
-    add(scene.mesh_vertices @ wt[:3, :3].T + wt[:3, 3], scene.mesh_triangles, scene.target_id)
-    # Table.
-    table = _primitive("box", tuple(2 * np.asarray(scene.TABLE_HALF_EXTENTS_M)))
-    add(np.asarray(table.vertices) + np.asarray(scene.TABLE_CENTER_M), np.asarray(table.triangles), scene.table_id)
-    # Robot links at their pybullet poses.
-    for link, link_from_shape, kind, dims in urdf_collision_shapes(str(scene.robot.urdf_path)):
-        if link not in scene.link_index:
-            world_from_link = np.eye(4)  # the root link
-        else:
-            world_from_link = scene.world_from_link(link)
-        prim = _primitive(kind, dims)
-        w = world_from_link @ link_from_shape
-        add(np.asarray(prim.vertices) @ w[:3, :3].T + w[:3, 3], np.asarray(prim.triangles), scene.robot_id)
-
+    world = RaycastWorld(scene, camera_from_world)
     rays = pixel_rays(intrinsics).reshape(-1, 3)
-    tensor = np.zeros((len(rays), 6), np.float32)
-    tensor[:, 3:] = rays
-    ans = rc.cast_rays(o3d.core.Tensor(tensor), nthreads=0)
-    t_hit = ans["t_hit"].numpy().astype(float)
-    gid = ans["geometry_ids"].numpy().astype(np.int64)
-    hit = np.isfinite(t_hit) & (t_hit <= max_range_m)
-    lookup = np.array(bodies + [-1])
-    body = np.where(hit, lookup[np.where(hit, gid, len(bodies))], -1)
-    depth = np.where(hit, t_hit, 0.0)  # rays have unit z, so t is the depth
+    t, _, body = world.cast(np.zeros((len(rays), 3)), rays)
+    hit = np.isfinite(t) & (t <= max_range_m)
+    body = np.where(hit, body, -1)
+    depth = np.where(hit, t, 0.0)  # rays have unit z, so t is the depth
     shape = (intrinsics.height_px, intrinsics.width_px)
     return depth.reshape(shape), body.reshape(shape)

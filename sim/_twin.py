@@ -20,12 +20,13 @@ import calib
 from calib import apply_transform, invert_transform, rotation_angle_rad
 from robots import load_robot
 
-from ._camera import CameraProfile, NoNoise, get_profile
-from ._raycast import render_depth_o3d
+from ._camera import CameraProfile, get_profile
+from ._capture import Capture, ScanOptions, capture
+from ._sensor import StructuredLightModel
 from ._scene import Scene, TargetPlacement
 from ._touch import TouchOptions, TouchResult, touch_vertices
 
-__all__ = ["TwinConfig", "Capture", "TwinResult", "run_twin", "capture", "DEFAULT_CAPTURE_JOINTS_DEG"]
+__all__ = ["TwinConfig", "TwinResult", "run_twin", "sensor_model", "DEFAULT_CAPTURE_JOINTS_DEG"]
 
 #: Capture pose (URDF joint angles, degrees): the forearm camera sees the target from about 0.92 m.
 DEFAULT_CAPTURE_JOINTS_DEG = (-9.0, -32.0, -32.0, 0.0, 10.0, 0.0)
@@ -43,24 +44,15 @@ class TwinConfig:
     camera: str = "zivid-one-plus-m"
     seed: int = 0
     noise: bool = True
+    correlated_errors: bool = True
     touch_sigma_mm: float = DEFAULT_TOUCH_SIGMA_MM
     repeatability_sigma_mm: float = DEFAULT_REPEATABILITY_SIGMA_MM
     capture_joints_deg: tuple[float, ...] = DEFAULT_CAPTURE_JOINTS_DEG
     placement: TargetPlacement = TargetPlacement()
     robot: str = "lrmate200id"
     target_path: str | None = None
-
-
-@dataclass(frozen=True, eq=False)
-class Capture:
-    """One capture. depth_m (H,W) metres, 0 = no data; cloud_camera (N,3) metres, camera optical frame (x right, y down, z forward)."""
-
-    profile: CameraProfile
-    depth_m: np.ndarray
-    body: np.ndarray
-    cloud_camera: np.ndarray
-    pixel_index: np.ndarray
-    world_from_camera: np.ndarray
+    fusion: bool | None = None  # None: as the camera profile says (Kinect: KinectFusion scan)
+    scan: ScanOptions = ScanOptions()
 
 
 @dataclass(frozen=True, eq=False)
@@ -76,18 +68,11 @@ class TwinResult:
     timings_s: dict = field(default_factory=dict)
 
 
-def capture(scene: Scene, profile: CameraProfile, *, rng: np.random.Generator, noise: bool = True) -> Capture:
-    """Render the camera's depth at the scene's current joints and turn it into a cloud."""
-    from ._camera import cloud_from_depth
-
-    world_from_camera = scene.world_from_link("camera_optical")
-    depth, body = render_depth_o3d(scene, invert_transform(world_from_camera), profile.intrinsics, max_range_m=profile.max_range_m)
-    depth[(depth < profile.min_range_m) | (depth > profile.max_range_m)] = 0.0
-    body = np.where(depth > 0, body, -1)
-    model = profile.noise if noise else NoNoise()
-    depth = model.apply(depth, rng=rng)
-    cloud, pix = cloud_from_depth(depth, profile.intrinsics)
-    return Capture(profile, depth, body, cloud, pix, world_from_camera)
+def sensor_model(profile: CameraProfile, *, noise: bool = True, correlated_errors: bool = True) -> StructuredLightModel:
+    """The profile's sensor model with the error sources the run asks for."""
+    if not noise:
+        return profile.sensor.without_noise()
+    return profile.sensor if correlated_errors else profile.sensor.random_only()
 
 
 def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: bool = False, progress=None) -> TwinResult:
@@ -125,8 +110,9 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
         step(f"capturing with {profile.name}")
         t1 = time.perf_counter()
         q_capture = np.radians(config.capture_joints_deg)
-        scene.set_joints(q_capture)
-        cap = capture(scene, profile, rng=np.random.default_rng(sensor_ss), noise=config.noise)
+        model = sensor_model(profile, noise=config.noise, correlated_errors=config.correlated_errors)
+        cap = capture(scene, profile, q_capture, rng=np.random.default_rng(sensor_ss), model=model, fusion=config.fusion, scan=config.scan,
+                      progress=(lambda stage, i, n: step(f"{stage} frame {i}/{n}") if i == n else None) if progress else None)
         timings["capture_s"] = time.perf_counter() - t1
 
         # Ground truth, kept here in the twin.
@@ -201,7 +187,8 @@ def twin_report(result: TwinResult) -> dict:
         "capture_joints_rad": result.capture_joints_rad.tolist(),
         "capture_joints_convention": "URDF joint angles, radians (FANUC controller J3 = joint_3 - J2)",
         "config": {k: (asdict(v) if hasattr(v, "__dataclass_fields__") else v) for k, v in asdict(cfg).items()},
-        "sensor_model": (result.capture.profile.noise if cfg.noise else NoNoise()).describe(),
+        "sensor_model": sensor_model(result.capture.profile, noise=cfg.noise, correlated_errors=cfg.correlated_errors).describe(),
+        "capture_stats": result.capture.stats,
         "cloud_points": int(len(result.capture.cloud_camera)),
         "touch_min_clearance_mm": result.touch.min_clearance_m * 1e3,
         "calibration": calib.report_dict(result.calibration),

@@ -54,6 +54,93 @@ def _run_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _write_depth_png(path: Path, depth_m, scale_m: float) -> None:
+    import numpy as np
+
+    from calib._io import atomic_write
+    from calib._o3d import o3d
+
+    counts = np.round(depth_m / scale_m)
+    if counts.max(initial=0) > 65535:
+        raise CalibrationError(f"depth {path}: depth beyond {65535 * scale_m:.2f} m does not fit a 16-bit PNG at {scale_m * 1e3:g} mm per count")
+    img = o3d.geometry.Image(counts.astype(np.uint16))
+
+    def write(tmp: Path) -> None:
+        if not o3d.io.write_image(str(tmp), img):
+            raise CalibrationError(f"depth {path}: could not be written")
+
+    atomic_write(path, write)
+
+
+def _run_capture(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    import calib
+    from calib.cli import check_output
+    from robots import load_robot
+
+    from ._camera import get_profile
+    from ._capture import ScanOptions, capture
+    from ._scene import Scene
+    from ._twin import DEFAULT_CAPTURE_JOINTS_DEG
+
+    outs = [("cloud", Path(args.out))] + [(w, Path(p)) for w, p in (("depth image", args.depth_out), ("truth file", args.truth_out)) if p]
+    if args.depth_out:
+        outs.append(("intrinsics file", Path(args.depth_out).with_suffix(".json")))
+    for what, path in outs:
+        check_output(path, args.force, what)
+    if args.frames < 1:
+        raise CalibrationError(f"--frames must be at least 1, got {args.frames}")
+    profile = get_profile(args.camera)
+    target = calib.load_target()
+    q = np.radians(DEFAULT_CAPTURE_JOINTS_DEG)
+    with Scene(load_robot("lrmate200id"), target) as scene:
+        def progress(stage, i, n):
+            if i == n:
+                _progress(f"{stage}: {n} frames done")
+
+        cap = capture(scene, profile, q, rng=np.random.default_rng(args.seed), fusion=False if args.no_fusion else None,
+                      scan=ScanOptions(frames=args.frames), progress=progress)
+        base_from_camera = calib.invert_transform(scene.world_from_base) @ cap.world_from_camera
+        vertices_camera = calib.apply_transform(calib.invert_transform(cap.world_from_camera) @ scene.world_from_target, target.vertices_target)
+    calib.write_cloud(args.out, cap.cloud_camera)
+    if args.depth_out:
+        _write_depth_png(Path(args.depth_out), cap.depth_m, profile.depth_scale_m)
+        i = profile.intrinsics
+        calib.write_json(Path(args.depth_out).with_suffix(".json"), {"fx": i.fx_px, "fy": i.fy_px, "cx": i.cx_px, "cy": i.cy_px, "width": i.width_px, "height": i.height_px,
+                                                                     "depth_scale": profile.depth_scale_m, "depth_scale_unit": "metres per count", "frame": "camera optical (x right, y down, z forward)"})
+    if args.truth_out:
+        m = base_from_camera.copy()
+        m[:3, 3] *= 1e3
+        calib.write_json(args.truth_out, {
+            "camera": profile.name, "seed": args.seed, "base_from_camera": m.tolist(), "base_from_camera_units": "translation in mm",
+            "vertices_camera_m": vertices_camera.tolist(), "intrinsics": profile.intrinsics.as_dict(), "baseline_m": profile.baseline_m,
+            "capture_joints_rad": q.tolist(), "capture_stats": cap.stats,
+        })
+    kind = f"KinectFusion scan of {cap.stats['frames']} frames" if cap.fusion is not None else "single frame"
+    print(f"{profile.name}: {kind}, {len(cap.cloud_camera)} points written to {args.out}")
+    for k, v in cap.stats.items():
+        print(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}")
+    return 0
+
+
+def _run_study(args: argparse.Namespace) -> int:
+    from ._capture import ScanOptions
+    from ._studies import camera_repeatability
+
+    if args.study == "camera-repeatability":
+        out = Path(args.out)
+        res = camera_repeatability(args.camera, captures=args.captures, seed=args.seed, out_dir=out, scan=ScanOptions(frames=args.frames))
+        s = res["summary"]
+        lo, hi = s["paper_band_mm"]
+        print(f"camera repeatability, {s['camera']}: {s['distances']} distances from {s['captures']} captures")
+        print(f"  median {s['median_mm']:.4f} mm, mean {s['mean_mm']:.4f} mm, 10-90 % {s['p10_mm']:.4f}-{s['p90_mm']:.4f} mm")
+        print(f"  share in the paper's band {lo}-{hi} mm: {s['share_in_paper_band']:.0%} (paper: about {s['paper_share']:.0%})")
+        print(f"  wrote {out / 'camera_repeatability.csv'} and {out / 'camera_repeatability.png'}")
+        return 0
+    raise CalibrationError(f"unknown study {args.study!r}")
+
+
 def _run_target(args: argparse.Namespace) -> int:
     import calib
 
@@ -89,6 +176,27 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--force", action="store_true", help="replace files in --out that a demo did not write")
     demo.set_defaults(func=_run_demo)
     add_calibrate_command(sub)
+    cap = sub.add_parser("capture", help="one synthetic capture of the target at the capture pose, with its ground truth",
+                         description="Render the target with the camera's full sensor model. The Kinect scans and fuses with KinectFusion unless --no-fusion.")
+    cap.add_argument("--camera", choices=sorted(PROFILES), required=True)
+    cap.add_argument("--out", required=True, help="cloud to write (PLY, camera optical frame, metres)")
+    cap.add_argument("--depth-out", help="16-bit depth PNG of the (first) raw frame; its intrinsics and depth scale go to the same name with .json")
+    cap.add_argument("--frames", type=int, default=24, help="frames of a KinectFusion scan (default 24)")
+    cap.add_argument("--no-fusion", action="store_true", help="a single raw frame, for the Kinect too")
+    cap.add_argument("--seed", type=int, default=0)
+    cap.add_argument("--truth-out", help="JSON with the ground truth: base_from_camera (mm), vertices_camera_m, intrinsics, baseline_m")
+    cap.add_argument("--force", action="store_true", help="replace existing output files")
+    cap.set_defaults(func=_run_capture)
+    study = sub.add_parser("study", help="the paper's error studies on the twin")
+    ssub = study.add_subparsers(dest="study", required=True)
+    rep = ssub.add_parser("camera-repeatability", help="the paper's figure 7: captures in a row, pairwise vertex distances",
+                          description="Capture the target several times without moving anything and compare the vertices found in each pair of captures.")
+    rep.add_argument("--camera", choices=sorted(PROFILES), required=True)
+    rep.add_argument("--captures", type=int, default=7)
+    rep.add_argument("--frames", type=int, default=24, help="frames per KinectFusion scan (Kinect)")
+    rep.add_argument("--seed", type=int, default=0)
+    rep.add_argument("--out", default="cubecal-study", help="output folder (default ./cubecal-study)")
+    rep.set_defaults(func=_run_study)
     tgt = sub.add_parser("target", help="describe the calibration target and draw it with its numbered vertices",
                          description="Print the target's vertices (touch order) and faces; with --figure, write a PNG of the piece with numbered vertices.")
     tgt.add_argument("--target", help="target description JSON (default: assets/targets/three_cubes.json)")

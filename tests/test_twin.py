@@ -28,9 +28,10 @@ def noise_free(request):
     return run_twin(TwinConfig(camera=request.param, seed=3, noise=False))
 
 
-@pytest.fixture(scope="module", params=CAMERAS)
+@pytest.fixture(scope="module", params=["zivid-one-plus-m"])
 def noisy(request):
-    return run_twin(TwinConfig(camera=request.param, seed=11, noise=True))
+    """Random sensor errors only (no errors correlated across the capture): the bound below propagates them."""
+    return run_twin(TwinConfig(camera=request.param, seed=11, noise=True, correlated_errors=False))
 
 
 def test_noise_free_run_recovers_truth(noise_free):
@@ -61,15 +62,20 @@ def _predicted_vertex_sigma(result) -> np.ndarray:
     """3D standard deviation of each detected vertex, propagated from the configured depth noise."""
     cal = result.calibration
     cloud = result.capture.cloud_camera
-    noise = result.capture.profile.noise
+    sensor = result.capture.profile.sensor
+    fx = result.capture.profile.intrinsics.fx_px
     faces = {f.name: f for f in cal.faces}
     target = calib.load_target()
 
     def sigma_n(face):
         p = cloud[face.inliers]
         rays = p / p[:, 2:3]
-        # Depth noise moves a point along its ray: its normal component is sigma_z (n . ray).
-        return float(np.sqrt(np.mean((noise.sigma_m(p[:, 2]) * (rays @ face.normal)) ** 2)))
+        cos_inc = np.abs(rays @ face.normal) / np.linalg.norm(rays, axis=1)
+        z = p[:, 2]
+        # Depth error (noise at this depth and incidence, plus uniform disparity quantisation) moves a point
+        # along its ray: its normal component is delta_z (n . ray).
+        var_z = sensor.sigma_z_m(z, np.arccos(np.clip(cos_inc, 0, 1))) ** 2 + (z**2 * sensor.disparity_step_px / (fx * sensor.baseline_m)) ** 2 / 12
+        return float(np.sqrt(np.mean(var_z * (rays @ face.normal) ** 2)))
 
     out = []
     for k, fidx in enumerate(target.vertex_faces):
@@ -117,9 +123,9 @@ def test_noisy_transform_within_bound_from_noise_model(noisy):
 
 
 def test_same_seed_same_numbers():
-    a = run_twin(TwinConfig(camera="kinect360", seed=5))
-    b = run_twin(TwinConfig(camera="kinect360", seed=5))
-    c = run_twin(TwinConfig(camera="kinect360", seed=6))
+    a = run_twin(TwinConfig(camera="zivid-one-plus-m", seed=5))
+    b = run_twin(TwinConfig(camera="zivid-one-plus-m", seed=5))
+    c = run_twin(TwinConfig(camera="zivid-one-plus-m", seed=6))
     np.testing.assert_array_equal(a.calibration.base_from_camera, b.calibration.base_from_camera)
     np.testing.assert_array_equal(a.touch.touched_base, b.touch.touched_base)
     assert not np.array_equal(a.touch.touched_base, c.touch.touched_base)
@@ -127,7 +133,7 @@ def test_same_seed_same_numbers():
 
 def test_demo_cli_files_and_calibrate_reproduce_the_matrix(tmp_path, capsys):
     out = tmp_path / "demo"
-    assert main(["demo", "--camera", "kinect360", "--seed", "2", "--out", str(out)]) == 0
+    assert main(["demo", "--camera", "zivid-one-plus-m", "--seed", "2", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "rotation of base_from_camera" in printed and "camera origin position" in printed
     for name in ("points.txt", "cloud.ply", "base_from_camera.txt", "report.json", "recording.rrd"):

@@ -1,0 +1,125 @@
+"""Captures: a Zivid single shot, or a Kinect scan fused with KinectFusion.
+
+A scan sweeps the forearm camera through a short closed loop of joints 1-3
+around the capture pose, starting at it, so that the fused model is expressed
+in the camera frame of the capture pose (frame 0). Every frame is rendered with
+the full sensor model; the errors correlated across a capture are drawn once
+per scan (the sensor's thermal state does not change in two seconds), with a
+small frame-to-frame jitter of the distortion field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from calib import invert_transform
+
+from ._camera import CameraProfile, cloud_from_depth
+from ._raycast import RaycastWorld
+from ._scene import Scene
+from ._sensor import SensedFrame, StructuredLightModel, draw_capture, sense_frame
+
+__all__ = ["Capture", "ScanOptions", "capture", "scan_joints"]
+
+
+@dataclass(frozen=True)
+class ScanOptions:
+    """A KinectFusion scan: ``frames`` frames over a loop of +-``sweep_deg`` on J1 and half that on J2/J3."""
+
+    frames: int = 24
+    sweep_deg: float = 2.5
+    voxel_m: float = 0.002
+
+
+@dataclass(frozen=True, eq=False)
+class Capture:
+    """One capture. cloud_camera (N,3) metres in the optical frame (x right, y down, z forward) at the capture pose.
+
+    depth_m : (H,W) the first (or only) raw frame, 0 = no data
+    fusion : a ``FusionResult`` for a scan, else None
+    first_from_frame_true : (F,4,4) true poses of a scan's frames in frame 0 (for the drift report only)
+    """
+
+    profile: CameraProfile
+    depth_m: np.ndarray
+    body: np.ndarray
+    cloud_camera: np.ndarray
+    world_from_camera: np.ndarray
+    frame: SensedFrame | None = None
+    normals_camera: np.ndarray | None = None
+    fusion: object | None = None
+    first_from_frame_true: np.ndarray | None = None
+    stats: dict = field(default_factory=dict)
+
+
+def scan_joints(q_capture_rad: np.ndarray, options: ScanOptions) -> np.ndarray:
+    """(F, 6) joint angles of the scan loop, starting at the capture pose."""
+    s = np.arange(options.frames) / options.frames
+    a = np.radians(options.sweep_deg)
+    dq = np.zeros((options.frames, len(q_capture_rad)))
+    dq[:, 0] = a * np.sin(2 * np.pi * s)
+    dq[:, 1] = 0.5 * a * (1 - np.cos(2 * np.pi * s))
+    dq[:, 2] = 0.5 * a * (1 - np.cos(2 * np.pi * s))
+    return np.asarray(q_capture_rad)[None, :] + dq
+
+
+def capture(
+    scene: Scene,
+    profile: CameraProfile,
+    q_capture_rad: np.ndarray,
+    *,
+    rng: np.random.Generator,
+    model: StructuredLightModel | None = None,
+    fusion: bool | None = None,
+    scan: ScanOptions = ScanOptions(),
+    progress=None,
+) -> Capture:
+    """Capture the target at the capture pose: a single shot, or (Kinect) a fused scan.
+
+    ``fusion=None`` follows the profile (Kinect: scan; Zivid: single shot).
+    Ground truth is not used anywhere in the measurement; the true frame poses
+    are only kept to report the fusion's drift afterwards.
+    """
+    model = model or profile.sensor
+    use_fusion = profile.fusion if fusion is None else fusion
+    draw = draw_capture(model, rng)
+    scene.set_joints(q_capture_rad)
+    world_from_camera = scene.world_from_link("camera_optical")
+    if not use_fusion:
+        frame = sense_frame(RaycastWorld(scene, invert_transform(world_from_camera)), profile.intrinsics, model, rng=rng, draw=draw)
+        cloud, _ = cloud_from_depth(frame.depth_m, profile.intrinsics)
+        return Capture(profile, frame.depth_m, frame.body, cloud, world_from_camera, frame, stats=dict(frame.stats))
+
+    from ._fusion import FusionOptions, fuse_depth_frames
+
+    joints = scan_joints(q_capture_rad, scan)
+    depths, poses, frames = [], [], []
+    for i, q in enumerate(joints):
+        scene.set_joints(q)
+        world_from_frame = scene.world_from_link("camera_optical")
+        fr = sense_frame(RaycastWorld(scene, invert_transform(world_from_frame)), profile.intrinsics, model, rng=rng, draw=draw)
+        depths.append(fr.depth_m)
+        frames.append(fr)
+        poses.append(invert_transform(world_from_camera) @ world_from_frame)
+        if progress is not None:
+            progress("render", i + 1, len(joints))
+    scene.set_joints(q_capture_rad)
+    fused = fuse_depth_frames(
+        depths, profile.intrinsics, options=FusionOptions(voxel_m=scan.voxel_m, depth_max_m=model.max_range_m),
+        progress=(lambda i, n: progress("fuse", i, n)) if progress is not None else None,
+    )
+    first_from_frame_true = np.array(poses)
+    drift = fused.drift(first_from_frame_true)
+    stats = {
+        "frames": scan.frames,
+        "voxel_mm": scan.voxel_m * 1e3,
+        "tracking_rmse_mm_mean": float(np.mean(fused.tracking_rmse_m[1:]) * 1e3) if scan.frames > 1 else 0.0,
+        "drift_translation_mm_max": float(drift["max_translation_m"] * 1e3),
+        "drift_rotation_deg_max": float(np.degrees(drift["max_rotation_rad"])),
+        "fusion_s_per_frame": float(fused.timings_s.get("per_frame_s", np.nan)),
+        "fused_points": int(len(fused.points_camera)),
+    }
+    return Capture(profile, frames[0].depth_m, frames[0].body, np.asarray(fused.points_camera, float), world_from_camera, frames[0],
+                   np.asarray(fused.normals_camera, float), fused, first_from_frame_true, stats)

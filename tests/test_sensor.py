@@ -1,0 +1,153 @@
+"""The structured-light sensor model itself: quantisation, shadows, noise, determinism."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from calib._o3d import o3d
+from sim._camera import PROFILES, CameraIntrinsics
+from sim._sensor import draw_capture, sense_frame
+
+KINECT = PROFILES["kinect360"]
+ZIVID = PROFILES["zivid-one-plus-m"]
+#: The quantisation step and the noise must match the model within this relative tolerance.
+RTOL = 0.10
+
+
+class _World:
+    """A tiny ray-castable world in the camera optical frame (x right, y down, z forward): meshes, body ids by order."""
+
+    def __init__(self, meshes):
+        self.rc = o3d.t.geometry.RaycastingScene()
+        for m in meshes:
+            self.rc.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(m))
+
+    def cast(self, origins, directions):
+        rays = np.concatenate([np.asarray(origins, np.float32), np.asarray(directions, np.float32)], axis=1)
+        ans = self.rc.cast_rays(o3d.core.Tensor(rays))
+        t = ans["t_hit"].numpy().astype(float)
+        ids = ans["geometry_ids"].numpy().astype(np.int64)
+        return t, ans["primitive_normals"].numpy().astype(float), np.where(np.isfinite(t), ids, -1)
+
+
+def _wall(z_m: float, half_m: float = 2.0, tilt_deg: float = 0.0):
+    """A square facing the camera (normal -z) at depth z, optionally tilted about the y axis."""
+    m = o3d.geometry.TriangleMesh.create_box(2 * half_m, 2 * half_m, 0.001)
+    m.translate((-half_m, -half_m, 0.0))
+    m.rotate(o3d.geometry.get_rotation_matrix_from_xyz((0.0, np.radians(tilt_deg), 0.0)), center=(0, 0, 0))
+    m.translate((0.0, 0.0, z_m))
+    return m
+
+
+def _box(center, size):
+    m = o3d.geometry.TriangleMesh.create_box(*size)
+    m.translate(np.asarray(center) - np.asarray(size) / 2)
+    return m
+
+
+def _central(depth: np.ndarray, frac: float = 0.5) -> np.ndarray:
+    h, w = depth.shape
+    dh, dw = int(h * frac / 2), int(w * frac / 2)
+    return depth[h // 2 - dh : h // 2 + dh, w // 2 - dw : w // 2 + dw]
+
+
+def test_kinect_quantisation_step_matches_z2_over_8fb():
+    z = 1.0
+    frame = sense_frame(_World([_wall(z)]), KINECT.intrinsics, KINECT.sensor.random_only(), rng=np.random.default_rng(0))
+    d = _central(frame.depth_m)
+    levels = np.unique(d[d > 0])
+    steps = np.diff(levels)
+    expected = z**2 / (8 * KINECT.intrinsics.fx_px * KINECT.sensor.baseline_m)
+    assert np.median(steps) == pytest.approx(expected, rel=RTOL)
+    assert expected == pytest.approx(2.9e-3, rel=0.02)  # the issue's 2.9 mm at 1 m
+
+
+@pytest.mark.parametrize("profile", [KINECT, ZIVID], ids=lambda p: p.name)
+@pytest.mark.parametrize("z", [0.9, 1.4])
+def test_noise_on_a_flat_face_matches_the_formula(profile, z):
+    model = profile.sensor.random_only()
+    intr = profile.intrinsics
+    small = CameraIntrinsics(min(intr.width_px, 640), min(intr.height_px, 480), intr.fx_px, intr.fy_px, min(intr.width_px, 640) / 2 - 0.5, min(intr.height_px, 480) / 2 - 0.5)
+    frame = sense_frame(_World([_wall(z)]), small, model, rng=np.random.default_rng(1))
+    d = _central(frame.depth_m)
+    d = d[d > 0]
+    step = model.quantisation_step_m(z, intr.fx_px)
+    expected = np.sqrt(model.sigma_z_m(z) ** 2 + step**2 / 12)  # random noise plus uniform quantisation error
+    assert np.std(d) == pytest.approx(expected, rel=RTOL)
+    assert abs(np.mean(d) - z) < 4 * expected / np.sqrt(d.size) + step / 10
+
+
+def test_zivid_precision_is_in_the_tenth_of_a_mm_class_and_grows_with_distance():
+    s = ZIVID.sensor
+    assert 0.05e-3 <= s.sigma_z_m(1.0) <= 0.2e-3
+    assert s.sigma_z_m(1.5) > s.sigma_z_m(1.0)
+    assert KINECT.sensor.sigma_z_m(1.0) / s.sigma_z_m(1.0) > 10
+
+
+def test_shadows_fall_beside_edges_on_the_side_away_from_the_projector():
+    # The projector is to the camera's left (-x), so a box in front of a wall casts its shadow to its right (+u).
+    world = _World([_wall(1.2), _box((0.0, 0.0, 0.9), (0.12, 0.12, 0.12))])
+    model = KINECT.sensor.without_noise()
+    frame = sense_frame(world, KINECT.intrinsics, model, rng=np.random.default_rng(0))
+    box = frame.body == 1
+    shadow = frame.shadow
+    assert shadow.sum() > 500  # the offset projector really shadows something
+    rows = np.nonzero(shadow.any(axis=1) & box.any(axis=1))[0]
+    right = 0
+    total = 0
+    for r in rows:
+        us = np.nonzero(shadow[r])[0]
+        ub = np.nonzero(box[r])[0]
+        total += len(us)
+        right += np.sum(us > ub.max())
+    assert right / total > 0.95
+    # the expected width: an occluding edge at z1 in front of a wall at z2 casts f b (1/z1 - 1/z2) pixels of shadow
+    width = shadow[rows].sum(axis=1).mean()
+    expected = KINECT.intrinsics.fx_px * model.baseline_m * (1 / 0.84 - 1 / 1.2)
+    assert width == pytest.approx(expected, rel=0.2)
+
+
+def test_grazing_surfaces_drop_out():
+    model = KINECT.sensor.random_only()
+    steep = sense_frame(_World([_wall(1.5, tilt_deg=84.0)]), KINECT.intrinsics, model, rng=np.random.default_rng(0))
+    gentle = sense_frame(_World([_wall(1.5, tilt_deg=30.0)]), KINECT.intrinsics, model, rng=np.random.default_rng(0))
+    # seen at 84 deg (within about +-28 deg across the image), a wall keeps almost no depth; at 30 deg it keeps it all
+    assert (steep.depth_m > 0).sum() < 0.02 * (steep.ideal_depth_m > 0).sum()
+    assert steep.grazing.sum() > 0.3 * (steep.ideal_depth_m > 0).sum()
+    assert gentle.grazing.sum() == 0
+
+
+def test_edges_lose_or_fly_pixels_within_the_window():
+    world = _World([_wall(1.2), _box((0.0, 0.0, 0.9), (0.12, 0.12, 0.12))])
+    frame = sense_frame(world, KINECT.intrinsics, KINECT.sensor, rng=np.random.default_rng(0), draw=None)
+    assert frame.edge_lost.sum() > 100 and frame.flying.sum() > 10
+    # nothing is lost to edges far from any jump
+    assert not _central(frame.edge_lost, 0.05).any()
+
+
+@pytest.mark.parametrize("profile", [KINECT, ZIVID], ids=lambda p: p.name)
+def test_same_seed_bit_identical_captures(profile):
+    world = _World([_wall(1.2), _box((0.0, 0.0, 0.9), (0.12, 0.12, 0.12))])
+    intr = CameraIntrinsics(320, 240, profile.intrinsics.fx_px / 2, profile.intrinsics.fy_px / 2, 159.5, 119.5)
+
+    def shot(seed):
+        rng = np.random.default_rng(seed)
+        return sense_frame(world, intr, profile.sensor, rng=rng, draw=draw_capture(profile.sensor, rng)).depth_m
+
+    a, b, c = shot(7), shot(7), shot(8)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_correlated_errors_move_a_plane_coherently():
+    """The distortion field and pose error shift a whole face together, unlike pixel noise."""
+    model = KINECT.sensor
+    offsets = []
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        frame = sense_frame(_World([_wall(1.0)]), KINECT.intrinsics, model, rng=rng, draw=draw_capture(model, rng))
+        d = _central(frame.depth_m, 0.2)
+        offsets.append(np.mean(d[d > 0]))
+    # the per-capture mean moves by far more than pixel noise averaged over the patch allows
+    assert np.std(offsets) > 20 * model.sigma_z_m(1.0) / np.sqrt(d.size)
