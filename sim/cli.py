@@ -141,6 +141,13 @@ def _run_study(args: argparse.Namespace) -> int:
     raise CalibrationError(f"unknown study {args.study!r}")
 
 
+def _run_bench(args: argparse.Namespace) -> int:
+    from ._bench import run_bench
+
+    run_bench(repeats=args.repeats, only=set(args.only.split(",")) if args.only else None)
+    return 0
+
+
 def _run_target(args: argparse.Namespace) -> int:
     import calib
 
@@ -197,6 +204,10 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--seed", type=int, default=0)
     rep.add_argument("--out", default="cubecal-study", help="output folder (default ./cubecal-study)")
     rep.set_defaults(func=_run_study)
+    bench = sub.add_parser("bench", help="benchmarks: print one JSON line per figure", description="Sensor-model frame rates, fusion time per frame, vertex location time. Figures are printed, never asserted.")
+    bench.add_argument("--repeats", type=int, default=3)
+    bench.add_argument("--only", help="comma list of groups: sensor, fusion, calibrate")
+    bench.set_defaults(func=_run_bench)
     tgt = sub.add_parser("target", help="describe the calibration target and draw it with its numbered vertices",
                          description="Print the target's vertices (touch order) and faces; with --figure, write a PNG of the piece with numbered vertices.")
     tgt.add_argument("--target", help="target description JSON (default: assets/targets/three_cubes.json)")
