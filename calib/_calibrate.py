@@ -155,8 +155,20 @@ def locate_vertices(
         raise InputError(f"cloud must have shape (N, 3), got {cloud.shape}")
     if len(cloud) < 1000:
         raise InputError(f"cloud has {len(cloud)} points; a capture of the target needs at least 1000")
-    planes, info = detect_planes(cloud, target_size_m=target.size_m(), rng=rng, options=detection)
-    labelling = label_planes(planes, target)
+    # Clutter of the target's size may stand in the cloud: try the target-sized clusters, largest first,
+    # until one's planes match the target's geometry.
+    from dataclasses import replace
+
+    for rank in range(4):
+        planes, info = detect_planes(cloud, target_size_m=target.size_m(), rng=rng, options=replace(detection, cluster_rank=rank))
+        try:
+            labelling = label_planes(planes, target)
+        except PlaneDetectionError:
+            if rank + 1 >= info.get("clusters_of_target_size", 0):
+                raise
+            continue
+        if int(np.sum(labelling.face_of_plane >= 0)) >= 3:
+            break
     faces = _face_planes(cloud, planes, labelling, target, edge_guard_m=2.0 * info["threshold_m"])
     vertices = np.full((target.n_vertices, 3), np.nan)
     conditions = np.full(target.n_vertices, np.nan)

@@ -53,6 +53,8 @@ class PlaneDetectionOptions:
     remove_table: bool = True
     normal_knn: int = 24
     normal_group_deg: float = 20.0
+    table_clearance_m: float = 3e-3  # points less than this above the table are the table (warped or fused tables)
+    cluster_rank: int = 0  # which of the target-sized clusters, largest first
 
 
 @dataclass(frozen=True, eq=False)
@@ -213,7 +215,7 @@ def detect_planes(
         extent = np.ptp(ds[inl], axis=0)
         if len(inl) and np.sort(extent)[-2] > 2.0 * target_size_m:
             height = ds @ n - d  # > 0 on the camera side of the table
-            keep = np.nonzero((height > 2.0 * thr) & (height < 1.2 * target_size_m))[0]
+            keep = np.nonzero((height > max(2.0 * thr, options.table_clearance_m)) & (height < 1.2 * target_size_m))[0]
             info["table"] = {"normal": n.tolist(), "offset_m": d, "inliers": int(len(inl))}
     if len(keep) < 3 * options.min_inliers:
         raise PlaneDetectionError("nothing of the target's size stands on the table in the cloud", found=0, needed=3)
@@ -222,15 +224,17 @@ def detect_planes(
     eps = max(3.0 * spacing, 2.0 * voxel)
     sub = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(ds[keep]))
     labels = np.asarray(sub.cluster_dbscan(eps=eps, min_points=5, print_progress=False))
-    best, best_count = -1, 0
+    sized = []
     for lab in range(labels.max(initial=-1) + 1):
         members = labels == lab
-        count = int(members.sum())
         diag = float(np.linalg.norm(np.ptp(ds[keep][members], axis=0)))
-        if 0.25 * target_size_m <= diag <= 1.5 * target_size_m and count > best_count:
-            best, best_count = lab, count
-    if best < 0:
-        raise PlaneDetectionError(f"no cluster in the cloud has the target's size ({target_size_m * 1e3:.0f} mm)", found=0, needed=3)
+        if 0.25 * target_size_m <= diag <= 1.5 * target_size_m:
+            sized.append((int(members.sum()), lab))
+    sized.sort(reverse=True)
+    if len(sized) <= options.cluster_rank:
+        raise PlaneDetectionError(f"no {'' if not options.cluster_rank else 'other '}cluster in the cloud has the target's size ({target_size_m * 1e3:.0f} mm)", found=0, needed=3)
+    best = sized[options.cluster_rank][1]
+    info["clusters_of_target_size"] = len(sized)
     cluster = keep[labels == best]
     info["cluster_points"] = int(len(cluster))
 

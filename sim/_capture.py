@@ -31,6 +31,9 @@ class ScanOptions:
     frames: int = 24
     sweep_deg: float = 2.5
     voxel_m: float = 0.002
+    static_frames: int = 4  # the arm rests at the capture pose for the first frames, as scans start
+    depth_max_m: float = 1.6  # the fused volume's depth limit
+    icp_max_pair_m: float = 0.05  # ICP pairs farther apart are rejected
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,9 +59,10 @@ class Capture:
 
 def scan_joints(q_capture_rad: np.ndarray, options: ScanOptions) -> np.ndarray:
     """(F, 6) joint angles of the scan loop, starting at the capture pose."""
-    s = np.arange(options.frames) / options.frames
+    moving = max(options.frames - options.static_frames, 0)
+    s = np.concatenate([np.zeros(min(options.static_frames, options.frames)), np.arange(moving) / max(moving, 1)])
     a = np.radians(options.sweep_deg)
-    dq = np.zeros((options.frames, len(q_capture_rad)))
+    dq = np.zeros((len(s), len(q_capture_rad)))
     dq[:, 0] = a * np.sin(2 * np.pi * s)
     dq[:, 1] = 0.5 * a * (1 - np.cos(2 * np.pi * s))
     dq[:, 2] = 0.5 * a * (1 - np.cos(2 * np.pi * s))
@@ -107,7 +111,7 @@ def capture(
             progress("render", i + 1, len(joints))
     scene.set_joints(q_capture_rad)
     fused = fuse_depth_frames(
-        depths, profile.intrinsics, options=FusionOptions(voxel_m=scan.voxel_m, depth_max_m=model.max_range_m),
+        depths, profile.intrinsics, options=FusionOptions(voxel_m=scan.voxel_m, depth_max_m=min(model.max_range_m, scan.depth_max_m), depth_outlier_trunc_m=scan.icp_max_pair_m),
         progress=(lambda i, n: progress("fuse", i, n)) if progress is not None else None,
     )
     first_from_frame_true = np.array(poses)

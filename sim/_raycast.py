@@ -72,7 +72,7 @@ def _primitive(kind: str, dims: tuple[float, ...]) -> "o3d.geometry.TriangleMesh
 class RaycastWorld:
     """The scene's geometry in an Open3D ``RaycastingScene``, expressed in a given (camera) frame.
 
-    Built once per capture: the target (its exact mesh), the table, and the robot's
+    Built once per capture: the target (its exact mesh), the table and background boxes, and the robot's
     links at their current pybullet poses. Coordinates are float32 inside Embree;
     building in the camera frame keeps them small, so rounding stays below 0.1 um at 1 m.
     """
@@ -83,8 +83,9 @@ class RaycastWorld:
         self._frame_from_world = frame_from_world
         wt = scene.world_from_target
         self._add(scene.mesh_vertices @ wt[:3, :3].T + wt[:3, 3], scene.mesh_triangles, scene.target_id)
-        table = _primitive("box", tuple(2 * np.asarray(scene.TABLE_HALF_EXTENTS_M)))
-        self._add(np.asarray(table.vertices) + np.asarray(scene.TABLE_CENTER_M), np.asarray(table.triangles), scene.table_id)
+        for _, centre, half, body in scene.static_boxes:
+            box = _primitive("box", tuple(2 * np.asarray(half)))
+            self._add(np.asarray(box.vertices) + np.asarray(centre), np.asarray(box.triangles), body)
         for link, link_from_shape, kind, dims in urdf_collision_shapes(str(scene.robot.urdf_path)):
             world_from_link = scene.world_from_link(link) if link in scene.link_index else np.eye(4)  # the root link is the world
             prim = _primitive(kind, dims)

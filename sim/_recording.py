@@ -48,8 +48,8 @@ def record_twin(path: str | Path, *, scene, result, trajectory_stride: int = 4) 
     rng = np.random.default_rng(cfg.seed)  # only for subsampling what is drawn
 
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    half = np.asarray(scene.TABLE_HALF_EXTENTS_M)
-    rec.log("world/table", rr.Boxes3D(centers=[scene.TABLE_CENTER_M], half_sizes=[half], colors=[[140, 115, 90]], fill_mode="solid"), static=True)
+    for name, centre, half, _ in scene.static_boxes:
+        rec.log(f"world/{name}", rr.Boxes3D(centers=[centre], half_sizes=[half], colors=[[140, 115, 90] if name == "table" else [120, 130, 145]], fill_mode="solid"), static=True)
     wt = scene.world_from_target
     rec.log("world/target", _transform(rr, wt), static=True)
     rec.log("world/target/mesh", rr.Mesh3D(vertex_positions=scene.mesh_vertices, triangle_indices=scene.mesh_triangles, albedo_factor=[215, 215, 230, 255]), static=True)

@@ -47,13 +47,22 @@ class TargetPlacement:
         return transform_from_rt(r, t)
 
 
+#: Background of the cell (world frame, metres): a wall behind the table and a tote beside the target.
+#: A real cell is not a bare table; the structure also gives KinectFusion's tracking all six degrees of freedom.
+BACKGROUND_BOXES = (
+    ("wall", (1.25, 0.0, 0.35), (0.02, 1.0, 0.35)),
+    ("tote", (0.62, 0.32, 0.07), (0.12, 0.09, 0.07)),
+    ("fixture", (0.58, -0.42, 0.09), (0.12, 0.03, 0.09)),
+)
+
+
 class Scene:
-    """A headless pybullet world (DIRECT) holding the table, the robot and the target."""
+    """A headless pybullet world (DIRECT) holding the table, the robot, the target and the cell's background."""
 
     TABLE_HALF_EXTENTS_M = (0.8, 0.8, 0.025)
     TABLE_CENTER_M = (0.4, 0.0, -0.025)
 
-    def __init__(self, robot: Robot, target: Target, placement: TargetPlacement = TargetPlacement()):
+    def __init__(self, robot: Robot, target: Target, placement: TargetPlacement = TargetPlacement(), *, background: bool = True):
         self.robot = robot
         self.target = target
         self.placement = placement
@@ -66,6 +75,17 @@ class Scene:
             basePosition=self.TABLE_CENTER_M,
             physicsClientId=cid,
         )
+        #: static boxes: (name, centre, half extents, body id), the table first
+        self.static_boxes = [("table", self.TABLE_CENTER_M, self.TABLE_HALF_EXTENTS_M, self.table_id)]
+        for name, centre, half in BACKGROUND_BOXES if background else ():
+            body = p.createMultiBody(
+                0,
+                p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid),
+                p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[0.5, 0.55, 0.6, 1], physicsClientId=cid),
+                basePosition=centre,
+                physicsClientId=cid,
+            )
+            self.static_boxes.append((name, centre, half, body))
         self.robot_id = p.loadURDF(str(robot.urdf_path), useFixedBase=True, physicsClientId=cid)
         self.joint_indices = []
         self.link_index: dict[str, int] = {}
@@ -115,7 +135,7 @@ class Scene:
         names = links if links is not None else [n for n in self.link_index if self._has_collision(n)]
         for name in names:
             d = max_distance_m
-            for other in (self.target_id, self.table_id):
+            for other in (self.target_id, *(b[3] for b in self.static_boxes)):
                 pts = p.getClosestPoints(self.robot_id, other, max_distance_m, linkIndexA=self.link_index[name], physicsClientId=self.client)
                 if pts:
                     d = min(d, min(pt[8] for pt in pts))

@@ -170,16 +170,32 @@ def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.rando
     f = intrinsics.fx_px
     b = model.baseline_m
     u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
-    if model.lateral_sigma_px > 0:
-        u = u + rng.standard_normal(u.shape) * model.lateral_sigma_px
-        v = v + rng.standard_normal(v.shape) * model.lateral_sigma_px
-    rays = np.stack([(u - intrinsics.cx_px) / f, (v - intrinsics.cy_px) / intrinsics.fy_px, np.ones_like(u)], axis=-1).reshape(-1, 3)
     pose = draw.pose_error if draw is not None else np.eye(4)
     # The apparent camera (pose error applied) looks into the nominal-frame world.
     nominal_from_apparent = np.linalg.inv(pose)
     origin = nominal_from_apparent[:3, 3]
-    dirs = rays @ nominal_from_apparent[:3, :3].T
-    t, normals, body = world.cast(np.broadcast_to(origin, dirs.shape), dirs)
+
+    def cast_pixels(uu: np.ndarray, vv: np.ndarray):
+        rays = np.stack([(uu - intrinsics.cx_px) / f, (vv - intrinsics.cy_px) / intrinsics.fy_px, np.ones_like(uu)], axis=-1).reshape(-1, 3)
+        dirs = rays @ nominal_from_apparent[:3, :3].T
+        return (dirs, *world.cast(np.broadcast_to(origin, dirs.shape), dirs))
+
+    dirs, t, normals, body = cast_pixels(u, v)
+    if model.lateral_sigma_px > 0:
+        # Lateral noise is where a depth edge is seen (Nguyen et al. measure it as the scatter of edge
+        # pixels): near a jump each pixel takes the depth along a ray jittered by lateral_sigma_px, so
+        # silhouettes are ragged. Smooth surfaces are averaged by the matching window instead.
+        z0 = np.where(np.isfinite(t), t, 0.0).reshape(h, w)
+        zmax = ndimage.maximum_filter(z0, size=3)
+        zmin = ndimage.minimum_filter(np.where(z0 > 0, z0, np.inf), size=3)
+        jump = (z0 > 0) & ((zmax - np.where(np.isfinite(zmin), zmin, 0.0)) > model.edge_jump_m)
+        band = ndimage.binary_dilation(jump, iterations=int(np.ceil(3 * model.lateral_sigma_px))) if jump.any() else jump
+        idx = np.nonzero(band.reshape(-1))[0]
+        if len(idx):
+            du = rng.standard_normal(len(idx)) * model.lateral_sigma_px
+            dv = rng.standard_normal(len(idx)) * model.lateral_sigma_px
+            d2, t2, n2, b2 = cast_pixels(u.reshape(-1)[idx] + du, v.reshape(-1)[idx] + dv)
+            dirs[idx], t[idx], normals[idx], body[idx] = d2, t2, n2, b2
     hit = np.isfinite(t)
     z = np.where(hit, t, 0.0)  # rays have unit z in the apparent frame: t is its depth
     points = origin + dirs * np.where(hit, t, 0.0)[:, None]
@@ -227,10 +243,13 @@ def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.rando
     edge_lost = np.zeros((h, w), bool)
     flying = np.zeros((h, w), bool)
     if model.edge_window_px > 0 and (model.edge_drop_prob > 0 or model.edge_flying_prob > 0):
-        filled = np.where(valid, ideal, np.max(ideal) + 1.0)
-        zmax = ndimage.maximum_filter(np.where(valid, ideal, 0.0), size=3)
+        # Jumps: depth discontinuities, and the borders of lit surface (shadows, no return). Grazing
+        # dropouts are a failure of the pattern, not an edge, so they do not spread.
+        lit = valid & ~shadow.reshape(h, w)
+        filled = np.where(lit, ideal, np.max(ideal) + 1.0)
+        zmax = ndimage.maximum_filter(np.where(lit, ideal, 0.0), size=3)
         zmin = ndimage.minimum_filter(filled, size=3)
-        jump = valid & ((zmax - zmin) > model.edge_jump_m) | (valid & ~ndimage.binary_erosion(valid, iterations=1, border_value=1))
+        jump = lit & (((zmax - zmin) > model.edge_jump_m) | ~ndimage.binary_erosion(lit, iterations=1, border_value=1))
         if jump.any():
             dist = ndimage.distance_transform_edt(~jump)
             near = valid & (dist <= model.edge_window_px)

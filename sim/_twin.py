@@ -111,7 +111,9 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
         t1 = time.perf_counter()
         q_capture = np.radians(config.capture_joints_deg)
         model = sensor_model(profile, noise=config.noise, correlated_errors=config.correlated_errors)
-        cap = capture(scene, profile, q_capture, rng=np.random.default_rng(sensor_ss), model=model, fusion=config.fusion, scan=config.scan,
+        # Fusion drift is an error source too: a noise-free run captures a single (perfect) frame.
+        fusion = config.fusion if config.noise else False
+        cap = capture(scene, profile, q_capture, rng=np.random.default_rng(sensor_ss), model=model, fusion=fusion, scan=config.scan,
                       progress=(lambda stage, i, n: step(f"{stage} frame {i}/{n}") if i == n else None) if progress else None)
         timings["capture_s"] = time.perf_counter() - t1
 

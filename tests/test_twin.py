@@ -196,3 +196,45 @@ def test_target_mesh_is_the_union_of_cubes():
     # every vertex of the target is a vertex of the mesh
     d = np.linalg.norm(target.vertices_target[:, None] - v[None], axis=2).min(axis=1)
     assert d.max() < 1e-12
+
+
+def test_kinect_scan_calibrates_within_its_correlated_error_budget():
+    """A KinectFusion scan with every error on: the vertex errors stay within what the model's correlated errors allow."""
+    result = run_twin(TwinConfig(camera="kinect360", seed=4))
+    cap = result.capture
+    assert cap.fusion is not None and cap.stats["frames"] == TwinConfig().scan.frames
+    s = cap.profile.sensor
+    z = float(np.mean(result.vertices_camera_true[:, 2]))
+    depth_per_px = z**2 / (cap.profile.intrinsics.fx_px * s.baseline_m)
+    # Per-capture errors: the disparity field (all terms, at most 1 in size over the target), the apparent pose
+    # error at the target's distance, and the fusion drift the scan reports.
+    sigma = np.sqrt(depth_per_px**2 * np.sum(np.square(s.distortion_sigma_px)) + (s.pose_sigma_rad * z) ** 2 + s.pose_sigma_m**2)
+    drift = cap.stats["drift_translation_mm_max"] * 1e-3
+    err = np.linalg.norm(result.calibration.vertices_camera - result.vertices_camera_true, axis=1)
+    assert np.sqrt(np.mean(err**2)) < K_SIGMA * sigma + drift
+    assert result.errors["target_mapping_error_max_mm"] * 1e-3 < K_SIGMA * sigma + drift + 1e-3
+
+
+def test_capture_command_writes_cloud_depth_and_truth(tmp_path, capsys):
+    import json
+
+    out = tmp_path / "c.ply"
+    depth = tmp_path / "d.png"
+    truth = tmp_path / "t.json"
+    assert main(["capture", "--camera", "kinect360", "--no-fusion", "--out", str(out), "--depth-out", str(depth), "--truth-out", str(truth), "--seed", "3"]) == 0
+    doc = json.loads(truth.read_text())
+    for key in ("base_from_camera", "vertices_camera_m", "intrinsics", "baseline_m"):
+        assert key in doc
+    assert set(doc["intrinsics"]) >= {"fx_px", "fy_px", "cx_px", "cy_px", "width_px", "height_px"}
+    assert np.array(doc["vertices_camera_m"]).shape == (15, 3)
+    intr = json.loads(depth.with_suffix(".json").read_text())
+    from calib._o3d import o3d
+
+    img = np.asarray(o3d.io.read_image(str(depth)))
+    assert img.dtype == np.uint16 and img.shape == (intr["height"], intr["width"])
+    cloud = calib.read_cloud(out)
+    # the PNG holds the same frame, in counts of depth_scale (0 = no data)
+    assert np.count_nonzero(img) == len(cloud)
+    assert abs(np.median(img[img > 0]) * intr["depth_scale"] - np.median(cloud[:, 2])) < intr["depth_scale"]
+    # refuses to overwrite without --force
+    assert main(["capture", "--camera", "kinect360", "--no-fusion", "--out", str(out)]) == 2
