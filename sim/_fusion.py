@@ -104,6 +104,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from calib import rotation_angle_rad
 from calib._o3d import o3d
 
 from ._camera import CameraIntrinsics
@@ -253,11 +254,7 @@ class FusionResult:
             raise ValueError(f"first_from_frame_true has shape {true.shape}; expected {estimated.shape} (one 4x4 pose per frame)")
         translation = np.linalg.norm(estimated[:, :3, 3] - true[:, :3, 3], axis=1)
         relative = np.einsum("fji,fjk->fik", estimated[:, :3, :3], true[:, :3, :3])
-        skew = np.stack(
-            [relative[:, 2, 1] - relative[:, 1, 2], relative[:, 0, 2] - relative[:, 2, 0], relative[:, 1, 0] - relative[:, 0, 1]], axis=1
-        )
-        # atan2 of |skew| and the trace: accurate for small angles, unlike arccos.
-        rotation = np.arctan2(np.linalg.norm(skew, axis=1) / 2.0, (np.trace(relative, axis1=1, axis2=2) - 1.0) / 2.0)
+        rotation = np.array([rotation_angle_rad(r) for r in relative])
         return {
             "translation_m": translation,
             "rotation_rad": rotation,

@@ -91,6 +91,8 @@ def _run_capture(args: argparse.Namespace) -> int:
         check_output(path, args.force, what)
     if args.frames < 1:
         raise CalibrationError(f"--frames must be at least 1, got {args.frames}")
+    if not args.voxel_mm > 0:
+        raise CalibrationError(f"--voxel-mm must be positive, got {args.voxel_mm}")
     profile = get_profile(args.camera)
     target = calib.load_target()
     q = np.radians(DEFAULT_CAPTURE_JOINTS_DEG)
@@ -100,7 +102,7 @@ def _run_capture(args: argparse.Namespace) -> int:
                 _progress(f"{stage}: {n} frames done")
 
         cap = capture(scene, profile, q, rng=np.random.default_rng(args.seed), fusion=False if args.no_fusion else None,
-                      scan=ScanOptions(frames=args.frames), progress=progress)
+                      scan=ScanOptions(frames=args.frames, voxel_m=args.voxel_mm * 1e-3), progress=progress)
         base_from_camera = calib.invert_transform(scene.world_from_base) @ cap.world_from_camera
         vertices_camera = calib.apply_transform(calib.invert_transform(cap.world_from_camera) @ scene.world_from_target, target.vertices_target)
     calib.write_cloud(args.out, cap.cloud_camera)
@@ -130,7 +132,7 @@ def _run_study(args: argparse.Namespace) -> int:
 
     if args.study == "camera-repeatability":
         out = Path(args.out)
-        res = camera_repeatability(args.camera, captures=args.captures, seed=args.seed, out_dir=out, scan=ScanOptions(frames=args.frames))
+        res = camera_repeatability(args.camera, captures=args.captures, seed=args.seed, out_dir=out, scan=ScanOptions(frames=args.frames, voxel_m=args.voxel_mm * 1e-3))
         s = res["summary"]
         lo, hi = s["paper_band_mm"]
         print(f"camera repeatability, {s['camera']}: {s['distances']} distances from {s['captures']} captures")
@@ -190,6 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
     cap.add_argument("--depth-out", help="16-bit depth PNG of the (first) raw frame; its intrinsics and depth scale go to the same name with .json")
     cap.add_argument("--frames", type=int, default=24, help="frames of a KinectFusion scan (default 24)")
     cap.add_argument("--no-fusion", action="store_true", help="a single raw frame, for the Kinect too")
+    cap.add_argument("--voxel-mm", type=float, default=2.0, help="TSDF voxel size of the KinectFusion scan (default 2 mm)")
     cap.add_argument("--seed", type=int, default=0)
     cap.add_argument("--truth-out", help="JSON with the ground truth: base_from_camera (mm), vertices_camera_m, intrinsics, baseline_m")
     cap.add_argument("--force", action="store_true", help="replace existing output files")
@@ -201,6 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--camera", choices=sorted(PROFILES), required=True)
     rep.add_argument("--captures", type=int, default=7)
     rep.add_argument("--frames", type=int, default=24, help="frames per KinectFusion scan (Kinect)")
+    rep.add_argument("--voxel-mm", type=float, default=2.0, help="TSDF voxel size of the KinectFusion scans (default 2 mm)")
     rep.add_argument("--seed", type=int, default=0)
     rep.add_argument("--out", default="cubecal-study", help="output folder (default ./cubecal-study)")
     rep.set_defaults(func=_run_study)
