@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -15,6 +15,8 @@ from ._target import Target
 
 __all__ = ["FacePlane", "Calibration", "calibrate", "locate_vertices", "report_dict"]
 
+#: At most this many target-sized clusters are tried, largest first.
+MAX_CLUSTERS_TRIED = 4
 #: A measured face must have this share of its inliers on the target's face patch (under the fitted pose).
 MIN_ON_PATCH_FRACTION = 0.7
 
@@ -157,18 +159,16 @@ def locate_vertices(
         raise InputError(f"cloud has {len(cloud)} points; a capture of the target needs at least 1000")
     # Clutter of the target's size may stand in the cloud: try the target-sized clusters, largest first,
     # until one's planes match the target's geometry.
-    from dataclasses import replace
-
-    for rank in range(4):
+    rank = 0
+    while True:
         planes, info = detect_planes(cloud, target_size_m=target.size_m(), rng=rng, options=replace(detection, cluster_rank=rank))
         try:
             labelling = label_planes(planes, target)
-        except PlaneDetectionError:
-            if rank + 1 >= info.get("clusters_of_target_size", 0):
-                raise
-            continue
-        if int(np.sum(labelling.face_of_plane >= 0)) >= 3:
             break
+        except PlaneDetectionError:
+            rank += 1
+            if rank >= min(info.get("clusters_of_target_size", 0), MAX_CLUSTERS_TRIED):
+                raise
     faces = _face_planes(cloud, planes, labelling, target, edge_guard_m=2.0 * info["threshold_m"])
     vertices = np.full((target.n_vertices, 3), np.nan)
     conditions = np.full(target.n_vertices, np.nan)

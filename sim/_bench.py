@@ -50,6 +50,17 @@ def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
             dt = (time.perf_counter() - t0) / repeats
             rows.append(_emit(f"sensor_{short}_fps", 1.0 / dt, "frames/s", pixels=profile.intrinsics.width_px * profile.intrinsics.height_px))
         kinect = PROFILES["kinect360"]
+        if not only or "render" in only:
+            from ._camera import render_depth
+            from ._raycast import render_depth_o3d
+
+            px = kinect.intrinsics.width_px * kinect.intrinsics.height_px
+            t0 = time.perf_counter()
+            render_depth(scene.client, world_from_camera, kinect.intrinsics, max_range_m=kinect.max_range_m)
+            rows.append(_emit("render_pybullet_rays_per_s", px / (time.perf_counter() - t0), "rays/s", pixels=px))
+            t0 = time.perf_counter()
+            render_depth_o3d(scene, invert_transform(world_from_camera), kinect.intrinsics, max_range_m=kinect.max_range_m)
+            rows.append(_emit("render_open3d_rays_per_s", px / (time.perf_counter() - t0), "rays/s", pixels=px))
         if not only or "fusion" in only:
             cap = capture(scene, kinect, q, rng=np.random.default_rng(1), scan=ScanOptions(frames=12))
             rows.append(_emit("fusion_kinect_s_per_frame", cap.stats["fusion_s_per_frame"], "s", frames=12, voxel_mm=cap.stats["voxel_mm"]))

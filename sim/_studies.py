@@ -23,7 +23,7 @@ from ._camera import get_profile
 from ._capture import ScanOptions, capture
 from ._scene import Scene, TargetPlacement
 
-__all__ = ["PAPER_REPEATABILITY_BANDS_MM", "camera_repeatability", "plot_repeatability"]
+__all__ = ["PAPER_REPEATABILITY_BANDS_MM", "camera_repeatability", "max_chi_share", "plot_repeatability"]
 
 #: The paper's figure 7: where most of the pairwise distances lie (mm).
 PAPER_REPEATABILITY_BANDS_MM = {"zivid-one-plus-m": (0.1, 0.2), "kinect360": (1.8, 2.0)}
@@ -88,6 +88,7 @@ def camera_repeatability(
         "p90_mm": float(np.nanpercentile(dist, 90)),
         "paper_band_mm": [lo, hi],
         "share_in_paper_band": float(np.mean((dist >= lo) & (dist <= hi))),
+        "gaussian_max_share_in_band": max_chi_share(lo, hi) if np.isfinite(lo) else None,
         "paper_share": PAPER_REPEATABILITY_SHARES.get(camera),
         "undetermined_vertices": int(np.isnan(vertices[..., 0]).sum()),
     }
@@ -97,6 +98,24 @@ def camera_repeatability(
         _write_csv(out / "camera_repeatability.csv", ["vertex", "capture_a", "capture_b", "distance_mm"], rows)
         plot_repeatability({camera: dist}, out / "camera_repeatability.png")
     return {"summary": summary, "distances_mm": dist, "vertices_camera": vertices, "rows": rows}
+
+
+def max_chi_share(lo_mm: float, hi_mm: float, dof: int = 3) -> float:
+    """Largest share of distances in [lo, hi] that Gaussian per-capture errors can give.
+
+    The distance between two independent isotropic 3D Gaussian errors follows a chi distribution with
+    3 degrees of freedom (fewer if the errors are confined to a plane or a line). Its shape is fixed,
+    so only its scale can be tuned: this is the best share over all scales.
+    """
+    from scipy.optimize import minimize_scalar
+    from scipy.stats import chi
+
+    def neg(log_scale: float) -> float:
+        d = chi(dof, scale=np.exp(log_scale))
+        return -(d.cdf(hi_mm) - d.cdf(lo_mm))
+
+    res = minimize_scalar(neg, bounds=(np.log(lo_mm / 10), np.log(hi_mm * 10)), method="bounded")
+    return float(-res.fun)
 
 
 def _write_csv(path: Path, header: list[str], rows: list[tuple]) -> None:

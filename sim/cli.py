@@ -137,7 +137,8 @@ def _run_study(args: argparse.Namespace) -> int:
         lo, hi = s["paper_band_mm"]
         print(f"camera repeatability, {s['camera']}: {s['distances']} distances from {s['captures']} captures")
         print(f"  median {s['median_mm']:.4f} mm, mean {s['mean_mm']:.4f} mm, 10-90 % {s['p10_mm']:.4f}-{s['p90_mm']:.4f} mm")
-        print(f"  share in the paper's band {lo}-{hi} mm: {s['share_in_paper_band']:.0%} (paper: about {s['paper_share']:.0%})")
+        print(f"  share in the paper's band {lo}-{hi} mm: {s['share_in_paper_band']:.0%} (paper: about {s['paper_share']:.0%}; "
+              f"the most any Gaussian per-capture error can give: {s['gaussian_max_share_in_band']:.1%})")
         print(f"  wrote {out / 'camera_repeatability.csv'} and {out / 'camera_repeatability.png'}")
         return 0
     raise CalibrationError(f"unknown study {args.study!r}")
@@ -210,7 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.set_defaults(func=_run_study)
     bench = sub.add_parser("bench", help="benchmarks: print one JSON line per figure", description="Sensor-model frame rates, fusion time per frame, vertex location time. Figures are printed, never asserted.")
     bench.add_argument("--repeats", type=int, default=3)
-    bench.add_argument("--only", help="comma list of groups: sensor, fusion, calibrate")
+    bench.add_argument("--only", help="comma list of groups: sensor, render, fusion, calibrate")
     bench.set_defaults(func=_run_bench)
     tgt = sub.add_parser("target", help="describe the calibration target and draw it with its numbered vertices",
                          description="Print the target's vertices (touch order) and faces; with --figure, write a PNG of the piece with numbered vertices.")
