@@ -6,7 +6,7 @@ y down, z forward; ``base`` is the robot's base (FANUC world) frame. Inside,
 everything is in metres; files state their units.
 """
 
-from ._calibrate import Calibration, FacePlane, calibrate, locate_vertices, report_dict
+from ._calibrate import Calibration, FacePlane, calibrate, calibrate_located, locate_vertices, report_dict
 from ._errors import CalibrationError, DegenerateGeometryError, InputError, PlaneDetectionError
 from ._geometry import (
     apply_transform,
@@ -23,7 +23,7 @@ from ._planes import DetectedPlane, PlaneDetectionOptions, detect_planes
 from ._target import Cube, Target, default_target_path, load_target
 
 __all__ = [
-    "Calibration", "FacePlane", "calibrate", "locate_vertices", "report_dict",
+    "Calibration", "FacePlane", "calibrate", "calibrate_located", "locate_vertices", "report_dict",
     "CalibrationError", "DegenerateGeometryError", "InputError", "PlaneDetectionError",
     "apply_transform", "fit_plane", "intersect_planes", "invert_transform", "rigid_transform_kabsch",
     "rotation_angle_rad", "transform_from_rt",

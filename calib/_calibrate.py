@@ -13,7 +13,7 @@ from ._labelling import FaceLabelling, label_planes, pose_from_faces
 from ._planes import DetectedPlane, PlaneDetectionOptions, detect_planes, refit_planes
 from ._target import Target
 
-__all__ = ["FacePlane", "Calibration", "calibrate", "locate_vertices", "report_dict"]
+__all__ = ["FacePlane", "Calibration", "calibrate", "calibrate_located", "locate_vertices", "report_dict"]
 
 #: At most this many target-sized clusters are tried, largest first.
 MAX_CLUSTERS_TRIED = 4
@@ -223,12 +223,29 @@ def calibrate(
     InputError, PlaneDetectionError, DegenerateGeometryError
     """
     t0 = time.perf_counter()
+    _check_touched(touched_base, target)
+    located = locate_vertices(cloud_camera, target=target, rng=rng, detection=detection)
+    cal = calibrate_located(touched_base, located, target=target)
+    t1 = time.perf_counter()
+    cal.timings_s.update({"planes_and_vertices": t1 - t0 - cal.timings_s["kabsch"], "total": t1 - t0})
+    return cal
+
+
+def _check_touched(touched_base: np.ndarray, target: Target) -> np.ndarray:
     touched = np.asarray(touched_base, float)
     if touched.ndim != 2 or touched.shape[1] != 3:
         raise InputError(f"touched points must have shape (N, 3), got {touched.shape}")
     if len(touched) != target.n_vertices:
         raise InputError(f"points file has {len(touched)} rows; the target {target.name!r} needs {target.n_vertices}, one per vertex in touch order")
-    located = locate_vertices(cloud_camera, target=target, rng=rng, detection=detection)
+    return touched
+
+
+def calibrate_located(touched_base: np.ndarray, located: dict, *, target: Target) -> Calibration:
+    """Step 4 of the method on vertices already located (``locate_vertices``'s result): Kabsch.
+
+    The same cloud can then be calibrated against several sets of touches without locating its vertices again.
+    """
+    touched = _check_touched(touched_base, target)
     t1 = time.perf_counter()
     vertices = located["vertices_camera"]
     if located["detection_info"]["vertices_missing"]:
@@ -243,7 +260,7 @@ def calibrate(
         base_from_camera=base_from_camera, vertex_ids=target.vertex_ids.copy(), vertices_camera=vertices, touched_base=touched,
         residuals_m=residuals, vertex_conditions=located["conditions"], vertex_derived=located["derived"],
         faces=tuple(f for f in located["faces"] if f is not None), planes=located["planes"], labelling=located["labelling"],
-        detection_info=located["detection_info"], timings_s={"planes_and_vertices": t1 - t0, "kabsch": t2 - t1, "total": t2 - t0},
+        detection_info=located["detection_info"], timings_s={"kabsch": t2 - t1},
     )
 
 

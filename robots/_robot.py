@@ -162,6 +162,57 @@ class Robot:
     def __repr__(self) -> str:
         return f"Robot(name={self.name!r}, urdf_path={str(self.urdf_path)!r})"
 
+    def perturbed(
+        self,
+        *,
+        joint_origin_offsets_m: ArrayLike | None = None,
+        joint_zero_offsets_rad: ArrayLike | None = None,
+        frame_offsets_m: dict[str, ArrayLike] | None = None,
+    ) -> "Robot":
+        """A copy whose kinematic parameters deviate from the nominal ones, as a real arm's do.
+
+        Parameters
+        ----------
+        joint_origin_offsets_m : (6, 3) float array, metres, optional
+            Added to each joint's origin (its URDF ``<origin xyz>``), in the parent link's frame:
+            errors of the link lengths and offsets.
+        joint_zero_offsets_rad : (6,) float array, radians, optional
+            Zero offsets: the physical joint stands at ``q + offset`` when the encoders read ``q``.
+        frame_offsets_m : {frame name: (3,) metres}, optional
+            Shifts a fixed frame (a ``tcp``, ``camera_optical``...) along its own axes.
+
+        The copy keeps the name, limits and frame names; only its ``model`` differs.
+        """
+        other = object.__new__(Robot)
+        other.__dict__.update(self.__dict__)
+        model = pin.Model(self.model)
+        if joint_origin_offsets_m is not None:
+            d = np.asarray(joint_origin_offsets_m, float)
+            if d.shape != (N_JOINTS, 3):
+                raise ValueError(f"joint_origin_offsets_m must have shape ({N_JOINTS}, 3); got {d.shape}")
+            for j in range(N_JOINTS):
+                placement = model.jointPlacements[j + 1]
+                placement.translation = placement.translation + d[j]
+                model.jointPlacements[j + 1] = placement
+        if joint_zero_offsets_rad is not None:
+            dq = np.asarray(joint_zero_offsets_rad, float)
+            if dq.shape != (N_JOINTS,):
+                raise ValueError(f"joint_zero_offsets_rad must have shape ({N_JOINTS},); got {dq.shape}")
+            for j in range(N_JOINTS):
+                joint = model.joints[j + 1]
+                jdata = joint.createData()
+                joint.calc(jdata, np.zeros(model.nq))
+                axis = np.asarray(jdata.S).reshape(6, -1)[3:, 0]  # motion subspace: the rotation axis, own frame
+                model.jointPlacements[j + 1] = model.jointPlacements[j + 1] * pin.SE3(pin.exp3(axis * dq[j]), np.zeros(3))
+        for name, offset in (frame_offsets_m or {}).items():
+            frame_id = self._frame_id(name)
+            placement = model.frames[frame_id].placement
+            placement.translation = placement.translation + placement.rotation @ np.asarray(offset, float)
+            model.frames[frame_id].placement = placement
+        other.model = model
+        other._data = model.createData()
+        return other
+
     # ------------------------------------------------------------------ checks
 
     def _check_q(self, q_rad: ArrayLike, *, name: str = "q_rad") -> NDArray[np.float64]:

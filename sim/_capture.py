@@ -43,6 +43,7 @@ class Capture:
     depth_m : (H,W) the first (or only) raw frame, 0 = no data
     fusion : a ``FusionResult`` for a scan, else None
     first_from_frame_true : (F,4,4) true poses of a scan's frames in frame 0 (for the drift report only)
+    oracle_cloud_camera : for error studies only, the scan fused at its true poses
     """
 
     profile: CameraProfile
@@ -55,6 +56,7 @@ class Capture:
     fusion: object | None = None
     first_from_frame_true: np.ndarray | None = None
     stats: dict = field(default_factory=dict)
+    oracle_cloud_camera: np.ndarray | None = None  # tracking="both": the same frames fused at the true poses
 
 
 def scan_joints(q_capture_rad: np.ndarray, options: ScanOptions) -> np.ndarray:
@@ -79,13 +81,21 @@ def capture(
     fusion: bool | None = None,
     scan: ScanOptions = ScanOptions(),
     progress=None,
+    tracking: str = "icp",
 ) -> Capture:
     """Capture the target at the capture pose: a single shot, or (Kinect) a fused scan.
 
     ``fusion=None`` follows the profile (Kinect: scan; Zivid: single shot).
     Ground truth is not used anywhere in the measurement; the true frame poses
     are only kept to report the fusion's drift afterwards.
+
+    ``tracking`` (scans only): ``"icp"``, KinectFusion's own tracking (always, outside error studies);
+    ``"true"``, integrate at the true poses; ``"both"``, the ICP result with the same frames fused
+    at the true poses as well (``stats`` and ``oracle_cloud_camera``), so that an error budget can
+    isolate the tracking drift.
     """
+    if tracking not in ("icp", "true", "both"):
+        raise ValueError(f"tracking must be 'icp', 'true' or 'both', got {tracking!r}")
     model = model or profile.sensor
     use_fusion = profile.fusion if fusion is None else fusion
     draw = draw_capture(model, rng)
@@ -96,7 +106,7 @@ def capture(
         cloud, _ = cloud_from_depth(frame.depth_m, profile.intrinsics)
         return Capture(profile, frame.depth_m, frame.body, cloud, world_from_camera, frame, stats=dict(frame.stats))
 
-    from ._fusion import FusionOptions, fuse_depth_frames
+    from ._fusion import FusionOptions, fuse_at_known_poses, fuse_depth_frames
 
     joints = scan_joints(q_capture_rad, scan)
     depths, poses, frames = [], [], []
@@ -110,11 +120,16 @@ def capture(
         if progress is not None:
             progress("render", i + 1, len(joints))
     scene.set_joints(q_capture_rad)
-    fused = fuse_depth_frames(
-        depths, profile.intrinsics, options=FusionOptions(voxel_m=scan.voxel_m, depth_max_m=min(model.max_range_m, scan.depth_max_m), depth_outlier_trunc_m=scan.icp_max_pair_m),
-        progress=(lambda i, n: progress("fuse", i, n)) if progress is not None else None,
-    )
     first_from_frame_true = np.array(poses)
+    fusion_options = FusionOptions(voxel_m=scan.voxel_m, depth_max_m=min(model.max_range_m, scan.depth_max_m), depth_outlier_trunc_m=scan.icp_max_pair_m)
+    if tracking == "true":
+        fused = fuse_at_known_poses(depths, profile.intrinsics, first_from_frame_true, options=fusion_options)
+    else:
+        fused = fuse_depth_frames(depths, profile.intrinsics, options=fusion_options,
+                                  progress=(lambda i, n: progress("fuse", i, n)) if progress is not None else None)
+    oracle = None
+    if tracking == "both":
+        oracle = np.asarray(fuse_at_known_poses(depths, profile.intrinsics, first_from_frame_true, options=fusion_options).points_camera, float)
     drift = fused.drift(first_from_frame_true)
     stats = {
         "frames": scan.frames,
@@ -126,4 +141,4 @@ def capture(
         "fused_points": int(len(fused.points_camera)),
     }
     return Capture(profile, frames[0].depth_m, frames[0].body, np.asarray(fused.points_camera, float), world_from_camera, frames[0],
-                   np.asarray(fused.normals_camera, float), fused, first_from_frame_true, stats)
+                   np.asarray(fused.normals_camera, float), fused, first_from_frame_true, stats, oracle)

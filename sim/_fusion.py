@@ -109,7 +109,7 @@ from calib._o3d import o3d
 
 from ._camera import CameraIntrinsics
 
-__all__ = ["FusionOptions", "FusionResult", "FusionError", "TrackingLostError", "fuse_depth_frames"]
+__all__ = ["FusionOptions", "FusionResult", "FusionError", "TrackingLostError", "fuse_depth_frames", "fuse_at_known_poses"]
 
 _O3C = o3d.core
 
@@ -745,6 +745,28 @@ def fuse_depth_frames(
     min(i, 3) times; the surface is extracted from the voxels observed at least min(F, 3)
     times. The grid's allocation is included in the timings.
     """
+    return _fuse(depth_frames_m, intrinsics, options=options, progress=progress, known_first_from_frame=None)
+
+
+def fuse_at_known_poses(
+    depth_frames_m: Sequence[np.ndarray],
+    intrinsics: CameraIntrinsics,
+    first_from_frame: np.ndarray,
+    *,
+    options: FusionOptions = FusionOptions(),
+) -> FusionResult:
+    """Integrate the frames at given poses, without tracking.
+
+    Only for error studies that separate KinectFusion's tracking drift from the sensor's noise:
+    the twin knows the true poses, a real scan never does. ``first_from_frame`` is (F, 4, 4).
+    """
+    poses = np.asarray(first_from_frame, float)
+    if poses.shape != (len(depth_frames_m), 4, 4):
+        raise ValueError(f"first_from_frame must have shape ({len(depth_frames_m)}, 4, 4); got {poses.shape}")
+    return _fuse(depth_frames_m, intrinsics, options=options, progress=None, known_first_from_frame=poses)
+
+
+def _fuse(depth_frames_m, intrinsics, *, options, progress, known_first_from_frame) -> FusionResult:
     frames = list(depth_frames_m)
     if not frames:
         raise ValueError("depth_frames_m is empty; need at least one (H, W) depth frame")
@@ -779,7 +801,9 @@ def fuse_depth_frames(
             depth = _despeckle(depth, options.despeckle_m)
         if not np.any(depth > 0):
             raise FusionError(f"depth frame {i} has no valid depth in [{_DEPTH_MIN_M}, {options.depth_max_m}] m")
-        if i > 0:
+        if i > 0 and known_first_from_frame is not None:
+            first_from_frame[i] = np.asarray(known_first_from_frame[i], float)
+        elif i > 0:
             t0 = time.perf_counter()
             model_vertices, model_normals = _ray_cast_model(
                 grid, first_from_frame[i - 1], intrinsics, rays, options=options, weight_threshold=min(float(i), _WEIGHT_THRESHOLD)

@@ -115,6 +115,11 @@ class Scene:
         )
         self.world_from_base = robot.fk(np.zeros(len(robot.joint_names)), "base", reference="base_link")
 
+    @property
+    def table_top_z_m(self) -> float:
+        """Height of the table top in the world frame."""
+        return float(self.TABLE_CENTER_M[2] + self.TABLE_HALF_EXTENTS_M[2])
+
     # -- robot state -----------------------------------------------------------------
     def set_joints(self, q_rad: np.ndarray) -> None:
         for j, a in zip(self.joint_indices, q_rad):

@@ -100,6 +100,12 @@ class StructuredLightModel:
         return replace(self, distortion_sigma_px=tuple(0.0 for _ in self.distortion_sigma_px), pose_sigma_rad=0.0, pose_sigma_m=0.0,
                        scale_sigma=0.0, planarity_sigma_m=0.0, frame_distortion_sigma_px=0.0)
 
+    def correlated_only(self) -> "StructuredLightModel":
+        """Only the errors correlated across a capture (stage 5), on the noise-free geometry."""
+        quiet = self.without_noise()
+        return replace(quiet, distortion_sigma_px=self.distortion_sigma_px, pose_sigma_rad=self.pose_sigma_rad, pose_sigma_m=self.pose_sigma_m,
+                       scale_sigma=self.scale_sigma, planarity_sigma_m=self.planarity_sigma_m, frame_distortion_sigma_px=self.frame_distortion_sigma_px)
+
     def describe(self) -> dict:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
 

@@ -1,9 +1,16 @@
 """The paper's error studies, run on the twin.
 
-camera repeatability (paper, figure 7): 7 captures in a row without moving the
-robot or the piece; for each vertex, the distance between its positions in
-every pair of captures (21 pairs x 15 vertices = 315 distances). This is
-camera (and fusion) error alone.
+- camera repeatability (paper, figure 7): 7 captures in a row without moving
+  the robot or the piece; for each vertex, the distance between its positions
+  in every pair of captures (21 pairs x 15 vertices = 315 distances). This is
+  camera (and fusion) error alone.
+- robot repeatability (figure 9): 15 points taught once, the program replayed
+  10 times; per point the distances between every pair of replays (45 x 15 = 675).
+- calibration error (figure 8): the full method with manual touches; per point
+  the distance between the touched point and the camera's point mapped to base.
+
+The camera comparison and the error budget build on these (``sim._compare``,
+``sim._budget``).
 """
 
 from __future__ import annotations
@@ -23,17 +30,18 @@ from ._camera import get_profile
 from ._capture import ScanOptions, capture
 from ._scene import Scene, TargetPlacement
 
-__all__ = ["PAPER_REPEATABILITY_BANDS_MM", "camera_repeatability", "max_chi_share", "plot_repeatability"]
+__all__ = ["PAPER_REPEATABILITY_BANDS_MM", "camera_repeatability", "max_chi_share", "plot_repeatability", "robot_repeatability",
+           "calibration_error", "teach_program"]
 
 #: The paper's figure 7: where most of the pairwise distances lie (mm).
 PAPER_REPEATABILITY_BANDS_MM = {"zivid-one-plus-m": (0.1, 0.2), "kinect360": (1.8, 2.0)}
 PAPER_REPEATABILITY_SHARES = {"zivid-one-plus-m": 0.80, "kinect360": 0.60}
 
 
-def _progress_bar(total: int, desc: str):
+def _progress_bar(total: int, desc: str, unit: str = "capture"):
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, unit="capture", leave=True, dynamic_ncols=True)
+    return tqdm(total=total, desc=desc, unit=unit, leave=True, dynamic_ncols=True)
 
 
 def camera_repeatability(
@@ -160,3 +168,173 @@ def plot_repeatability(distances_mm: dict[str, np.ndarray], path: str | Path) ->
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+# ----------------------------------------------------------------------------- robot repeatability (figure 9)
+
+#: The paper's measured mean all-vs-all distance of the LR Mate (mm), and FANUC's specification (+- mm).
+PAPER_ROBOT_REPEATABILITY_MEAN_MM = 0.006
+FANUC_REPEATABILITY_SPEC_MM = 0.02
+
+
+def teach_program(scene: Scene, robot_errors, streams: dict) -> tuple:
+    """Run the touching program on the scene's arm and touch with the error model: (program, arm, touches)."""
+    from ._robot_errors import make_arm, touch_with_errors
+    from ._touch import touch_vertices
+
+    robot = scene.robot
+    scene.set_joints(robot.ready_rad)
+    program = touch_vertices(scene, q_start_rad=np.asarray(robot.ready_rad))
+    arm = make_arm(robot, robot_errors, streams)
+    touches = touch_with_errors(arm, program.joints_rad, program.true_touch_base, robot_errors, streams)
+    return program, arm, touches
+
+
+def robot_repeatability(*, repetitions: int = 10, seed: int = 0, out_dir: str | Path | None = None, robot_errors=None,
+                        show_progress: bool = True) -> dict:
+    """The paper's figure 9: 15 points taught once, the program replayed ``repetitions`` times.
+
+    For each point, the distance between the physical tip positions of every pair of
+    repetitions (45 pairs for 10 repetitions, 675 distances in all), as a laser tracker
+    would measure them. Writes ``robot_repeatability.csv`` (vertex, repetition_a,
+    repetition_b, distance_mm) and ``robot_repeatability.png``.
+    """
+    from ._robot_errors import RobotErrorModel, replay_taught_points, robot_streams
+
+    if repetitions < 2:
+        raise ValueError(f"--repetitions must be at least 2, got {repetitions}")
+    model = robot_errors or RobotErrorModel()
+    teach_ss, replay_ss = np.random.SeedSequence(seed).spawn(2)
+    target = calib.load_target()
+    robot = load_robot("lrmate200id")
+    with Scene(robot, target, TargetPlacement()) as scene:
+        _, arm, touches = teach_program(scene, model, robot_streams(teach_ss))
+    rng = np.random.default_rng(replay_ss)
+    bar = _progress_bar(repetitions, "replays", unit="replay") if show_progress else None
+    tips = []
+    for _ in range(repetitions):
+        tips.append(replay_taught_points(arm, touches.joints_rad, 1, model, rng)[0])
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    tips = np.array(tips)  # (R, V, 3) metres
+    rows = []
+    for k, vid in enumerate(target.vertex_ids):
+        for a, b in itertools.combinations(range(repetitions), 2):
+            rows.append((int(vid), a + 1, b + 1, float(np.linalg.norm(tips[a, k] - tips[b, k]) * 1e3)))
+    dist = np.array([r[3] for r in rows])
+    summary = {
+        "repetitions": repetitions,
+        "distances": len(rows),
+        "mean_mm": float(dist.mean()),
+        "median_mm": float(np.median(dist)),
+        "max_mm": float(dist.max()),
+        "paper_mean_mm": PAPER_ROBOT_REPEATABILITY_MEAN_MM,
+        "fanuc_spec_mm": FANUC_REPEATABILITY_SPEC_MM,
+        "repeatability_sigma_mm": model.repeatability_sigma_mm,
+    }
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        _write_csv(out / "robot_repeatability.csv", ["vertex", "repetition_a", "repetition_b", "distance_mm"], rows)
+        plot_robot_repeatability(rows, summary, out / "robot_repeatability.png")
+    return {"summary": summary, "distances_mm": dist, "tips_base": tips, "rows": rows}
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_robot_repeatability(rows: list[tuple], summary: dict, path: str | Path) -> None:
+    """Per-point box plot of the pairwise distances, with each distance as a dot (figure 9)."""
+    plt = _plt()
+    vids = sorted({r[0] for r in rows})
+    data = [[r[3] for r in rows if r[0] == v] for v in vids]
+    fig, ax = plt.subplots(figsize=(9, 4.2), dpi=120)
+    ax.boxplot(data, positions=range(len(vids)), widths=0.6, showfliers=False)
+    rng = np.random.default_rng(0)  # jitter of the dots only
+    for i, d in enumerate(data):
+        ax.plot(i + rng.uniform(-0.18, 0.18, len(d)), d, ".", color="#3a78b5", alpha=0.5, ms=3)
+    ax.axhline(summary["mean_mm"], color="k", ls="--", lw=1, label=f"mean {summary['mean_mm']:.4f} mm (paper {summary['paper_mean_mm']} mm)")
+    ax.set_xticks(range(len(vids)), [str(v) for v in vids])
+    ax.set_xlabel("vertex")
+    ax.set_ylabel("distance between repetitions (mm)")
+    ax.set_title(f"robot repeatability: {summary['repetitions']} replays, {summary['distances']} distances")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+# ----------------------------------------------------------------------------- calibration error (figure 8)
+
+
+def calibration_error(camera: str, *, seed: int = 0, out_dir: str | Path | None = None, robot_errors=None, scan: ScanOptions = ScanOptions(),
+                      progress=None) -> dict:
+    """The paper's figure 8: the full method with manual touches, then each touched point against the
+    camera-estimated point mapped to base. Also the ground-truth error of the transform.
+
+    Writes ``calibration_error.csv`` (vertex, error_mm, error_x_mm, error_y_mm, error_z_mm; the error is
+    touched - mapped, base frame) and ``calibration_error.png``.
+    """
+    from ._robot_errors import RobotErrorModel
+    from ._twin import TwinConfig, run_twin
+
+    result = run_twin(TwinConfig(camera=camera, seed=seed, robot_errors=robot_errors or RobotErrorModel(), scan=scan), progress=progress)
+    cal = result.calibration
+    res_mm = cal.residuals_m * 1e3
+    norms = np.linalg.norm(res_mm, axis=1)
+    rows = [(int(v), float(n), float(x), float(y), float(z)) for v, n, (x, y, z) in zip(cal.vertex_ids, norms, res_mm)]
+    e = result.errors
+    summary = {
+        "camera": camera,
+        "seed": seed,
+        "points": len(rows),
+        "mean_mm": float(norms.mean()),
+        "max_mm": float(norms.max()),
+        "rms_mm": float(np.sqrt(np.mean(norms**2))),
+        "rotation_error_deg": e["rotation_error_deg"],
+        "translation_error_mm": e["translation_error_mm"],
+        "work_volume_mapping_error_rms_mm": e["work_volume_mapping_error_rms_mm"],
+        "work_volume_mapping_error_max_mm": e["work_volume_mapping_error_max_mm"],
+    }
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        _write_csv(out / "calibration_error.csv", ["vertex", "error_mm", "error_x_mm", "error_y_mm", "error_z_mm"], rows)
+        plot_calibration_error({camera: rows}, out / "calibration_error.png")
+    return {"summary": summary, "rows": rows, "touched_base": cal.touched_base, "result": result}
+
+
+def plot_calibration_error(rows_by_camera: dict[str, list[tuple]], path: str | Path, ax=None) -> None:
+    """Per-point calibration error (bars) and its x, y, z components (markers), per camera."""
+    plt = _plt()
+    own = ax is None
+    if own:
+        fig, ax = plt.subplots(figsize=(9, 4.2), dpi=120)
+    n = len(rows_by_camera)
+    width = 0.8 / n
+    colors = ["#3a78b5", "#d9822b", "#4a9a5b"]
+    for i, (camera, rows) in enumerate(rows_by_camera.items()):
+        vids = np.array([r[0] for r in rows])
+        err = np.array([r[1] for r in rows])
+        x = np.arange(len(vids)) + (i - (n - 1) / 2) * width
+        ax.bar(x, err, width=width, color=colors[i % 3], alpha=0.8, label=f"{camera}: mean {err.mean():.3f} mm, max {err.max():.3f} mm")
+        comps = np.abs(np.array([r[2:] for r in rows]))
+        for c, m in zip(range(3), ("x", "+", "1")):
+            ax.plot(x, comps[:, c], m, color="k", ms=4, alpha=0.7, label=f"|{'xyz'[c]}| component" if i == 0 else None)
+    ax.set_xticks(np.arange(len(vids)), [str(v) for v in vids])
+    ax.set_xlabel("vertex")
+    ax.set_ylabel("touched - mapped camera point (mm)")
+    ax.set_title("calibration error per point")
+    ax.legend(fontsize=8)
+    if own:
+        fig.tight_layout()
+        fig.savefig(path)
+        plt.close(fig)

@@ -8,11 +8,9 @@ the previous one, and every waypoint is checked with pybullet's closest-point
 queries: only the tip link may come within the contact distance of the piece
 or the table.
 
-Error sources (each an independent draw from the seeded generator):
-- touch positioning (``touch_sigma_m``): where the operator leaves the tip,
-  an isotropic 3D Gaussian offset from the true corner;
-- robot repeatability (``repeatability_sigma_m``): the reported TCP differs
-  from the physical tip by an isotropic 3D Gaussian.
+The program touches the true corners with the nominal arm; the errors of a
+real touch (operator, repeatability, absolute accuracy, TCP) are applied to its
+joints by ``sim._robot_errors.touch_with_errors``.
 """
 
 from __future__ import annotations
@@ -38,8 +36,6 @@ class TouchError(RuntimeError):
 
 @dataclass(frozen=True)
 class TouchOptions:
-    touch_sigma_m: float = 0.0
-    repeatability_sigma_m: float = 0.0
     pre_touch_m: float = 0.05
     step_m: float = 2.5e-3
     hover_above_m: float = 0.08
@@ -47,7 +43,7 @@ class TouchOptions:
 
 @dataclass(frozen=True, eq=False)
 class TouchResult:
-    """touched_base : (V,3) metres, TCP as reported, robot base frame.
+    """touched_base : (V,3) metres, TCP as reported, robot base frame (the program's own: exactly the corners).
     true_touch_base : (V,3) where the tip physically was.
     joints_rad : (V,6) joints at each touch (URDF convention).
     trajectory : list of (q_rad (6,), label) for the whole program.
@@ -78,7 +74,7 @@ def _tcp_orientation(tool_axis_base: np.ndarray, position_base: np.ndarray) -> n
     return np.column_stack([x, np.cross(z, x), z])
 
 
-def touch_vertices(scene: Scene, *, q_start_rad: np.ndarray, rng: np.random.Generator, options: TouchOptions = TouchOptions()) -> TouchResult:
+def touch_vertices(scene: Scene, *, q_start_rad: np.ndarray, options: TouchOptions = TouchOptions()) -> TouchResult:
     """Touch every vertex of the scene's target in order (see module docstring)."""
     robot = scene.robot
     base_from_world = invert_transform(scene.world_from_base)
@@ -139,14 +135,14 @@ def touch_vertices(scene: Scene, *, q_start_rad: np.ndarray, rng: np.random.Gene
         line(current[:3, 3], here_hover, current[:3, 2], current[:3, 2], f"vertex {vid}: lift")
         line(here_hover, hover, current[:3, 2], tool_axis, f"vertex {vid}: transit")
         line(hover, pre, tool_axis, tool_axis, f"vertex {vid}: descend")
-        tip_goal = vertex + rng.standard_normal(3) * options.touch_sigma_m
+        tip_goal = vertex
         line(pre, tip_goal, tool_axis, tool_axis, f"vertex {vid}: approach")
         tip = scene.clearance_m(links=["torch_tip"], max_distance_m=0.02)["torch_tip"]
-        if tip > 3 * options.touch_sigma_m + 1e-4:
+        if tip > 1e-4:
             raise TouchError(f"vertex {vid}: the tip is {tip * 1e3:.3f} mm from the piece; it did not touch")
         joints[k] = q
         true_touch[k] = robot.fk(q, "tcp", reference="base")[:3, 3]
-        touched[k] = true_touch[k] + rng.standard_normal(3) * options.repeatability_sigma_m
+        touched[k] = true_touch[k]
         trajectory.append((q.copy(), f"vertex {vid}: touch"))
         line(tip_goal, pre, tool_axis, tool_axis, f"vertex {vid}: retract")
     return TouchResult(touched_base=touched, true_touch_base=true_touch, joints_rad=joints, trajectory=trajectory, min_clearance_m=float(min_clear))

@@ -11,7 +11,7 @@ import os
 import shutil
 import tempfile
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -24,17 +24,18 @@ from ._camera import CameraProfile, get_profile
 from ._capture import Capture, ScanOptions, capture
 from ._sensor import StructuredLightModel
 from ._scene import Scene, TargetPlacement
-from ._touch import TouchOptions, TouchResult, touch_vertices
+from ._robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM, RobotErrorModel, make_arm, robot_streams, touch_with_errors
+from ._touch import TouchResult, touch_vertices
 
-__all__ = ["TwinConfig", "TwinResult", "run_twin", "sensor_model", "DEFAULT_CAPTURE_JOINTS_DEG"]
+__all__ = ["TwinConfig", "TwinResult", "run_twin", "sensor_model", "work_volume_base", "mapping_errors", "DEFAULT_CAPTURE_JOINTS_DEG",
+           "DEFAULT_REPEATABILITY_SIGMA_MM", "DEFAULT_TOUCH_SIGMA_MM"]
 
 #: Capture pose (URDF joint angles, degrees): the forearm camera sees the target from about 0.92 m.
 DEFAULT_CAPTURE_JOINTS_DEG = (-9.0, -32.0, -32.0, 0.0, 10.0, 0.0)
-#: Default robot repeatability: a 3D Gaussian whose mean all-vs-all distance is the paper's 0.006 mm
-#: (mean |X - Y| = 4 sigma / sqrt(pi) for two isotropic 3D draws).
-DEFAULT_REPEATABILITY_SIGMA_MM = 0.006 * np.sqrt(np.pi) / 4.0
-#: Default touch positioning error of an operator jogging the tip onto a corner (per axis, mm).
-DEFAULT_TOUCH_SIGMA_MM = 0.05
+#: The work volume over which mapping errors are reported: a box centred on the target in x and y,
+#: from the table up, where the robot would work on what the camera sees (metres).
+WORK_VOLUME_HALF_XY_M = 0.2
+WORK_VOLUME_HEIGHT_M = 0.3
 
 
 @dataclass(frozen=True)
@@ -45,8 +46,7 @@ class TwinConfig:
     seed: int = 0
     noise: bool = True
     correlated_errors: bool = True
-    touch_sigma_mm: float = DEFAULT_TOUCH_SIGMA_MM
-    repeatability_sigma_mm: float = DEFAULT_REPEATABILITY_SIGMA_MM
+    robot_errors: RobotErrorModel = RobotErrorModel()
     capture_joints_deg: tuple[float, ...] = DEFAULT_CAPTURE_JOINTS_DEG
     placement: TargetPlacement = TargetPlacement()
     robot: str = "lrmate200id"
@@ -83,8 +83,8 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
     into a hidden staging folder first and moved in only when the whole run has
     succeeded, so a failed run leaves no partial output.
 
-    Random streams: touch errors and sensor noise come from independent
-    children of ``SeedSequence(seed)``; the calibrator's RANSAC uses
+    Random streams: the robot's errors (one stream per source) and the sensor
+    noise come from independent children of ``SeedSequence(seed)``; the calibrator's RANSAC uses
     ``default_rng(seed)``, exactly as ``cubecal calibrate --seed`` does, so the
     files written reproduce the demo's matrix.
     """
@@ -99,12 +99,13 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
     scene = Scene(robot, target, config.placement)
     try:
         step("touching the 15 vertices")
-        opts = TouchOptions(
-            touch_sigma_m=config.touch_sigma_mm * 1e-3 if config.noise else 0.0,
-            repeatability_sigma_m=config.repeatability_sigma_mm * 1e-3 if config.noise else 0.0,
-        )
         scene.set_joints(robot.ready_rad)
-        touch = touch_vertices(scene, q_start_rad=np.asarray(robot.ready_rad), rng=np.random.default_rng(touch_ss), options=opts)
+        program = touch_vertices(scene, q_start_rad=np.asarray(robot.ready_rad))
+        errors_model = config.robot_errors if config.noise else config.robot_errors.off()
+        streams = robot_streams(touch_ss)
+        arm = make_arm(robot, errors_model, streams)
+        touches = touch_with_errors(arm, program.joints_rad, program.true_touch_base, errors_model, streams)
+        touch = replace(program, touched_base=touches.reported_base, true_touch_base=touches.physical_base, joints_rad=touches.joints_rad)
         timings["touch_s"] = time.perf_counter() - t0
 
         step(f"capturing with {profile.name}")
@@ -143,6 +144,7 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
         # Only now: compare with the truth.
         error = invert_transform(base_from_camera_true) @ cal.base_from_camera
         vertex_err = np.linalg.norm(cal.vertices_camera - vertices_camera_true, axis=1)
+        work = mapping_errors(cal.base_from_camera, base_from_camera_true, work_volume_base(scene))
         errors = {
             "rotation_error_deg": float(np.degrees(rotation_angle_rad(error[:3, :3]))),
             "translation_error_mm": float(np.linalg.norm(cal.base_from_camera[:3, 3] - base_from_camera_true[:3, 3]) * 1e3),
@@ -151,6 +153,8 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
             "vertex_detection_error_rms_mm": float(np.sqrt(np.mean(vertex_err**2)) * 1e3),
             "vertex_detection_error_max_mm": float(vertex_err.max() * 1e3),
             "target_mapping_error_max_mm": float(np.max(np.linalg.norm(apply_transform(cal.base_from_camera, vertices_camera_true) - apply_transform(base_from_camera_true, vertices_camera_true), axis=1)) * 1e3),
+            "work_volume_mapping_error_rms_mm": work["rms_mm"],
+            "work_volume_mapping_error_max_mm": work["max_mm"],
         }
         timings["total_s"] = time.perf_counter() - t0
         result = TwinResult(config, cal, base_from_camera_true, vertices_camera_true, q_capture, touch, cap, errors, timings)
@@ -169,6 +173,29 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
         scene.close()
         if staging is not None:
             shutil.rmtree(staging, ignore_errors=True)
+
+
+def work_volume_base(scene: Scene, *, n_xy: int = 5, n_z: int = 4) -> np.ndarray:
+    """(n_xy*n_xy*n_z, 3) grid points of the work volume in ``base``, metres.
+
+    A box centred on the target in x and y (+-WORK_VOLUME_HALF_XY_M), from the
+    table top up by WORK_VOLUME_HEIGHT_M: where parts the camera sees would lie.
+    """
+    base_from_world = invert_transform(scene.world_from_base)
+    centre = apply_transform(base_from_world, scene.world_from_target[:3, 3][None])[0]
+    table_z = apply_transform(base_from_world, np.array([[0.0, 0.0, scene.table_top_z_m]]))[0, 2]
+    xs = centre[0] + np.linspace(-WORK_VOLUME_HALF_XY_M, WORK_VOLUME_HALF_XY_M, n_xy)
+    ys = centre[1] + np.linspace(-WORK_VOLUME_HALF_XY_M, WORK_VOLUME_HALF_XY_M, n_xy)
+    zs = table_z + np.linspace(0.0, WORK_VOLUME_HEIGHT_M, n_z)
+    return np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def mapping_errors(base_from_camera_estimate: np.ndarray, base_from_camera_true: np.ndarray, points_base: np.ndarray) -> dict:
+    """How far the estimate maps points that the true transform maps to ``points_base`` (mm)."""
+    camera_from_base_true = invert_transform(base_from_camera_true)
+    mapped = apply_transform(base_from_camera_estimate, apply_transform(camera_from_base_true, points_base))
+    d = np.linalg.norm(mapped - points_base, axis=1) * 1e3
+    return {"rms_mm": float(np.sqrt(np.mean(d**2))), "max_mm": float(d.max())}
 
 
 def _mm(m: np.ndarray) -> list:

@@ -18,6 +18,25 @@ def _progress(msg: str) -> None:
     print(f"[cubecal] {msg} ...", file=sys.stderr, flush=True)
 
 
+def _robot_errors_from_args(args: argparse.Namespace):
+    from ._robot_errors import RobotErrorModel
+
+    return RobotErrorModel(touch_sigma_mm=args.touch_sigma_mm, repeatability_sigma_mm=args.repeatability_sigma_mm,
+                           absolute_accuracy=args.absolute_accuracy, tcp_error_mm=args.tcp_error_mm)
+
+
+def _add_robot_error_options(parser: argparse.ArgumentParser) -> None:
+    from ._robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM, RobotErrorModel
+
+    m = RobotErrorModel()
+    parser.add_argument("--touch-sigma-mm", type=float, default=DEFAULT_TOUCH_SIGMA_MM, help=f"operator's touch positioning error, per axis (default {DEFAULT_TOUCH_SIGMA_MM} mm)")
+    parser.add_argument("--repeatability-sigma-mm", type=float, default=DEFAULT_REPEATABILITY_SIGMA_MM,
+                        help=f"robot repeatability, per axis (default {DEFAULT_REPEATABILITY_SIGMA_MM:.4f} mm: the paper's 0.006 mm mean all-vs-all distance)")
+    parser.add_argument("--absolute-accuracy", action="store_true",
+                        help=f"the arm moves with perturbed kinematics (joint origins {m.link_sigma_mm} mm, joint zeros {m.joint_zero_sigma_deg} deg per axis) and reports with the nominal ones")
+    parser.add_argument("--tcp-error-mm", type=float, default=0.0, help="the real tool tip is this far from the nominal tcp, in a random direction (default 0)")
+
+
 def _run_demo(args: argparse.Namespace) -> int:
     from ._twin import TwinConfig, run_twin
 
@@ -31,7 +50,7 @@ def _run_demo(args: argparse.Namespace) -> int:
             raise CalibrationError(f"{out} holds {', '.join(existing)} not written by a cubecal demo; pass --force to replace them")
         print(f"[cubecal] replacing the previous demo's files in {out}", file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
-    config = TwinConfig(camera=args.camera, seed=args.seed, noise=not args.no_noise, touch_sigma_mm=args.touch_sigma_mm, repeatability_sigma_mm=args.repeatability_sigma_mm)
+    config = TwinConfig(camera=args.camera, seed=args.seed, noise=not args.no_noise, robot_errors=_robot_errors_from_args(args))
     t0 = time.perf_counter()
     result = run_twin(config, out_dir=out, record=True, progress=_progress)
     wall = time.perf_counter() - t0
@@ -41,6 +60,7 @@ def _run_demo(args: argparse.Namespace) -> int:
     print(f"  {'rotation of base_from_camera (deg)':<38} {e['rotation_error_deg']:>12.6f}")
     print(f"  {'camera origin position (mm)':<38} {e['translation_error_mm']:>12.6f}")
     print(f"  {'mapping error at the target, max (mm)':<38} {e['target_mapping_error_max_mm']:>12.6f}")
+    print(f"  {'mapping error, work volume RMS (mm)':<38} {e['work_volume_mapping_error_rms_mm']:>12.6f}")
     print(f"  {'vertex residual RMS (mm)':<38} {e['vertex_rms_mm']:>12.6f}")
     print(f"  {'vertex residual max (mm)':<38} {e['vertex_max_mm']:>12.6f}")
     print(f"  {'vertex detection error RMS (mm)':<38} {e['vertex_detection_error_rms_mm']:>12.6f}")
@@ -126,24 +146,6 @@ def _run_capture(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run_study(args: argparse.Namespace) -> int:
-    from ._capture import ScanOptions
-    from ._studies import camera_repeatability
-
-    if args.study == "camera-repeatability":
-        out = Path(args.out)
-        res = camera_repeatability(args.camera, captures=args.captures, seed=args.seed, out_dir=out, scan=ScanOptions(frames=args.frames, voxel_m=args.voxel_mm * 1e-3))
-        s = res["summary"]
-        lo, hi = s["paper_band_mm"]
-        print(f"camera repeatability, {s['camera']}: {s['distances']} distances from {s['captures']} captures")
-        print(f"  median {s['median_mm']:.4f} mm, mean {s['mean_mm']:.4f} mm, 10-90 % {s['p10_mm']:.4f}-{s['p90_mm']:.4f} mm")
-        print(f"  share in the paper's band {lo}-{hi} mm: {s['share_in_paper_band']:.0%} (paper: about {s['paper_share']:.0%}; "
-              f"the most any Gaussian per-capture error can give: {s['gaussian_max_share_in_band']:.1%})")
-        print(f"  wrote {out / 'camera_repeatability.csv'} and {out / 'camera_repeatability.png'}")
-        return 0
-    raise CalibrationError(f"unknown study {args.study!r}")
-
-
 def _run_bench(args: argparse.Namespace) -> int:
     from ._bench import run_bench
 
@@ -169,8 +171,6 @@ def _run_target(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from ._camera import PROFILES
-    from ._twin import DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM
-
     parser = argparse.ArgumentParser(prog="cubecal", description="Eye-to-hand calibration of a robot arm with a forearm 3D camera and a three-cube target, with its digital twin.")
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help="run the digital twin end to end and check the calibration against ground truth",
@@ -179,9 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
     demo.add_argument("--out", default="cubecal-demo", help="output folder (default ./cubecal-demo)")
     demo.add_argument("--no-noise", action="store_true", help="turn off every error source: sensor noise, touch error and robot error")
-    demo.add_argument("--touch-sigma-mm", type=float, default=DEFAULT_TOUCH_SIGMA_MM, help=f"operator's touch positioning error, per axis (default {DEFAULT_TOUCH_SIGMA_MM} mm)")
-    demo.add_argument("--repeatability-sigma-mm", type=float, default=DEFAULT_REPEATABILITY_SIGMA_MM,
-                      help=f"robot repeatability, per axis (default {DEFAULT_REPEATABILITY_SIGMA_MM:.4f} mm: the paper's 0.006 mm mean all-vs-all distance)")
+    _add_robot_error_options(demo)
     demo.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the recording")
     demo.add_argument("--force", action="store_true", help="replace files in --out that a demo did not write")
     demo.set_defaults(func=_run_demo)
@@ -198,17 +196,9 @@ def build_parser() -> argparse.ArgumentParser:
     cap.add_argument("--truth-out", help="JSON with the ground truth: base_from_camera (mm), vertices_camera_m, intrinsics, baseline_m")
     cap.add_argument("--force", action="store_true", help="replace existing output files")
     cap.set_defaults(func=_run_capture)
-    study = sub.add_parser("study", help="the paper's error studies on the twin")
-    ssub = study.add_subparsers(dest="study", required=True)
-    rep = ssub.add_parser("camera-repeatability", help="the paper's figure 7: captures in a row, pairwise vertex distances",
-                          description="Capture the target several times without moving anything and compare the vertices found in each pair of captures.")
-    rep.add_argument("--camera", choices=sorted(PROFILES), required=True)
-    rep.add_argument("--captures", type=int, default=7)
-    rep.add_argument("--frames", type=int, default=24, help="frames per KinectFusion scan (Kinect)")
-    rep.add_argument("--voxel-mm", type=float, default=2.0, help="TSDF voxel size of the KinectFusion scans (default 2 mm)")
-    rep.add_argument("--seed", type=int, default=0)
-    rep.add_argument("--out", default="cubecal-study", help="output folder (default ./cubecal-study)")
-    rep.set_defaults(func=_run_study)
+    from ._study_cli import add_study_commands
+
+    add_study_commands(sub, cameras=sorted(PROFILES), add_robot_error_options=_add_robot_error_options)
     bench = sub.add_parser("bench", help="benchmarks: print one JSON line per figure", description="Sensor-model frame rates, fusion time per frame, vertex location time. Figures are printed, never asserted.")
     bench.add_argument("--repeats", type=int, default=3)
     bench.add_argument("--only", help="comma list of groups: sensor, render, fusion, calibrate")

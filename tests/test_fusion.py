@@ -340,3 +340,17 @@ def test_empty_frames_and_lost_tracking_raise(sweep):
     nearly_empty[:5, :5] = frames[1][:5, :5]
     with pytest.raises(TrackingLostError, match="frame 1"):
         fuse_depth_frames([frames[0], nearly_empty], KINECT, options=SMALL_GRID)
+
+
+def test_fusion_at_known_poses_is_for_studies_only(sweep):
+    """The error budget's oracle: the same frames integrated at given poses, never tracked."""
+    from sim._fusion import fuse_at_known_poses
+
+    world_from_camera, frames = sweep
+    truth = first_from_frame_true(world_from_camera)
+    result = fuse_at_known_poses(frames[:4], KINECT, truth[:4], options=SMALL_GRID)
+    np.testing.assert_allclose(result.first_from_frame_estimated, truth[:4], atol=1e-12)
+    distance = distance_to_scene(points_world(result, world_from_camera[0]))
+    assert np.median(distance) < SURFACE_MEDIAN_M
+    with pytest.raises(ValueError, match="shape"):
+        fuse_at_known_poses(frames[:4], KINECT, truth[:3], options=SMALL_GRID)

@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 from scipy.stats import chi
 
-from sim._studies import camera_repeatability, max_chi_share
+from sim._budget import error_budget
+from sim._compare import compare_cameras
+from sim._studies import calibration_error, camera_repeatability, max_chi_share, robot_repeatability
+from sim.cli import main
 
 
 def test_max_chi_share_is_the_best_over_scales():
@@ -19,9 +22,9 @@ def test_max_chi_share_is_the_best_over_scales():
 
 
 def test_study_writes_pairwise_distances_and_histogram(tmp_path):
-    res = camera_repeatability("zivid-one-plus-m", captures=3, seed=1, out_dir=tmp_path, show_progress=False)
+    res = camera_repeatability("zivid-one-plus-m", captures=7, seed=1, out_dir=tmp_path, show_progress=False)
     rows = list(csv.DictReader(open(tmp_path / "camera_repeatability.csv")))
-    assert len(rows) == 3 * 15 and set(rows[0]) == {"vertex", "capture_a", "capture_b", "distance_mm"}
+    assert len(rows) == 315 and set(rows[0]) == {"vertex", "capture_a", "capture_b", "distance_mm"}
     d = np.array([float(r["distance_mm"]) for r in rows])
     np.testing.assert_allclose(d, res["distances_mm"])
     # distances are recomputed from the vertices found in each capture
@@ -43,3 +46,102 @@ def test_paper_figure_7_centres():
     assert k["p10_mm"] > 0.4 * k["median_mm"]
     # at least 90 % of the best share Gaussian per-capture errors allow
     assert z["share_in_paper_band"] > 0.9 * z["gaussian_max_share_in_band"]
+
+
+def _csv(path):
+    return list(csv.DictReader(open(path)))
+
+
+def test_robot_repeatability_reproduces_the_paper(tmp_path):
+    res = robot_repeatability(seed=0, out_dir=tmp_path, show_progress=False)
+    rows = _csv(tmp_path / "robot_repeatability.csv")
+    assert len(rows) == 15 * 45 and set(rows[0]) == {"vertex", "repetition_a", "repetition_b", "distance_mm"}
+    assert {(r["repetition_a"], r["repetition_b"]) for r in rows if r["vertex"] == "7"} == {(str(a), str(b)) for a in range(1, 11) for b in range(a + 1, 11)}
+    assert 0.004 <= res["summary"]["mean_mm"] <= 0.009
+    assert (tmp_path / "robot_repeatability.png").stat().st_size > 10_000
+    again = robot_repeatability(seed=0, show_progress=False)
+    np.testing.assert_array_equal(again["distances_mm"], res["distances_mm"])
+    assert not np.array_equal(robot_repeatability(seed=1, show_progress=False)["distances_mm"], res["distances_mm"])
+
+
+def test_robot_repeatability_follows_its_parameter():
+    from sim._robot_errors import RobotErrorModel
+
+    res = robot_repeatability(seed=0, show_progress=False, robot_errors=RobotErrorModel(repeatability_sigma_mm=0.02))
+    assert res["summary"]["mean_mm"] == pytest.approx(4 * 0.02 / np.sqrt(np.pi), rel=0.1)
+
+
+def test_calibration_error_study(tmp_path):
+    res = calibration_error("zivid-one-plus-m", seed=2, out_dir=tmp_path)
+    rows = _csv(tmp_path / "calibration_error.csv")
+    assert [int(r["vertex"]) for r in rows] == list(range(1, 16))
+    xyz = np.array([[float(r[k]) for k in ("error_x_mm", "error_y_mm", "error_z_mm")] for r in rows])
+    np.testing.assert_allclose(np.linalg.norm(xyz, axis=1), [float(r["error_mm"]) for r in rows], rtol=1e-6)
+    cal = res["result"].calibration
+    np.testing.assert_allclose(xyz, cal.residuals_m * 1e3, atol=1e-6)
+    s = res["summary"]
+    assert s["mean_mm"] == pytest.approx(np.mean(cal.residual_norms_m) * 1e3)
+    assert 0 < s["work_volume_mapping_error_rms_mm"] <= s["work_volume_mapping_error_max_mm"] < 1.0
+    again = calibration_error("zivid-one-plus-m", seed=2)
+    assert again["summary"] == s
+
+
+@pytest.fixture(scope="module")
+def zivid_budget(tmp_path_factory):
+    out = tmp_path_factory.mktemp("budget")
+    return out, error_budget("zivid-one-plus-m", trials=2, seed=3, out_dir=out, show_progress=False)
+
+
+def test_error_budget_parts_add_in_quadrature(zivid_budget):
+    out, res = zivid_budget
+    b = res["budget"]
+    rows = _csv(out / "error_budget.csv")
+    assert len(rows) == (len(b["sources"]) + 1) * 2
+    assert set(b["sources"]) == {"touch", "repeatability", "absolute_accuracy", "tcp", "camera_random", "camera_correlated"}
+    assert sum(b["parts"][s]["share"] for s in b["sources"]) == pytest.approx(1.0)
+    # independent sources add in quadrature: the parts' quadrature sum is the total, to sampling noise
+    assert 0.8 < b["quadrature_over_total"] < 1.25
+    # every source alone gives a nonzero error, and the robot's repeatability is negligible next to the touch error
+    assert all(b["parts"][s]["mapped_rms_mm"] > 0 for s in b["sources"])
+    assert b["parts"]["repeatability"]["mapped_rms_mm"] < 0.2 * b["parts"]["touch"]["mapped_rms_mm"]
+    assert (out / "error_budget.png").stat().st_size > 10_000
+
+
+def test_error_budget_trials_are_reproducible_and_independent_of_the_count(zivid_budget):
+    _, res = zivid_budget
+    one = error_budget("zivid-one-plus-m", trials=1, seed=3, show_progress=False)
+    first = [r for r in res["rows"] if r[1] == 1]
+    assert one["rows"] == first
+
+
+def test_compare_cameras(tmp_path):
+    res = compare_cameras(seed=0, captures=2, out_dir=tmp_path, show_progress=False)
+    assert res["same_touches"]
+    assert all(c["agrees"] for c in res["conclusions"]), res["conclusions"]
+    assert res["calibration_error"]["zivid-one-plus-m"]["mean_mm"] < res["calibration_error"]["kinect360"]["mean_mm"]
+    md = (tmp_path / "compare_cameras.md").read_text()
+    assert "| camera repeatability: median (mm) |" in md and md.count("| yes |") == 2
+    assert (tmp_path / "compare_cameras.png").stat().st_size > 20_000
+    for camera in ("zivid-one-plus-m", "kinect360"):
+        assert len(_csv(tmp_path / camera / "camera_repeatability.csv")) == 15
+        assert len(_csv(tmp_path / camera / "calibration_error.csv")) == 15
+
+
+def test_study_cli(tmp_path, capsys):
+    assert main(["study", "robot-repeatability", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "robot repeatability: 675 distances" in out and "mean 0.00" in out
+    assert main(["study", "robot-repeatability", "--repetitions", "1", "--out", str(tmp_path / "x")]) == 2
+    assert "at least 2" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.slow
+def test_study_all_quick(tmp_path, capsys):
+    """`cubecal study all --quick`: every study for both cameras, within CI's budget."""
+    assert main(["study", "all", "--quick", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert out.count("error budget,") == 2 and "fusion_drift" in out
+    for camera in ("zivid-one-plus-m", "kinect360"):
+        rows = _csv(tmp_path / camera / "error_budget.csv")
+        assert len(rows) == (8 if camera == "kinect360" else 7) * 2

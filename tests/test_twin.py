@@ -105,7 +105,7 @@ def test_noisy_vertices_within_bound_from_noise_model(noisy):
 def test_noisy_transform_within_bound_from_noise_model(noisy):
     cfg = noisy.config
     sigma_v = _predicted_vertex_sigma(noisy) / np.sqrt(3)  # per axis
-    sigma_p = np.hypot(cfg.touch_sigma_mm, cfg.repeatability_sigma_mm) * 1e-3
+    sigma_p = np.hypot(cfg.robot_errors.touch_sigma_mm, cfg.robot_errors.repeatability_sigma_mm) * 1e-3
     sigma = float(np.sqrt(sigma_p**2 + np.mean(sigma_v**2)))  # per axis, per point pair
     touched = noisy.touch.touched_base
     q = touched - touched.mean(axis=0)

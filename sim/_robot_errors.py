@@ -1,0 +1,191 @@
+"""The robot's error model: what separates the TCP the controller reports from where the tip really is.
+
+Four sources, each configurable and each drawn from its own seeded stream:
+
+- **Touch positioning** (``touch_sigma_mm``, default 0.05 mm per axis): an
+  operator jogs the tip onto a corner by eye, at the slowest jog increment, and
+  leaves it a little off. Per touch, an isotropic 3D Gaussian offset of the
+  physical tip from the true corner. 0.05 mm is a careful operator with a
+  pointed tip and a magnifier; by eye alone, 0.1-0.3 mm is common.
+- **Repeatability** (``repeatability_sigma_mm``): servo and encoder scatter
+  about the commanded joint angles, seen as an isotropic 3D Gaussian scatter of
+  the physical tip, per move. The default (0.0027 mm per axis) gives the
+  paper's measured mean all-vs-all distance of 0.006 mm (mean |X - Y| =
+  4 sigma / sqrt(pi) for two isotropic 3D draws). FANUC specifies +-0.02 mm
+  (ISO 9283), a bound the scatter stays well inside.
+- **Absolute accuracy** (``absolute_accuracy``, off by default): the real arm's
+  kinematic parameters differ from the nominal model the controller computes
+  with, by ``link_sigma_mm`` per axis on every joint origin (machining and
+  assembly of the castings) and ``joint_zero_sigma_deg`` on every joint's zero
+  (encoder mastering). The arm moves with the perturbed model and reports with
+  the nominal one. The defaults (0.1 mm, 0.01 deg) give a TCP position error of
+  a few tenths of a millimetre over the work space, the class of an
+  uncalibrated small arm (``absolute_error_rms_mm`` measures it; the error
+  budget prints it).
+- **TCP calibration error** (``tcp_error_mm``, default 0): the real tip sits
+  this far from the nominal ``tcp`` frame, in a direction drawn once per arm
+  (a fixed offset, as a four-point TCP teach leaves it; 0.1-0.3 mm is
+  typical).
+
+A touch: the physical tip ends at ``corner + touch error``. The joint angles
+are those at which the physical arm (perturbed model, true tip) puts its tip
+there with the taught orientation; the controller reports the nominal model's
+``tcp`` at those angles. Repeatability moves the physical tip off what the
+angles say, so the report is off by the same scatter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from robots import Robot
+
+__all__ = ["RobotErrorModel", "PhysicalArm", "make_arm", "touch_with_errors", "replay_taught_points", "absolute_error_rms_mm",
+           "DEFAULT_REPEATABILITY_SIGMA_MM", "DEFAULT_TOUCH_SIGMA_MM", "ROBOT_SOURCES", "Touches", "robot_streams"]
+
+#: The paper's 0.006 mm mean all-vs-all distance: sigma = 0.006 sqrt(pi) / 4 per axis.
+DEFAULT_REPEATABILITY_SIGMA_MM = 0.006 * np.sqrt(np.pi) / 4.0
+DEFAULT_TOUCH_SIGMA_MM = 0.05
+#: The robot's error sources, by the names the error budget uses.
+ROBOT_SOURCES = ("touch", "repeatability", "absolute_accuracy", "tcp")
+
+
+@dataclass(frozen=True)
+class RobotErrorModel:
+    """Magnitudes of the robot-side error sources (see the module docstring)."""
+
+    touch_sigma_mm: float = DEFAULT_TOUCH_SIGMA_MM
+    repeatability_sigma_mm: float = DEFAULT_REPEATABILITY_SIGMA_MM
+    absolute_accuracy: bool = False
+    link_sigma_mm: float = 0.1
+    joint_zero_sigma_deg: float = 0.01
+    tcp_error_mm: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("touch_sigma_mm", "repeatability_sigma_mm", "link_sigma_mm", "joint_zero_sigma_deg", "tcp_error_mm"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"robot error {name} must be a finite number >= 0, got {value}")
+
+    def off(self) -> "RobotErrorModel":
+        """No robot error at all."""
+        return replace(self, touch_sigma_mm=0.0, repeatability_sigma_mm=0.0, absolute_accuracy=False, tcp_error_mm=0.0)
+
+    def only(self, source: str) -> "RobotErrorModel":
+        """Just one source (``touch``, ``repeatability``, ``absolute_accuracy`` or ``tcp``) at this model's magnitude."""
+        if source not in ROBOT_SOURCES:
+            raise ValueError(f"unknown robot error source {source!r}; expected one of {', '.join(ROBOT_SOURCES)}")
+        off = self.off()
+        return {
+            "touch": replace(off, touch_sigma_mm=self.touch_sigma_mm),
+            "repeatability": replace(off, repeatability_sigma_mm=self.repeatability_sigma_mm),
+            "absolute_accuracy": replace(off, absolute_accuracy=True),
+            "tcp": replace(off, tcp_error_mm=self.tcp_error_mm),
+        }[source]
+
+    @property
+    def is_off(self) -> bool:
+        return self.touch_sigma_mm == 0 and self.repeatability_sigma_mm == 0 and not self.absolute_accuracy and self.tcp_error_mm == 0
+
+
+@dataclass(frozen=True, eq=False)
+class PhysicalArm:
+    """One real arm: the nominal model it reports with, and the model it really moves with.
+
+    ``physical`` is ``nominal`` itself when the arm has neither kinematic nor TCP error.
+    """
+
+    nominal: Robot
+    physical: Robot
+    joint_origin_offsets_m: np.ndarray
+    joint_zero_offsets_rad: np.ndarray
+    tcp_offset_m: np.ndarray
+
+    @property
+    def exact(self) -> bool:
+        return self.physical is self.nominal
+
+
+def robot_streams(seed_sequence: np.random.SeedSequence) -> dict[str, np.random.Generator]:
+    """One generator per source, so that turning a source on or off never changes another's draws.
+
+    The children are derived from the sequence's spawn key, not with ``spawn()`` (which counts its calls):
+    every call with the same sequence gives the same streams.
+    """
+    ss = seed_sequence
+    return {name: np.random.default_rng(np.random.SeedSequence(ss.entropy, spawn_key=(*ss.spawn_key, 1000 + i), pool_size=ss.pool_size))
+            for i, name in enumerate(ROBOT_SOURCES)}
+
+
+def make_arm(robot: Robot, model: RobotErrorModel, streams: dict[str, np.random.Generator]) -> PhysicalArm:
+    """Draw one arm's fixed errors (kinematic deviations and TCP offset) from its streams."""
+    n = len(robot.joint_names)
+    kin, tcp = streams["absolute_accuracy"], streams["tcp"]
+    origins = kin.standard_normal((n, 3)) * model.link_sigma_mm * 1e-3
+    zeros = kin.standard_normal(n) * np.radians(model.joint_zero_sigma_deg)
+    direction = tcp.standard_normal(3)
+    offset = direction / np.linalg.norm(direction) * model.tcp_error_mm * 1e-3
+    if not model.absolute_accuracy:
+        origins, zeros = np.zeros((n, 3)), np.zeros(n)
+    if not model.absolute_accuracy and model.tcp_error_mm == 0:
+        return PhysicalArm(robot, robot, origins, zeros, offset)
+    physical = robot.perturbed(joint_origin_offsets_m=origins, joint_zero_offsets_rad=zeros, frame_offsets_m={"tcp": offset})
+    return PhysicalArm(robot, physical, origins, zeros, offset)
+
+
+@dataclass(frozen=True, eq=False)
+class Touches:
+    """reported_base : (V,3) metres, the TCP the controller reports (what goes to the points file).
+    physical_base : (V,3) where the physical tip was.
+    joints_rad : (V,6) the joint angles of each touch (what a teach pendant stores).
+    """
+
+    reported_base: np.ndarray
+    physical_base: np.ndarray
+    joints_rad: np.ndarray
+
+
+def touch_with_errors(arm: PhysicalArm, joints_rad: np.ndarray, corners_base: np.ndarray, model: RobotErrorModel,
+                      streams: dict[str, np.random.Generator]) -> Touches:
+    """Touch each corner with the error model.
+
+    joints_rad : (V,6) the nominal program's joints at each corner (the tip exactly on it, nominal arm);
+    corners_base : (V,3) metres, the true corners in ``base``.
+    """
+    joints_rad = np.asarray(joints_rad, float)
+    corners = np.asarray(corners_base, float)
+    physical = corners + streams["touch"].standard_normal(corners.shape) * model.touch_sigma_mm * 1e-3
+    scatter = streams["repeatability"].standard_normal(corners.shape) * model.repeatability_sigma_mm * 1e-3
+    reported = np.empty_like(corners)
+    joints = joints_rad.copy()
+    nominal = arm.nominal
+    for k, q in enumerate(joints_rad):
+        # The physical tip is where the operator left it; the angles carry the repeatability scatter.
+        goal = nominal.fk(q, "tcp", reference="base")
+        goal[:3, 3] = physical[k] - scatter[k]
+        if arm.exact:
+            reported[k] = goal[:3, 3]
+            res = nominal.ik(goal, frame="tcp", reference="base", q0_rad=q, max_restarts=0)
+        else:
+            res = arm.physical.ik(goal, frame="tcp", reference="base", q0_rad=q, max_restarts=0)
+        if not res.converged:
+            raise RuntimeError(f"touch {k + 1}: the perturbed arm cannot reach the corner (position error {res.position_error_m * 1e3:.4f} mm)")
+        joints[k] = res.q_rad
+        if not arm.exact:
+            reported[k] = nominal.fk(res.q_rad, "tcp", reference="base")[:3, 3]
+    return Touches(reported, physical, joints)
+
+
+def replay_taught_points(arm: PhysicalArm, joints_rad: np.ndarray, repetitions: int, model: RobotErrorModel,
+                         rng: np.random.Generator) -> np.ndarray:
+    """(R, V, 3) metres: where the physical tip is when the program replays the taught joints R times."""
+    taught = np.array([arm.physical.fk(q, "tcp", reference="base")[:3, 3] for q in np.asarray(joints_rad, float)])
+    return taught[None] + rng.standard_normal((repetitions, *taught.shape)) * model.repeatability_sigma_mm * 1e-3
+
+
+def absolute_error_rms_mm(arm: PhysicalArm, joints_rad: np.ndarray) -> float:
+    """RMS distance (mm) between the reported and the physical TCP over the given joint angles."""
+    d = [arm.physical.fk(q, "tcp", reference="base")[:3, 3] - arm.nominal.fk(q, "tcp", reference="base")[:3, 3] for q in np.asarray(joints_rad, float)]
+    return float(np.sqrt(np.mean(np.sum(np.square(d), axis=1))) * 1e3)

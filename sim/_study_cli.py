@@ -1,0 +1,191 @@
+"""``cubecal study ...``: the paper's studies and the error budget, as commands.
+
+Each writes its raw data (CSV) and a figure into ``--out`` and prints its headline figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from calib import CalibrationError
+
+#: Trial counts of ``cubecal study all`` by default and with --quick (the wall times are in the README).
+ALL_DEFAULTS = {"captures": 7, "repetitions": 10, "budget_trials": 5, "frames": 24}
+ALL_QUICK = {"captures": 3, "repetitions": 10, "budget_trials": 2, "frames": 12}
+
+
+def _say(msg: str) -> None:
+    print(f"[cubecal] {msg} ...", file=sys.stderr, flush=True)
+
+
+def _scan(args):
+    from ._capture import ScanOptions
+
+    return ScanOptions(frames=args.frames, voxel_m=args.voxel_mm * 1e-3)
+
+
+def _check_out(out: Path) -> Path:
+    if out.exists() and not out.is_dir():
+        raise CalibrationError(f"--out {out} exists and is not a folder")
+    return out
+
+
+def print_camera(s: dict, out: Path | None) -> None:
+    lo, hi = s["paper_band_mm"]
+    print(f"camera repeatability, {s['camera']}: {s['distances']} distances from {s['captures']} captures")
+    print(f"  median {s['median_mm']:.4f} mm, mean {s['mean_mm']:.4f} mm, 10-90 % {s['p10_mm']:.4f}-{s['p90_mm']:.4f} mm")
+    print(f"  share in the paper's band {lo}-{hi} mm: {s['share_in_paper_band']:.0%} (paper: about {s['paper_share']:.0%}; "
+          f"the most any Gaussian per-capture error can give: {s['gaussian_max_share_in_band']:.1%})")
+    if out is not None:
+        print(f"  wrote {out / 'camera_repeatability.csv'} and {out / 'camera_repeatability.png'}")
+
+
+def print_robot(s: dict, out: Path | None) -> None:
+    print(f"robot repeatability: {s['distances']} distances from {s['repetitions']} replays of 15 taught points")
+    print(f"  mean {s['mean_mm']:.4f} mm (paper: {s['paper_mean_mm']} mm), median {s['median_mm']:.4f} mm, max {s['max_mm']:.4f} mm "
+          f"(FANUC specifies +-{s['fanuc_spec_mm']} mm)")
+    if out is not None:
+        print(f"  wrote {out / 'robot_repeatability.csv'} and {out / 'robot_repeatability.png'}")
+
+
+def print_calibration(s: dict, out: Path | None) -> None:
+    print(f"calibration error, {s['camera']} (seed {s['seed']}): touched point vs camera point mapped to base, {s['points']} points")
+    print(f"  mean {s['mean_mm']:.4f} mm, RMS {s['rms_mm']:.4f} mm, max {s['max_mm']:.4f} mm")
+    print(f"  against the ground truth: rotation {s['rotation_error_deg']:.4f} deg, camera origin {s['translation_error_mm']:.4f} mm, "
+          f"work-volume mapping RMS {s['work_volume_mapping_error_rms_mm']:.4f} mm, max {s['work_volume_mapping_error_max_mm']:.4f} mm")
+    if out is not None:
+        print(f"  wrote {out / 'calibration_error.csv'} and {out / 'calibration_error.png'}")
+
+
+def print_budget(b: dict, out: Path | None) -> None:
+    print(f"error budget, {b['camera']}: {b['trials']} trials per source, seed {b['seed']}")
+    m = b["magnitudes"]
+    print(f"  magnitudes: touch {m['touch_sigma_mm']} mm/axis, repeatability {m['repeatability_sigma_mm']:.4f} mm/axis, "
+          f"kinematics {m['link_sigma_mm']} mm and {m['joint_zero_sigma_deg']} deg per joint "
+          f"(TCP position error RMS {b['absolute_accuracy_tcp_rms_mm']:.3f} mm at the touches), TCP offset {m['tcp_error_mm']} mm")
+    print(f"  {'source':<20} {'mapped RMS (mm)':>16} {'min-max (mm)':>18} {'share':>8} {'rotation (deg)':>15} {'origin (mm)':>12}")
+    for name in [*b["sources"], "all"]:
+        p = b["parts"][name]
+        share = f"{p['share']:.1%}" if name != "all" else ""
+        print(f"  {name:<20} {p['mapped_rms_mm']:>16.4f} {p['mapped_rms_min_mm']:>8.4f}-{p['mapped_rms_max_mm']:<9.4f} {share:>8} "
+              f"{p['rotation_deg']:>15.4f} {p['translation_mm']:>12.4f}")
+    print(f"  parts in quadrature {b['quadrature_sum_mm']:.4f} mm vs all together {b['total_mm']:.4f} mm (ratio {b['quadrature_over_total']:.2f})")
+    print(f"  improve first: {b['largest_source'].replace('_', ' ')} ({b['parts'][b['largest_source']]['share']:.0%} of the sum of squares)")
+    if out is not None:
+        print(f"  wrote {out / 'error_budget.csv'} and {out / 'error_budget.png'}")
+
+
+def print_compare(res: dict, out: Path | None) -> None:
+    print(res["table_markdown"], end="")
+    print(f"same touches for both cameras: {'yes' if res['same_touches'] else 'NO'}")
+    if out is not None:
+        print(f"wrote {out / 'compare_cameras.md'} and {out / 'compare_cameras.png'} (each study's CSV and figure in {out}/<camera>/)")
+
+
+def run_study(args: argparse.Namespace) -> int:
+    from ._budget import error_budget
+    from ._compare import compare_cameras
+    from ._robot_errors import RobotErrorModel
+    from ._studies import calibration_error, camera_repeatability, robot_repeatability
+
+    out = _check_out(Path(args.out))
+    t0 = time.perf_counter()
+    if args.study == "camera-repeatability":
+        res = camera_repeatability(args.camera, captures=args.captures, seed=args.seed, out_dir=out, scan=_scan(args))
+        print_camera(res["summary"], out)
+    elif args.study == "robot-repeatability":
+        model = RobotErrorModel(repeatability_sigma_mm=args.repeatability_sigma_mm)
+        res = robot_repeatability(repetitions=args.repetitions, seed=args.seed, out_dir=out, robot_errors=model)
+        print_robot(res["summary"], out)
+    elif args.study == "calibration-error":
+        model = RobotErrorModel(touch_sigma_mm=args.touch_sigma_mm, repeatability_sigma_mm=args.repeatability_sigma_mm,
+                                absolute_accuracy=args.absolute_accuracy, tcp_error_mm=args.tcp_error_mm)
+        res = calibration_error(args.camera, seed=args.seed, out_dir=out, robot_errors=model, scan=_scan(args), progress=_say)
+        print_calibration(res["summary"], out)
+    elif args.study == "compare-cameras":
+        res = compare_cameras(seed=args.seed, captures=args.captures, out_dir=out, scan=_scan(args), progress=_say)
+        print_compare(res, out)
+    elif args.study == "error-budget":
+        model = RobotErrorModel(touch_sigma_mm=args.touch_sigma_mm, repeatability_sigma_mm=args.repeatability_sigma_mm, absolute_accuracy=True,
+                                link_sigma_mm=args.link_sigma_mm, joint_zero_sigma_deg=args.joint_zero_sigma_deg, tcp_error_mm=args.tcp_error_mm)
+        res = error_budget(args.camera, trials=args.trials, seed=args.seed, out_dir=out, robot_errors=model, scan=_scan(args))
+        print_budget(res["budget"], out)
+    elif args.study == "all":
+        counts = ALL_QUICK if args.quick else ALL_DEFAULTS
+        from ._capture import ScanOptions
+
+        scan = ScanOptions(frames=counts["frames"])
+        res = compare_cameras(seed=args.seed, captures=counts["captures"], repetitions=counts["repetitions"], out_dir=out, scan=scan, progress=_say)
+        print_compare(res, out)
+        for camera in ("zivid-one-plus-m", "kinect360"):
+            b = error_budget(camera, trials=counts["budget_trials"], seed=args.seed, out_dir=out / camera, scan=scan)
+            print_budget(b["budget"], out / camera)
+        print(f"cubecal study all ({'quick' if args.quick else 'default'} counts: {counts}) took {time.perf_counter() - t0:.0f} s")
+        return 0
+    else:
+        raise CalibrationError(f"unknown study {args.study!r}")
+    print(f"  took {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> None:
+    from ._budget import BUDGET_ROBOT_ERRORS
+    from ._robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM
+
+    study = sub.add_parser("study", help="the paper's error studies and the error budget, on the twin",
+                           description="Each study writes its raw data (CSV) and a figure into --out and prints its headline figures.")
+    ssub = study.add_subparsers(dest="study", required=True)
+
+    def common(p, *, camera: bool = False, scan: bool = True, default_out: str = "cubecal-study"):
+        if camera:
+            p.add_argument("--camera", choices=cameras, required=True)
+        p.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
+        p.add_argument("--out", default=default_out, help=f"output folder (default ./{default_out})")
+        if scan:
+            p.add_argument("--frames", type=int, default=24, help="frames per KinectFusion scan (Kinect; default 24)")
+            p.add_argument("--voxel-mm", type=float, default=2.0, help="TSDF voxel size of the KinectFusion scans (default 2 mm)")
+        p.set_defaults(func=run_study)
+
+    rep = ssub.add_parser("camera-repeatability", help="the paper's figure 7: captures in a row, pairwise vertex distances",
+                          description="Capture the target several times without moving anything and compare the vertices found in each pair of captures.")
+    common(rep, camera=True)
+    rep.add_argument("--captures", type=int, default=7)
+
+    rob = ssub.add_parser("robot-repeatability", help="the paper's figure 9: 15 taught points replayed, pairwise distances",
+                          description="Teach the 15 vertices once, replay the program, and measure the distances between the tip's positions in every pair of replays.")
+    common(rob, scan=False)
+    rob.add_argument("--repetitions", type=int, default=10)
+    rob.add_argument("--repeatability-sigma-mm", type=float, default=DEFAULT_REPEATABILITY_SIGMA_MM,
+                     help=f"robot repeatability, per axis (default {DEFAULT_REPEATABILITY_SIGMA_MM:.4f} mm)")
+
+    cal = ssub.add_parser("calibration-error", help="the paper's figure 8: per-point error of the full method, and its true error",
+                          description="Run the full method with manual touches; per point, the distance between the touched point and the camera's point mapped to base.")
+    common(cal, camera=True)
+    add_robot_error_options(cal)
+
+    cmp_ = ssub.add_parser("compare-cameras", help="both cameras through the studies, with the same touches and seeds",
+                           description="Camera repeatability and calibration error for both cameras, robot repeatability once; a side-by-side figure and a markdown table.")
+    common(cmp_)
+    cmp_.add_argument("--captures", type=int, default=7)
+
+    bud = ssub.add_parser("error-budget", help="each error source alone, then all together: what to improve first",
+                          description="Turn on one error source at a time (touch, robot repeatability, absolute accuracy, TCP, camera random, "
+                                      "camera correlated, fusion drift), then all together, over several trials.")
+    common(bud, camera=True)
+    m = BUDGET_ROBOT_ERRORS
+    bud.add_argument("--trials", type=int, default=5, help="trials per source (default 5)")
+    bud.add_argument("--touch-sigma-mm", type=float, default=m.touch_sigma_mm, help=f"touch error when on, per axis (default {m.touch_sigma_mm} mm)")
+    bud.add_argument("--repeatability-sigma-mm", type=float, default=m.repeatability_sigma_mm, help=f"per axis (default {m.repeatability_sigma_mm:.4f} mm)")
+    bud.add_argument("--link-sigma-mm", type=float, default=m.link_sigma_mm, help=f"joint origin errors when on, per axis (default {m.link_sigma_mm} mm)")
+    bud.add_argument("--joint-zero-sigma-deg", type=float, default=m.joint_zero_sigma_deg, help=f"joint zero errors when on (default {m.joint_zero_sigma_deg} deg)")
+    bud.add_argument("--tcp-error-mm", type=float, default=m.tcp_error_mm, help=f"TCP offset when on (default {m.tcp_error_mm} mm)")
+
+    every = ssub.add_parser("all", help="every study for both cameras (compare-cameras, then the error budget per camera)",
+                            description=f"Default counts {ALL_DEFAULTS}; --quick uses {ALL_QUICK}.")
+    every.add_argument("--seed", type=int, default=0)
+    every.add_argument("--out", default="cubecal-study")
+    every.add_argument("--quick", action="store_true", help=f"reduced counts for CI: {ALL_QUICK}")
+    every.set_defaults(func=run_study)
