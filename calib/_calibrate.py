@@ -159,8 +159,12 @@ def locate_vertices(
         raise InputError(f"cloud has {len(cloud)} points; a capture of the target needs at least 1000")
     # Clutter of the target's size may stand in the cloud: try the target-sized clusters, largest first,
     # until one's planes match the target's geometry.
+    # Every attempt starts from the same generator state, so that the clusters (and their ranking by size,
+    # which can be close between the piece and a box of its size) are the same in each attempt.
+    state = rng.bit_generator.state
     rank = 0
     while True:
+        rng.bit_generator.state = state
         planes, info = detect_planes(cloud, target_size_m=target.size_m(), rng=rng, options=replace(detection, cluster_rank=rank))
         try:
             labelling = label_planes(planes, target)

@@ -46,6 +46,7 @@ from robots import load_robot
 
 from ._camera import get_profile
 from ._capture import ScanOptions, capture
+from ._fusion import FusionError
 from ._robot_errors import ROBOT_SOURCES, RobotErrorModel, absolute_error_rms_mm, make_arm, robot_streams, touch_with_errors
 from ._scene import Scene, TargetPlacement
 from ._studies import _plt, _progress_bar, _write_csv
@@ -119,6 +120,7 @@ def error_budget(
         located0 = calib.locate_vertices(exact.cloud_camera, target=target, rng=np.random.default_rng(seed))
         tick()
         abs_rms = []
+        failed: list[dict] = []
         for t in range(trials):
             robot_ss, sensor_ss = np.random.SeedSequence([seed, t]).spawn(2)
 
@@ -133,29 +135,40 @@ def error_budget(
                 m = _metrics(estimate, truth, work)
                 rows.append((source, t + 1, m["rotation_deg"], m["translation_mm"], m["mapped_rms_mm"], m["mapped_max_mm"]))
 
-            for source in ROBOT_SOURCES:
-                record(source, calib.calibrate_located(touches(robot_errors.only(source)), located0, target=target).base_from_camera)
+            mark = len(rows)
+            try:
+                for source in ROBOT_SOURCES:
+                    record(source, calib.calibrate_located(touches(robot_errors.only(source)), located0, target=target).base_from_camera)
 
-            def located(model, tracking="true"):
-                cap = capture(scene, profile, q_capture, rng=np.random.default_rng(sensor_ss), model=model, scan=scan, tracking=tracking if fused else "icp")
-                tick()
-                loc = calib.locate_vertices(cap.cloud_camera, target=target, rng=np.random.default_rng(seed))
-                return cap, loc
+                def located(model, tracking="true"):
+                    cap = capture(scene, profile, q_capture, rng=np.random.default_rng(sensor_ss), model=model, scan=scan, tracking=tracking if fused else "icp")
+                    tick()
+                    loc = calib.locate_vertices(cap.cloud_camera, target=target, rng=np.random.default_rng(seed))
+                    return cap, loc
 
-            _, loc = located(profile.sensor.random_only())
-            record("camera_random", calib.calibrate_located(corners, loc, target=target).base_from_camera)
-            _, loc = located(profile.sensor.correlated_only())
-            record("camera_correlated", calib.calibrate_located(corners, loc, target=target).base_from_camera)
-            cap, loc = located(profile.sensor, tracking="both")
-            if fused:
-                oracle = calib.locate_vertices(cap.oracle_cloud_camera, target=target, rng=np.random.default_rng(seed))
-                tracked = calib.calibrate_located(corners, loc, target=target).base_from_camera
-                record("fusion_drift", tracked, calib.calibrate_located(corners, oracle, target=target).base_from_camera)
-            record("all", calib.calibrate_located(touches(robot_errors), loc, target=target).base_from_camera)
+                _, loc = located(profile.sensor.random_only())
+                record("camera_random", calib.calibrate_located(corners, loc, target=target).base_from_camera)
+                _, loc = located(profile.sensor.correlated_only())
+                record("camera_correlated", calib.calibrate_located(corners, loc, target=target).base_from_camera)
+                cap, loc = located(profile.sensor, tracking="both")
+                if fused:
+                    oracle = calib.locate_vertices(cap.oracle_cloud_camera, target=target, rng=np.random.default_rng(seed))
+                    tracked = calib.calibrate_located(corners, loc, target=target).base_from_camera
+                    record("fusion_drift", tracked, calib.calibrate_located(corners, oracle, target=target).base_from_camera)
+                record("all", calib.calibrate_located(touches(robot_errors), loc, target=target).base_from_camera)
+            except (calib.CalibrationError, FusionError) as error:
+                # A capture the calibrator refuses is an outcome too: the trial is dropped whole (its parts and
+                # its total stay paired) and reported.
+                del rows[mark:]
+                failed.append({"trial": t + 1, "error": str(error).splitlines()[0]})
+                while bar is not None and bar.n < 1 + 3 * (t + 1):
+                    tick()
     if bar is not None:
         bar.close()
+    if len(failed) == trials:
+        raise calib.CalibrationError(f"every trial of the {camera} error budget failed; the first: {failed[0]['error']}")
     budget = summarise(rows, sources)
-    budget.update({"camera": camera, "trials": trials, "seed": seed,
+    budget.update({"camera": camera, "trials": trials - len(failed), "failed_trials": failed, "seed": seed,
                    "absolute_accuracy_tcp_rms_mm": float(np.mean(abs_rms)) if abs_rms else None,
                    "magnitudes": {"touch_sigma_mm": robot_errors.touch_sigma_mm, "repeatability_sigma_mm": robot_errors.repeatability_sigma_mm,
                                   "link_sigma_mm": robot_errors.link_sigma_mm, "joint_zero_sigma_deg": robot_errors.joint_zero_sigma_deg,

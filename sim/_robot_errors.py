@@ -19,9 +19,8 @@ Four sources, each configurable and each drawn from its own seeded stream:
   assembly of the castings) and ``joint_zero_sigma_deg`` on every joint's zero
   (encoder mastering). The arm moves with the perturbed model and reports with
   the nominal one. The defaults (0.1 mm, 0.01 deg) give a TCP position error of
-  a few tenths of a millimetre over the work space, the class of an
-  uncalibrated small arm (``absolute_error_rms_mm`` measures it; the error
-  budget prints it).
+  about 0.6 mm RMS at the touches, the class of an uncalibrated small arm
+  (``absolute_error_rms_mm`` measures it; the error budget prints it).
 - **TCP calibration error** (``tcp_error_mm``, default 0): the real tip sits
   this far from the nominal ``tcp`` frame, in a direction drawn once per arm
   (a fixed offset, as a four-point TCP teach leaves it; 0.1-0.3 mm is

@@ -62,6 +62,8 @@ def print_calibration(s: dict, out: Path | None) -> None:
 
 def print_budget(b: dict, out: Path | None) -> None:
     print(f"error budget, {b['camera']}: {b['trials']} trials per source, seed {b['seed']}")
+    for f in b.get("failed_trials", []):
+        print(f"  trial {f['trial']} dropped: the calibrator refused a capture ({f['error']})")
     m = b["magnitudes"]
     print(f"  magnitudes: touch {m['touch_sigma_mm']} mm/axis, repeatability {m['repeatability_sigma_mm']:.4f} mm/axis, "
           f"kinematics {m['link_sigma_mm']} mm and {m['joint_zero_sigma_deg']} deg per joint "
