@@ -36,7 +36,6 @@ the parts with the total.
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -127,9 +126,7 @@ def error_budget(
             def touches(model: RobotErrorModel):
                 streams = robot_streams(robot_ss)  # fresh generators: the same draws for every configuration
                 arm = make_arm(robot, model, streams)
-                if model.absolute_accuracy:
-                    abs_rms.append(absolute_error_rms_mm(arm, program.joints_rad))
-                return touch_with_errors(arm, program.joints_rad, corners, model, streams).reported_base
+                return arm, touch_with_errors(arm, program.joints_rad, corners, model, streams).reported_base
 
             def record(source: str, estimate: np.ndarray, truth: np.ndarray = base_from_camera_true) -> None:
                 m = _metrics(estimate, truth, work)
@@ -138,7 +135,10 @@ def error_budget(
             mark = len(rows)
             try:
                 for source in ROBOT_SOURCES:
-                    record(source, calib.calibrate_located(touches(robot_errors.only(source)), located0, target=target).base_from_camera)
+                    arm, touched = touches(robot_errors.only(source))
+                    record(source, calib.calibrate_located(touched, located0, target=target).base_from_camera)
+                    if source == "absolute_accuracy":
+                        abs_rms.append(absolute_error_rms_mm(arm, program.joints_rad))
 
                 def located(model, tracking="true"):
                     cap = capture(scene, profile, q_capture, rng=np.random.default_rng(sensor_ss), model=model, scan=scan, tracking=tracking if fused else "icp")
@@ -155,7 +155,7 @@ def error_budget(
                     oracle = calib.locate_vertices(cap.oracle_cloud_camera, target=target, rng=np.random.default_rng(seed))
                     tracked = calib.calibrate_located(corners, loc, target=target).base_from_camera
                     record("fusion_drift", tracked, calib.calibrate_located(corners, oracle, target=target).base_from_camera)
-                record("all", calib.calibrate_located(touches(robot_errors), loc, target=target).base_from_camera)
+                record("all", calib.calibrate_located(touches(robot_errors)[1], loc, target=target).base_from_camera)
             except (calib.CalibrationError, FusionError) as error:
                 # A capture the calibrator refuses is an outcome too: the trial is dropped whole (its parts and
                 # its total stay paired) and reported.

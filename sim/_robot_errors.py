@@ -121,13 +121,13 @@ def robot_streams(seed_sequence: np.random.SeedSequence) -> dict[str, np.random.
 def make_arm(robot: Robot, model: RobotErrorModel, streams: dict[str, np.random.Generator]) -> PhysicalArm:
     """Draw one arm's fixed errors (kinematic deviations and TCP offset) from its streams."""
     n = len(robot.joint_names)
-    kin, tcp = streams["absolute_accuracy"], streams["tcp"]
-    origins = kin.standard_normal((n, 3)) * model.link_sigma_mm * 1e-3
-    zeros = kin.standard_normal(n) * np.radians(model.joint_zero_sigma_deg)
-    direction = tcp.standard_normal(3)
+    origins, zeros = np.zeros((n, 3)), np.zeros(n)
+    if model.absolute_accuracy:
+        kin = streams["absolute_accuracy"]
+        origins = kin.standard_normal((n, 3)) * model.link_sigma_mm * 1e-3
+        zeros = kin.standard_normal(n) * np.radians(model.joint_zero_sigma_deg)
+    direction = streams["tcp"].standard_normal(3)
     offset = direction / np.linalg.norm(direction) * model.tcp_error_mm * 1e-3
-    if not model.absolute_accuracy:
-        origins, zeros = np.zeros((n, 3)), np.zeros(n)
     if not model.absolute_accuracy and model.tcp_error_mm == 0:
         return PhysicalArm(robot, robot, origins, zeros, offset)
     physical = robot.perturbed(joint_origin_offsets_m=origins, joint_zero_offsets_rad=zeros, frame_offsets_m={"tcp": offset})

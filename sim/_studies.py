@@ -31,7 +31,7 @@ from ._capture import ScanOptions, capture
 from ._scene import Scene, TargetPlacement
 
 __all__ = ["PAPER_REPEATABILITY_BANDS_MM", "camera_repeatability", "max_chi_share", "plot_repeatability", "robot_repeatability",
-           "calibration_error", "teach_program"]
+           "calibration_error", "pairwise_distance_rows"]
 
 #: The paper's figure 7: where most of the pairwise distances lie (mm).
 PAPER_REPEATABILITY_BANDS_MM = {"zivid-one-plus-m": (0.1, 0.2), "kinect360": (1.8, 2.0)}
@@ -80,10 +80,7 @@ def camera_repeatability(
     if bar is not None:
         bar.close()
     vertices = np.array(vertices)  # (captures, V, 3) metres
-    rows = []
-    for a, b in itertools.combinations(range(captures), 2):
-        d = np.linalg.norm(vertices[a] - vertices[b], axis=1)
-        rows += [(int(v), a + 1, b + 1, float(x * 1e3)) for v, x in zip(target.vertex_ids, d)]
+    rows = pairwise_distance_rows(vertices, target.vertex_ids)
     dist = np.array([r[3] for r in rows])
     lo, hi = PAPER_REPEATABILITY_BANDS_MM.get(camera, (np.nan, np.nan))
     summary = {
@@ -106,6 +103,16 @@ def camera_repeatability(
         _write_csv(out / "camera_repeatability.csv", ["vertex", "capture_a", "capture_b", "distance_mm"], rows)
         plot_repeatability({camera: dist}, out / "camera_repeatability.png")
     return {"summary": summary, "distances_mm": dist, "vertices_camera": vertices, "rows": rows}
+
+
+def pairwise_distance_rows(positions: np.ndarray, vertex_ids: np.ndarray) -> list[tuple]:
+    """Rows (vertex, a, b, distance_mm) for every vertex and every pair a < b of repetitions (1-based).
+
+    positions : (R, V, 3) metres, the same V points measured R times.
+    """
+    pairs = list(itertools.combinations(range(len(positions)), 2))
+    return [(int(vid), a + 1, b + 1, float(np.linalg.norm(positions[a, k] - positions[b, k]) * 1e3))
+            for k, vid in enumerate(vertex_ids) for a, b in pairs]
 
 
 def max_chi_share(lo_mm: float, hi_mm: float, dof: int = 3) -> float:
@@ -177,19 +184,6 @@ PAPER_ROBOT_REPEATABILITY_MEAN_MM = 0.006
 FANUC_REPEATABILITY_SPEC_MM = 0.02
 
 
-def teach_program(scene: Scene, robot_errors, streams: dict) -> tuple:
-    """Run the touching program on the scene's arm and touch with the error model: (program, arm, touches)."""
-    from ._robot_errors import make_arm, touch_with_errors
-    from ._touch import touch_vertices
-
-    robot = scene.robot
-    scene.set_joints(robot.ready_rad)
-    program = touch_vertices(scene, q_start_rad=np.asarray(robot.ready_rad))
-    arm = make_arm(robot, robot_errors, streams)
-    touches = touch_with_errors(arm, program.joints_rad, program.true_touch_base, robot_errors, streams)
-    return program, arm, touches
-
-
 def robot_repeatability(*, repetitions: int = 10, seed: int = 0, out_dir: str | Path | None = None, robot_errors=None,
                         show_progress: bool = True) -> dict:
     """The paper's figure 9: 15 points taught once, the program replayed ``repetitions`` times.
@@ -200,6 +194,7 @@ def robot_repeatability(*, repetitions: int = 10, seed: int = 0, out_dir: str | 
     repetition_b, distance_mm) and ``robot_repeatability.png``.
     """
     from ._robot_errors import RobotErrorModel, replay_taught_points, robot_streams
+    from ._touch import teach_program
 
     if repetitions < 2:
         raise ValueError(f"--repetitions must be at least 2, got {repetitions}")
@@ -209,20 +204,12 @@ def robot_repeatability(*, repetitions: int = 10, seed: int = 0, out_dir: str | 
     robot = load_robot("lrmate200id")
     with Scene(robot, target, TargetPlacement()) as scene:
         _, arm, touches = teach_program(scene, model, robot_streams(teach_ss))
-    rng = np.random.default_rng(replay_ss)
     bar = _progress_bar(repetitions, "replays", unit="replay") if show_progress else None
-    tips = []
-    for _ in range(repetitions):
-        tips.append(replay_taught_points(arm, touches.joints_rad, 1, model, rng)[0])
-        if bar is not None:
-            bar.update(1)
+    tips = replay_taught_points(arm, touches.joints_rad, repetitions, model, np.random.default_rng(replay_ss))  # (R, V, 3) metres
     if bar is not None:
+        bar.update(repetitions)
         bar.close()
-    tips = np.array(tips)  # (R, V, 3) metres
-    rows = []
-    for k, vid in enumerate(target.vertex_ids):
-        for a, b in itertools.combinations(range(repetitions), 2):
-            rows.append((int(vid), a + 1, b + 1, float(np.linalg.norm(tips[a, k] - tips[b, k]) * 1e3)))
+    rows = pairwise_distance_rows(tips, target.vertex_ids)
     dist = np.array([r[3] for r in rows])
     summary = {
         "repetitions": repetitions,

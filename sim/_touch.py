@@ -21,9 +21,10 @@ import numpy as np
 
 from calib import apply_transform, invert_transform
 
+from ._robot_errors import make_arm, touch_with_errors
 from ._scene import Scene
 
-__all__ = ["TouchOptions", "TouchResult", "TouchError", "touch_vertices"]
+__all__ = ["TouchOptions", "TouchResult", "TouchError", "touch_vertices", "teach_program"]
 
 #: Only the tip may come closer than this to the piece or the table.
 CONTACT_CLEARANCE_M = 1.0e-3
@@ -146,3 +147,13 @@ def touch_vertices(scene: Scene, *, q_start_rad: np.ndarray, options: TouchOptio
         trajectory.append((q.copy(), f"vertex {vid}: touch"))
         line(tip_goal, pre, tool_axis, tool_axis, f"vertex {vid}: retract")
     return TouchResult(touched_base=touched, true_touch_base=true_touch, joints_rad=joints, trajectory=trajectory, min_clearance_m=float(min_clear))
+
+
+def teach_program(scene: Scene, robot_errors, streams: dict) -> tuple:
+    """Run the touching program from the arm's ready pose and touch with the error model: (program, arm, touches)."""
+    robot = scene.robot
+    scene.set_joints(robot.ready_rad)
+    program = touch_vertices(scene, q_start_rad=np.asarray(robot.ready_rad))
+    arm = make_arm(robot, robot_errors, streams)
+    touches = touch_with_errors(arm, program.joints_rad, program.true_touch_base, robot_errors, streams)
+    return program, arm, touches

@@ -24,8 +24,8 @@ from ._camera import CameraProfile, get_profile
 from ._capture import Capture, ScanOptions, capture
 from ._sensor import StructuredLightModel
 from ._scene import Scene, TargetPlacement
-from ._robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM, RobotErrorModel, make_arm, robot_streams, touch_with_errors
-from ._touch import TouchResult, touch_vertices
+from ._robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM, RobotErrorModel, robot_streams
+from ._touch import TouchResult, teach_program
 
 __all__ = ["TwinConfig", "TwinResult", "run_twin", "sensor_model", "work_volume_base", "mapping_errors", "DEFAULT_CAPTURE_JOINTS_DEG",
            "DEFAULT_REPEATABILITY_SIGMA_MM", "DEFAULT_TOUCH_SIGMA_MM"]
@@ -99,12 +99,8 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
     scene = Scene(robot, target, config.placement)
     try:
         step("touching the 15 vertices")
-        scene.set_joints(robot.ready_rad)
-        program = touch_vertices(scene, q_start_rad=np.asarray(robot.ready_rad))
         errors_model = config.robot_errors if config.noise else config.robot_errors.off()
-        streams = robot_streams(touch_ss)
-        arm = make_arm(robot, errors_model, streams)
-        touches = touch_with_errors(arm, program.joints_rad, program.true_touch_base, errors_model, streams)
+        program, _, touches = teach_program(scene, errors_model, robot_streams(touch_ss))
         touch = replace(program, touched_base=touches.reported_base, true_touch_base=touches.physical_base, joints_rad=touches.joints_rad)
         timings["touch_s"] = time.perf_counter() - t0
 
