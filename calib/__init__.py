@@ -6,7 +6,23 @@ y down, z forward; ``base`` is the robot's base (FANUC world) frame. Inside,
 everything is in metres; files state their units.
 """
 
-from ._calibrate import Calibration, FacePlane, calibrate, calibrate_located, locate_vertices, report_dict
+from ._calibrate import (
+    Calibration,
+    Exclusion,
+    FacePlane,
+    SolveOptions,
+    VerdictThresholds,
+    calibrate,
+    calibrate_located,
+    check_touched,
+    locate_vertices,
+    report_dict,
+    verdict_of,
+)
+from ._correspondence import VertexAssignment, assign_vertices, parse_vertex_ids
+from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
+from ._formats import read_easy_handeye_yaml, read_transform_json, urdf_origin_snippet, write_easy_handeye_yaml, write_transform_json, write_urdf_snippet
+from ._rotations import matrix_from_quat_xyzw, matrix_from_rotvec, matrix_from_rpy, quat_xyzw_from_matrix, rotvec_from_matrix, rpy_from_matrix
 from ._errors import CalibrationError, DegenerateGeometryError, InputError, PlaneDetectionError
 from ._geometry import (
     apply_transform,
@@ -23,7 +39,8 @@ from ._planes import DetectedPlane, PlaneDetectionOptions, detect_planes
 from ._target import Cube, Target, default_target_path, load_target
 
 __all__ = [
-    "Calibration", "FacePlane", "calibrate", "calibrate_located", "locate_vertices", "report_dict",
+    "Calibration", "Exclusion", "FacePlane", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "check_touched",
+    "locate_vertices", "report_dict", "verdict_of", "VertexAssignment", "assign_vertices", "parse_vertex_ids", "CapturePrior", "Uncertainty", "estimate_uncertainty",
     "CalibrationError", "DegenerateGeometryError", "InputError", "PlaneDetectionError",
     "apply_transform", "fit_plane", "intersect_planes", "invert_transform", "rigid_transform_kabsch",
     "rotation_angle_rad", "transform_from_rt",
@@ -31,4 +48,6 @@ __all__ = [
     "FaceLabelling", "label_planes",
     "DetectedPlane", "PlaneDetectionOptions", "detect_planes",
     "Cube", "Target", "default_target_path", "load_target",
+    "read_easy_handeye_yaml", "read_transform_json", "urdf_origin_snippet", "write_easy_handeye_yaml", "write_transform_json", "write_urdf_snippet",
+    "matrix_from_quat_xyzw", "matrix_from_rotvec", "matrix_from_rpy", "quat_xyzw_from_matrix", "rotvec_from_matrix", "rpy_from_matrix",
 ]

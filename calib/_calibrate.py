@@ -7,13 +7,16 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ._correspondence import ASSIGN_TOL_M, VertexAssignment, assign_vertices, check_touched_geometry, check_vertex_ids
 from ._errors import CalibrationError, InputError, PlaneDetectionError
 from ._geometry import apply_transform, intersect_planes, invert_transform, rigid_transform_kabsch
 from ._labelling import FaceLabelling, label_planes, pose_from_faces
 from ._planes import DetectedPlane, PlaneDetectionOptions, detect_planes, refit_planes
 from ._target import Target
+from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
 
-__all__ = ["FacePlane", "Calibration", "calibrate", "calibrate_located", "locate_vertices", "report_dict"]
+__all__ = ["FacePlane", "Calibration", "Exclusion", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located",
+           "check_touched", "locate_vertices", "report_dict", "verdict_of"]
 
 #: At most this many target-sized clusters are tried, largest first.
 MAX_CLUSTERS_TRIED = 4
@@ -42,15 +45,66 @@ class FacePlane:
     inliers: np.ndarray = field(default_factory=lambda: np.zeros(0, int), repr=False)
 
 
+@dataclass(frozen=True)
+class SolveOptions:
+    """Options of the correspondence, the fit and its checks (SI units).
+
+    vertex_ids : the vertex number (1-based) of each touched row; None: the rows are vertices 1..V in touch order
+    strict_order : refuse, rather than reorder, when the geometry says a row is another vertex than declared
+    min_vertices : fewest vertices the fit may use (the paper recommends at least 9)
+    max_excluded : most touches excluded as bad
+    outlier_floor_m, outlier_k : a touch is bad when its leave-one-out residual exceeds
+        ``max(outlier_floor_m, outlier_k * sigma)``, sigma estimated robustly from all leave-one-out residuals
+    working_distance_m : distance along the camera's optical axis where the predicted error is given;
+        None: the vertices' mean depth
+    capture_prior : the camera's per-capture errors that the residuals cannot show (its datasheet trueness)
+    """
+
+    vertex_ids: tuple[int, ...] | None = None
+    strict_order: bool = False
+    min_vertices: int = 9
+    max_excluded: int = 2
+    outlier_floor_m: float = 0.5e-3
+    outlier_k: float = 5.0
+    working_distance_m: float | None = None
+    capture_prior: CapturePrior = CapturePrior()
+
+
+@dataclass(frozen=True)
+class VerdictThresholds:
+    """Residual limits of the verdict (metres): ``ok`` within the ok limits, ``poor`` within the poor ones, else ``fail``."""
+
+    ok_rms_m: float = 0.5e-3
+    ok_max_m: float = 1.0e-3
+    poor_rms_m: float = 2.0e-3
+    poor_max_m: float = 4.0e-3
+
+
+@dataclass(frozen=True)
+class Exclusion:
+    """A touched point left out of the fit: its row (1-based) in the points file, its vertex and why."""
+
+    row: int
+    vertex: int
+    reason: str
+    loo_residual_m: float = float("nan")
+
+
 @dataclass(frozen=True, eq=False)
 class Calibration:
-    """Result of a calibration.
+    """Result of a calibration. Arrays run over the n vertices used by the fit.
 
     base_from_camera : (4,4), maps camera optical-frame points (x right, y down, z forward) to the robot base frame, metres
-    vertices_camera : (V,3) vertices found in the cloud, metres, camera frame
-    touched_base : (V,3) touched vertices, metres, base frame
-    residuals_m : (V,3) touched_base - base_from_camera(vertices_camera), metres, base frame
-    vertex_conditions : (V,) condition number of each vertex's 3x3 plane intersection
+    vertex_ids : (n,) vertex numbers used
+    vertices_camera : (n,3) vertices found in the cloud, metres, camera frame
+    touched_base : (n,3) touched vertices, metres, base frame
+    residuals_m : (n,3) touched_base - base_from_camera(vertices_camera), metres, base frame
+    vertex_conditions : (n,) condition number of each vertex's 3x3 plane intersection
+    rows : (n,) the points file's row (1-based) of each vertex used
+    assignment : which vertex each touched row is, from geometry
+    excluded : touches left out as bad; lost : (vertex, reason) of vertices the cloud did not determine
+    loo_residuals_m : (n,) leave-one-out residual of each vertex used; outlier_threshold_m : the limit applied
+    uncertainty : the predicted error of the result
     """
 
     base_from_camera: np.ndarray
@@ -65,6 +119,13 @@ class Calibration:
     labelling: FaceLabelling
     detection_info: dict
     timings_s: dict = field(default_factory=dict)
+    rows: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    assignment: VertexAssignment | None = None
+    excluded: tuple[Exclusion, ...] = ()
+    lost: tuple[tuple[int, str], ...] = ()
+    loo_residuals_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    outlier_threshold_m: float = float("nan")
+    uncertainty: Uncertainty | None = None
 
     @property
     def residual_norms_m(self) -> np.ndarray:
@@ -178,17 +239,19 @@ def locate_vertices(
     conditions = np.full(target.n_vertices, np.nan)
     derived: list[tuple[str, ...]] = []
     missing: list[str] = []
+    missing_faces: dict[int, list[str]] = {}
     for k, fidx in enumerate(target.vertex_faces):
         fp = [faces[f] for f in fidx]
         if any(p is None for p in fp):
             lost = [target.face_names[f] for f, p in zip(fidx, fp) if p is None]
             missing.append(f"{target.vertex_ids[k]} (no {', '.join(lost)})")
+            missing_faces[int(target.vertex_ids[k])] = lost
             derived.append(())
             continue
         vertices[k], conditions[k] = intersect_planes(np.array([p.normal for p in fp]), np.array([p.offset_m for p in fp]))
         derived.append(tuple(p.name for p in fp if p.derived_from))
     n_measured = sum(p is not None and not p.derived_from for p in faces)
-    info = dict(info, faces_measured=n_measured, vertices_missing=missing)
+    info = dict(info, faces_measured=n_measured, vertices_missing=missing, vertex_missing_faces=missing_faces)
     # The vertices must form the target's shape: compare with the target posed by its faces.
     ok = np.isfinite(vertices[:, 0])
     if ok.sum() >= 3:
@@ -212,77 +275,201 @@ def calibrate(
     target: Target,
     rng: np.random.Generator,
     detection: PlaneDetectionOptions = PlaneDetectionOptions(),
+    options: SolveOptions = SolveOptions(),
 ) -> Calibration:
     """Calibrate the camera to the robot base from touched vertices and one cloud.
 
     Parameters
     ----------
-    touched_base : (V, 3) float array, metres, robot base frame, in the target's vertex order
-    cloud_camera : (N, 3) float array, metres, camera optical frame (x right, y down, z forward)
+    touched_base : (N, 3) float array, metres, robot base frame; row k is vertex ``options.vertex_ids[k]``
+        (default: the rows are vertices 1..V in touch order)
+    cloud_camera : (M, 3) float array, metres, camera optical frame (x right, y down, z forward)
     target : the target's geometry
     rng : numpy Generator (seeds RANSAC)
+    options : correspondence, bad-touch rejection and uncertainty options
 
     Raises
     ------
-    InputError, PlaneDetectionError, DegenerateGeometryError
+    InputError, PlaneDetectionError, DegenerateGeometryError, CalibrationError
     """
     t0 = time.perf_counter()
-    _check_touched(touched_base, target)
+    touched, declared = check_touched(touched_base, target, options)
     located = locate_vertices(cloud_camera, target=target, rng=rng, detection=detection)
-    cal = calibrate_located(touched_base, located, target=target)
+    cal = calibrate_located(touched, located, target=target, options=replace(options, vertex_ids=tuple(int(i) for i in declared)))
     t1 = time.perf_counter()
     cal.timings_s.update({"planes_and_vertices": t1 - t0 - cal.timings_s["kabsch"], "total": t1 - t0})
     return cal
 
 
-def _check_touched(touched_base: np.ndarray, target: Target) -> np.ndarray:
+def check_touched(touched_base: np.ndarray, target: Target, options: SolveOptions = SolveOptions(), *, what: str = "points file") -> tuple[np.ndarray, np.ndarray]:
+    """Shape, count, vertex numbers, and geometry of the touched points. Returns ``(touched (N,3), declared ids (N,))``."""
     touched = np.asarray(touched_base, float)
     if touched.ndim != 2 or touched.shape[1] != 3:
         raise InputError(f"touched points must have shape (N, 3), got {touched.shape}")
-    if len(touched) != target.n_vertices:
-        raise InputError(f"points file has {len(touched)} rows; the target {target.name!r} needs {target.n_vertices}, one per vertex in touch order")
-    return touched
+    if not np.all(np.isfinite(touched)):
+        raise InputError(f"{what}: touched points contain NaN or infinite values")
+    n = len(touched)
+    if options.vertex_ids is None:
+        if n != target.n_vertices:
+            raise InputError(f"{what} has {n} rows; the target {target.name!r} needs {target.n_vertices}, one per vertex in touch order (or name the vertices with --vertex-ids)")
+        declared = target.vertex_ids.copy()
+    else:
+        declared = check_vertex_ids(np.array(options.vertex_ids, int), target, what=f"vertex ids of the {what}")
+        if len(declared) != n:
+            raise InputError(f"{what} has {n} rows but {len(declared)} vertex ids were given; expected one id per row")
+    floor = min(options.min_vertices, target.n_vertices)
+    if n < floor:
+        raise InputError(f"{what} has {n} touched vertices; at least {floor} are needed (the paper recommends 9 or more)")
+    check_touched_geometry(touched, declared, target, what=what)
+    return touched, declared
 
 
-def calibrate_located(touched_base: np.ndarray, located: dict, *, target: Target) -> Calibration:
-    """Step 4 of the method on vertices already located (``locate_vertices``'s result): Kabsch.
+def _loo_residuals(vertices_camera: np.ndarray, touched: np.ndarray) -> np.ndarray:
+    """(n,) norm of each touched point's residual under the fit of all the others (metres)."""
+    n = len(touched)
+    out = np.empty(n)
+    for i in range(n):
+        keep = np.arange(n) != i
+        fit = rigid_transform_kabsch(vertices_camera[keep], touched[keep])
+        out[i] = np.linalg.norm(touched[i] - apply_transform(fit, vertices_camera[i:i + 1])[0])
+    return out
 
-    The same cloud can then be calibrated against several sets of touches without locating its vertices again.
+
+#: Median of the chi distribution with 3 degrees of freedom: |e| / sigma for a 3-D isotropic Gaussian.
+_CHI3_MEDIAN = 1.5381722
+
+
+def calibrate_located(touched_base: np.ndarray, located: dict, *, target: Target, options: SolveOptions = SolveOptions()) -> Calibration:
+    """Step 4 of the method on vertices already located (``locate_vertices``'s result): correspondence, Kabsch, bad touches.
+
+    1. The vertex each touched row is, from geometry (``assign_vertices``); with ``strict_order`` a row that
+       is another vertex than declared is refused.
+    2. Vertices the cloud does not determine (faces missing) are left out, each with its reason.
+    3. Kabsch, then leave-one-out residuals: a touch whose residual under the fit of the others exceeds
+       ``max(outlier_floor_m, outlier_k * sigma)`` is excluded, worst first, at most ``max_excluded`` of them.
+    4. The uncertainty of the result from its residuals (``estimate_uncertainty``).
+
+    The same cloud can be calibrated against several sets of touches without locating its vertices again.
     """
-    touched = _check_touched(touched_base, target)
+    touched, declared = check_touched(touched_base, target, options)
     t1 = time.perf_counter()
-    vertices = located["vertices_camera"]
-    if located["detection_info"]["vertices_missing"]:
-        raise PlaneDetectionError(
-            "vertices not determined by the cloud: " + "; ".join(located["detection_info"]["vertices_missing"]),
-            found=located["detection_info"]["faces_measured"], needed=9,
-        )
-    base_from_camera = rigid_transform_kabsch(vertices, touched)
-    residuals = touched - apply_transform(base_from_camera, vertices)
+    assignment = assign_vertices(touched, declared, target)
+    if options.strict_order and assignment.relabelled:
+        rows = "; ".join(f"row {r} is vertex {f}, not {d}" for r, d, f in assignment.relabelled)
+        raise InputError(f"points file: touched out of order ({rows}); --strict-order refuses to reorder")
+    excluded: list[Exclusion] = [Exclusion(r, int(declared[r - 1]), f"no vertex of the target within {ASSIGN_TOL_M * 1e3:.0f} mm of it under the pose that fits the other touches", float("nan"))
+                                 for r in assignment.unexplained]
+    if len(excluded) > options.max_excluded:
+        raise CalibrationError(f"too many touches disagree with the target's geometry: rows {', '.join(str(e.row) for e in excluded)} are within {ASSIGN_TOL_M * 1e3:.0f} mm of no vertex "
+                               f"under the pose that fits the others, more than --max-excluded {options.max_excluded}; check the tool centre point and the points file's unit")
+    vertices_all = located["vertices_camera"]
+    missing_faces = located["detection_info"].get("vertex_missing_faces", {})
+    lost: list[tuple[int, str]] = []
+    rows = []
+    for r, vid in enumerate(assignment.vertex_of_row, start=1):
+        if vid == 0:
+            continue
+        if not np.isfinite(vertices_all[vid - 1, 0]):
+            faces = missing_faces.get(int(vid), [])
+            lost.append((int(vid), f"face{'s' if len(faces) > 1 else ''} {', '.join(faces)} not found in the cloud (occluded, shadowed or out of view) and not derivable from a parallel face"
+                         if faces else "not determined by the cloud"))
+            continue
+        rows.append(r)
+    rows_arr = np.array(rows, int)
+
+    def refuse_if_too_few(n: int) -> None:
+        if n < options.min_vertices:
+            parts = []
+            if lost:
+                parts.append("lost in the cloud: " + ", ".join(f"{v} ({why})" for v, why in lost))
+            if excluded:
+                parts.append("excluded touches: " + ", ".join(f"vertex {e.vertex} (row {e.row})" for e in excluded))
+            raise CalibrationError(f"only {n} vertices remain for the fit, fewer than the minimum of {options.min_vertices}" + (": " + "; ".join(parts) if parts else ""))
+
+    refuse_if_too_few(len(rows_arr))
+    ids = assignment.vertex_of_row[rows_arr - 1]
+    sigma_floor = options.outlier_floor_m
+    while True:
+        v_cam, t_base = vertices_all[ids - 1], touched[rows_arr - 1]
+        loo = _loo_residuals(v_cam, t_base)
+        sigma = float(np.median(loo) / _CHI3_MEDIAN)
+        threshold = max(sigma_floor, options.outlier_k * sigma)
+        worst = int(np.argmax(loo))
+        if loo[worst] <= threshold:
+            break
+        if len(excluded) >= options.max_excluded:
+            bad = [f"vertex {ids[k]} (row {rows_arr[k]}, {loo[k] * 1e3:.2f} mm)" for k in np.argsort(-loo) if loo[k] > threshold]
+            raise CalibrationError(f"too many touches disagree with the cloud: {', '.join(bad)} beyond {threshold * 1e3:.2f} mm after {len(excluded)} exclusion(s), "
+                                   f"more than --max-excluded {options.max_excluded}; check the tool centre point and the touch order")
+        excluded.append(Exclusion(int(rows_arr[worst]), int(ids[worst]), f"leave-one-out residual {loo[worst] * 1e3:.3f} mm > {threshold * 1e3:.3f} mm (a slipped tip or a wrong corner?)", float(loo[worst])))
+        keep = np.arange(len(rows_arr)) != worst
+        rows_arr, ids = rows_arr[keep], ids[keep]
+        refuse_if_too_few(len(rows_arr))
+    base_from_camera = rigid_transform_kabsch(v_cam, t_base)
+    residuals = t_base - apply_transform(base_from_camera, v_cam)
+    uncertainty = estimate_uncertainty(base_from_camera, v_cam, residuals, working_distance_m=options.working_distance_m, prior=options.capture_prior)
     t2 = time.perf_counter()
     return Calibration(
-        base_from_camera=base_from_camera, vertex_ids=target.vertex_ids.copy(), vertices_camera=vertices, touched_base=touched,
-        residuals_m=residuals, vertex_conditions=located["conditions"], vertex_derived=located["derived"],
+        base_from_camera=base_from_camera, vertex_ids=ids.copy(), vertices_camera=v_cam, touched_base=t_base,
+        residuals_m=residuals, vertex_conditions=located["conditions"][ids - 1], vertex_derived=tuple(located["derived"][i - 1] for i in ids),
         faces=tuple(f for f in located["faces"] if f is not None), planes=located["planes"], labelling=located["labelling"],
-        detection_info=located["detection_info"], timings_s={"kabsch": t2 - t1},
+        detection_info=located["detection_info"], timings_s={"kabsch": t2 - t1}, rows=rows_arr.copy(), assignment=assignment,
+        excluded=tuple(excluded), lost=tuple(lost), loo_residuals_m=loo, outlier_threshold_m=threshold, uncertainty=uncertainty,
     )
 
 
-def report_dict(cal: Calibration) -> dict:
-    """A JSON-ready report of a calibration (lengths in mm)."""
+def verdict_of(rms_m: float, max_m: float, thresholds: VerdictThresholds = VerdictThresholds()) -> tuple[str, list[str]]:
+    """``("ok" | "poor" | "fail", reasons)`` for residuals of RMS ``rms_m`` and maximum ``max_m``."""
+    reasons = []
+    if rms_m > thresholds.poor_rms_m or max_m > thresholds.poor_max_m:
+        if rms_m > thresholds.poor_rms_m:
+            reasons.append(f"residual RMS {rms_m * 1e3:.3f} mm > {thresholds.poor_rms_m * 1e3:g} mm")
+        if max_m > thresholds.poor_max_m:
+            reasons.append(f"residual max {max_m * 1e3:.3f} mm > {thresholds.poor_max_m * 1e3:g} mm")
+        return "fail", reasons
+    if rms_m > thresholds.ok_rms_m:
+        reasons.append(f"residual RMS {rms_m * 1e3:.3f} mm > {thresholds.ok_rms_m * 1e3:g} mm")
+    if max_m > thresholds.ok_max_m:
+        reasons.append(f"residual max {max_m * 1e3:.3f} mm > {thresholds.ok_max_m * 1e3:g} mm")
+    return ("poor" if reasons else "ok"), reasons
+
+
+def _mm(v):
+    return None if v is None or not np.isfinite(v) else float(v) * 1e3
+
+
+def report_dict(cal: Calibration, thresholds: VerdictThresholds = VerdictThresholds()) -> dict:
+    """A JSON-ready report of a calibration (lengths in mm, angles in degrees), with its verdict."""
     m = cal.base_from_camera.copy()
     m[:3, 3] *= 1e3
+    verdict, reasons = verdict_of(cal.rms_m, float(cal.residual_norms_m.max()), thresholds)
+    a = cal.assignment
     return {
+        "verdict": verdict,
+        "verdict_reasons": reasons,
+        "thresholds_mm": {k[:-2]: v * 1e3 for k, v in vars(thresholds).items()},
         "base_from_camera": m.tolist(),
         "units": {"translation": "mm", "residuals": "mm"},
         "frames": "base_from_camera maps camera optical frame (x right, y down, z forward) to robot base",
+        "vertices_used": len(cal.vertex_ids),
         "vertex_rms_mm": cal.rms_m * 1e3,
         "vertex_max_mm": float(cal.residual_norms_m.max() * 1e3),
         "vertices": [
-            {"id": int(i), "residual_mm": float(r * 1e3), "residual_xyz_mm": (v * 1e3).tolist(), "condition": float(c),
-             "derived_faces": list(d), "camera_xyz_mm": (x * 1e3).tolist()}
-            for i, r, v, c, d, x in zip(cal.vertex_ids, cal.residual_norms_m, cal.residuals_m, cal.vertex_conditions, cal.vertex_derived, cal.vertices_camera)
+            {"id": int(i), "row": int(r), "residual_mm": float(n * 1e3), "residual_xyz_mm": (v * 1e3).tolist(), "loo_residual_mm": float(lo * 1e3),
+             "condition": float(c), "derived_faces": list(d), "camera_xyz_mm": (x * 1e3).tolist(), "touched_base_mm": (t * 1e3).tolist()}
+            for i, r, n, v, lo, c, d, x, t in zip(cal.vertex_ids, cal.rows, cal.residual_norms_m, cal.residuals_m, cal.loo_residuals_m,
+                                                   cal.vertex_conditions, cal.vertex_derived, cal.vertices_camera, cal.touched_base)
         ],
+        "correspondence": {
+            "declared_vertex_of_row": None if a is None else a.declared.tolist(),
+            "found_vertex_of_row": None if a is None else a.vertex_of_row.tolist(),
+            "in_declared_order": None if a is None else a.in_declared_order,
+            "relabelled": [] if a is None else [{"row": r, "declared": d, "found": f} for r, d, f in a.relabelled],
+        },
+        "excluded": [{"row": e.row, "vertex": e.vertex, "reason": e.reason, "loo_residual_mm": _mm(e.loo_residual_m)} for e in cal.excluded],
+        "outlier_threshold_mm": _mm(cal.outlier_threshold_m),
+        "lost_vertices": [{"vertex": v, "reason": why} for v, why in cal.lost],
+        "uncertainty": None if cal.uncertainty is None else cal.uncertainty.as_dict(),
         "faces": [
             {"name": f.name, "inliers": f.n_inliers, "rms_mm": None if np.isnan(f.rms_m) else f.rms_m * 1e3, "derived_from": list(f.derived_from)}
             for f in cal.faces

@@ -1,18 +1,31 @@
 """File formats: points files, matrix files, clouds. Units are converted here, at the edge.
 
-Points file: one touched vertex per line, ``x y z`` (whitespace or commas), robot
-``base`` frame, millimetres unless a header line ``# units: m`` says otherwise.
+Points file: one touched vertex per line, ``x y z`` or ``index x y z`` (whitespace,
+commas or semicolons), robot ``base`` frame, millimetres unless a header line
+``# units: m`` (or a column header such as ``x_m``) says otherwise.
 Matrix file: 4 lines of 4 numbers, ``base_from_camera`` with its translation in mm.
+Cloud: PLY or PCD (ascii or binary), a text point file (``.xyz``, ``.xyzn``,
+``.xyzrgb``, ``.pts``, ``.csv``), an ``.npy`` array, or a 16-bit depth PNG with an
+intrinsics JSON; points in the camera optical frame (x right, y down, z forward).
 Every writer writes a temporary file beside the target and renames it, so a
 failed run leaves no partial file and never truncates an existing one.
+Every reader raises :class:`InputError` with one line naming the file, the
+problem and what was expected; no C reader is allowed to print to stderr.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
+import math
 import os
 import re
+import struct
+import sys
 import tempfile
+import warnings
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -29,6 +42,12 @@ __all__ = [
     "write_cloud",
     "write_json",
     "atomic_write",
+    "MAX_CLOUD_POINTS",
+    "CloudData",
+    "load_cloud",
+    "detect_cloud_units",
+    "PointsTable",
+    "load_points_table",
 ]
 
 _UNITS = {"mm": 1e-3, "m": 1.0}
@@ -105,11 +124,216 @@ def _parse_table(path: Path, lines: list[str], what: str, ncols: int, default_un
     return np.array(rows, float), units
 
 
-def read_points(path: str | Path) -> np.ndarray:
-    """Read touched points. Returns (N, 3) float array, metres, robot base frame."""
+# ----------------------------------------------------------------- points tables
+
+POINTS_FILE_MAX_BYTES = 1 << 20  # 1 MiB: a points file holds at most a few hundred rows
+DUPLICATE_POINT_TOL_M = 1e-6  # two touched rows closer than this are the same vertex touched twice
+
+_NUMBER_RE = re.compile(r"^[+-]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|nan|inf|infinity)$", re.IGNORECASE)
+_SPLIT_RE = re.compile(r"[,\s;]+")
+_INDEX_NAMES = frozenset({"id", "index", "idx", "vertex", "point", "no", "n", "vertex_id", "point_id"})
+_COORD_NAME_RE = re.compile(r"^([xyz])(?:_(mm|m)|\[(mm|m)\]|\((mm|m)\))?$", re.IGNORECASE)
+
+
+def _is_number(field: str) -> bool:
+    return _NUMBER_RE.match(field) is not None
+
+
+def _split_fields(line: str) -> list[str]:
+    return [f for f in _SPLIT_RE.split(line.strip()) if f]
+
+
+@dataclass(frozen=True, eq=False)
+class PointsTable:
+    """A points file as read.
+
+    Attributes
+    ----------
+    points_m : (N, 3) float64 array, metres, robot base frame
+        The touched vertices in file order.
+    ids : (N,) int64 array or None
+        The index column (integers >= 1, unique), or None when the file has none.
+    units : str
+        The unit the file's numbers are in: ``"mm"`` (the default) or ``"m"``.
+    source : str
+        The path the table was read from.
+    """
+
+    points_m: np.ndarray
+    ids: np.ndarray | None
+    units: str
+    source: str
+
+
+def _check_input_file(path: Path, what: str) -> None:
+    if not path.exists():
+        raise InputError(f"{what} {path}: file not found")
+    if path.is_dir():
+        raise InputError(f"{what} {path}: is a folder, expected a file")
+
+
+def _points_header(path: Path, lineno: int, fields: list[str]) -> tuple[bool, str | None] | None:
+    """``(has_index, units or None)`` if ``fields`` is a column header, None if it is not one."""
+    names = [f.lower() for f in fields]
+    coords: list[str] = []
+    units: set[str] = set()
+    for name in names:
+        m = _COORD_NAME_RE.match(name)
+        if m:
+            coords.append(m.group(1))
+            units.update(u for u in m.groups()[1:] if u)
+        elif name.rstrip(".") not in _INDEX_NAMES:
+            return None
+    layout = " ".join(fields)
+    if coords != ["x", "y", "z"] or len(names) not in (3, 4) or (len(names) == 4 and _COORD_NAME_RE.match(names[0])):
+        raise InputError(f"points file {path}, line {lineno}: column header {layout!r}; expected 'x y z' or 'index x y z'")
+    if len(units) > 1:
+        raise InputError(f"points file {path}, line {lineno}: column header {layout!r} mixes units {sorted(units)}; expected one unit")
+    return len(names) == 4, (units.pop() if units else None)
+
+
+def _first_duplicate_pair(points: np.ndarray, tol: float) -> tuple[int, int, float] | None:
+    """The lowest pair ``(i, j, distance)`` with ``i < j`` of rows closer than ``tol``, or None.
+
+    Sort-and-sweep along the axis of largest spread, so it stays fast for big tables.
+    """
+    if len(points) < 2:
+        return None
+    axis = int(np.argmax(np.ptp(points, axis=0)))
+    order = np.argsort(points[:, axis], kind="stable")
+    keys = points[order, axis]
+    reach = np.searchsorted(keys, keys + tol, side="right")  # rows order[k+1 : reach[k]] are within tol on this axis
+    best: tuple[int, int, float] | None = None
+    k = 1
+    while True:
+        starts = np.nonzero(reach - np.arange(len(keys)) > k)[0]
+        if len(starts) == 0:
+            break
+        a, b = order[starts], order[starts + k]
+        dist = np.linalg.norm(points[a] - points[b], axis=1)
+        for s in np.nonzero(dist < tol)[0]:
+            pair = (int(min(a[s], b[s])), int(max(a[s], b[s])), float(dist[s]))
+            if best is None or pair[:2] < best[:2]:
+                best = pair
+        k += 1
+    return best
+
+
+def load_points_table(path: str | Path) -> PointsTable:
+    """Read a points file of touched vertices.
+
+    Format: one vertex per line, ``x y z`` or ``index x y z`` (whitespace, commas or
+    semicolons); ``#`` starts a comment; a comment ``# units: mm`` or ``# units: m``
+    sets the unit (default mm). The first non-comment line may be a header of column
+    names (``x y z`` or ``id x y z``; the index may be named id, index, idx, vertex,
+    point, no or n), where a unit suffix (``x_mm``, ``x[mm]``, ``x(m)``) also sets the
+    unit. Every data row has the column count of the first; an index column holds
+    unique whole numbers >= 1.
+
+    Parameters
+    ----------
+    path : str or Path
+        The points file, at most 1 MiB (:data:`POINTS_FILE_MAX_BYTES`).
+
+    Returns
+    -------
+    PointsTable
+        ``points_m`` (N, 3) float64, metres, robot base frame; ``ids`` (N,) or None.
+
+    Raises
+    ------
+    InputError
+        Missing file, folder, file over 1 MiB, binary content, unknown or
+        contradicting units, a non-numeric line, a row with the wrong column count,
+        NaN or infinite values, a bad or repeated index, two rows closer than
+        :data:`DUPLICATE_POINT_TOL_M` (1e-6 m), or no data rows.
+    """
     path = Path(path)
-    table, units = _parse_table(path, _read_lines(path, "points file"), "points file", 3, "mm")
-    return table * _UNITS[units]
+    what = "points file"
+    _check_input_file(path, what)
+    size = path.stat().st_size
+    if size > POINTS_FILE_MAX_BYTES:
+        raise InputError(f"{what} {path}: {size / 1e6:.3g} MB; a points file holds at most a few hundred rows (limit 1 MiB)")
+    lines = _read_lines(path, what)
+    if lines:
+        lines[0] = lines[0].removeprefix("\ufeff")  # a UTF-8 byte-order mark
+    comment_units: tuple[str, int] | None = None  # (unit, line)
+    header: tuple[bool, str | None, int] | None = None  # (has_index, unit, line)
+    ncols: int | None = None
+    first_row_line = 0
+    rows: list[list[float]] = []
+    row_lines: list[int] = []
+    seen_content = False
+    for lineno, raw in enumerate(lines, start=1):
+        line = raw.strip()
+        if not line:
+            continue
+        if line.startswith("#"):
+            m = _UNITS_RE.match(line)
+            if m:
+                unit = m.group(1).lower()
+                if unit not in _UNITS:
+                    raise InputError(f"{what} {path}, line {lineno}: unknown unit {unit!r}; expected 'mm' or 'm'")
+                if comment_units is not None and comment_units[0] != unit:
+                    raise InputError(f"{what} {path}, line {lineno}: units {unit!r} contradict {comment_units[0]!r} on line {comment_units[1]}; expected one unit")
+                comment_units = (unit, lineno)
+            continue
+        line = line.split("#", 1)[0].strip()
+        fields = _split_fields(line)
+        first_content, seen_content = not seen_content, True
+        if not all(_is_number(f) for f in fields):
+            parsed = _points_header(path, lineno, fields) if first_content else None
+            if parsed is None:
+                raise InputError(f"{what} {path}, line {lineno}: not a number in {raw.strip()[:60]!r}")
+            header = (parsed[0], parsed[1], lineno)
+            continue
+        if ncols is None:
+            if header is not None:
+                ncols = 4 if header[0] else 3
+                if len(fields) != ncols:
+                    raise InputError(f"{what} {path}, line {lineno}: {len(fields)} values, expected {ncols} as the header on line {header[2]} names")
+            elif len(fields) not in (3, 4):
+                raise InputError(f"{what} {path}, line {lineno}: {len(fields)} values, expected 3 (x y z) or 4 (index x y z) ({raw.strip()[:60]!r})")
+            ncols, first_row_line = len(fields), lineno
+        elif len(fields) != ncols:
+            raise InputError(f"{what} {path}, line {lineno}: {len(fields)} values, expected {ncols} like line {first_row_line} ({raw.strip()[:60]!r})")
+        values = [float(f) for f in fields]
+        if ncols == 4 and not (math.isfinite(values[0]) and values[0] == int(values[0]) and values[0] >= 1):
+            raise InputError(f"{what} {path}, line {lineno}: index {fields[0]!r} is not a whole number >= 1")
+        if not all(math.isfinite(v) for v in values):
+            raise InputError(f"{what} {path}, line {lineno}: NaN or infinite value")
+        rows.append(values)
+        row_lines.append(lineno)
+    if not rows:
+        raise InputError(f"{what} {path}: no data rows (empty file?)")
+    units = "mm"
+    if header is not None and header[1] is not None:
+        if comment_units is not None and comment_units[0] != header[1]:
+            raise InputError(f"{what} {path}, line {header[2]}: column header says {header[1]!r} but line {comment_units[1]} says units {comment_units[0]!r}; expected one unit")
+        units = header[1]
+    elif comment_units is not None:
+        units = comment_units[0]
+    table = np.array(rows, float)
+    ids = None
+    if ncols == 4:
+        ids = table[:, 0].astype(np.int64)
+        first_line: dict[int, int] = {}
+        for vid, lineno in zip(ids.tolist(), row_lines):
+            if vid in first_line:
+                raise InputError(f"{what} {path}: id {vid} on lines {first_line[vid]} and {lineno}; each vertex id may appear once")
+            first_line[vid] = lineno
+        table = table[:, 1:]
+    points_m = np.ascontiguousarray(table * _UNITS[units])
+    dup = _first_duplicate_pair(points_m, DUPLICATE_POINT_TOL_M)
+    if dup is not None:
+        i, j, dist = dup
+        raise InputError(f"{what} {path}: lines {row_lines[i]} and {row_lines[j]} hold the same point ({dist * 1e3:.3f} mm apart); each vertex is touched once")
+    return PointsTable(points_m=points_m, ids=ids, units=units, source=str(path))
+
+
+def read_points(path: str | Path) -> np.ndarray:
+    """Read touched points (see :func:`load_points_table`). Returns (N, 3) float array, metres, robot base frame."""
+    return load_points_table(path).points_m
 
 
 def write_points(path: str | Path, points_m: np.ndarray, *, frame: str = "base", units: str = "mm", comment: str = "") -> None:
@@ -152,58 +376,782 @@ def read_matrix(path: str | Path) -> np.ndarray:
     return table
 
 
-_CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts", ".npy")
+# ----------------------------------------------------------------- clouds
+
+MAX_CLOUD_POINTS = 30_000_000  # a full Zivid frame is 2.3 M points; 30 M float64 points are 720 MB
+
+_PLY_PCD_SUFFIXES = (".ply", ".pcd")
+_TEXT_CLOUD_SUFFIXES = (".xyz", ".xyzn", ".xyzrgb", ".pts", ".csv")
+_CLOUD_SUFFIXES = (*_PLY_PCD_SUFFIXES, *_TEXT_CLOUD_SUFFIXES, ".npy", ".png")
+_HEADER_MAX_BYTES = 1 << 16  # a PLY or PCD header longer than 64 KiB is not one
+_TEXT_BLOCK_BYTES = 8 << 20  # text clouds are parsed in blocks of about 8 MiB of lines
+# A text line of a point is at most this long in any writer we know (x y z r g b nx ny nz at
+# 10 decimals is ~110 bytes), so a text file above MAX_POINTS * 128 bytes certainly holds
+# more points than the limit and is refused before reading. Below that, rows are counted while
+# reading and the read stops as soon as they pass the limit.
+_TEXT_MAX_BYTES_PER_POINT = 128
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_PNG_IEND = b"\x00\x00\x00\x00IEND\xaeB`\x82"
+_PNG_COLOUR_TYPES = {0: "greyscale", 2: "RGB", 3: "palette", 4: "greyscale+alpha", 6: "RGBA"}
+_UNIT_WORDS = {
+    "m": "m", "metre": "m", "metres": "m", "meter": "m", "meters": "m",
+    "mm": "mm", "millimetre": "mm", "millimetres": "mm", "millimeter": "mm", "millimeters": "mm",
+}
+_CLOUD_UNITS_RE = re.compile(r"^[ \t]*#[ \t]*units[ \t]*[:=][ \t]*(\S+)[ \t]*$", re.IGNORECASE | re.MULTILINE)
+_CLOUD_COLUMN_RE = re.compile(r"^(?:point_|pos_|position_)?([xyz])(?:_(mm|m)|\[(mm|m)\]|\((mm|m)\))?$")
+_WORD_RE = re.compile(r"^/*[A-Za-z_][\w\[\]().\-/]*$")
 
 
-def _check_magic(path: Path, suffix: str) -> None:
-    """Refuse files that are not what their suffix says before Open3D's C reader prints to stderr."""
-    with open(path, "rb") as fh:
-        head = fh.read(512)
-    if suffix == ".ply" and not head.startswith(b"ply"):
-        raise InputError(f"cloud {path}: not a PLY file (it does not start with 'ply')")
-    if suffix == ".pcd" and not (b"VERSION" in head or head.startswith(b"#")):
-        raise InputError(f"cloud {path}: not a PCD file (no PCD header)")
-    if suffix in (".xyz", ".xyzn", ".xyzrgb", ".pts"):
+@dataclass(frozen=True, eq=False)
+class CloudData:
+    """A point cloud as read from a file, before any unit conversion.
+
+    Attributes
+    ----------
+    points : (N, 3) float64 array, the file's units, camera optical frame (x right, y down, z forward)
+        The points in file order, NaN, infinite and all-zero points dropped.
+    units : str or None
+        ``"m"`` or ``"mm"`` when the file states it (a PLY ``comment units: mm``, a PCD or
+        text ``# units: mm``, a text column header ``x_mm``; always ``"m"`` for a depth
+        PNG), None when the file does not say (see :func:`detect_cloud_units`).
+    n_read : int
+        Points in the file before dropping (pixels for a depth PNG).
+    n_dropped : int
+        Points dropped as NaN, infinite or all zero (depth count 0 for a depth PNG).
+    organised_shape : (int, int) or None
+        ``(height, width)`` of an organised cloud (PCD with HEIGHT > 1, (H, W, 3) npy,
+        depth PNG), else None.
+    has_colors, has_normals : bool
+        Whether the file carries colours / normals (they are not loaded).
+    format : str
+        ``"ply"``, ``"pcd"``, ``"xyz"``, ``"xyzn"``, ``"xyzrgb"``, ``"pts"``, ``"csv"``,
+        ``"npy"`` or ``"depth-png"``.
+    source : str
+        The path the cloud was read from.
+    """
+
+    points: np.ndarray
+    units: str | None
+    n_read: int
+    n_dropped: int
+    organised_shape: tuple[int, int] | None
+    has_colors: bool
+    has_normals: bool
+    format: str
+    source: str
+
+
+@dataclass(frozen=True)
+class _Raw:
+    """What a format reader returns: points before dropping, and what the file says about them."""
+
+    points: np.ndarray  # (n, 3) float64, file units
+    units: str | None = None
+    organised_shape: tuple[int, int] | None = None
+    has_colors: bool = False
+    has_normals: bool = False
+
+
+def _cloud_unit(path: Path, where: str, word: str) -> str:
+    unit = _UNIT_WORDS.get(word.lower())
+    if unit is None:
+        raise InputError(f"cloud {path}, {where}: unknown unit {word!r}; expected 'mm' or 'm'")
+    return unit
+
+
+def _merge_units(path: Path, found: list[tuple[str, str]]) -> str | None:
+    """One unit from ``[(unit, where), ...]``, or an error if they disagree."""
+    units = {u for u, _ in found}
+    if len(units) > 1:
+        said = ", ".join(f"{u!r} ({w})" for u, w in found)
+        raise InputError(f"cloud {path}: contradicting units {said}; expected one unit")
+    return found[0][0] if found else None
+
+
+def _too_many(path: Path, n: int, max_points: int) -> InputError:
+    return InputError(f"cloud {path}: {n} points, more than the limit of {max_points} points; crop or downsample it first")
+
+
+def _call_quietly(fn: Callable[[], object]) -> tuple[object, str]:
+    """Call ``fn`` with file descriptor 2 sent to a temporary file; return its result and what C code printed there.
+
+    Open3D's readers (RPly, libpng) print straight to fd 2, past ``sys.stderr``. The
+    redirection is process-wide for the duration of the call.
+    """
+    try:
+        saved = os.dup(2)
+    except OSError:  # pragma: no cover - no stderr at all
+        return fn(), ""
+    with tempfile.TemporaryFile() as tmp:
+        with contextlib.suppress(AttributeError, ValueError, OSError):
+            sys.stderr.flush()
+        os.dup2(tmp.fileno(), 2)
         try:
-            head.decode("ascii")
-        except UnicodeDecodeError:
-            raise InputError(f"cloud {path}: not a text point file (binary content)") from None
+            result = fn()
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        tmp.seek(0)
+        printed = tmp.read().decode("utf-8", "replace").strip()
+    return result, printed
 
 
-def read_cloud(path: str | Path, *, units: str = "m") -> np.ndarray:
-    """Read a point cloud. Returns (N, 3) float64, metres; NaN, infinite and all-zero points dropped."""
+def _read_with_open3d(path: Path, n_expected: int, kind: str) -> np.ndarray:
     from ._o3d import o3d
 
+    def read():
+        return o3d.io.read_point_cloud(str(path), remove_nan_points=False, remove_infinite_points=False)
+
+    try:
+        cloud, printed = _call_quietly(read)
+    except RuntimeError as exc:
+        raise InputError(f"cloud {path}: not a valid {kind} cloud ({str(exc).strip().splitlines()[0][:100]})") from None
+    if printed:
+        raise InputError(f"cloud {path}: not a valid {kind} cloud (the reader says: {printed.splitlines()[0][:100]})")
+    points = np.asarray(cloud.points, dtype=np.float64)
+    if len(points) != n_expected:
+        raise InputError(f"cloud {path}: the header declares {n_expected} points but {len(points)} could be read; expected a complete {kind} file (truncated?)")
+    return points
+
+
+# --- text rows (text clouds and the ascii bodies of PLY and PCD)
+
+
+def _cloud_header_names(path: Path, lineno: int, fields: list[str]) -> tuple[list[str], str | None] | None:
+    """``(names, unit)`` if ``fields`` is a header of column names with x y z first, None if it is not a header."""
+    if len(fields) < 3 or not all(_WORD_RE.match(f) for f in fields):
+        return None
+    names = [f.lstrip("/").lower() for f in fields]
+    matches = [_CLOUD_COLUMN_RE.match(n) for n in names]
+    coords = [m.group(1) if m else None for m in matches]
+    if coords[:3] != ["x", "y", "z"]:
+        if {"x", "y", "z"} <= set(coords):
+            raise InputError(f"cloud {path}, line {lineno}: columns named {' '.join(fields)!r}; expected x y z as the first three")
+        return None
+    units = [(_cloud_unit(path, f"line {lineno}", u), f"line {lineno}") for m in matches[:3] for u in m.groups()[1:] if u]
+    return names, _merge_units(path, units)
+
+
+def _raise_bad_row(path: Path, text: str, start: int, ncols: int | None, expected: str, rows_before: int, exc: Exception, *, ncols_why: str = "like the rows before it") -> None:
+    """Find the first bad line of a block ``numpy.loadtxt`` refused, and raise an error naming it."""
+    for i, raw in enumerate(text.splitlines()):
+        s = raw.split("#", 1)[0].strip()
+        if not s:
+            continue
+        fields = _split_fields(s)
+        lineno = start + i
+        if not all(_is_number(f) for f in fields):
+            nothing = "; no points could be read" if rows_before == 0 else ""
+            raise InputError(f"cloud {path}, line {lineno}: not a number in {raw.strip()[:60]!r}{nothing}; expected {expected}")
+        if ncols is None:
+            if len(fields) < 3:
+                raise InputError(f"cloud {path}, line {lineno}: {len(fields)} values, expected 3 (x y z) or more")
+            ncols = len(fields)
+        elif len(fields) != ncols:
+            raise InputError(f"cloud {path}, line {lineno}: {len(fields)} values, expected {ncols} {ncols_why}")
+        rows_before += 1
+    raise InputError(f"cloud {path}, lines {start}-{start + text.count(chr(10))}: cannot be read as numbers ({str(exc).splitlines()[0][:80]}); expected {expected}")
+
+
+def _parse_text_rows(
+    path: Path,
+    fh,
+    *,
+    first_lineno: int,
+    max_points: int,
+    n_rows: int | None = None,
+    ncols: int | None = None,
+    xyz_cols: tuple[int, int, int] = (0, 1, 2),
+    expected: str = "x y z numbers per line",
+    allow_header: bool = False,
+    allow_count_line: bool = False,
+    ncols_why: str = "like the rows before it",
+) -> tuple[np.ndarray, list[tuple[str, str]], list[str] | None]:
+    """Parse numeric rows from the binary file ``fh``, a block of lines at a time.
+
+    Returns ``(xyz (n, 3) float64, [(unit, where), ...] from '# units:' comments and the
+    header, header names or None)``. With ``n_rows``, reads exactly that many lines (an
+    ascii PLY/PCD body) and stops; with ``ncols``, every row must have that many values,
+    else the first row sets the count (at least 3).
+    """
+    chunks: list[np.ndarray] = []
+    units: list[tuple[str, str]] = []
+    names: list[str] | None = None
+    total = 0
+    last_lineno = first_lineno - 1
+    looking = allow_header or allow_count_line  # for the first content line
+    at_file_start = first_lineno == 1
+    while n_rows is None or total < n_rows:
+        lines = fh.readlines(_TEXT_BLOCK_BYTES)
+        if not lines:
+            break
+        if n_rows is not None:
+            lines = lines[: n_rows - total]
+        start = last_lineno + 1
+        last_lineno += len(lines)
+        if at_file_start:
+            lines[0] = lines[0].removeprefix(b"\xef\xbb\xbf")  # a UTF-8 byte-order mark
+            at_file_start = False
+        i = 0
+        while looking and i < len(lines):  # a .pts count line, then a header of column names
+            s = lines[i].split(b"#", 1)[0].strip()
+            if s:
+                fields = _split_fields(s.decode("utf-8", "replace"))
+                if allow_count_line and len(fields) == 1 and fields[0].isdigit():
+                    lines[i], allow_count_line = b"\n", False
+                elif allow_header and (parsed := _cloud_header_names(path, start + i, fields)) is not None:
+                    names = parsed[0]
+                    if parsed[1] is not None:
+                        units.append((parsed[1], f"header on line {start + i}"))
+                    lines[i], looking = b"\n", False
+                else:
+                    looking = False
+            i += 1
+        block = b"".join(lines)
+        try:
+            text = block.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            bad = start + block[: exc.start].count(b"\n")
+            raise InputError(f"cloud {path}, line {bad}: binary content; expected a text file of {expected}") from None
+        if "#" in text:
+            for m in _CLOUD_UNITS_RE.finditer(text):
+                where = f"line {start + text.count(chr(10), 0, m.start())}"
+                units.append((_cloud_unit(path, where, m.group(1)), where))
+        numbers = text.replace(",", " ").replace(";", " ") if ("," in text or ";" in text) else text
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # "input contained no data" for a block of comments
+                table = np.loadtxt(io.StringIO(numbers), dtype=np.float64, comments="#", ndmin=2)
+        except ValueError as exc:
+            _raise_bad_row(path, text, start, ncols, expected, total, exc, ncols_why=ncols_why)
+            raise  # pragma: no cover - _raise_bad_row always raises
+        if table.size == 0:
+            continue
+        if ncols is None and table.shape[1] >= 3:
+            ncols = table.shape[1]
+        if table.shape[1] != ncols:
+            _raise_bad_row(path, text, start, ncols, expected, total, ValueError(f"{table.shape[1]} columns"), ncols_why=ncols_why)
+        total += len(table)
+        if total > max_points:
+            raise InputError(f"cloud {path}: more than the limit of {max_points} points (line {last_lineno} is past it); crop or downsample it first")
+        chunks.append(table[:, list(xyz_cols)])
+    xyz = np.concatenate(chunks) if chunks else np.empty((0, 3))
+    return xyz, units, names
+
+
+def _load_text(path: Path, suffix: str, max_points: int) -> _Raw:
+    size = path.stat().st_size
+    if size > max_points * _TEXT_MAX_BYTES_PER_POINT:
+        raise InputError(
+            f"cloud {path}: {size / 1e6:.0f} MB of text holds more than the limit of {max_points} points "
+            f"even at {_TEXT_MAX_BYTES_PER_POINT} bytes a line; crop or downsample it first"
+        )
+    with open(path, "rb") as fh:
+        xyz, units, names = _parse_text_rows(path, fh, first_lineno=1, max_points=max_points, allow_header=True, allow_count_line=suffix == ".pts")
+    if len(xyz) == 0:
+        raise InputError(f"cloud {path}: no points could be read (only comments or blank lines); expected x y z numbers per line")
+    named = set(names or ())
+    has_colors = suffix == ".xyzrgb" or {"r", "g", "b"} <= named or {"red", "green", "blue"} <= named
+    has_normals = suffix == ".xyzn" or {"nx", "ny", "nz"} <= named or {"normal_x", "normal_y", "normal_z"} <= named
+    return _Raw(xyz, units=_merge_units(path, units), has_colors=has_colors, has_normals=has_normals)
+
+
+# --- PLY and PCD headers
+
+_PLY_TYPE_BYTES = {
+    "char": 1, "int8": 1, "uchar": 1, "uint8": 1, "short": 2, "int16": 2, "ushort": 2, "uint16": 2,
+    "int": 4, "int32": 4, "uint": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8,
+}
+
+
+@dataclass(frozen=True)
+class _Header:
+    kind: str  # "PLY" or "PCD"
+    encoding: str  # "ascii", "binary" or "binary_compressed"
+    n_points: int
+    data_offset: int  # bytes from the start of the file to the first data byte
+    n_lines: int  # header lines
+    skip: int | None  # ascii: lines, binary: bytes of data before the points (None: not known)
+    ncols: int | None  # ascii values per point row (None: variable)
+    stride: int | None  # binary bytes per point (None: variable)
+    xyz_cols: tuple[int, int, int]
+    units: str | None
+    organised_shape: tuple[int, int] | None
+    has_colors: bool
+    has_normals: bool
+
+
+def _header_lines(path: Path, kind: str, end: re.Pattern[bytes]) -> tuple[list[str], int]:
+    with open(path, "rb") as fh:
+        head = fh.read(_HEADER_MAX_BYTES)
+    m = end.search(head)
+    if m is None:
+        raise InputError(f"cloud {path}: no end of the {kind} header in its first 64 KiB; not a {kind} file?")
+    try:
+        text = head[: m.end()].decode("ascii")
+    except UnicodeDecodeError:
+        raise InputError(f"cloud {path}: the {kind} header is not ASCII text; not a {kind} file?") from None
+    return text.splitlines(), m.end()
+
+
+def _ply_header(path: Path) -> _Header:
+    with open(path, "rb") as fh:
+        magic = fh.read(5)
+    if not (magic.startswith(b"ply\n") or magic.startswith(b"ply\r\n")):
+        raise InputError(f"cloud {path}: not a PLY file (it does not start with 'ply')")
+    lines, offset = _header_lines(path, "PLY", re.compile(rb"(?m)^end_header[ \t]*\r?\n"))
+    encoding: str | None = None
+    units: list[tuple[str, str]] = []
+    elements: list[tuple[str, int, list[tuple[str, str | None]]]] = []  # (name, count, [(property, type or None for a list)])
+    for lineno, line in enumerate(lines[1:], start=2):
+        parts = line.split()
+        if not parts:
+            continue
+        key = parts[0]
+        if key in ("comment", "obj_info"):
+            m = re.match(r"^\s*(?:comment|obj_info)\s+units\s*[:=]?\s*(\S+)\s*$", line, re.IGNORECASE)
+            if m:
+                units.append((_cloud_unit(path, f"header line {lineno}", m.group(1)), f"header line {lineno}"))
+        elif key == "format":
+            if len(parts) < 2 or parts[1] not in ("ascii", "binary_little_endian", "binary_big_endian"):
+                raise InputError(f"cloud {path}, header line {lineno}: {line.strip()!r}; expected format ascii, binary_little_endian or binary_big_endian")
+            encoding = "ascii" if parts[1] == "ascii" else "binary"
+        elif key == "element":
+            if len(parts) != 3 or not parts[2].isdigit():
+                raise InputError(f"cloud {path}, header line {lineno}: {line.strip()!r}; expected 'element <name> <count>'")
+            elements.append((parts[1], int(parts[2]), []))
+        elif key == "property":
+            ok = elements and (
+                (len(parts) == 5 and parts[1] == "list" and parts[2] in _PLY_TYPE_BYTES and parts[3] in _PLY_TYPE_BYTES)
+                or (len(parts) == 3 and parts[1] in _PLY_TYPE_BYTES)
+            )
+            if not ok:
+                raise InputError(f"cloud {path}, header line {lineno}: {line.strip()!r}; expected 'property <type> <name>' after an element")
+            elements[-1][2].append((parts[-1], None if parts[1] == "list" else parts[1]))
+        elif key != "end_header":
+            raise InputError(f"cloud {path}, header line {lineno}: {line.strip()!r} is not a PLY header line")
+    if encoding is None:
+        raise InputError(f"cloud {path}: no 'format' line in the PLY header; expected 'format ascii 1.0' or a binary format")
+    index = next((i for i, e in enumerate(elements) if e[0] == "vertex"), None)
+    if index is None:
+        raise InputError(f"cloud {path}: the PLY header has no 'element vertex'; expected a point cloud")
+    _, n_points, props = elements[index]
+    names = [p for p, _ in props]
+    if not {"x", "y", "z"} <= set(names) or any(t is None for p, t in props if p in ("x", "y", "z")):
+        raise InputError(f"cloud {path}: the PLY vertex properties are {' '.join(names) or 'none'}; expected x, y and z")
+    fixed = all(t is not None for _, t in props)
+    before = elements[:index]
+    if encoding == "ascii":
+        skip = sum(count for _, count, _ in before)
+    else:
+        skip = sum(count * sum(_PLY_TYPE_BYTES[t] for _, t in p) for _, count, p in before) if all(t is not None for _, _, p in before for _, t in p) else None
+    named = set(names)
+    return _Header(
+        kind="PLY", encoding=encoding, n_points=n_points, data_offset=offset, n_lines=len(lines), skip=skip,
+        ncols=len(props) if fixed else None, stride=sum(_PLY_TYPE_BYTES[t] for _, t in props) if fixed else None,
+        xyz_cols=(names.index("x"), names.index("y"), names.index("z")), units=_merge_units(path, units), organised_shape=None,
+        has_colors=any(set(c) <= named for c in (("red", "green", "blue"), ("r", "g", "b"), ("diffuse_red", "diffuse_green", "diffuse_blue"))),
+        has_normals=any(set(c) <= named for c in (("nx", "ny", "nz"), ("normal_x", "normal_y", "normal_z"))),
+    )
+
+
+def _pcd_header(path: Path) -> _Header:
+    with open(path, "rb") as fh:
+        head = fh.read(_HEADER_MAX_BYTES)
+    first = next((ln.strip() for ln in head.splitlines() if ln.strip() and not ln.strip().startswith(b"#")), b"")
+    if not (first.startswith(b"VERSION") or first.startswith(b"FIELDS")):
+        raise InputError(f"cloud {path}: not a PCD file (no PCD header)")
+    lines, offset = _header_lines(path, "PCD", re.compile(rb"(?m)^DATA[^\n]*\n"))
+    units: list[tuple[str, str]] = []
+    entries: dict[str, list[str]] = {}
+    for lineno, line in enumerate(lines, start=1):
+        s = line.strip()
+        if not s:
+            continue
+        if s.startswith("#"):
+            m = _CLOUD_UNITS_RE.match(s)
+            if m:
+                units.append((_cloud_unit(path, f"header line {lineno}", m.group(1)), f"header line {lineno}"))
+            continue
+        key, *values = s.split()
+        if key not in ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA"):
+            raise InputError(f"cloud {path}, header line {lineno}: {s[:60]!r} is not a PCD header line")
+        entries[key] = values
+
+    def ints(key: str, default: list[int] | None = None) -> list[int]:
+        if key not in entries:
+            if default is None:
+                raise InputError(f"cloud {path}: no {key} line in the PCD header")
+            return default
+        if not all(v.isdigit() for v in entries[key]) or not entries[key]:
+            raise InputError(f"cloud {path}: PCD {key} {' '.join(entries[key])!r}; expected whole numbers")
+        return [int(v) for v in entries[key]]
+
+    fields = entries.get("FIELDS", [])
+    sizes = ints("SIZE")
+    counts = ints("COUNT", [1] * len(fields))
+    width, height = ints("WIDTH")[0], ints("HEIGHT")[0]
+    n_points = ints("POINTS", [width * height])[0]
+    encoding = (entries.get("DATA") or [""])[0]
+    if encoding not in ("ascii", "binary", "binary_compressed"):
+        raise InputError(f"cloud {path}: PCD DATA {encoding!r}; expected ascii, binary or binary_compressed")
+    if not {"x", "y", "z"} <= set(fields):
+        raise InputError(f"cloud {path}: the PCD fields are {' '.join(fields) or 'none'}; expected x, y and z")
+    if not len(sizes) == len(counts) == len(entries.get("TYPE", [])) == len(fields):
+        raise InputError(f"cloud {path}: PCD FIELDS, SIZE, TYPE and COUNT have different lengths; expected one entry per field")
+    if n_points != width * height:
+        raise InputError(f"cloud {path}: PCD POINTS {n_points} but WIDTH {width} x HEIGHT {height} = {width * height}; expected them to agree")
+    column = np.concatenate([[0], np.cumsum(counts)])
+    named = set(fields)
+    return _Header(
+        kind="PCD", encoding=encoding, n_points=n_points, data_offset=offset, n_lines=len(lines), skip=0,
+        ncols=int(column[-1]), stride=sum(s * c for s, c in zip(sizes, counts)),
+        xyz_cols=tuple(int(column[fields.index(c)]) for c in "xyz"), units=_merge_units(path, units),
+        organised_shape=(height, width) if height > 1 else None,
+        has_colors=bool(named & {"rgb", "rgba"}) or {"r", "g", "b"} <= named,
+        has_normals={"normal_x", "normal_y", "normal_z"} <= named,
+    )
+
+
+def _load_ply_pcd(path: Path, suffix: str, max_points: int) -> _Raw:
+    header = _ply_header(path) if suffix == ".ply" else _pcd_header(path)
+    kind, n = header.kind, header.n_points
+    if n > max_points:
+        raise _too_many(path, n, max_points)
+    if n == 0:
+        raise InputError(f"cloud {path}: the header declares 0 points; no points could be read (not a valid {kind} cloud?)")
+    available = path.stat().st_size - header.data_offset
+    if header.encoding == "ascii" and header.ncols is not None and header.skip is not None:
+        with open(path, "rb") as fh:
+            fh.seek(header.data_offset)
+            for _ in range(header.skip):
+                fh.readline()
+            points, _, _ = _parse_text_rows(
+                path, fh, first_lineno=header.n_lines + header.skip + 1, max_points=max_points, n_rows=n, ncols=header.ncols,
+                xyz_cols=header.xyz_cols, expected=f"{header.ncols} numbers per point as the {kind} header declares", ncols_why=f"as the {kind} header declares",
+            )
+        if len(points) != n:
+            raise InputError(f"cloud {path}: the header declares {n} points but the file holds {len(points)}; expected a complete {kind} file (truncated?)")
+    else:
+        if header.encoding == "binary" and header.stride is not None and header.skip is not None:
+            needed = header.skip + n * header.stride
+            if available < needed:
+                raise InputError(f"cloud {path}: the header declares {n} points ({needed} bytes) but {available} bytes follow it; expected a complete {kind} file (truncated?)")
+        if header.encoding == "binary_compressed":
+            with open(path, "rb") as fh:
+                fh.seek(header.data_offset)
+                sizes = fh.read(8)
+            compressed, uncompressed = struct.unpack("<II", sizes) if len(sizes) == 8 else (available, -1)
+            if uncompressed != n * header.stride or compressed > available - 8:
+                raise InputError(f"cloud {path}: compressed data does not hold the {n} points the header declares; expected a complete PCD file (truncated?)")
+        points = _read_with_open3d(path, n, kind)
+    return _Raw(points, units=header.units, organised_shape=header.organised_shape, has_colors=header.has_colors, has_normals=header.has_normals)
+
+
+# --- numpy arrays and depth images
+
+
+def _load_npy(path: Path, max_points: int) -> _Raw:
+    expected = "expected an (N, 3) or (H, W, 3) array of numbers"
+    with open(path, "rb") as fh:
+        magic = fh.read(6)
+    if magic != b"\x93NUMPY":
+        raise InputError(f"cloud {path}: not a numeric numpy array file (no .npy header), {expected}")
+    try:
+        array = np.load(path, mmap_mode="r", allow_pickle=False)
+    except (ValueError, OSError, TypeError, EOFError) as exc:
+        raise InputError(f"cloud {path}: not a numeric numpy array file, {expected} ({str(exc).splitlines()[0][:80]})") from None
+    if array.dtype.kind not in "iuf":
+        raise InputError(f"cloud {path}: array of dtype {array.dtype}, {expected}")
+    if array.ndim == 2 and array.shape[1] == 3:
+        organised = None
+    elif array.ndim == 3 and array.shape[2] == 3:
+        organised = (int(array.shape[0]), int(array.shape[1]))
+    else:
+        raise InputError(f"cloud {path}: array of shape {tuple(array.shape)}, expected (N, 3) or (H, W, 3)")
+    n = int(np.prod(array.shape[:-1]))
+    if n > max_points:
+        raise _too_many(path, n, max_points)
+    return _Raw(np.array(array, dtype=np.float64).reshape(-1, 3), organised_shape=organised)
+
+
+def _intrinsics_number(json_path: Path, obj: dict, key: str) -> float:
+    present = [k for k in (key, f"{key}_px") if k in obj]
+    if not present:
+        raise InputError(f"intrinsics {json_path}: no {key!r} (or {key + '_px'!r}); expected fx, fy, cx, cy, width, height and depth_scale")
+    values = [obj[k] for k in present]
+    for k, v in zip(present, values):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise InputError(f"intrinsics {json_path}: {k!r} is {v!r}, expected a finite number")
+    if len(values) == 2 and values[0] != values[1]:
+        raise InputError(f"intrinsics {json_path}: {key!r} is {values[0]} but {key + '_px'!r} is {values[1]}; expected one value")
+    return float(values[0])
+
+
+def _load_intrinsics(json_path: Path, png_path: Path) -> dict[str, float]:
+    """fx, fy, cx, cy (px), width, height (px) and metres_per_count from an intrinsics JSON."""
+    if not json_path.exists():
+        raise InputError(
+            f"cloud {png_path}: its intrinsics file {json_path} is not found; "
+            "expected a JSON with fx, fy, cx, cy, width, height and depth_scale (beside the PNG, same name, or given explicitly)"
+        )
+    if json_path.is_dir():
+        raise InputError(f"intrinsics {json_path}: is a folder, expected a JSON file")
+    try:
+        obj = json.loads(json_path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"intrinsics {json_path}: cannot be read as JSON ({exc.__class__.__name__}); expected an object with fx, fy, cx, cy, width, height and depth_scale") from None
+    if not isinstance(obj, dict):
+        raise InputError(f"intrinsics {json_path}: a JSON {type(obj).__name__}, expected an object with fx, fy, cx, cy, width, height and depth_scale")
+    out = {key: _intrinsics_number(json_path, obj, key) for key in ("fx", "fy", "cx", "cy", "width", "height")}
+    for key in ("fx", "fy"):
+        if out[key] <= 0:
+            raise InputError(f"intrinsics {json_path}: {key} is {out[key]:g}, expected a positive focal length in pixels")
+    for key in ("width", "height"):
+        if out[key] <= 0 or out[key] != int(out[key]):
+            raise InputError(f"intrinsics {json_path}: {key} is {out[key]:g}, expected a positive whole number of pixels")
+    scale = obj.get("depth_scale")
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale) or scale <= 0:
+        raise InputError(f"intrinsics {json_path}: depth_scale is {scale!r}, expected a positive number (>= 1: counts per metre, < 1: metres per count)")
+    unit = obj.get("depth_scale_unit")
+    if unit is None:
+        per_count = scale < 1.0  # Open3D's counts per metre is >= 1 (1000 = mm); below 1 it can only be metres per count
+    else:
+        words = " ".join(str(unit).lower().replace("meter", "metre").replace("/", " per ").split())
+        if words in ("metres per count", "metre per count", "m per count"):
+            per_count = True
+        elif words in ("counts per metre", "count per metre", "counts per m"):
+            per_count = False
+        else:
+            raise InputError(f"intrinsics {json_path}: depth_scale_unit {unit!r}; expected 'metres per count' or 'counts per metre'")
+    out["metres_per_count"] = float(scale) if per_count else 1.0 / float(scale)
+    out["counts_per_metre"] = 1.0 / float(scale) if per_count else float(scale)
+    out["per_count"] = per_count
+    return out
+
+
+def _load_depth_png(path: Path, intrinsics: Path | None, max_points: int) -> _Raw:
+    from ._o3d import o3d
+
+    with open(path, "rb") as fh:
+        head = fh.read(33)
+        fh.seek(max(path.stat().st_size - len(_PNG_IEND), 0))
+        tail = fh.read()
+    if not head.startswith(_PNG_SIGNATURE):
+        raise InputError(f"cloud {path}: not a PNG file (no PNG signature); expected a 16-bit depth PNG")
+    if len(head) < 29 or head[12:16] != b"IHDR":
+        raise InputError(f"cloud {path}: not a valid PNG (no IHDR chunk); expected a 16-bit depth PNG")
+    width, height, bit_depth, colour_type = struct.unpack(">IIBB", head[16:26])
+    if tail != _PNG_IEND:
+        raise InputError(f"cloud {path}: truncated PNG (it does not end with an IEND chunk); expected a complete 16-bit depth PNG")
+    if (bit_depth, colour_type) != (16, 0):
+        kind = f"{bit_depth}-bit {_PNG_COLOUR_TYPES.get(colour_type, f'colour type {colour_type}')}"
+        raise InputError(f"cloud {path}: {kind} PNG, expected a single-channel 16-bit depth PNG")
+    json_path = Path(intrinsics) if intrinsics is not None else path.with_suffix(".json")
+    k = _load_intrinsics(json_path, path)
+    if (width, height) != (int(k["width"]), int(k["height"])):
+        raise InputError(f"cloud {path}: {width}x{height} pixels but {json_path} says {int(k['width'])}x{int(k['height'])}; expected the image size the intrinsics describe")
+    if width * height > max_points:
+        raise _too_many(path, width * height, max_points)
+    try:
+        image, printed = _call_quietly(lambda: o3d.io.read_image(str(path)))
+    except RuntimeError as exc:
+        raise InputError(f"cloud {path}: the PNG cannot be decoded ({str(exc).strip().splitlines()[0][:100]})") from None
+    counts = np.asarray(image)
+    if printed or counts.dtype != np.uint16 or counts.shape != (height, width):
+        reason = printed.splitlines()[0][:100] if printed else f"decoded as {counts.dtype} {counts.shape}"
+        raise InputError(f"cloud {path}: the PNG cannot be decoded ({reason}); expected a {width}x{height} 16-bit depth image")
+    depth_m = counts / k["counts_per_metre"] if not k["per_count"] else counts * k["metres_per_count"]
+    u = np.arange(width, dtype=np.float64)[None, :]  # column index: pixel centres at whole numbers (OpenCV)
+    v = np.arange(height, dtype=np.float64)[:, None]  # row index
+    points_camera = np.stack([(u - k["cx"]) * depth_m / k["fx"], (v - k["cy"]) * depth_m / k["fy"], depth_m], axis=-1)
+    return _Raw(points_camera.reshape(-1, 3), units="m", organised_shape=(height, width))
+
+
+def load_cloud(path: str | Path, *, intrinsics: str | Path | None = None, max_points: int = MAX_CLOUD_POINTS) -> CloudData:
+    """Read a point cloud in the file's own units.
+
+    Formats, by suffix:
+
+    - ``.ply``, ``.pcd``: ascii or binary (PCD also binary_compressed), with or without
+      colours and normals, organised PCD (HEIGHT > 1) too. The header is parsed first:
+      its point count is checked against ``max_points``, binary data against the file
+      size; ascii bodies are parsed here (line-numbered errors), binary ones by Open3D.
+    - ``.xyz``, ``.xyzn``, ``.xyzrgb``, ``.pts``, ``.csv``: text, whitespace, comma or
+      semicolon separated, ``#`` comments, at least 3 columns with x y z first; further
+      columns (intensity, r g b, nx ny nz) must be numeric and every row must have the
+      column count of the first. A ``.pts`` file may start with a point-count line; any
+      file may start with a header of column names with x y z first (``x_mm`` or
+      ``x[mm]`` also sets the units). Parsed in blocks of ~8 MiB; a file larger than
+      ``max_points`` x 128 bytes is refused before reading, and reading stops as soon
+      as the rows pass ``max_points``.
+    - ``.npy``: an (N, 3) or organised (H, W, 3) numeric array; the shape is read
+      (memory-mapped) and checked before the data.
+    - ``.png``: a single-channel 16-bit depth image; its intrinsics JSON is
+      ``intrinsics`` or the PNG's path with suffix ``.json``, holding fx, fy, cx, cy,
+      width, height (``*_px`` aliases accepted) and depth_scale: counts per metre if
+      >= 1 (Open3D's convention, 1000 = mm), metres per count if < 1 (what ``cubecal
+      capture --depth-out`` writes), unless ``depth_scale_unit`` says "metres per
+      count" or "counts per metre". Count 0 is no data. Pixel (row v, column u) with
+      depth z back-projects to ``x = (u - cx) z / fx``, ``y = (v - cy) z / fy`` (pixel
+      centres at whole numbers, as OpenCV), in metres.
+
+    Parameters
+    ----------
+    path : str or Path
+        The cloud file.
+    intrinsics : str or Path, optional
+        The intrinsics JSON of a depth PNG (default: beside it, same name, ``.json``).
+    max_points : int
+        Refuse clouds with more points than this (default :data:`MAX_CLOUD_POINTS`).
+
+    Returns
+    -------
+    CloudData
+        ``points`` (N, 3) float64 in the file's units, camera optical frame (x right,
+        y down, z forward), NaN, infinite and all-zero points dropped.
+
+    Raises
+    ------
+    InputError
+        Missing file, folder, empty file, unknown suffix, a header or content that is not
+        the format, more than ``max_points`` points, no points, or every point NaN,
+        infinite or zero. One line naming the file, the problem and what was expected.
+    """
     path = Path(path)
-    if units not in _UNITS:
-        raise InputError(f"cloud units {units!r}: expected 'm' or 'mm'")
+    if isinstance(max_points, bool) or not isinstance(max_points, (int, np.integer)) or max_points < 1:
+        raise InputError(f"cloud {path}: max_points {max_points!r}, expected a whole number >= 1")
     if not path.exists():
         raise InputError(f"cloud {path}: file not found")
+    if path.is_dir():
+        raise InputError(f"cloud {path}: is a folder, expected a cloud file")
     suffix = path.suffix.lower()
     if suffix not in _CLOUD_SUFFIXES:
         raise InputError(f"cloud {path}: unknown format {suffix!r}; expected one of {', '.join(_CLOUD_SUFFIXES)}")
+    if intrinsics is not None and suffix != ".png":
+        raise InputError(f"cloud {path}: intrinsics {intrinsics} given, but only a depth image (.png) takes intrinsics")
     if path.stat().st_size == 0:
         raise InputError(f"cloud {path}: empty file")
-    if suffix == ".npy":
-        try:
-            pts = np.load(path, allow_pickle=False)
-            pts = np.asarray(pts, float)
-        except (ValueError, OSError, TypeError) as exc:
-            raise InputError(f"cloud {path}: not a numeric numpy array file, expected an (N, 3) array of numbers ({str(exc).splitlines()[0][:80]})") from None
-        pts = pts.reshape(-1, pts.shape[-1]) if pts.ndim >= 2 else pts
-        if pts.ndim != 2 or pts.shape[1] != 3:
-            raise InputError(f"cloud {path}: array of shape {pts.shape}, expected (N, 3)")
+    if suffix in _PLY_PCD_SUFFIXES:
+        raw, fmt = _load_ply_pcd(path, suffix, max_points), suffix[1:]
+    elif suffix in _TEXT_CLOUD_SUFFIXES:
+        raw, fmt = _load_text(path, suffix, max_points), suffix[1:]
+    elif suffix == ".npy":
+        raw, fmt = _load_npy(path, max_points), "npy"
     else:
-        _check_magic(path, suffix)
-        cloud = o3d.io.read_point_cloud(str(path), remove_nan_points=False, remove_infinite_points=False)
-        pts = np.asarray(cloud.points, dtype=float)
-        if len(pts) == 0:
-            raise InputError(f"cloud {path}: no points could be read (not a valid {suffix[1:].upper()} cloud?)")
-    keep = np.all(np.isfinite(pts), axis=1) & np.any(pts != 0, axis=1)
-    pts = pts[keep] * _UNITS[units]
-    if len(pts) == 0:
-        raise InputError(f"cloud {path}: every point is NaN, infinite or zero")
-    return np.ascontiguousarray(pts)
+        raw, fmt = _load_depth_png(path, None if intrinsics is None else Path(intrinsics), max_points), "depth-png"
+    n_read = len(raw.points)
+    if n_read == 0:
+        raise InputError(f"cloud {path}: no points could be read; expected at least one point")
+    keep = np.all(np.isfinite(raw.points), axis=1) & np.any(raw.points != 0, axis=1)
+    points = np.ascontiguousarray(raw.points[keep])
+    if len(points) == 0:
+        raise InputError(f"cloud {path}: every point is NaN, infinite or zero ({n_read} read); expected a cloud with valid points")
+    return CloudData(
+        points=points, units=raw.units, n_read=n_read, n_dropped=n_read - len(points), organised_shape=raw.organised_shape,
+        has_colors=raw.has_colors, has_normals=raw.has_normals, format=fmt, source=str(path),
+    )
+
+
+def read_cloud(path: str | Path, *, units: str = "m") -> np.ndarray:
+    """Read a point cloud (any format :func:`load_cloud` reads) in metres.
+
+    Parameters
+    ----------
+    path : str or Path
+        The cloud file.
+    units : {"m", "mm"}
+        The unit of the file's numbers. A file that states its units (see
+        :class:`CloudData`) must agree, or this raises.
+
+    Returns
+    -------
+    (N, 3) float64 array, metres, camera optical frame (x right, y down, z forward)
+        NaN, infinite and all-zero points dropped.
+    """
+    if units not in _UNITS:
+        raise InputError(f"cloud units {units!r}: expected 'm' or 'mm'")
+    data = load_cloud(path)
+    if data.units is not None and data.units != units:
+        raise InputError(f"cloud {path}: the file says its units are {data.units!r} but {units!r} was given; expected them to agree (pass --cloud-units {data.units})")
+    return np.ascontiguousarray(data.points * _UNITS[units])
+
+
+# --- units from the scene's size
+
+DETECT_MIN_RANGE_M = 0.05  # no depth camera measures closer than this
+DETECT_MAX_RANGE_M = 20.0  # nor farther than this
+DETECT_MIN_EXTENT_OF_TARGET = 0.5  # the scene spans at least half the target
+
+
+def detect_cloud_units(points_raw: np.ndarray, *, target_size_m: float, source: str | Path | None = None) -> tuple[str, str]:
+    """Decide whether a cloud's numbers are metres or millimetres.
+
+    Rule: a unit is plausible if, read in that unit, (a) the cloud's extent -- the
+    diagonal of the box spanned by the 1st to 99th percentile of each axis, robust to
+    stray points -- is at least half of ``target_size_m`` (the target must fit in the
+    scene), and (b) the median distance of the points from the origin (the camera) is
+    between 0.05 m and 20 m (what a depth camera measures). Exactly one plausible unit
+    is the answer; none or both is an error.
+
+    Parameters
+    ----------
+    points_raw : (N, 3) float array, unknown units, camera optical frame
+        The cloud as read (:attr:`CloudData.points`); non-finite rows are ignored.
+    target_size_m : float
+        The target's size, metres (e.g. the diagonal of its bounding box).
+    source : str or Path, optional
+        The file the cloud came from, named in the error message.
+
+    Returns
+    -------
+    units : {"m", "mm"}
+    reason : str
+        A short sentence with the numbers used, e.g. "extent 0.81 m and median range
+        0.93 m fit metres; as mm the scene would be 0.81 mm across, less than half the
+        146 mm target".
+
+    Raises
+    ------
+    InputError
+        If neither or both units are plausible; the message says to pass --cloud-units m|mm.
+    """
+    name = f"cloud {source}: " if source is not None else ""  # no prefix: a caller adds its own
+    points = np.asarray(points_raw, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise InputError(f"{name}points of shape {points.shape}, expected (N, 3)")
+    points = points[np.all(np.isfinite(points), axis=1)]
+    if len(points) == 0:
+        raise InputError(f"{name}no finite points to tell the units from; pass --cloud-units m|mm")
+    if not (isinstance(target_size_m, (int, float, np.floating)) and math.isfinite(target_size_m) and target_size_m > 0):
+        raise InputError(f"target size {target_size_m!r}: expected a positive number of metres")
+    lo, hi = np.percentile(points, [1.0, 99.0], axis=0)
+    extent = float(np.linalg.norm(hi - lo))
+    median_range = float(np.median(np.linalg.norm(points, axis=1)))
+    target_mm = target_size_m * 1e3
+    verdicts: dict[str, list[str]] = {}
+    for unit, scale in (("m", 1.0), ("mm", 1e-3)):
+        problems = []
+        if extent * scale < DETECT_MIN_EXTENT_OF_TARGET * target_size_m:
+            problems.append(f"the scene would be {extent:.3g} {unit} across, less than half the {target_mm:.0f} mm target")
+        if median_range * scale < DETECT_MIN_RANGE_M:
+            problems.append(f"the median range would be {median_range:.3g} {unit}, closer than the {DETECT_MIN_RANGE_M:g} m a depth camera sees")
+        elif median_range * scale > DETECT_MAX_RANGE_M:
+            problems.append(f"the median range would be {median_range:.3g} {unit}, beyond the {DETECT_MAX_RANGE_M:g} m a depth camera sees")
+        verdicts[unit] = problems
+    word = {"m": "metres", "mm": "millimetres"}
+    plausible = [u for u, problems in verdicts.items() if not problems]
+    if len(plausible) == 1:
+        unit = plausible[0]
+        other = "mm" if unit == "m" else "m"
+        reason = f"extent {extent:.3g} {unit} and median range {median_range:.3g} {unit} fit {word[unit]}; as {other} {' and '.join(verdicts[other])}"
+        return unit, reason
+    if not plausible:
+        why = "; ".join(f"as {u}, {' and '.join(p)}" for u, p in verdicts.items())
+        raise InputError(f"{name}the numbers fit neither metres nor millimetres ({why}); pass --cloud-units m|mm")
+    raise InputError(  # pragma: no cover - the range rule keeps m and mm apart
+        f"{name}extent {extent:.3g} and median range {median_range:.3g} fit both metres and millimetres; pass --cloud-units m|mm"
+    )
 
 
 def write_cloud(path: str | Path, points_m: np.ndarray, *, colors: np.ndarray | None = None, units: str = "m") -> None:

@@ -1,18 +1,36 @@
-"""The calibrator's commands (``cubecal calibrate``). Only numpy and Open3D are needed to run them."""
+"""The calibrator's commands: ``cubecal calibrate``, ``cubecal verify`` and ``cubecal transform``.
+
+Only numpy and Open3D are needed to run them. Exit codes: 0 ok, 1 poor (the
+matrix is written, with a warning), 2 fail or bad input (nothing is written).
+Every output is checked before any work and written atomically.
+"""
 
 from __future__ import annotations
 
 import argparse
+import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from ._calibrate import calibrate, report_dict
+from ._calibrate import SolveOptions, VerdictThresholds, calibrate_located, check_touched, locate_vertices, report_dict, verdict_of
+from ._correspondence import ASSIGN_TOL_M, assign_vertices, check_vertex_ids, parse_vertex_ids
 from ._errors import CalibrationError, InputError, PlaneDetectionError
-from ._io import read_cloud, read_points, write_json, write_matrix
-from ._target import load_target
+from ._geometry import apply_transform, invert_transform
+from ._io import detect_cloud_units, load_cloud, load_points_table, write_json, write_matrix
+from ._target import Target, load_target
 
-__all__ = ["add_calibrate_command", "refuse_overwrite"]
+__all__ = ["add_calibrator_commands", "add_calibrate_command", "refuse_overwrite", "check_output"]
+
+EXIT_OK, EXIT_POOR, EXIT_FAIL = 0, 1, 2
+_UNIT_M = {"m": 1.0, "mm": 1e-3}
+FORMATS = ("json", "yaml", "urdf")
+MIN_CLOUD_POINTS = 1000
+
+
+class VerdictFailed(CalibrationError):
+    """The calibration ran but its verdict is ``fail``: nothing is written."""
 
 
 def refuse_overwrite(path: Path, force: bool, what: str) -> None:
@@ -29,46 +47,374 @@ def check_output(path: Path, force: bool, what: str) -> None:
         raise InputError(f"{what} {path}: folder {path.parent} does not exist")
 
 
+def _warn(command: str, msg: str) -> None:
+    print(f"cubecal {command}: warning: {msg}", file=sys.stderr)
+
+
+# ----------------------------------------------------------------- shared input handling
+
+
+def _parse_roi(text: str | None) -> np.ndarray | None:
+    if not text:
+        return None
+    try:
+        v = np.array([float(x) for x in text.split(",")], float)
+    except ValueError:
+        raise InputError(f"--roi {text!r}: expected six numbers x0,x1,y0,y1,z0,z1 in camera metres") from None
+    if v.shape != (6,) or not np.all(np.isfinite(v)) or np.any(v[1::2] <= v[0::2]):
+        raise InputError(f"--roi {text!r}: expected six numbers x0,x1,y0,y1,z0,z1 in camera metres with x0 < x1, y0 < y1, z0 < z1")
+    return v.reshape(3, 2)
+
+
+def _load_cloud_m(args: argparse.Namespace, target: Target) -> tuple[np.ndarray, dict]:
+    """The cloud in metres, camera optical frame, with how its unit was decided; ROI applied."""
+    data = load_cloud(args.cloud, intrinsics=getattr(args, "intrinsics", None))
+    if len(data.points) < MIN_CLOUD_POINTS:
+        raise InputError(f"cloud {args.cloud} has {len(data.points)} points; a capture of the target needs at least {MIN_CLOUD_POINTS}")
+    if args.cloud_units != "auto":
+        units, how = args.cloud_units, "given by --cloud-units"
+    elif data.units is not None:
+        units, how = data.units, f"stated by the {data.format} file"
+    else:
+        try:
+            units, reason = detect_cloud_units(data.points, target_size_m=target.size_m())
+        except InputError as exc:
+            raise InputError(f"cloud {args.cloud}: {exc}") from None
+        how = f"detected: {reason}"
+    cloud = data.points * _UNIT_M[units]
+    info = {"cloud_units": units, "cloud_units_how": how, "cloud_points_read": data.n_read, "cloud_points_dropped": data.n_dropped,
+            "cloud_format": data.format}
+    roi = _parse_roi(getattr(args, "roi", None))
+    if roi is not None:
+        inside = np.all((cloud >= roi[:, 0]) & (cloud <= roi[:, 1]), axis=1)
+        info["roi_m"] = roi.tolist()
+        info["roi_points"] = int(inside.sum())
+        cloud = cloud[inside]
+        if len(cloud) == 0:
+            raise InputError(f"--roi {args.roi}: no point of cloud {args.cloud} lies inside it (camera optical frame, metres)")
+    return np.ascontiguousarray(cloud), info
+
+
+def _declared_ids(args: argparse.Namespace, table, target: Target) -> tuple[int, ...] | None:
+    """The vertex number of each row: from --vertex-ids, else the file's index column, else None (touch order)."""
+    given = parse_vertex_ids(args.vertex_ids, target) if args.vertex_ids else None
+    if table.ids is not None:
+        file_ids = check_vertex_ids(table.ids, target, what=f"points file {args.points}, index column")
+        if given is not None and not np.array_equal(given, file_ids):
+            raise InputError(f"--vertex-ids {args.vertex_ids} disagrees with the index column of points file {args.points} ({','.join(map(str, file_ids))}); give one or the other")
+        given = file_ids
+    if given is not None and len(given) != len(table.points_m):
+        raise InputError(f"points file {args.points} has {len(table.points_m)} rows but {len(given)} vertex ids were given; expected one id per row")
+    return None if given is None else tuple(int(i) for i in given)
+
+
+def _solve_options(args: argparse.Namespace, vertex_ids) -> SolveOptions:
+    for name in ("outlier_mm", "working_distance_mm"):
+        v = getattr(args, name, None)
+        if v is not None and not v > 0:
+            raise InputError(f"--{name.replace('_', '-')} must be positive, got {v}")
+    if args.min_vertices < 4:
+        raise InputError(f"--min-vertices must be at least 4 (a rigid fit with residuals), got {args.min_vertices}")
+    return SolveOptions(vertex_ids=vertex_ids, strict_order=getattr(args, "strict_order", False), min_vertices=args.min_vertices,
+                        max_excluded=getattr(args, "max_excluded", 2), outlier_floor_m=getattr(args, "outlier_mm", 0.5) * 1e-3,
+                        working_distance_m=None if args.working_distance_mm is None else args.working_distance_mm * 1e-3)
+
+
+def _thresholds(args: argparse.Namespace) -> VerdictThresholds:
+    t = VerdictThresholds(ok_rms_m=args.ok_rms_mm * 1e-3, ok_max_m=args.ok_max_mm * 1e-3, poor_rms_m=args.poor_rms_mm * 1e-3, poor_max_m=args.poor_max_mm * 1e-3)
+    if not (0 < t.ok_rms_m <= t.poor_rms_m and 0 < t.ok_max_m <= t.poor_max_m):
+        raise InputError("verdict thresholds: expected 0 < --ok-rms-mm <= --poor-rms-mm and 0 < --ok-max-mm <= --poor-max-mm")
+    return t
+
+
+def _read_inputs(args: argparse.Namespace):
+    target = load_target(args.target)
+    table = load_points_table(args.points)
+    options = _solve_options(args, _declared_ids(args, table, target))
+    touched, declared = check_touched(table.points_m, target, options, what=f"points file {args.points}")
+    cloud, cloud_info = _load_cloud_m(args, target)
+    return target, table, options, touched, declared, cloud, cloud_info
+
+
+def _locate(cloud: np.ndarray, args: argparse.Namespace, target: Target) -> dict:
+    try:
+        return locate_vertices(cloud, target=target, rng=np.random.default_rng(args.seed))
+    except PlaneDetectionError as exc:
+        raise PlaneDetectionError(f"cloud {args.cloud}: {str(exc).rsplit(' (found', 1)[0]}", found=exc.found, needed=exc.needed) from None
+    except CalibrationError as exc:
+        raise type(exc)(f"cloud {args.cloud}: {exc}") from None
+
+
+# ----------------------------------------------------------------- calibrate
+
+
+def _format_paths(out: Path, formats: list[str]) -> dict[str, Path]:
+    suffix = {"json": ".json", "yaml": ".yaml", "urdf": ".urdf"}
+    paths = {f: out.with_suffix(suffix[f]) for f in formats}
+    for f, p in paths.items():
+        if p == out:
+            raise InputError(f"--out {out}: its suffix is that of the --format {f} file; name the matrix file .txt")
+    return paths
+
+
+def _parse_formats(text: str | None) -> list[str]:
+    if not text:
+        return []
+    formats = [f.strip().lower() for f in text.split(",") if f.strip()]
+    bad = [f for f in formats if f not in FORMATS]
+    if bad:
+        raise InputError(f"--format {text!r}: unknown format {bad[0]!r}; expected a comma list of {', '.join(FORMATS)}")
+    return list(dict.fromkeys(formats))
+
+
+def _print_calibration(report: dict, cloud_info: dict) -> None:
+    print(f"verdict: {report['verdict']}" + (f" ({'; '.join(report['verdict_reasons'])})" if report["verdict_reasons"] else ""))
+    print(f"cloud: {cloud_info['cloud_points_read']} points read, {cloud_info['cloud_points_dropped']} NaN/zero dropped, units {cloud_info['cloud_units']} ({cloud_info['cloud_units_how']})"
+          + (f", {cloud_info['roi_points']} inside the ROI" if "roi_points" in cloud_info else ""))
+    corr = report["correspondence"]
+    if corr["relabelled"]:
+        print("touch order: rows reassigned from geometry: " + ", ".join(f"row {r['row']} is vertex {r['found']} (declared {r['declared']})" for r in corr["relabelled"]))
+    else:
+        print("touch order: as declared")
+    for e in report["excluded"]:
+        print(f"excluded: vertex {e['vertex']} (row {e['row']}): {e['reason']}")
+    for lv in report["lost_vertices"]:
+        print(f"lost: vertex {lv['vertex']}: {lv['reason']}")
+    print(f"vertices used: {report['vertices_used']}, residual RMS {report['vertex_rms_mm']:.4f} mm, max {report['vertex_max_mm']:.4f} mm"
+          + (f", outlier limit {report['outlier_threshold_mm']:.3f} mm" if report.get("outlier_threshold_mm") is not None else ""))
+    print(f"{'vertex':>6} {'row':>4} {'residual_mm':>12} {'loo_mm':>9} {'condition':>10}  derived faces")
+    for v in report["vertices"]:
+        print(f"{v['id']:>6} {v['row']:>4} {v['residual_mm']:>12.4f} {v['loo_residual_mm']:>9.4f} {v['condition']:>10.3f}  {', '.join(v['derived_faces']) or '-'}")
+    print(f"{'face':>8} {'inliers':>8} {'rms_mm':>8}  derived from")
+    for f in report["faces"]:
+        print(f"{f['name']:>8} {f['inliers']:>8} {'-' if f['rms_mm'] is None else format(f['rms_mm'], '.4f'):>8}  {', '.join(f['derived_from']) or '-'}")
+    u = report["uncertainty"]
+    if u:
+        print(f"uncertainty (from the residuals, sigma {u['sigma_per_axis_mm']:.4f} mm per axis): rotation {u['rotation_sigma_deg']:.4f} deg, "
+              f"camera origin {u['translation_sigma_mm']:.4f} mm; a point {u['working_distance_mm']:.0f} mm along the optical axis: "
+              f"{u['predicted_error_at_working_distance_mm']:.4f} mm RMS, 95 % within {u['predicted_error_bound95_at_working_distance_mm']:.4f} mm")
+
+
 def _run_calibrate(args: argparse.Namespace) -> int:
+    from ._formats import write_easy_handeye_yaml, write_transform_json, write_urdf_snippet
+
     out = Path(args.out)
     check_output(out, args.force, "matrix file")
-    if args.report:
-        check_output(Path(args.report), args.force, "report file")
-    target = load_target(args.target)
-    touched = read_points(args.points)
-    if len(touched) != target.n_vertices:
-        raise InputError(f"points file {args.points} has {len(touched)} rows; the target {target.name!r} needs {target.n_vertices}, one per vertex in touch order")
-    cloud = read_cloud(args.cloud, units=args.cloud_units)
-    try:
-        cal = calibrate(touched, cloud, target=target, rng=np.random.default_rng(args.seed))
-    except CalibrationError as exc:
-        raise type(exc)(f"cloud {args.cloud}: {exc}") if not isinstance(exc, PlaneDetectionError) else PlaneDetectionError(f"cloud {args.cloud}: {exc}", found=exc.found, needed=exc.needed) from None
-    report = report_dict(cal) | {"points_file": str(args.points), "cloud_file": str(args.cloud), "seed": args.seed, "target": target.source}
-    # Write the report first: if anything fails, no matrix claims a success.
+    formats = _parse_formats(args.format)
+    format_paths = _format_paths(out, formats)
+    outputs = [(Path(args.report), "report file")] if args.report else []
+    outputs += [(p, f"{f} file") for f, p in format_paths.items()]
+    for p, what in outputs:
+        check_output(p, args.force, what)
+        if p == out or sum(q == p for q, _ in outputs) > 1:
+            raise InputError(f"{what} {p}: the same file as another output")
+    thresholds = _thresholds(args)
+    target, table, options, touched, declared, cloud, cloud_info = _read_inputs(args)
+    located = _locate(cloud, args, target)
+    cal = calibrate_located(touched, located, target=target, options=replace(options, vertex_ids=tuple(int(i) for i in declared)))
+    report = report_dict(cal, thresholds) | {"points_file": str(args.points), "cloud_file": str(args.cloud), "seed": args.seed, "target": target.source,
+                                             "points_units": table.units, **cloud_info}
+    _print_calibration(report, cloud_info)
+    for e in cal.excluded:
+        _warn("calibrate", f"touch of vertex {e.vertex} (row {e.row} of {args.points}) excluded: {e.reason}")
+    if cal.assignment is not None and cal.assignment.relabelled:
+        _warn("calibrate", f"points file {args.points} is not in the declared order; the correspondence was recovered from geometry (see 'touch order')")
+    for v, why in cal.lost:
+        _warn("calibrate", f"vertex {v} left out: {why}")
+    if report["verdict"] == "fail":
+        raise VerdictFailed(f"verdict fail ({'; '.join(report['verdict_reasons'])}); nothing written")
+    # Write the report and the extra formats first, the matrix last: a matrix file exists only if everything was written.
     if args.report:
         write_json(args.report, report)
-    write_matrix(out, cal.base_from_camera, comment=f"from {args.points} and {args.cloud}, seed {args.seed}")
-    print(f"base_from_camera written to {out} (translation in mm)")
-    print(f"vertices: {len(cal.vertex_ids)}, residual RMS {cal.rms_m * 1e3:.4f} mm, max {cal.residual_norms_m.max() * 1e3:.4f} mm")
-    print(f"{'vertex':>6} {'residual_mm':>12} {'condition':>10}  derived faces")
-    for vid, r, c, d in zip(cal.vertex_ids, cal.residual_norms_m, cal.vertex_conditions, cal.vertex_derived):
-        print(f"{vid:>6} {r * 1e3:>12.4f} {c:>10.3f}  {', '.join(d) or '-'}")
-    return 0
+    frames = {"parent_frame": args.parent_frame, "child_frame": args.child_frame}
+    writers = {"json": write_transform_json, "yaml": write_easy_handeye_yaml, "urdf": write_urdf_snippet}
+    for f, p in format_paths.items():
+        writers[f](p, cal.base_from_camera, **frames)
+    write_matrix(out, cal.base_from_camera, comment=f"from {args.points} and {args.cloud}, seed {args.seed}, verdict {report['verdict']}")
+    print(f"base_from_camera written to {out} (translation in mm)" + "".join(f", {p}" for p in format_paths.values()))
+    if report["verdict"] == "poor":
+        _warn("calibrate", f"verdict poor ({'; '.join(report['verdict_reasons'])}); the matrix was written, check the setup before relying on it")
+        return EXIT_POOR
+    return EXIT_OK
+
+
+# ----------------------------------------------------------------- verify
+
+
+def _run_verify(args: argparse.Namespace) -> int:
+    from ._io import read_matrix
+
+    if args.report:
+        check_output(Path(args.report), args.force, "report file")
+    thresholds = _thresholds(args)
+    base_from_camera = read_matrix(args.matrix)
+    target, table, options, touched, declared, cloud, cloud_info = _read_inputs(args)
+    located = _locate(cloud, args, target)
+    assignment = assign_vertices(touched, declared, target)
+    vertices = located["vertices_camera"]
+    rows = []
+    for r, vid in enumerate(assignment.vertex_of_row, start=1):
+        if vid == 0:
+            rows.append({"row": r, "vertex": int(declared[r - 1]), "distance_mm": None, "note": f"no vertex of the target within {ASSIGN_TOL_M * 1e3:.0f} mm of this touch"})
+        elif not np.isfinite(vertices[vid - 1, 0]):
+            rows.append({"row": r, "vertex": int(vid), "distance_mm": None, "note": "vertex not determined by the cloud (faces missing)"})
+        else:
+            mapped = apply_transform(base_from_camera, vertices[vid - 1:vid])[0]
+            d = touched[r - 1] - mapped
+            rows.append({"row": r, "vertex": int(vid), "distance_mm": float(np.linalg.norm(d) * 1e3), "delta_xyz_mm": (d * 1e3).tolist(),
+                         "note": "" if vid == declared[r - 1] else f"declared vertex {declared[r - 1]}"})
+    measured = np.array([x["distance_mm"] for x in rows if x["distance_mm"] is not None], float) * 1e-3
+    if len(measured) < 3:
+        raise CalibrationError(f"only {len(measured)} touched vertices could be compared with cloud {args.cloud}; a verification needs at least 3")
+    rms, mx = float(np.sqrt(np.mean(measured**2))), float(measured.max())
+    verdict, reasons = verdict_of(rms, mx, thresholds)
+    report = {"verdict": verdict, "verdict_reasons": reasons, "matrix_file": str(args.matrix), "points_file": str(args.points), "cloud_file": str(args.cloud),
+              "distance_rms_mm": rms * 1e3, "distance_max_mm": mx * 1e3, "points": rows, "units": {"distances": "mm"}, **cloud_info,
+              "thresholds_mm": {k[:-2]: v * 1e3 for k, v in vars(thresholds).items()}}
+    print(f"verify {args.matrix}: verdict {verdict}" + (f" ({'; '.join(reasons)})" if reasons else ""))
+    print(f"cloud: units {cloud_info['cloud_units']} ({cloud_info['cloud_units_how']})")
+    print(f"{len(measured)} touched vertices compared: distance RMS {rms * 1e3:.4f} mm, max {mx * 1e3:.4f} mm")
+    print(f"{'vertex':>6} {'row':>4} {'distance_mm':>12}  note")
+    for x in rows:
+        print(f"{x['vertex']:>6} {x['row']:>4} {'-' if x['distance_mm'] is None else format(x['distance_mm'], '.4f'):>12}  {x['note']}")
+    if args.report:
+        write_json(args.report, report)
+    if verdict == "fail":
+        print(f"cubecal verify: error: the touches disagree with {args.matrix} ({'; '.join(reasons)})", file=sys.stderr)
+        return EXIT_FAIL
+    if verdict == "poor":
+        _warn("verify", f"verdict poor ({'; '.join(reasons)})")
+        return EXIT_POOR
+    return EXIT_OK
+
+
+# ----------------------------------------------------------------- transform
+
+_POINT_SUFFIXES = (".txt", ".csv")
+_CLOUD_OUT_SUFFIXES = (".ply", ".pcd", ".npy", ".xyz")
+
+
+def _run_transform(args: argparse.Namespace) -> int:
+    from ._io import read_matrix, write_points
+    from ._o3d import o3d
+
+    src, dst = Path(args.input), Path(args.output)
+    check_output(dst, args.force, "output")
+    if src.resolve() == dst.resolve():
+        raise InputError(f"output {dst}: the same file as the input; write to a new file")
+    base_from_camera = read_matrix(args.matrix)
+    out_from_in = invert_transform(base_from_camera) if args.inverse else base_from_camera
+    frames = ("base", "camera optical") if args.inverse else ("camera optical", "base")
+    if src.suffix.lower() in _POINT_SUFFIXES:
+        if dst.suffix.lower() not in _POINT_SUFFIXES:
+            raise InputError(f"output {dst}: a points file is written as .txt or .csv, got {dst.suffix!r}")
+        table = load_points_table(src)
+        mapped = apply_transform(out_from_in, table.points_m)
+        write_points(dst, mapped, frame=frames[1], units=table.units, comment=f"{src} mapped {frames[0]} -> {frames[1]} by {args.matrix}" + (" (inverse)" if args.inverse else ""))
+        print(f"{len(mapped)} points mapped {frames[0]} -> {frames[1]}, written to {dst} ({table.units})")
+        return EXIT_OK
+    if dst.suffix.lower() not in _CLOUD_OUT_SUFFIXES:
+        raise InputError(f"output {dst}: unknown cloud format {dst.suffix!r}; expected one of {', '.join(_CLOUD_OUT_SUFFIXES)}")
+    data = load_cloud(src, intrinsics=args.intrinsics)
+    if args.units != "auto":
+        units = args.units
+    elif data.units is not None:
+        units = data.units
+    else:
+        units, _ = detect_cloud_units(data.points, target_size_m=load_target().size_m())
+    scale = _UNIT_M[units]
+    in_to_out = out_from_in.copy()
+    in_to_out[:3, 3] /= scale  # the cloud stays in its own unit
+    keep_attributes = data.format in ("ply", "pcd") and dst.suffix.lower() in (".ply", ".pcd")
+    from ._io import atomic_write
+
+    if keep_attributes:
+        pcd = o3d.io.read_point_cloud(str(src), remove_nan_points=True, remove_infinite_points=True)
+        pcd.transform(in_to_out)  # rotates normals too; colours stay
+
+        def write(tmp: Path) -> None:
+            if not o3d.io.write_point_cloud(str(tmp), pcd, write_ascii=False):
+                raise InputError(f"output {dst}: could not be written")
+
+        atomic_write(dst, write)
+        n = len(pcd.points)
+    else:
+        mapped = apply_transform(in_to_out, data.points)
+        n = len(mapped)
+        if dst.suffix.lower() == ".npy":
+            atomic_write(dst, lambda tmp: np.save(tmp, mapped))
+        elif dst.suffix.lower() == ".xyz":
+            atomic_write(dst, lambda tmp: np.savetxt(tmp, mapped, fmt="%.9g", header=f"units: {units}; {frames[1]} frame", comments="# "))
+        else:
+            pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(mapped))
+
+            def write(tmp: Path) -> None:
+                if not o3d.io.write_point_cloud(str(tmp), pcd, write_ascii=False):
+                    raise InputError(f"output {dst}: could not be written")
+
+            atomic_write(dst, write)
+    print(f"{n} cloud points mapped {frames[0]} -> {frames[1]} ({units}), written to {dst}")
+    return EXIT_OK
+
+
+# ----------------------------------------------------------------- argument parsers
+
+
+def _add_common(p: argparse.ArgumentParser, *, solve: bool) -> None:
+    p.add_argument("--points", required=True, help="touched vertices in the robot base frame: 'x y z' or 'id x y z' per line, spaces or commas (mm unless '# units: m')")
+    p.add_argument("--cloud", required=True, help="point cloud in the camera optical frame: PLY, PCD, XYZ/PTS/CSV text, NPY, or a 16-bit depth PNG with --intrinsics")
+    p.add_argument("--intrinsics", help="intrinsics JSON of a depth PNG (fx, fy, cx, cy, width, height, depth_scale); default: the PNG's name with .json")
+    p.add_argument("--cloud-units", choices=("auto", "m", "mm"), default="auto", help="unit of the cloud's coordinates (default auto: detected from the target's size and the camera's range)")
+    p.add_argument("--roi", help="keep only the cloud inside x0,x1,y0,y1,z0,z1 (camera optical frame, metres); optional")
+    p.add_argument("--vertex-ids", help="which vertex each row is, when fewer than all were touched: a comma list like 1,2,5 or ranges 1-9 (default: rows are vertices 1..15 in touch order)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the RANSAC sampling (default 0)")
+    p.add_argument("--target", help="target description JSON (default: assets/targets/three_cubes.json)")
+    p.add_argument("--report", help="JSON report to write")
+    p.add_argument("--min-vertices", type=int, default=9, help="fewest vertices the result may rest on (default 9, the paper's recommendation)")
+    p.add_argument("--working-distance-mm", type=float, help="where along the camera's optical axis to predict the error (default: the target's depth)")
+    v = VerdictThresholds()
+    p.add_argument("--ok-rms-mm", type=float, default=v.ok_rms_m * 1e3, help=f"verdict ok up to this residual RMS (default {v.ok_rms_m * 1e3:g})")
+    p.add_argument("--ok-max-mm", type=float, default=v.ok_max_m * 1e3, help=f"verdict ok up to this largest residual (default {v.ok_max_m * 1e3:g})")
+    p.add_argument("--poor-rms-mm", type=float, default=v.poor_rms_m * 1e3, help=f"verdict poor up to this residual RMS, fail beyond (default {v.poor_rms_m * 1e3:g})")
+    p.add_argument("--poor-max-mm", type=float, default=v.poor_max_m * 1e3, help=f"verdict poor up to this largest residual, fail beyond (default {v.poor_max_m * 1e3:g})")
+    p.add_argument("--force", action="store_true", help="replace existing output files")
 
 
 def add_calibrate_command(sub: "argparse._SubParsersAction") -> None:
     p = sub.add_parser(
         "calibrate",
         help="calibrate camera -> robot base from a points file and a cloud (the real-data path)",
-        description="Run the paper's method on files: RANSAC planes in the cloud, labelled faces, vertices by plane "
-        "intersection, and the rigid transform by SVD. Writes base_from_camera (4x4, translation in mm).",
+        description="Run the paper's method on files: RANSAC planes in the cloud, labelled faces, vertices by plane intersection, the touch "
+        "correspondence from geometry, bad touches by leave-one-out residuals, and the rigid transform by SVD. Writes base_from_camera "
+        "(4x4, translation in mm). Exit 0 ok, 1 poor (written, with a warning), 2 fail or bad input (nothing written).",
     )
-    p.add_argument("--points", required=True, help="touched vertices in the robot base frame, one 'x y z' per line in touch order (mm unless '# units: m')")
-    p.add_argument("--cloud", required=True, help="point cloud in the camera optical frame (PLY, PCD, XYZ, NPY)")
+    _add_common(p, solve=True)
     p.add_argument("--out", required=True, help="matrix file to write (base_from_camera, translation in mm)")
-    p.add_argument("--report", help="JSON report to write (residuals, conditioning, planes)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the RANSAC sampling (default 0)")
-    p.add_argument("--cloud-units", choices=("m", "mm"), default="m", help="unit of the cloud's coordinates (default m; Zivid exports mm)")
-    p.add_argument("--target", help="target description JSON (default: assets/targets/three_cubes.json)")
-    p.add_argument("--force", action="store_true", help="replace existing output files")
+    p.add_argument("--format", help="also write: comma list of json (ROS tf2 / static_transform_publisher), yaml (easy_handeye), urdf (<origin> snippet), beside --out")
+    p.add_argument("--parent-frame", default="base", help="parent frame name in the json/yaml/urdf files (default base)")
+    p.add_argument("--child-frame", default="camera_optical", help="child frame name in the json/yaml/urdf files (default camera_optical)")
+    p.add_argument("--strict-order", action="store_true", help="refuse, rather than reorder, points touched out of the declared order")
+    p.add_argument("--max-excluded", type=int, default=2, help="most bad touches excluded before refusing (default 2)")
+    p.add_argument("--outlier-mm", type=float, default=0.5, help="a touch is bad when its leave-one-out residual exceeds the larger of this and 5 sigma (default 0.5)")
     p.set_defaults(func=_run_calibrate)
+
+
+def add_calibrator_commands(sub: "argparse._SubParsersAction") -> None:
+    add_calibrate_command(sub)
+    p = sub.add_parser("verify", help="touch test: compare touched vertices with a capture mapped by an existing calibration",
+                       description="Locate the target's vertices in the cloud, map them to the base frame with --matrix, and report the distance to each "
+                       "touched vertex, without recalibrating. Exit 0 ok, 1 poor, 2 fail or bad input.")
+    p.add_argument("--matrix", required=True, help="matrix file base_from_camera (translation in mm)")
+    _add_common(p, solve=False)
+    p.set_defaults(func=_run_verify)
+    t = sub.add_parser("transform", help="apply a calibration to points or a cloud (camera -> base, or --inverse)",
+                       description="Map a points file (.txt/.csv, its unit kept) or a cloud (PLY/PCD keep colours and normals; XYZ, NPY, depth PNG) "
+                       "from the camera optical frame to the robot base frame with base_from_camera, or back with --inverse.")
+    t.add_argument("--matrix", required=True, help="matrix file base_from_camera (translation in mm)")
+    t.add_argument("input", help="points file (.txt, .csv) or cloud (.ply, .pcd, .xyz, .pts, .npy, .png)")
+    t.add_argument("output", help="file to write: .txt/.csv for points; .ply, .pcd, .npy or .xyz for clouds")
+    t.add_argument("--inverse", action="store_true", help="map base -> camera optical instead")
+    t.add_argument("--units", choices=("auto", "m", "mm"), default="auto", help="unit of a cloud's coordinates (default auto); points files state theirs")
+    t.add_argument("--intrinsics", help="intrinsics JSON of a depth PNG input")
+    t.add_argument("--force", action="store_true", help="replace an existing output file")
+    t.set_defaults(func=_run_transform)

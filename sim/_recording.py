@@ -108,14 +108,15 @@ def record_twin(path: str | Path, *, scene, result, trajectory_stride: int = 4) 
             pts = pts[rng.choice(len(pts), 40_000, replace=False)]
         color = _PALETTE[scene.target.face_index(face.name) % len(_PALETTE)]
         rec.log(f"world/camera_true/planes/{face.name}", rr.Points3D(pts, radii=0.0008, colors=[color]))
-    rec.log("world/camera_true/vertices_detected", rr.Points3D(cal.vertices_camera, labels=ids, radii=0.002, colors=[[40, 200, 255]]))
+    used_ids = [str(i) for i in cal.vertex_ids]
+    rec.log("world/camera_true/vertices_detected", rr.Points3D(cal.vertices_camera, labels=used_ids, radii=0.002, colors=[[40, 200, 255]]))
 
     world_from_camera_est = scene.world_from_base @ cal.base_from_camera
     rec.log("world/camera_estimated", _transform(rr, world_from_camera_est), rr.TransformAxes3D(0.12))
     estimated_world = apply_transform(world_from_camera_est, cal.vertices_camera)
-    err = estimated_world - touched_world
-    labels = [f"{i}: {np.linalg.norm(e) * 1e3:.3f} mm" for i, e in zip(ids, err)]
-    rec.log("world/vertex_errors_x100", rr.Arrows3D(origins=touched_world, vectors=err * 100.0, labels=labels, colors=[[255, 120, 0]]))
+    err = estimated_world - apply_transform(scene.world_from_base, cal.touched_base)
+    labels = [f"{i}: {np.linalg.norm(e) * 1e3:.3f} mm" for i, e in zip(used_ids, err)]
+    rec.log("world/vertex_errors_x100", rr.Arrows3D(origins=apply_transform(scene.world_from_base, cal.touched_base), vectors=err * 100.0, labels=labels, colors=[[255, 120, 0]]))
     rec.flush()
     rr_disconnect = getattr(rec, "disconnect", None)
     if rr_disconnect is not None:

@@ -134,12 +134,14 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
 
         step("calibrating")
         t2 = time.perf_counter()
-        cal = calib.calibrate(touched, cloud, target=target, rng=np.random.default_rng(config.seed))
+        # The camera's datasheet-level per-capture errors (not this capture's draw) feed the predicted uncertainty.
+        prior = profile.capture_prior(float(np.median(cloud[:, 2]))) if config.noise and config.correlated_errors else calib.CapturePrior()
+        cal = calib.calibrate(touched, cloud, target=target, rng=np.random.default_rng(config.seed), options=calib.SolveOptions(capture_prior=prior))
         timings["calibrate_s"] = time.perf_counter() - t2
 
         # Only now: compare with the truth.
         error = invert_transform(base_from_camera_true) @ cal.base_from_camera
-        vertex_err = np.linalg.norm(cal.vertices_camera - vertices_camera_true, axis=1)
+        vertex_err = np.linalg.norm(cal.vertices_camera - vertices_camera_true[cal.vertex_ids - 1], axis=1)
         work = mapping_errors(cal.base_from_camera, base_from_camera_true, work_volume_base(scene))
         errors = {
             "rotation_error_deg": float(np.degrees(rotation_angle_rad(error[:3, :3]))),

@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from calib import CalibrationError
-from calib.cli import add_calibrate_command
+from calib.cli import add_calibrator_commands
 
 
 def _progress(msg: str) -> None:
@@ -169,6 +169,21 @@ def _run_target(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_make_examples(args: argparse.Namespace) -> int:
+    from ._examples import write_examples
+
+    out = Path(args.out)
+    names = ["points.txt", "cloud_mm.ply", "depth.png", "depth.json", "truth.json"]
+    existing = [n for n in names if (out / n).exists()]
+    if existing and not args.force:
+        raise CalibrationError(f"{out} already holds {', '.join(existing)}; pass --force to replace them")
+    truth = write_examples(out, seed=args.seed, progress=_progress)
+    print(f"example set written to {out}: {', '.join(names)}")
+    for name, what in truth["files"].items():
+        print(f"  {name}: {what}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from ._camera import PROFILES
     parser = argparse.ArgumentParser(prog="cubecal", description="Eye-to-hand calibration of a robot arm with a forearm 3D camera and a three-cube target, with its digital twin.")
@@ -183,7 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the recording")
     demo.add_argument("--force", action="store_true", help="replace files in --out that a demo did not write")
     demo.set_defaults(func=_run_demo)
-    add_calibrate_command(sub)
+    add_calibrator_commands(sub)
     cap = sub.add_parser("capture", help="one synthetic capture of the target at the capture pose, with its ground truth",
                          description="Render the target with the camera's full sensor model. The Kinect scans and fuses with KinectFusion unless --no-fusion.")
     cap.add_argument("--camera", choices=sorted(PROFILES), required=True)
@@ -203,6 +218,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--repeats", type=int, default=3)
     bench.add_argument("--only", help="comma list of groups: sensor, render, fusion, calibrate")
     bench.set_defaults(func=_run_bench)
+    ex = sub.add_parser("make-examples", help="write the real-format example set (assets/examples) from the twin",
+                        description="A Zivid cell's files as a user would have them: points.txt (mm), cloud_mm.ply (float32, mm), depth.png + depth.json, and truth.json.")
+    ex.add_argument("--out", default="assets/examples", help="folder to write (default assets/examples)")
+    ex.add_argument("--seed", type=int, default=7, help="seed of the twin run (default 7, the committed set)")
+    ex.add_argument("--force", action="store_true", help="replace the files already there")
+    ex.set_defaults(func=_run_make_examples)
     tgt = sub.add_parser("target", help="describe the calibration target and draw it with its numbered vertices",
                          description="Print the target's vertices (touch order) and faces; with --figure, write a PNG of the piece with numbered vertices.")
     tgt.add_argument("--target", help="target description JSON (default: assets/targets/three_cubes.json)")

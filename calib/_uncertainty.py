@@ -1,0 +1,204 @@
+"""The calibration's own uncertainty, from its residuals.
+
+Model: each correspondence ``touched_i = R p_i + t + e_i`` has an independent,
+isotropic error ``e_i`` of per-axis variance sigma^2 (touch error plus the camera's
+per-vertex error). Linearising ``base_from_camera`` about the estimate, with a
+small rotation ``w`` about the centroid ``c`` of the mapped vertices and a shift
+``s`` of that centroid, ``x -> x + w x (x - c) + s``, gives the Jacobian
+``J_i = [-[a_i]_x, I]`` with ``a_i = x_i - c``. Because ``sum a_i = 0`` the
+normal matrix is block diagonal:
+
+    Cov(w) = sigma^2 (sum_i |a_i|^2 I - a_i a_i^T)^-1,   Cov(s) = sigma^2 / n I,
+
+and sigma^2 is estimated without bias as ``sum |r_i|^2 / (3n - 6)``. A point
+``y`` mapped by the calibration then has ``Cov(y) = [y-c]_x Cov(w) [y-c]_x^T + Cov(s)``.
+
+What the residuals cannot see: an error common to every vertex of one capture,
+such as a rigid error of the camera's own frame (its internal extrinsics drifting
+with temperature) or of its scale. Kabsch absorbs it into the result without a
+trace in the residuals. A ``CapturePrior`` states it, as a camera's datasheet
+does (trueness, repeatability): with a rotation ``u`` (sigma_rot per axis), a
+shift ``v`` (sigma_t per axis) and a scale error ``k`` (sigma_scale) of the
+capture, the result maps a camera point ``p`` wrong by ``R (u x p + v + k c)``,
+``c`` the vertices' centroid in the camera frame (a scale error moves the
+fitted frame by ``k c``). Its covariance adds to the residuals' one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["CapturePrior", "Uncertainty", "estimate_uncertainty", "norm_quantile_m"]
+
+#: z of the one-sided 95 % normal quantile (Wilson-Hilferty approximation of chi-square quantiles).
+_Z95 = 1.6448536269514722
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def norm_quantile_m(cov: np.ndarray, z: float = _Z95) -> float:
+    """Approximate quantile of |d| for d ~ N(0, cov) (3x3): the scaled chi-square that matches mean and variance.
+
+    |d|^2 = sum lambda_k chi2_1; Satterthwaite: ~ g chi2_nu with g = tr(C^2)/tr(C), nu = tr(C)^2/tr(C^2);
+    the chi2_nu quantile by Wilson-Hilferty. Exact for isotropic C up to the Wilson-Hilferty error (< 1 %).
+    """
+    c = np.asarray(cov, float)
+    tr, tr2 = float(np.trace(c)), float(np.trace(c @ c))
+    if tr <= 0:
+        return 0.0
+    g, nu = tr2 / tr, tr * tr / tr2
+    q = nu * (1.0 - 2.0 / (9.0 * nu) + z * np.sqrt(2.0 / (9.0 * nu))) ** 3
+    return float(np.sqrt(g * q))
+
+
+@dataclass(frozen=True)
+class CapturePrior:
+    """The camera's per-capture errors that residuals cannot show (per-axis sigmas; SI units).
+
+    rotation_sigma_rad : rotation of the camera frame, per axis
+    translation_sigma_m : shift of the camera frame, per axis
+    scale_sigma : relative scale error of the capture
+    """
+
+    rotation_sigma_rad: float = 0.0
+    translation_sigma_m: float = 0.0
+    scale_sigma: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("rotation_sigma_rad", "translation_sigma_m", "scale_sigma"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"CapturePrior.{name} must be a finite number >= 0, got {v}")
+
+    @property
+    def is_zero(self) -> bool:
+        return self.rotation_sigma_rad == 0 and self.translation_sigma_m == 0 and self.scale_sigma == 0
+
+    def covariance_camera_m2(self, point_camera: np.ndarray, centroid_camera: np.ndarray) -> np.ndarray:
+        """(3,3) covariance, camera frame, of the error this prior puts on a camera point."""
+        s = _skew(np.asarray(point_camera, float))
+        c = np.asarray(centroid_camera, float)
+        return self.rotation_sigma_rad**2 * s @ s.T + self.translation_sigma_m**2 * np.eye(3) + self.scale_sigma**2 * np.outer(c, c)
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """The calibration's predicted error (metres, radians, robot base frame).
+
+    sigma_m : per-axis sigma of one correspondence, from the residuals
+    dof : degrees of freedom of that estimate, 3n - 6
+    centroid_base : (3,) the point about which the rotation is expressed
+    cov_rotation_rad2 : (3,3) covariance of the small rotation w (base axes)
+    cov_centroid_m2 : (3,3) covariance of the shift of the centroid
+    cov_camera_origin_m2 : (3,3) covariance of the camera origin (the matrix's translation)
+    working_point_base : (3,) the point on the camera's optical axis at the working distance
+    working_distance_m : its distance from the camera
+    cov_working_point_m2 : (3,3) covariance of a point mapped there
+    """
+
+    sigma_m: float
+    dof: int
+    centroid_base: np.ndarray
+    cov_rotation_rad2: np.ndarray
+    cov_centroid_m2: np.ndarray
+    cov_camera_origin_m2: np.ndarray
+    working_point_base: np.ndarray
+    working_distance_m: float
+    cov_working_point_m2: np.ndarray
+    prior: CapturePrior = CapturePrior()
+    cov_working_point_residuals_m2: np.ndarray | None = None
+    base_from_camera: np.ndarray | None = None
+    centroid_camera: np.ndarray | None = None
+
+    def point_covariance_m2(self, point_base: np.ndarray) -> np.ndarray:
+        """(3,3) covariance of the calibration's error at a base-frame point (metres^2)."""
+        y = np.asarray(point_base, float)
+        a = _skew(y - self.centroid_base)
+        cov = a @ self.cov_rotation_rad2 @ a.T + self.cov_centroid_m2
+        if not self.prior.is_zero and self.base_from_camera is not None:
+            r, t = self.base_from_camera[:3, :3], self.base_from_camera[:3, 3]
+            cov = cov + r @ self.prior.covariance_camera_m2(r.T @ (y - t), self.centroid_camera) @ r.T
+        return cov
+
+    @property
+    def rotation_sigma_rad(self) -> float:
+        """RMS of the rotation error's angle, sqrt(trace Cov(w))."""
+        return float(np.sqrt(np.trace(self.cov_rotation_rad2)))
+
+    @property
+    def camera_origin_sigma_m(self) -> float:
+        return float(np.sqrt(np.trace(self.cov_camera_origin_m2)))
+
+    @property
+    def working_point_sigma_m(self) -> float:
+        """Predicted RMS (3-D) error of a point at the working distance."""
+        return float(np.sqrt(np.trace(self.cov_working_point_m2)))
+
+    @property
+    def working_point_bound95_m(self) -> float:
+        """Radius that holds the error of a point at the working distance with 95 % probability."""
+        return norm_quantile_m(self.cov_working_point_m2)
+
+    def as_dict(self) -> dict:
+        """JSON-ready, lengths in mm and angles in degrees."""
+        mm2 = 1e6
+        return {
+            "model": "independent isotropic error per correspondence, sigma from the residuals; blind to errors common to all vertices of a capture",
+            "sigma_per_axis_mm": self.sigma_m * 1e3,
+            "dof": self.dof,
+            "rotation_sigma_deg": float(np.degrees(self.rotation_sigma_rad)),
+            "rotation_covariance_rad2": self.cov_rotation_rad2.tolist(),
+            "rotation_about_base_mm": (self.centroid_base * 1e3).tolist(),
+            "translation_sigma_mm": self.camera_origin_sigma_m * 1e3,
+            "translation_covariance_mm2": (self.cov_camera_origin_m2 * mm2).tolist(),
+            "working_distance_mm": self.working_distance_m * 1e3,
+            "working_point_base_mm": (self.working_point_base * 1e3).tolist(),
+            "predicted_error_at_working_distance_mm": self.working_point_sigma_m * 1e3,
+            "predicted_error_bound95_at_working_distance_mm": self.working_point_bound95_m * 1e3,
+            "predicted_error_from_residuals_alone_mm": None if self.cov_working_point_residuals_m2 is None else float(np.sqrt(np.trace(self.cov_working_point_residuals_m2)) * 1e3),
+            "capture_prior": {"rotation_sigma_deg": float(np.degrees(self.prior.rotation_sigma_rad)), "translation_sigma_mm": self.prior.translation_sigma_m * 1e3,
+                              "scale_sigma_ppm": self.prior.scale_sigma * 1e6},
+        }
+
+
+def estimate_uncertainty(base_from_camera: np.ndarray, vertices_camera: np.ndarray, residuals_m: np.ndarray, *, working_distance_m: float | None = None,
+                         prior: CapturePrior = CapturePrior()) -> Uncertainty:
+    """Covariance of the calibration from its residuals (see the module docstring).
+
+    Parameters
+    ----------
+    base_from_camera : (4,4) the estimate
+    vertices_camera : (n,3) metres, camera optical frame (x right, y down, z forward), the vertices used
+    residuals_m : (n,3) metres, base frame, touched - base_from_camera(vertices)
+    working_distance_m : where on the camera's optical axis to predict the error; default the vertices' mean depth
+    prior : the camera's per-capture errors the residuals cannot show; its covariance is added at the camera
+        origin and the working point (the rotation covariance stays the residuals' own)
+    """
+    x = vertices_camera @ base_from_camera[:3, :3].T + base_from_camera[:3, 3]
+    n = len(x)
+    dof = 3 * n - 6
+    sigma2 = float(np.sum(residuals_m**2) / dof) if dof > 0 else float("nan")
+    c = x.mean(axis=0)
+    a = x - c
+    normal = np.sum(np.einsum("ij,ij->i", a, a)) * np.eye(3) - a.T @ a
+    cov_w = sigma2 * np.linalg.inv(normal)
+    cov_s = sigma2 / n * np.eye(3)
+    d = float(np.mean(vertices_camera[:, 2])) if working_distance_m is None else float(working_distance_m)
+    work = base_from_camera[:3, :3] @ np.array([0.0, 0.0, d]) + base_from_camera[:3, 3]
+
+    r = base_from_camera[:3, :3]
+    centroid_camera = vertices_camera.mean(axis=0)
+
+    def cov_at(y: np.ndarray, p_camera: np.ndarray) -> np.ndarray:
+        s = _skew(y - c)
+        return s @ cov_w @ s.T + cov_s + r @ prior.covariance_camera_m2(p_camera, centroid_camera) @ r.T
+
+    residual_only = _skew(work - c) @ cov_w @ _skew(work - c).T + cov_s
+    return Uncertainty(sigma_m=float(np.sqrt(sigma2)), dof=dof, centroid_base=c, cov_rotation_rad2=cov_w, cov_centroid_m2=cov_s,
+                       cov_camera_origin_m2=cov_at(base_from_camera[:3, 3], np.zeros(3)), working_point_base=work, working_distance_m=d,
+                       cov_working_point_m2=cov_at(work, np.array([0.0, 0.0, d])), prior=prior, cov_working_point_residuals_m2=residual_only,
+                       base_from_camera=np.array(base_from_camera, float), centroid_camera=centroid_camera)
