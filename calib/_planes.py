@@ -4,7 +4,7 @@ Pipeline (all in the camera optical frame, x right, y down, z forward, metres):
 
 1. Voxel-downsample for detection (the full-resolution points are kept for the refits).
 2. Estimate the cloud's noise from local plane fits; the RANSAC distance threshold follows from it.
-3. Remove the table: the dominant plane, if it is much larger than the target, with
+3. Remove the table: the dominant plane, if it is wider in its own plane than any face of the target, with
    everything behind it and everything farther above it than the target is tall.
 4. Keep the cluster (DBSCAN) whose size matches the target's.
 5. Sequential RANSAC with the paper's adaptive iteration count N = log(1 - p) / log(1 - u^3),
@@ -98,6 +98,19 @@ def estimate_noise_sigma(points: np.ndarray, *, knn: int = 16, rng: np.random.Ge
     lam = np.linalg.eigvalsh(cov[idx])[:, 0]
     # A k-point fit absorbs 3 degrees of freedom: rescale the variance.
     return float(np.sqrt(max(np.median(lam), 0.0) * knn / max(knn - 3, 1)))
+
+
+#: The dominant plane is the table if its narrow in-plane extent exceeds this share of the target's diagonal.
+TABLE_MIN_EXTENT_OF_TARGET = 0.75
+
+
+def _minor_extent(points: np.ndarray) -> float:
+    """Narrow in-plane extent of a planar patch (2nd principal axis, 1st-99th percentile span), metres."""
+    c = points - points.mean(axis=0)
+    _, _, vt = np.linalg.svd(c[:: max(1, len(c) // 20000)], full_matrices=False)
+    along = c @ vt[1]
+    lo, hi = np.percentile(along, [1.0, 99.0])
+    return float(hi - lo)
 
 
 def _connected_largest(points: np.ndarray, eps: float) -> np.ndarray:
@@ -212,8 +225,12 @@ def detect_planes(
     if options.remove_table and len(ds) > 100:
         n, d, inl, _ = ransac_plane(ds, max(thr, 0.75 * spacing), rng=rng, probability=options.probability, max_iterations=options.max_iterations)
         n, d = _orient_to_camera(n, d)
-        extent = np.ptp(ds[inl], axis=0)
-        if len(inl) and np.sort(extent)[-2] > 2.0 * target_size_m:
+        # A table is wider, in its own plane, than any face of the piece can be: the piece's faces are at
+        # most as wide (in their narrow direction) as half its diagonal. Measured in the plane, this holds
+        # for a cloud cropped close around the piece too, where the table shows only a little beyond it.
+        minor = _minor_extent(ds[inl]) if len(inl) >= 3 else 0.0
+        info["dominant_plane_minor_extent_m"] = minor
+        if minor > TABLE_MIN_EXTENT_OF_TARGET * target_size_m:
             height = ds @ n - d  # > 0 on the camera side of the table
             keep = np.nonzero((height > max(2.0 * thr, options.table_clearance_m)) & (height < 1.2 * target_size_m))[0]
             info["table"] = {"normal": n.tolist(), "offset_m": d, "inliers": int(len(inl))}

@@ -20,6 +20,7 @@ from ._errors import CalibrationError, InputError, PlaneDetectionError
 from ._geometry import apply_transform, invert_transform
 from ._io import detect_cloud_units, load_cloud, load_points_table, write_json, write_matrix
 from ._target import Target, load_target
+from ._uncertainty import CapturePrior
 
 __all__ = ["add_calibrator_commands", "add_calibrate_command", "refuse_overwrite", "check_output"]
 
@@ -115,9 +116,13 @@ def _solve_options(args: argparse.Namespace, vertex_ids) -> SolveOptions:
             raise InputError(f"--{name.replace('_', '-')} must be positive, got {v}")
     if args.min_vertices < 4:
         raise InputError(f"--min-vertices must be at least 4 (a rigid fit with residuals), got {args.min_vertices}")
+    prior_args = (args.camera_rotation_sigma_deg, args.camera_translation_sigma_mm, args.camera_scale_sigma_ppm)
+    if not all(np.isfinite(v) and v >= 0 for v in prior_args):
+        raise InputError("--camera-rotation-sigma-deg, --camera-translation-sigma-mm and --camera-scale-sigma-ppm must be numbers >= 0")
+    prior = CapturePrior(rotation_sigma_rad=float(np.radians(prior_args[0])), translation_sigma_m=prior_args[1] * 1e-3, scale_sigma=prior_args[2] * 1e-6)
     return SolveOptions(vertex_ids=vertex_ids, strict_order=getattr(args, "strict_order", False), min_vertices=args.min_vertices,
                         max_excluded=getattr(args, "max_excluded", 2), outlier_floor_m=getattr(args, "outlier_mm", 0.5) * 1e-3,
-                        working_distance_m=None if args.working_distance_mm is None else args.working_distance_mm * 1e-3)
+                        working_distance_m=None if args.working_distance_mm is None else args.working_distance_mm * 1e-3, capture_prior=prior)
 
 
 def _thresholds(args: argparse.Namespace) -> VerdictThresholds:
@@ -193,6 +198,13 @@ def _print_calibration(report: dict, cloud_info: dict) -> None:
         print(f"uncertainty (from the residuals, sigma {u['sigma_per_axis_mm']:.4f} mm per axis): rotation {u['rotation_sigma_deg']:.4f} deg, "
               f"camera origin {u['translation_sigma_mm']:.4f} mm; a point {u['working_distance_mm']:.0f} mm along the optical axis: "
               f"{u['predicted_error_at_working_distance_mm']:.4f} mm RMS, 95 % within {u['predicted_error_bound95_at_working_distance_mm']:.4f} mm")
+        prior = u["capture_prior"]
+        if not any(prior.values()):
+            print("  (residuals only: blind to the camera's per-capture errors; state them with --camera-rotation-sigma-deg, "
+                  "--camera-translation-sigma-mm, --camera-scale-sigma-ppm)")
+        else:
+            print(f"  (with the camera's per-capture errors: rotation {prior['rotation_sigma_deg']:.4g} deg, shift {prior['translation_sigma_mm']:.4g} mm, "
+                  f"scale {prior['scale_sigma_ppm']:.4g} ppm; residuals alone: {u['predicted_error_from_residuals_alone_mm']:.4f} mm)")
 
 
 def _run_calibrate(args: argparse.Namespace) -> int:
@@ -372,6 +384,9 @@ def _add_common(p: argparse.ArgumentParser, *, solve: bool) -> None:
     p.add_argument("--report", help="JSON report to write")
     p.add_argument("--min-vertices", type=int, default=9, help="fewest vertices the result may rest on (default 9, the paper's recommendation)")
     p.add_argument("--working-distance-mm", type=float, help="where along the camera's optical axis to predict the error (default: the target's depth)")
+    p.add_argument("--camera-rotation-sigma-deg", type=float, default=0.0, help="the camera's per-capture rotation error, per axis (its datasheet trueness; default 0)")
+    p.add_argument("--camera-translation-sigma-mm", type=float, default=0.0, help="the camera's per-capture shift, per axis (default 0)")
+    p.add_argument("--camera-scale-sigma-ppm", type=float, default=0.0, help="the camera's per-capture scale error (default 0)")
     v = VerdictThresholds()
     p.add_argument("--ok-rms-mm", type=float, default=v.ok_rms_m * 1e3, help=f"verdict ok up to this residual RMS (default {v.ok_rms_m * 1e3:g})")
     p.add_argument("--ok-max-mm", type=float, default=v.ok_max_m * 1e3, help=f"verdict ok up to this largest residual (default {v.ok_max_m * 1e3:g})")

@@ -268,3 +268,34 @@ def test_huge_cloud_is_refused_with_its_limit(cell, capfd) -> None:
     (folder / "huge.ply").write_bytes(header + b"\0" * 1200)
     code, _, err = run(capfd, "calibrate", "--points", folder / "points.txt", "--cloud", folder / "huge.ply", "--out", folder / "m.txt")
     assert code == 2 and "huge.ply" in err and "limit" in err
+
+
+def test_coplanar_touched_points_are_refused(cell, capfd) -> None:
+    folder, touched, _, _ = cell
+    flat = touched.copy()
+    flat[:, 2] = touched[:, 2].mean()
+    flat[:, 0] += np.arange(15) * 2e-3  # vertices above one another would be duplicates once flattened
+    calib.write_points(folder / "flat.txt", flat)
+    code, stdout, err = run(capfd, "calibrate", "--points", folder / "flat.txt", "--cloud", folder / "cloud.npy", "--out", folder / "m.txt")
+    assert code == 2 and stdout == "" and "flat.txt" in err and "lie in one plane" in err and len(err.strip().splitlines()) == 1
+
+
+def test_cloud_with_too_few_faces_is_refused(cell, capfd) -> None:
+    # Only the cubes' tops: one face direction, which cannot fix the piece.
+    folder, touched, cloud, truth = cell
+    target = calib.load_target()
+    base_from_target = calib.rigid_transform_kabsch(target.vertices_target, touched)
+    pts = calib.apply_transform(calib.invert_transform(base_from_target) @ truth, cloud)
+    tops = np.isin(np.round(pts[:, 2], 6), [0.06, 0.105, 0.135])
+    np.save(folder / "tops.npy", cloud[tops])
+    code, stdout, err = run(capfd, "calibrate", "--points", folder / "points.txt", "--cloud", folder / "tops.npy", "--out", folder / "m.txt")
+    assert code == 2 and stdout == "" and "tops.npy" in err and re.search(r"found \d+ faces, needed 3", err)
+    assert not (folder / "m.txt").exists()
+
+
+def test_huge_points_file_is_refused_unread(cell, capfd) -> None:
+    folder = cell[0]
+    with open(folder / "big.txt", "w") as fh:
+        fh.write("1.0 2.0 3.0\n" * 100_000)
+    code, _, err = run(capfd, "calibrate", "--points", folder / "big.txt", "--cloud", folder / "cloud.npy", "--out", folder / "m.txt")
+    assert code == 2 and "big.txt" in err and "limit 1 MiB" in err
