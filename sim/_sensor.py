@@ -106,6 +106,17 @@ class StructuredLightModel:
         return replace(quiet, distortion_sigma_px=self.distortion_sigma_px, pose_sigma_rad=self.pose_sigma_rad, pose_sigma_m=self.pose_sigma_m,
                        scale_sigma=self.scale_sigma, planarity_sigma_m=self.planarity_sigma_m, frame_distortion_sigma_px=self.frame_distortion_sigma_px)
 
+    def scaled(self, factor: float) -> "StructuredLightModel":
+        """Every random and correlated error sigma multiplied by ``factor`` (geometry, quantisation and edges unchanged)."""
+        if not (np.isfinite(factor) and factor >= 0):
+            raise ValueError(f"noise scale must be a finite number >= 0, got {factor}")
+        return replace(
+            self, sigma_a_m=self.sigma_a_m * factor, sigma_b_per_m=self.sigma_b_per_m * factor, sigma_grazing_m=self.sigma_grazing_m * factor,
+            lateral_sigma_px=self.lateral_sigma_px * factor, distortion_sigma_px=tuple(v * factor for v in self.distortion_sigma_px),
+            pose_sigma_rad=self.pose_sigma_rad * factor, pose_sigma_m=self.pose_sigma_m * factor, scale_sigma=self.scale_sigma * factor,
+            planarity_sigma_m=self.planarity_sigma_m * factor, frame_distortion_sigma_px=self.frame_distortion_sigma_px * factor,
+        )
+
     def describe(self) -> dict:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
 

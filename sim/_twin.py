@@ -53,6 +53,8 @@ class TwinConfig:
     target_path: str | None = None
     fusion: bool | None = None  # None: as the camera profile says (Kinect: KinectFusion scan)
     scan: ScanOptions = ScanOptions()
+    noise_scale: float = 1.0  # multiplies every sensor error sigma (random and correlated)
+    vertex_ids: tuple[int, ...] | None = None  # the vertices handed to the calibrator (None: all, in touch order)
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,11 +70,12 @@ class TwinResult:
     timings_s: dict = field(default_factory=dict)
 
 
-def sensor_model(profile: CameraProfile, *, noise: bool = True, correlated_errors: bool = True) -> StructuredLightModel:
-    """The profile's sensor model with the error sources the run asks for."""
+def sensor_model(profile: CameraProfile, *, noise: bool = True, correlated_errors: bool = True, noise_scale: float = 1.0) -> StructuredLightModel:
+    """The profile's sensor model with the error sources the run asks for, its sigmas times ``noise_scale``."""
     if not noise:
         return profile.sensor.without_noise()
-    return profile.sensor if correlated_errors else profile.sensor.random_only()
+    sensor = profile.sensor if noise_scale == 1.0 else profile.sensor.scaled(noise_scale)
+    return sensor if correlated_errors else sensor.random_only()
 
 
 def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: bool = False, progress=None) -> TwinResult:
@@ -107,7 +110,7 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
         step(f"capturing with {profile.name}")
         t1 = time.perf_counter()
         q_capture = np.radians(config.capture_joints_deg)
-        model = sensor_model(profile, noise=config.noise, correlated_errors=config.correlated_errors)
+        model = sensor_model(profile, noise=config.noise, correlated_errors=config.correlated_errors, noise_scale=config.noise_scale)
         # Fusion drift is an error source too: a noise-free run captures a single (perfect) frame.
         fusion = config.fusion if config.noise else False
         cap = capture(scene, profile, q_capture, rng=np.random.default_rng(sensor_ss), model=model, fusion=fusion, scan=config.scan,
@@ -135,8 +138,12 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
         step("calibrating")
         t2 = time.perf_counter()
         # The camera's datasheet-level per-capture errors (not this capture's draw) feed the predicted uncertainty.
-        prior = profile.capture_prior(float(np.median(cloud[:, 2]))) if config.noise and config.correlated_errors else calib.CapturePrior()
-        cal = calib.calibrate(touched, cloud, target=target, rng=np.random.default_rng(config.seed), options=calib.SolveOptions(capture_prior=prior))
+        prior = (profile.capture_prior(float(np.median(cloud[:, 2])), noise_scale=config.noise_scale) if config.noise and config.correlated_errors
+                 else calib.CapturePrior())
+        ids = None if config.vertex_ids is None else tuple(int(i) for i in config.vertex_ids)
+        if ids is not None:
+            touched = touched[np.array(ids) - 1]
+        cal = calib.calibrate(touched, cloud, target=target, rng=np.random.default_rng(config.seed), options=calib.SolveOptions(capture_prior=prior, vertex_ids=ids))
         timings["calibrate_s"] = time.perf_counter() - t2
 
         # Only now: compare with the truth.
@@ -214,7 +221,7 @@ def twin_report(result: TwinResult) -> dict:
         "capture_joints_rad": result.capture_joints_rad.tolist(),
         "capture_joints_convention": "URDF joint angles, radians (FANUC controller J3 = joint_3 - J2)",
         "config": {k: (asdict(v) if hasattr(v, "__dataclass_fields__") else v) for k, v in asdict(cfg).items()},
-        "sensor_model": sensor_model(result.capture.profile, noise=cfg.noise, correlated_errors=cfg.correlated_errors).describe(),
+        "sensor_model": sensor_model(result.capture.profile, noise=cfg.noise, correlated_errors=cfg.correlated_errors, noise_scale=cfg.noise_scale).describe(),
         "capture_stats": result.capture.stats,
         "cloud_points": int(len(result.capture.cloud_camera)),
         "touch_min_clearance_mm": result.touch.min_clearance_m * 1e3,

@@ -214,6 +214,9 @@ def build_parser() -> argparse.ArgumentParser:
     from ._study_cli import add_study_commands
 
     add_study_commands(sub, cameras=sorted(PROFILES), add_robot_error_options=_add_robot_error_options)
+    from ._sweep_cli import add_sweep_command
+
+    add_sweep_command(sub)
     bench = sub.add_parser("bench", help="benchmarks: print one JSON line per figure", description="Sensor-model frame rates, fusion time per frame, vertex location time. Figures are printed, never asserted.")
     bench.add_argument("--repeats", type=int, default=3)
     bench.add_argument("--only", help="comma list of groups: sensor, render, fusion, calibrate")

@@ -1,0 +1,334 @@
+"""Accuracy sweeps: the product of factor levels forms cells, each run with N seeded twin trials.
+
+- **Seeds.** Trial ``t`` of every cell runs with the same seed, drawn from ``SeedSequence((seed, t))``:
+  common random numbers, so that two levels of a factor are compared on the same draws. A subset of
+  touched vertices (``vertices`` below 15) is drawn from the trial's seed too.
+- **Resumable.** Each finished trial is appended to ``DIR/trials.jsonl`` at once; a sweep run again with the
+  same arguments skips the trials it already has. ``DIR/sweep.json`` records the arguments, and a
+  different sweep in the same folder is refused.
+- **Executors.** ``workers=1`` runs in this process; more use a process pool (spawned workers, one native
+  thread each); ``executor="dask"`` sends the same trial function to an existing Dask cluster. The rows do
+  not depend on the executor or the worker count, except ``wall_s``.
+- **Output.** ``DIR/trials.parquet`` (``trials.csv`` with ``csv=True``), one row per trial; ``summary.json``
+  and ``summary.md`` per cell (medians, 10-90 % bands, refusals, and the share of trials whose true error at
+  the working point lies within the calibrator's predicted 95 % bound); one PNG per varied factor.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ._sweep_trial import limit_threads, run_trial, trial_key
+
+__all__ = ["SweepSpec", "FACTORS", "build_trials", "run_sweep", "summarise", "load_config"]
+
+#: Factor name -> (type, default level). The defaults are the twin's.
+FACTORS: dict[str, tuple[type, object]] = {
+    "camera": (str, "zivid-one-plus-m"),
+    "robot": (str, "lrmate200id"),
+    "distance_mm": (float, None),
+    "elevation_deg": (float, None),
+    "noise_scale": (float, 1.0),
+    "touch_sigma_mm": (float, 0.05),
+    "repeatability_sigma_mm": (float, 0.0026586807763582737),
+    "tcp_error_mm": (float, 0.0),
+    "vertices": (int, 15),
+    "target_x_mm": (float, None),
+    "target_y_mm": (float, None),
+    "target_yaw_deg": (float, None),
+}
+METRICS = ("work_volume_rms_mm", "rotation_error_deg", "translation_error_mm", "error_at_working_point_mm", "residual_rms_mm", "predicted_sigma_mm")
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """What a sweep runs: the levels of each factor, the trials per cell and the seed."""
+
+    levels: dict = field(default_factory=dict)  # factor -> list of levels; a factor left out takes its default
+    trials: int = 5
+    seed: int = 0
+
+    def cells(self) -> list[dict]:
+        names = list(FACTORS)
+        lists = [self.levels.get(n, [FACTORS[n][1]]) for n in names]
+        return [dict(zip(names, combo)) for combo in itertools.product(*lists)]
+
+    def varied(self) -> list[str]:
+        return [n for n in FACTORS if len(self.levels.get(n, [])) > 1]
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _check_levels(levels: dict) -> dict:
+    from ._camera import PROFILES
+
+    out = {}
+    for name, values in levels.items():
+        if name not in FACTORS:
+            raise ValueError(f"unknown sweep factor {name!r}; expected one of {', '.join(FACTORS)}")
+        typ = FACTORS[name][0]
+        if not isinstance(values, (list, tuple)) or not values:
+            raise ValueError(f"factor {name}: expected a non-empty list of levels, got {values!r}")
+        try:
+            vals = [typ(v) for v in values]
+        except (TypeError, ValueError):
+            raise ValueError(f"factor {name}: levels {values!r} are not all {typ.__name__}s") from None
+        if len(set(vals)) != len(vals):
+            raise ValueError(f"factor {name}: a level is given twice in {values!r}")
+        if name == "camera":
+            bad = [v for v in vals if v not in PROFILES]
+            if bad:
+                raise ValueError(f"factor camera: unknown camera {bad[0]!r}; expected one of {', '.join(sorted(PROFILES))}")
+        if name == "vertices" and any(not 9 <= v <= 15 for v in vals):
+            raise ValueError(f"factor vertices: levels must lie in 9..15 (the paper recommends at least 9), got {vals}")
+        if typ is float and any(not np.isfinite(v) or (v < 0 and name not in ("target_x_mm", "target_y_mm", "target_yaw_deg", "elevation_deg")) for v in vals):
+            raise ValueError(f"factor {name}: levels must be finite and >= 0, got {vals}")
+        out[name] = vals
+    if ("distance_mm" in out) != ("elevation_deg" in out):
+        raise ValueError("a camera view needs both --distance-mm and --elevation-deg")
+    return out
+
+
+def load_config(path: str | Path) -> dict:
+    """Read a sweep TOML file: ``[factors]`` with lists of levels, and optional ``trials``, ``seed``, ``workers``."""
+    import tomllib
+
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"sweep config {path}: file not found") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ValueError(f"sweep config {path}: not valid TOML ({str(exc).splitlines()[0]})") from None
+    unknown = set(doc) - {"factors", "trials", "seed", "workers"}
+    if unknown:
+        raise ValueError(f"sweep config {path}: unknown key {sorted(unknown)[0]!r}; expected [factors], trials, seed, workers")
+    factors = doc.get("factors", {})
+    if not isinstance(factors, dict):
+        raise ValueError(f"sweep config {path}: [factors] must be a table of lists")
+    return {"levels": {k: (v if isinstance(v, list) else [v]) for k, v in factors.items()}, **{k: doc[k] for k in ("trials", "seed", "workers") if k in doc}}
+
+
+def trial_seed(seed: int, trial: int) -> int:
+    return int(np.random.SeedSequence((seed, trial)).generate_state(1, dtype=np.uint32)[0])
+
+
+def build_trials(spec: SweepSpec) -> list[dict]:
+    """Every trial's JSON-ready spec, cell by cell."""
+    out = []
+    for cell in spec.cells():
+        for t in range(spec.trials):
+            s = trial_seed(spec.seed, t)
+            ids = None
+            if cell["vertices"] < 15:
+                ids = sorted(int(i) for i in np.random.default_rng(s).choice(np.arange(1, 16), size=cell["vertices"], replace=False))
+            out.append({"cell": cell, "trial": t, "seed": s, "vertex_ids": ids})
+    return out
+
+
+def _read_done(path: Path) -> dict[str, dict]:
+    done: dict[str, dict] = {}
+    if not path.exists():
+        return done
+    for line in path.read_text().splitlines():
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue  # a line cut by an interruption: the trial runs again
+        done[row["_key"]] = row
+    return done
+
+
+def _executor_map(specs: list[dict], *, workers: int, executor: str, scheduler: str | None):
+    """Yield rows as trials finish, with the chosen executor."""
+    if executor == "dask":
+        from dask.distributed import Client, as_completed
+
+        with Client(scheduler) as client:
+            futures = client.map(run_trial, specs, pure=False)
+            for fut in as_completed(futures):
+                yield client.gather(fut)
+        return
+    if workers <= 1:
+        for s in specs:
+            yield run_trial(s)
+        return
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed as cf_completed
+
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=limit_threads, initargs=(1,)) as pool:
+        futures = [pool.submit(run_trial, s) for s in specs]
+        for fut in cf_completed(futures):
+            yield fut.result()
+
+
+def run_sweep(spec: SweepSpec, out: Path, *, workers: int = 1, executor: str = "process", scheduler: str | None = None, csv: bool = False,
+              progress: bool = True, force: bool = False) -> list[dict]:
+    """Run (or resume) a sweep into ``out``; returns every row in cell-then-trial order."""
+    out.mkdir(parents=True, exist_ok=True)
+    meta_path, rows_path = out / "sweep.json", out / "trials.jsonl"
+    meta = {"spec": spec.as_dict(), "format": 1}
+    if meta_path.exists():
+        old = json.loads(meta_path.read_text())
+        if old.get("spec") != meta["spec"]:
+            if not force:
+                raise ValueError(f"{out} holds a different sweep ({meta_path}); use another --out, or --force to start this one afresh")
+            rows_path.unlink(missing_ok=True)
+    from calib._io import write_json
+
+    write_json(meta_path, meta)
+    specs = build_trials(spec)
+    done = _read_done(rows_path)
+    todo = [s for s in specs if trial_key(s["cell"], s["trial"]) not in done]
+    if progress:
+        print(f"[cubecal] sweep: {len(spec.cells())} cells x {spec.trials} trials = {len(specs)}; {len(specs) - len(todo)} already done, {len(todo)} to run", file=sys.stderr)
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(specs), initial=len(specs) - len(todo), unit="trial", disable=not progress, file=sys.stderr, smoothing=0.1)
+    with open(rows_path, "a") as fh:
+        for row in _executor_map(todo, workers=workers, executor=executor, scheduler=scheduler):
+            key = trial_key({k: row[k] for k in FACTORS}, row["trial"])
+            row["_key"] = key
+            fh.write(json.dumps(row) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+            done[key] = row
+            bar.update(1)
+    bar.close()
+    rows = [done[trial_key(s["cell"], s["trial"])] for s in specs]
+    clean = [{k: v for k, v in r.items() if k != "_key"} for r in rows]
+    _write_table(out, clean, csv=csv)
+    summary = summarise(spec, clean)
+    write_json(out / "summary.json", summary)
+    _write_summary_md(out / "summary.md", summary)
+    _plot(out, spec, clean)
+    return clean
+
+
+def _write_table(out: Path, rows: list[dict], *, csv: bool) -> None:
+    from calib._io import atomic_write
+
+    columns = list(rows[0]) if rows else []
+    if csv:
+        import csv as csv_mod
+
+        def write(tmp: Path) -> None:
+            with open(tmp, "w", newline="") as fh:
+                w = csv_mod.DictWriter(fh, fieldnames=columns)
+                w.writeheader()
+                w.writerows(rows)
+
+        atomic_write(out / "trials.csv", write)
+        return
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.table({c: [r[c] for r in rows] for c in columns})
+    atomic_write(out / "trials.parquet", lambda tmp: pq.write_table(table, tmp))
+
+
+def _band(values: np.ndarray) -> dict:
+    v = values[np.isfinite(values)]
+    if not len(v):
+        return {"median": None, "p10": None, "p90": None}
+    p10, p50, p90 = np.percentile(v, [10, 50, 90])
+    return {"median": float(p50), "p10": float(p10), "p90": float(p90)}
+
+
+def summarise(spec: SweepSpec, rows: list[dict]) -> dict:
+    """Per cell: trials, refusals, metric bands, and the share of trials within the predicted 95 % bound."""
+    cells = []
+    for cell in spec.cells():
+        mine = [r for r in rows if all(r[k] == v for k, v in cell.items())]
+        ok = [r for r in mine if r["status"] == "ok"]
+        entry = {"cell": {k: cell[k] for k in spec.varied()} or {"all": "defaults"}, "trials": len(mine), "refused": len(mine) - len(ok),
+                 "within_bound95_share": float(np.mean([r["within_bound95"] for r in ok])) if ok else None,
+                 "verdicts": {v: sum(r["verdict"] == v for r in mine) for v in ("ok", "poor", "fail")}}
+        for m in METRICS:
+            entry[m] = _band(np.array([r[m] for r in ok], float))
+        cells.append(entry)
+    ok_all = [r for r in rows if r["status"] == "ok"]
+    return {"spec": spec.as_dict(), "varied": spec.varied(), "cells": cells, "trials": len(rows), "refused": len(rows) - len(ok_all),
+            "within_bound95_share": float(np.mean([r["within_bound95"] for r in ok_all])) if ok_all else None,
+            "wall_s_median": float(np.median([r["wall_s"] for r in rows])) if rows else None}
+
+
+def _write_summary_md(path: Path, summary: dict) -> None:
+    from calib._io import _write_text
+
+    head = "| cell | trials | refused | work-volume RMS mm (median, 10-90 %) | rotation deg (median) | within predicted 95 % |\n|---|---|---|---|---|---|\n"
+    lines = []
+    for c in summary["cells"]:
+        w, r = c["work_volume_rms_mm"], c["rotation_error_deg"]
+        name = ", ".join(f"{k}={v}" for k, v in c["cell"].items())
+        band = "-" if w["median"] is None else f"{w['median']:.4f} ({w['p10']:.4f}-{w['p90']:.4f})"
+        rot = "-" if r["median"] is None else f"{r['median']:.4f}"
+        share = "-" if c["within_bound95_share"] is None else f"{100 * c['within_bound95_share']:.0f} %"
+        lines.append(f"| {name} | {c['trials']} | {c['refused']} | {band} | {rot} | {share} |")
+    _write_text(path, "# Sweep summary\n\n" + head + "\n".join(lines) + "\n")
+
+
+def print_summary(summary: dict) -> None:
+    print(f"sweep: {summary['trials']} trials, {summary['refused']} refused; true error within the predicted 95 % bound in "
+          + ("-" if summary["within_bound95_share"] is None else f"{100 * summary['within_bound95_share']:.1f} %") + " of the calibrated trials")
+    print(f"  {'cell':<52} {'n':>3} {'ref':>3} {'work RMS mm: median [10-90 %]':>32} {'rot deg':>8} {'in 95 %':>8}")
+    for c in summary["cells"]:
+        w, r = c["work_volume_rms_mm"], c["rotation_error_deg"]
+        name = ", ".join(f"{k}={v}" for k, v in c["cell"].items())
+        band = "-" if w["median"] is None else f"{w['median']:.4f} [{w['p10']:.4f}-{w['p90']:.4f}]"
+        share = "-" if c["within_bound95_share"] is None else f"{100 * c['within_bound95_share']:.0f} %"
+        print(f"  {name[:52]:<52} {c['trials']:>3} {c['refused']:>3} {band:>32} {('-' if r['median'] is None else format(r['median'], '.4f')):>8} {share:>8}")
+
+
+def _plot(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
+    """One PNG per varied factor: each metric's median and 10-90 % band against the factor's levels."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from calib._io import atomic_write
+
+    for factor in spec.varied():
+        levels = spec.levels[factor]
+        numeric = FACTORS[factor][0] is not str
+        x = np.array(levels, float) if numeric else np.arange(len(levels))
+        fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+        for ax, metric in zip(axes, ("work_volume_rms_mm", "rotation_error_deg", "error_at_working_point_mm")):
+            med, lo, hi = [], [], []
+            for lev in levels:
+                v = np.array([r[metric] for r in rows if r[factor] == lev and r["status"] == "ok"], float)
+                b = _band(v)
+                med.append(np.nan if b["median"] is None else b["median"])
+                lo.append(np.nan if b["p10"] is None else b["p10"])
+                hi.append(np.nan if b["p90"] is None else b["p90"])
+            ax.fill_between(x, lo, hi, alpha=0.25, label="10-90 %")
+            ax.plot(x, med, "o-", label="median")
+            if metric == "error_at_working_point_mm":
+                pred = [np.nanmedian([r["predicted_bound95_mm"] for r in rows if r[factor] == lev and r["status"] == "ok"] or [np.nan]) for lev in levels]
+                ax.plot(x, pred, "s--", label="predicted 95 % bound (median)")
+            ax.set_xlabel(factor)
+            ax.set_ylabel(metric)
+            if not numeric:
+                ax.set_xticks(x, [str(v) for v in levels])
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8)
+        fig.suptitle(f"sweep: error against {factor} (pooled over the other factors, {spec.trials} trials per cell)")
+        fig.tight_layout()
+        atomic_write(out / f"sweep_{factor}.png", lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+        plt.close(fig)
+
+
+def elapsed(t0: float) -> str:
+    return f"{time.perf_counter() - t0:.1f} s"

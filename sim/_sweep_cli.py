@@ -1,0 +1,80 @@
+"""``cubecal sweep``: factors from comma lists or a TOML file, trials in parallel, resumable."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+__all__ = ["add_sweep_command"]
+
+_FLAGS = {  # CLI flag -> factor
+    "camera": "camera", "robot": "robot", "distance_mm": "distance_mm", "elevation_deg": "elevation_deg", "noise_scale": "noise_scale",
+    "touch_sigma_mm": "touch_sigma_mm", "repeatability_sigma_mm": "repeatability_sigma_mm", "tcp_error_mm": "tcp_error_mm",
+    "vertices": "vertices", "target_x_mm": "target_x_mm", "target_y_mm": "target_y_mm", "target_yaw_deg": "target_yaw_deg",
+}
+
+
+def _split(text: str) -> list[str]:
+    return [v.strip() for v in text.split(",") if v.strip()]
+
+
+def _run_sweep(args: argparse.Namespace) -> int:
+    from ._sweep import SweepSpec, _check_levels, load_config, print_summary, run_sweep
+
+    config = load_config(args.config) if args.config else {"levels": {}}
+    levels = dict(config["levels"])
+    for flag, factor in _FLAGS.items():
+        text = getattr(args, flag)
+        if text is not None:
+            levels[factor] = _split(text)
+    levels = _check_levels(levels)
+    trials = args.trials if args.trials is not None else int(config.get("trials", 5))
+    seed = args.seed if args.seed is not None else int(config.get("seed", 0))
+    workers = args.workers if args.workers is not None else int(config.get("workers", 1))
+    if trials < 1 or workers < 1:
+        raise ValueError(f"--trials and --workers must be at least 1, got {trials} and {workers}")
+    if args.executor == "dask" and not args.scheduler:
+        raise ValueError("--executor dask needs --scheduler ADDRESS (an existing Dask scheduler, e.g. tcp://10.0.0.5:8786)")
+    spec = SweepSpec(levels=levels, trials=trials, seed=seed)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} exists and is not a folder")
+    t0 = time.perf_counter()
+    rows = run_sweep(spec, out, workers=workers, executor=args.executor, scheduler=args.scheduler, csv=args.csv, force=args.force)
+    from ._sweep import summarise
+
+    print_summary(summarise(spec, rows))
+    table = "trials.csv" if args.csv else "trials.parquet"
+    print(f"  wrote {table}, trials.jsonl, summary.json, summary.md" + "".join(f", sweep_{f}.png" for f in spec.varied()) + f" to {out} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def add_sweep_command(sub: "argparse._SubParsersAction") -> None:
+    p = sub.add_parser(
+        "sweep", help="accuracy sweep: the product of factor levels, N seeded twin trials per cell, in parallel and resumable",
+        description="Each factor takes a comma list of levels (or a TOML file's [factors] table); their product forms cells, each run with "
+        "--trials seeded twin trials (trial t has the same seed in every cell). Writes one row per trial (trials.parquet, or trials.csv "
+        "with --csv), a summary per cell and one figure per varied factor. Run again with the same arguments, it skips the trials it has.")
+    p.add_argument("--config", help="TOML file: [factors] with lists of levels, and optional trials, seed, workers (flags override it)")
+    p.add_argument("--camera", help="camera profiles, e.g. zivid-one-plus-m,kinect360")
+    p.add_argument("--robot", help="robots (see `cubecal robots`)")
+    p.add_argument("--distance-mm", help="camera distances to the target's centre (with --elevation-deg)")
+    p.add_argument("--elevation-deg", help="viewing angles above the table plane (with --distance-mm)")
+    p.add_argument("--noise-scale", help="multipliers of every sensor error sigma")
+    p.add_argument("--touch-sigma-mm", help="touch positioning errors, per axis")
+    p.add_argument("--repeatability-sigma-mm", help="robot repeatability, per axis")
+    p.add_argument("--tcp-error-mm", help="TCP calibration errors")
+    p.add_argument("--vertices", help="numbers of touched vertices (9..15; a subset drawn per trial)")
+    p.add_argument("--target-x-mm", help="target placements, world x of its footprint centre")
+    p.add_argument("--target-y-mm", help="target placements, world y")
+    p.add_argument("--target-yaw-deg", help="target yaws about the vertical")
+    p.add_argument("--trials", type=int, help="seeded trials per cell (default 5)")
+    p.add_argument("--workers", type=int, help="worker processes (default 1: in this process)")
+    p.add_argument("--executor", choices=("process", "dask"), default="process", help="process pool (default) or an existing Dask cluster")
+    p.add_argument("--scheduler", help="Dask scheduler address, with --executor dask")
+    p.add_argument("--seed", type=int, help="sweep seed (default 0)")
+    p.add_argument("--out", default="cubecal-sweep", help="output folder (default ./cubecal-sweep)")
+    p.add_argument("--csv", action="store_true", help="write trials.csv instead of trials.parquet")
+    p.add_argument("--force", action="store_true", help="replace a different sweep's files in --out")
+    p.set_defaults(func=_run_sweep)

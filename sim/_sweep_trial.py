@@ -1,0 +1,88 @@
+"""One sweep trial, kept in a module with light imports.
+
+A process pool (or a Dask worker) unpickles ``run_trial`` by importing this module;
+nothing heavy is imported at module level, so that ``limit_threads`` can cap
+the native thread pools before numpy, Open3D and pybullet load.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+__all__ = ["run_trial", "limit_threads", "trial_key"]
+
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS", "TBB_NUM_THREADS")
+
+
+def limit_threads(n: int = 1) -> None:
+    """Pool initialiser: one native thread per worker, so that N workers use N cores without oversubscription."""
+    for var in _THREAD_VARS:
+        os.environ[var] = str(n)
+
+
+def trial_key(cell: dict, trial: int) -> str:
+    """A stable key of a trial: the cell's factor values and the trial number."""
+    import json
+
+    return json.dumps({"cell": cell, "trial": trial}, sort_keys=True)
+
+
+def _nan() -> float:
+    return float("nan")
+
+
+def run_trial(spec: dict) -> dict:
+    """Run one twin trial from a JSON-ready spec and return its row (inputs, truth errors, the calibrator's own view).
+
+    ``spec``: ``{"cell": {factor: value}, "trial": int, "seed": int, "vertex_ids": [..] | None}``.
+    A trial the calibrator refuses (or whose view the arm cannot reach) is a row with ``status`` naming why
+    and NaN errors: refusals are results too.
+    """
+    import numpy as np
+
+    import calib
+
+    from ._robot_errors import RobotErrorModel
+    from ._scene import TargetPlacement
+    from ._twin import TwinConfig, run_twin
+
+    cell = spec["cell"]
+    row: dict = {**cell, "trial": spec["trial"], "seed": spec["seed"], "vertex_ids": ",".join(map(str, spec["vertex_ids"])) if spec["vertex_ids"] else "all"}
+    t0 = time.perf_counter()
+    try:
+        kwargs: dict = {}
+        if cell.get("distance_mm") is not None or cell.get("elevation_deg") is not None:
+            if cell.get("distance_mm") is None or cell.get("elevation_deg") is None:
+                raise ValueError("a camera view needs both distance_mm and elevation_deg")
+            kwargs["camera_view"] = (cell["distance_mm"] * 1e-3, cell["elevation_deg"])
+        if cell.get("target_x_mm") is not None or cell.get("target_y_mm") is not None or cell.get("target_yaw_deg") is not None:
+            default = TargetPlacement()
+            kwargs["placement"] = TargetPlacement(
+                center_xy_m=(default.center_xy_m[0] if cell.get("target_x_mm") is None else cell["target_x_mm"] * 1e-3,
+                             default.center_xy_m[1] if cell.get("target_y_mm") is None else cell["target_y_mm"] * 1e-3),
+                yaw_deg=default.yaw_deg if cell.get("target_yaw_deg") is None else cell["target_yaw_deg"])
+        errors_model = RobotErrorModel(touch_sigma_mm=cell["touch_sigma_mm"], repeatability_sigma_mm=cell["repeatability_sigma_mm"], tcp_error_mm=cell["tcp_error_mm"])
+        config = TwinConfig(camera=cell["camera"], robot=cell["robot"], seed=spec["seed"], robot_errors=errors_model, noise_scale=cell["noise_scale"],
+                            vertex_ids=tuple(spec["vertex_ids"]) if spec["vertex_ids"] else None, **kwargs)
+        result = run_twin(config)
+        cal = result.calibration
+        u = cal.uncertainty
+        work = np.array([[0.0, 0.0, u.working_distance_m]])
+        true_at_work_mm = float(np.linalg.norm(calib.apply_transform(cal.base_from_camera, work) - calib.apply_transform(result.base_from_camera_true, work)) * 1e3)
+        verdict, _ = calib.verdict_of(cal.rms_m, float(cal.residual_norms_m.max()))
+        e = result.errors
+        row.update(status="ok", rotation_error_deg=e["rotation_error_deg"], translation_error_mm=e["translation_error_mm"],
+                   work_volume_rms_mm=e["work_volume_mapping_error_rms_mm"], work_volume_max_mm=e["work_volume_mapping_error_max_mm"],
+                   target_max_mm=e["target_mapping_error_max_mm"], error_at_working_point_mm=true_at_work_mm,
+                   residual_rms_mm=e["vertex_rms_mm"], residual_max_mm=e["vertex_max_mm"],
+                   predicted_sigma_mm=u.working_point_sigma_m * 1e3, predicted_bound95_mm=u.working_point_bound95_m * 1e3,
+                   predicted_rotation_sigma_deg=float(np.degrees(u.rotation_sigma_rad)), within_bound95=bool(true_at_work_mm <= u.working_point_bound95_m * 1e3),
+                   verdict=verdict, vertices_used=int(len(cal.vertex_ids)), excluded=",".join(str(x.vertex) for x in cal.excluded))
+    except (calib.CalibrationError, ValueError) as exc:
+        row.update(status="refused: " + (str(exc).splitlines()[0] if str(exc) else type(exc).__name__), rotation_error_deg=_nan(), translation_error_mm=_nan(),
+                   work_volume_rms_mm=_nan(), work_volume_max_mm=_nan(), target_max_mm=_nan(), error_at_working_point_mm=_nan(),
+                   residual_rms_mm=_nan(), residual_max_mm=_nan(), predicted_sigma_mm=_nan(), predicted_bound95_mm=_nan(),
+                   predicted_rotation_sigma_deg=_nan(), within_bound95=False, verdict="fail", vertices_used=0, excluded="")
+    row["wall_s"] = time.perf_counter() - t0
+    return row

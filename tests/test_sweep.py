@@ -1,0 +1,118 @@
+"""``cubecal sweep``: seeds, cells, resuming, and the same rows whatever the executor (in-process, process pool, Dask)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sim._sweep as sweep
+from sim._sweep import SweepSpec, build_trials, run_sweep
+from sim.cli import main
+
+SPEC = SweepSpec(levels={"touch_sigma_mm": [0.0, 0.2]}, trials=1, seed=4)
+NOT_COMPARED = {"wall_s"}
+
+
+def _comparable(rows: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in NOT_COMPARED} for r in rows]
+
+
+@pytest.fixture(scope="module")
+def inline_sweep(tmp_path_factory) -> tuple[Path, list[dict]]:
+    out = tmp_path_factory.mktemp("sweep-inline")
+    return out, run_sweep(SPEC, out, workers=1, progress=False)
+
+
+def test_cells_and_seeds_are_reproducible_and_shared_across_cells() -> None:
+    spec = SweepSpec(levels={"camera": ["zivid-one-plus-m", "kinect360"], "vertices": [9, 15]}, trials=3, seed=11)
+    a, b = build_trials(spec), build_trials(spec)
+    assert a == b and len(a) == 4 * 3
+    seeds = {(tuple(sorted(s["cell"].items())), s["trial"]): s["seed"] for s in a}
+    for t in range(3):
+        assert len({v for (c, tt), v in seeds.items() if tt == t}) == 1  # common random numbers across cells
+    subsets = [s["vertex_ids"] for s in a if s["cell"]["vertices"] == 9]
+    assert all(len(ids) == 9 and len(set(ids)) == 9 and all(1 <= i <= 15 for i in ids) for ids in subsets)
+    assert build_trials(SweepSpec(levels=spec.levels, trials=3, seed=12))[0]["seed"] != a[0]["seed"]
+
+
+def test_a_sweep_writes_rows_summary_and_figures(inline_sweep) -> None:
+    import pyarrow.parquet as pq
+
+    out, rows = inline_sweep
+    table = pq.read_table(out / "trials.parquet").to_pylist()
+    assert len(table) == 2 and [r["touch_sigma_mm"] for r in table] == [0.0, 0.2]
+    for r in table:
+        assert r["status"] == "ok" and r["verdict"] in ("ok", "poor")
+        assert {"seed", "rotation_error_deg", "translation_error_mm", "work_volume_rms_mm", "residual_rms_mm", "predicted_sigma_mm",
+                "predicted_bound95_mm", "within_bound95", "wall_s"} <= set(r)
+    # More touch error, more calibration error (common random numbers make the comparison sharp).
+    assert table[1]["work_volume_rms_mm"] > table[0]["work_volume_rms_mm"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["varied"] == ["touch_sigma_mm"] and len(summary["cells"]) == 2
+    assert (out / "sweep_touch_sigma_mm.png").stat().st_size > 10_000
+
+
+def test_an_interrupted_sweep_resumes_and_skips_what_it_has(inline_sweep, tmp_path: Path, monkeypatch) -> None:
+    out, rows = inline_sweep
+    resumed = tmp_path / "resumed"
+    resumed.mkdir()
+    for name in ("sweep.json",):
+        (resumed / name).write_text((out / name).read_text())
+    lines = (out / "trials.jsonl").read_text().splitlines()
+    # The first trial finished; the second was cut off mid-line by the interruption.
+    (resumed / "trials.jsonl").write_text(lines[0] + "\n" + lines[1][: len(lines[1]) // 2])
+    calls = []
+    real = sweep.run_trial
+    monkeypatch.setattr(sweep, "run_trial", lambda s: calls.append(s) or real(s))
+    again = run_sweep(SPEC, resumed, workers=1, progress=False)
+    assert len(calls) == 1
+    assert _comparable(again) == _comparable(rows)
+
+
+def test_a_different_sweep_in_the_same_folder_is_refused(inline_sweep) -> None:
+    out, _ = inline_sweep
+    with pytest.raises(ValueError, match="holds a different sweep"):
+        run_sweep(SweepSpec(levels={"touch_sigma_mm": [0.0, 0.3]}, trials=1, seed=4), out, progress=False)
+
+
+def test_the_rows_do_not_depend_on_the_executor(inline_sweep, tmp_path: Path) -> None:
+    """Two worker processes and a Dask LocalCluster give the in-process rows, bit for bit (wall time aside)."""
+    from dask.distributed import LocalCluster
+
+    _, rows = inline_sweep
+    pooled = run_sweep(SPEC, tmp_path / "pool", workers=2, progress=False)
+    assert _comparable(pooled) == _comparable(rows)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        dasked = run_sweep(SPEC, tmp_path / "dask", executor="dask", scheduler=cluster.scheduler_address, progress=False)
+    assert _comparable(dasked) == _comparable(rows)
+
+
+def test_sweep_cli_reads_a_toml_config_and_refuses_bad_factors(tmp_path: Path, capfd) -> None:
+    cfg = tmp_path / "sweep.toml"
+    cfg.write_text('trials = 2\nseed = 3\n[factors]\nvertices = [9, 99]\n')
+    code = main(["sweep", "--config", str(cfg), "--out", str(tmp_path / "s")])
+    _, err = capfd.readouterr()
+    assert code == 2 and "factor vertices: levels must lie in 9..15" in err and len(err.strip().splitlines()) == 1
+    code = main(["sweep", "--camera", "zivid,kinect360", "--out", str(tmp_path / "s")])
+    _, err = capfd.readouterr()
+    assert code == 2 and "unknown camera 'zivid'" in err
+    cfg.write_text("trials = 2\n[factors]\nflux = [1]\n")
+    code = main(["sweep", "--config", str(cfg), "--out", str(tmp_path / "s")])
+    _, err = capfd.readouterr()
+    assert code == 2 and "unknown sweep factor 'flux'" in err
+    assert not (tmp_path / "s").exists()
+
+
+def test_csv_output(tmp_path: Path, inline_sweep) -> None:
+    out, rows = inline_sweep
+    target = tmp_path / "csv"
+    target.mkdir()
+    (target / "sweep.json").write_text((out / "sweep.json").read_text())
+    (target / "trials.jsonl").write_text((out / "trials.jsonl").read_text())
+    run_sweep(SPEC, target, csv=True, progress=False)
+    text = (target / "trials.csv").read_text().splitlines()
+    assert len(text) == 3 and "work_volume_rms_mm" in text[0]
+    assert np.isfinite(float(text[1].split(",")[text[0].split(",").index("work_volume_rms_mm")]))
