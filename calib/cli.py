@@ -72,8 +72,15 @@ def _load_cloud_m(args: argparse.Namespace, target: Target) -> tuple[np.ndarray,
     data = load_cloud(args.cloud, intrinsics=getattr(args, "intrinsics", None))
     if len(data.points) < MIN_CLOUD_POINTS:
         raise InputError(f"cloud {args.cloud} has {len(data.points)} points; a capture of the target needs at least {MIN_CLOUD_POINTS}")
+    note = ""
     if args.cloud_units != "auto":
         units, how = args.cloud_units, "given by --cloud-units"
+        try:
+            detected, reason = detect_cloud_units(data.points, target_size_m=target.size_m())
+            if detected != units:
+                note = f"the cloud looks like {detected} ({reason}), but --cloud-units {units} was given"
+        except InputError:
+            pass
     elif data.units is not None:
         units, how = data.units, f"stated by the {data.format} file"
     else:
@@ -83,7 +90,7 @@ def _load_cloud_m(args: argparse.Namespace, target: Target) -> tuple[np.ndarray,
             raise InputError(f"cloud {args.cloud}: {exc}") from None
         how = f"detected: {reason}"
     cloud = data.points * _UNIT_M[units]
-    info = {"cloud_units": units, "cloud_units_how": how, "cloud_points_read": data.n_read, "cloud_points_dropped": data.n_dropped,
+    info = {"cloud_units": units, "cloud_units_how": how, "cloud_units_note": note, "cloud_points_read": data.n_read, "cloud_points_dropped": data.n_dropped,
             "cloud_format": data.format}
     roi = _parse_roi(getattr(args, "roi", None))
     if roi is not None:
@@ -141,13 +148,14 @@ def _read_inputs(args: argparse.Namespace):
     return target, table, options, touched, declared, cloud, cloud_info
 
 
-def _locate(cloud: np.ndarray, args: argparse.Namespace, target: Target) -> dict:
+def _locate(cloud: np.ndarray, args: argparse.Namespace, target: Target, cloud_info: dict) -> dict:
+    note = f"; note: {cloud_info['cloud_units_note']}" if cloud_info.get("cloud_units_note") else ""
     try:
         return locate_vertices(cloud, target=target, rng=np.random.default_rng(args.seed))
     except PlaneDetectionError as exc:
-        raise PlaneDetectionError(f"cloud {args.cloud}: {str(exc).rsplit(' (found', 1)[0]}", found=exc.found, needed=exc.needed) from None
+        raise PlaneDetectionError(f"cloud {args.cloud}: {str(exc).rsplit(' (found', 1)[0]}{note}", found=exc.found, needed=exc.needed) from None
     except CalibrationError as exc:
-        raise type(exc)(f"cloud {args.cloud}: {exc}") from None
+        raise type(exc)(f"cloud {args.cloud}: {exc}{note}") from None
 
 
 # ----------------------------------------------------------------- calibrate
@@ -222,7 +230,7 @@ def _run_calibrate(args: argparse.Namespace) -> int:
             raise InputError(f"{what} {p}: the same file as another output")
     thresholds = _thresholds(args)
     target, table, options, touched, declared, cloud, cloud_info = _read_inputs(args)
-    located = _locate(cloud, args, target)
+    located = _locate(cloud, args, target, cloud_info)
     cal = calibrate_located(touched, located, target=target, options=replace(options, vertex_ids=tuple(int(i) for i in declared)))
     report = report_dict(cal, thresholds) | {"points_file": str(args.points), "cloud_file": str(args.cloud), "seed": args.seed, "target": target.source,
                                              "points_units": table.units, **cloud_info}
@@ -261,7 +269,7 @@ def _run_verify(args: argparse.Namespace) -> int:
     thresholds = _thresholds(args)
     base_from_camera = read_matrix(args.matrix)
     target, table, options, touched, declared, cloud, cloud_info = _read_inputs(args)
-    located = _locate(cloud, args, target)
+    located = _locate(cloud, args, target, cloud_info)
     assignment = assign_vertices(touched, declared, target)
     vertices = located["vertices_camera"]
     rows = []

@@ -150,6 +150,7 @@ def test_cloud_in_mm_is_detected_and_the_override_is_obeyed(cell, capfd) -> None
     _assert_matrix(folder / "m.txt", truth)
     code, _, err = run(capfd, "calibrate", "--points", folder / "points.txt", "--cloud", folder / "cloud_mm.npy", "--out", folder / "m2.txt", "--cloud-units", "m")
     assert code == 2 and not (folder / "m2.txt").exists()
+    assert "the cloud looks like mm" in err and "--cloud-units m was given" in err and len(err.strip().splitlines()) == 1
 
 
 def test_points_file_in_metres_without_header_is_named(cell, capfd) -> None:
