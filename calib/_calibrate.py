@@ -9,9 +9,9 @@ import numpy as np
 
 from ._correspondence import ASSIGN_TOL_M, VertexAssignment, assign_vertices, check_touched_geometry, check_vertex_ids
 from ._errors import CalibrationError, InputError, PlaneDetectionError
-from ._geometry import apply_transform, intersect_planes, invert_transform, rigid_transform_kabsch
+from ._geometry import apply_transform, intersect_planes, invert_transform, matmul_rows, rigid_transform_kabsch
 from ._labelling import FaceLabelling, label_planes, pose_from_faces
-from ._planes import DetectedPlane, PlaneDetectionOptions, detect_planes, refit_planes
+from ._planes import DetectedPlane, PlaneDetectionOptions, _find_background, _planes_of_cluster, refit_planes
 from ._target import Target
 from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
 
@@ -171,7 +171,7 @@ def _face_planes(cloud: np.ndarray, planes: list[DetectedPlane], labelling: Face
 def _on_patch_fraction(points_target: np.ndarray, face: int, target: Target, margin_m: float) -> float:
     """Share of points whose projection on face ``face`` lies on that face of the solid (within ``margin_m``)."""
     n, d = target.face_normals[face], target.face_offsets_m[face]
-    proj = points_target - (points_target @ n - d)[:, None] * n
+    proj = points_target - (matmul_rows(points_target, n) - d)[:, None] * n
     step = 0.5e-3
     inner = target.contains(proj - step * n, tol_m=margin_m)
     outer = target.contains(proj + step * n, tol_m=-margin_m)
@@ -222,11 +222,13 @@ def locate_vertices(
     # until one's planes match the target's geometry.
     # Every attempt starts from the same generator state, so that the clusters (and their ranking by size,
     # which can be close between the piece and a box of its size) are the same in each attempt.
-    state = rng.bit_generator.state
+    # The voxels, the noise, the table and the clusters do not depend on the rank: they are found once,
+    # and each attempt continues from the generator state that finding them left (as if found again).
+    background = _find_background(cloud, target_size_m=target.size_m(), rng=rng, options=detection)
     rank = 0
     while True:
-        rng.bit_generator.state = state
-        planes, info = detect_planes(cloud, target_size_m=target.size_m(), rng=rng, options=replace(detection, cluster_rank=rank))
+        rng.bit_generator.state = background.rng_state
+        planes, info = _planes_of_cluster(background, target_size_m=target.size_m(), rng=rng, options=replace(detection, cluster_rank=rank))
         try:
             labelling = label_planes(planes, target)
             break

@@ -90,8 +90,66 @@ def pose_from_faces(normals: np.ndarray, offsets: np.ndarray, faces: np.ndarray,
     return transform_from_rt(r, t)
 
 
+def _procrustes_batch(model: np.ndarray, measured: np.ndarray) -> np.ndarray:
+    """(H,3,3) proper rotations R_h minimising sum_i |R_h model_hi - measured_hi|^2 (unit weights), as ``_procrustes`` per h."""
+    h = np.matmul(model.transpose(0, 2, 1), measured)
+    u, _, vt = np.linalg.svd(h)
+    v, ut = vt.transpose(0, 2, 1), u.transpose(0, 2, 1)
+    d = np.sign(np.linalg.det(np.matmul(v, ut)))
+    v = v.copy()
+    v[:, :, 2] *= d[:, None]  # V diag(1, 1, d)
+    return np.matmul(v, ut)
+
+
+def _score_batch(rotations, translations, m, e, weights, target, cos_tol, off_tol):
+    """``_score`` for H hypotheses at once: face (H,P), n_faces (H,), weight (H,), cost (H,)."""
+    nf = target.face_normals
+    pred_n = np.matmul(nf[None], rotations.transpose(0, 2, 1))  # (H,F,3) face normals in the camera frame
+    cos = np.matmul(m[None], pred_n.transpose(0, 2, 1))  # (H,P,F)
+    mt = np.stack([m @ t for t in translations])  # (H,P), as ``_score``'s m @ t
+    off = np.abs(e[None, :, None] - target.face_offsets_m[None, None, :] - mt[:, :, None])
+    ok = (cos > cos_tol) & (off < off_tol)
+    cost = np.where(ok, off / off_tol + (1 - cos), np.inf)
+    face = np.where(ok.any(axis=2), cost.argmin(axis=2), -1)
+    matched = face >= 0
+    present = np.zeros((len(face), target.n_faces + 1), bool)
+    present[np.arange(len(face))[:, None], face + 1] = True
+    n_faces = present[:, 1:].sum(axis=1)
+    # The weight of the matched planes, summed as ``_score`` sums it, once per distinct set of matched planes.
+    if matched.shape[1] < 63:
+        code = matched.astype(np.int64) @ (np.int64(1) << np.arange(matched.shape[1], dtype=np.int64))
+        _, first, which = np.unique(code, return_index=True, return_inverse=True)
+        patterns = matched[first]
+    else:
+        patterns, which = np.unique(matched, axis=0, return_inverse=True)
+    weight = np.array([float(weights[p].sum()) for p in patterns])[which.reshape(-1)]
+    total = np.sum(np.where(matched, cost.min(axis=2), 0.0), axis=1)
+    return face, n_faces, weight, total
+
+
+_FACE_TRIPLES: dict = {}
+
+
+def _face_triples(target: Target) -> tuple[np.ndarray, np.ndarray]:
+    """Ordered triples of faces that fix a pose (T,3), and their normals' pairwise dot products (T,3); kept per target."""
+    nf = target.face_normals
+    key = (nf.tobytes(), nf.shape)
+    if key not in _FACE_TRIPLES:
+        triples = np.array(list(itertools.permutations(range(target.n_faces), 3)), int).reshape(-1, 3)
+        triples = triples[np.abs(np.linalg.det(nf[triples])) > MIN_TRIPLE_DET]
+        gram = np.stack([np.einsum("ij,ij->i", nf[triples[:, a]], nf[triples[:, b]]) for a, b in ((0, 1), (0, 2), (1, 2))], axis=1)
+        if len(_FACE_TRIPLES) > 8:
+            _FACE_TRIPLES.clear()
+        _FACE_TRIPLES[key] = (triples, gram)
+    return _FACE_TRIPLES[key]
+
+
 def label_planes(planes: list[DetectedPlane], target: Target, *, max_seed_triples: int = 30) -> FaceLabelling:
     """Assign detected planes to target faces (see module docstring).
+
+    The hypotheses of a few seed triples are scored at once; the winner is the one the sequential
+    search would keep (the first with the most faces, then weight, then least cost, among the seeds
+    up to the first that explains every face it can).
 
     Raises
     ------
@@ -108,28 +166,46 @@ def label_planes(planes: list[DetectedPlane], target: Target, *, max_seed_triple
     off_tol = _offset_tolerance(target)
     nf = target.face_normals
 
-    face_triples = [t for t in itertools.permutations(range(target.n_faces), 3) if abs(np.linalg.det(nf[list(t)])) > MIN_TRIPLE_DET]
-    face_triples = np.array(face_triples, int)
-    gram_faces = np.stack([np.einsum("ij,ij->i", nf[face_triples[:, a]], nf[face_triples[:, b]]) for a, b in ((0, 1), (0, 2), (1, 2))], axis=1)
+    face_triples, gram_faces = _face_triples(target)
 
-    seeds = [t for t in itertools.combinations(range(len(planes)), 3) if abs(np.linalg.det(m[list(t)])) > MIN_TRIPLE_DET]
-    seeds.sort(key=lambda t: -w[list(t)].sum())
-    best = None
-    for seed in seeds[:max_seed_triples]:
-        ms = m[list(seed)]
-        gram = np.array([ms[0] @ ms[1], ms[0] @ ms[2], ms[1] @ ms[2]])
-        compatible = np.nonzero(np.all(np.abs(gram_faces - gram) < 2 * np.sin(ANGLE_TOL_RAD), axis=1))[0]
-        for k in compatible:
-            ft = face_triples[k]
-            r = _procrustes(nf[ft], ms, np.ones(3))
-            if np.min(np.einsum("ij,ij->i", nf[ft] @ r.T, ms)) < cos_tol:
-                continue
-            t = np.linalg.solve(ms, e[list(seed)] - target.face_offsets_m[ft])
-            face, n_faces, weight, cost = _score(r, t, m, e, w, target, cos_tol, off_tol)
-            key = (n_faces, weight, -cost)
-            if best is None or key > best[0]:
-                best = (key, face)
-        if best is not None and best[0][0] >= min(len(planes), target.n_faces):
+    # Seeds: triples of planes that fix a pose, heaviest first (a stable sort: ties keep their order).
+    triples = np.array(list(itertools.combinations(range(len(planes)), 3)), int).reshape(-1, 3)
+    triples = triples[np.abs(np.linalg.det(m[triples])) > MIN_TRIPLE_DET]
+    seeds = [tuple(t) for t in triples[np.argsort(-w[triples].sum(axis=1), kind="stable")[:max_seed_triples]].tolist()]
+    enough = min(len(planes), target.n_faces)
+    best = None  # ((n_faces, weight, -cost), face)
+    block = 6
+    for first in range(0, len(seeds), block):
+        hyp_seed, hyp_triple = [], []
+        for s, seed in enumerate(seeds[first:first + block]):
+            ms = m[list(seed)]
+            gram = np.array([ms[0] @ ms[1], ms[0] @ ms[2], ms[1] @ ms[2]])
+            compatible = np.nonzero(np.all(np.abs(gram_faces - gram) < 2 * np.sin(ANGLE_TOL_RAD), axis=1))[0]
+            hyp_seed.extend([s] * len(compatible))
+            hyp_triple.extend(compatible.tolist())
+        if not hyp_seed:
+            continue
+        sd = np.array(seeds[first:first + block])[np.array(hyp_seed)]  # (H,3) plane indices
+        ft = face_triples[np.array(hyp_triple)]  # (H,3) face indices
+        ms = m[sd]
+        r = _procrustes_batch(nf[ft], ms)
+        good = np.min(np.einsum("hij,hij->hi", np.matmul(nf[ft], r.transpose(0, 2, 1)), ms), axis=1) >= cos_tol
+        if not good.any():
+            continue
+        sd, ft, ms, r, seed_of = sd[good], ft[good], ms[good], r[good], np.array(hyp_seed)[good]
+        t = np.linalg.solve(ms, (e[sd] - target.face_offsets_m[ft])[..., None])[..., 0]
+        face, n_faces, weight, cost = _score_batch(r, t, m, e, w, target, cos_tol, off_tol)
+        done = n_faces >= enough
+        upto = len(face) if not done.any() else int(np.searchsorted(seed_of, seed_of[np.argmax(done)], side="right"))
+        n_faces, weight, cost = n_faces[:upto], weight[:upto], -cost[:upto]
+        win = n_faces == n_faces.max()
+        win &= weight == weight[win].max()
+        win &= cost == cost[win].max()
+        j = int(np.argmax(win))
+        key = (int(n_faces[j]), float(weight[j]), float(cost[j]))
+        if best is None or key > best[0]:
+            best = (key, face[j])
+        if best[0][0] >= enough:
             break
     if best is None or best[0][0] < 3:
         raise PlaneDetectionError("the planes found do not match the target's geometry", found=0 if best is None else best[0][0], needed=3)

@@ -4,6 +4,10 @@ Pipeline (all in the camera optical frame, x right, y down, z forward, metres):
 
 1. Voxel-downsample for detection (the full-resolution points are kept for the refits).
 2. Estimate the cloud's noise from local plane fits; the RANSAC distance threshold follows from it.
+   The neighbours (of the noise's sample points, and of every point for the point spacing) are
+   looked up in the voxel grid, which decides them exactly for all but isolated points (those go
+   to Open3D's KD-tree); distances and covariances are computed as Open3D computes them, so the
+   numbers are the ones its ``estimate_covariances`` and ``compute_nearest_neighbor_distance`` give.
 3. Remove the table: the dominant plane, if it is wider in its own plane than any face of the target, with
    everything behind it and everything farther above it than the target is tall.
 4. Keep the cluster (DBSCAN) whose size matches the target's.
@@ -26,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._errors import PlaneDetectionError
-from ._geometry import fit_plane
+from ._geometry import fit_plane, matmul_rows
 from ._o3d import o3d
 
 __all__ = ["DetectedPlane", "PlaneDetectionOptions", "detect_planes", "ransac_plane", "refit_planes", "estimate_noise_sigma", "voxel_downsample"]
@@ -79,25 +83,318 @@ class DetectedPlane:
         return int(len(self.inliers))
 
 
+#: Points keyed at once by ``_voxelize``.
+_VOXEL_BLOCK = 65536
+
+
+def _unique_inverse(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(values, return_inverse=True)`` for non-negative int64 values.
+
+    With each value's position packed into its low bits, a plain sort (much faster than an argsort)
+    orders them and carries the permutation along.
+    """
+    n = len(values)
+    bits = max(int(n - 1).bit_length(), 1)
+    if n == 0 or int(values.max()).bit_length() + bits > 62:
+        return np.unique(values, return_inverse=True)
+    packed = values << bits
+    packed |= np.arange(n)
+    packed.sort()
+    order = packed & ((1 << bits) - 1)
+    packed >>= bits
+    new = np.empty(n, bool)
+    new[0] = True
+    np.not_equal(packed[1:], packed[:-1], out=new[1:])
+    inverse = np.empty(n, np.intp)
+    inverse[order] = np.cumsum(new) - 1
+    return packed[new], inverse
+
+
+def _voxelize(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``voxel_downsample`` with the grid: ``(voxel_points (M,3), voxel_of_point (N,), keys (M,), dims (3,))``.
+
+    ``keys`` are the voxels' flat keys ``(i * dims[1] + j) * dims[2] + k``, increasing.
+    """
+    points = np.asarray(points, float)
+    n = len(points)
+    # Per column and in blocks: numpy's axis-0 reductions of an (N,3) array are slow, and blocks keep the
+    # temporaries in cache. floor((p - lo) / voxel) is monotone in p, so its maximum is that of the maximum.
+    lo = np.array([points[:, k].min() for k in range(3)])
+    hi = np.array([points[:, k].max() for k in range(3)])
+    dims = np.floor((hi - lo) / voxel_m).astype(np.int64) + 1
+    flat = np.empty(n, np.int64)
+    exact = float(np.prod(dims.astype(float))) < 2.0**53  # integer arithmetic in float64 is exact below 2^53
+    for s in range(0, n, _VOXEL_BLOCK):
+        q = points[s:s + _VOXEL_BLOCK] - lo
+        q /= voxel_m
+        np.floor(q, out=q)
+        if exact:
+            f = q[:, 0] * float(dims[1])
+            f += q[:, 1]
+            f *= float(dims[2])
+            f += q[:, 2]
+        else:
+            f = q[:, 0].astype(np.int64)
+            f *= dims[1]
+            f += q[:, 1].astype(np.int64)
+            f *= dims[2]
+            f += q[:, 2].astype(np.int64)
+        flat[s:s + _VOXEL_BLOCK] = f
+    # Consecutive points of an organised cloud often share a voxel: sort the runs of equal keys, not the points.
+    first = np.empty(n, bool)
+    first[:1] = True
+    np.not_equal(flat[1:], flat[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    keys, voxel_of_run = _unique_inverse(flat[starts])
+    inverse = np.repeat(voxel_of_run, np.diff(starts, append=n))
+    counts = np.bincount(inverse, minlength=len(keys))
+    sums = np.column_stack([np.bincount(inverse, points[:, k], len(keys)) for k in range(3)])
+    return sums / counts[:, None], inverse, keys, dims
+
+
 def voxel_downsample(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Average points per voxel. Returns ``(voxel_points (M,3), voxel_of_point (N,))``."""
-    keys = np.floor((points - points.min(axis=0)) / voxel_m).astype(np.int64)
-    dims = keys.max(axis=0) + 1
-    flat = (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
-    _, inverse, counts = np.unique(flat, return_inverse=True, return_counts=True)
-    sums = np.column_stack([np.bincount(inverse, points[:, k], len(counts)) for k in range(3)])
-    return sums / counts[:, None], inverse
+    """Average points per voxel. Returns ``(voxel_points (M,3), voxel_of_point (N,))``.
+
+    The voxels come in the order of their flat key (x slowest, z fastest), each the mean of its
+    points summed in the order of the input.
+    """
+    ds, inverse, _, _ = _voxelize(points, voxel_m)
+    return ds, inverse
+
+
+def _covariances(points: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
+    """(Q,3,3) covariances of neighbourhoods ((Q,k) indices), by Open3D's ``ComputeCovariance`` formula.
+
+    Open3D sums the nine cumulants over the neighbours in their order and takes E[xy] - E[x]E[y];
+    doing the same here gives its numbers to the bit, for the points that are needed only.
+    """
+    q, k = neighbours.shape
+    if k < 3:
+        return np.broadcast_to(np.eye(3), (q, 3, 3)).copy()
+    acc = np.zeros((9, q))
+    for j in range(k):
+        x, y, z = points[neighbours[:, j]].T
+        acc[0] += x
+        acc[1] += y
+        acc[2] += z
+        acc[3] += x * x
+        acc[4] += x * y
+        acc[5] += x * z
+        acc[6] += y * y
+        acc[7] += y * z
+        acc[8] += z * z
+    acc /= float(k)
+    mx, my, mz = acc[0], acc[1], acc[2]
+    cov = np.empty((q, 3, 3))
+    cov[:, 0, 0] = acc[3] - mx * mx
+    cov[:, 1, 1] = acc[6] - my * my
+    cov[:, 2, 2] = acc[8] - mz * mz
+    cov[:, 0, 1] = cov[:, 1, 0] = acc[4] - mx * my
+    cov[:, 0, 2] = cov[:, 2, 0] = acc[5] - mx * mz
+    cov[:, 1, 2] = cov[:, 2, 1] = acc[7] - my * mz
+    return cov
+
+
+def _squared_distances(xyz: tuple[np.ndarray, np.ndarray, np.ndarray], i: np.ndarray | None, j) -> np.ndarray:
+    """|p_i - p_j|^2 from the coordinate columns ``xyz``, summed x, y, z in that order as nanoflann
+    (Open3D's KD-tree) sums it. ``i``: an index array, or None for every point; ``j``: an index array
+    or one point as a tuple (x, y, z)."""
+    out = None
+    for axis, c in enumerate(xyz):
+        d = (c if i is None else c[i]) - (c[j] if isinstance(j, np.ndarray) else j[axis])
+        d *= d
+        out = d if out is None else np.add(out, d, out=out)
+    return out
+
+
+class _Neighbours:
+    """Exact nearest neighbours among (M,3) points.
+
+    For the means of a voxel grid (``keys``, ``dims`` and ``voxel_m`` of ``_voxelize``), neighbours
+    are looked up in the voxels around a point: a point outside the r voxels around a point's own
+    voxel is at least r voxel edges away, so the nearest ones found closer than that are the
+    nearest in the whole cloud. Where the grid does not decide (sparse neighbourhoods, isolated
+    points), a brute-force search or Open3D's KD-tree (nanoflann) answers, and always for other
+    point sets. Distances are summed as nanoflann sums them: every route gives the same neighbours,
+    in the same order, and the same distances, to the bit.
+    """
+
+    #: Voxels searched on each side of a point's voxel for its k nearest neighbours.
+    BLOCK_VOXELS = 3
+    #: At most this many point-to-point distances per brute-force search.
+    BRUTE_FORCE_PAIRS = 4_000_000
+
+    def __init__(self, points: np.ndarray, *, keys: np.ndarray | None = None, dims: np.ndarray | None = None, voxel_m: float | None = None):
+        self.points = np.ascontiguousarray(points, float)
+        self.xyz = tuple(np.ascontiguousarray(self.points[:, k]) for k in range(3))
+        self.keys, self.dims, self.voxel_m = keys, dims, voxel_m
+        self._index = None
+        self._nearest_squared = None
+
+    # -- KD-tree and brute force --------------------------------------------------------------
+    def _kd_knn(self, rows: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        if self._index is None:
+            self._index = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(self.points))
+            self._index.knn_index()
+        idx, d2 = self._index.knn_search(o3d.core.Tensor(self.points[rows]), k)
+        return idx.numpy().astype(np.intp), d2.numpy()
+
+    def _exhaustive_knn(self, rows: np.ndarray, k: int) -> np.ndarray:
+        if len(rows) * len(self.points) > self.BRUTE_FORCE_PAIRS or self._index is not None:
+            return self._kd_knn(rows, k)[0]
+        out = np.empty((len(rows), k), np.intp)
+        for q, row in enumerate(rows):
+            d2 = _squared_distances(self.xyz, None, tuple(self.points[row]))
+            part = np.argpartition(d2, k - 1)[:k]
+            out[q] = part[np.argsort(d2[part], kind="stable")]
+        return out
+
+    # -- k nearest ------------------------------------------------------------------------------
+    def knn(self, rows: np.ndarray, k: int) -> np.ndarray:
+        """(Q,k) indices of the k nearest points of each row (the row itself first), nearest first."""
+        rows = np.asarray(rows, np.intp)
+        k = min(k, len(self.points))
+        if self.keys is None or len(rows) == 0:
+            return self._kd_knn(rows, k)[0]
+        radius = self.BLOCK_VOXELS
+        out = np.empty((len(rows), k), np.intp)
+        todo = np.argsort(self.keys[rows], kind="stable")  # in key order, the searches stay local
+        # Skip the grid where the points are too sparse for k of them to lie within its block.
+        if self.median_nearest_distance() < 0.8 * self.voxel_m:
+            nearest, decided = self._grid_knn(rows[todo], k, radius)
+            out[todo[decided]] = nearest[decided]
+            todo = todo[~decided]
+        if len(todo):
+            out[todo] = self._exhaustive_knn(rows[todo], k)
+        return out
+
+    def _columns(self):
+        """``(column (M,), first (C+1,) or None)``: each point's column of voxels (x and y index), and where each
+        column's points start in key order (None if the grid has too many columns for a table)."""
+        if not hasattr(self, "_column_table"):
+            d0, d1, d2 = (int(v) for v in self.dims)
+            column = self.keys // d2
+            first = None
+            if d0 * d1 <= max(8 * len(self.keys), 1 << 22):
+                first = np.zeros(d0 * d1 + 1, np.intp)
+                np.cumsum(np.bincount(column, minlength=d0 * d1), out=first[1:])
+            self._column_table = (column, first)
+        return self._column_table
+
+    def _column_span(self, rows: np.ndarray, shift: int, layers: int, slots: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(start, count)``: for each row, a run of consecutive points (in key order) holding every point of the
+        column ``shift`` columns away that lies within ``layers`` voxels of the row's layer, ``count <= slots``.
+
+        A column of at most ``slots`` points is taken whole (points beyond the layers are harmless extra
+        candidates); in a longer one the layers are searched for.
+        """
+        keys = self.keys
+        d2 = int(self.dims[2])
+        column, first = self._columns()
+        if first is None:
+            long = np.arange(len(rows))
+            start = np.zeros(len(rows), np.intp)
+            count = np.zeros(len(rows), np.intp)
+        else:
+            other = column[rows] + shift
+            inside = (other >= 0) & (other < len(first) - 1)
+            other = np.where(inside, other, 0)
+            start = first[other]
+            count = np.where(inside, first[other + 1] - start, 0)
+            long = np.flatnonzero(count > slots)
+        if len(long):
+            lo = keys[rows[long]] + (shift * d2 - layers)
+            start[long] = np.searchsorted(keys, lo)
+            count[long] = np.searchsorted(keys, lo + 2 * layers, side="right") - start[long]
+        return start, count
+
+    def _block(self, rows: np.ndarray, radius: int) -> np.ndarray:
+        """(Q, (2r+1)^3) indices of points including all those in the voxels within ``radius`` of each row's voxel, -1 for none."""
+        d1 = int(self.dims[1])
+        span = 2 * radius + 1
+        out = np.full((len(rows), span**3), -1, np.intp)
+        slot = 0
+        for di in range(-radius, radius + 1):
+            for dj in range(-radius, radius + 1):
+                start, count = self._column_span(rows, di * d1 + dj, radius, span)
+                for t in range(span):
+                    out[:, slot] = np.where(t < count, start + t, -1)
+                    slot += 1
+        return out
+
+    def _grid_knn(self, rows: np.ndarray, k: int, radius: int) -> tuple[np.ndarray, np.ndarray]:
+        """The k nearest in the block of ``radius`` voxels around each row's voxel, and whether that decides them."""
+        cand = self._block(rows, radius)
+        qi, ci = np.nonzero(cand >= 0)
+        d2 = np.full(cand.shape, np.inf)
+        d2[qi, ci] = _squared_distances(self.xyz, rows[qi], cand[qi, ci])
+        part = np.argpartition(d2, k - 1, axis=1)[:, :k]
+        pd2 = np.take_along_axis(d2, part, axis=1)
+        order = np.argsort(pd2, axis=1, kind="stable")
+        nearest = np.take_along_axis(np.take_along_axis(cand, part, axis=1), order, axis=1)
+        decided = np.take_along_axis(pd2, order, axis=1)[:, -1] < (0.999 * radius * self.voxel_m) ** 2
+        return nearest, decided
+
+    # -- nearest other point ----------------------------------------------------------------------
+    def median_nearest_distance(self) -> float:
+        """Median over the points of the distance to the nearest other point (Open3D's ``compute_nearest_neighbor_distance``)."""
+        m = len(self.points)
+        if m < 2:
+            return 0.0
+        if self.keys is not None:
+            if self._nearest_squared is None:
+                self._nearest_squared = self._grid_nearest_squared()
+            best = self._nearest_squared
+            decided = best < (0.999 * self.voxel_m) ** 2
+            # An undecided point is at least a voxel edge from every other point, farther than any decided
+            # one: it only counts for the rank, as long as the middle of the sorted distances is decided.
+            if np.count_nonzero(decided) >= m // 2 + 1:
+                return float(np.median(np.where(decided, np.sqrt(best), np.inf)))
+        return float(np.median(np.sqrt(self._kd_knn(np.arange(m), 2)[1][:, 1])))
+
+    def _grid_nearest_squared(self) -> np.ndarray:
+        """(M,) squared distance to the nearest other point in the 26 voxels around each point's (inf if none).
+
+        Half of the 26 offsets are visited; each pair found serves both its ends. A neighbouring column of
+        voxels (same x and y index but one) with at most three voxels is taken whole (extra candidates
+        are harmless); in a longer one the three voxels next to the point's are searched for.
+        """
+        keys, m = self.keys, len(self.keys)
+        d1 = int(self.dims[1])
+        best = np.full(m, np.inf)
+
+        def visit(i: np.ndarray, j: np.ndarray) -> None:
+            dist = _squared_distances(self.xyz, i, j)
+            best[i] = np.minimum(best[i], dist)  # i is unique in a visit; j may repeat
+            np.minimum.at(best, j, dist)
+
+        i = np.flatnonzero(keys[1:] == keys[:-1] + 1)  # the next voxel of the same column
+        visit(i, i + 1)
+        everyone = np.arange(m)
+        for di, dj in ((0, 1), (1, -1), (1, 0), (1, 1)):
+            start, count = self._column_span(everyone, di * d1 + dj, 1, 3)
+            for t in range(3):
+                i = np.flatnonzero(count > t)
+                visit(i, start[i] + t)
+        return best
+
+
+def _noise_sigma(neighbours: _Neighbours, *, knn: int, rng: np.random.Generator, sample: int) -> float:
+    points = neighbours.points
+    idx = rng.choice(len(points), size=min(sample, len(points)), replace=False)
+    lam = np.linalg.eigvalsh(_covariances(points, neighbours.knn(idx, knn)))[:, 0]
+    # A k-point fit absorbs 3 degrees of freedom: rescale the variance.
+    return float(np.sqrt(max(np.median(lam), 0.0) * knn / max(knn - 3, 1)))
 
 
 def estimate_noise_sigma(points: np.ndarray, *, knn: int = 16, rng: np.random.Generator, sample: int = 4000) -> float:
-    """Median orthogonal scatter of local neighbourhoods (metres): the cloud's depth noise on smooth surfaces."""
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-    pcd.estimate_covariances(o3d.geometry.KDTreeSearchParamKNN(knn))
-    cov = np.asarray(pcd.covariances)
-    idx = rng.choice(len(cov), size=min(sample, len(cov)), replace=False)
-    lam = np.linalg.eigvalsh(cov[idx])[:, 0]
-    # A k-point fit absorbs 3 degrees of freedom: rescale the variance.
-    return float(np.sqrt(max(np.median(lam), 0.0) * knn / max(knn - 3, 1)))
+    """Median orthogonal scatter of local neighbourhoods (metres): the cloud's depth noise on smooth surfaces.
+
+    The scatter is measured at ``sample`` points drawn from ``rng``, each over its ``knn`` nearest
+    neighbours in the whole cloud (Open3D's covariance of the neighbourhood, computed for those
+    points only).
+    """
+    return _noise_sigma(_Neighbours(points), knn=knn, rng=rng, sample=sample)
 
 
 #: The dominant plane is the table if its narrow in-plane extent exceeds this share of the target's diagonal.
@@ -108,7 +405,7 @@ def _minor_extent(points: np.ndarray) -> float:
     """Narrow in-plane extent of a planar patch (2nd principal axis, 1st-99th percentile span), metres."""
     c = points - points.mean(axis=0)
     _, _, vt = np.linalg.svd(c[:: max(1, len(c) // 20000)], full_matrices=False)
-    along = c @ vt[1]
+    along = matmul_rows(c, vt[1])
     lo, hi = np.percentile(along, [1.0, 99.0])
     return float(hi - lo)
 
@@ -125,21 +422,35 @@ def _connected_largest(points: np.ndarray, eps: float) -> np.ndarray:
     return np.nonzero(labels == best)[0]
 
 
+#: Rows of a product with a few columns computed at once: small blocks stay in cache, and in one
+#: BLAS thread (a threaded product this small spends more time waking threads than multiplying).
+_BLOCK_ROWS = 128
+
+
+def _cone_votes(normals: np.ndarray, axes: np.ndarray, cos_tol: float) -> np.ndarray:
+    """(R,A) bool: which of the (R,3) unit ``normals`` lie within the cone of each of the (A,3) ``axes``."""
+    votes = np.empty((len(normals), len(axes)), bool)
+    at = axes.T
+    for s in range(0, len(normals), _BLOCK_ROWS):
+        np.greater(normals[s:s + _BLOCK_ROWS] @ at, cos_tol, out=votes[s:s + _BLOCK_ROWS])
+    return votes
+
+
 def _normal_groups(normals: np.ndarray, *, cos_tol: float, min_size: int, rng: np.random.Generator, candidates: int = 400) -> list[np.ndarray]:
     """Greedy dominant directions: repeatedly take the normal with the most others within the cone, and its members."""
     remaining = np.arange(len(normals))
     groups = []
     while len(remaining) >= min_size:
         cand = remaining[rng.choice(len(remaining), size=min(candidates, len(remaining)), replace=False)]
-        votes = (normals[cand] @ normals[remaining].T) > cos_tol
-        best = votes.sum(axis=1).argmax()
-        members = remaining[votes[best]]
+        votes = _cone_votes(normals[remaining], normals[cand], cos_tol)
+        best = np.count_nonzero(votes, axis=0).argmax()
+        members = remaining[votes[:, best]]
         if len(members) < min_size:
             break
         # Re-centre the cone on the members' mean direction, then take its members.
         mean = normals[members].mean(axis=0)
         mean /= np.linalg.norm(mean)
-        members = remaining[normals[remaining] @ mean > cos_tol]
+        members = remaining[matmul_rows(normals[remaining], mean) > cos_tol]
         groups.append(members)
         remaining = np.setdiff1d(remaining, members, assume_unique=True)
     return groups
@@ -148,6 +459,25 @@ def _normal_groups(normals: np.ndarray, *, cos_tol: float, min_size: int, rng: n
 def _orient_to_camera(normal: np.ndarray, offset: float) -> tuple[np.ndarray, float]:
     # The camera sits at the origin; a visible face's outward normal points toward it, so n.x < 0 on the face.
     return (-normal, -offset) if offset > 0 else (normal, offset)
+
+
+#: Points scored at once against a batch of RANSAC hypotheses: the block of distances stays in cache.
+_SCORE_POINTS = 1024
+
+
+def _count_within(pc: np.ndarray, normals: np.ndarray, offsets: np.ndarray, threshold_m: float) -> np.ndarray:
+    """(k,) number of rows of ``pc`` within ``threshold_m`` of each plane ``normals[j] . x = offsets[j]``."""
+    if len(pc) <= _SCORE_POINTS:
+        return (np.abs(pc @ normals.T - offsets) < threshold_m).sum(axis=0)
+    counts = np.zeros(len(normals), np.intp)
+    pt, column = pc.T, offsets[:, None]
+    block = np.empty((len(normals), _SCORE_POINTS))
+    for s in range(0, len(pc), _SCORE_POINTS):
+        dist = np.matmul(normals, pt[:, s:s + _SCORE_POINTS], out=block[:, :min(_SCORE_POINTS, len(pc) - s)])
+        dist -= column
+        np.abs(dist, out=dist)
+        counts += np.count_nonzero(dist < threshold_m, axis=1)
+    return counts
 
 
 def ransac_plane(
@@ -181,7 +511,7 @@ def ransac_plane(
         ok = norm > 1e-12
         n[ok] /= norm[ok, None]
         d = np.einsum("ij,ij->i", n, a)
-        counts = np.where(ok, (np.abs(pc @ n.T - d) < threshold_m).sum(axis=0), -1)
+        counts = np.where(ok, _count_within(pc, n, d, threshold_m), -1)
         j = int(np.argmax(counts))
         if counts[j] > best_count:
             best_count, best = int(counts[j]), (n[j], d[j])
@@ -189,35 +519,37 @@ def ransac_plane(
             needed = max_iterations if u <= 0 else (1 if u >= 1 else int(np.ceil(np.log(1 - probability) / np.log(1 - u**3))))
         done += k
     n, d = best
-    inliers = np.nonzero(np.abs(pc @ n - d) < threshold_m)[0]
+    inliers = np.nonzero(np.abs(matmul_rows(pc, n) - d) < threshold_m)[0]
     return n, float(d + n @ centre), inliers, done
 
 
-def detect_planes(
-    cloud_camera: np.ndarray,
-    *,
-    target_size_m: float,
-    rng: np.random.Generator,
-    options: PlaneDetectionOptions = PlaneDetectionOptions(),
-) -> tuple[list[DetectedPlane], dict]:
-    """Find the planar faces of an object of the target's size in a cloud.
+@dataclass(frozen=True, eq=False)
+class _Background:
+    """What detection finds before it picks a cluster: the voxels, the noise, the table and the clusters on it.
 
-    Parameters
-    ----------
-    cloud_camera : (N, 3) float array, metres, camera optical frame (x right, y down, z forward)
-    target_size_m : diagonal of the target's bounding box, metres (sets voxel, cluster and table scales)
-    rng : numpy Generator; seeds Open3D's RANSAC so that a seed gives the same planes
-
-    Returns
-    -------
-    planes : list of DetectedPlane, largest first
-    info : dict with ``threshold_m``, ``noise_sigma_m``, ``voxel_m``, ``table`` (normal, offset or None), ``cluster_points``
+    It does not depend on ``cluster_rank``; ``rng_state`` is the generator's state after it was found, so
+    that a detection in another cluster can start from there without finding it again.
     """
-    pts = np.asarray(cloud_camera, float)
+
+    points: np.ndarray  # (N,3) full-resolution cloud
+    ds: np.ndarray  # (M,3) voxel means
+    voxel_of: np.ndarray  # (N,) voxel of each point
+    keep: np.ndarray  # indices into ds of the points above the table
+    labels: np.ndarray  # DBSCAN label of each kept point
+    sized: list  # (size, label) of the target-sized clusters, largest first
+    eps: float
+    info: dict
+    rng_state: dict
+
+
+def _find_background(pts: np.ndarray, *, target_size_m: float, rng: np.random.Generator, options: PlaneDetectionOptions) -> _Background:
+    """Steps 1-4 of the pipeline (module docstring), for every cluster rank at once."""
     voxel = options.voxel_m or max(target_size_m / 160.0, 0.5e-3)
-    ds, voxel_of = voxel_downsample(pts, voxel)
-    sigma = estimate_noise_sigma(ds, rng=rng)
-    spacing = float(np.median(np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(ds)).compute_nearest_neighbor_distance())))
+    ds, voxel_of, keys, dims = _voxelize(pts, voxel)
+    neighbours = _Neighbours(ds, keys=keys, dims=dims, voxel_m=voxel)
+    spacing = neighbours.median_nearest_distance()
+    sigma = _noise_sigma(neighbours, knn=16, rng=rng, sample=4000)
+    del neighbours
     thr = options.threshold_m or float(np.clip(4.0 * sigma, 0.25e-3, 10e-3))
     info: dict = {"voxel_m": voxel, "noise_sigma_m": sigma, "threshold_m": thr, "point_spacing_m": spacing, "table": None}
 
@@ -231,28 +563,43 @@ def detect_planes(
         minor = _minor_extent(ds[inl]) if len(inl) >= 3 else 0.0
         info["dominant_plane_minor_extent_m"] = minor
         if minor > TABLE_MIN_EXTENT_OF_TARGET * target_size_m:
-            height = ds @ n - d  # > 0 on the camera side of the table
+            height = matmul_rows(ds, n) - d  # > 0 on the camera side of the table
             keep = np.nonzero((height > max(2.0 * thr, options.table_clearance_m)) & (height < 1.2 * target_size_m))[0]
             info["table"] = {"normal": n.tolist(), "offset_m": d, "inliers": int(len(inl))}
     if len(keep) < 3 * options.min_inliers:
         raise PlaneDetectionError("nothing of the target's size stands on the table in the cloud", found=0, needed=3)
 
-    # The cluster whose size matches the target.
+    # The clusters whose size matches the target.
     eps = max(3.0 * spacing, 2.0 * voxel)
-    sub = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(ds[keep]))
-    labels = np.asarray(sub.cluster_dbscan(eps=eps, min_points=5, print_progress=False))
+    kept = ds[keep]
+    labels = np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(kept)).cluster_dbscan(eps=eps, min_points=5, print_progress=False))
     sized = []
-    for lab in range(labels.max(initial=-1) + 1):
-        members = labels == lab
-        diag = float(np.linalg.norm(np.ptp(ds[keep][members], axis=0)))
-        if 0.25 * target_size_m <= diag <= 1.5 * target_size_m:
-            sized.append((int(members.sum()), lab))
+    n_labels = labels.max(initial=-1) + 1
+    if n_labels:
+        clustered = np.flatnonzero(labels >= 0)
+        order = clustered[np.argsort(labels[clustered], kind="stable")]
+        sizes = np.bincount(labels[clustered], minlength=n_labels)
+        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        lo = np.minimum.reduceat(kept[order], starts, axis=0)
+        hi = np.maximum.reduceat(kept[order], starts, axis=0)
+        for lab in range(n_labels):
+            diag = float(np.linalg.norm(hi[lab] - lo[lab]))
+            if 0.25 * target_size_m <= diag <= 1.5 * target_size_m:
+                sized.append((int(sizes[lab]), lab))
     sized.sort(reverse=True)
+    return _Background(pts, ds, voxel_of, keep, labels, sized, eps, info, rng.bit_generator.state)
+
+
+def _planes_of_cluster(bg: _Background, *, target_size_m: float, rng: np.random.Generator, options: PlaneDetectionOptions) -> tuple[list[DetectedPlane], dict]:
+    """Steps 5-6 in the cluster of rank ``options.cluster_rank``; ``rng`` continues from ``bg.rng_state``."""
+    pts, ds, eps, thr = bg.points, bg.ds, bg.eps, bg.info["threshold_m"]
+    info = dict(bg.info)
+    sized = bg.sized
     if len(sized) <= options.cluster_rank:
         raise PlaneDetectionError(f"no {'' if not options.cluster_rank else 'other '}cluster in the cloud has the target's size ({target_size_m * 1e3:.0f} mm)", found=0, needed=3)
     best = sized[options.cluster_rank][1]
     info["clusters_of_target_size"] = len(sized)
-    cluster = keep[labels == best]
+    cluster = bg.keep[bg.labels == best]
     info["cluster_points"] = int(len(cluster))
 
     # Sequential RANSAC within groups of points whose normals agree. Small faces in noisy
@@ -285,14 +632,59 @@ def detect_planes(
     # Each plane keeps the full-resolution points of its voxels; the refit on them follows labelling
     # (see ``refit_planes``), so that only the target's faces compete for edge points.
     planes: list[DetectedPlane] = []
-    for n, d, vox in found:
-        mask = np.zeros(len(ds), bool)
-        mask[vox] = True
-        cand = np.nonzero(mask[voxel_of])[0]
-        r = pts[cand] @ n - d
+    for (n, d, _), cand in zip(found, _points_of_voxel_sets(bg.voxel_of, len(ds), [vox for _, _, vox in found])):
+        r = matmul_rows(pts[cand], n) - d
         planes.append(DetectedPlane(n, float(d), cand, float(np.sqrt(np.mean(r**2))), pts[cand].mean(axis=0)))
     planes.sort(key=lambda pl: -pl.n_inliers)
     return planes, info
+
+
+def _points_of_voxel_sets(voxel_of: np.ndarray, n_voxels: int, voxel_sets: list[np.ndarray]) -> list[np.ndarray]:
+    """For each set of voxels, the indices (increasing) of the points in them.
+
+    The planes' voxel sets are disjoint (each plane's are taken out of the pool): one pass over the
+    cloud then sorts its points by plane, in increasing index within each.
+    """
+    plane_of_voxel = np.full(n_voxels, -1, np.int32)
+    for j, vox in enumerate(voxel_sets):
+        plane_of_voxel[vox] = j
+    if np.count_nonzero(plane_of_voxel >= 0) != sum(len(np.unique(v)) for v in voxel_sets):  # not disjoint
+        out = []
+        for vox in voxel_sets:
+            mask = np.zeros(n_voxels, bool)
+            mask[vox] = True
+            out.append(np.nonzero(mask[voxel_of])[0])
+        return out
+    on_plane = np.flatnonzero(plane_of_voxel[voxel_of] >= 0)
+    plane_of_point = plane_of_voxel[voxel_of[on_plane]]
+    on_plane = on_plane[np.argsort(plane_of_point, kind="stable")]
+    bounds = np.concatenate([[0], np.cumsum(np.bincount(plane_of_point, minlength=len(voxel_sets)))])
+    return [on_plane[bounds[j]:bounds[j + 1]] for j in range(len(voxel_sets))]
+
+
+def detect_planes(
+    cloud_camera: np.ndarray,
+    *,
+    target_size_m: float,
+    rng: np.random.Generator,
+    options: PlaneDetectionOptions = PlaneDetectionOptions(),
+) -> tuple[list[DetectedPlane], dict]:
+    """Find the planar faces of an object of the target's size in a cloud.
+
+    Parameters
+    ----------
+    cloud_camera : (N, 3) float array, metres, camera optical frame (x right, y down, z forward)
+    target_size_m : diagonal of the target's bounding box, metres (sets voxel, cluster and table scales)
+    rng : numpy Generator; every random draw of the detection comes from it, so that a seed gives the same planes
+
+    Returns
+    -------
+    planes : list of DetectedPlane, largest first
+    info : dict with ``threshold_m``, ``noise_sigma_m``, ``voxel_m``, ``table`` (normal, offset or None), ``cluster_points``
+    """
+    pts = np.asarray(cloud_camera, float)
+    bg = _find_background(pts, target_size_m=target_size_m, rng=rng, options=options)
+    return _planes_of_cluster(bg, target_size_m=target_size_m, rng=rng, options=options)
 
 
 def refit_planes(
@@ -320,18 +712,19 @@ def refit_planes(
     normals = np.array(normals, float)
     offsets = np.array(offsets, float)
     inliers = [np.asarray(c) for c in candidates]
+    points = [cloud_camera[c] for c in inliers]
     rms = np.full(len(candidates), np.nan)
     for _ in range(iterations):
         for k, cand in enumerate(candidates):
-            p = cloud_camera[cand]
+            p = points[k]
             n, d = normals[k], offsets[k]
-            r = p @ n - d
+            r = matmul_rows(p, n) - d
             mad = 1.4826 * np.median(np.abs(r - np.median(r)))
             sel = np.abs(r) < max(3.0 * mad, 1e-7)
             if len(normals) > 1:
                 proj = p - r[:, None] * n
                 others = np.delete(np.arange(len(normals)), k)
-                near = np.abs(proj @ normals[others].T - offsets[others]) < edge_guard_m
+                near = np.abs(matmul_rows(proj, normals[others].T) - offsets[others]) < edge_guard_m
                 sel &= ~near.any(axis=1)
             if sel.sum() < 3:
                 continue

@@ -9,11 +9,22 @@ joints map one to one. Convert controller angles explicitly, after
 ``numpy.deg2rad``, with :func:`urdf_from_fanuc_joints`, and back with
 :func:`fanuc_from_urdf_joints`. Nothing converts them implicitly.
 
+Robots
+------
+:func:`available_robots` lists the FANUC LR Mate 200iD (its URDF is here) and
+the zoo: the 6-axis arms of the installed ``example-robot-data`` package
+(``ur3``, ``ur5``, ``ur10``), whose URDFs are generated from the package's,
+with its kinematics verbatim, primitive geometry, and the twin's camera and
+tool added (``robots._zoo``). A UR's joint angles are its URDF's, as its
+controller shows them.
+
 Frames and units
 ----------------
 Frames are URDF link names. ``base_link`` is the URDF root; ``base`` is the
-FANUC world frame (``base_link`` raised 0.330 m along z); ``tool0`` is the
-ROS-Industrial flange frame; ``tcp`` is the tool tip. A pose is returned as
+FANUC world frame (``base_link`` raised 0.330 m along z; a UR's is
+``base_link`` turned 180 deg about z); ``tool0`` is the ROS-Industrial flange
+frame; ``tcp`` is the tool tip; ``camera_optical`` the forearm camera (x
+right, y down, z forward). A pose is returned as
 ``reference_from_frame``, a (4, 4) transform in metres.
 
 Examples

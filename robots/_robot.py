@@ -13,6 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 from robots._errors import IKError
 from robots._ik import IKResult, solve_ik
 from robots._kinematics import N_JOINTS
+from robots._zoo import ZOO_ARMS, TorchTool, align_tool_roll, generated_urdf_path, source_urdf_path
 
 __all__ = ["Robot", "available_robots", "load_robot"]
 
@@ -31,6 +32,9 @@ IK_DEFAULT_MAX_RESTARTS = 50
 class _RobotSpec:
     urdf_relative_path: str
     ready_rad: tuple[float, ...]
+    camera_link: str
+    description: str
+    allowed_self_contacts: tuple[tuple[str, str], ...] = ()
 
 
 _ROBOTS: dict[str, _RobotSpec] = {
@@ -39,22 +43,34 @@ _ROBOTS: dict[str, _RobotSpec] = {
     "lrmate200id": _RobotSpec(
         urdf_relative_path="lrmate200id/lrmate200id.urdf",
         ready_rad=(0.0, 0.0, 0.0, 0.0, -math.pi / 2, 0.0),
+        camera_link="link_3",
+        description="FANUC LR Mate 200iD (ROS-Industrial kinematics, hand-written primitive geometry)",
+        # The hand-written upper-arm box and forearm tube overlap near the elbow once joint_3 < 0
+        # (2.6 mm at the default capture pose); the real castings do not.
+        allowed_self_contacts=(("link_2", "link_4"),),
     ),
 }
 
 
 def available_robots() -> tuple[str, ...]:
-    """Names accepted by :func:`load_robot`, sorted."""
-    return tuple(sorted(_ROBOTS))
+    """Names accepted by :func:`load_robot`, sorted: the LR Mate and the zoo's arms (``robots._zoo``)."""
+    return tuple(sorted({*_ROBOTS, *ZOO_ARMS}))
 
 
-def load_robot(name: str) -> Robot:
-    """Load a robot description shipped with this package.
+def load_robot(name: str, *, tool: TorchTool | None = None) -> Robot:
+    """Load a robot description: the LR Mate shipped here, or an arm of the zoo.
+
+    A zoo arm's URDF is generated from the installed ``example-robot-data``
+    package's (its kinematics verbatim, primitive geometry, the twin's camera
+    and tool added; see ``robots._zoo``) and cached on disk.
 
     Parameters
     ----------
     name : str
         One of :func:`available_robots`.
+    tool : robots._zoo.TorchTool, optional
+        A zoo arm with another pointer than its default one (the LR Mate's
+        torch is part of its hand-written URDF).
 
     Returns
     -------
@@ -64,18 +80,41 @@ def load_robot(name: str) -> Robot:
     Raises
     ------
     ValueError
-        If ``name`` is not a known robot.
+        If ``name`` is not a known robot, or a tool is given for the LR Mate.
+    FileNotFoundError
+        If a zoo arm's package URDF is not installed (the message says where it looked).
     """
     spec = _ROBOTS.get(name)
-    if spec is None:
+    if spec is not None:
+        if tool is not None:
+            raise ValueError(f"robot {name!r} has its tool in its own URDF; only zoo arms take tool=")
+        urdf_path = _PACKAGE_DIR / spec.urdf_relative_path
+        return Robot(
+            name=name,
+            urdf_path=urdf_path,
+            ready_rad=np.array(spec.ready_rad),
+            source_urdf_path=urdf_path,
+            camera_link=spec.camera_link,
+            description=spec.description,
+            allowed_self_contacts=spec.allowed_self_contacts,
+        )
+    arm = ZOO_ARMS.get(name)
+    if arm is None:
         raise ValueError(
             f"unknown robot {name!r}; available robots: {', '.join(available_robots())}"
         )
-    return Robot(
+    robot = Robot(
         name=name,
-        urdf_path=_PACKAGE_DIR / spec.urdf_relative_path,
-        ready_rad=np.array(spec.ready_rad),
+        urdf_path=generated_urdf_path(name, tool=tool),
+        ready_rad=np.radians(arm.ready_deg),
+        source_urdf_path=source_urdf_path(name),
+        camera_link=arm.camera_link,
+        description=f"{arm.description} (example-robot-data kinematics, generated primitive geometry)",
     )
+    # The listed ready angles, with the tool's roll as the touching program holds it.
+    ready = align_tool_roll(lambda q: robot.fk(q, "tcp", reference=robot.root_frame), robot.ready_rad)
+    robot.ready_rad = _read_only(robot._check_q(np.clip(ready, robot.lower_rad, robot.upper_rad), name="ready_rad"))
+    return robot
 
 
 def _read_only(array: ArrayLike) -> NDArray[np.float64]:
@@ -109,6 +148,15 @@ class Robot:
         directories are needed.
     ready_rad : (6,) float array, radians, optional
         Default IK start; the middle of the joint ranges if omitted.
+    source_urdf_path : pathlib.Path, optional
+        Where the kinematics come from (a zoo arm: the package's own URDF,
+        with meshes); ``urdf_path`` if omitted.
+    camera_link : str, optional
+        The link that carries the camera bracket (the link before the wrist).
+    description : str, optional
+    allowed_self_contacts : tuple of (str, str), optional
+        Pairs of links whose primitive shapes may overlap although they are
+        not neighbours (simplified geometry); self-collision checks skip them.
 
     Attributes
     ----------
@@ -126,13 +174,31 @@ class Robot:
         The default IK start.
     model : pinocchio.Model
         The kinematic model (treat it as read-only).
+    root_frame : str
+        The URDF root link, pinocchio's world and the twin's world frame.
+    source_urdf_path : pathlib.Path
+    camera_link : str or None
+    description : str
+    allowed_self_contacts : frozenset of frozenset of str
     """
 
     def __init__(
-        self, *, name: str, urdf_path: Path, ready_rad: ArrayLike | None = None
+        self,
+        *,
+        name: str,
+        urdf_path: Path,
+        ready_rad: ArrayLike | None = None,
+        source_urdf_path: Path | None = None,
+        camera_link: str | None = None,
+        description: str = "",
+        allowed_self_contacts: tuple[tuple[str, str], ...] = (),
     ) -> None:
         self.name = name
         self.urdf_path = Path(urdf_path)
+        self.source_urdf_path = Path(source_urdf_path) if source_urdf_path is not None else self.urdf_path
+        self.camera_link = camera_link
+        self.description = description
+        self.allowed_self_contacts = frozenset(frozenset(pair) for pair in allowed_self_contacts)
         if not self.urdf_path.is_file():
             raise FileNotFoundError(f"URDF of robot {name!r} not found at {self.urdf_path}")
         self.model = pin.buildModelFromUrdf(str(self.urdf_path))
@@ -158,9 +224,52 @@ class Robot:
         if ready_rad is None:
             ready_rad = 0.5 * (self.lower_rad + self.upper_rad)
         self.ready_rad = _read_only(self._check_q(ready_rad, name="ready_rad"))
+        self.root_frame = self.frame_names[0]
+        if camera_link is not None:
+            self._frame_id(camera_link, role="camera link")
 
     def __repr__(self) -> str:
         return f"Robot(name={self.name!r}, urdf_path={str(self.urdf_path)!r})"
+
+    def joints_moving(self, frame: str) -> tuple[int, ...]:
+        """Indices (0-5) of the joints that move ``frame`` relative to the root, base to tip.
+
+        For the camera on the link before the wrist these are the first three:
+        the wrist joints do not move it.
+        """
+        joint_id = self.model.frames[self._frame_id(frame)].parentJoint
+        return tuple(int(j) - 1 for j in self.model.supports[joint_id] if j > 0)
+
+    @property
+    def reach_m(self) -> float:
+        """Largest distance from the second joint's origin (the shoulder) to ``tool0``, metres.
+
+        Found numerically: the best of 512 seeded random configurations within
+        the limits, refined by L-BFGS-B within them. The datasheets' "reach"
+        is measured to the wrist centre or from the first joint's axis and
+        differs by the wrist offsets.
+        """
+        if getattr(self, "_reach_m", None) is None:
+            self._reach_m = self._compute_reach_m()
+        return self._reach_m
+
+    def _compute_reach_m(self) -> float:
+        from scipy.optimize import minimize
+
+        shoulder_joint = self.model.joints[2].id
+        tool0 = self._frame_id("tool0")
+        data = self.model.createData()
+
+        def distance(q: NDArray[np.float64]) -> float:
+            pin.framesForwardKinematics(self.model, data, q)
+            return float(np.linalg.norm(data.oMf[tool0].translation - data.oMi[shoulder_joint].translation))
+
+        rng = np.random.default_rng(IK_DEFAULT_SEED)
+        samples = rng.uniform(self.lower_rad, self.upper_rad, size=(512, N_JOINTS))
+        best = max(samples, key=distance)
+        result = minimize(lambda q: -distance(q), best, method="L-BFGS-B",
+                          bounds=list(zip(self.lower_rad, self.upper_rad)))
+        return max(distance(best), -float(result.fun))
 
     def perturbed(
         self,

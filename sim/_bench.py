@@ -17,8 +17,50 @@ def _emit(name: str, value: float, unit: str, **extra) -> dict:
     return row
 
 
+def _median_s(times: list[float]) -> float:
+    return float(np.median(np.asarray(times, float)))
+
+
+def _twin_figures(rows: list[dict], *, repeats: int, only: set[str] | None) -> None:
+    """Groups ``trial`` and ``calibrate``: one twin trial per camera, then the calibration of its cloud alone.
+
+    ``trial_<camera>_s``: wall time of ``run_twin(TwinConfig(camera=..., seed=0))`` (touch, capture,
+    calibrate, compare), median of ``repeats`` trials. ``calibrate_zivid_full_s`` / ``calibrate_kinect_s``:
+    ``calib.calibrate`` on the trial's cloud, already in memory (full resolution for the Zivid), to the
+    matrix, median of ``repeats`` runs.
+    """
+    import calib
+
+    from ._twin import TwinConfig, run_twin
+
+    want_trial = not only or "trial" in only
+    want_calibrate = not only or "calibrate" in only
+    if not (want_trial or want_calibrate):
+        return
+    target = calib.load_target()
+    for camera, short, figure in (("zivid-one-plus-m", "zivid", "calibrate_zivid_full_s"), ("kinect360", "kinect", "calibrate_kinect_s")):
+        walls, parts = [], []
+        for _ in range(max(1, repeats) if want_trial else 1):
+            t0 = time.perf_counter()
+            result = run_twin(TwinConfig(camera=camera, seed=0))
+            walls.append(time.perf_counter() - t0)
+            parts.append(result.timings_s)
+        if want_trial:
+            rows.append(_emit(f"trial_{short}_s", _median_s(walls), "s", repeats=len(walls),
+                              **{k: round(_median_s([p[k] for p in parts]), 4) for k in ("touch_s", "capture_s", "calibrate_s")}))
+        if want_calibrate:
+            cloud, touched = result.capture.cloud_camera, result.touch.touched_base
+            times = []
+            for _ in range(max(1, repeats)):
+                t0 = time.perf_counter()
+                calib.calibrate(touched, cloud, target=target, rng=np.random.default_rng(0))
+                times.append(time.perf_counter() - t0)
+            rows.append(_emit(figure, _median_s(times), "s", points=len(cloud), repeats=len(times)))
+
+
 def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
-    """Sensor-model frame rate per profile, fusion time per frame, calibration time per profile."""
+    """Sensor-model frame rate per profile, fusion time per frame, vertex location and calibration time per
+    profile, whole twin trials and sweep throughput (groups: sensor, render, fusion, calibrate, trial, sweep)."""
     import calib
     from calib import invert_transform
     from robots import load_robot
@@ -71,4 +113,11 @@ def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
                 t0 = time.perf_counter()
                 calib.locate_vertices(cap.cloud_camera, target=target, rng=np.random.default_rng(0))
                 rows.append(_emit(f"locate_vertices_{short}_s", time.perf_counter() - t0, "s", points=len(cap.cloud_camera)))
+    _twin_figures(rows, repeats=repeats, only=only)
+    if not only or "sweep" in only:
+        # Sweep throughput: the same 4 Zivid trials with 1 and with 2 worker processes (pool start-up included).
+        from ._sweep import bench_throughput
+
+        for workers in (1, 2):
+            rows.append(_emit(f"sweep_trials_per_min_{workers}w", bench_throughput(workers, trials=4), "trials/min", trials=4, workers=workers))
     return rows

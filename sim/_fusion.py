@@ -92,8 +92,10 @@ before they are returned; everything else is computed per voxel or per pixel
 (Open3D) or in numpy, so the same input gives the same output arrays.
 
 Memory: Open3D allocates ``block_count`` blocks up front and grows the map if
-a frame needs more. With the defaults (40 000 blocks of 16^3 voxels, float32
-tsdf and weight) that is 1.3 GB, and the allocation takes about 0.5 s.
+a frame needs more (growing keeps every voxel: the fused points are the same).
+A block of 16^3 voxels with float32 tsdf and weight takes 32 kB; the default
+4096 blocks (128 MB) hold the twin's 24-frame scan (about 2000 blocks) without
+growing. (40 000 blocks, the earlier default, took 1.3 GB and 0.5-1.3 s to allocate.)
 """
 
 from __future__ import annotations
@@ -184,7 +186,7 @@ class FusionOptions:
     voxel_m: float = 0.002
     trunc_voxels: float = 4.0
     block_resolution: int = 16
-    block_count: int = 40000
+    block_count: int = 4096
     depth_max_m: float = 1.6
     icp_iterations: tuple[int, ...] = (10, 6, 3)
     depth_outlier_trunc_m: float = 0.05
@@ -336,12 +338,15 @@ def _upsample_depth(depth: np.ndarray, factor: int, jump_m: float) -> np.ndarray
     hi = np.maximum(np.maximum(d00, d01), np.maximum(d10, d11))
     smooth_cell = (lo > 0) & (hi - lo < jump_m)
 
-    def cell_index(n: int) -> np.ndarray:
+    def cells_per_sub_pixel(n: int) -> np.ndarray:
+        """How many sub-pixels fall in each cell: the cell of sub-pixel j never decreases with j."""
         x = (np.arange(n * factor) + 0.5) / factor - 0.5
-        return np.clip(np.floor(x).astype(np.int64), 0, n - 2)
+        return np.bincount(np.clip(np.floor(x).astype(np.int64), 0, n - 2), minlength=n - 1)
 
-    smooth = smooth_cell[cell_index(h)[:, None], cell_index(w)[None, :]]
-    return np.where(smooth, linear, nearest)
+    smooth = np.repeat(np.repeat(smooth_cell, cells_per_sub_pixel(h), axis=0), cells_per_sub_pixel(w), axis=1)
+    out = np.array(nearest, copy=True)
+    np.copyto(out, linear, where=smooth)
+    return out
 
 
 def _pixel_rays(intrinsics: CameraIntrinsics) -> np.ndarray:
@@ -698,10 +703,16 @@ def _track(
 
 
 def _despeckle(depth: np.ndarray, threshold_m: float) -> np.ndarray:
-    """Drop pixels farther than ``threshold_m`` from their 5x5 median (no-data pixels count as 0)."""
-    from scipy import ndimage
+    """Drop pixels farther than ``threshold_m`` from their 5x5 median (no-data pixels count as 0).
 
-    med = ndimage.median_filter(depth, size=5, mode="nearest")
+    The median is ``scipy.ndimage.median_filter(depth, size=5, mode="nearest")``'s, selected from each
+    pixel's 25 window values laid out in a row (a partition is exact, and three times faster here).
+    """
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    windows = sliding_window_view(np.pad(depth, 2, mode="edge"), (5, 5)).reshape(-1, 25)  # a copy
+    windows.partition(12, axis=1)
+    med = windows[:, 12].reshape(depth.shape)
     return np.where(np.abs(depth - med) > threshold_m, 0.0, depth).astype(depth.dtype)
 
 

@@ -22,6 +22,7 @@ from calib import transform_from_rt
 from calib._o3d import o3d
 
 from ._camera import CameraIntrinsics, pixel_rays
+from ._sensor import row_norms
 
 __all__ = ["RaycastWorld", "render_depth_o3d", "urdf_collision_shapes"]
 
@@ -98,18 +99,58 @@ class RaycastWorld:
         self.rc.add_triangles(o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(triangles.astype(np.uint32)))
         self._bodies.append(body)
 
-    def cast(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Cast rays (frame coordinates). Returns ``t`` (N,) in units of ``|direction|`` (inf on a miss),
-        the unit surface ``normal`` (N,3) and the pybullet ``body`` id (N,) (-1 on a miss)."""
+    #: Rays cast at once: blocks keep the ray and result buffers small (the same few megabytes are reused,
+    #: where a frame at once would touch hundreds of fresh ones); Embree answers each ray alone either way.
+    BLOCK_RAYS = 1 << 18
+
+    @staticmethod
+    def _rays(origins: np.ndarray, directions: np.ndarray):
         rays = np.empty((len(directions), 6), np.float32)
         rays[:, :3] = origins
         rays[:, 3:] = directions
-        ans = self.rc.cast_rays(o3d.core.Tensor(rays), nthreads=0)
-        t = ans["t_hit"].numpy().astype(float)
-        gid = ans["geometry_ids"].numpy().astype(np.int64)
-        hit = np.isfinite(t)
-        body = np.where(hit, self._lookup[np.where(hit, gid, len(self._bodies))], -1)
-        return t, ans["primitive_normals"].numpy().astype(float), body
+        return rays, o3d.core.Tensor.from_numpy(rays)  # no copy: ``rays`` must outlive the call
+
+    def cast(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Cast rays (frame coordinates). Returns ``t`` (N,) in units of ``|direction|`` (inf on a miss),
+        the unit surface ``normal`` (N,3) and the pybullet ``body`` id (N,) (-1 on a miss)."""
+        n = len(directions)
+        t = np.empty(n)
+        normals = np.empty((n, 3))
+        body = np.empty(n, self._lookup.dtype)
+        for s in range(0, n, self.BLOCK_RAYS):
+            e = min(s + self.BLOCK_RAYS, n)
+            rays, tensor = self._rays(origins[s:e], directions[s:e])
+            ans = self.rc.cast_rays(tensor, nthreads=0)
+            t[s:e] = ans["t_hit"].numpy()
+            normals[s:e] = ans["primitive_normals"].numpy()
+            # A miss has the invalid geometry id (2^32 - 1): the lookup's last entry, -1, stands for it.
+            body[s:e] = self._lookup[np.minimum(ans["geometry_ids"].numpy(), len(self._bodies))]
+        return t, normals, body
+
+    def blocked_before(self, origin: np.ndarray, directions: np.ndarray, margin_m: float) -> np.ndarray:
+        """(N,) bool: the ray from ``origin`` along ``directions[i]`` hits something more than ``margin_m`` before
+        its end ``origin + directions[i]``; exactly ``cast``'s ``isfinite(t) & ((1 - t) |d| > margin_m)``.
+
+        Most rays reach their end: an occlusion test (any hit, cheaper than the nearest hit) up to a little
+        beyond the margin of the longest ray clears them, and only the rays it does not clear are cast.
+        For the same ray, a hit the nearest-hit cast finds before that limit is one the occlusion test finds.
+        """
+        n = len(directions)
+        blocked = np.zeros(n, bool)
+        if n == 0:
+            return blocked
+        length = row_norms(directions)
+        slack = 0.1 * margin_m  # far above float32 rounding of t
+        t_far = max(1.0 - (margin_m - slack) / float(length.max()), 0.0)
+        for s in range(0, n, self.BLOCK_RAYS):
+            e = min(s + self.BLOCK_RAYS, n)
+            rays, tensor = self._rays(origin, directions[s:e])
+            maybe = np.flatnonzero(self.rc.test_occlusions(tensor, tnear=0.0, tfar=t_far, nthreads=0).numpy())
+            if len(maybe):
+                sub = np.ascontiguousarray(rays[maybe])
+                t = self.rc.cast_rays(o3d.core.Tensor.from_numpy(sub), nthreads=0)["t_hit"].numpy().astype(float)
+                blocked[s + maybe] = np.isfinite(t) & ((1.0 - t) * length[s + maybe] > margin_m)
+        return blocked
 
 
 def render_depth_o3d(scene, camera_from_world: np.ndarray, intrinsics: CameraIntrinsics, *, max_range_m: float) -> tuple[np.ndarray, np.ndarray]:

@@ -1,7 +1,8 @@
 """The pybullet world of the twin: a table, the arm and the three-cube target.
 
-World frame: the robot's ``base_link`` (on the table top, z up). The FANUC
-``base`` frame is 0.330 m above it. Everything in metres and radians.
+World frame: the robot's URDF root link, ``base_link`` (on the table top, z
+up). The LR Mate's FANUC ``base`` frame is 0.330 m above it; a UR's ``base``
+is ``base_link`` turned 180 deg about z. Everything in metres and radians.
 """
 
 from __future__ import annotations
@@ -113,7 +114,8 @@ class Scene:
             0, col, vis, basePosition=self.world_from_target[:3, 3].tolist(),
             baseOrientation=_quat_xyzw_from_matrix(self.world_from_target[:3, :3]), physicsClientId=cid,
         )
-        self.world_from_base = robot.fk(np.zeros(len(robot.joint_names)), "base", reference="base_link")
+        # The world is the URDF root (base_link for the LR Mate and the UR arms), on the table top.
+        self.world_from_base = robot.fk(np.zeros(len(robot.joint_names)), "base", reference=robot.root_frame)
 
     @property
     def table_top_z_m(self) -> float:

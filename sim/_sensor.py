@@ -47,6 +47,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from calib._geometry import matmul_rows
+
 __all__ = ["StructuredLightModel", "CaptureDraw", "SensedFrame", "sense_frame", "draw_capture"]
 
 
@@ -131,6 +133,17 @@ class CaptureDraw:
     planarity_m: float
 
 
+def row_norms(v: np.ndarray) -> np.ndarray:
+    """(N,) Euclidean norms of the rows of an (N,3) array: ``np.linalg.norm(v, axis=1)`` to the bit
+    (it sums the squares x, y, z in order), without its (N,3) temporary."""
+    out = np.multiply(v[:, 0], v[:, 0])
+    sq = np.multiply(v[:, 1], v[:, 1])
+    out += sq
+    np.multiply(v[:, 2], v[:, 2], out=sq)
+    out += sq
+    return np.sqrt(out, out=out)
+
+
 def _small_rotation(rotvec: np.ndarray) -> np.ndarray:
     angle = np.linalg.norm(rotvec)
     if angle < 1e-15:
@@ -164,11 +177,101 @@ class SensedFrame:
 
 
 def _legendre_field(coeffs: np.ndarray, intrinsics) -> np.ndarray:
+    """(H,W) sum of ``coeffs`` times the Legendre terms 1, x, y, x^2, xy, y^2 over the image (x, y in [-1, 1]).
+
+    Each pixel gets exactly the sum ``((((c0 + c1 x) + c2 y) + c3 P2(x)) + c4 xy) + c5 P2(y)``, the
+    terms of one variable computed once per column or row and broadcast.
+    """
     u = (np.arange(intrinsics.width_px) - intrinsics.cx_px) / (intrinsics.width_px / 2)
     v = (np.arange(intrinsics.height_px) - intrinsics.cy_px) / (intrinsics.height_px / 2)
-    x, y = np.meshgrid(u, v)
-    basis = [np.ones_like(x), x, y, 1.5 * x**2 - 0.5, x * y, 1.5 * y**2 - 0.5]
-    return sum(c * b for c, b in zip(coeffs, basis))
+    shape = (intrinsics.height_px, intrinsics.width_px)
+    terms = [
+        lambda: np.ones(intrinsics.width_px)[None, :],
+        lambda: u[None, :],
+        lambda: v[:, None],
+        lambda: (1.5 * u**2 - 0.5)[None, :],
+        lambda: np.multiply(u[None, :], v[:, None]),
+        lambda: (1.5 * v**2 - 0.5)[:, None],
+    ]
+    out = np.zeros(shape)
+    for c, term in zip(coeffs, terms):
+        t = term()
+        out += (t * c) if t.shape == shape else np.broadcast_to(c * t, shape)
+    return out
+
+
+# Exact numpy versions of the few image filters the model needs (scipy.ndimage's semantics, in place
+# and without its per-call overheads). For a maximum or minimum, scipy's default 'reflect' border only
+# repeats pixels already in the window, so the window is simply cut at the border.
+
+def _sliding(a: np.ndarray, half: int, op, axis: int) -> np.ndarray:
+    out = a.copy()
+    n = a.shape[axis]
+    for k in range(1, min(half, n - 1) + 1):
+        lo = [slice(None)] * a.ndim
+        hi = [slice(None)] * a.ndim
+        lo[axis], hi[axis] = slice(0, n - k), slice(k, n)
+        op(out[tuple(lo)], a[tuple(hi)], out=out[tuple(lo)])
+        op(out[tuple(hi)], a[tuple(lo)], out=out[tuple(hi)])
+    return out
+
+
+def _max_filter(a: np.ndarray, size: int) -> np.ndarray:
+    """``scipy.ndimage.maximum_filter(a, size)`` for an odd size."""
+    return _sliding(_sliding(a, size // 2, np.maximum, 0), size // 2, np.maximum, 1)
+
+
+def _min_filter(a: np.ndarray, size: int) -> np.ndarray:
+    """``scipy.ndimage.minimum_filter(a, size)`` for an odd size."""
+    return _sliding(_sliding(a, size // 2, np.minimum, 0), size // 2, np.minimum, 1)
+
+
+def _cross_neighbours(mask: np.ndarray, op) -> np.ndarray:
+    """``op`` (np.logical_and or np.logical_or) of each pixel with its four neighbours in the image (the
+    border counts as True for an erosion and as False for a dilation: it changes nothing)."""
+    out = mask.copy()
+    for axis in (0, 1):
+        n = mask.shape[axis]
+        lo = [slice(None)] * 2
+        hi = [slice(None)] * 2
+        lo[axis], hi[axis] = slice(0, n - 1), slice(1, n)
+        op(out[tuple(lo)], mask[tuple(hi)], out=out[tuple(lo)])
+        op(out[tuple(hi)], mask[tuple(lo)], out=out[tuple(hi)])
+    return out
+
+
+def _erode_cross(mask: np.ndarray) -> np.ndarray:
+    """``scipy.ndimage.binary_erosion(mask, iterations=1, border_value=1)`` (the default cross structure)."""
+    return _cross_neighbours(mask, np.logical_and)
+
+
+def _dilate_cross(mask: np.ndarray, iterations: int) -> np.ndarray:
+    """``scipy.ndimage.binary_dilation(mask, iterations=iterations)`` (cross structure, iterations >= 1)."""
+    for _ in range(iterations):
+        mask = _cross_neighbours(mask, np.logical_or)
+    return mask
+
+
+def _squared_distance_to(features: np.ndarray, radius: int) -> np.ndarray:
+    """(H,W) int: squared Euclidean distance (pixels) to the nearest True pixel of ``features`` where it is
+    at most ``radius`` (what ``scipy.ndimage.distance_transform_edt(~features) ** 2`` gives there), a larger
+    value elsewhere.
+
+    Separable, as exact squared distance transforms are: the minimum of dx^2 + dy^2 over the features in
+    the (2r+1)^2 box is the minimum over dy of dy^2 plus the row minimum of dx^2, and the box holds the
+    disk of radius r.
+    """
+    far = radius * radius + 1
+    feature = np.where(features, 0, far).astype(np.int32)
+    rows = feature.copy()
+    for k in range(1, min(radius, features.shape[1] - 1) + 1):
+        np.minimum(rows[:, :-k], feature[:, k:] + k * k, out=rows[:, :-k])
+        np.minimum(rows[:, k:], feature[:, :-k] + k * k, out=rows[:, k:])
+    out = rows.copy()
+    for k in range(1, min(radius, features.shape[0] - 1) + 1):
+        np.minimum(out[:-k], rows[k:] + k * k, out=out[:-k])
+        np.minimum(out[k:], rows[:-k] + k * k, out=out[k:])
+    return np.minimum(out, far, out=out)
 
 
 def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.random.Generator, draw: CaptureDraw | None = None) -> SensedFrame:
@@ -177,60 +280,86 @@ def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.rando
     Parameters
     ----------
     world : object with ``cast(origins, directions) -> (t, normals, body)`` in the nominal camera optical frame
+        (and, optionally, ``blocked_before(origin, directions, margin_m) -> (N,) bool``, which answers the
+        projector-shadow test ``isfinite(t) & ((1 - t) |d| > margin_m)`` without casting every ray)
     intrinsics : ``CameraIntrinsics``
     rng : per-frame random draws (pixel noise, lateral jitter, edge effects)
     draw : the capture's correlated errors (``draw_capture``); None for none
     """
-    from scipy import ndimage
-
     h, w = intrinsics.height_px, intrinsics.width_px
     f = intrinsics.fx_px
     b = model.baseline_m
-    u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
     pose = draw.pose_error if draw is not None else np.eye(4)
     # The apparent camera (pose error applied) looks into the nominal-frame world.
     nominal_from_apparent = np.linalg.inv(pose)
     origin = nominal_from_apparent[:3, 3]
+    nominal_from_apparent_t = nominal_from_apparent[:3, :3].T
 
-    def cast_pixels(uu: np.ndarray, vv: np.ndarray):
-        rays = np.stack([(uu - intrinsics.cx_px) / f, (vv - intrinsics.cy_px) / intrinsics.fy_px, np.ones_like(uu)], axis=-1).reshape(-1, 3)
-        dirs = rays @ nominal_from_apparent[:3, :3].T
+    def pixel_uv(pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Column and row (float) of flat pixel indices."""
+        row, column = np.divmod(pixels, w)
+        return column.astype(float), row.astype(float)
+
+    def cast_pixels(uu: np.ndarray | None, vv: np.ndarray | None):
+        """Cast the rays through (uu, vv), or through every pixel (row by row) if None."""
+        n = h * w if uu is None else len(uu)
+        dirs = np.empty((n, 3))
+        block = 1 << 15
+        for s in range(0, n, block):
+            e = min(s + block, n)
+            bu, bv = pixel_uv(np.arange(s, e)) if uu is None else (uu[s:e], vv[s:e])
+            rays = np.empty((e - s, 3))
+            np.divide(bu - intrinsics.cx_px, f, out=rays[:, 0])
+            np.divide(bv - intrinsics.cy_px, intrinsics.fy_px, out=rays[:, 1])
+            rays[:, 2] = 1.0
+            dirs[s:e] = matmul_rows(rays, nominal_from_apparent_t)
         return (dirs, *world.cast(np.broadcast_to(origin, dirs.shape), dirs))
 
-    dirs, t, normals, body = cast_pixels(u, v)
+    dirs, t, normals, body = cast_pixels(None, None)
     if model.lateral_sigma_px > 0:
         # Lateral noise is where a depth edge is seen (Nguyen et al. measure it as the scatter of edge
         # pixels): near a jump each pixel takes the depth along a ray jittered by lateral_sigma_px, so
         # silhouettes are ragged. Smooth surfaces are averaged by the matching window instead.
         z0 = np.where(np.isfinite(t), t, 0.0).reshape(h, w)
-        zmax = ndimage.maximum_filter(z0, size=3)
-        zmin = ndimage.minimum_filter(np.where(z0 > 0, z0, np.inf), size=3)
+        zmax = _max_filter(z0, 3)
+        zmin = _min_filter(np.where(z0 > 0, z0, np.inf), 3)
         jump = (z0 > 0) & ((zmax - np.where(np.isfinite(zmin), zmin, 0.0)) > model.edge_jump_m)
-        band = ndimage.binary_dilation(jump, iterations=int(np.ceil(3 * model.lateral_sigma_px))) if jump.any() else jump
+        band = _dilate_cross(jump, int(np.ceil(3 * model.lateral_sigma_px))) if jump.any() else jump
         idx = np.nonzero(band.reshape(-1))[0]
         if len(idx):
             du = rng.standard_normal(len(idx)) * model.lateral_sigma_px
             dv = rng.standard_normal(len(idx)) * model.lateral_sigma_px
-            d2, t2, n2, b2 = cast_pixels(u.reshape(-1)[idx] + du, v.reshape(-1)[idx] + dv)
+            bu, bv = pixel_uv(idx)
+            d2, t2, n2, b2 = cast_pixels(bu + du, bv + dv)
             dirs[idx], t[idx], normals[idx], body[idx] = d2, t2, n2, b2
     hit = np.isfinite(t)
     z = np.where(hit, t, 0.0)  # rays have unit z in the apparent frame: t is its depth
-    points = origin + dirs * np.where(hit, t, 0.0)[:, None]
+    # Incidence angle at the camera.
+    cos_inc = np.abs(np.einsum("ij,ij->i", normals, dirs)) / row_norms(dirs)
+    incidence = np.arccos(np.clip(cos_inc, 0.0, 1.0))
+    del cos_inc
 
     # 1. Projector shadows: the projector, b to the left, must see the point unobstructed and from the front.
+    to_point = np.multiply(dirs, z[:, None], out=dirs)  # the rays are not needed any more: reuse them
+    del dirs
+    to_point += origin  # the surface points
     projector = origin + nominal_from_apparent[:3, :3] @ np.array([-b, 0.0, 0.0])
-    to_point = points - projector
+    to_point -= projector
     shadow = np.zeros(len(t), bool)
-    idx = np.nonzero(hit)[0]
-    if len(idx):
-        ts, _, _ = world.cast(np.broadcast_to(projector, (len(idx), 3)), to_point[idx])
-        dist = np.linalg.norm(to_point[idx], axis=1)
-        blocked = np.isfinite(ts) & ((1.0 - ts) * dist > 2e-4)
-        back_lit = np.einsum("ij,ij->i", normals[idx], -to_point[idx]) <= 0
+    every = bool(hit.all())  # then the rows need no gathering
+    idx = slice(None) if every else np.nonzero(hit)[0]
+    if every or len(idx):
+        to_hit = to_point if every else to_point[idx]
+        if hasattr(world, "blocked_before"):
+            blocked = world.blocked_before(projector, to_hit, 2e-4)
+        else:
+            ts, _, _ = world.cast(np.broadcast_to(projector, to_hit.shape), to_hit)
+            blocked = np.isfinite(ts) & ((1.0 - ts) * row_norms(to_hit) > 2e-4)
+            del ts
+        np.negative(to_hit, out=to_hit)
+        back_lit = np.einsum("ij,ij->i", normals if every else normals[idx], to_hit) <= 0
         shadow[idx] = blocked | back_lit
-    # Incidence angle at the camera.
-    cos_inc = np.abs(np.einsum("ij,ij->i", normals, dirs)) / np.linalg.norm(dirs, axis=1)
-    incidence = np.arccos(np.clip(cos_inc, 0.0, 1.0))
+    del to_point, normals
 
     z_img = z.reshape(h, w)
     valid = hit.reshape(h, w) & (z_img > 0)
@@ -240,11 +369,13 @@ def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.rando
     inc_deg = np.degrees(incidence).reshape(h, w)
     ramp = np.clip((inc_deg - model.grazing_soft_deg) / max(model.grazing_dropout_deg - model.grazing_soft_deg, 1e-9), 0.0, 1.0)
     grazing = valid & ((inc_deg >= model.grazing_dropout_deg) | (rng.random((h, w)) < ramp))
+    del ramp, inc_deg
 
     # 2-3, 5. Disparity with noise and the distortion field, then quantisation.
     sigma_z = model.sigma_z_m(ideal, incidence.reshape(h, w))
     disparity = np.where(valid, f * b / np.where(valid, ideal, 1.0), 0.0)
     noise_px = rng.standard_normal((h, w)) * sigma_z * f * b / np.where(valid, ideal, 1.0) ** 2
+    del sigma_z
     field_px = 0.0
     if draw is not None and np.any(draw.distortion_px):
         coeffs = draw.distortion_px
@@ -252,9 +383,11 @@ def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.rando
             coeffs = coeffs + rng.standard_normal(len(coeffs)) * model.frame_distortion_sigma_px
         field_px = _legendre_field(coeffs, intrinsics)
     d = disparity + noise_px + field_px
+    del disparity, noise_px, field_px
     if model.disparity_step_px > 0:
         d = np.round(d / model.disparity_step_px) * model.disparity_step_px
     measured = np.where(valid & (d > 0), f * b / np.where(d > 0, d, 1.0), 0.0)
+    del d
 
     # 4a. Depth edges: lost or flying pixels within the matching window.
     edge_lost = np.zeros((h, w), bool)
@@ -264,20 +397,24 @@ def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.rando
         # dropouts are a failure of the pattern, not an edge, so they do not spread.
         lit = valid & ~shadow.reshape(h, w)
         filled = np.where(lit, ideal, np.max(ideal) + 1.0)
-        zmax = ndimage.maximum_filter(np.where(lit, ideal, 0.0), size=3)
-        zmin = ndimage.minimum_filter(filled, size=3)
-        jump = lit & (((zmax - zmin) > model.edge_jump_m) | ~ndimage.binary_erosion(lit, iterations=1, border_value=1))
+        zmax = _max_filter(np.where(lit, ideal, 0.0), 3)
+        zmin = _min_filter(filled, 3)
+        jump = lit & (((zmax - zmin) > model.edge_jump_m) | ~_erode_cross(lit))
+        del zmax, zmin
         if jump.any():
-            dist = ndimage.distance_transform_edt(~jump)
-            near = valid & (dist <= model.edge_window_px)
-            weight = np.exp(-dist / max(model.edge_window_px / 2.0, 0.5))
+            # Only distances within the window matter: exact squared distances up to it, as integers.
+            d2 = _squared_distance_to(jump, model.edge_window_px)
+            near = valid & (d2 <= model.edge_window_px**2)
+            # weight = exp(-dist / scale), per possible distance (dist^2 is an integer)
+            weight_of = np.exp(-np.sqrt(np.arange(model.edge_window_px**2 + 2, dtype=float)) / max(model.edge_window_px / 2.0, 0.5))
+            weight = weight_of[d2]
             r = rng.random((h, w))
             edge_lost = near & (r < model.edge_drop_prob * weight)
             flying = near & ~edge_lost & (r < (model.edge_drop_prob + model.edge_flying_prob) * weight)
             if flying.any():
                 k = 2 * model.edge_window_px + 1
-                wmax = ndimage.maximum_filter(np.where(valid, ideal, 0.0), size=k)
-                wmin = ndimage.minimum_filter(filled, size=k)
+                wmax = _max_filter(np.where(valid, ideal, 0.0), k)
+                wmin = _min_filter(filled, k)
                 mix = rng.random((h, w))
                 measured = np.where(flying, wmin + mix * (wmax - wmin), measured)
 
@@ -286,7 +423,10 @@ def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.rando
         xn = (np.arange(w) - intrinsics.cx_px) / (w / 2)
         yn = (np.arange(h) - intrinsics.cy_px) / (h / 2)
         r2 = (xn[None, :] ** 2 + yn[:, None] ** 2) / 2.0
-        measured = np.where(measured > 0, measured * draw.scale + draw.planarity_m * r2, 0.0)
+        scaled = measured * draw.scale
+        scaled += draw.planarity_m * r2
+        measured = np.where(measured > 0, scaled, 0.0)
+        del scaled
 
     lost = ~valid | shadow.reshape(h, w) | grazing | edge_lost
     measured = np.where(lost, 0.0, measured)

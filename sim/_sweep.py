@@ -332,3 +332,14 @@ def _plot(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
 
 def elapsed(t0: float) -> str:
     return f"{time.perf_counter() - t0:.1f} s"
+
+
+def bench_throughput(workers: int, *, trials: int = 4, seed: int = 0) -> float:
+    """Sweep throughput in trials per minute: ``trials`` Zivid trials (default cell) with ``workers`` workers, pool start included."""
+    import tempfile
+
+    spec = SweepSpec(levels={"touch_sigma_mm": [0.05]}, trials=trials, seed=seed)
+    with tempfile.TemporaryDirectory(prefix="cubecal-bench-sweep-") as tmp:
+        t0 = time.perf_counter()
+        run_sweep(spec, Path(tmp), workers=workers, progress=False)
+        return trials / (time.perf_counter() - t0) * 60.0

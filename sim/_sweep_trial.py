@@ -57,7 +57,9 @@ def run_trial(spec: dict) -> dict:
                 raise ValueError("a camera view needs both distance_mm and elevation_deg")
             kwargs["camera_view"] = (cell["distance_mm"] * 1e-3, cell["elevation_deg"])
         if cell.get("target_x_mm") is not None or cell.get("target_y_mm") is not None or cell.get("target_yaw_deg") is not None:
-            default = TargetPlacement()
+            from ._views import robot_defaults
+
+            default = robot_defaults(cell["robot"]).placement
             kwargs["placement"] = TargetPlacement(
                 center_xy_m=(default.center_xy_m[0] if cell.get("target_x_mm") is None else cell["target_x_mm"] * 1e-3,
                              default.center_xy_m[1] if cell.get("target_y_mm") is None else cell["target_y_mm"] * 1e-3),

@@ -26,6 +26,7 @@ from ._sensor import StructuredLightModel
 from ._scene import Scene, TargetPlacement
 from ._robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM, RobotErrorModel, robot_streams
 from ._touch import TouchResult, teach_program
+from ._views import capture_joints_for_twin, placement_for_twin
 
 __all__ = ["TwinConfig", "TwinResult", "run_twin", "sensor_model", "work_volume_base", "mapping_errors", "DEFAULT_CAPTURE_JOINTS_DEG",
            "DEFAULT_REPEATABILITY_SIGMA_MM", "DEFAULT_TOUCH_SIGMA_MM"]
@@ -40,16 +41,28 @@ WORK_VOLUME_HEIGHT_M = 0.3
 
 @dataclass(frozen=True)
 class TwinConfig:
-    """Everything that defines one twin run. Lengths in the unit their name states."""
+    """Everything that defines one twin run. Lengths in the unit their name states.
+
+    ``capture_joints_deg`` and ``placement`` left at None become the robot's defaults (``sim._views.robot_defaults``).
+    With ``camera_view`` = (distance_m, elevation_deg), the capture joints come from ``capture_joints_for_view`` and,
+    without a placement, the target is placed for the view (``placement_for_view``). Defaults filled in here are
+    recognised again, so that ``dataclasses.replace(config, robot=...)`` or ``camera_view=...`` re-derives them.
+    """
+
+    def __post_init__(self) -> None:
+        from ._views import resolve_twin_defaults
+
+        resolve_twin_defaults(self)
 
     camera: str = "zivid-one-plus-m"
     seed: int = 0
     noise: bool = True
     correlated_errors: bool = True
     robot_errors: RobotErrorModel = RobotErrorModel()
-    capture_joints_deg: tuple[float, ...] = DEFAULT_CAPTURE_JOINTS_DEG
-    placement: TargetPlacement = TargetPlacement()
-    robot: str = "lrmate200id"
+    capture_joints_deg: tuple[float, ...] | None = None  # URDF joint angles; None: the robot's default
+    placement: TargetPlacement | None = None  # None: the robot's default, or placed for camera_view
+    robot: str = "lrmate200id"  # sim._views / robots.available_robots(): the LR Mate or a zoo arm
+    camera_view: tuple[float, float] | None = None  # (distance_m, elevation_deg) of the camera from the target's centre
     target_path: str | None = None
     fusion: bool | None = None  # None: as the camera profile says (Kinect: KinectFusion scan)
     scan: ScanOptions = ScanOptions()
@@ -99,7 +112,7 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
     robot = load_robot(config.robot)
     target = calib.load_target(config.target_path)
     profile = get_profile(config.camera)
-    scene = Scene(robot, target, config.placement)
+    scene = Scene(robot, target, config.placement if config.placement is not None else placement_for_twin(config, robot, target))
     try:
         step("touching the 15 vertices")
         errors_model = config.robot_errors if config.noise else config.robot_errors.off()
@@ -109,7 +122,7 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
 
         step(f"capturing with {profile.name}")
         t1 = time.perf_counter()
-        q_capture = np.radians(config.capture_joints_deg)
+        q_capture = np.radians(config.capture_joints_deg) if config.camera_view is None else capture_joints_for_twin(config, robot, scene)
         model = sensor_model(profile, noise=config.noise, correlated_errors=config.correlated_errors, noise_scale=config.noise_scale)
         # Fusion drift is an error source too: a noise-free run captures a single (perfect) frame.
         fusion = config.fusion if config.noise else False

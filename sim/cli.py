@@ -50,12 +50,13 @@ def _run_demo(args: argparse.Namespace) -> int:
             raise CalibrationError(f"{out} holds {', '.join(existing)} not written by a cubecal demo; pass --force to replace them")
         print(f"[cubecal] replacing the previous demo's files in {out}", file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
-    config = TwinConfig(camera=args.camera, seed=args.seed, noise=not args.no_noise, robot_errors=_robot_errors_from_args(args))
+    config = TwinConfig(camera=args.camera, seed=args.seed, noise=not args.no_noise, robot_errors=_robot_errors_from_args(args), robot=args.robot)
     t0 = time.perf_counter()
     result = run_twin(config, out_dir=out, record=True, progress=_progress)
     wall = time.perf_counter() - t0
     e = result.errors
-    print(f"cubecal demo: camera {config.camera}, seed {config.seed}, noise {'on' if config.noise else 'off'}, {len(result.capture.cloud_camera)} cloud points")
+    print(f"cubecal demo: {'' if config.robot == 'lrmate200id' else f'robot {config.robot}, '}camera {config.camera}, seed {config.seed}, "
+          f"noise {'on' if config.noise else 'off'}, {len(result.capture.cloud_camera)} cloud points")
     print(f"  {'error against ground truth':<38} {'value':>12}")
     print(f"  {'rotation of base_from_camera (deg)':<38} {e['rotation_error_deg']:>12.6f}")
     print(f"  {'camera origin position (mm)':<38} {e['translation_error_mm']:>12.6f}")
@@ -146,6 +147,32 @@ def _run_capture(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_robots(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from robots import available_robots, load_robot
+
+    from ._views import robot_defaults
+
+    print(f"{'robot':<12} {'DOF':>3} {'reach (m)':>9} {'capture (m)':>11} {'elev (deg)':>10} {'target (x, y) m':>16}  source URDF")
+    for name in available_robots():
+        robot = load_robot(name)
+        try:
+            d = robot_defaults(name)
+        except ValueError as exc:  # a zoo arm whose default cell the search cannot find
+            print(f"{name:<12} {len(robot.joint_names):>3} {robot.reach_m:>9.3f} {'-':>11} {'-':>10} {'-':>16}  {robot.source_urdf_path} ({exc})")
+            continue
+        x, y = d.placement.center_xy_m
+        print(f"{name:<12} {len(robot.joint_names):>3} {robot.reach_m:>9.3f} {d.view.distance_m:>11.3f} {d.view.elevation_deg:>10.1f} "
+              f"{f'({x:.3f}, {y:.3f})':>16}  {robot.source_urdf_path}")
+        if args.verbose:
+            print(f"    {robot.description}; camera on {robot.camera_link}; default capture joints (URDF, deg) "
+                  f"{np.round(d.capture_joints_deg, 2).tolist()}, target yaw {d.placement.yaw_deg:.2f} deg; {d.derivation}")
+    print("reach: largest distance from the shoulder (second joint) to tool0; capture: the default view's distance and "
+          "elevation of the camera from the target's centre")
+    return 0
+
+
 def _run_bench(args: argparse.Namespace) -> int:
     from ._bench import run_bench
 
@@ -194,6 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
     demo.add_argument("--out", default="cubecal-demo", help="output folder (default ./cubecal-demo)")
     demo.add_argument("--no-noise", action="store_true", help="turn off every error source: sensor noise, touch error and robot error")
+    demo.add_argument("--robot", default="lrmate200id", help="the arm: lrmate200id (default) or a zoo arm; 'cubecal robots' lists them")
     _add_robot_error_options(demo)
     demo.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the recording")
     demo.add_argument("--force", action="store_true", help="replace files in --out that a demo did not write")
@@ -217,9 +245,14 @@ def build_parser() -> argparse.ArgumentParser:
     from ._sweep_cli import add_sweep_command
 
     add_sweep_command(sub)
+    rob = sub.add_parser("robots", help="list the robots the twin can use, with their default capture view",
+                         description="The LR Mate 200iD and the zoo's arms (example-robot-data kinematics, generated primitive geometry). "
+                                     "A zoo arm's default cell is searched once and cached (sim/_views.py).")
+    rob.add_argument("--verbose", "-v", action="store_true", help="also the capture joints, the target's yaw and how the defaults were found")
+    rob.set_defaults(func=_run_robots)
     bench = sub.add_parser("bench", help="benchmarks: print one JSON line per figure", description="Sensor-model frame rates, fusion time per frame, vertex location time. Figures are printed, never asserted.")
     bench.add_argument("--repeats", type=int, default=3)
-    bench.add_argument("--only", help="comma list of groups: sensor, render, fusion, calibrate")
+    bench.add_argument("--only", help="comma list of groups: sensor, render, fusion, calibrate, trial, sweep")
     bench.set_defaults(func=_run_bench)
     ex = sub.add_parser("make-examples", help="write the real-format example set (assets/examples) from the twin",
                         description="A Zivid cell's files as a user would have them: points.txt (mm), cloud_mm.ply (float32, mm), depth.png + depth.json, and truth.json.")

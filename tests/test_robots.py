@@ -118,12 +118,12 @@ def test_public_api_is_exported() -> None:
 
 
 def test_available_robots() -> None:
-    assert available_robots() == ("lrmate200id",)
+    assert available_robots() == ("lrmate200id", "ur10", "ur3", "ur5")
 
 
 def test_unknown_robot_lists_available_names() -> None:
-    with pytest.raises(ValueError, match=r"unknown robot 'ur5'; available robots: lrmate200id"):
-        load_robot("ur5")
+    with pytest.raises(ValueError, match=r"unknown robot 'kr6'; available robots: lrmate200id, ur10, ur3, ur5"):
+        load_robot("kr6")
 
 
 def test_urdf_is_found_beside_the_package(robot: Robot) -> None:
