@@ -115,9 +115,9 @@ def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
                 rows.append(_emit(f"locate_vertices_{short}_s", time.perf_counter() - t0, "s", points=len(cap.cloud_camera)))
     _twin_figures(rows, repeats=repeats, only=only)
     if not only or "sweep" in only:
-        # Sweep throughput: the same 4 Zivid trials with 1 and with 2 worker processes (pool start-up included).
+        # Sweep throughput: the same 12 Zivid trials with 1 and with 2 worker processes (pool start-up included).
         from ._sweep import bench_throughput
 
         for workers in (1, 2):
-            rows.append(_emit(f"sweep_trials_per_min_{workers}w", bench_throughput(workers, trials=4), "trials/min", trials=4, workers=workers))
+            rows.append(_emit(f"sweep_trials_per_min_{workers}w", bench_throughput(workers, trials=12), "trials/min", trials=12, workers=workers))
     return rows

@@ -44,6 +44,7 @@ FACTORS: dict[str, tuple[type, object]] = {
     "target_x_mm": (float, None),
     "target_y_mm": (float, None),
     "target_yaw_deg": (float, None),
+    "detect_voxel_mm": (float, None),
 }
 METRICS = ("work_volume_rms_mm", "rotation_error_deg", "translation_error_mm", "error_at_working_point_mm", "residual_rms_mm", "predicted_sigma_mm")
 

@@ -12,6 +12,7 @@ _FLAGS = {  # CLI flag -> factor
     "camera": "camera", "robot": "robot", "distance_mm": "distance_mm", "elevation_deg": "elevation_deg", "noise_scale": "noise_scale",
     "touch_sigma_mm": "touch_sigma_mm", "repeatability_sigma_mm": "repeatability_sigma_mm", "tcp_error_mm": "tcp_error_mm",
     "vertices": "vertices", "target_x_mm": "target_x_mm", "target_y_mm": "target_y_mm", "target_yaw_deg": "target_yaw_deg",
+    "detect_voxel_mm": "detect_voxel_mm",
 }
 
 
@@ -69,6 +70,7 @@ def add_sweep_command(sub: "argparse._SubParsersAction") -> None:
     p.add_argument("--target-x-mm", help="target placements, world x of its footprint centre")
     p.add_argument("--target-y-mm", help="target placements, world y")
     p.add_argument("--target-yaw-deg", help="target yaws about the vertical")
+    p.add_argument("--detect-voxel-mm", help="the calibrator's detection voxels (its refits always use every point; default the target's diagonal / 160)")
     p.add_argument("--trials", type=int, help="seeded trials per cell (default 5)")
     p.add_argument("--workers", type=int, help="worker processes (default 1: in this process)")
     p.add_argument("--executor", choices=("process", "dask"), default="process", help="process pool (default) or an existing Dask cluster")

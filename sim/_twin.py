@@ -68,6 +68,7 @@ class TwinConfig:
     scan: ScanOptions = ScanOptions()
     noise_scale: float = 1.0  # multiplies every sensor error sigma (random and correlated)
     vertex_ids: tuple[int, ...] | None = None  # the vertices handed to the calibrator (None: all, in touch order)
+    detection_voxel_mm: float | None = None  # the calibrator's detection voxel (None: its default, the target's diagonal / 160)
 
 
 @dataclass(frozen=True, eq=False)
@@ -156,7 +157,9 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
         ids = None if config.vertex_ids is None else tuple(int(i) for i in config.vertex_ids)
         if ids is not None:
             touched = touched[np.array(ids) - 1]
-        cal = calib.calibrate(touched, cloud, target=target, rng=np.random.default_rng(config.seed), options=calib.SolveOptions(capture_prior=prior, vertex_ids=ids))
+        detection = calib.PlaneDetectionOptions() if config.detection_voxel_mm is None else calib.PlaneDetectionOptions(voxel_m=config.detection_voxel_mm * 1e-3)
+        cal = calib.calibrate(touched, cloud, target=target, rng=np.random.default_rng(config.seed), detection=detection,
+                              options=calib.SolveOptions(capture_prior=prior, vertex_ids=ids))
         timings["calibrate_s"] = time.perf_counter() - t2
 
         # Only now: compare with the truth.
