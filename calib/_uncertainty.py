@@ -26,7 +26,7 @@ fitted frame by ``k c``). Its covariance adds to the residuals' one.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -190,15 +190,10 @@ def estimate_uncertainty(base_from_camera: np.ndarray, vertices_camera: np.ndarr
     d = float(np.mean(vertices_camera[:, 2])) if working_distance_m is None else float(working_distance_m)
     work = base_from_camera[:3, :3] @ np.array([0.0, 0.0, d]) + base_from_camera[:3, 3]
 
-    r = base_from_camera[:3, :3]
-    centroid_camera = vertices_camera.mean(axis=0)
-
-    def cov_at(y: np.ndarray, p_camera: np.ndarray) -> np.ndarray:
-        s = _skew(y - c)
-        return s @ cov_w @ s.T + cov_s + r @ prior.covariance_camera_m2(p_camera, centroid_camera) @ r.T
-
     residual_only = _skew(work - c) @ cov_w @ _skew(work - c).T + cov_s
-    return Uncertainty(sigma_m=float(np.sqrt(sigma2)), dof=dof, centroid_base=c, cov_rotation_rad2=cov_w, cov_centroid_m2=cov_s,
-                       cov_camera_origin_m2=cov_at(base_from_camera[:3, 3], np.zeros(3)), working_point_base=work, working_distance_m=d,
-                       cov_working_point_m2=cov_at(work, np.array([0.0, 0.0, d])), prior=prior, cov_working_point_residuals_m2=residual_only,
-                       base_from_camera=np.array(base_from_camera, float), centroid_camera=centroid_camera)
+    u = Uncertainty(sigma_m=float(np.sqrt(sigma2)), dof=dof, centroid_base=c, cov_rotation_rad2=cov_w, cov_centroid_m2=cov_s,
+                    cov_camera_origin_m2=np.zeros((3, 3)), working_point_base=work, working_distance_m=d, cov_working_point_m2=np.zeros((3, 3)),
+                    prior=prior, cov_working_point_residuals_m2=residual_only, base_from_camera=np.array(base_from_camera, float),
+                    centroid_camera=vertices_camera.mean(axis=0))
+    # One formula for every point (``point_covariance_m2``): the camera origin and the working point are two of them.
+    return replace(u, cov_camera_origin_m2=u.point_covariance_m2(base_from_camera[:3, 3]), cov_working_point_m2=u.point_covariance_m2(work))

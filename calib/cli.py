@@ -380,7 +380,7 @@ def _run_transform(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------- argument parsers
 
 
-def _add_common(p: argparse.ArgumentParser, *, solve: bool) -> None:
+def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--points", required=True, help="touched vertices in the robot base frame: 'x y z' or 'id x y z' per line, spaces or commas (mm unless '# units: m')")
     p.add_argument("--cloud", required=True, help="point cloud in the camera optical frame: PLY, PCD, XYZ/PTS/CSV text, NPY, or a 16-bit depth PNG with --intrinsics")
     p.add_argument("--intrinsics", help="intrinsics JSON of a depth PNG (fx, fy, cx, cy, width, height, depth_scale); default: the PNG's name with .json")
@@ -411,7 +411,7 @@ def add_calibrate_command(sub: "argparse._SubParsersAction") -> None:
         "correspondence from geometry, bad touches by leave-one-out residuals, and the rigid transform by SVD. Writes base_from_camera "
         "(4x4, translation in mm). Exit 0 ok, 1 poor (written, with a warning), 2 fail or bad input (nothing written).",
     )
-    _add_common(p, solve=True)
+    _add_common(p)
     p.add_argument("--out", required=True, help="matrix file to write (base_from_camera, translation in mm)")
     p.add_argument("--format", help="also write: comma list of json (ROS tf2 / static_transform_publisher), yaml (easy_handeye), urdf (<origin> snippet), beside --out")
     p.add_argument("--parent-frame", default="base", help="parent frame name in the json/yaml/urdf files (default base)")
@@ -428,7 +428,7 @@ def add_calibrator_commands(sub: "argparse._SubParsersAction") -> None:
                        description="Locate the target's vertices in the cloud, map them to the base frame with --matrix, and report the distance to each "
                        "touched vertex, without recalibrating. Exit 0 ok, 1 poor, 2 fail or bad input.")
     p.add_argument("--matrix", required=True, help="matrix file base_from_camera (translation in mm)")
-    _add_common(p, solve=False)
+    _add_common(p)
     p.set_defaults(func=_run_verify)
     t = sub.add_parser("transform", help="apply a calibration to points or a cloud (camera -> base, or --inverse)",
                        description="Map a points file (.txt/.csv, its unit kept) or a cloud (PLY/PCD keep colours and normals; XYZ, NPY, depth PNG) "

@@ -331,9 +331,6 @@ def _plot(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
         plt.close(fig)
 
 
-def elapsed(t0: float) -> str:
-    return f"{time.perf_counter() - t0:.1f} s"
-
 
 def bench_throughput(workers: int, *, trials: int = 4, seed: int = 0) -> float:
     """Sweep throughput in trials per minute: ``trials`` Zivid trials (default cell) with ``workers`` workers, pool start included."""
