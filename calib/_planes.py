@@ -13,10 +13,20 @@ Pipeline (all in the camera optical frame, x right, y down, z forward, metres):
 4. Keep the cluster (DBSCAN) whose size matches the target's.
 5. Sequential RANSAC with the paper's adaptive iteration count N = log(1 - p) / log(1 - u^3),
    within groups of points whose normals agree, with a connectivity check on each plane.
-   The RANSAC is vectorised numpy (batches of hypotheses scored at once) drawing from the
-   caller's Generator: Open3D's ``segment_plane`` has the same adaptive count, but it is
-   multi-threaded and gave different planes for the same seed here, which breaks the
-   project's same-seed-same-numbers rule.
+   The hypotheses are scored in batches of 64 drawn from the caller's Generator, by one of two
+   backends (``PlaneDetectionOptions.ransac``):
+
+   - ``"numpy"`` (the default): a batch's distances are one BLAS product per block of points.
+   - ``"open3d"``: each batch is one call of Open3D's ``segment_plane`` (C++, OpenMP), seeded
+     from the Generator, with ``probability=1`` so that it scores the whole batch.
+
+   Open3D's own adaptive stop cannot be used: its OpenMP threads race to lower the iteration
+   count, so which hypotheses get scored depends on thread timing; with a fixed seed, repeated
+   runs on a Zivid capture with two threads gave different planes. The batched form is
+   reproducible whatever the thread count, and the backends' vertices differ only as two seeds
+   of one backend do (``tests/test_planes_backends.py``, which prints both differences).
+   ``cubecal bench --only calibrate`` times the calibration with each backend; the numpy one
+   is the default because BLAS scores a batch faster than Open3D's loop over the points.
 6. After labelling, refit each face by total least squares on the full-resolution points
    of its planes (``refit_planes``), with a robust (MAD) band, leaving out the points near
    another face's plane (edges, judged on the point's projection so that the cut does
@@ -25,6 +35,7 @@ Pipeline (all in the camera optical frame, x right, y down, z forward, metres):
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +45,12 @@ from ._geometry import fit_plane, matmul_rows
 from ._o3d import o3d
 
 __all__ = ["DetectedPlane", "PlaneDetectionOptions", "detect_planes", "ransac_plane", "refit_planes", "estimate_noise_sigma", "voxel_downsample"]
+
+
+#: The RANSAC backends (module docstring, step 5).
+RANSAC_BACKENDS = ("numpy", "open3d")
+#: Open3D's random generator is global to the process: a seed and the call that draws from it go together.
+_OPEN3D_RANDOM_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -59,6 +76,11 @@ class PlaneDetectionOptions:
     normal_group_deg: float = 20.0
     table_clearance_m: float = 3e-3  # points less than this above the table are the table (warped or fused tables)
     cluster_rank: int = 0  # which of the target-sized clusters, largest first
+    ransac: str = "numpy"  # the RANSAC backend, "numpy" or "open3d" (module docstring, step 5)
+
+    def __post_init__(self) -> None:
+        if self.ransac not in RANSAC_BACKENDS:
+            raise ValueError(f"PlaneDetectionOptions.ransac must be one of {', '.join(RANSAC_BACKENDS)}; got {self.ransac!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -480,8 +502,36 @@ def _count_within(pc: np.ndarray, normals: np.ndarray, offsets: np.ndarray, thre
     return counts
 
 
+def _score_batch_numpy(pc: np.ndarray, threshold_m: float, rng: np.random.Generator, k: int) -> tuple[int, np.ndarray, float, None]:
+    """The best of ``k`` hypotheses from 3 points drawn from ``rng``: (inlier count, normal, offset, None)."""
+    idx = rng.integers(0, len(pc), size=(k, 3))
+    a, b, c = pc[idx[:, 0]], pc[idx[:, 1]], pc[idx[:, 2]]
+    n = np.cross(b - a, c - a)
+    norm = np.linalg.norm(n, axis=1)
+    ok = norm > 1e-12
+    n[ok] /= norm[ok, None]
+    d = np.einsum("ij,ij->i", n, a)
+    counts = np.where(ok, _count_within(pc, n, d, threshold_m), -1)
+    j = int(np.argmax(counts))
+    return int(counts[j]), n[j], float(d[j]), None
+
+
+def _score_batch_open3d(cloud, threshold_m: float, rng: np.random.Generator, k: int) -> tuple[int, np.ndarray, float, np.ndarray]:
+    """The same with Open3D's ``segment_plane``: ``k`` hypotheses, seeded from ``rng``, all scored (``probability=1``).
+
+    Open3D returns the best hypothesis' inliers and the least-squares plane through them: (count, normal, offset, inliers).
+    """
+    seed = int(rng.integers(0, 2**31 - 1))
+    with _OPEN3D_RANDOM_LOCK:
+        o3d.utility.random.seed(seed)
+        model, inliers = cloud.segment_plane(threshold_m, 3, k, probability=1.0)
+    model = np.asarray(model, float)
+    return len(inliers), model[:3], float(-model[3]), np.asarray(inliers, np.intp)
+
+
 def ransac_plane(
-    points: np.ndarray, threshold_m: float, *, rng: np.random.Generator, probability: float = 0.99999, max_iterations: int = 20000, batch: int = 64
+    points: np.ndarray, threshold_m: float, *, rng: np.random.Generator, probability: float = 0.99999, max_iterations: int = 20000, batch: int = 64,
+    backend: str = "numpy",
 ) -> tuple[np.ndarray, float, np.ndarray, int]:
     """RANSAC plane with the adaptive iteration count N = log(1 - p) / log(1 - u^3).
 
@@ -490,6 +540,7 @@ def ransac_plane(
     points : (M, 3) float array, metres
     threshold_m : inlier distance
     probability : p, the chance that at least one sample of 3 is all inliers
+    backend : "numpy" or "open3d" (module docstring, step 5)
 
     Returns
     -------
@@ -502,24 +553,22 @@ def ransac_plane(
     needed, done = max_iterations, 0
     centre = points.mean(axis=0)
     pc = points - centre  # better conditioned distances
+    if backend == "open3d":
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pc))
+        score = lambda k: _score_batch_open3d(cloud, threshold_m, rng, k)  # noqa: E731
+    else:
+        score = lambda k: _score_batch_numpy(pc, threshold_m, rng, k)  # noqa: E731
     while done < min(needed, max_iterations):
         k = min(batch, max_iterations - done)
-        idx = rng.integers(0, m, size=(k, 3))
-        a, b, c = pc[idx[:, 0]], pc[idx[:, 1]], pc[idx[:, 2]]
-        n = np.cross(b - a, c - a)
-        norm = np.linalg.norm(n, axis=1)
-        ok = norm > 1e-12
-        n[ok] /= norm[ok, None]
-        d = np.einsum("ij,ij->i", n, a)
-        counts = np.where(ok, _count_within(pc, n, d, threshold_m), -1)
-        j = int(np.argmax(counts))
-        if counts[j] > best_count:
-            best_count, best = int(counts[j]), (n[j], d[j])
+        count, n, d, inl = score(k)
+        if count > best_count:
+            best_count, best = count, (n, d, inl)
             u = best_count / m
             needed = max_iterations if u <= 0 else (1 if u >= 1 else int(np.ceil(np.log(1 - probability) / np.log(1 - u**3))))
         done += k
-    n, d = best
-    inliers = np.nonzero(np.abs(matmul_rows(pc, n) - d) < threshold_m)[0]
+    n, d, inliers = best
+    if inliers is None:
+        inliers = np.nonzero(np.abs(matmul_rows(pc, n) - d) < threshold_m)[0]
     return n, float(d + n @ centre), inliers, done
 
 
@@ -555,7 +604,7 @@ def _find_background(pts: np.ndarray, *, target_size_m: float, rng: np.random.Ge
 
     keep = np.arange(len(ds))
     if options.remove_table and len(ds) > 100:
-        n, d, inl, _ = ransac_plane(ds, max(thr, 0.75 * spacing), rng=rng, probability=options.probability, max_iterations=options.max_iterations)
+        n, d, inl, _ = ransac_plane(ds, max(thr, 0.75 * spacing), rng=rng, probability=options.probability, max_iterations=options.max_iterations, backend=options.ransac)
         n, d = _orient_to_camera(n, d)
         # A table is wider, in its own plane, than any face of the piece can be: the piece's faces are at
         # most as wide (in their narrow direction) as half its diagonal. Measured in the plane, this holds
@@ -614,7 +663,7 @@ def _planes_of_cluster(bg: _Background, *, target_size_m: float, rng: np.random.
     for group in _normal_groups(normals, cos_tol=np.cos(np.radians(options.normal_group_deg)), min_size=options.min_inliers, rng=rng):
         pool = cluster[group]
         while len(pool) >= options.min_inliers and len(found) < options.max_planes:
-            _, _, inl, _ = ransac_plane(ds[pool], thr, rng=rng, probability=options.probability, max_iterations=options.max_iterations)
+            _, _, inl, _ = ransac_plane(ds[pool], thr, rng=rng, probability=options.probability, max_iterations=options.max_iterations, backend=options.ransac)
             if len(inl) < options.min_inliers:
                 break
             part = inl[_connected_largest(ds[pool[inl]], eps)]

@@ -19,6 +19,7 @@ from ._correspondence import ASSIGN_TOL_M, assign_vertices, check_vertex_ids, pa
 from ._errors import CalibrationError, InputError, PlaneDetectionError
 from ._geometry import apply_transform, invert_transform
 from ._io import detect_cloud_units, load_cloud, load_points_table, write_json, write_matrix
+from ._planes import RANSAC_BACKENDS, PlaneDetectionOptions
 from ._target import Target, load_target
 from ._uncertainty import CapturePrior
 
@@ -151,7 +152,7 @@ def _read_inputs(args: argparse.Namespace):
 def _locate(cloud: np.ndarray, args: argparse.Namespace, target: Target, cloud_info: dict) -> dict:
     note = f"; note: {cloud_info['cloud_units_note']}" if cloud_info.get("cloud_units_note") else ""
     try:
-        return locate_vertices(cloud, target=target, rng=np.random.default_rng(args.seed))
+        return locate_vertices(cloud, target=target, rng=np.random.default_rng(args.seed), detection=PlaneDetectionOptions(ransac=args.ransac))
     except PlaneDetectionError as exc:
         raise PlaneDetectionError(f"cloud {args.cloud}: {str(exc).rsplit(' (found', 1)[0]}{note}", found=exc.found, needed=exc.needed) from None
     except CalibrationError as exc:
@@ -232,7 +233,7 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     target, table, options, touched, declared, cloud, cloud_info = _read_inputs(args)
     located = _locate(cloud, args, target, cloud_info)
     cal = calibrate_located(touched, located, target=target, options=replace(options, vertex_ids=tuple(int(i) for i in declared)))
-    report = report_dict(cal, thresholds) | {"points_file": str(args.points), "cloud_file": str(args.cloud), "seed": args.seed, "target": target.source,
+    report = report_dict(cal, thresholds) | {"points_file": str(args.points), "cloud_file": str(args.cloud), "seed": args.seed, "ransac": args.ransac, "target": target.source,
                                              "points_units": table.units, **cloud_info}
     _print_calibration(report, cloud_info)
     for e in cal.excluded:
@@ -388,6 +389,8 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--roi", help="keep only the cloud inside x0,x1,y0,y1,z0,z1 (camera optical frame, metres); optional")
     p.add_argument("--vertex-ids", help="which vertex each row is, when fewer than all were touched: a comma list like 1,2,5 or ranges 1-9 (default: rows are vertices 1..15 in touch order)")
     p.add_argument("--seed", type=int, default=0, help="seed of the RANSAC sampling (default 0)")
+    p.add_argument("--ransac", choices=RANSAC_BACKENDS, default="numpy",
+                   help="RANSAC backend: numpy (default, the faster here) or open3d (Open3D's segment_plane); both reproducible from --seed")
     p.add_argument("--target", help="target description JSON (default: assets/targets/three_cubes.json)")
     p.add_argument("--report", help="JSON report to write")
     p.add_argument("--min-vertices", type=int, default=9, help="fewest vertices the result may rest on (default 9, the paper's recommendation)")

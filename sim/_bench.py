@@ -27,7 +27,7 @@ def _twin_figures(rows: list[dict], *, repeats: int, only: set[str] | None) -> N
     ``trial_<camera>_s``: wall time of ``run_twin(TwinConfig(camera=..., seed=0))`` (touch, capture,
     calibrate, compare), median of ``repeats`` trials. ``calibrate_zivid_full_s`` / ``calibrate_kinect_s``:
     ``calib.calibrate`` on the trial's cloud, already in memory (full resolution for the Zivid), to the
-    matrix, median of ``repeats`` runs.
+    matrix, median of ``repeats`` runs; ``..._open3d_ransac_s`` the same with Open3D's RANSAC backend.
     """
     import calib
 
@@ -55,7 +55,15 @@ def _twin_figures(rows: list[dict], *, repeats: int, only: set[str] | None) -> N
                 t0 = time.perf_counter()
                 calib.calibrate(touched, cloud, target=target, rng=np.random.default_rng(0))
                 times.append(time.perf_counter() - t0)
-            rows.append(_emit(figure, _median_s(times), "s", points=len(cloud), repeats=len(times)))
+            rows.append(_emit(figure, _median_s(times), "s", points=len(cloud), repeats=len(times), ransac="numpy"))
+            # The same with Open3D's segment_plane as the RANSAC backend (calib._planes, step 5).
+            detection = calib.PlaneDetectionOptions(ransac="open3d")
+            times = []
+            for _ in range(max(1, repeats)):
+                t0 = time.perf_counter()
+                calib.calibrate(touched, cloud, target=target, rng=np.random.default_rng(0), detection=detection)
+                times.append(time.perf_counter() - t0)
+            rows.append(_emit(f"{figure[:-2]}_open3d_ransac_s", _median_s(times), "s", points=len(cloud), repeats=len(times), ransac="open3d"))
 
 
 def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
@@ -115,9 +123,21 @@ def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
                 rows.append(_emit(f"locate_vertices_{short}_s", time.perf_counter() - t0, "s", points=len(cap.cloud_camera)))
     _twin_figures(rows, repeats=repeats, only=only)
     if not only or "sweep" in only:
-        # Sweep throughput: the same 12 Zivid trials with 1 and with 2 worker processes (pool start-up included).
+        # Sweep throughput: 12 Zivid trials in this process (what --workers 1 does); then 16 with a pool of 1 and
+        # of 2 worker processes, each pinned to a core (pool start-up included), run twice in turn (1, 2, 1, 2) and
+        # the better run of each kept, since other load on a shared machine only ever slows a run down.
+        # The scaling is 2w / 1w; the median wall time of one trial inside its worker shows what sharing costs.
         from ._sweep import bench_throughput
 
+        per_min, wall = bench_throughput(1, trials=12, in_process=True)
+        rows.append(_emit("sweep_trials_per_min_in_process", per_min, "trials/min", trials=12, workers=1, trial_wall_s=round(wall, 3)))
+        best: dict[int, tuple[float, float]] = {}
+        for workers in (1, 2, 1, 2):
+            per_min, wall = bench_throughput(workers, trials=16)
+            if workers not in best or per_min > best[workers][0]:
+                best[workers] = (per_min, wall)
         for workers in (1, 2):
-            rows.append(_emit(f"sweep_trials_per_min_{workers}w", bench_throughput(workers, trials=12), "trials/min", trials=12, workers=workers))
+            rows.append(_emit(f"sweep_trials_per_min_{workers}w", best[workers][0], "trials/min", trials=16, workers=workers, runs=2,
+                              trial_wall_s=round(best[workers][1], 3)))
+        rows.append(_emit("sweep_scaling_2w", best[2][0] / best[1][0], "x", workers=2))
     return rows

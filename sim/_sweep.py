@@ -6,8 +6,8 @@
 - **Resumable.** Each finished trial is appended to ``DIR/trials.jsonl`` at once; a sweep run again with the
   same arguments skips the trials it already has. ``DIR/sweep.json`` records the arguments, and a
   different sweep in the same folder is refused.
-- **Executors.** ``workers=1`` runs in this process; more use a process pool (spawned workers, one native
-  thread each); ``executor="dask"`` sends the same trial function to an existing Dask cluster. The rows do
+- **Executors.** ``workers=1`` runs in this process; more use a process pool (spawned workers, each
+  pinned to a core of its own with one native thread, ``init_worker``); ``executor="dask"`` sends the same trial function to an existing Dask cluster. The rows do
   not depend on the executor or the worker count, except ``wall_s``.
 - **Output.** ``DIR/trials.parquet`` (``trials.csv`` with ``csv=True``), one row per trial; ``summary.json``
   and ``summary.md`` per cell (medians, 10-90 % bands, refusals, and the share of trials whose true error at
@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._sweep_trial import limit_threads, run_trial, trial_key
+from ._sweep_trial import init_worker, run_trial, trial_key
 
 __all__ = ["SweepSpec", "FACTORS", "build_trials", "run_sweep", "summarise", "load_config"]
 
@@ -151,8 +151,8 @@ def _read_done(path: Path) -> dict[str, dict]:
     return done
 
 
-def _executor_map(specs: list[dict], *, workers: int, executor: str, scheduler: str | None):
-    """Yield rows as trials finish, with the chosen executor."""
+def _executor_map(specs: list[dict], *, workers: int, executor: str, scheduler: str | None, pool_of_one: bool = False):
+    """Yield rows as trials finish, with the chosen executor (``pool_of_one``: one worker in a pool, not in this process)."""
     if executor == "dask":
         from dask.distributed import Client, as_completed
 
@@ -161,22 +161,26 @@ def _executor_map(specs: list[dict], *, workers: int, executor: str, scheduler: 
             for fut in as_completed(futures):
                 yield client.gather(fut)
         return
-    if workers <= 1:
+    if workers <= 1 and not pool_of_one:
         for s in specs:
             yield run_trial(s)
         return
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed as cf_completed
 
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=limit_threads, initargs=(1,)) as pool:
+    context = mp.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=context, initializer=init_worker, initargs=(context.Value("i", 0),)) as pool:
         futures = [pool.submit(run_trial, s) for s in specs]
         for fut in cf_completed(futures):
             yield fut.result()
 
 
 def run_sweep(spec: SweepSpec, out: Path, *, workers: int = 1, executor: str = "process", scheduler: str | None = None, csv: bool = False,
-              progress: bool = True, force: bool = False) -> list[dict]:
-    """Run (or resume) a sweep into ``out``; returns every row in cell-then-trial order."""
+              progress: bool = True, force: bool = False, pool_of_one: bool = False) -> list[dict]:
+    """Run (or resume) a sweep into ``out``; returns every row in cell-then-trial order.
+
+    ``pool_of_one`` runs ``workers=1`` in a pool worker like those of ``workers=N`` (for the benchmark).
+    """
     out.mkdir(parents=True, exist_ok=True)
     meta_path, rows_path = out / "sweep.json", out / "trials.jsonl"
     meta = {"spec": spec.as_dict(), "format": 1}
@@ -198,7 +202,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int = 1, executor: str = "
 
     bar = tqdm(total=len(specs), initial=len(specs) - len(todo), unit="trial", disable=not progress, file=sys.stderr, smoothing=0.1)
     with open(rows_path, "a") as fh:
-        for row in _executor_map(todo, workers=workers, executor=executor, scheduler=scheduler):
+        for row in _executor_map(todo, workers=workers, executor=executor, scheduler=scheduler, pool_of_one=pool_of_one):
             key = trial_key({k: row[k] for k in FACTORS}, row["trial"])
             row["_key"] = key
             fh.write(json.dumps(row) + "\n")
@@ -332,12 +336,19 @@ def _plot(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
 
 
 
-def bench_throughput(workers: int, *, trials: int = 4, seed: int = 0) -> float:
-    """Sweep throughput in trials per minute: ``trials`` Zivid trials (default cell) with ``workers`` workers, pool start included."""
+def bench_throughput(workers: int, *, trials: int = 4, seed: int = 0, in_process: bool = False) -> tuple[float, float]:
+    """Sweep throughput: ``trials`` Zivid trials (default cell) with ``workers`` pool workers (pool start
+    included), or in this process with ``in_process`` (what ``--workers 1`` does).
+
+    Returns
+    -------
+    trials per minute, and the median wall time of one trial inside its worker (seconds)
+    """
     import tempfile
 
     spec = SweepSpec(levels={"touch_sigma_mm": [0.05]}, trials=trials, seed=seed)
     with tempfile.TemporaryDirectory(prefix="cubecal-bench-sweep-") as tmp:
         t0 = time.perf_counter()
-        run_sweep(spec, Path(tmp), workers=workers, progress=False)
-        return trials / (time.perf_counter() - t0) * 60.0
+        rows = run_sweep(spec, Path(tmp), workers=1 if in_process else workers, progress=False, pool_of_one=not in_process)
+        per_min = trials / (time.perf_counter() - t0) * 60.0
+    return per_min, float(np.median([r["wall_s"] for r in rows]))

@@ -36,15 +36,16 @@ def test_the_example_set_is_complete_and_small() -> None:
     assert sum(sizes.values()) < 8_000_000, sizes
 
 
-@pytest.mark.parametrize("cloud", ["cloud_mm.ply", "depth.png"])
-def test_calibrate_on_the_examples_recovers_their_truth(tmp_path: Path, capfd, cloud: str) -> None:
+@pytest.mark.parametrize(("cloud", "ransac"), [("cloud_mm.ply", "numpy"), ("depth.png", "numpy"), ("cloud_mm.ply", "open3d")])
+def test_calibrate_on_the_examples_recovers_their_truth(tmp_path: Path, capfd, cloud: str, ransac: str) -> None:
     out, report = tmp_path / "base_from_camera.txt", tmp_path / "report.json"
     code = main(["calibrate", "--points", str(EXAMPLES / "points.txt"), "--cloud", str(EXAMPLES / cloud), "--out", str(out), "--report", str(report),
-                 "--format", "json,yaml,urdf", *_prior_args()])
+                 "--format", "json,yaml,urdf", "--ransac", ransac, *_prior_args()])
     stdout, err = capfd.readouterr()
     assert code == 0, err
     rep = json.loads(report.read_text())
     assert rep["cloud_units"] == ("mm" if cloud.endswith(".ply") else "m")
+    assert rep["ransac"] == ransac
     estimate, truth = calib.read_matrix(out), _truth()
     u = rep["uncertainty"]
     work = [[0.0, 0.0, u["working_distance_mm"] * 1e-3]]
