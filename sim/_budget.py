@@ -41,13 +41,12 @@ from pathlib import Path
 import numpy as np
 
 import calib
-from robots import load_robot
 
 from ._camera import get_profile
 from ._capture import ScanOptions, capture
 from ._fusion import FusionError
 from ._robot_errors import ROBOT_SOURCES, RobotErrorModel, absolute_error_rms_mm, make_arm, robot_streams, touch_with_errors
-from ._scene import Scene, TargetPlacement
+from ._scene import Scene
 from ._studies import _plt, _progress_bar, _write_csv
 
 __all__ = ["BUDGET_ROBOT_ERRORS", "error_budget", "budget_sources", "plot_budget"]
@@ -83,6 +82,7 @@ def error_budget(
     out_dir: str | Path | None = None,
     robot_errors: RobotErrorModel = BUDGET_ROBOT_ERRORS,
     scan: ScanOptions = ScanOptions(),
+    robot: str = "lrmate200id",
     show_progress: bool = True,
 ) -> dict:
     """Run the error budget for one camera; returns per-trial rows and the budget.
@@ -90,8 +90,9 @@ def error_budget(
     Writes ``error_budget.csv`` (source, trial, rotation_deg, translation_mm, mapped_rms_mm,
     mapped_max_mm) and ``error_budget.png`` into ``out_dir`` when given.
     """
-    from ._twin import DEFAULT_CAPTURE_JOINTS_DEG, work_volume_base
+    from ._twin import work_volume_base
     from ._touch import touch_vertices
+    from ._views import check_view_range, default_cell
 
     if trials < 1:
         raise ValueError(f"--trials must be at least 1, got {trials}")
@@ -99,8 +100,8 @@ def error_budget(
     fused = profile.fusion
     sources = budget_sources(fused)
     target = calib.load_target()
-    robot = load_robot("lrmate200id")
-    q_capture = np.radians(DEFAULT_CAPTURE_JOINTS_DEG)
+    robot_name = robot
+    robot, placement, q_capture = default_cell(robot_name)
     rows: list[tuple] = []
     n_captures = 1 + trials * 3
     bar = _progress_bar(n_captures, f"{camera} error budget") if show_progress else None
@@ -109,7 +110,8 @@ def error_budget(
         if bar is not None:
             bar.update(1)
 
-    with Scene(robot, target, TargetPlacement()) as scene:
+    with Scene(robot, target, placement) as scene:
+        check_view_range(scene, q_capture, camera)
         scene.set_joints(robot.ready_rad)
         program = touch_vertices(scene, q_start_rad=np.asarray(robot.ready_rad))
         corners = program.true_touch_base
@@ -168,7 +170,7 @@ def error_budget(
     if len(failed) == trials:
         raise calib.CalibrationError(f"every trial of the {camera} error budget failed; the first: {failed[0]['error']}")
     budget = summarise(rows, sources)
-    budget.update({"camera": camera, "trials": trials - len(failed), "failed_trials": failed, "seed": seed,
+    budget.update({"camera": camera, "robot": robot_name, "trials": trials - len(failed), "failed_trials": failed, "seed": seed,
                    "absolute_accuracy_tcp_rms_mm": float(np.mean(abs_rms)) if abs_rms else None,
                    "magnitudes": {"touch_sigma_mm": robot_errors.touch_sigma_mm, "repeatability_sigma_mm": robot_errors.repeatability_sigma_mm,
                                   "link_sigma_mm": robot_errors.link_sigma_mm, "joint_zero_sigma_deg": robot_errors.joint_zero_sigma_deg,

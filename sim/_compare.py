@@ -70,14 +70,15 @@ def markdown_table(camera_summaries: dict, calibration_summaries: dict, robot_su
 
 
 def compare_cameras(*, seed: int = 0, captures: int = 7, repetitions: int = 10, out_dir: str | Path | None = None,
-                    scan: ScanOptions = ScanOptions(), show_progress: bool = True, progress=None) -> dict:
+                    scan: ScanOptions = ScanOptions(), robot_name: str = "lrmate200id", show_progress: bool = True, progress=None) -> dict:
     camera_results, calibration_results = {}, {}
     out = Path(out_dir) if out_dir is not None else None
-    robot = robot_repeatability(repetitions=repetitions, seed=seed, out_dir=out, show_progress=show_progress)
+    robot = robot_repeatability(repetitions=repetitions, seed=seed, out_dir=out, robot=robot_name, show_progress=show_progress)
     for camera in CAMERAS:
         sub = out / camera if out is not None else None
-        camera_results[camera] = camera_repeatability(camera, captures=captures, seed=seed, out_dir=sub, scan=scan, show_progress=show_progress)
-        calibration_results[camera] = calibration_error(camera, seed=seed, out_dir=sub, scan=scan, progress=progress)
+        camera_results[camera] = camera_repeatability(camera, captures=captures, seed=seed, out_dir=sub, scan=scan, robot=robot_name,
+                                                      show_progress=show_progress)
+        calibration_results[camera] = calibration_error(camera, seed=seed, out_dir=sub, scan=scan, robot=robot_name, progress=progress)
     touched = [calibration_results[c]["touched_base"] for c in CAMERAS]
     same_touches = bool(np.array_equal(touched[0], touched[1]))
     cs = {c: camera_results[c]["summary"] for c in CAMERAS}
@@ -101,7 +102,7 @@ def plot_comparison(camera_results: dict, calibration_results: dict, robot: dict
     plt = _plt()
     fig, (a, b) = plt.subplots(1, 2, figsize=(14, 4.8), dpi=120)
     data = [robot["distances_mm"]] + [camera_results[c]["distances_mm"] for c in CAMERAS]
-    labels = ["robot (LR Mate)"] + list(CAMERAS)
+    labels = [f"robot ({robot['summary'].get('robot', 'lrmate200id')})"] + list(CAMERAS)
     bins = np.geomspace(max(min(np.min(d[d > 0]) for d in data), 1e-4), max(np.max(d) for d in data) * 1.1, 60)
     for d, label, color in zip(data, labels, ("#4a9a5b", "#3a78b5", "#d9822b")):
         a.hist(d, bins=bins, weights=np.full(len(d), 1.0 / len(d)), alpha=0.6, color=color, label=f"{label}: median {np.median(d):.4f} mm")

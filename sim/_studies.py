@@ -24,11 +24,10 @@ from pathlib import Path
 import numpy as np
 
 import calib
-from robots import load_robot
 
 from ._camera import get_profile
 from ._capture import ScanOptions, capture
-from ._scene import Scene, TargetPlacement
+from ._scene import Scene
 
 __all__ = ["PAPER_REPEATABILITY_BANDS_MM", "camera_repeatability", "max_chi_share", "plot_repeatability", "robot_repeatability",
            "calibration_error", "pairwise_distance_rows"]
@@ -52,6 +51,7 @@ def camera_repeatability(
     out_dir: str | Path | None = None,
     scan: ScanOptions = ScanOptions(),
     capture_joints_deg=None,
+    robot: str = "lrmate200id",
     show_progress: bool = True,
 ) -> dict:
     """Run the camera-repeatability study; returns the distances and their summary.
@@ -59,18 +59,21 @@ def camera_repeatability(
     Writes ``camera_repeatability.csv`` (vertex, capture_a, capture_b, distance_mm)
     and ``camera_repeatability.png`` into ``out_dir`` when given.
     """
-    from ._twin import DEFAULT_CAPTURE_JOINTS_DEG
+    from ._views import check_view_range, default_cell
 
     if captures < 2:
         raise ValueError(f"--captures must be at least 2, got {captures}")
     profile = get_profile(camera)
     target = calib.load_target()
-    robot = load_robot("lrmate200id")
-    q = np.radians(capture_joints_deg or DEFAULT_CAPTURE_JOINTS_DEG)
+    arm, placement, q = default_cell(robot)
+    if capture_joints_deg is not None:
+        q = np.radians(capture_joints_deg)
     streams = np.random.SeedSequence(seed).spawn(captures)
     vertices = []
-    bar = _progress_bar(captures, f"{camera} captures") if show_progress else None
-    with Scene(robot, target, TargetPlacement()) as scene:
+    with Scene(arm, target, placement) as scene:
+        if capture_joints_deg is None:
+            check_view_range(scene, q, camera)
+        bar = _progress_bar(captures, f"{camera} captures") if show_progress else None
         for k in range(captures):
             cap = capture(scene, profile, q, rng=np.random.default_rng(streams[k]), scan=scan)
             loc = calib.locate_vertices(cap.cloud_camera, target=target, rng=np.random.default_rng([seed, k]))
@@ -85,6 +88,7 @@ def camera_repeatability(
     lo, hi = PAPER_REPEATABILITY_BANDS_MM.get(camera, (np.nan, np.nan))
     summary = {
         "camera": camera,
+        "robot": robot,
         "captures": captures,
         "distances": len(rows),
         "median_mm": float(np.nanmedian(dist)),
@@ -185,7 +189,7 @@ FANUC_REPEATABILITY_SPEC_MM = 0.02
 
 
 def robot_repeatability(*, repetitions: int = 10, seed: int = 0, out_dir: str | Path | None = None, robot_errors=None,
-                        show_progress: bool = True) -> dict:
+                        robot: str = "lrmate200id", show_progress: bool = True) -> dict:
     """The paper's figure 9: 15 points taught once, the program replayed ``repetitions`` times.
 
     For each point, the distance between the physical tip positions of every pair of
@@ -200,9 +204,11 @@ def robot_repeatability(*, repetitions: int = 10, seed: int = 0, out_dir: str | 
         raise ValueError(f"--repetitions must be at least 2, got {repetitions}")
     model = robot_errors or RobotErrorModel()
     teach_ss, replay_ss = np.random.SeedSequence(seed).spawn(2)
+    from ._views import default_cell
+
     target = calib.load_target()
-    robot = load_robot("lrmate200id")
-    with Scene(robot, target, TargetPlacement()) as scene:
+    robot_arm, placement, _ = default_cell(robot)
+    with Scene(robot_arm, target, placement) as scene:
         _, arm, touches = teach_program(scene, model, robot_streams(teach_ss))
     bar = _progress_bar(repetitions, "replays", unit="replay") if show_progress else None
     tips = replay_taught_points(arm, touches.joints_rad, repetitions, model, np.random.default_rng(replay_ss))  # (R, V, 3) metres
@@ -212,6 +218,7 @@ def robot_repeatability(*, repetitions: int = 10, seed: int = 0, out_dir: str | 
     rows = pairwise_distance_rows(tips, target.vertex_ids)
     dist = np.array([r[3] for r in rows])
     summary = {
+        "robot": robot,
         "repetitions": repetitions,
         "distances": len(rows),
         "mean_mm": float(dist.mean()),
@@ -263,7 +270,7 @@ def plot_robot_repeatability(rows: list[tuple], summary: dict, path: str | Path)
 
 
 def calibration_error(camera: str, *, seed: int = 0, out_dir: str | Path | None = None, robot_errors=None, scan: ScanOptions = ScanOptions(),
-                      progress=None) -> dict:
+                      robot: str = "lrmate200id", progress=None) -> dict:
     """The paper's figure 8: the full method with manual touches, then each touched point against the
     camera-estimated point mapped to base. Also the ground-truth error of the transform.
 
@@ -273,7 +280,7 @@ def calibration_error(camera: str, *, seed: int = 0, out_dir: str | Path | None 
     from ._robot_errors import RobotErrorModel
     from ._twin import TwinConfig, run_twin
 
-    result = run_twin(TwinConfig(camera=camera, seed=seed, robot_errors=robot_errors or RobotErrorModel(), scan=scan), progress=progress)
+    result = run_twin(TwinConfig(camera=camera, seed=seed, robot_errors=robot_errors or RobotErrorModel(), scan=scan, robot=robot), progress=progress)
     cal = result.calibration
     res_mm = cal.residuals_m * 1e3
     norms = np.linalg.norm(res_mm, axis=1)
@@ -281,6 +288,7 @@ def calibration_error(camera: str, *, seed: int = 0, out_dir: str | Path | None 
     e = result.errors
     summary = {
         "camera": camera,
+        "robot": robot,
         "seed": seed,
         "points": len(rows),
         "mean_mm": float(norms.mean()),

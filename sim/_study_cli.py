@@ -96,34 +96,35 @@ def run_study(args: argparse.Namespace) -> int:
     out = _check_out(Path(args.out))
     t0 = time.perf_counter()
     if args.study == "camera-repeatability":
-        res = camera_repeatability(args.camera, captures=args.captures, seed=args.seed, out_dir=out, scan=_scan(args))
+        res = camera_repeatability(args.camera, captures=args.captures, seed=args.seed, out_dir=out, scan=_scan(args), robot=args.robot)
         print_camera(res["summary"], out)
     elif args.study == "robot-repeatability":
         model = RobotErrorModel(repeatability_sigma_mm=args.repeatability_sigma_mm)
-        res = robot_repeatability(repetitions=args.repetitions, seed=args.seed, out_dir=out, robot_errors=model)
+        res = robot_repeatability(repetitions=args.repetitions, seed=args.seed, out_dir=out, robot_errors=model, robot=args.robot)
         print_robot(res["summary"], out)
     elif args.study == "calibration-error":
         model = RobotErrorModel(touch_sigma_mm=args.touch_sigma_mm, repeatability_sigma_mm=args.repeatability_sigma_mm,
                                 absolute_accuracy=args.absolute_accuracy, tcp_error_mm=args.tcp_error_mm)
-        res = calibration_error(args.camera, seed=args.seed, out_dir=out, robot_errors=model, scan=_scan(args), progress=_say)
+        res = calibration_error(args.camera, seed=args.seed, out_dir=out, robot_errors=model, scan=_scan(args), robot=args.robot, progress=_say)
         print_calibration(res["summary"], out)
     elif args.study == "compare-cameras":
-        res = compare_cameras(seed=args.seed, captures=args.captures, out_dir=out, scan=_scan(args), progress=_say)
+        res = compare_cameras(seed=args.seed, captures=args.captures, out_dir=out, scan=_scan(args), robot_name=args.robot, progress=_say)
         print_compare(res, out)
     elif args.study == "error-budget":
         model = RobotErrorModel(touch_sigma_mm=args.touch_sigma_mm, repeatability_sigma_mm=args.repeatability_sigma_mm, absolute_accuracy=True,
                                 link_sigma_mm=args.link_sigma_mm, joint_zero_sigma_deg=args.joint_zero_sigma_deg, tcp_error_mm=args.tcp_error_mm)
-        res = error_budget(args.camera, trials=args.trials, seed=args.seed, out_dir=out, robot_errors=model, scan=_scan(args))
+        res = error_budget(args.camera, trials=args.trials, seed=args.seed, out_dir=out, robot_errors=model, scan=_scan(args), robot=args.robot)
         print_budget(res["budget"], out)
     elif args.study == "all":
         counts = ALL_QUICK if args.quick else ALL_DEFAULTS
         from ._capture import ScanOptions
 
         scan = ScanOptions(frames=counts["frames"])
-        res = compare_cameras(seed=args.seed, captures=counts["captures"], repetitions=counts["repetitions"], out_dir=out, scan=scan, progress=_say)
+        res = compare_cameras(seed=args.seed, captures=counts["captures"], repetitions=counts["repetitions"], out_dir=out, scan=scan,
+                              robot_name=args.robot, progress=_say)
         print_compare(res, out)
         for camera in ("zivid-one-plus-m", "kinect360"):
-            b = error_budget(camera, trials=counts["budget_trials"], seed=args.seed, out_dir=out / camera, scan=scan)
+            b = error_budget(camera, trials=counts["budget_trials"], seed=args.seed, out_dir=out / camera, scan=scan, robot=args.robot)
             print_budget(b["budget"], out / camera)
         print(f"cubecal study all ({'quick' if args.quick else 'default'} counts: {counts}) took {time.perf_counter() - t0:.0f} s")
         return 0
@@ -141,11 +142,15 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
                            description="Each study writes its raw data (CSV) and a figure into --out and prints its headline figures.")
     ssub = study.add_subparsers(dest="study", required=True)
 
+    def add_robot(p) -> None:
+        p.add_argument("--robot", default="lrmate200id", help="the arm: lrmate200id (default, the paper's) or a zoo arm ('cubecal robots'), at its default cell")
+
     def common(p, *, camera: bool = False, scan: bool = True, default_out: str = "cubecal-study"):
         if camera:
             p.add_argument("--camera", choices=cameras, required=True)
         p.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
         p.add_argument("--out", default=default_out, help=f"output folder (default ./{default_out})")
+        add_robot(p)
         if scan:
             p.add_argument("--frames", type=int, default=24, help="frames per KinectFusion scan (Kinect; default 24)")
             p.add_argument("--voxel-mm", type=float, default=2.0, help="TSDF voxel size of the KinectFusion scans (default 2 mm)")
@@ -190,4 +195,5 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
     every.add_argument("--seed", type=int, default=0)
     every.add_argument("--out", default="cubecal-study")
     every.add_argument("--quick", action="store_true", help=f"reduced counts for CI: {ALL_QUICK}")
+    add_robot(every)
     every.set_defaults(func=run_study)

@@ -26,7 +26,7 @@ from ._sensor import StructuredLightModel
 from ._scene import Scene, TargetPlacement
 from ._robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM, RobotErrorModel, robot_streams
 from ._touch import TouchResult, teach_program
-from ._views import capture_joints_for_twin, placement_for_twin
+from ._views import capture_joints_for_twin, check_default_view, placement_for_twin
 
 __all__ = ["TwinConfig", "TwinResult", "run_twin", "sensor_model", "work_volume_base", "mapping_errors", "DEFAULT_CAPTURE_JOINTS_DEG",
            "DEFAULT_REPEATABILITY_SIGMA_MM", "DEFAULT_TOUCH_SIGMA_MM"]
@@ -107,6 +107,8 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
     """
     timings: dict[str, float] = {}
     staging: Path | None = None
+    created: Path | None = None  # the output folder, if this run made it (removed again if the run fails)
+    done = False
     t0 = time.perf_counter()
     step = progress or (lambda msg: None)
     touch_ss, sensor_ss = np.random.SeedSequence(config.seed).spawn(2)
@@ -115,6 +117,7 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
     profile = get_profile(config.camera)
     scene = Scene(robot, target, config.placement if config.placement is not None else placement_for_twin(config, robot, target))
     try:
+        check_default_view(config, scene)
         step("touching the 15 vertices")
         errors_model = config.robot_errors if config.noise else config.robot_errors.off()
         program, _, touches = teach_program(scene, errors_model, robot_streams(touch_ss))
@@ -140,6 +143,7 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
         # What a real cell hands to the calibrator: two files.
         out = Path(out_dir) if out_dir is not None else None
         if out is not None:
+            created = out if not out.exists() else None
             out.mkdir(parents=True, exist_ok=True)
             staging = Path(tempfile.mkdtemp(prefix=".cubecal-partial-", dir=out))
             points_path, cloud_path = staging / "points.txt", staging / "cloud.ply"
@@ -189,11 +193,17 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
                 record_twin(staging / "recording.rrd", scene=scene, result=result)
             for f in sorted(staging.iterdir()):
                 os.replace(f, out / f.name)
+        done = True
         return result
     finally:
         scene.close()
         if staging is not None:
             shutil.rmtree(staging, ignore_errors=True)
+        if created is not None and not done:
+            try:
+                created.rmdir()  # only if still empty
+            except OSError:
+                pass
 
 
 def work_volume_base(scene: Scene, *, n_xy: int = 5, n_z: int = 4) -> np.ndarray:

@@ -85,6 +85,9 @@ __all__ = [
     "capture_problems",
     "self_collisions",
     "target_centre_world",
+    "check_default_view",
+    "check_view_range",
+    "default_cell",
 ]
 
 #: Every link must stay this far from the table, the target and the background at a capture pose (metres).
@@ -754,6 +757,42 @@ def resolve_twin_defaults(config) -> None:
             raise ValueError(f"capture_joints_deg must hold 6 URDF joint angles in degrees; got {joints!r}")
     object.__setattr__(config, "capture_joints_deg", joints)
     object.__setattr__(config, "placement", placement)
+
+
+def check_view_range(scene: Scene, q_rad: np.ndarray, camera: str) -> None:
+    """Refuse a capture pose from which ``camera`` sees the target (some mesh corner) outside its working range.
+
+    Raises
+    ------
+    ValueError
+        Naming the robot, the target's depths at the pose and the camera's range.
+    """
+    seen = target_visibility(scene, q_rad, camera=camera)
+    if not seen["in_range"]:
+        profile = get_profile(camera)
+        raise ValueError(
+            f"robot {scene.robot.name!r}: its capture pose sees the target at {seen['depth_min_m']:.3f}-{seen['depth_max_m']:.3f} m, "
+            f"outside the {profile.name} working range {profile.min_range_m:.2f}-{profile.max_range_m:.2f} m "
+            f"(less a {RANGE_MARGIN_M * 1e3:.0f} mm margin at each end); give a camera view the arm can reach in that range, if any")
+
+
+def check_default_view(config, scene: Scene) -> None:
+    """Refuse a ``TwinConfig`` that uses its robot's default capture pose with a camera that cannot see the target from it.
+
+    The default cell is searched for the Zivid (``SEARCH_CAMERA``); the LR Mate's, the UR5's and the UR10's also lie
+    within the Kinect's 0.8-4.0 m, the UR3's (0.75 m) does not, and no view the search tries passes for the UR3 at the
+    Kinect's range: the arm cannot hold its forearm camera that far from a piece it can still touch.
+    User-given capture joints are not checked: the calibrator judges what the camera saw.
+    """
+    if config.camera_view is not None or tuple(config.capture_joints_deg) != tuple(robot_defaults(config.robot).capture_joints_deg):
+        return
+    check_view_range(scene, np.radians(config.capture_joints_deg), config.camera)
+
+
+def default_cell(robot_name: str) -> tuple[Robot, TargetPlacement, np.ndarray]:
+    """The robot, its default target placement and its default capture joints (radians), for the studies and ``cubecal capture``."""
+    d = robot_defaults(robot_name)
+    return load_robot(robot_name), d.placement, np.radians(d.capture_joints_deg)
 
 
 def placement_for_twin(config, robot: Robot, target: calib.Target) -> TargetPlacement:

@@ -49,7 +49,6 @@ def _run_demo(args: argparse.Namespace) -> int:
         if not (out / "report.json").exists() and not args.force:
             raise CalibrationError(f"{out} holds {', '.join(existing)} not written by a cubecal demo; pass --force to replace them")
         print(f"[cubecal] replacing the previous demo's files in {out}", file=sys.stderr)
-    out.mkdir(parents=True, exist_ok=True)
     config = TwinConfig(camera=args.camera, seed=args.seed, noise=not args.no_noise, robot_errors=_robot_errors_from_args(args), robot=args.robot)
     t0 = time.perf_counter()
     result = run_twin(config, out_dir=out, record=True, progress=_progress)
@@ -98,12 +97,11 @@ def _run_capture(args: argparse.Namespace) -> int:
 
     import calib
     from calib.cli import check_output
-    from robots import load_robot
 
     from ._camera import get_profile
     from ._capture import ScanOptions, capture
     from ._scene import Scene
-    from ._twin import DEFAULT_CAPTURE_JOINTS_DEG
+    from ._views import check_view_range, default_cell
 
     outs = [("cloud", Path(args.out))] + [(w, Path(p)) for w, p in (("depth image", args.depth_out), ("truth file", args.truth_out)) if p]
     if args.depth_out:
@@ -116,8 +114,10 @@ def _run_capture(args: argparse.Namespace) -> int:
         raise CalibrationError(f"--voxel-mm must be positive, got {args.voxel_mm}")
     profile = get_profile(args.camera)
     target = calib.load_target()
-    q = np.radians(DEFAULT_CAPTURE_JOINTS_DEG)
-    with Scene(load_robot("lrmate200id"), target) as scene:
+    robot, placement, q = default_cell(args.robot)
+    with Scene(robot, target, placement) as scene:
+        check_view_range(scene, q, profile.name)
+
         def progress(stage, i, n):
             if i == n:
                 _progress(f"{stage}: {n} frames done")
@@ -136,7 +136,7 @@ def _run_capture(args: argparse.Namespace) -> int:
         m = base_from_camera.copy()
         m[:3, 3] *= 1e3
         calib.write_json(args.truth_out, {
-            "camera": profile.name, "seed": args.seed, "base_from_camera": m.tolist(), "base_from_camera_units": "translation in mm",
+            "camera": profile.name, "robot": args.robot, "seed": args.seed, "base_from_camera": m.tolist(), "base_from_camera_units": "translation in mm",
             "vertices_camera_m": vertices_camera.tolist(), "intrinsics": profile.intrinsics.as_dict(), "baseline_m": profile.baseline_m,
             "capture_joints_rad": q.tolist(), "capture_stats": cap.stats,
         })
@@ -236,6 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
     cap.add_argument("--no-fusion", action="store_true", help="a single raw frame, for the Kinect too")
     cap.add_argument("--voxel-mm", type=float, default=2.0, help="TSDF voxel size of the KinectFusion scan (default 2 mm)")
     cap.add_argument("--seed", type=int, default=0)
+    cap.add_argument("--robot", default="lrmate200id", help="the arm, at its default cell: lrmate200id (default) or a zoo arm ('cubecal robots')")
     cap.add_argument("--truth-out", help="JSON with the ground truth: base_from_camera (mm), vertices_camera_m, intrinsics, baseline_m")
     cap.add_argument("--force", action="store_true", help="replace existing output files")
     cap.set_defaults(func=_run_capture)

@@ -7,6 +7,7 @@ and ground truth end to end (a noise-free twin run on every arm recovers the tru
 from __future__ import annotations
 
 import dataclasses
+import json
 import importlib.metadata
 import math
 import xml.etree.ElementTree as ET
@@ -337,3 +338,55 @@ def test_demo_command_takes_a_robot(tmp_path, capsys) -> None:
     assert "robot ur3" in printed and "rotation of base_from_camera" in printed
     assert main(["demo", "--robot", "kr6", "--out", str(tmp_path / "other")]) == 2
     assert "unknown robot 'kr6'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["lrmate200id", "ur5", "ur10"])
+def test_the_default_cell_serves_the_kinect_too(name) -> None:
+    """The search looks for the Zivid; these arms' default views also lie within the Kinect's 0.8-4.0 m."""
+    d = robot_defaults(name)
+    with Scene(load_robot(name), calib.load_target(), d.placement) as scene:
+        seen = target_visibility(scene, np.radians(d.capture_joints_deg), camera="kinect360")
+    assert seen["visible"], seen
+
+
+def test_a_noise_free_kinect_run_on_a_zoo_arm_recovers_truth() -> None:
+    result = run_twin(TwinConfig(robot="ur5", camera="kinect360", noise=False))
+    assert result.errors["translation_error_mm"] < NOISE_FREE_TRANSLATION_MM
+    assert result.errors["rotation_error_deg"] < NOISE_FREE_ROTATION_DEG
+
+
+def test_the_ur3_default_cell_is_refused_for_the_kinect(tmp_path, capsys) -> None:
+    """Its default view (0.75 m) is nearer than the Kinect's minimum range, and the search finds no view the UR3 reaches beyond it."""
+    out = tmp_path / "demo"
+    assert main(["demo", "--robot", "ur3", "--camera", "kinect360", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "robot 'ur3': its capture pose sees the target at 0.698-0.829 m, outside the kinect360 working range 0.80-4.00 m" in err
+    assert "Traceback" not in err and not out.exists()
+
+
+def test_capture_and_studies_take_a_robot(tmp_path, capsys) -> None:
+    """`cubecal capture --robot` and the studies run at the arm's default cell; a camera that cannot see it from there is refused."""
+    cloud, truth = tmp_path / "cloud.ply", tmp_path / "truth.json"
+    assert main(["capture", "--camera", "zivid-one-plus-m", "--robot", "ur5", "--out", str(cloud), "--truth-out", str(truth)]) == 0
+    doc = json.loads(truth.read_text())
+    assert doc["robot"] == "ur5"
+    d = robot_defaults("ur5")
+    with Scene(load_robot("ur5"), calib.load_target(), d.placement) as scene:
+        scene.set_joints(np.radians(d.capture_joints_deg))
+        world_from_camera = scene.world_from_link("camera_optical")
+        expected = calib.apply_transform(calib.invert_transform(world_from_camera) @ scene.world_from_target, scene.target.vertices_target)
+    np.testing.assert_allclose(np.array(doc["vertices_camera_m"]), expected, atol=1e-12)
+    # The calibrator finds the piece in that capture.
+    located = calib.locate_vertices(calib.read_cloud(cloud), target=calib.load_target(), rng=np.random.default_rng(0))
+    assert np.abs(located["vertices_camera"] - expected).max() < 1e-3
+
+    assert main(["capture", "--camera", "kinect360", "--robot", "ur3", "--out", str(tmp_path / "k.ply")]) == 2
+    assert "outside the kinect360 working range" in capsys.readouterr().err and not (tmp_path / "k.ply").exists()
+
+    out = tmp_path / "study"
+    assert main(["study", "robot-repeatability", "--robot", "ur10", "--repetitions", "3", "--out", str(out)]) == 0
+    assert len((out / "robot_repeatability.csv").read_text().splitlines()) == 1 + 3 * 15
+    assert main(["study", "camera-repeatability", "--camera", "zivid-one-plus-m", "--robot", "ur5", "--captures", "2", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "15 distances from 2 captures" in printed
+    assert main(["study", "camera-repeatability", "--camera", "kinect360", "--robot", "ur3", "--captures", "2", "--out", str(tmp_path / "k")]) == 2
