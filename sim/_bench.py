@@ -66,6 +66,26 @@ def _twin_figures(rows: list[dict], *, repeats: int, only: set[str] | None) -> N
             rows.append(_emit(f"{figure[:-2]}_open3d_ransac_s", _median_s(times), "s", points=len(cloud), repeats=len(times), ransac="open3d"))
 
 
+def _stream_s(_: int = 0) -> float:
+    """Seconds for 60 passes of ``b = 2 a`` over 56 MB arrays: memory traffic, little arithmetic."""
+    a = np.ones(7_000_000)
+    b = np.empty_like(a)
+    t0 = time.perf_counter()
+    for _ in range(60):
+        np.multiply(a, 2.0, out=b)
+    return time.perf_counter() - t0
+
+
+def _stream_slowdown_2w() -> float:
+    """How much longer the memory stream takes with a copy of it running on the other core (best of 3 each)."""
+    import multiprocessing as mp
+
+    alone = min(_stream_s() for _ in range(3))
+    with mp.get_context("spawn").Pool(2) as pool:
+        both = min(max(pool.map(_stream_s, [0, 1])) for _ in range(3))
+    return both / alone
+
+
 def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
     """Sensor-model frame rate per profile, fusion time per frame, vertex location and calibration time per
     profile, whole twin trials and sweep throughput (groups: sensor, render, fusion, calibrate, trial, sweep)."""
@@ -140,4 +160,6 @@ def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
             rows.append(_emit(f"sweep_trials_per_min_{workers}w", best[workers][0], "trials/min", trials=16, workers=workers, runs=2,
                               trial_wall_s=round(best[workers][1], 3)))
         rows.append(_emit("sweep_scaling_2w", best[2][0] / best[1][0], "x", workers=2))
+        # What two workers share: memory bandwidth. A pure memory stream slows down by this factor beside a copy of itself.
+        rows.append(_emit("memory_stream_slowdown_2w", _stream_slowdown_2w(), "x", array_mb=56))
     return rows
