@@ -633,7 +633,7 @@ def _placement_problem(robot: Robot, placement: TargetPlacement) -> str | None:
     return None
 
 
-def derive_defaults(robot: Robot, target: calib.Target | None = None, *, progress=None) -> RobotDefaults:
+def derive_defaults(robot: Robot, target: calib.Target | None = None, *, cameras: tuple[str, ...] = (SEARCH_CAMERA,), progress=None) -> RobotDefaults:
     """Search a robot's default view, target placement and capture joints (module docstring).
 
     Parameters
@@ -641,6 +641,7 @@ def derive_defaults(robot: Robot, target: calib.Target | None = None, *, progres
     robot : Robot
     target : calib.Target, optional
         The default three-cube target if omitted.
+    cameras : the camera profiles that must all see the whole target from the view (the defaults use the Zivid's)
     progress : callable(str), optional
         Told about every view tried and why it was turned down.
 
@@ -679,11 +680,11 @@ def derive_defaults(robot: Robot, target: calib.Target | None = None, *, progres
                 except ValueError as exc:
                     why.append(f"wrist {offset_deg:+.0f}: {str(exc).split(': ', 1)[-1]}")
                     continue
-                seen = target_visibility(scene, q)
-                if seen["visible"]:
+                unseen = {camera: seen for camera in cameras if not (seen := target_visibility(scene, q, camera=camera))["visible"]}
+                if not unseen:
                     q_capture = q
                     break
-                why.append(f"wrist {offset_deg:+.0f}: not fully visible ({seen})")
+                why.append(f"wrist {offset_deg:+.0f}: not fully visible ({unseen})")
             if q_capture is None:
                 reasons["capture pose"] = reasons.get("capture pose", 0) + 1
                 say(f"{view}: {' | '.join(why)}")
@@ -780,8 +781,8 @@ def check_default_view(config, scene: Scene) -> None:
     """Refuse a ``TwinConfig`` that uses its robot's default capture pose with a camera that cannot see the target from it.
 
     The default cell is searched for the Zivid (``SEARCH_CAMERA``); the LR Mate's, the UR5's and the UR10's also lie
-    within the Kinect's 0.8-4.0 m, the UR3's (0.75 m) does not, and no view the search tries passes for the UR3 at the
-    Kinect's range: the arm cannot hold its forearm camera that far from a piece it can still touch.
+    within the Kinect's 0.8-4.0 m, the UR3's (0.75 m) does not, and ``derive_defaults(ur3, cameras=("kinect360",))``
+    passes none of the views it tries: the arm cannot hold its forearm camera that far from a piece it can still touch.
     User-given capture joints are not checked: the calibrator judges what the camera saw.
     """
     if config.camera_view is not None or tuple(config.capture_joints_deg) != tuple(robot_defaults(config.robot).capture_joints_deg):

@@ -390,3 +390,20 @@ def test_capture_and_studies_take_a_robot(tmp_path, capsys) -> None:
     printed = capsys.readouterr().out
     assert "15 distances from 2 captures" in printed
     assert main(["study", "camera-repeatability", "--camera", "kinect360", "--robot", "ur3", "--captures", "2", "--out", str(tmp_path / "k")]) == 2
+
+
+def test_the_ur3_has_no_cell_for_the_kinect() -> None:
+    """Why the UR3 is refused with the Kinect: the search, asked for a view the Kinect sees the whole piece from, passes none."""
+    with pytest.raises(ValueError, match="no default capture pose for robot 'ur3'") as info:
+        derive_defaults(load_robot("ur3"), cameras=("kinect360",))
+    print(f"\n{info.value}")
+
+
+def test_a_sweep_records_the_ur3_with_the_kinect_as_refused() -> None:
+    from sim._sweep import SweepSpec, build_trials
+    from sim._sweep_trial import run_trial
+
+    (spec,) = build_trials(SweepSpec(levels={"robot": ["ur3"], "camera": ["kinect360"]}, trials=1, seed=0))
+    row = run_trial(spec)
+    assert row["status"].startswith("refused: robot 'ur3': its capture pose sees the target at 0.698-0.829 m"), row["status"]
+    assert row["verdict"] == "fail" and row["within_bound95"] is False
