@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -554,10 +555,11 @@ def ransac_plane(
     centre = points.mean(axis=0)
     pc = points - centre  # better conditioned distances
     if backend == "open3d":
-        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pc))
-        score = lambda k: _score_batch_open3d(cloud, threshold_m, rng, k)  # noqa: E731
+        score = partial(_score_batch_open3d, o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pc)), threshold_m, rng)
+    elif backend == "numpy":
+        score = partial(_score_batch_numpy, pc, threshold_m, rng)
     else:
-        score = lambda k: _score_batch_numpy(pc, threshold_m, rng, k)  # noqa: E731
+        raise ValueError(f"RANSAC backend must be one of {', '.join(RANSAC_BACKENDS)}; got {backend!r}")
     while done < min(needed, max_iterations):
         k = min(batch, max_iterations - done)
         count, n, d, inl = score(k)
