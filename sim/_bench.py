@@ -86,6 +86,66 @@ def _stream_slowdown_2w() -> float:
     return both / alone
 
 
+def _spin(stop, core: int) -> None:
+    """A pure-Python loop on ``core`` until ``stop`` is set: it keeps a core busy and touches almost no memory."""
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {core})
+    x = 0
+    while not stop.is_set():
+        for i in range(20000):
+            x += i * i
+
+
+def _twin_capture_slowdown_beside_spin() -> tuple[float, float, float]:
+    """A Zivid capture (ray casting and the sensor model) alone, then while a pure-Python loop keeps the other core busy.
+
+    Both pinned, best of 3 each. Returns (alone s, beside s, ratio).
+    """
+    import multiprocessing as mp
+
+    import calib
+    from robots import load_robot
+
+    from ._camera import PROFILES
+    from ._capture import capture
+    from ._scene import Scene
+    from ._twin import DEFAULT_CAPTURE_JOINTS_DEG
+
+    if not hasattr(os, "sched_setaffinity") or (os.cpu_count() or 1) < 2:
+        return float("nan"), float("nan"), float("nan")
+    mine = os.sched_getaffinity(0)
+    core = min(mine)
+    os.sched_setaffinity(0, {core})
+    other = next(c for c in range(os.cpu_count() or 1) if c != core)
+    try:
+        q = np.radians(DEFAULT_CAPTURE_JOINTS_DEG)
+        profile = PROFILES["zivid-one-plus-m"]
+        with Scene(load_robot("lrmate200id"), calib.load_target()) as scene:
+            def best() -> float:
+                times = []
+                for _ in range(3):
+                    t0 = time.perf_counter()
+                    capture(scene, profile, q, rng=np.random.default_rng(0))
+                    times.append(time.perf_counter() - t0)
+                return min(times)
+
+            capture(scene, profile, q, rng=np.random.default_rng(0))  # warm-up
+            alone = best()
+            ctx = mp.get_context("spawn")
+            stop = ctx.Event()
+            spinner = ctx.Process(target=_spin, args=(stop, other), daemon=True)
+            spinner.start()
+            time.sleep(1.0)
+            try:
+                beside = best()
+            finally:
+                stop.set()
+                spinner.join()
+    finally:
+        os.sched_setaffinity(0, mine)
+    return alone, beside, beside / alone
+
+
 def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
     """Sensor-model frame rate per profile, fusion time per frame, vertex location and calibration time per
     profile, whole twin trials and sweep throughput (groups: sensor, render, fusion, calibrate, trial, sweep)."""
@@ -160,6 +220,16 @@ def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
             rows.append(_emit(f"sweep_trials_per_min_{workers}w", best[workers][0], "trials/min", trials=16, workers=workers, runs=2,
                               trial_wall_s=round(best[workers][1], 3)))
         rows.append(_emit("sweep_scaling_2w", best[2][0] / best[1][0], "x", workers=2))
-        # What two workers share: memory bandwidth. A pure memory stream slows down by this factor beside a copy of itself.
+        # What two workers share. A pure memory stream beside a copy of itself; and a Zivid capture beside a pure-Python
+        # loop on the other core, which needs no memory bandwidth: if that slows the capture too, the cores share more.
         rows.append(_emit("memory_stream_slowdown_2w", _stream_slowdown_2w(), "x", array_mb=56))
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        from ._sweep_trial import init_worker
+
+        context = mp.get_context("spawn")  # a fresh process, pinned to the first core with one thread, as a sweep worker is
+        with ProcessPoolExecutor(1, mp_context=context, initializer=init_worker, initargs=(context.Value("i", 0),)) as pool:
+            alone, beside, ratio = pool.submit(_twin_capture_slowdown_beside_spin).result()
+        rows.append(_emit("capture_slowdown_beside_python_loop", ratio, "x", alone_s=round(alone, 3), beside_s=round(beside, 3)))
     return rows
