@@ -238,3 +238,11 @@ def test_capture_command_writes_cloud_depth_and_truth(tmp_path, capsys):
     assert abs(np.median(img[img > 0]) * intr["depth_scale"] - np.median(cloud[:, 2])) < intr["depth_scale"]
     # refuses to overwrite without --force
     assert main(["capture", "--camera", "kinect360", "--no-fusion", "--out", str(out)]) == 2
+
+
+def test_bench_prints_one_json_line_per_figure(capsys):
+    """`cubecal bench --only sensor --repeats 1`: the benchmark runs and prints its figures (never asserted on their values)."""
+    assert main(["bench", "--only", "sensor", "--repeats", "1"]) == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.startswith("{")]
+    assert [r["name"] for r in rows] == ["sensor_zivid_fps", "sensor_kinect360_fps"]
+    assert all(r["value"] > 0 and r["unit"] == "frames/s" and r["cores"] >= 1 for r in rows)
