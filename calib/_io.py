@@ -95,6 +95,17 @@ def _read_lines(path: Path, what: str) -> list[str]:
         raise InputError(f"{what} {path}: cannot be read as text ({exc.__class__.__name__})") from None
 
 
+def _units_comment(line: str, path: Path, what: str, lineno: int) -> str | None:
+    """The unit a ``# units: mm`` comment line sets, or None for another comment; an unknown unit is an error."""
+    m = _UNITS_RE.match(line)
+    if not m:
+        return None
+    unit = m.group(1).lower()
+    if unit not in _UNITS:
+        raise InputError(f"{what} {path}, line {lineno}: unknown unit {unit!r}; expected 'mm' or 'm'")
+    return unit
+
+
 def _parse_table(path: Path, lines: list[str], what: str, ncols: int, default_units: str) -> tuple[np.ndarray, str]:
     units = default_units
     rows: list[list[float]] = []
@@ -103,11 +114,7 @@ def _parse_table(path: Path, lines: list[str], what: str, ncols: int, default_un
         if not line:
             continue
         if line.startswith("#"):
-            m = _UNITS_RE.match(line)
-            if m:
-                units = m.group(1).lower()
-                if units not in _UNITS:
-                    raise InputError(f"{what} {path}, line {lineno}: unknown unit {units!r}; expected 'mm' or 'm'")
+            units = _units_comment(line, path, what, lineno) or units
             continue
         fields = [f for f in re.split(r"[,\s;]+", line) if f]
         if len(fields) != ncols:
@@ -269,11 +276,8 @@ def load_points_table(path: str | Path) -> PointsTable:
         if not line:
             continue
         if line.startswith("#"):
-            m = _UNITS_RE.match(line)
-            if m:
-                unit = m.group(1).lower()
-                if unit not in _UNITS:
-                    raise InputError(f"{what} {path}, line {lineno}: unknown unit {unit!r}; expected 'mm' or 'm'")
+            unit = _units_comment(line, path, what, lineno)
+            if unit is not None:
                 if comment_units is not None and comment_units[0] != unit:
                     raise InputError(f"{what} {path}, line {lineno}: units {unit!r} contradict {comment_units[0]!r} on line {comment_units[1]}; expected one unit")
                 comment_units = (unit, lineno)

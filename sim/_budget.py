@@ -100,20 +100,20 @@ def error_budget(
     fused = profile.fusion
     sources = budget_sources(fused)
     target = calib.load_target()
-    robot_name = robot
-    robot, placement, q_capture = default_cell(robot_name)
+    nominal, placement, q_capture = default_cell(robot)
     rows: list[tuple] = []
     n_captures = 1 + trials * 3
-    bar = _progress_bar(n_captures, f"{camera} error budget") if show_progress else None
+    bar = None
 
     def tick() -> None:
         if bar is not None:
             bar.update(1)
 
-    with Scene(robot, target, placement) as scene:
+    with Scene(nominal, target, placement) as scene:
         check_view_range(scene, q_capture, camera)
-        scene.set_joints(robot.ready_rad)
-        program = touch_vertices(scene, q_start_rad=np.asarray(robot.ready_rad))
+        bar = _progress_bar(n_captures, f"{camera} error budget") if show_progress else None
+        scene.set_joints(nominal.ready_rad)
+        program = touch_vertices(scene, q_start_rad=np.asarray(nominal.ready_rad))
         corners = program.true_touch_base
         work = work_volume_base(scene)
         exact = capture(scene, profile, q_capture, rng=np.random.default_rng(seed), model=profile.sensor.without_noise(), fusion=False)
@@ -127,7 +127,7 @@ def error_budget(
 
             def touches(model: RobotErrorModel):
                 streams = robot_streams(robot_ss)  # fresh generators: the same draws for every configuration
-                arm = make_arm(robot, model, streams)
+                arm = make_arm(nominal, model, streams)
                 return arm, touch_with_errors(arm, program.joints_rad, corners, model, streams).reported_base
 
             def record(source: str, estimate: np.ndarray, truth: np.ndarray = base_from_camera_true) -> None:
@@ -170,7 +170,7 @@ def error_budget(
     if len(failed) == trials:
         raise calib.CalibrationError(f"every trial of the {camera} error budget failed; the first: {failed[0]['error']}")
     budget = summarise(rows, sources)
-    budget.update({"camera": camera, "robot": robot_name, "trials": trials - len(failed), "failed_trials": failed, "seed": seed,
+    budget.update({"camera": camera, "robot": robot, "trials": trials - len(failed), "failed_trials": failed, "seed": seed,
                    "absolute_accuracy_tcp_rms_mm": float(np.mean(abs_rms)) if abs_rms else None,
                    "magnitudes": {"touch_sigma_mm": robot_errors.touch_sigma_mm, "repeatability_sigma_mm": robot_errors.repeatability_sigma_mm,
                                   "link_sigma_mm": robot_errors.link_sigma_mm, "joint_zero_sigma_deg": robot_errors.joint_zero_sigma_deg,
