@@ -23,8 +23,8 @@ _PARALLEL_COS = np.cos(np.radians(1.0))
 
 
 def default_target_path() -> Path:
-    """Path of the default three-cube target description in ``assets/``."""
-    return Path(__file__).resolve().parents[1] / "assets" / "targets" / "three_cubes.json"
+    """Path of the default three-cube target description, ``calib/targets/three_cubes.json`` (package data: a wheel carries it)."""
+    return Path(__file__).resolve().parent / "targets" / "three_cubes.json"
 
 
 @dataclass(frozen=True)
@@ -139,7 +139,7 @@ def load_target(path: str | Path | None = None) -> Target:
         approach = np.array([v["approach"] for v in doc["vertices"]], float)
         approach /= np.linalg.norm(approach, axis=1, keepdims=True)
     except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
-        raise InputError(f"target file {path}: malformed ({exc!r}); expected cubes, faces and vertices as in assets/targets/three_cubes.json") from None
+        raise InputError(f"target file {path}: malformed ({exc!r}); expected cubes, faces and vertices as in calib/targets/three_cubes.json") from None
     if len(set(names)) != len(names):
         raise InputError(f"target file {path}: duplicate face names")
     if sorted(ids.tolist()) != list(range(1, len(ids) + 1)):

@@ -391,7 +391,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the RANSAC sampling (default 0)")
     p.add_argument("--ransac", choices=RANSAC_BACKENDS, default="numpy",
                    help="RANSAC backend: numpy (default, the faster here) or open3d (Open3D's segment_plane); both reproducible from --seed")
-    p.add_argument("--target", help="target description JSON (default: assets/targets/three_cubes.json)")
+    p.add_argument("--target", help="target description JSON (default: the three-cube target, calib/targets/three_cubes.json)")
     p.add_argument("--report", help="JSON report to write")
     p.add_argument("--min-vertices", type=int, default=9, help="fewest vertices the result may rest on (default 9, the paper's recommendation)")
     p.add_argument("--working-distance-mm", type=float, help="where along the camera's optical axis to predict the error (default: the target's depth)")

@@ -263,7 +263,7 @@ def build_parser() -> argparse.ArgumentParser:
     ex.set_defaults(func=_run_make_examples)
     tgt = sub.add_parser("target", help="describe the calibration target and draw it with its numbered vertices",
                          description="Print the target's vertices (touch order) and faces; with --figure, write a PNG of the piece with numbered vertices.")
-    tgt.add_argument("--target", help="target description JSON (default: assets/targets/three_cubes.json)")
+    tgt.add_argument("--target", help="target description JSON (default: the three-cube target, calib/targets/three_cubes.json)")
     tgt.add_argument("--figure", help="PNG to write")
     tgt.set_defaults(func=_run_target)
     return parser
