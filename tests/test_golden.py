@@ -1,0 +1,205 @@
+"""Golden numbers: the README's headline figures, pinned under the lock on this kind of machine.
+
+The figures come from the project's own commands (``cubecal demo``, ``cubecal calibrate`` and
+``cubecal verify`` on the example set), run here exactly as the README runs them. They are compared
+with ``tests/golden.json``, and the README's tables are compared with the golden values, rounded as
+the README shows them. A change that moves the numbers on purpose runs
+``pytest tests/test_golden.py --update-golden`` (and ``-m slow`` for the slow ones) and updates the
+README in the same commit; anything else that moves them fails here the day it happens.
+
+Same seed, same locked versions (``requirements.lock``) and the same CPU kernels give the same bits.
+The kernels matter: OpenBLAS and numpy pick SIMD code for the processor they run on, and their last
+bits differ between kernels (``OPENBLAS_CORETYPE=Sandybridge`` instead of this machine's Haswell
+kernels moves the example's vertices by 1e-16 m). One flipped depth count then changes which RANSAC
+hypotheses win, and a figure moves by 0.1-10 %. So the golden file records the kernels it was made
+with, and a machine with other kernels is told so instead of being compared.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sim.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+GOLDEN_PATH = Path(__file__).with_name("golden.json")
+EXAMPLES = ROOT / "assets" / "examples"
+#: Relative tolerance of a deterministic figure. The path is deterministic, so the bits repeat; 1e-6 leaves room
+#: only for printing and parsing, while any change of a random draw, a RANSAC hypothesis or a kernel moves these
+#: figures by 1e-4 or more (a seed's neighbour, or other kernels, move them by 0.1 % to 10 %).
+REL_TOL = 1e-6
+#: Noise-free figures are round-off (1e-5 deg, 1e-4 mm); their bits follow the order of floating-point operations,
+#: not the method, so they are pinned to an absolute tolerance: half the last digit the README shows.
+NOISE_FREE_ABS_TOL = {"rotation_error_deg": 5e-6, "translation_error_mm": 5e-5}
+
+DEMO_KEYS = ("rotation_error_deg", "translation_error_mm", "target_mapping_error_max_mm", "work_volume_mapping_error_rms_mm",
+             "vertex_rms_mm", "vertex_max_mm", "vertex_detection_error_rms_mm", "cloud_points")
+PREDICTED_KEYS = ("predicted_error_at_working_distance_mm", "predicted_error_bound95_at_working_distance_mm",
+                  "predicted_error_from_residuals_alone_mm")
+
+
+def machine_kernels() -> dict:
+    """What picks the bits besides the versions: the BLAS kernels and numpy's SIMD level on this processor."""
+    from threadpoolctl import threadpool_info
+
+    from numpy._core._multiarray_umath import __cpu_features__
+
+    blas = sorted({f"{i.get('internal_api')} {i.get('architecture')}" for i in threadpool_info() if i.get("user_api") == "blas"})
+    levels = sorted(k for k, on in __cpu_features__.items() if on and k.startswith("X86_V"))
+    return {"blas": blas, "numpy_simd": levels[-1] if levels else "none", "python": platform.python_version()}
+
+
+class Golden:
+    """The golden file, read once; with ``--update-golden`` the computed values replace the stored ones."""
+
+    def __init__(self, update: bool) -> None:
+        self.update = update
+        self.data = json.loads(GOLDEN_PATH.read_text()) if GOLDEN_PATH.exists() else {}
+
+    def check_machine(self) -> None:
+        here = machine_kernels()
+        if self.update:
+            self.data["machine_kernels"] = here
+            return
+        made = self.data.get("machine_kernels")
+        if made != here:
+            pytest.fail(f"tests/golden.json was made with kernels {made}, this machine has {here}: the README's numbers are bit-exact "
+                        "only with the same kernels. Run pytest tests/test_golden.py --update-golden (and -m slow) and update the README.")
+
+    def compare(self, case: str, values: dict, *, abs_tol: dict | None = None) -> None:
+        self.check_machine()
+        if self.update:
+            self.data[case] = values
+            tmp = GOLDEN_PATH.with_suffix(".json.tmp")
+            tmp.write_text(json.dumps(self.data, indent=2, sort_keys=True) + "\n")
+            tmp.replace(GOLDEN_PATH)
+            return
+        assert case in self.data, f"no golden values for {case!r}: run pytest tests/test_golden.py --update-golden"
+        expected = self.data[case]
+        assert set(values) == set(expected), (case, sorted(values), sorted(expected))
+        for key, value in values.items():
+            tol = (abs_tol or {}).get(key)
+            if tol is not None:
+                assert abs(value - expected[key]) <= tol, f"{case}.{key}: {value!r} against the golden {expected[key]!r} (abs {tol})"
+            else:
+                assert math.isclose(value, expected[key], rel_tol=REL_TOL, abs_tol=0.0), f"{case}.{key}: {value!r} against the golden {expected[key]!r}"
+
+
+@pytest.fixture(scope="module")
+def golden(request) -> Golden:
+    return Golden(request.config.getoption("--update-golden"))
+
+
+def _demo(tmp_path: Path, *args: str) -> dict:
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), *args]) == 0
+    return json.loads((out / "report.json").read_text())
+
+
+def _demo_figures(report: dict) -> dict:
+    figures = {k: report[k] for k in DEMO_KEYS}
+    figures.update({k: report["calibration"]["uncertainty"][k] for k in PREDICTED_KEYS})
+    return figures
+
+
+@pytest.mark.parametrize("camera", ["zivid-one-plus-m", "kinect360"])
+def test_demo_prints_the_golden_numbers(tmp_path: Path, golden: Golden, camera: str) -> None:
+    golden.compare(f"demo {camera}", _demo_figures(_demo(tmp_path, "--camera", camera)))
+
+
+@pytest.mark.parametrize("camera", ["zivid-one-plus-m", "kinect360"])
+def test_noise_free_demo_recovers_the_truth_as_golden(tmp_path: Path, golden: Golden, camera: str) -> None:
+    report = _demo(tmp_path, "--camera", camera, "--no-noise")
+    golden.compare(f"demo --no-noise {camera}", {k: report[k] for k in NOISE_FREE_ABS_TOL}, abs_tol=NOISE_FREE_ABS_TOL)
+
+
+def _readme_calibrate_args() -> list[str]:
+    """The README's calibrate command on the example set, as its arguments (the code block under 'Calibrating a real cell')."""
+    text = (ROOT / "README.md").read_text()
+    m = re.search(r"\.venv/bin/cubecal calibrate (.*?)\n\.venv/bin/cubecal verify", text, re.S)
+    assert m, "the README's calibrate example was not found"
+    return m.group(1).replace("\\\n", " ").split()
+
+
+def test_example_calibration_is_golden(tmp_path: Path, golden: Golden, monkeypatch) -> None:
+    monkeypatch.chdir(ROOT)
+    args = _readme_calibrate_args()
+    for flag, name in (("--out", "base_from_camera.txt"), ("--report", "report.json")):
+        args[args.index(flag) + 1] = str(tmp_path / name)
+    assert main(["calibrate", *args]) == 0
+    report = json.loads((tmp_path / "report.json").read_text())
+    figures = {"vertex_rms_mm": report["vertex_rms_mm"], "vertex_max_mm": report["vertex_max_mm"]}
+    figures.update({k: report["uncertainty"][k] for k in PREDICTED_KEYS})
+    assert main(["verify", "--matrix", str(tmp_path / "base_from_camera.txt"), "--points", "assets/examples/points.txt",
+                 "--cloud", "assets/examples/depth.png", "--report", str(tmp_path / "verify.json")]) == 0
+    verify = json.loads((tmp_path / "verify.json").read_text())
+    figures.update({"verify_distance_rms_mm": verify["distance_rms_mm"], "verify_distance_max_mm": verify["distance_max_mm"]})
+    golden.compare("example calibration", figures)
+
+
+# ----------------------------------------------------------------------------- the README agrees with the golden file
+
+#: The README's demo table: row label -> report key.
+README_DEMO_ROWS = {
+    "rotation error of `base_from_camera`": "rotation_error_deg",
+    "camera origin position error": "translation_error_mm",
+    "mapping error at the target's vertices, max": "target_mapping_error_max_mm",
+    "mapping error over the work volume, RMS": "work_volume_mapping_error_rms_mm",
+    "vertex residual RMS (touched vs camera, after fit)": "vertex_rms_mm",
+    "vertex detection error RMS (camera vs truth)": "vertex_detection_error_rms_mm",
+}
+
+
+def _shown(cell: str) -> tuple[float, int]:
+    """A README table cell such as ``0.29°`` or ``1.06 mm``: its value and how many decimals it shows."""
+    m = re.match(r"\s*([0-9]+)(?:\.([0-9]+))?", cell)
+    assert m, cell
+    return float(m.group(0)), len(m.group(2) or "")
+
+
+def _agrees(shown: str, value: float) -> bool:
+    number, decimals = _shown(shown)
+    return abs(number - value) <= 0.5 * 10.0**-decimals + 1e-12
+
+
+def test_readme_demo_table_is_the_golden_numbers(golden: Golden) -> None:
+    if golden.update:
+        pytest.skip("updating the golden file")
+    text = (ROOT / "README.md").read_text()
+    rows = {}
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 3 and cells[0] in README_DEMO_ROWS:
+            rows[cells[0]] = cells[1:]
+    assert set(rows) == set(README_DEMO_ROWS), sorted(rows)
+    for label, (zivid, kinect) in rows.items():
+        key = README_DEMO_ROWS[label]
+        for camera, shown in (("zivid-one-plus-m", zivid), ("kinect360", kinect)):
+            value = golden.data[f"demo {camera}"][key]
+            assert _agrees(shown, value), f"README demo table, {label!r}, {camera}: shows {shown}, the golden value is {value:.6g}"
+
+
+def test_readme_example_figures_are_the_golden_numbers(golden: Golden) -> None:
+    if golden.update:
+        pytest.skip("updating the golden file")
+    text = (ROOT / "README.md").read_text()
+    g = golden.data["example calibration"]
+    m = re.search(r"residual RMS ([0-9.]+) mm, max ([0-9.]+) mm; a predicted error of ([0-9.]+) mm RMS \(95 % within ([0-9.]+) mm\).*?"
+                  r"residuals alone show ([0-9.]+) mm\. The verification against the depth PNG printed a distance RMS of ([0-9.]+) mm \(max ([0-9.]+) mm\)", text, re.S)
+    assert m, "the README's example figures were not found"
+    keys = ("vertex_rms_mm", "vertex_max_mm", *PREDICTED_KEYS, "verify_distance_rms_mm", "verify_distance_max_mm")
+    for shown, key in zip(m.groups(), keys):
+        assert _agrees(shown, g[key]), f"README example: {key} shows {shown}, the golden value is {g[key]:.6g}"
+    noise_free = re.search(r"The estimate then equals the truth to ([0-9.]+)° and ([0-9.]+) mm for both cameras", text)
+    assert noise_free, "the README's noise-free figures were not found"
+    for camera in ("zivid-one-plus-m", "kinect360"):
+        nf = golden.data[f"demo --no-noise {camera}"]
+        assert nf["rotation_error_deg"] <= float(noise_free.group(1)) and nf["translation_error_mm"] <= float(noise_free.group(2)), (camera, nf)
+    assert np.isfinite(list(g.values())).all()
