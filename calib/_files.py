@@ -1,0 +1,273 @@
+"""The calibrator on a real cell's files, as ``cubecal calibrate`` runs it: the same loading, unit detection and checks.
+
+- :func:`load_cloud`: a cloud file in metres, with its unit detected from the target's size as the CLI does;
+- :func:`load_touched`: a points file in metres, with its vertex numbers;
+- :func:`calibrate_files`: both, then the calibration and its report.
+
+Frames: clouds are in the camera optical frame (x right, y down, z forward), touched points in the robot's
+``base`` frame. Everything returned is in metres; the report is in mm and degrees, as its keys say.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from ._calibrate import Calibration, SolveOptions, VerdictThresholds, calibrate_located, check_touched, locate_vertices, report_dict
+from ._correspondence import check_vertex_ids
+from ._errors import CalibrationError, InputError, PlaneDetectionError
+from ._io import depth_scale_hint, detect_cloud_units
+from ._io import load_cloud as _load_cloud_raw
+from ._io import load_points_table
+from ._planes import PlaneDetectionOptions
+from ._target import Target, load_target
+
+__all__ = ["LoadedCloud", "TouchedPoints", "FileCalibration", "load_cloud", "load_touched", "calibrate_files", "MIN_CLOUD_POINTS"]
+
+_UNIT_M = {"m": 1.0, "mm": 1e-3}
+#: Fewer points than this cannot hold the target's faces.
+MIN_CLOUD_POINTS = 1000
+
+
+@dataclass(frozen=True, eq=False)
+class LoadedCloud:
+    """A cloud file read in metres, with how its unit was decided.
+
+    Attributes
+    ----------
+    points_m : (N, 3) float64 array, metres, camera optical frame (x right, y down, z forward)
+        NaN, infinite and all-zero points dropped; cropped to ``roi_m`` if given.
+    units : {"m", "mm"}
+        The unit of the file's numbers.
+    units_how : str
+        Why: given by the caller, stated by the file, or detected (with the reason).
+    units_note : str
+        Non-empty when a unit given by the caller disagrees with what the cloud looks like.
+    n_read, n_dropped : int
+        Points in the file, and points dropped as NaN, infinite or zero.
+    format : str
+        The file's format (``"ply"``, ``"pcd"``, ``"depth-png"``, ...).
+    source : str
+        The path read.
+    roi_m : (3, 2) float array or None
+        The crop box ``[[x0, x1], [y0, y1], [z0, z1]]``, metres, camera optical frame.
+    """
+
+    points_m: np.ndarray
+    units: str
+    units_how: str
+    units_note: str
+    n_read: int
+    n_dropped: int
+    format: str
+    source: str
+    roi_m: np.ndarray | None = None
+
+    def info(self) -> dict:
+        """The report's fields about the cloud (as ``cubecal calibrate --report`` writes them)."""
+        info = {"cloud_units": self.units, "cloud_units_how": self.units_how, "cloud_units_note": self.units_note,
+                "cloud_points_read": self.n_read, "cloud_points_dropped": self.n_dropped, "cloud_format": self.format}
+        if self.roi_m is not None:
+            info["roi_m"] = np.asarray(self.roi_m).tolist()
+            info["roi_points"] = int(len(self.points_m))
+        return info
+
+
+@dataclass(frozen=True, eq=False)
+class TouchedPoints:
+    """A points file read in metres.
+
+    Attributes
+    ----------
+    points_m : (K, 3) float64 array, metres, robot ``base`` frame, in the file's row order
+    vertex_ids : tuple of int or None
+        The vertex number (1-based) of each row, from ``vertex_ids=`` or the file's index column;
+        None: the rows are the vertices in touch order.
+    units : {"m", "mm"}
+        The unit of the file's numbers.
+    source : str
+        The path read.
+    """
+
+    points_m: np.ndarray
+    vertex_ids: tuple[int, ...] | None
+    units: str
+    source: str
+
+
+@dataclass(frozen=True, eq=False)
+class FileCalibration:
+    """What :func:`calibrate_files` answers.
+
+    Attributes
+    ----------
+    calibration : Calibration
+        ``calibration.base_from_camera`` is the (4, 4) transform, metres, camera optical frame -> ``base``;
+        residuals, exclusions, lost vertices and the uncertainty are beside it.
+    report : dict
+        The JSON report ``cubecal calibrate --report`` writes (mm and degrees), with ``verdict``.
+    cloud : LoadedCloud
+    touched : TouchedPoints
+    """
+
+    calibration: Calibration
+    report: dict
+    cloud: LoadedCloud
+    touched: TouchedPoints
+
+    @property
+    def verdict(self) -> str:
+        """``"ok"``, ``"poor"`` or ``"fail"`` (see :class:`VerdictThresholds`)."""
+        return self.report["verdict"]
+
+
+def _target(target: Target | None) -> Target:
+    return load_target() if target is None else target
+
+
+def load_cloud(path: str | Path, *, target: Target | None = None, units: str = "auto", intrinsics: str | Path | None = None,
+               roi_m: np.ndarray | None = None) -> LoadedCloud:
+    """Read a cloud file in metres, deciding its unit as ``cubecal calibrate`` does.
+
+    Parameters
+    ----------
+    path : str or Path
+        PLY, PCD, XYZ/XYZN/XYZRGB/PTS/CSV text, NPY, or a 16-bit depth PNG (with its intrinsics JSON).
+    target : Target, optional
+        The calibration target, whose size decides the unit (default: the three-cube target).
+    units : {"auto", "m", "mm"}
+        ``"auto"``: as the file states, else detected from the target's size and the camera's range
+        (:func:`calib.detect_cloud_units`). A unit given here wins, and a disagreement is noted.
+    intrinsics : str or Path, optional
+        The intrinsics JSON of a depth PNG (default: the PNG's path with ``.json``).
+    roi_m : (3, 2) float array, optional
+        Crop box ``[[x0, x1], [y0, y1], [z0, z1]]``, metres, camera optical frame.
+
+    Raises
+    ------
+    InputError
+        Unreadable or unsupported file, too few points, an undecidable unit, an empty crop.
+    """
+    target = _target(target)
+    if units not in ("auto", *_UNIT_M):
+        raise InputError(f"cloud units {units!r}: expected 'auto', 'm' or 'mm'")
+    data = _load_cloud_raw(path, intrinsics=intrinsics)
+    if len(data.points) < MIN_CLOUD_POINTS:
+        raise InputError(f"cloud {path} has {len(data.points)} points; a capture of the target needs at least {MIN_CLOUD_POINTS}")
+    note = ""
+    if units != "auto":
+        how = "given by --cloud-units"
+        try:
+            detected, reason = detect_cloud_units(data.points, target_size_m=target.size_m())
+            if detected != units:
+                note = f"the cloud looks like {detected} ({reason}), but --cloud-units {units} was given"
+        except InputError:
+            pass
+    elif data.units is not None:
+        units, how = data.units, f"stated by the {data.format} file"
+    else:
+        try:
+            units, reason = detect_cloud_units(data.points, target_size_m=target.size_m())
+        except InputError as exc:
+            raise InputError(f"cloud {path}: {exc}") from None
+        how = f"detected: {reason}"
+    cloud = data.points * _UNIT_M[units]
+    roi = None
+    if roi_m is not None:
+        roi = np.asarray(roi_m, float)
+        if roi.shape != (3, 2) or not np.all(np.isfinite(roi)) or np.any(roi[:, 1] <= roi[:, 0]):
+            raise InputError(f"roi {roi_m!r}: expected [[x0, x1], [y0, y1], [z0, z1]] in camera metres with x0 < x1, y0 < y1, z0 < z1")
+        inside = np.all((cloud >= roi[:, 0]) & (cloud <= roi[:, 1]), axis=1)
+        cloud = cloud[inside]
+        if len(cloud) == 0:
+            raise InputError(f"roi {roi.ravel().tolist()}: no point of cloud {path} lies inside it (camera optical frame, metres)")
+    return LoadedCloud(np.ascontiguousarray(cloud), units, how, note, data.n_read, data.n_dropped, data.format, str(path), roi)
+
+
+def load_touched(path: str | Path, *, target: Target | None = None, vertex_ids: tuple[int, ...] | list[int] | None = None) -> TouchedPoints:
+    """Read a points file of touched vertices in metres, with each row's vertex number.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``x y z`` or ``id x y z`` per line (spaces, commas or semicolons), robot ``base`` frame, mm unless
+        the file says ``# units: m`` or its header names the unit.
+    target : Target, optional
+        Checks the vertex numbers (default: the three-cube target).
+    vertex_ids : sequence of int, optional
+        The vertex number of each row (as ``--vertex-ids``); must agree with an index column if the file has one.
+
+    Raises
+    ------
+    InputError
+        Unreadable file, bad rows, vertex numbers out of range or disagreeing with the index column.
+    """
+    target = _target(target)
+    table = load_points_table(path)
+    given = None if vertex_ids is None else check_vertex_ids(np.array(vertex_ids, int), target, what="vertex ids")
+    if table.ids is not None:
+        file_ids = check_vertex_ids(table.ids, target, what=f"points file {path}, index column")
+        if given is not None and not np.array_equal(given, file_ids):
+            raise InputError(f"--vertex-ids {','.join(map(str, given))} disagrees with the index column of points file {path} ({','.join(map(str, file_ids))}); give one or the other")
+        given = file_ids
+    if given is not None and len(given) != len(table.points_m):
+        raise InputError(f"points file {path} has {len(table.points_m)} rows but {len(given)} vertex ids were given; expected one id per row")
+    return TouchedPoints(table.points_m, None if given is None else tuple(int(i) for i in given), table.units, str(path))
+
+
+def calibrate_files(points: str | Path | TouchedPoints, cloud: str | Path | LoadedCloud, *, target: Target | None = None, seed: int = 0,
+                    cloud_units: str = "auto", intrinsics: str | Path | None = None, roi_m: np.ndarray | None = None,
+                    vertex_ids: tuple[int, ...] | list[int] | None = None, options: SolveOptions = SolveOptions(),
+                    detection: PlaneDetectionOptions = PlaneDetectionOptions(), thresholds: VerdictThresholds = VerdictThresholds()) -> FileCalibration:
+    """Calibrate from a real cell's files exactly as ``cubecal calibrate`` does (the CLI calls this).
+
+    Parameters
+    ----------
+    points : path or TouchedPoints
+        The touched vertices (see :func:`load_touched`).
+    cloud : path or LoadedCloud
+        The capture (see :func:`load_cloud`).
+    target : Target, optional
+        Default: the three-cube target.
+    seed : int
+        Seeds RANSAC (``numpy.random.default_rng(seed)``), as ``--seed``.
+    cloud_units, intrinsics, roi_m : see :func:`load_cloud` (used when ``cloud`` is a path).
+    vertex_ids : see :func:`load_touched` (used when ``points`` is a path).
+    options : SolveOptions
+        Correspondence, bad-touch and uncertainty options; its ``vertex_ids`` are replaced by the file's.
+    detection : PlaneDetectionOptions
+    thresholds : VerdictThresholds
+        What the report's verdict compares the residuals with.
+
+    Returns
+    -------
+    FileCalibration
+        The calibration, its report and what was read. A ``"fail"`` verdict is returned, not raised:
+        the caller decides what to write (the CLI writes nothing then).
+
+    Raises
+    ------
+    InputError, PlaneDetectionError, DegenerateGeometryError, CalibrationError
+        Bad input, or data that cannot support a calibration; messages name the file.
+    """
+    target = _target(target)
+    touched = points if isinstance(points, TouchedPoints) else load_touched(points, target=target, vertex_ids=vertex_ids)
+    solve = replace(options, vertex_ids=touched.vertex_ids)
+    touched_m, declared = check_touched(touched.points_m, target, solve, what=f"points file {touched.source}")
+    loaded = cloud if isinstance(cloud, LoadedCloud) else load_cloud(cloud, target=target, units=cloud_units, intrinsics=intrinsics, roi_m=roi_m)
+    note = f"; note: {loaded.units_note}" if loaded.units_note else ""
+    if loaded.format == "depth-png":
+        hint = depth_scale_hint(loaded.points_m[:, 2], loaded.source, intrinsics)
+        note += f"; {hint}" if hint else ""
+    try:
+        located = locate_vertices(loaded.points_m, target=target, rng=np.random.default_rng(seed), detection=detection)
+    except PlaneDetectionError as exc:
+        raise PlaneDetectionError(f"cloud {loaded.source}: {str(exc).rsplit(' (found', 1)[0]}{note}", found=exc.found, needed=exc.needed) from None
+    except CalibrationError as exc:
+        raise type(exc)(f"cloud {loaded.source}: {exc}{note}") from None
+    cal = calibrate_located(touched_m, located, target=target, options=replace(solve, vertex_ids=tuple(int(i) for i in declared)))
+    report = report_dict(cal, thresholds) | {"points_file": touched.source, "cloud_file": loaded.source, "seed": seed, "ransac": detection.ransac,
+                                             "target": target.source, "points_units": touched.units, **loaded.info()}
+    return FileCalibration(cal, report, loaded, touched)
