@@ -311,15 +311,22 @@ def check_touched(touched_base: np.ndarray, target: Target, options: SolveOption
     if not np.all(np.isfinite(touched)):
         raise InputError(f"{what}: touched points contain NaN or infinite values")
     n = len(touched)
+    floor = min(options.min_vertices, target.n_vertices)
     if options.vertex_ids is None:
         if n != target.n_vertices:
-            raise InputError(f"{what} has {n} rows; the target {target.name!r} needs {target.n_vertices}, one per vertex in touch order (or name the vertices with --vertex-ids)")
+            # Lead with what is accepted: floor..V touched vertices; fewer than V must say which they are.
+            accepted = f"a calibration takes {floor} to {target.n_vertices} touched vertices of the target {target.name!r}"
+            if n < floor:
+                raise InputError(f"{what} has {n} rows; {accepted} (--min-vertices {options.min_vertices}), named by --vertex-ids or an index column when fewer than {target.n_vertices}")
+            if n > target.n_vertices:
+                raise InputError(f"{what} has {n} rows; {accepted}, one row each: all of them in touch order needs {target.n_vertices} rows")
+            raise InputError(f"{what} has {n} rows; {accepted}, but fewer than {target.n_vertices} must be named by --vertex-ids or an index column "
+                             f"(unnamed rows are vertices 1..{target.n_vertices} in touch order, which needs {target.n_vertices})")
         declared = target.vertex_ids.copy()
     else:
         declared = check_vertex_ids(np.array(options.vertex_ids, int), target, what=f"vertex ids of the {what}")
         if len(declared) != n:
             raise InputError(f"{what} has {n} rows but {len(declared)} vertex ids were given; expected one id per row")
-    floor = min(options.min_vertices, target.n_vertices)
     if n < floor:
         raise InputError(f"{what} has {n} touched vertices; at least {floor} are needed (the paper recommends 9 or more)")
     check_touched_geometry(touched, declared, target, what=what)

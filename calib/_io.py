@@ -340,11 +340,11 @@ def read_points(path: str | Path) -> np.ndarray:
     return load_points_table(path).points_m
 
 
-def write_points(path: str | Path, points_m: np.ndarray, *, frame: str = "base", units: str = "mm", comment: str = "") -> None:
-    """Write points (N,3, metres) as a points file in ``units``."""
+def write_points(path: str | Path, points_m: np.ndarray, *, frame: str = "base", units: str = "mm", comment: str = "", title: str | None = None) -> None:
+    """Write points (N,3, metres) as a points file in ``units``; ``title`` replaces the first header line (touched vertices in the robot ``frame`` frame)."""
     scale = 1.0 / _UNITS[units]
     decimals = 6 if units == "mm" else 9  # 1 nm either way
-    head = f"# touched vertices in the robot {frame} frame, in touch order\n# units: {units}\n"
+    head = f"# {title or f'touched vertices in the robot {frame} frame, in touch order'}\n# units: {units}\n"
     if comment:
         head += "".join(f"# {c}\n" for c in comment.splitlines())
     body = "".join(f"{x:.{decimals}f} {y:.{decimals}f} {z:.{decimals}f}\n" for x, y, z in np.asarray(points_m) * scale)
@@ -1082,6 +1082,54 @@ def read_cloud(path: str | Path, *, units: str = "m") -> np.ndarray:
 
 
 # --- units from the scene's size
+
+#: Where a depth camera looking at the target usually is (metres): outside it, a depth PNG's scale is suspect.
+DEPTH_PNG_USUAL_RANGE_M = (0.2, 5.0)
+
+
+def depth_scale_hint(depth_m: np.ndarray, png_path: str | Path, intrinsics: str | Path | None = None) -> str:
+    """A hint naming the likely right ``depth_scale`` of a depth PNG whose depths look 10, 100 or 1000 times off.
+
+    Parameters
+    ----------
+    depth_m : (N,) float array, metres
+        The depths (z, camera optical frame) the PNG gave with its stated ``depth_scale``.
+    png_path, intrinsics : path
+        The PNG and its intrinsics JSON (default: the PNG's name with ``.json``).
+
+    Returns
+    -------
+    str
+        ``""`` when the median depth lies within ``DEPTH_PNG_USUAL_RANGE_M``; else a clause such as
+        "its median depth is 9.8 m with depth_scale 0.001 (metres per count) in depth.json; if the camera was
+        about 0.98 m away, depth_scale should be 0.0001 (10 times smaller)".
+    """
+    depth = np.asarray(depth_m, float)
+    depth = depth[np.isfinite(depth) & (depth > 0)]
+    if not len(depth):
+        return ""
+    median = float(np.median(depth))
+    lo, hi = DEPTH_PNG_USUAL_RANGE_M
+    if lo <= median <= hi:
+        return ""
+    candidates = [k for k in (-3, -2, -1, 1, 2, 3) if lo <= median * 10.0**k <= hi]
+    if not candidates:
+        return ""
+    k = min(candidates, key=lambda c: abs(math.log10(median) + c))  # the one nearest 1 m
+    json_path = Path(intrinsics) if intrinsics is not None else Path(png_path).with_suffix(".json")
+    try:
+        intr = _load_intrinsics(json_path, Path(png_path))
+    except InputError:
+        return ""
+    per_count = intr["per_count"]
+    stated = intr["metres_per_count"] if per_count else intr["counts_per_metre"]
+    right = stated * 10.0**k if per_count else stated / 10.0**k
+    unit = "metres per count" if per_count else "counts per metre"
+    factor = 10**abs(k)
+    direction = ("larger" if k > 0 else "smaller") if per_count else ("smaller" if k > 0 else "larger")
+    return (f"its median depth is {median:.3g} m with depth_scale {stated:g} ({unit}) in {json_path.name}; if the camera was about "
+            f"{median * 10.0**k:.2g} m away, depth_scale should be {right:g} ({unit}, {factor} times {direction})")
+
 
 DETECT_MIN_RANGE_M = 0.05  # no depth camera measures closer than this
 DETECT_MAX_RANGE_M = 20.0  # nor farther than this

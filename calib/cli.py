@@ -18,7 +18,7 @@ from ._calibrate import SolveOptions, VerdictThresholds, calibrate_located, chec
 from ._correspondence import ASSIGN_TOL_M, assign_vertices, check_vertex_ids, parse_vertex_ids
 from ._errors import CalibrationError, InputError, PlaneDetectionError
 from ._geometry import apply_transform, invert_transform
-from ._io import detect_cloud_units, load_cloud, load_points_table, write_json, write_matrix
+from ._io import depth_scale_hint, detect_cloud_units, load_cloud, load_points_table, write_json, write_matrix
 from ._planes import RANSAC_BACKENDS, PlaneDetectionOptions
 from ._target import Target, load_target
 from ._uncertainty import CapturePrior
@@ -151,6 +151,9 @@ def _read_inputs(args: argparse.Namespace):
 
 def _locate(cloud: np.ndarray, args: argparse.Namespace, target: Target, cloud_info: dict) -> dict:
     note = f"; note: {cloud_info['cloud_units_note']}" if cloud_info.get("cloud_units_note") else ""
+    if cloud_info.get("cloud_format") == "depth-png":
+        hint = depth_scale_hint(cloud[:, 2], args.cloud, getattr(args, "intrinsics", None))
+        note += f"; {hint}" if hint else ""
     try:
         return locate_vertices(cloud, target=target, rng=np.random.default_rng(args.seed), detection=PlaneDetectionOptions(ransac=args.ransac))
     except PlaneDetectionError as exc:
@@ -331,14 +334,16 @@ def _run_transform(args: argparse.Namespace) -> int:
             raise InputError(f"output {dst}: a points file is written as .txt or .csv, got {dst.suffix!r}")
         table = load_points_table(src)
         mapped = apply_transform(out_from_in, table.points_m)
-        write_points(dst, mapped, frame=frames[1], units=table.units, comment=f"{src} mapped {frames[0]} -> {frames[1]} by {args.matrix}" + (" (inverse)" if args.inverse else ""))
+        title = ("points in the camera optical frame (x right, y down, z forward), mapped from the robot base frame" if args.inverse
+                 else "points in the robot base frame, mapped from the camera optical frame (x right, y down, z forward)")
+        write_points(dst, mapped, title=title, units=table.units, comment=f"{src} mapped {frames[0]} -> {frames[1]} by {args.matrix}" + (" (inverse)" if args.inverse else ""))
         print(f"{len(mapped)} points mapped {frames[0]} -> {frames[1]}, written to {dst} ({table.units})")
         return EXIT_OK
     if dst.suffix.lower() not in _CLOUD_OUT_SUFFIXES:
         raise InputError(f"output {dst}: unknown cloud format {dst.suffix!r}; expected one of {', '.join(_CLOUD_OUT_SUFFIXES)}")
     data = load_cloud(src, intrinsics=args.intrinsics)
-    if args.units != "auto":
-        units = args.units
+    if args.cloud_units != "auto":
+        units = args.cloud_units
     elif data.units is not None:
         units = data.units
     else:
@@ -381,7 +386,15 @@ def _run_transform(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------- argument parsers
 
 
-def _add_common(p: argparse.ArgumentParser) -> None:
+class _DeprecatedAlias(argparse.Action):
+    """An old option name kept working, with a warning naming the new one."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"{parser.prog}: warning: {option_string} is deprecated; use --{self.dest.replace('_', '-')}", file=sys.stderr)
+        setattr(namespace, self.dest, values)
+
+
+def _add_common(p: argparse.ArgumentParser, *, uncertainty: bool = True) -> None:
     p.add_argument("--points", required=True, help="touched vertices in the robot base frame: 'x y z' or 'id x y z' per line, spaces or commas (mm unless '# units: m')")
     p.add_argument("--cloud", required=True, help="point cloud in the camera optical frame: PLY, PCD, XYZ/PTS/CSV text, NPY, or a 16-bit depth PNG with --intrinsics")
     p.add_argument("--intrinsics", help="intrinsics JSON of a depth PNG (fx, fy, cx, cy, width, height, depth_scale); default: the PNG's name with .json")
@@ -394,10 +407,13 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--target", help="target description JSON (default: assets/targets/three_cubes.json)")
     p.add_argument("--report", help="JSON report to write")
     p.add_argument("--min-vertices", type=int, default=9, help="fewest vertices the result may rest on (default 9, the paper's recommendation)")
-    p.add_argument("--working-distance-mm", type=float, help="where along the camera's optical axis to predict the error (default: the target's depth)")
-    p.add_argument("--camera-rotation-sigma-deg", type=float, default=0.0, help="the camera's per-capture rotation error, per axis (its datasheet trueness; default 0)")
-    p.add_argument("--camera-translation-sigma-mm", type=float, default=0.0, help="the camera's per-capture shift, per axis (default 0)")
-    p.add_argument("--camera-scale-sigma-ppm", type=float, default=0.0, help="the camera's per-capture scale error (default 0)")
+    if uncertainty:  # the predicted error: calibrate only (verify does not estimate a transform)
+        p.add_argument("--working-distance-mm", type=float, help="where along the camera's optical axis to predict the error (default: the target's depth)")
+        p.add_argument("--camera-rotation-sigma-deg", type=float, default=0.0, help="the camera's per-capture rotation error, per axis (its datasheet trueness; default 0)")
+        p.add_argument("--camera-translation-sigma-mm", type=float, default=0.0, help="the camera's per-capture shift, per axis (default 0)")
+        p.add_argument("--camera-scale-sigma-ppm", type=float, default=0.0, help="the camera's per-capture scale error (default 0)")
+    else:
+        p.set_defaults(working_distance_mm=None, camera_rotation_sigma_deg=0.0, camera_translation_sigma_mm=0.0, camera_scale_sigma_ppm=0.0)
     v = VerdictThresholds()
     p.add_argument("--ok-rms-mm", type=float, default=v.ok_rms_m * 1e3, help=f"verdict ok up to this residual RMS (default {v.ok_rms_m * 1e3:g})")
     p.add_argument("--ok-max-mm", type=float, default=v.ok_max_m * 1e3, help=f"verdict ok up to this largest residual (default {v.ok_max_m * 1e3:g})")
@@ -431,7 +447,7 @@ def add_calibrator_commands(sub: "argparse._SubParsersAction") -> None:
                        description="Locate the target's vertices in the cloud, map them to the base frame with --matrix, and report the distance to each "
                        "touched vertex, without recalibrating. Exit 0 ok, 1 poor, 2 fail or bad input.")
     p.add_argument("--matrix", required=True, help="matrix file base_from_camera (translation in mm)")
-    _add_common(p)
+    _add_common(p, uncertainty=False)
     p.set_defaults(func=_run_verify)
     t = sub.add_parser("transform", help="apply a calibration to points or a cloud (camera -> base, or --inverse)",
                        description="Map a points file (.txt/.csv, its unit kept) or a cloud (PLY/PCD keep colours and normals; XYZ, NPY, depth PNG) "
@@ -440,7 +456,8 @@ def add_calibrator_commands(sub: "argparse._SubParsersAction") -> None:
     t.add_argument("input", help="points file (.txt, .csv) or cloud (.ply, .pcd, .xyz, .pts, .npy, .png)")
     t.add_argument("output", help="file to write: .txt/.csv for points; .ply, .pcd, .npy or .xyz for clouds")
     t.add_argument("--inverse", action="store_true", help="map base -> camera optical instead")
-    t.add_argument("--units", choices=("auto", "m", "mm"), default="auto", help="unit of a cloud's coordinates (default auto); points files state theirs")
+    t.add_argument("--cloud-units", choices=("auto", "m", "mm"), default="auto", help="unit of a cloud's coordinates (default auto); points files state theirs")
+    t.add_argument("--units", dest="cloud_units", choices=("auto", "m", "mm"), default=argparse.SUPPRESS, action=_DeprecatedAlias, help=argparse.SUPPRESS)  # the old name
     t.add_argument("--intrinsics", help="intrinsics JSON of a depth PNG input")
     t.add_argument("--force", action="store_true", help="replace an existing output file")
     t.set_defaults(func=_run_transform)

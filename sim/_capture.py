@@ -21,7 +21,7 @@ from ._raycast import RaycastWorld
 from ._scene import Scene
 from ._sensor import SensedFrame, StructuredLightModel, draw_capture, sense_frame
 
-__all__ = ["Capture", "ScanOptions", "capture", "scan_joints"]
+__all__ = ["Capture", "ScanOptions", "ScanProgress", "capture", "scan_joints"]
 
 
 @dataclass(frozen=True)
@@ -34,6 +34,45 @@ class ScanOptions:
     static_frames: int = 4  # the arm rests at the capture pose for the first frames, as scans start
     depth_max_m: float = 1.6  # the fused volume's depth limit
     icp_max_pair_m: float = 0.05  # ICP pairs farther apart are rejected
+
+
+class ScanProgress:
+    """Per-frame progress of a scan, as the ``progress(stage, i, n)`` callback of :func:`capture`.
+
+    On a terminal, a tqdm bar per stage ("render", "fuse") advances with every frame. Elsewhere (a log, a pipe),
+    it stays line-based and quiet: ``say`` gets one line as each stage starts, e.g. "fuse: 24 frames".
+    """
+
+    _WORDS = {"render": "rendering", "fuse": "fusing"}
+
+    def __init__(self, say, *, stream=None):
+        import sys
+
+        self.say = say
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.stage: str | None = None
+        self.bar = None
+
+    def __call__(self, stage: str, i: int, n: int) -> None:
+        if stage != self.stage:
+            self.close()
+            self.stage = stage
+            if self.tty:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=n, desc=f"{self._WORDS.get(stage, stage)} {n} frames", unit="frame", file=self.stream, leave=False, dynamic_ncols=True)
+            else:
+                self.say(f"{self._WORDS.get(stage, stage)} {n} frames")
+        if self.bar is not None:
+            self.bar.update(i - self.bar.n)
+        if i >= n:
+            self.close()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,7 +165,7 @@ def capture(
         fused = fuse_at_known_poses(depths, profile.intrinsics, first_from_frame_true, options=fusion_options)
     else:
         fused = fuse_depth_frames(depths, profile.intrinsics, options=fusion_options,
-                                  progress=(lambda i, n: progress("fuse", i, n)) if progress is not None else None)
+                                  progress=(lambda i, n: progress("fuse", i + 1, n)) if progress is not None else None)
     oracle = None
     if tracking == "both":
         oracle = np.asarray(fuse_at_known_poses(depths, profile.intrinsics, first_from_frame_true, options=fusion_options).points_camera, float)

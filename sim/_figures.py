@@ -50,8 +50,6 @@ def plot_target(target: Target, path: str | Path, *, view_azim_deg: float = 27.0
     for k, (p, faces) in enumerate(zip(target.vertices_target * mm, target.vertex_faces)):
         derived = any(f in hidden for f in faces)
         ax.scatter(*p, s=46, c="white" if derived else "crimson", edgecolors="crimson", linewidths=1.5, depthshade=False, zorder=5)
-        offset = target.approach_target[k] * 7.0
-        ax.text(*(p + offset), str(target.vertex_ids[k]), fontsize=12, fontweight="bold", color="black", zorder=6)
     lo, hi = target.bounds_m()
     span = (hi - lo).max() * mm
     c = (lo + hi) / 2 * mm
@@ -65,5 +63,66 @@ def plot_target(target: Target, path: str | Path, *, view_azim_deg: float = 27.0
     edges = ", ".join(f"{cu.edge_m * mm:.0f}" for cu in target.cubes)
     ax.set_title(f"{target.name}: vertices in touch order\nfilled: three faces seen by the camera; hollow: one face derived from a parallel face\ncube edges {edges} mm; target frame at the back-bottom corner", fontsize=9)
     fig.tight_layout()
+    _place_vertex_labels(fig, ax, target)
     fig.savefig(path)
     plt.close(fig)
+
+
+#: Label placement, in points: the first distance from the vertex tried, the step outward, the gap kept
+#: between a label and any other label or vertex marker.
+_LABEL_OFFSET_PT, _LABEL_STEP_PT, _LABEL_GAP_PT, _MARKER_RADIUS_PT = 9.0, 3.0, 1.0, 4.5
+
+
+def _place_vertex_labels(fig, ax, target: Target) -> None:
+    """Number the vertices so that no two labels overlap and each label sits nearest its own vertex.
+
+    Each label starts on its vertex's outward approach direction as seen on screen; if it would overlap a label
+    already placed or another vertex's marker, or lie nearer another vertex than its own, directions turned
+    away from the approach (by up to 180 degrees) and greater distances are tried in turn.
+    """
+    from mpl_toolkits.mplot3d import proj3d
+
+    fig.canvas.draw()  # fixes the projection (after tight_layout)
+    renderer = fig.canvas.get_renderer()
+    pt = fig.dpi / 72.0  # display pixels per point
+    mm = 1e3
+    proj = ax.get_proj()
+
+    def screen(points_mm: np.ndarray) -> np.ndarray:
+        x, y, _ = proj3d.proj_transform(points_mm[:, 0], points_mm[:, 1], points_mm[:, 2], proj)
+        return ax.transData.transform(np.column_stack([x, y]))
+
+    vertices = target.vertices_target * mm
+    at = screen(vertices)
+    ahead = screen(vertices + target.approach_target * 10.0) - at
+    placed: list = []  # Bbox of the labels placed so far, display pixels
+    for k in range(len(vertices)):
+        d = ahead[k] / (np.linalg.norm(ahead[k]) or 1.0)
+        ann = ax.annotate(str(target.vertex_ids[k]), xy=(0, 0), xycoords="data", xytext=(0, 0), textcoords="offset points",
+                          ha="center", va="center", fontsize=12, fontweight="bold", color="black", zorder=6)
+        ann.xy = tuple(ax.transData.inverted().transform(at[k]))
+        choice = None
+        for radius in _LABEL_OFFSET_PT + _LABEL_STEP_PT * np.arange(8):
+            for turn in (0, 25, -25, 50, -50, 75, -75, 100, -100, 130, -130, 160, -160, 180):
+                c, s = np.cos(np.radians(turn)), np.sin(np.radians(turn))
+                direction = np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
+                ann.xyann = tuple(direction * radius)
+                box = ann.get_window_extent(renderer)
+                centre = np.array([(box.x0 + box.x1) / 2, (box.y0 + box.y1) / 2])
+                half = np.array([box.width, box.height]) / 2 + _LABEL_GAP_PT * pt
+                near = np.abs(at - centre) <= half + _MARKER_RADIUS_PT * pt
+                markers_hit = np.flatnonzero(near.all(axis=1))
+                if any(j != k for j in markers_hit) or (k in markers_hit):
+                    continue
+                if np.argmin(np.linalg.norm(at - centre, axis=1)) != k:
+                    continue
+                if any(box.padded(_LABEL_GAP_PT * pt).overlaps(other) for other in placed):
+                    continue
+                choice = box
+                break
+            if choice is not None:
+                break
+        if choice is None:  # nothing free nearby: keep the first try, on the approach direction
+            ann.xyann = tuple(d * _LABEL_OFFSET_PT)
+            choice = ann.get_window_extent(renderer)
+        placed.append(choice)

@@ -208,12 +208,12 @@ def robot_repeatability(*, repetitions: int = 10, seed: int = 0, out_dir: str | 
 
     target = calib.load_target()
     robot_arm, placement, _ = default_cell(robot)
+    # The time goes into teaching (the arm touching each vertex in pybullet); the replays are one draw, well under a millisecond.
+    bar = _progress_bar(target.n_vertices, f"teaching, then {repetitions} replays", unit="touch") if show_progress else None
     with Scene(robot_arm, target, placement) as scene:
-        _, arm, touches = teach_program(scene, model, robot_streams(teach_ss))
-    bar = _progress_bar(repetitions, "replays", unit="replay") if show_progress else None
+        _, arm, touches = teach_program(scene, model, robot_streams(teach_ss), progress=(lambda k, n: bar.update(1)) if bar is not None else None)
     tips = replay_taught_points(arm, touches.joints_rad, repetitions, model, np.random.default_rng(replay_ss))  # (R, V, 3) metres
     if bar is not None:
-        bar.update(repetitions)
         bar.close()
     rows = pairwise_distance_rows(tips, target.vertex_ids)
     dist = np.array([r[3] for r in rows])

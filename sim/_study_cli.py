@@ -147,7 +147,7 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
 
     def common(p, *, camera: bool = False, scan: bool = True, default_out: str = "cubecal-study"):
         if camera:
-            p.add_argument("--camera", choices=cameras, required=True)
+            p.add_argument("--camera", choices=cameras, required=True, help="camera profile")
         p.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
         p.add_argument("--out", default=default_out, help=f"output folder (default ./{default_out})")
         add_robot(p)
@@ -159,12 +159,12 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
     rep = ssub.add_parser("camera-repeatability", help="the paper's figure 7: captures in a row, pairwise vertex distances",
                           description="Capture the target several times without moving anything and compare the vertices found in each pair of captures.")
     common(rep, camera=True)
-    rep.add_argument("--captures", type=int, default=7)
+    rep.add_argument("--captures", type=int, default=7, help="captures in a row, each compared with every other (default 7, the paper's)")
 
     rob = ssub.add_parser("robot-repeatability", help="the paper's figure 9: 15 taught points replayed, pairwise distances",
                           description="Teach the 15 vertices once, replay the program, and measure the distances between the tip's positions in every pair of replays.")
     common(rob, scan=False)
-    rob.add_argument("--repetitions", type=int, default=10)
+    rob.add_argument("--repetitions", type=int, default=10, help="replays of the taught program (default 10, the paper's)")
     rob.add_argument("--repeatability-sigma-mm", type=float, default=DEFAULT_REPEATABILITY_SIGMA_MM,
                      help=f"robot repeatability, per axis (default {DEFAULT_REPEATABILITY_SIGMA_MM:.4f} mm)")
 
@@ -176,7 +176,7 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
     cmp_ = ssub.add_parser("compare-cameras", help="both cameras through the studies, with the same touches and seeds",
                            description="Camera repeatability and calibration error for both cameras, robot repeatability once; a side-by-side figure and a markdown table.")
     common(cmp_)
-    cmp_.add_argument("--captures", type=int, default=7)
+    cmp_.add_argument("--captures", type=int, default=7, help="captures per camera for the repeatability study (default 7)")
 
     bud = ssub.add_parser("error-budget", help="each error source alone, then all together: what to improve first",
                           description="Turn on one error source at a time (touch, robot repeatability, absolute accuracy, TCP, camera random, "
@@ -192,8 +192,8 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
 
     every = ssub.add_parser("all", help="every study for both cameras (compare-cameras, then the error budget per camera)",
                             description=f"Default counts {ALL_DEFAULTS}; --quick uses {ALL_QUICK}.")
-    every.add_argument("--seed", type=int, default=0)
-    every.add_argument("--out", default="cubecal-study")
+    every.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
+    every.add_argument("--out", default="cubecal-study", help="output folder (default ./cubecal-study)")
     every.add_argument("--quick", action="store_true", help=f"reduced counts for CI: {ALL_QUICK}")
     add_robot(every)
     every.set_defaults(func=run_study)

@@ -243,12 +243,21 @@ def _write_table(out: Path, rows: list[dict], *, csv: bool) -> None:
     atomic_write(out / "trials.parquet", lambda tmp: pq.write_table(table, tmp))
 
 
+#: Fewer calibrated trials than this in a cell, and its 10-90 % band is not meaningful: summary.md shows min-max instead.
+BAND_MIN_TRIALS = 10
+
+
 def _band(values: np.ndarray) -> dict:
     v = values[np.isfinite(values)]
     if not len(v):
-        return {"median": None, "p10": None, "p90": None}
+        return {"median": None, "p10": None, "p90": None, "min": None, "max": None, "n": 0}
     p10, p50, p90 = np.percentile(v, [10, 50, 90])
-    return {"median": float(p50), "p10": float(p10), "p90": float(p90)}
+    return {"median": float(p50), "p10": float(p10), "p90": float(p90), "min": float(v.min()), "max": float(v.max()), "n": int(len(v))}
+
+
+def fixed_factors(spec: SweepSpec) -> dict:
+    """Every factor with one level, and that level (None: the robot's default cell decides it)."""
+    return {n: spec.levels.get(n, [FACTORS[n][1]])[0] for n in FACTORS if n not in spec.varied()}
 
 
 def summarise(spec: SweepSpec, rows: list[dict]) -> dict:
@@ -264,24 +273,43 @@ def summarise(spec: SweepSpec, rows: list[dict]) -> dict:
             entry[m] = _band(np.array([r[m] for r in ok], float))
         cells.append(entry)
     ok_all = [r for r in rows if r["status"] == "ok"]
-    return {"spec": spec.as_dict(), "varied": spec.varied(), "cells": cells, "trials": len(rows), "refused": len(rows) - len(ok_all),
+    return {"spec": spec.as_dict(), "varied": spec.varied(), "fixed": fixed_factors(spec), "cells": cells, "trials": len(rows), "refused": len(rows) - len(ok_all),
             "within_bound95_share": float(np.mean([r["within_bound95"] for r in ok_all])) if ok_all else None,
             "wall_s_median": float(np.median([r["wall_s"] for r in rows])) if rows else None}
+
+
+def _few(cell: dict) -> bool:
+    """Whether a cell's calibrated trials are too few for a 10-90 % band (but some)."""
+    return 0 < cell["work_volume_rms_mm"].get("n", BAND_MIN_TRIALS) < BAND_MIN_TRIALS
 
 
 def _write_summary_md(path: Path, summary: dict) -> None:
     from calib._io import _write_text
 
-    head = "| cell | trials | refused | work-volume RMS mm (median, 10-90 %) | rotation deg (median) | within predicted 95 % |\n|---|---|---|---|---|---|\n"
+    spec = summary["spec"]
+    fixed = summary.get("fixed", {})
+    given = spec.get("levels", {})
+    facts = [f"- {k}: " + ("as in the robot's default cell" if v is None else f"{v}{'' if k in given else ' (default)'}") for k, v in fixed.items()]
+    intro = (f"{spec['trials']} trials per cell, seed {spec['seed']}.\n\nFixed factors (one level each):\n\n" + "\n".join(facts) + "\n\n") if fixed else ""
+    few = any(_few(c) for c in summary["cells"])
+    head = ("| cell | trials | refused | work-volume RMS mm (median, 10-90 %" + (" or min-max\\*" if few else "") + ") | rotation deg (median) | within predicted 95 % |\n"
+            "|---|---|---|---|---|---|\n")
     lines = []
     for c in summary["cells"]:
         w, r = c["work_volume_rms_mm"], c["rotation_error_deg"]
         name = ", ".join(f"{k}={v}" for k, v in c["cell"].items())
-        band = "-" if w["median"] is None else f"{w['median']:.4f} ({w['p10']:.4f}-{w['p90']:.4f})"
+        if w["median"] is None:
+            band = "-"
+        elif _few(c):
+            band = f"{w['median']:.4f} (min-max {w['min']:.4f}-{w['max']:.4f})\\*"
+        else:
+            band = f"{w['median']:.4f} ({w['p10']:.4f}-{w['p90']:.4f})"
         rot = "-" if r["median"] is None else f"{r['median']:.4f}"
         share = "-" if c["within_bound95_share"] is None else f"{100 * c['within_bound95_share']:.0f} %"
         lines.append(f"| {name} | {c['trials']} | {c['refused']} | {band} | {rot} | {share} |")
-    _write_text(path, "# Sweep summary\n\n" + head + "\n".join(lines) + "\n")
+    note = (f"\n\n\\* fewer than {BAND_MIN_TRIALS} calibrated trials in the cell: a 10-90 % band is not meaningful from so few, so the column shows "
+            "their min-max, and the share within the predicted 95 % bound is as rough; run more --trials for a band.") if few else ""
+    _write_text(path, "# Sweep summary\n\n" + intro + head + "\n".join(lines) + note + "\n")
 
 
 def print_summary(summary: dict) -> None:
@@ -294,6 +322,8 @@ def print_summary(summary: dict) -> None:
         band = "-" if w["median"] is None else f"{w['median']:.4f} [{w['p10']:.4f}-{w['p90']:.4f}]"
         share = "-" if c["within_bound95_share"] is None else f"{100 * c['within_bound95_share']:.0f} %"
         print(f"  {name[:52]:<52} {c['trials']:>3} {c['refused']:>3} {band:>32} {('-' if r['median'] is None else format(r['median'], '.4f')):>8} {share:>8}")
+    if any(_few(c) for c in summary["cells"]):
+        print(f"  (cells with fewer than {BAND_MIN_TRIALS} calibrated trials: their 10-90 % band is not meaningful; summary.md shows min-max)")
 
 
 def _plot(out: Path, spec: SweepSpec, rows: list[dict]) -> None:

@@ -75,8 +75,8 @@ def _tcp_orientation(tool_axis_base: np.ndarray, position_base: np.ndarray) -> n
     return np.column_stack([x, np.cross(z, x), z])
 
 
-def touch_vertices(scene: Scene, *, q_start_rad: np.ndarray, options: TouchOptions = TouchOptions()) -> TouchResult:
-    """Touch every vertex of the scene's target in order (see module docstring)."""
+def touch_vertices(scene: Scene, *, q_start_rad: np.ndarray, options: TouchOptions = TouchOptions(), progress=None) -> TouchResult:
+    """Touch every vertex of the scene's target in order (see module docstring); ``progress(k, V)`` after the k-th touch."""
     robot = scene.robot
     base_from_world = invert_transform(scene.world_from_base)
     base_from_target = base_from_world @ scene.world_from_target
@@ -146,14 +146,18 @@ def touch_vertices(scene: Scene, *, q_start_rad: np.ndarray, options: TouchOptio
         touched[k] = true_touch[k]
         trajectory.append((q.copy(), f"vertex {vid}: touch"))
         line(tip_goal, pre, tool_axis, tool_axis, f"vertex {vid}: retract")
+        if progress is not None:
+            progress(k + 1, len(vertices_base))
     return TouchResult(touched_base=touched, true_touch_base=true_touch, joints_rad=joints, trajectory=trajectory, min_clearance_m=float(min_clear))
 
 
-def teach_program(scene: Scene, robot_errors, streams: dict) -> tuple:
-    """Run the touching program from the arm's ready pose and touch with the error model: (program, arm, touches)."""
+def teach_program(scene: Scene, robot_errors, streams: dict, *, progress=None) -> tuple:
+    """Run the touching program from the arm's ready pose and touch with the error model: (program, arm, touches).
+
+    ``progress(k, V)`` is called after each of the V vertices is touched."""
     robot = scene.robot
     scene.set_joints(robot.ready_rad)
-    program = touch_vertices(scene, q_start_rad=np.asarray(robot.ready_rad))
+    program = touch_vertices(scene, q_start_rad=np.asarray(robot.ready_rad), progress=progress)
     arm = make_arm(robot, robot_errors, streams)
     touches = touch_with_errors(arm, program.joints_rad, program.true_touch_base, robot_errors, streams)
     return program, arm, touches

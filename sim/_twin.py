@@ -21,7 +21,7 @@ from calib import apply_transform, invert_transform, rotation_angle_rad
 from robots import load_robot
 
 from ._camera import CameraProfile, get_profile
-from ._capture import Capture, ScanOptions, capture
+from ._capture import Capture, ScanOptions, ScanProgress, capture
 from ._sensor import StructuredLightModel
 from ._scene import Scene, TargetPlacement
 from ._robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM, RobotErrorModel, robot_streams
@@ -131,7 +131,7 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
         # Fusion drift is an error source too: a noise-free run captures a single (perfect) frame.
         fusion = config.fusion if config.noise else False
         cap = capture(scene, profile, q_capture, rng=np.random.default_rng(sensor_ss), model=model, fusion=fusion, scan=config.scan,
-                      progress=(lambda stage, i, n: step(f"{stage} frame {i}/{n}") if i == n else None) if progress else None)
+                      progress=ScanProgress(step) if progress else None)
         timings["capture_s"] = time.perf_counter() - t1
 
         # Ground truth, kept here in the twin.

@@ -67,8 +67,14 @@ def _run_demo(args: argparse.Namespace) -> int:
     print(f"  wall time {wall:.2f} s (touch {result.timings_s['touch_s']:.2f}, capture {result.timings_s['capture_s']:.2f}, calibrate {result.timings_s['calibrate_s']:.2f})")
     print(f"  wrote {', '.join(mine)} to {out}")
     if args.spawn:
+        import os
         import subprocess
 
+        if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            # The demo itself succeeded (exit 0); only the viewer cannot open here.
+            print(f"cubecal demo: warning: --spawn: no display (neither DISPLAY nor WAYLAND_DISPLAY is set), so the viewer was not opened; "
+                  f"open the recording on a machine with a display: rerun {out / 'recording.rrd'}", file=sys.stderr)
+            return 0
         # The rerun-sdk wheel ships the viewer; `python -m rerun FILE` opens it on the recording.
         subprocess.Popen([sys.executable, "-m", "rerun", str(out / "recording.rrd")])
     return 0
@@ -99,7 +105,7 @@ def _run_capture(args: argparse.Namespace) -> int:
     from calib.cli import check_output
 
     from ._camera import get_profile
-    from ._capture import ScanOptions, capture
+    from ._capture import ScanOptions, ScanProgress, capture
     from ._scene import Scene
     from ._views import check_view_range, default_cell
 
@@ -118,12 +124,8 @@ def _run_capture(args: argparse.Namespace) -> int:
     with Scene(robot, target, placement) as scene:
         check_view_range(scene, q, profile.name)
 
-        def progress(stage, i, n):
-            if i == n:
-                _progress(f"{stage}: {n} frames done")
-
         cap = capture(scene, profile, q, rng=np.random.default_rng(args.seed), fusion=False if args.no_fusion else None,
-                      scan=ScanOptions(frames=args.frames, voxel_m=args.voxel_mm * 1e-3), progress=progress)
+                      scan=ScanOptions(frames=args.frames, voxel_m=args.voxel_mm * 1e-3), progress=ScanProgress(_progress))
         base_from_camera = calib.invert_transform(scene.world_from_base) @ cap.world_from_camera
         vertices_camera = calib.apply_transform(calib.invert_transform(cap.world_from_camera) @ scene.world_from_target, target.vertices_target)
     calib.write_cloud(args.out, cap.cloud_camera)
@@ -181,6 +183,8 @@ def _run_bench(args: argparse.Namespace) -> int:
 
 
 def _run_target(args: argparse.Namespace) -> int:
+    import numpy as np
+
     import calib
 
     from ._figures import plot_target
@@ -188,7 +192,7 @@ def _run_target(args: argparse.Namespace) -> int:
     target = calib.load_target(args.target)
     print(f"{target.name}: {target.n_faces} faces, {target.n_vertices} vertices (target frame, mm)")
     print(f"{'vertex':>6} {'x':>8} {'y':>8} {'z':>8}  faces")
-    for vid, p, f in zip(target.vertex_ids, target.vertices_target * 1e3, target.vertex_faces):
+    for vid, p, f in zip(target.vertex_ids, np.round(target.vertices_target * 1e3, 2) + 0.0, target.vertex_faces):  # + 0.0: no -0.00
         print(f"{vid:>6} {p[0]:>8.2f} {p[1]:>8.2f} {p[2]:>8.2f}  {', '.join(target.face_names[i] for i in f)}")
     if args.figure:
         plot_target(target, args.figure)
@@ -229,13 +233,13 @@ def build_parser() -> argparse.ArgumentParser:
     add_calibrator_commands(sub)
     cap = sub.add_parser("capture", help="one synthetic capture of the target at the capture pose, with its ground truth",
                          description="Render the target with the camera's full sensor model. The Kinect scans and fuses with KinectFusion unless --no-fusion.")
-    cap.add_argument("--camera", choices=sorted(PROFILES), required=True)
+    cap.add_argument("--camera", choices=sorted(PROFILES), required=True, help="camera profile to capture with")
     cap.add_argument("--out", required=True, help="cloud to write (PLY, camera optical frame, metres)")
     cap.add_argument("--depth-out", help="16-bit depth PNG of the (first) raw frame; its intrinsics and depth scale go to the same name with .json")
     cap.add_argument("--frames", type=int, default=24, help="frames of a KinectFusion scan (default 24)")
     cap.add_argument("--no-fusion", action="store_true", help="a single raw frame, for the Kinect too")
     cap.add_argument("--voxel-mm", type=float, default=2.0, help="TSDF voxel size of the KinectFusion scan (default 2 mm)")
-    cap.add_argument("--seed", type=int, default=0)
+    cap.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
     cap.add_argument("--robot", default="lrmate200id", help="the arm, at its default cell: lrmate200id (default) or a zoo arm ('cubecal robots')")
     cap.add_argument("--truth-out", help="JSON with the ground truth: base_from_camera (mm), vertices_camera_m, intrinsics, baseline_m")
     cap.add_argument("--force", action="store_true", help="replace existing output files")
@@ -252,7 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
     rob.add_argument("--verbose", "-v", action="store_true", help="also the capture joints, the target's yaw and how the defaults were found")
     rob.set_defaults(func=_run_robots)
     bench = sub.add_parser("bench", help="benchmarks: print one JSON line per figure", description="Sensor-model frame rates, fusion time per frame, vertex location time. Figures are printed, never asserted.")
-    bench.add_argument("--repeats", type=int, default=3)
+    bench.add_argument("--repeats", type=int, default=3, help="how often each figure is timed; its median or mean is printed (default 3)")
     bench.add_argument("--only", help="comma list of groups: sensor, render, fusion, calibrate, trial, sweep")
     bench.set_defaults(func=_run_bench)
     ex = sub.add_parser("make-examples", help="write the real-format example set (assets/examples) from the twin",
