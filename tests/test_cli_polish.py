@@ -122,7 +122,7 @@ def test_readme_commands_name_only_options_that_exist_and_demo_names_all_its_opt
     parsers = dict(_subparsers(build_parser()))
     section = _readme_commands_section()
     for line in section.splitlines():
-        for match in re.finditer(r"`cubecal ([a-z-]+(?: [a-z-]+)?)((?: [^`]*)?)`", line):
+        for match in re.finditer(r"`cubecal ([a-z-]+(?: [a-z][a-z-]*)?)((?: [^`]*)?)`", line):
             words, rest = match.group(1).split(), match.group(2)
             path = ("cubecal", *words) if ("cubecal", *words) in parsers else ("cubecal", words[0])
             options = _options(parsers[path])
