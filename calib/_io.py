@@ -1102,7 +1102,8 @@ def depth_scale_hint(depth_m: np.ndarray, png_path: str | Path, intrinsics: str 
     str
         ``""`` when the median depth lies within ``DEPTH_PNG_USUAL_RANGE_M``; else a clause such as
         "its median depth is 9.8 m with depth_scale 0.001 (metres per count) in depth.json; if the camera was
-        about 0.98 m away, depth_scale should be 0.0001 (10 times smaller)".
+        about 0.98 m away, depth_scale should be 0.0001 (metres per count, 10 times smaller)"; ``""`` also when no
+        power of ten up to 1000 brings the median depth into that range, or the JSON cannot be read.
     """
     depth = np.asarray(depth_m, float)
     depth = depth[np.isfinite(depth) & (depth > 0)]

@@ -40,7 +40,7 @@ class ScanProgress:
     """Per-frame progress of a scan, as the ``progress(stage, i, n)`` callback of :func:`capture`.
 
     On a terminal, a tqdm bar per stage ("render", "fuse") advances with every frame. Elsewhere (a log, a pipe),
-    it stays line-based and quiet: ``say`` gets one line as each stage starts, e.g. "fuse: 24 frames".
+    it stays line-based and quiet: ``say`` gets one line as each stage starts, e.g. "fusing 24 frames".
     """
 
     _WORDS = {"render": "rendering", "fuse": "fusing"}

@@ -98,9 +98,8 @@ def _place_vertex_labels(fig, ax, target: Target) -> None:
     placed: list = []  # Bbox of the labels placed so far, display pixels
     for k in range(len(vertices)):
         d = ahead[k] / (np.linalg.norm(ahead[k]) or 1.0)
-        ann = ax.annotate(str(target.vertex_ids[k]), xy=(0, 0), xycoords="data", xytext=(0, 0), textcoords="offset points",
-                          ha="center", va="center", fontsize=12, fontweight="bold", color="black", zorder=6)
-        ann.xy = tuple(ax.transData.inverted().transform(at[k]))
+        ann = ax.annotate(str(target.vertex_ids[k]), xy=tuple(ax.transData.inverted().transform(at[k])), xycoords="data", xytext=(0, 0),
+                          textcoords="offset points", ha="center", va="center", fontsize=12, fontweight="bold", color="black", zorder=6)
         choice = None
         for radius in _LABEL_OFFSET_PT + _LABEL_STEP_PT * np.arange(8):
             for turn in (0, 25, -25, 50, -50, 75, -75, 100, -100, 130, -130, 160, -160, 180):
@@ -111,8 +110,7 @@ def _place_vertex_labels(fig, ax, target: Target) -> None:
                 centre = np.array([(box.x0 + box.x1) / 2, (box.y0 + box.y1) / 2])
                 half = np.array([box.width, box.height]) / 2 + _LABEL_GAP_PT * pt
                 near = np.abs(at - centre) <= half + _MARKER_RADIUS_PT * pt
-                markers_hit = np.flatnonzero(near.all(axis=1))
-                if any(j != k for j in markers_hit) or (k in markers_hit):
+                if near.all(axis=1).any():  # covers a vertex marker, its own or another's
                     continue
                 if np.argmin(np.linalg.norm(at - centre, axis=1)) != k:
                     continue
