@@ -241,7 +241,6 @@ def _cloud_unknown_suffix(f: Files):
     return f.points, (path := f.text("cloud.txt", "0 0 1\n" * 2000)), path, r"unknown format '\.txt'; expected one of \.ply"
 
 
-MISSING_FILE_NAME = "bug: errors raised inside calibrate() carry no file name and calib/cli.py adds none"
 BAD_INPUTS: dict[str, Case] = {
     "missing-points": _missing_points,
     "missing-cloud": _missing_cloud,
@@ -269,17 +268,7 @@ BAD_INPUTS: dict[str, Case] = {
     "cloud-random-noise": _cloud_random_noise,
     "cloud-unknown-suffix": _cloud_unknown_suffix,
 }
-XFAIL_CASES: dict[str, str] = {}
-
-
-def _params(names):
-    return [
-        pytest.param(name, id=name, marks=[pytest.mark.xfail(strict=True, reason=XFAIL_CASES[name])] if name in XFAIL_CASES else [])
-        for name in names
-    ]
-
-
-@pytest.mark.parametrize("case", _params(BAD_INPUTS))
+@pytest.mark.parametrize("case", list(BAD_INPUTS))
 def test_bad_input_gives_one_line_naming_the_file_and_writes_nothing(case: str, files: Files, capfd) -> None:
     points, cloud, offending, pattern = BAD_INPUTS[case](files)
     before = set(os.listdir(files.folder))
@@ -294,7 +283,7 @@ def test_bad_input_gives_one_line_naming_the_file_and_writes_nothing(case: str, 
     assert_nothing_written(files.folder, before)
 
 
-# The cases whose message lacks the file name (above) must still meet the rest of the contract.
+# Errors raised inside calibrate(), without --report: still one line, and nothing written.
 @pytest.mark.parametrize("case", ["points-14-rows", "points-16-rows", "cloud-too-few-points", "cloud-random-noise"])
 def test_bad_input_inside_calibrate_gives_one_line_and_writes_nothing(case: str, files: Files, capfd) -> None:
     points, cloud, _, pattern = BAD_INPUTS[case](files)
@@ -425,7 +414,7 @@ def run_subprocess(*args: str | Path, cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "sim.cli", *map(str, args)], cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
 
 
-@pytest.mark.parametrize("case", _params(["missing-points", "points-non-numeric", "cloud-ply-garbage"]))
+@pytest.mark.parametrize("case", ["missing-points", "points-non-numeric", "cloud-ply-garbage"])
 def test_bad_input_through_a_real_process_has_no_traceback(case: str, files: Files) -> None:
     points, cloud, offending, _ = BAD_INPUTS[case](files)
     before = set(os.listdir(files.folder))
