@@ -597,9 +597,37 @@ def test_target_vertices_lie_on_their_faces_as_written_in_the_file(target: calib
 
 
 def test_target_vertices_lie_on_their_faces(target: calib.Target) -> None:
-    for vertex_id, vertex_m, face_indices in zip(target.vertex_ids, target.vertices_target, target.vertex_faces):
-        residual_m = target.face_normals[face_indices] @ vertex_m - target.face_offsets_m[face_indices]
-        np.testing.assert_allclose(residual_m, 0.0, atol=ATOL_TARGET_M, err_msg=f"vertex {vertex_id}")
+    """The faces and vertices load_target gives, against the piece worked out by hand from README "The target".
+
+    Cubes of edges 60, 45 and 30 mm stacked like a podium from the table (z = 0) up, flush at their two back
+    faces x = 0 and y = 0. Each step's vertices are touched outer corner first, then the corner on back_y
+    (y = 0), then the one on back_x (x = 0): the top of C, the top of B beside C, the top of B, the top of A.
+    """
+    a, b, c = 0.060, 0.045, 0.030  # edges of cubes A, B, C (m)
+    faces_by_hand = {  # name: (outward unit normal, offset n . x in metres)
+        "back_x": ((-1, 0, 0), 0.0), "back_y": ((0, -1, 0), 0.0), "bottom": ((0, 0, -1), 0.0),
+        "A_x": ((1, 0, 0), a), "A_y": ((0, 1, 0), a), "A_top": ((0, 0, 1), a),
+        "B_x": ((1, 0, 0), b), "B_y": ((0, 1, 0), b), "B_top": ((0, 0, 1), a + b),
+        "C_x": ((1, 0, 0), c), "C_y": ((0, 1, 0), c), "C_top": ((0, 0, 1), a + b + c),
+    }
+    vertices_by_hand = np.array([
+        (c, c, a + b + c), (c, 0, a + b + c), (0, c, a + b + c),  # 1-3: the top of C
+        (c, c, a + b), (c, 0, a + b), (0, c, a + b),  # 4-6: B's top where it meets C
+        (b, b, a + b), (b, 0, a + b), (0, b, a + b),  # 7-9: B's outer top corners
+        (b, b, a), (b, 0, a), (0, b, a),  # 10-12: A's top where it meets B
+        (a, a, a), (a, 0, a), (0, a, a),  # 13-15: A's outer top corners
+    ])
+    assert sorted(target.face_names) == sorted(faces_by_hand)
+    for name, normal, offset_m in zip(target.face_names, target.face_normals, target.face_offsets_m):
+        np.testing.assert_allclose(normal, faces_by_hand[name][0], atol=ATOL_TARGET_M, err_msg=f"face {name}")
+        assert offset_m == pytest.approx(faces_by_hand[name][1], abs=ATOL_TARGET_M), f"face {name}"
+    np.testing.assert_array_equal(target.vertex_ids, np.arange(1, 16))
+    np.testing.assert_allclose(target.vertices_target, vertices_by_hand, atol=ATOL_TARGET_M)
+    # Each vertex lies on the hand-made planes of the three faces the target names for it.
+    for vertex_id, vertex_m, face_indices in zip(target.vertex_ids, vertices_by_hand, target.vertex_faces):
+        for name in (target.face_names[f] for f in face_indices):
+            normal, offset_m = faces_by_hand[name]
+            assert np.dot(normal, vertex_m) == pytest.approx(offset_m, abs=ATOL_TARGET_M), f"vertex {vertex_id} is off face {name}"
 
 
 def _inside_union_of_cubes(target: calib.Target, points_m: np.ndarray) -> np.ndarray:
