@@ -13,6 +13,9 @@ KINECT = PROFILES["kinect360"]
 ZIVID = PROFILES["zivid-one-plus-m"]
 #: The quantisation step and the noise must match the model within this relative tolerance.
 RTOL = 0.10
+#: A count of independent Bernoulli pixels must lie within this many standard deviations of its mean
+#: (two-sided normal tail 6e-5 per check).
+K_BINOMIAL = 4.0
 
 
 class _World:
@@ -121,7 +124,33 @@ def test_grazing_surfaces_drop_out():
 def test_edges_lose_or_fly_pixels_within_the_window():
     world = _World([_wall(1.2), _box((0.0, 0.0, 0.9), (0.12, 0.12, 0.12))])
     frame = sense_frame(world, KINECT.intrinsics, KINECT.sensor, rng=np.random.default_rng(0), draw=None)
-    assert frame.edge_lost.sum() > 100 and frame.flying.sum() > 10
+    # The README's Kinect edge model ("Sensor models"): within +-4 px of a depth jump of more than 10 mm
+    # (or a border of lit surface), a pixel is lost with probability 60 % and flies with 25 %, both times
+    # exp(-distance / 2 px). The jumps and distances are found here again with scipy, on the ideal depth.
+    from scipy import ndimage
+
+    window_px, jump_m, p_lost, p_flying, decay_px = 4, 0.010, 0.60, 0.25, 2.0
+    valid = frame.ideal_depth_m > 0
+    lit = valid & ~frame.shadow
+    z_lit = np.where(lit, frame.ideal_depth_m, 0.0)
+    spread = ndimage.maximum_filter(z_lit, size=3) - ndimage.minimum_filter(np.where(lit, z_lit, z_lit.max() + 1.0), size=3)
+    jump = lit & ((spread > jump_m) | ~ndimage.binary_erosion(lit, border_value=1))
+    dist_px = ndimage.distance_transform_edt(~jump)
+    near = valid & (dist_px <= window_px)
+    weight = np.exp(-dist_px / decay_px)
+    can_fly = near & ~frame.shadow & ~frame.grazing  # a flying pixel that is lost otherwise is not reported
+    assert jump.sum() > 500 and not (frame.edge_lost & ~near).any() and not (frame.flying & ~can_fly).any()
+
+    def within_binomial(observed, p):
+        """Each pixel an independent Bernoulli(p): the count within K_BINOMIAL of its sum's standard deviations."""
+        mean, sd = np.sum(p), np.sqrt(np.sum(p * (1 - p)))
+        assert abs(observed - mean) <= K_BINOMIAL * sd, f"{observed} against {mean:.1f} +- {K_BINOMIAL * sd:.1f}"
+
+    within_binomial(frame.edge_lost[near].sum(), p_lost * weight[near])
+    within_binomial(frame.flying[can_fly].sum(), p_flying * weight[can_fly])
+    # on the jumps themselves, the stated rates exactly
+    within_binomial(frame.edge_lost[jump].sum(), np.full(jump.sum(), p_lost))
+    within_binomial(frame.flying[jump & can_fly].sum(), np.full((jump & can_fly).sum(), p_flying))
     # nothing is lost to edges far from any jump
     assert not _central(frame.edge_lost, 0.05).any()
 
