@@ -13,6 +13,36 @@ from sim._scene import Scene, TargetPlacement
 from sim._touch import touch_vertices
 
 
+#: Sampling tolerances: this many standard errors (two-sided normal tail 6e-5 per check).
+K_SE = 4.0
+#: First-order error prediction: the neglected terms are products of two drawn errors (< 1e-3 rad x 1e-3 m, or
+#: (1e-3 rad)^2 x 1 m for the 0.1 mm / 0.01 deg draws), far below this.
+ATOL_SECOND_ORDER_M = 1e-6
+#: Finite-difference steps for the tip's sensitivity to the kinematic parameters (exact for origins, which act linearly).
+STEP_ORIGIN_M = 1e-6
+STEP_ZERO_RAD = 1e-7
+
+
+def _tip_sensitivities(robot, joints_rad) -> np.ndarray:
+    """(V, 3, 24) d tip / d parameter at each joint vector, by finite differences of ``Robot.perturbed``.
+
+    Parameters: the 6 joint origins' x, y, z (metres, row-major as ``joint_origin_offsets_m``), then the 6 joint zeros (radians).
+    """
+    nominal = np.array([robot.fk(q, "tcp")[:3, 3] for q in joints_rad])
+    columns = []
+    for j in range(24):
+        if j < 18:
+            origins = np.zeros((6, 3))
+            origins.flat[j] = STEP_ORIGIN_M
+            moved, step = robot.perturbed(joint_origin_offsets_m=origins), STEP_ORIGIN_M
+        else:
+            zeros = np.zeros(6)
+            zeros[j - 18] = STEP_ZERO_RAD
+            moved, step = robot.perturbed(joint_zero_offsets_rad=zeros), STEP_ZERO_RAD
+        columns.append((np.array([moved.fk(q, "tcp")[:3, 3] for q in joints_rad]) - nominal) / step)
+    return np.stack(columns, axis=-1)
+
+
 @pytest.fixture(scope="module")
 def robot():
     return load_robot("lrmate200id")
@@ -64,8 +94,11 @@ def test_touch_error_has_the_configured_size(robot, program):
         streams = robot_streams(np.random.SeedSequence(seed))
         t = touch_with_errors(make_arm(robot, model, streams), program.joints_rad, program.true_touch_base, model, streams)
         d.append(t.reported_base - program.true_touch_base)
-    sigma = np.std(np.concatenate(d)) * 1e3
-    assert 0.25 < sigma < 0.35  # 360 draws: the standard error of sigma is 4 %
+    d_mm = np.concatenate(d).ravel() * 1e3
+    n = d_mm.size  # 8 seeds x 15 touches x 3 axes, independent N(0, 0.3 mm) by the model
+    # Sampling errors of n normal draws: the mean's is sigma / sqrt(n), the standard deviation's sigma / sqrt(2 n).
+    assert abs(np.mean(d_mm)) < K_SE * 0.3 / np.sqrt(n)
+    assert np.std(d_mm) == pytest.approx(0.3, abs=K_SE * 0.3 / np.sqrt(2 * n))
 
 
 def test_absolute_accuracy_reports_with_the_nominal_model(robot, program):
@@ -76,12 +109,24 @@ def test_absolute_accuracy_reports_with_the_nominal_model(robot, program):
     for q, phys, rep in zip(touches.joints_rad, touches.physical_base, touches.reported_base):
         np.testing.assert_allclose(arm.physical.fk(q, "tcp")[:3, 3], phys, atol=1e-9)  # the real tip is on the corner
         np.testing.assert_allclose(robot.fk(q, "tcp")[:3, 3], rep, atol=1e-12)  # the controller reports the nominal model
-    err = np.linalg.norm(touches.reported_base - touches.physical_base, axis=1) * 1e3
-    assert 0.05 < err.mean() < 2.0
-    # the documented class of an uncalibrated small arm: a few tenths of a millimetre
-    rms = [absolute_error_rms_mm(make_arm(robot, model.only("absolute_accuracy"), robot_streams(np.random.SeedSequence(s))), program.joints_rad)
-           for s in range(10)]
-    assert 0.15 < np.sqrt(np.mean(np.square(rms))) < 1.0
+    # Each touch's error is, to first order, the tip's sensitivity to each drawn parameter times its draw,
+    # plus the TCP offset along the nominal tool axes; second-order terms are below (1e-3 rad)^2 x 1 m.
+    sens = _tip_sensitivities(robot, touches.joints_rad)
+    draws = np.concatenate([arm.joint_origin_offsets_m.ravel(), arm.joint_zero_offsets_rad])
+    predicted = -(sens @ draws) - np.array([robot.fk(q, "tcp")[:3, :3] @ arm.tcp_offset_m for q in touches.joints_rad])
+    np.testing.assert_allclose(touches.reported_base - touches.physical_base, predicted, atol=ATOL_SECOND_ORDER_M)
+    # The documented class of an uncalibrated small arm: the mean square error over the program's joints of
+    # 40 drawn arms against its expectation for the model's sigmas, a Gaussian quadratic form xi' M xi / V
+    # (mean tr(M) / V, variance 2 tr(M^2) / V^2 per arm).
+    absolute = model.only("absolute_accuracy")
+    rms = [absolute_error_rms_mm(make_arm(robot, absolute, robot_streams(np.random.SeedSequence(s))), program.joints_rad) for s in range(40)]
+    sigmas = np.concatenate([np.full(18, absolute.link_sigma_mm * 1e-3), np.full(6, np.radians(absolute.joint_zero_sigma_deg))])
+    b = _tip_sensitivities(robot, program.joints_rad) * sigmas  # (V, 3, 24) per standard normal draw
+    m = np.einsum("vij,vik->jk", b, b)
+    v = len(program.joints_rad)
+    expected_mm2, se_mm2 = np.trace(m) / v * 1e6, np.sqrt(2 * np.trace(m @ m) / len(rms)) / v * 1e6
+    assert np.mean(np.square(rms)) == pytest.approx(expected_mm2, abs=K_SE * se_mm2)
+    assert 0.3 < np.sqrt(expected_mm2) < 1.0  # a few tenths of a millimetre
 
 
 def test_sources_draw_from_their_own_streams(robot, program):
@@ -100,7 +145,11 @@ def test_replays_scatter_with_the_repeatability(robot, program):
     arm = make_arm(robot, model, robot_streams(np.random.SeedSequence(0)))
     tips = replay_taught_points(arm, program.joints_rad, 200, model, np.random.default_rng(0))
     assert tips.shape == (200, 15, 3)
-    assert np.std(tips - tips.mean(axis=0)) * 1e3 == pytest.approx(DEFAULT_REPEATABILITY_SIGMA_MM, rel=0.05)
+    # 45 columns of 200 normal draws, each about its own mean: 45 x 199 degrees of freedom. The standard deviation
+    # (ddof 0) is sigma sqrt(199/200), with a relative sampling error of 1 / sqrt(2 dof).
+    dof = 45 * 199
+    expected = DEFAULT_REPEATABILITY_SIGMA_MM * np.sqrt(199 / 200)
+    assert np.std(tips - tips.mean(axis=0)) * 1e3 == pytest.approx(expected, rel=K_SE / np.sqrt(2 * dof))
 
 
 def test_model_rejects_bad_magnitudes():
