@@ -52,12 +52,50 @@ def _csv(path):
     return list(csv.DictReader(open(path)))
 
 
+#: A sample mean must lie within this many of its standard errors of its expectation (two-sided normal tail 6e-5).
+K_SE = 4.0
+
+
+def _mean_pairwise_distance_and_its_se(sigma: float, repetitions: int, points: int) -> tuple[float, float]:
+    """Expectation and standard error of the robot study's statistic, from its design alone.
+
+    Each point's tip positions in the replays are independent isotropic Gaussians of ``sigma`` per axis; the study
+    averages |X_a - X_b| over every pair of replays of every point. X_a - X_b ~ N(0, 2 sigma^2 I), so
+    E|X_a - X_b| = sqrt(2) sigma E[chi_3] = 4 sigma / sqrt(pi). A point's mean over pairs is a U-statistic of
+    degree 2 over m = ``repetitions`` draws: Var = 2 / (m (m - 1)) (2 (m - 2) zeta1 + zeta2), with
+    zeta2 = Var|X - Y| = (6 - 16 / pi) sigma^2 and zeta1 = Var_X E_Y |X - Y|, where for |X| = lambda sigma,
+    E_Y |X - Y| = sigma (sqrt(2/pi) exp(-lambda^2/2) + (lambda + 1/lambda) erf(lambda/sqrt 2)) and lambda ~ chi_3.
+    The points are independent.
+    """
+    from scipy.integrate import quad
+    from scipy.special import erf
+
+    def given_x(lam):
+        return np.sqrt(2 / np.pi) * np.exp(-lam**2 / 2) + (lam + 1 / lam) * erf(lam / np.sqrt(2))
+
+    density = chi(3).pdf
+    first = quad(lambda lam: given_x(lam) * density(lam), 0, np.inf)[0]
+    second = quad(lambda lam: given_x(lam) ** 2 * density(lam), 0, np.inf)[0]
+    mean = 4 * sigma / np.sqrt(np.pi)
+    assert first * sigma == pytest.approx(mean, rel=1e-9)  # the conditional expectation integrates to the mean
+    zeta1 = (second - first**2) * sigma**2
+    zeta2 = (6 - 16 / np.pi) * sigma**2
+    m = repetitions
+    var_point = 2 / (m * (m - 1)) * (2 * (m - 2) * zeta1 + zeta2)
+    return mean, float(np.sqrt(var_point / points))
+
+
 def test_robot_repeatability_reproduces_the_paper(tmp_path):
     res = robot_repeatability(seed=0, out_dir=tmp_path, show_progress=False)
     rows = _csv(tmp_path / "robot_repeatability.csv")
     assert len(rows) == 15 * 45 and set(rows[0]) == {"vertex", "repetition_a", "repetition_b", "distance_mm"}
     assert {(r["repetition_a"], r["repetition_b"]) for r in rows if r["vertex"] == "7"} == {(str(a), str(b)) for a in range(1, 11) for b in range(a + 1, 11)}
-    assert 0.004 <= res["summary"]["mean_mm"] <= 0.009
+    from sim._robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM
+
+    mean_mm, se_mm = _mean_pairwise_distance_and_its_se(DEFAULT_REPEATABILITY_SIGMA_MM, repetitions=10, points=15)
+    assert res["summary"]["mean_mm"] == pytest.approx(mean_mm, abs=K_SE * se_mm)
+    assert res["summary"]["mean_mm"] == pytest.approx(np.mean(res["distances_mm"]))
+    assert mean_mm == pytest.approx(0.006, rel=1e-12)  # the paper's 0.006 mm is what the default sigma was chosen for
     assert (tmp_path / "robot_repeatability.png").stat().st_size > 10_000
     again = robot_repeatability(seed=0, show_progress=False)
     np.testing.assert_array_equal(again["distances_mm"], res["distances_mm"])
@@ -67,8 +105,10 @@ def test_robot_repeatability_reproduces_the_paper(tmp_path):
 def test_robot_repeatability_follows_its_parameter():
     from sim._robot_errors import RobotErrorModel
 
-    res = robot_repeatability(seed=0, show_progress=False, robot_errors=RobotErrorModel(repeatability_sigma_mm=0.02))
-    assert res["summary"]["mean_mm"] == pytest.approx(4 * 0.02 / np.sqrt(np.pi), rel=0.1)
+    res = robot_repeatability(repetitions=30, seed=0, show_progress=False, robot_errors=RobotErrorModel(repeatability_sigma_mm=0.02))
+    mean_mm, se_mm = _mean_pairwise_distance_and_its_se(0.02, repetitions=30, points=15)
+    assert len(res["distances_mm"]) == 15 * 30 * 29 // 2
+    assert res["summary"]["mean_mm"] == pytest.approx(mean_mm, abs=K_SE * se_mm)
 
 
 def test_calibration_error_study(tmp_path):
