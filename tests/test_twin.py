@@ -20,7 +20,18 @@ NOISE_FREE_TRANSLATION_MM = 0.01
 NOISE_FREE_ROTATION_DEG = 0.001
 #: A bound of K standard deviations: a 3D Gaussian exceeds 5 sigma with probability < 1e-4.
 K_SIGMA = 5.0
+#: A bound on one draw of a capture's correlated errors, in its total sigma: a 3D Gaussian's norm exceeds 3 sigma
+#: with probability at most that of one normal axis, 0.27 %.
+K_ONE_DRAW = 3.0
 CAMERAS = ("zivid-one-plus-m", "kinect360")
+#: pinocchio against pybullet's link state, which Bullet composes in single precision (tests/test_robots.py:
+#: ~1e-7 m and ~6e-7 rad measured, held to these).
+ATOL_ENGINES_M = 1e-6
+ATOL_ENGINES_ROTATION = 5e-6
+#: The report's errors against the same errors computed here from pinocchio's pose: the engines' difference,
+#: with the rotation's at the work volume's lever of at most 1.5 m from the camera.
+ATOL_ERROR_DEG = float(np.degrees(ATOL_ENGINES_ROTATION))
+ATOL_ERROR_MM = (ATOL_ENGINES_M + 1.5 * ATOL_ENGINES_ROTATION) * 1e3
 
 
 @pytest.fixture(scope="module", params=CAMERAS)
@@ -149,9 +160,34 @@ def test_demo_cli_files_and_calibrate_reproduce_the_matrix(tmp_path, capsys):
     m = tmp_path / "m.txt"
     assert main(["calibrate", "--points", str(out / "points.txt"), "--cloud", str(out / "cloud.ply"), "--out", str(m), "--seed", "2"]) == 0
     np.testing.assert_allclose(np.loadtxt(m), demo_matrix, atol=1e-9)
-    # The truth in the report is the truth: the estimate is close to it.
-    t_err = np.linalg.norm(np.array(report["base_from_camera_estimate"])[:3, 3] - np.array(report["base_from_camera_true"])[:3, 3])
-    assert abs(t_err - report["translation_error_mm"]) < 1e-6
+    # The truth in the report is the truth: the camera pose from pinocchio's forward kinematics at the reported
+    # capture joints (pybullet's link state gave the twin's), and the report's errors recomputed against it.
+    from scipy.spatial.transform import Rotation
+
+    from robots import load_robot
+
+    base_from_camera_fk = load_robot("lrmate200id").fk(np.array(report["capture_joints_rad"]), "camera_optical", reference="base")
+    true_mm, estimate_mm = np.array(report["base_from_camera_true"]), np.array(report["base_from_camera_estimate"])
+    np.testing.assert_allclose(true_mm[:3, :3], base_from_camera_fk[:3, :3], atol=ATOL_ENGINES_ROTATION)
+    np.testing.assert_allclose(true_mm[:3, 3] * 1e-3, base_from_camera_fk[:3, 3], atol=ATOL_ENGINES_M)
+    rotation_deg = np.degrees(Rotation.from_matrix(base_from_camera_fk[:3, :3].T @ estimate_mm[:3, :3]).magnitude())
+    assert report["rotation_error_deg"] == pytest.approx(rotation_deg, abs=ATOL_ERROR_DEG)
+    assert report["translation_error_mm"] == pytest.approx(np.linalg.norm(estimate_mm[:3, 3] * 1e-3 - base_from_camera_fk[:3, 3]) * 1e3, abs=ATOL_ERROR_MM)
+    # Mapping errors by brute force over the README's work volume: 400 x 400 x 300 mm from the table up, centred
+    # on the target (its frame's origin, the back-bottom corner, at the default placement: the footprint's
+    # centre (0.50, -0.10) m minus the 30 mm half footprint turned by the yaw 112.5 deg), 5 x 5 x 4 points.
+    yaw = np.radians(112.5)
+    half_footprint = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]) @ [0.030, 0.030]
+    centre_x, centre_y = np.array([0.50, -0.10]) - half_footprint
+    table_z = -0.330  # the table top is the world's z = 0, and base is base_link raised 0.330 m
+    grid = [(x, y, table_z + z) for x in centre_x + np.linspace(-0.2, 0.2, 5) for y in centre_y + np.linspace(-0.2, 0.2, 5) for z in np.linspace(0.0, 0.3, 4)]
+    grid_base = np.array(grid)
+    camera_from_base_fk = np.linalg.inv(base_from_camera_fk)
+    grid_camera = grid_base @ camera_from_base_fk[:3, :3].T + camera_from_base_fk[:3, 3]
+    mapped = grid_camera @ estimate_mm[:3, :3].T + estimate_mm[:3, 3] * 1e-3
+    d_mm = np.linalg.norm(mapped - grid_base, axis=1) * 1e3
+    assert report["work_volume_mapping_error_rms_mm"] == pytest.approx(np.sqrt(np.mean(d_mm**2)), abs=ATOL_ERROR_MM)
+    assert report["work_volume_mapping_error_max_mm"] == pytest.approx(d_mm.max(), abs=ATOL_ERROR_MM)
 
 
 def test_recording_holds_every_step(tmp_path):
@@ -209,10 +245,16 @@ def test_kinect_scan_calibrates_within_its_correlated_error_budget():
     # Per-capture errors: the disparity field (all terms, at most 1 in size over the target), the apparent pose
     # error at the target's distance, and the fusion drift the scan reports.
     sigma = np.sqrt(depth_per_px**2 * np.sum(np.square(s.distortion_sigma_px)) + (s.pose_sigma_rad * z) ** 2 + s.pose_sigma_m**2)
-    drift = cap.stats["drift_translation_mm_max"] * 1e-3
     err = np.linalg.norm(result.calibration.vertices_camera - result.vertices_camera_true, axis=1)
-    assert np.sqrt(np.mean(err**2)) < K_SIGMA * sigma + drift
-    assert result.errors["target_mapping_error_max_mm"] * 1e-3 < K_SIGMA * sigma + drift + 1e-3
+    # One capture is one draw of its correlated errors, which move every vertex nearly alike: the vertex errors'
+    # RMS is one draw of a 3D error of total sigma (above), and it exceeds K_ONE_DRAW sigma with probability
+    # below 0.3 % (the worst case, all of it along one axis). This seed's scan measured 1.91 mm against 1.42 mm.
+    assert np.sqrt(np.mean(err**2)) < K_ONE_DRAW * sigma
+    # The calibrator's own predicted error at the working point (the target's depth on the optical axis, from
+    # the residuals and the profile's capture prior) bounds the true mapping error at the target the same way
+    # (measured 2.02 mm against a predicted 1.79 mm).
+    predicted_m = result.calibration.uncertainty.working_point_sigma_m
+    assert result.errors["target_mapping_error_max_mm"] * 1e-3 < K_ONE_DRAW * predicted_m
 
 
 def test_capture_command_writes_cloud_depth_and_truth(tmp_path, capsys):
