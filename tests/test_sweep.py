@@ -14,6 +14,9 @@ from sim.cli import main
 
 SPEC = SweepSpec(levels={"touch_sigma_mm": [0.0, 0.2]}, trials=1, seed=4)
 NOT_COMPARED = {"wall_s"}
+#: Coverage: the count of trials within the bound must lie within this many binomial standard deviations of 95 %.
+K_BINOMIAL = 4.0
+COVERAGE_TRIALS = 48
 
 
 def _comparable(rows: list[dict]) -> list[dict]:
@@ -48,6 +51,8 @@ def test_a_sweep_writes_rows_summary_and_figures(inline_sweep) -> None:
         assert r["status"] == "ok" and r["verdict"] in ("ok", "poor")
         assert {"seed", "rotation_error_deg", "translation_error_mm", "work_volume_rms_mm", "residual_rms_mm", "predicted_sigma_mm",
                 "predicted_bound95_mm", "within_bound95", "wall_s"} <= set(r)
+        # the row's verdict on the bound is its true error at the working point against its predicted 95 % bound
+        assert r["within_bound95"] == (r["error_at_working_point_mm"] <= r["predicted_bound95_mm"])
     # More touch error, more calibration error (common random numbers make the comparison sharp).
     assert table[1]["work_volume_rms_mm"] > table[0]["work_volume_rms_mm"]
     summary = json.loads((out / "summary.json").read_text())
@@ -116,3 +121,20 @@ def test_csv_output(tmp_path: Path, inline_sweep) -> None:
     text = (target / "trials.csv").read_text().splitlines()
     assert len(text) == 3 and "work_volume_rms_mm" in text[0]
     assert np.isfinite(float(text[1].split(",")[text[0].split(",").index("work_volume_rms_mm")]))
+
+
+@pytest.mark.slow
+def test_the_predicted_95_bound_covers_95_percent_of_trials(tmp_path: Path) -> None:
+    """48 default Zivid trials: the share whose true error at the working point lies within the calibrator's 95 % bound.
+
+    With n trials and a true coverage of 95 %, the count is binomial: within 4 sqrt(n 0.05 0.95) of 0.95 n. With
+    48 trials that is 45.6 +- 6.0, so the check fails below 40 (a bound too tight); it cannot see one too wide.
+    """
+    rows = run_sweep(SweepSpec(levels={"camera": ["zivid-one-plus-m"]}, trials=COVERAGE_TRIALS, seed=21), tmp_path / "coverage", workers=2, progress=False)
+    ok = [r for r in rows if r["status"] == "ok"]
+    n, k = len(ok), sum(r["within_bound95"] for r in ok)
+    ratios = np.array([r["error_at_working_point_mm"] / r["predicted_sigma_mm"] for r in ok])
+    print(f"coverage: {k} of {n} calibrated trials ({100 * k / n:.1f} %) within the predicted 95 % bound; "
+          f"{len(rows) - n} refused; true error / predicted sigma: median {np.median(ratios):.3f}, max {ratios.max():.3f}")
+    assert n >= 0.9 * COVERAGE_TRIALS
+    assert abs(k - 0.95 * n) <= K_BINOMIAL * np.sqrt(n * 0.05 * 0.95)
