@@ -9,15 +9,15 @@ __all__ = ["TwinConfig", "run_twin", "TargetPlacement", "PROFILES", "get_profile
 
 def __getattr__(name: str):
     if name in ("TwinConfig", "run_twin"):
-        from . import _twin
+        from .twin import run
 
-        return getattr(_twin, name)
+        return getattr(run, name)
     if name == "TargetPlacement":
-        from ._scene import TargetPlacement
+        from .cell.scene import TargetPlacement
 
         return TargetPlacement
     if name in ("PROFILES", "get_profile"):
-        from . import _camera
+        from .sensors import camera
 
-        return getattr(_camera, name)
+        return getattr(camera, name)
     raise AttributeError(name)

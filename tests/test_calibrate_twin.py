@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import calib
-from sim._twin import TwinConfig, run_twin
+from sim.twin.run import TwinConfig, run_twin
 
 # Recalibrating a transformed copy of the same capture: only RANSAC's sampling and the voxel grid differ.
 ATOL_SAME_CAPTURE_M = 0.02e-3

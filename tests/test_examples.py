@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import calib
-from sim._camera import get_profile
+from sim.sensors.camera import get_profile
 from sim.cli import main
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "assets" / "examples"
@@ -73,7 +73,7 @@ def test_verify_and_transform_on_the_examples(tmp_path: Path, capfd) -> None:
 
 
 def test_the_examples_are_made_again_identically(tmp_path: Path) -> None:
-    from sim._examples import write_examples
+    from sim.twin.examples import write_examples
 
     write_examples(tmp_path)
     for name in ("points.txt", "depth.json", "truth.json", "depth.png", "cloud_mm.ply"):

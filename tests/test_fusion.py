@@ -1,4 +1,4 @@
-"""KinectFusion (``sim._fusion``) against an analytic scene rendered here, whose surfaces and camera poses are known.
+"""KinectFusion (``sim.sensors.fusion``) against an analytic scene rendered here, whose surfaces and camera poses are known.
 
 The scene: a table (the plane z = 0), a wall behind the objects (a vertical plane), and three
 cubes of 60, 45 and 30 mm turned 0, 30 and 60 degrees about the vertical, seen from 0.9 m by a
@@ -6,7 +6,7 @@ Kinect (640 x 480, f = 575.8 px) along a 15-frame sweep of +-2 degrees about the
 (+-2.4 cm of camera motion). Depth is the ray-cast distance along ((u - cx)/fx, (v - cy)/fy, 1),
 i.e. z, from Open3D's RaycastingScene. The wall matters: with the table and the cubes alone, the
 rotation about the vertical is held by the cubes' sides only, and noisy frames drift by 6 mm
-along it (one box: 27 mm; see the module docstring of ``sim._fusion``).
+along it (one box: 27 mm; see the module docstring of ``sim.sensors.fusion``).
 
 The fusion never sees a true pose: ``fuse_depth_frames`` takes depth images and intrinsics only.
 The true poses are used after it has answered, to measure its drift.
@@ -20,9 +20,9 @@ import numpy as np
 import pytest
 
 from calib._o3d import o3d
-from sim._camera import CameraIntrinsics
-from sim import _fusion
-from sim._fusion import FusionError, FusionOptions, FusionResult, TrackingLostError, fuse_depth_frames
+from sim.sensors.camera import CameraIntrinsics
+from sim.sensors import fusion as _fusion
+from sim.sensors.fusion import FusionError, FusionOptions, FusionResult, TrackingLostError, fuse_depth_frames
 
 KINECT = CameraIntrinsics(width_px=640, height_px=480, fx_px=575.8, fy_px=575.8, cx_px=314.5, cy_px=235.5)
 VOXEL_M = FusionOptions().voxel_m
@@ -344,7 +344,7 @@ def test_empty_frames_and_lost_tracking_raise(sweep):
 
 def test_fusion_at_known_poses_is_for_studies_only(sweep):
     """The error budget's oracle: the same frames integrated at given poses, never tracked."""
-    from sim._fusion import fuse_at_known_poses
+    from sim.sensors.fusion import fuse_at_known_poses
 
     world_from_camera, frames = sweep
     truth = first_from_frame_true(world_from_camera)

@@ -427,7 +427,7 @@ def depth_counts(rng: np.random.Generator) -> np.ndarray:
 
 def test_depth_png_as_capture_writes_it(tmp_path: Path, rng) -> None:
     """``cubecal capture --depth-out`` writes metres per count < 1 with its unit named."""
-    from sim.cli import _write_depth_png
+    from sim.cli.commands import _write_depth_png
 
     metres_per_count = 0.0005
     counts = depth_counts(rng)

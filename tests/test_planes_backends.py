@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import calib
-from sim._twin import TwinConfig, run_twin
+from sim.twin.run import TwinConfig, run_twin
 
 ROOT = Path(__file__).resolve().parents[1]
 

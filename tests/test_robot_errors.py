@@ -7,10 +7,10 @@ import pytest
 
 import calib
 from robots import load_robot
-from sim._robot_errors import (DEFAULT_REPEATABILITY_SIGMA_MM, RobotErrorModel, absolute_error_rms_mm, make_arm, replay_taught_points,
+from sim.cell.robot_errors import (DEFAULT_REPEATABILITY_SIGMA_MM, RobotErrorModel, absolute_error_rms_mm, make_arm, replay_taught_points,
                                robot_streams, touch_with_errors)
-from sim._scene import Scene, TargetPlacement
-from sim._touch import touch_vertices
+from sim.cell.scene import Scene, TargetPlacement
+from sim.cell.touch import touch_vertices
 
 
 @pytest.fixture(scope="module")

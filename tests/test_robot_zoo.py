@@ -20,10 +20,10 @@ import pytest
 import calib
 from robots import available_robots, load_robot
 from robots._zoo import ZOO_ARMS, ZooArm, example_robot_data_dir, generated_urdf_text
-from sim._raycast import urdf_collision_shapes
-from sim._scene import Scene, TargetPlacement
-from sim._twin import TwinConfig, run_twin
-from sim._views import (
+from sim.sensors.raycast import urdf_collision_shapes
+from sim.cell.scene import Scene, TargetPlacement
+from sim.twin.run import TwinConfig, run_twin
+from sim.twin.views import (
     View,
     capture_joints_for_view,
     capture_problems,
@@ -400,8 +400,8 @@ def test_the_ur3_has_no_cell_for_the_kinect() -> None:
 
 
 def test_a_sweep_records_the_ur3_with_the_kinect_as_refused() -> None:
-    from sim._sweep import SweepSpec, build_trials
-    from sim._sweep_trial import run_trial
+    from sim.sweeps.sweep import SweepSpec, build_trials
+    from sim.sweeps.trial import run_trial
 
     (spec,) = build_trials(SweepSpec(levels={"robot": ["ur3"], "camera": ["kinect360"]}, trials=1, seed=0))
     row = run_trial(spec)

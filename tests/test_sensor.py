@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from calib._o3d import o3d
-from sim._camera import PROFILES, CameraIntrinsics
-from sim._sensor import draw_capture, sense_frame
+from sim.sensors.camera import PROFILES, CameraIntrinsics
+from sim.sensors.structured_light import draw_capture, sense_frame
 
 KINECT = PROFILES["kinect360"]
 ZIVID = PROFILES["zivid-one-plus-m"]

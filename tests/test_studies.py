@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.stats import chi
 
-from sim._budget import error_budget
-from sim._compare import compare_cameras
-from sim._studies import calibration_error, camera_repeatability, max_chi_share, robot_repeatability
+from sim.studies.budget import error_budget
+from sim.studies.compare import compare_cameras
+from sim.studies.paper import calibration_error, camera_repeatability, max_chi_share, robot_repeatability
 from sim.cli import main
 
 
@@ -65,7 +65,7 @@ def test_robot_repeatability_reproduces_the_paper(tmp_path):
 
 
 def test_robot_repeatability_follows_its_parameter():
-    from sim._robot_errors import RobotErrorModel
+    from sim.cell.robot_errors import RobotErrorModel
 
     res = robot_repeatability(seed=0, show_progress=False, robot_errors=RobotErrorModel(repeatability_sigma_mm=0.02))
     assert res["summary"]["mean_mm"] == pytest.approx(4 * 0.02 / np.sqrt(np.pi), rel=0.1)

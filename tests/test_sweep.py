@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import sim._sweep as sweep
-from sim._sweep import SweepSpec, build_trials, run_sweep
+import sim.sweeps.sweep as sweep
+from sim.sweeps.sweep import SweepSpec, build_trials, run_sweep
 from sim.cli import main
 
 SPEC = SweepSpec(levels={"touch_sigma_mm": [0.0, 0.2]}, trials=1, seed=4)

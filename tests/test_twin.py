@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 import calib
-from sim._camera import get_profile, render_depth
-from sim._mesh import target_mesh
-from sim._raycast import render_depth_o3d
-from sim._scene import Scene
-from sim._twin import TwinConfig, run_twin
+from sim.sensors.camera import get_profile, render_depth
+from sim.cell.mesh import target_mesh
+from sim.sensors.raycast import render_depth_o3d
+from sim.cell.scene import Scene
+from sim.twin.run import TwinConfig, run_twin
 from sim.cli import main
 
 #: Noise-free acceptance (issue): < 0.01 mm and < 0.001 deg.

@@ -9,8 +9,8 @@
 - calibration error (figure 8): the full method with manual touches; per point
   the distance between the touched point and the camera's point mapped to base.
 
-The camera comparison and the error budget build on these (``sim._compare``,
-``sim._budget``).
+The camera comparison and the error budget build on these (``sim.studies.compare``,
+``sim.studies.budget``).
 """
 
 from __future__ import annotations
@@ -25,9 +25,9 @@ import numpy as np
 
 import calib
 
-from ._camera import get_profile
-from ._capture import ScanOptions, capture
-from ._scene import Scene
+from ..sensors.camera import get_profile
+from ..twin.capture import ScanOptions, capture
+from ..cell.scene import Scene
 
 __all__ = ["PAPER_REPEATABILITY_BANDS_MM", "camera_repeatability", "max_chi_share", "plot_repeatability", "robot_repeatability",
            "calibration_error", "pairwise_distance_rows"]
@@ -59,7 +59,7 @@ def camera_repeatability(
     Writes ``camera_repeatability.csv`` (vertex, capture_a, capture_b, distance_mm)
     and ``camera_repeatability.png`` into ``out_dir`` when given.
     """
-    from ._views import check_view_range, default_cell
+    from ..twin.views import check_view_range, default_cell
 
     if captures < 2:
         raise ValueError(f"--captures must be at least 2, got {captures}")
@@ -197,14 +197,14 @@ def robot_repeatability(*, repetitions: int = 10, seed: int = 0, out_dir: str | 
     would measure them. Writes ``robot_repeatability.csv`` (vertex, repetition_a,
     repetition_b, distance_mm) and ``robot_repeatability.png``.
     """
-    from ._robot_errors import RobotErrorModel, replay_taught_points, robot_streams
-    from ._touch import teach_program
+    from ..cell.robot_errors import RobotErrorModel, replay_taught_points, robot_streams
+    from ..cell.touch import teach_program
 
     if repetitions < 2:
         raise ValueError(f"--repetitions must be at least 2, got {repetitions}")
     model = robot_errors or RobotErrorModel()
     teach_ss, replay_ss = np.random.SeedSequence(seed).spawn(2)
-    from ._views import default_cell
+    from ..twin.views import default_cell
 
     target = calib.load_target()
     robot_arm, placement, _ = default_cell(robot)
@@ -277,8 +277,8 @@ def calibration_error(camera: str, *, seed: int = 0, out_dir: str | Path | None 
     Writes ``calibration_error.csv`` (vertex, error_mm, error_x_mm, error_y_mm, error_z_mm; the error is
     touched - mapped, base frame) and ``calibration_error.png``.
     """
-    from ._robot_errors import RobotErrorModel
-    from ._twin import TwinConfig, run_twin
+    from ..cell.robot_errors import RobotErrorModel
+    from ..twin.run import TwinConfig, run_twin
 
     result = run_twin(TwinConfig(camera=camera, seed=seed, robot_errors=robot_errors or RobotErrorModel(), scan=scan, robot=robot), progress=progress)
     cal = result.calibration

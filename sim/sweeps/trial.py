@@ -62,9 +62,9 @@ def run_trial(spec: dict) -> dict:
 
     import calib
 
-    from ._robot_errors import RobotErrorModel
-    from ._scene import TargetPlacement
-    from ._twin import TwinConfig, run_twin
+    from ..cell.robot_errors import RobotErrorModel
+    from ..cell.scene import TargetPlacement
+    from ..twin.run import TwinConfig, run_twin
 
     cell = spec["cell"]
     row: dict = {**cell, "trial": spec["trial"], "seed": spec["seed"], "vertex_ids": ",".join(map(str, spec["vertex_ids"])) if spec["vertex_ids"] else "all"}
@@ -76,7 +76,7 @@ def run_trial(spec: dict) -> dict:
                 raise ValueError("a camera view needs both distance_mm and elevation_deg")
             kwargs["camera_view"] = (cell["distance_mm"] * 1e-3, cell["elevation_deg"])
         if cell.get("target_x_mm") is not None or cell.get("target_y_mm") is not None or cell.get("target_yaw_deg") is not None:
-            from ._views import robot_defaults
+            from ..twin.views import robot_defaults
 
             default = robot_defaults(cell["robot"]).placement
             kwargs["placement"] = TargetPlacement(

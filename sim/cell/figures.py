@@ -8,7 +8,7 @@ import numpy as np
 
 from calib import Target
 
-from ._mesh import target_mesh
+from .mesh import target_mesh
 
 __all__ = ["plot_target"]
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._sensor import StructuredLightModel
+from .structured_light import StructuredLightModel
 
 __all__ = [
     "CameraIntrinsics",
@@ -49,7 +49,7 @@ class CameraIntrinsics:
 
 @dataclass(frozen=True)
 class CameraProfile:
-    """A named camera: intrinsics and its structured-light sensor model (``sim._sensor``)."""
+    """A named camera: intrinsics and its structured-light sensor model (``sim.sensors.structured_light``)."""
 
     name: str
     intrinsics: CameraIntrinsics
@@ -184,7 +184,7 @@ def render_depth(client: int, world_from_camera: np.ndarray, intrinsics: CameraI
     depth_m : (H, W) float array, z in metres along the optical axis, 0 where the ray hits nothing
     body : (H, W) int array, the pybullet body id hit (-1 for none)
     """
-    from ._pybullet import p
+    from ..cell.bullet import p
 
     rays = pixel_rays(intrinsics).reshape(-1, 3)
     origin = world_from_camera[:3, 3]

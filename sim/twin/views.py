@@ -44,7 +44,7 @@ accepted when
    (``IMAGE_MARGIN_FRACTION`` from the border) and within the camera's
    working range (the Zivid's 0.6-1.6 m, ``RANGE_MARGIN_M`` inside), and no
    ray to the target's camera-facing faces is blocked by the robot;
-4. the touching program (``sim._touch``) touches all 15 vertices from the
+4. the touching program (``sim.cell.touch``) touches all 15 vertices from the
    ready pose without a collision, and the arm never hits itself on the way.
 
 The results are cached in memory and on disk (beside the generated URDFs,
@@ -68,9 +68,9 @@ import calib
 from calib import apply_transform, invert_transform
 from robots import Robot, load_robot
 
-from ._camera import get_profile
-from ._pybullet import p
-from ._scene import BACKGROUND_BOXES, Scene, TargetPlacement
+from ..sensors.camera import get_profile
+from ..cell.bullet import p
+from ..cell.scene import BACKGROUND_BOXES, Scene, TargetPlacement
 
 __all__ = [
     "View",
@@ -315,7 +315,7 @@ def target_visibility(scene: Scene, q_rad: np.ndarray, *, camera: str = SEARCH_C
         working range, ``RANGE_MARGIN_M`` inside), ``rays`` (rays cast to samples of the camera-facing faces),
         ``blocked_by_robot`` (of those, how many hit the robot first) and ``visible`` (all of it).
     """
-    from ._raycast import RaycastWorld
+    from ..sensors.raycast import RaycastWorld
 
     profile = get_profile(camera)
     intr = profile.intrinsics
@@ -365,7 +365,7 @@ def _solve_view(robot: Robot, scene: Scene, view: View, *, bearing_from_target_d
         if len(moving) < 5:
             hint = (f"; camera_optical moves with {len(moving)} joints ({names}) and a view fixes 5 numbers, so with the target "
                     "where the scene has it only the views along one curve are reachable: let the target be placed for the "
-                    "view (sim._views.placement_for_view, or TwinConfig(camera_view=...) without a placement)")
+                    "view (sim.twin.views.placement_for_view, or TwinConfig(camera_view=...) without a placement)")
         raise ValueError(
             f"{view} is unreachable for robot {robot.name!r} with the target at {tuple(round(c, 4) for c in scene.placement.center_xy_m)} m, "
             f"yaw {scene.placement.yaw_deg:.4g} deg: the closest camera pose found misses it by {result.position_error_m * 1e3:.3g} mm "
@@ -562,7 +562,7 @@ def robot_defaults(name: str) -> RobotDefaults:
     if cached is not None:
         return cached
     if name == "lrmate200id":
-        from ._twin import DEFAULT_CAPTURE_JOINTS_DEG
+        from .run import DEFAULT_CAPTURE_JOINTS_DEG
 
         robot = load_robot(name)
         target = calib.load_target()
@@ -650,7 +650,7 @@ def derive_defaults(robot: Robot, target: calib.Target | None = None, *, cameras
     ValueError
         If no view passes; the message gives the reasons of the views tried.
     """
-    from ._touch import TouchError, touch_vertices
+    from ..cell.touch import TouchError, touch_vertices
 
     target = target or calib.load_target()
     say = progress or (lambda msg: None)

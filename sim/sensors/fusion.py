@@ -65,7 +65,7 @@ Frames, units, conventions
 --------------------------
 - All camera frames are optical frames: x right, y down, z forward (RDF).
   Pixel centres are at integer coordinates; the ray through pixel (u, v) is
-  ((u - cx)/fx, (v - cy)/fy, 1), as in ``sim._camera``.
+  ((u - cx)/fx, (v - cy)/fy, 1), as in ``sim.sensors.camera``.
 - Open3D's world frame is the optical frame of the first frame ("first").
   Open3D's ``extrinsic`` is ``camera_from_world``, i.e. ``frame_from_first``
   here; poses are kept as ``first_from_frame`` and inverted at the call.
@@ -109,7 +109,7 @@ import numpy as np
 from calib import rotation_angle_rad
 from calib._o3d import o3d
 
-from ._camera import CameraIntrinsics
+from .camera import CameraIntrinsics
 
 __all__ = ["FusionOptions", "FusionResult", "FusionError", "TrackingLostError", "fuse_depth_frames", "fuse_at_known_poses"]
 
@@ -729,7 +729,7 @@ def fuse_depth_frames(
     ----------
     depth_frames_m : F >= 1 depth images, each (H, W) float32 or float64, z in metres along the
         optical axis, 0 (or non-finite) where there is no data. Frame 0 defines the output frame.
-    intrinsics : ``sim._camera.CameraIntrinsics`` of the depth camera, (H, W) = (height_px, width_px),
+    intrinsics : ``sim.sensors.camera.CameraIntrinsics`` of the depth camera, (H, W) = (height_px, width_px),
         pixel centres at integer coordinates.
     options : volume and tracking parameters.
     progress : called as ``progress(i, F)`` after frame i has been integrated.

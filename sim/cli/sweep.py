@@ -21,7 +21,7 @@ def _split(text: str) -> list[str]:
 
 
 def _run_sweep(args: argparse.Namespace) -> int:
-    from ._sweep import SweepSpec, _check_levels, load_config, print_summary, run_sweep
+    from ..sweeps.sweep import SweepSpec, _check_levels, load_config, print_summary, run_sweep
 
     config = load_config(args.config) if args.config else {"levels": {}}
     levels = dict(config["levels"])
@@ -43,7 +43,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
         raise ValueError(f"--out {out} exists and is not a folder")
     t0 = time.perf_counter()
     rows = run_sweep(spec, out, workers=workers, executor=args.executor, scheduler=args.scheduler, csv=args.csv, force=args.force)
-    from ._sweep import summarise
+    from ..sweeps.sweep import summarise
 
     print_summary(summarise(spec, rows))
     table = "trials.csv" if args.csv else "trials.parquet"

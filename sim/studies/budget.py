@@ -28,7 +28,7 @@ How each part is isolated:
 
 Metrics of each calibration against the truth: rotation error (deg), camera
 origin error (mm), and the mapping error over the work volume (RMS and max, mm,
-``sim._twin.work_volume_base``). A part's size is the root mean square of its
+``sim.twin.run.work_volume_base``). A part's size is the root mean square of its
 work-volume RMS over the trials; independent sources add in quadrature, so the
 shares are of the sum of squares, and the report compares the quadrature sum of
 the parts with the total.
@@ -42,12 +42,12 @@ import numpy as np
 
 import calib
 
-from ._camera import get_profile
-from ._capture import ScanOptions, capture
-from ._fusion import FusionError
-from ._robot_errors import ROBOT_SOURCES, RobotErrorModel, absolute_error_rms_mm, make_arm, robot_streams, touch_with_errors
-from ._scene import Scene
-from ._studies import _plt, _progress_bar, _write_csv
+from ..sensors.camera import get_profile
+from ..twin.capture import ScanOptions, capture
+from ..sensors.fusion import FusionError
+from ..cell.robot_errors import ROBOT_SOURCES, RobotErrorModel, absolute_error_rms_mm, make_arm, robot_streams, touch_with_errors
+from ..cell.scene import Scene
+from .paper import _plt, _progress_bar, _write_csv
 
 __all__ = ["BUDGET_ROBOT_ERRORS", "error_budget", "budget_sources", "plot_budget"]
 
@@ -62,7 +62,7 @@ def budget_sources(fused: bool) -> tuple[str, ...]:
 
 
 def _metrics(estimate: np.ndarray, truth: np.ndarray, work_base: np.ndarray) -> dict:
-    from ._twin import mapping_errors
+    from ..twin.run import mapping_errors
 
     error = calib.invert_transform(truth) @ estimate
     m = mapping_errors(estimate, truth, work_base)
@@ -90,9 +90,9 @@ def error_budget(
     Writes ``error_budget.csv`` (source, trial, rotation_deg, translation_mm, mapped_rms_mm,
     mapped_max_mm) and ``error_budget.png`` into ``out_dir`` when given.
     """
-    from ._twin import work_volume_base
-    from ._touch import touch_vertices
-    from ._views import check_view_range, default_cell
+    from ..twin.run import work_volume_base
+    from ..cell.touch import touch_vertices
+    from ..twin.views import check_view_range, default_cell
 
     if trials < 1:
         raise ValueError(f"--trials must be at least 1, got {trials}")

@@ -21,7 +21,7 @@ import numpy as np
 
 from calib import apply_transform
 
-from ._raycast import _primitive, urdf_collision_shapes
+from ..sensors.raycast import _primitive, urdf_collision_shapes
 
 __all__ = ["record_twin", "MAX_LOGGED_POINTS"]
 

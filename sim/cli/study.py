@@ -22,7 +22,7 @@ def _say(msg: str) -> None:
 
 
 def _scan(args):
-    from ._capture import ScanOptions
+    from ..twin.capture import ScanOptions
 
     return ScanOptions(frames=args.frames, voxel_m=args.voxel_mm * 1e-3)
 
@@ -88,10 +88,10 @@ def print_compare(res: dict, out: Path | None) -> None:
 
 
 def run_study(args: argparse.Namespace) -> int:
-    from ._budget import error_budget
-    from ._compare import compare_cameras
-    from ._robot_errors import RobotErrorModel
-    from ._studies import calibration_error, camera_repeatability, robot_repeatability
+    from ..studies.budget import error_budget
+    from ..studies.compare import compare_cameras
+    from ..cell.robot_errors import RobotErrorModel
+    from ..studies.paper import calibration_error, camera_repeatability, robot_repeatability
 
     out = _check_out(Path(args.out))
     t0 = time.perf_counter()
@@ -117,7 +117,7 @@ def run_study(args: argparse.Namespace) -> int:
         print_budget(res["budget"], out)
     elif args.study == "all":
         counts = ALL_QUICK if args.quick else ALL_DEFAULTS
-        from ._capture import ScanOptions
+        from ..twin.capture import ScanOptions
 
         scan = ScanOptions(frames=counts["frames"])
         res = compare_cameras(seed=args.seed, captures=counts["captures"], repetitions=counts["repetitions"], out_dir=out, scan=scan,
@@ -135,8 +135,8 @@ def run_study(args: argparse.Namespace) -> int:
 
 
 def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> None:
-    from ._budget import BUDGET_ROBOT_ERRORS
-    from ._robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM
+    from ..studies.budget import BUDGET_ROBOT_ERRORS
+    from ..cell.robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM
 
     study = sub.add_parser("study", help="the paper's error studies and the error budget, on the twin",
                            description="Each study writes its raw data (CSV) and a figure into --out and prints its headline figures.")

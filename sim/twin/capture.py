@@ -16,10 +16,10 @@ import numpy as np
 
 from calib import invert_transform
 
-from ._camera import CameraProfile, cloud_from_depth
-from ._raycast import RaycastWorld
-from ._scene import Scene
-from ._sensor import SensedFrame, StructuredLightModel, draw_capture, sense_frame
+from ..sensors.camera import CameraProfile, cloud_from_depth
+from ..sensors.raycast import RaycastWorld
+from ..cell.scene import Scene
+from ..sensors.structured_light import SensedFrame, StructuredLightModel, draw_capture, sense_frame
 
 __all__ = ["Capture", "ScanOptions", "capture", "scan_joints"]
 
@@ -106,7 +106,7 @@ def capture(
         cloud, _ = cloud_from_depth(frame.depth_m, profile.intrinsics)
         return Capture(profile, frame.depth_m, frame.body, cloud, world_from_camera, frame, stats=dict(frame.stats))
 
-    from ._fusion import FusionOptions, fuse_at_known_poses, fuse_depth_frames
+    from ..sensors.fusion import FusionOptions, fuse_at_known_poses, fuse_depth_frames
 
     joints = scan_joints(q_capture_rad, scan)
     depths, poses, frames = [], [], []

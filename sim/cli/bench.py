@@ -31,7 +31,7 @@ def _twin_figures(rows: list[dict], *, repeats: int, only: set[str] | None) -> N
     """
     import calib
 
-    from ._twin import TwinConfig, run_twin
+    from ..twin.run import TwinConfig, run_twin
 
     want_trial = not only or "trial" in only
     want_calibrate = not only or "calibrate" in only
@@ -106,10 +106,10 @@ def _twin_capture_slowdown_beside_spin() -> tuple[float, float, float]:
     import calib
     from robots import load_robot
 
-    from ._camera import PROFILES
-    from ._capture import capture
-    from ._scene import Scene
-    from ._twin import DEFAULT_CAPTURE_JOINTS_DEG
+    from ..sensors.camera import PROFILES
+    from ..twin.capture import capture
+    from ..cell.scene import Scene
+    from ..twin.run import DEFAULT_CAPTURE_JOINTS_DEG
 
     if not hasattr(os, "sched_setaffinity") or (os.cpu_count() or 1) < 2:
         return float("nan"), float("nan"), float("nan")
@@ -153,12 +153,12 @@ def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
     from calib import invert_transform
     from robots import load_robot
 
-    from ._camera import PROFILES
-    from ._capture import ScanOptions, capture
-    from ._raycast import RaycastWorld
-    from ._scene import Scene
-    from ._sensor import draw_capture, sense_frame
-    from ._twin import DEFAULT_CAPTURE_JOINTS_DEG
+    from ..sensors.camera import PROFILES
+    from ..twin.capture import ScanOptions, capture
+    from ..sensors.raycast import RaycastWorld
+    from ..cell.scene import Scene
+    from ..sensors.structured_light import draw_capture, sense_frame
+    from ..twin.run import DEFAULT_CAPTURE_JOINTS_DEG
 
     rows = []
     target = calib.load_target()
@@ -181,8 +181,8 @@ def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
             rows.append(_emit(f"sensor_{short}_fps", 1.0 / dt, "frames/s", pixels=profile.intrinsics.width_px * profile.intrinsics.height_px))
         kinect = PROFILES["kinect360"]
         if not only or "render" in only:
-            from ._camera import render_depth
-            from ._raycast import render_depth_o3d
+            from ..sensors.camera import render_depth
+            from ..sensors.raycast import render_depth_o3d
 
             px = kinect.intrinsics.width_px * kinect.intrinsics.height_px
             t0 = time.perf_counter()
@@ -207,7 +207,7 @@ def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
         # of 2 worker processes, each pinned to a core (pool start-up included), run twice in turn (1, 2, 1, 2) and
         # the better run of each kept, since other load on a shared machine only ever slows a run down.
         # The scaling is 2w / 1w; the median wall time of one trial inside its worker shows what sharing costs.
-        from ._sweep import bench_throughput
+        from ..sweeps.sweep import bench_throughput
 
         per_min, wall = bench_throughput(1, trials=12, in_process=True)
         rows.append(_emit("sweep_trials_per_min_in_process", per_min, "trials/min", trials=12, workers=1, trial_wall_s=round(wall, 3)))
@@ -226,7 +226,7 @@ def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
-        from ._sweep_trial import init_worker
+        from ..sweeps.trial import init_worker
 
         context = mp.get_context("spawn")  # a fresh process, pinned to the first core with one thread, as a sweep worker is
         with ProcessPoolExecutor(1, mp_context=context, initializer=init_worker, initargs=(context.Value("i", 0),)) as pool:

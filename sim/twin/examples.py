@@ -30,7 +30,7 @@ def write_examples(out: Path, *, seed: int = EXAMPLE_SEED, progress=None) -> dic
     from calib._io import atomic_write
     from calib._o3d import o3d
 
-    from ._twin import TwinConfig, run_twin
+    from .run import TwinConfig, run_twin
 
     out.mkdir(parents=True, exist_ok=True)
     result = run_twin(TwinConfig(camera="zivid-one-plus-m", seed=seed), progress=progress)

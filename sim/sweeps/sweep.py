@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._sweep_trial import init_worker, run_trial, trial_key
+from .trial import init_worker, run_trial, trial_key
 
 __all__ = ["SweepSpec", "FACTORS", "build_trials", "run_sweep", "summarise", "load_config"]
 
@@ -70,7 +70,7 @@ class SweepSpec:
 
 
 def _check_levels(levels: dict) -> dict:
-    from ._camera import PROFILES
+    from ..sensors.camera import PROFILES
 
     out = {}
     for name, values in levels.items():

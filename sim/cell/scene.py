@@ -16,8 +16,8 @@ import numpy as np
 from calib import Target, transform_from_rt
 from robots import Robot
 
-from ._mesh import target_mesh, write_obj
-from ._pybullet import p
+from .mesh import target_mesh, write_obj
+from .bullet import p
 
 __all__ = ["TargetPlacement", "Scene"]
 

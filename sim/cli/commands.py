@@ -19,14 +19,14 @@ def _progress(msg: str) -> None:
 
 
 def _robot_errors_from_args(args: argparse.Namespace):
-    from ._robot_errors import RobotErrorModel
+    from ..cell.robot_errors import RobotErrorModel
 
     return RobotErrorModel(touch_sigma_mm=args.touch_sigma_mm, repeatability_sigma_mm=args.repeatability_sigma_mm,
                            absolute_accuracy=args.absolute_accuracy, tcp_error_mm=args.tcp_error_mm)
 
 
 def _add_robot_error_options(parser: argparse.ArgumentParser) -> None:
-    from ._robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM, RobotErrorModel
+    from ..cell.robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM, RobotErrorModel
 
     m = RobotErrorModel()
     parser.add_argument("--touch-sigma-mm", type=float, default=DEFAULT_TOUCH_SIGMA_MM, help=f"operator's touch positioning error, per axis (default {DEFAULT_TOUCH_SIGMA_MM} mm)")
@@ -38,7 +38,7 @@ def _add_robot_error_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_demo(args: argparse.Namespace) -> int:
-    from ._twin import TwinConfig, run_twin
+    from ..twin.run import TwinConfig, run_twin
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -98,10 +98,10 @@ def _run_capture(args: argparse.Namespace) -> int:
     import calib
     from calib.cli import check_output
 
-    from ._camera import get_profile
-    from ._capture import ScanOptions, capture
-    from ._scene import Scene
-    from ._views import check_view_range, default_cell
+    from ..sensors.camera import get_profile
+    from ..twin.capture import ScanOptions, capture
+    from ..cell.scene import Scene
+    from ..twin.views import check_view_range, default_cell
 
     outs = [("cloud", Path(args.out))] + [(w, Path(p)) for w, p in (("depth image", args.depth_out), ("truth file", args.truth_out)) if p]
     if args.depth_out:
@@ -152,7 +152,7 @@ def _run_robots(args: argparse.Namespace) -> int:
 
     from robots import available_robots, load_robot
 
-    from ._views import robot_defaults
+    from ..twin.views import robot_defaults
 
     print(f"{'robot':<12} {'DOF':>3} {'reach (m)':>9} {'capture (m)':>11} {'elev (deg)':>10} {'target (x, y) m':>16}  source URDF")
     for name in available_robots():
@@ -174,7 +174,7 @@ def _run_robots(args: argparse.Namespace) -> int:
 
 
 def _run_bench(args: argparse.Namespace) -> int:
-    from ._bench import run_bench
+    from .bench import run_bench
 
     run_bench(repeats=args.repeats, only=set(args.only.split(",")) if args.only else None)
     return 0
@@ -183,7 +183,7 @@ def _run_bench(args: argparse.Namespace) -> int:
 def _run_target(args: argparse.Namespace) -> int:
     import calib
 
-    from ._figures import plot_target
+    from ..cell.figures import plot_target
 
     target = calib.load_target(args.target)
     print(f"{target.name}: {target.n_faces} faces, {target.n_vertices} vertices (target frame, mm)")
@@ -197,7 +197,7 @@ def _run_target(args: argparse.Namespace) -> int:
 
 
 def _run_make_examples(args: argparse.Namespace) -> int:
-    from ._examples import write_examples
+    from ..twin.examples import write_examples
 
     out = Path(args.out)
     names = ["points.txt", "cloud_mm.ply", "depth.png", "depth.json", "truth.json"]
@@ -212,7 +212,7 @@ def _run_make_examples(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from ._camera import PROFILES
+    from ..sensors.camera import PROFILES
     parser = argparse.ArgumentParser(prog="cubecal", description="Eye-to-hand calibration of a robot arm with a forearm 3D camera and a three-cube target, with its digital twin.")
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help="run the digital twin end to end and check the calibration against ground truth",
@@ -240,10 +240,10 @@ def build_parser() -> argparse.ArgumentParser:
     cap.add_argument("--truth-out", help="JSON with the ground truth: base_from_camera (mm), vertices_camera_m, intrinsics, baseline_m")
     cap.add_argument("--force", action="store_true", help="replace existing output files")
     cap.set_defaults(func=_run_capture)
-    from ._study_cli import add_study_commands
+    from .study import add_study_commands
 
     add_study_commands(sub, cameras=sorted(PROFILES), add_robot_error_options=_add_robot_error_options)
-    from ._sweep_cli import add_sweep_command
+    from .sweep import add_sweep_command
 
     add_sweep_command(sub)
     rob = sub.add_parser("robots", help="list the robots the twin can use, with their default capture view",

@@ -20,13 +20,13 @@ import calib
 from calib import apply_transform, invert_transform, rotation_angle_rad
 from robots import load_robot
 
-from ._camera import CameraProfile, get_profile
-from ._capture import Capture, ScanOptions, capture
-from ._sensor import StructuredLightModel
-from ._scene import Scene, TargetPlacement
-from ._robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM, RobotErrorModel, robot_streams
-from ._touch import TouchResult, teach_program
-from ._views import capture_joints_for_twin, check_default_view, placement_for_twin
+from ..sensors.camera import CameraProfile, get_profile
+from .capture import Capture, ScanOptions, capture
+from ..sensors.structured_light import StructuredLightModel
+from ..cell.scene import Scene, TargetPlacement
+from ..cell.robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM, RobotErrorModel, robot_streams
+from ..cell.touch import TouchResult, teach_program
+from .views import capture_joints_for_twin, check_default_view, placement_for_twin
 
 __all__ = ["TwinConfig", "TwinResult", "run_twin", "sensor_model", "work_volume_base", "mapping_errors", "DEFAULT_CAPTURE_JOINTS_DEG",
            "DEFAULT_REPEATABILITY_SIGMA_MM", "DEFAULT_TOUCH_SIGMA_MM"]
@@ -43,14 +43,14 @@ WORK_VOLUME_HEIGHT_M = 0.3
 class TwinConfig:
     """Everything that defines one twin run. Lengths in the unit their name states.
 
-    ``capture_joints_deg`` and ``placement`` left at None become the robot's defaults (``sim._views.robot_defaults``).
+    ``capture_joints_deg`` and ``placement`` left at None become the robot's defaults (``sim.twin.views.robot_defaults``).
     With ``camera_view`` = (distance_m, elevation_deg), the capture joints come from ``capture_joints_for_view`` and,
     without a placement, the target is placed for the view (``placement_for_view``). Defaults filled in here are
     recognised again, so that ``dataclasses.replace(config, robot=...)`` or ``camera_view=...`` re-derives them.
     """
 
     def __post_init__(self) -> None:
-        from ._views import resolve_twin_defaults
+        from .views import resolve_twin_defaults
 
         resolve_twin_defaults(self)
 
@@ -61,7 +61,7 @@ class TwinConfig:
     robot_errors: RobotErrorModel = RobotErrorModel()
     capture_joints_deg: tuple[float, ...] | None = None  # URDF joint angles; None: the robot's default
     placement: TargetPlacement | None = None  # None: the robot's default, or placed for camera_view
-    robot: str = "lrmate200id"  # sim._views / robots.available_robots(): the LR Mate or a zoo arm
+    robot: str = "lrmate200id"  # sim.twin.views / robots.available_robots(): the LR Mate or a zoo arm
     camera_view: tuple[float, float] | None = None  # (distance_m, elevation_deg) of the camera from the target's centre
     target_path: str | None = None
     fusion: bool | None = None  # None: as the camera profile says (Kinect: KinectFusion scan)
@@ -188,7 +188,7 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
             calib.write_json(staging / "report.json", twin_report(result))
             if record:
                 step("writing the Rerun recording")
-                from ._recording import record_twin
+                from .recording import record_twin
 
                 record_twin(staging / "recording.rrd", scene=scene, result=result)
             for f in sorted(staging.iterdir()):

@@ -10,7 +10,7 @@ or the table.
 
 The program touches the true corners with the nominal arm; the errors of a
 real touch (operator, repeatability, absolute accuracy, TCP) are applied to its
-joints by ``sim._robot_errors.touch_with_errors``.
+joints by ``sim.cell.robot_errors.touch_with_errors``.
 """
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ import numpy as np
 
 from calib import apply_transform, invert_transform
 
-from ._robot_errors import make_arm, touch_with_errors
-from ._scene import Scene
+from .robot_errors import make_arm, touch_with_errors
+from .scene import Scene
 
 __all__ = ["TouchOptions", "TouchResult", "TouchError", "touch_vertices", "teach_program"]
 

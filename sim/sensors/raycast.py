@@ -7,7 +7,7 @@ URDF and the scene) and casts one ray per pixel with Open3D's
 ``rayTestBatch`` runs at about 60 k rays/s in this scene (5 s for one Kinect
 frame), and its rasteriser quantises depth at the 0.1 mm level. Planar
 surfaces are exact as triangles, so a noise-free render is exact to float32
-rounding (< 0.1 um at 1 m). ``sim._camera.render_depth`` (pybullet rays) stays
+rounding (< 0.1 um at 1 m). ``sim.sensors.camera.render_depth`` (pybullet rays) stays
 as a cross-check, and a test compares the two.
 """
 
@@ -21,8 +21,8 @@ import numpy as np
 from calib import transform_from_rt
 from calib._o3d import o3d
 
-from ._camera import CameraIntrinsics, pixel_rays
-from ._sensor import row_norms
+from .camera import CameraIntrinsics, pixel_rays
+from .structured_light import row_norms
 
 __all__ = ["RaycastWorld", "render_depth_o3d", "urdf_collision_shapes"]
 
