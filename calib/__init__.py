@@ -27,13 +27,14 @@ from ._errors import CalibrationError, DegenerateGeometryError, InputError, Plan
 from ._geometry import (
     apply_transform,
     fit_plane,
+    matmul_rows,
     intersect_planes,
     invert_transform,
     rigid_transform_kabsch,
     rotation_angle_rad,
     transform_from_rt,
 )
-from ._io import read_cloud, read_matrix, read_points, write_cloud, write_json, write_matrix, write_points
+from ._io import atomic_write, read_cloud, read_matrix, read_points, write_cloud, write_json, write_matrix, write_points, write_text
 from ._labelling import FaceLabelling, label_planes
 from ._planes import DetectedPlane, PlaneDetectionOptions, detect_planes
 from ._target import Cube, Target, default_target_path, load_target
@@ -42,12 +43,26 @@ __all__ = [
     "Calibration", "Exclusion", "FacePlane", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "check_touched",
     "locate_vertices", "report_dict", "verdict_of", "VertexAssignment", "assign_vertices", "parse_vertex_ids", "CapturePrior", "Uncertainty", "estimate_uncertainty",
     "CalibrationError", "DegenerateGeometryError", "InputError", "PlaneDetectionError",
-    "apply_transform", "fit_plane", "intersect_planes", "invert_transform", "rigid_transform_kabsch",
+    "apply_transform", "fit_plane", "matmul_rows", "intersect_planes", "invert_transform", "rigid_transform_kabsch",
     "rotation_angle_rad", "transform_from_rt",
-    "read_cloud", "read_matrix", "read_points", "write_cloud", "write_json", "write_matrix", "write_points",
+    "read_cloud", "read_matrix", "read_points", "write_cloud", "write_json", "write_matrix", "write_points", "atomic_write", "write_text",
     "FaceLabelling", "label_planes",
     "DetectedPlane", "PlaneDetectionOptions", "detect_planes",
     "Cube", "Target", "default_target_path", "load_target",
     "read_easy_handeye_yaml", "read_transform_json", "urdf_origin_snippet", "write_easy_handeye_yaml", "write_transform_json", "write_urdf_snippet",
     "matrix_from_quat_xyzw", "matrix_from_rotvec", "matrix_from_rpy", "quat_xyzw_from_matrix", "rotvec_from_matrix", "rpy_from_matrix",
+    "o3d",
 ]
+
+
+def __getattr__(name: str):
+    """``calib.o3d``: the Open3D module, imported on first use (after loading ``libusb`` where the wheel needs it).
+
+    Imported lazily, so that ``import calib`` does not load Open3D; ``from calib import o3d`` loads it.
+    Its verbosity is set to errors only.
+    """
+    if name == "o3d":
+        from ._o3d import o3d
+
+        return o3d
+    raise AttributeError(f"module 'calib' has no attribute {name!r}")

@@ -18,6 +18,7 @@ __all__ = [
     "apply_transform",
     "transform_from_rt",
     "rotation_angle_rad",
+    "matmul_rows",
 ]
 
 #: Smallest allowed ratio of the second to the first singular value of a centred point set.
@@ -46,6 +47,16 @@ def matmul_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
     Each entry is the dot product of one row of ``a`` with ``b`` (or a column of it), computed by the same
     BLAS kernel either way: the numbers are those of ``a @ b``, to the bit.
+
+    Parameters
+    ----------
+    a : (N, k) array, any unit and frame
+    b : (k,) or (k, m) array
+
+    Returns
+    -------
+    (N,) or (N, m) array
+        ``a @ b``; the blocks keep the working set in cache.
     """
     a = np.asarray(a)
     b = np.asarray(b)

@@ -42,6 +42,7 @@ __all__ = [
     "write_cloud",
     "write_json",
     "atomic_write",
+    "write_text",
     "MAX_CLOUD_POINTS",
     "CloudData",
     "load_cloud",
@@ -55,7 +56,22 @@ _UNITS_RE = re.compile(r"^#\s*units\s*:\s*(\S+)\s*$", re.IGNORECASE)
 
 
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> None:
-    """Call ``write(tmp_path)`` and rename the result onto ``path`` (same folder, same suffix)."""
+    """Call ``write(tmp_path)`` and rename the result onto ``path`` (same folder, same suffix).
+
+    A reader never sees a half-written file, and a failed ``write`` leaves ``path`` as it was.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write; its folder must exist.
+    write : callable(Path)
+        Writes the whole file at the temporary path it is given.
+
+    Raises
+    ------
+    InputError
+        If the folder does not exist or ``path`` is a folder.
+    """
     path = Path(path)
     if path.parent and not path.parent.exists():
         raise InputError(f"output {path}: folder {path.parent} does not exist")
@@ -75,13 +91,14 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> None:
         raise
 
 
-def _write_text(path: str | Path, text: str) -> None:
+def write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (a temporary file in the same folder, renamed onto it)."""
     atomic_write(path, lambda p: p.write_text(text))
 
 
 def write_json(path: str | Path, obj: object) -> None:
     """Write JSON atomically."""
-    _write_text(path, json.dumps(obj, indent=2) + "\n")
+    write_text(path, json.dumps(obj, indent=2) + "\n")
 
 
 def _read_lines(path: Path, what: str) -> list[str]:
@@ -348,7 +365,7 @@ def write_points(path: str | Path, points_m: np.ndarray, *, frame: str = "base",
     if comment:
         head += "".join(f"# {c}\n" for c in comment.splitlines())
     body = "".join(f"{x:.{decimals}f} {y:.{decimals}f} {z:.{decimals}f}\n" for x, y, z in np.asarray(points_m) * scale)
-    _write_text(path, head + body)
+    write_text(path, head + body)
 
 
 def write_matrix(path: str | Path, base_from_camera: np.ndarray, *, comment: str = "") -> None:
@@ -362,7 +379,7 @@ def write_matrix(path: str | Path, base_from_camera: np.ndarray, *, comment: str
     if comment:
         head += "".join(f"# {c}\n" for c in comment.splitlines())
     body = "".join(" ".join(f"{v: .12g}" for v in row) + "\n" for row in m)
-    _write_text(path, head + body)
+    write_text(path, head + body)
 
 
 def read_matrix(path: str | Path) -> np.ndarray:

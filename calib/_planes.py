@@ -43,7 +43,6 @@ import numpy as np
 
 from ._errors import PlaneDetectionError
 from ._geometry import fit_plane, matmul_rows
-from ._o3d import o3d
 
 __all__ = ["DetectedPlane", "PlaneDetectionOptions", "detect_planes", "ransac_plane", "refit_planes", "estimate_noise_sigma", "voxel_downsample"]
 
@@ -256,6 +255,7 @@ class _Neighbours:
 
     # -- KD-tree and brute force --------------------------------------------------------------
     def _kd_knn(self, rows: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        from ._o3d import o3d
         if self._index is None:
             self._index = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(self.points))
             self._index.knn_index()
@@ -435,6 +435,7 @@ def _minor_extent(points: np.ndarray) -> float:
 
 def _connected_largest(points: np.ndarray, eps: float) -> np.ndarray:
     """Indices of the largest DBSCAN cluster of ``points``."""
+    from ._o3d import o3d
     if len(points) == 0:
         return np.zeros(0, int)
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
@@ -522,6 +523,7 @@ def _score_batch_open3d(cloud, threshold_m: float, rng: np.random.Generator, k: 
 
     Open3D returns the best hypothesis' inliers and the least-squares plane through them: (count, normal, offset, inliers).
     """
+    from ._o3d import o3d
     seed = int(rng.integers(0, 2**31 - 1))
     with _OPEN3D_RANDOM_LOCK:
         o3d.utility.random.seed(seed)
@@ -547,6 +549,7 @@ def ransac_plane(
     -------
     normal (3,), offset, inlier indices (K,), iterations run
     """
+    from ._o3d import o3d
     m = len(points)
     if m < 3:
         return np.array([0.0, 0.0, 1.0]), 0.0, np.zeros(0, int), 0
@@ -595,6 +598,7 @@ class _Background:
 
 def _find_background(pts: np.ndarray, *, target_size_m: float, rng: np.random.Generator, options: PlaneDetectionOptions) -> _Background:
     """Steps 1-4 of the pipeline (module docstring), for every cluster rank at once."""
+    from ._o3d import o3d
     voxel = options.voxel_m or max(target_size_m / 160.0, 0.5e-3)
     ds, voxel_of, keys, dims = _voxelize(pts, voxel)
     neighbours = _Neighbours(ds, keys=keys, dims=dims, voxel_m=voxel)
@@ -643,6 +647,7 @@ def _find_background(pts: np.ndarray, *, target_size_m: float, rng: np.random.Ge
 
 def _planes_of_cluster(bg: _Background, *, target_size_m: float, rng: np.random.Generator, options: PlaneDetectionOptions) -> tuple[list[DetectedPlane], dict]:
     """Steps 5-6 in the cluster of rank ``options.cluster_rank``; ``rng`` continues from ``bg.rng_state``."""
+    from ._o3d import o3d
     pts, ds, eps, thr = bg.points, bg.ds, bg.eps, bg.info["threshold_m"]
     info = dict(bg.info)
     sized = bg.sized

@@ -43,11 +43,14 @@ from robots._errors import IKError
 from robots._ik import IKResult
 from robots._kinematics import fanuc_from_urdf_joints, urdf_from_fanuc_joints
 from robots._robot import Robot, available_robots, load_robot
+from robots._zoo import LRMATE_TORCH, TorchTool
 
 __all__ = [
     "IKError",
     "IKResult",
+    "LRMATE_TORCH",
     "Robot",
+    "TorchTool",
     "available_robots",
     "fanuc_from_urdf_joints",
     "load_robot",

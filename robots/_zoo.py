@@ -141,6 +141,7 @@ class TorchTool:
                          self.tip_radius_m, self.tip_length_m * factor, self.bend_deg)
 
 
+#: The LR Mate's torch (205 mm from flange to tip, its neck bent 35 deg); a zoo arm's pointer is it, scaled (``TorchTool.scaled``).
 LRMATE_TORCH = TorchTool()
 
 
