@@ -215,7 +215,7 @@ def test_transform_points_and_clouds_both_ways(cell, capfd) -> None:
     assert code == 0, err
     np.testing.assert_allclose(calib.read_points(folder / "back.txt"), vertices_camera, atol=1e-9)
     # A cloud in mm with colours and normals: the unit is kept, the normals turn, the colours stay.
-    from calib._o3d import o3d
+    from calib import o3d
 
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cloud[:2000] * 1e3))
     pcd.colors = o3d.utility.Vector3dVector(np.tile([0.2, 0.4, 0.6], (2000, 1)))

@@ -65,7 +65,7 @@ def test_verify_and_transform_on_the_examples(tmp_path: Path, capfd) -> None:
     code = main(["transform", "--matrix", str(tmp_path / "truth.txt"), str(EXAMPLES / "cloud_mm.ply"), str(tmp_path / "cloud_base_mm.ply")])
     _, err = capfd.readouterr()
     assert code == 0, err
-    from calib._o3d import o3d
+    from calib import o3d
 
     before = np.asarray(o3d.io.read_point_cloud(str(EXAMPLES / "cloud_mm.ply")).points)
     after = np.asarray(o3d.io.read_point_cloud(str(tmp_path / "cloud_base_mm.ply")).points)

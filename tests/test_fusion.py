@@ -19,7 +19,7 @@ import inspect
 import numpy as np
 import pytest
 
-from calib._o3d import o3d
+from calib import o3d
 from sim.sensors.camera import CameraIntrinsics
 from sim.sensors import fusion as _fusion
 from sim.sensors.fusion import FusionError, FusionOptions, FusionResult, TrackingLostError, fuse_depth_frames

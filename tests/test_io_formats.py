@@ -234,7 +234,7 @@ def test_organised_pcd_with_nan(tmp_path: Path, rng, binary: bool) -> None:
 
 
 def test_pcd_written_compressed_by_open3d(tmp_path: Path, rng) -> None:
-    from calib._o3d import o3d
+    from calib import o3d
 
     points = scene(rng).astype(np.float32).astype(np.float64)
     path = tmp_path / "compressed.pcd"

@@ -58,7 +58,7 @@ def test_error_free_touches_are_the_corners(robot, program):
 
 
 def test_touch_error_has_the_configured_size(robot, program):
-    model = RobotErrorModel(touch_sigma_mm=0.3).only("touch")
+    model = RobotErrorModel(touch_sigma_m=0.3e-3).only("touch")
     d = []
     for seed in range(8):
         streams = robot_streams(np.random.SeedSequence(seed))
@@ -69,7 +69,7 @@ def test_touch_error_has_the_configured_size(robot, program):
 
 
 def test_absolute_accuracy_reports_with_the_nominal_model(robot, program):
-    model = RobotErrorModel(absolute_accuracy=True, tcp_error_mm=0.2, touch_sigma_mm=0.0, repeatability_sigma_mm=0.0)
+    model = RobotErrorModel(absolute_accuracy=True, tcp_error_m=0.2e-3, touch_sigma_m=0.0, repeatability_sigma_m=0.0)
     streams = robot_streams(np.random.SeedSequence(1))
     arm = make_arm(robot, model, streams)
     touches = touch_with_errors(arm, program.joints_rad, program.true_touch_base, model, streams)
@@ -85,7 +85,7 @@ def test_absolute_accuracy_reports_with_the_nominal_model(robot, program):
 
 
 def test_sources_draw_from_their_own_streams(robot, program):
-    full = RobotErrorModel(absolute_accuracy=True, tcp_error_mm=0.2)
+    full = RobotErrorModel(absolute_accuracy=True, tcp_error_m=0.2e-3)
     alone = full.only("touch")
     ss = np.random.SeedSequence(7)
     a = touch_with_errors(make_arm(robot, alone, robot_streams(ss)), program.joints_rad, program.true_touch_base, alone, robot_streams(ss))
@@ -104,7 +104,9 @@ def test_replays_scatter_with_the_repeatability(robot, program):
 
 
 def test_model_rejects_bad_magnitudes():
-    with pytest.raises(ValueError, match="touch_sigma_mm"):
-        RobotErrorModel(touch_sigma_mm=-1)
+    with pytest.raises(ValueError, match="touch_sigma_m"):
+        RobotErrorModel(touch_sigma_m=-1e-3)
+    with pytest.raises(ValueError, match="tcp_error_m"):
+        RobotErrorModel.from_mm(tcp_error_mm=float("nan"))
     with pytest.raises(ValueError, match="unknown robot error source"):
         RobotErrorModel().only("gravity")

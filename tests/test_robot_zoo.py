@@ -20,7 +20,7 @@ import pytest
 import calib
 from robots import available_robots, load_robot
 from robots._zoo import ZOO_ARMS, ZooArm, example_robot_data_dir, generated_urdf_text
-from sim.sensors.raycast import urdf_collision_shapes
+from sim.cell.geometry import urdf_collision_shapes
 from sim.cell.scene import Scene, TargetPlacement
 from sim.twin.run import TwinConfig, run_twin
 from sim.twin.views import (
@@ -31,6 +31,7 @@ from sim.twin.views import (
     derive_defaults,
     measure_view,
     placement_for_view,
+    resolve_cell,
     robot_defaults,
     target_visibility,
 )
@@ -102,7 +103,7 @@ def test_missing_package_names_what_was_searched(monkeypatch) -> None:
 
 
 def test_tool_is_only_for_zoo_arms() -> None:
-    from robots._zoo import LRMATE_TORCH
+    from robots import LRMATE_TORCH
 
     with pytest.raises(ValueError, match=r"only zoo arms take tool="):
         load_robot("lrmate200id", tool=LRMATE_TORCH)
@@ -279,14 +280,26 @@ def test_placement_for_view_realises_it(name, view) -> None:
 
 def test_twin_config_defaults_follow_the_robot() -> None:
     lrmate = TwinConfig()
-    assert lrmate.capture_joints_deg == (-9.0, -32.0, -32.0, 0.0, 10.0, 0.0) and lrmate.placement == TargetPlacement()
-    ur5 = dataclasses.replace(lrmate, robot="ur5")
-    assert ur5.capture_joints_deg == robot_defaults("ur5").capture_joints_deg and ur5.placement == robot_defaults("ur5").placement
-    viewed = dataclasses.replace(ur5, camera_view=(0.8, 50.0))
-    assert viewed.capture_joints_deg is None and viewed.placement is None
-    assert dataclasses.replace(viewed, camera_view=None).capture_joints_deg == ur5.capture_joints_deg
-    explicit = TwinConfig(robot="ur5", placement=TargetPlacement((0.5, 0.1), 150.0))
-    assert explicit.placement == TargetPlacement((0.5, 0.1), 150.0)
+    assert lrmate.capture_joints_deg is None and lrmate.placement is None  # plain data: the defaults are resolved, not filled in
+    cell = resolve_cell(lrmate)
+    assert cell.capture_joints_deg == (-9.0, -32.0, -32.0, 0.0, 10.0, 0.0) and cell.placement == TargetPlacement() and cell.default_pose
+    ur5 = resolve_cell(dataclasses.replace(lrmate, robot="ur5"))
+    assert ur5.robot.name == "ur5" and ur5.placement == robot_defaults("ur5").placement
+    np.testing.assert_array_equal(ur5.capture_joints_rad, np.radians(robot_defaults("ur5").capture_joints_deg))
+    viewed_config = dataclasses.replace(lrmate, robot="ur5", camera_view=(0.8, 50.0))
+    assert viewed_config.capture_joints_deg is None and viewed_config.placement is None
+    viewed = resolve_cell(viewed_config)
+    assert viewed.view == View(0.8, 50.0) and not viewed.default_pose and viewed.placement != ur5.placement
+    placement, q_view = placement_for_view(ur5.robot, ur5.target, distance_m=0.8, elevation_deg=50.0)
+    assert viewed.placement == placement
+    got, off_axis = measure_view(ur5.robot, ur5.target, viewed.placement, viewed.capture_joints_rad)
+    assert got.distance_m == pytest.approx(0.8, abs=1e-9) and got.elevation_deg == pytest.approx(50.0, abs=1e-7) and off_axis < 1e-7
+    again = resolve_cell(dataclasses.replace(viewed_config, camera_view=None))
+    np.testing.assert_array_equal(again.capture_joints_rad, ur5.capture_joints_rad)
+    explicit = resolve_cell(TwinConfig(robot="ur5", placement=TargetPlacement((0.5, 0.1), 150.0)))
+    assert explicit.placement == TargetPlacement((0.5, 0.1), 150.0) and explicit.default_pose
+    by_hand = resolve_cell(TwinConfig(capture_joints_deg=(-9.0, -30.0, -32.0, 0.0, 10.0, 0.0)))
+    assert not by_hand.default_pose and by_hand.view is None
     with pytest.raises(ValueError, match=r"camera_view or capture_joints_deg, not both"):
         TwinConfig(camera_view=(0.9, 45.0), capture_joints_deg=(0.0,) * 6)
     with pytest.raises(ValueError, match=r"camera_view must be \(distance_m, elevation_deg\)"):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from calib._o3d import o3d
+from calib import o3d
 from sim.sensors.camera import PROFILES, CameraIntrinsics
 from sim.sensors.structured_light import draw_capture, sense_frame
 

@@ -67,7 +67,7 @@ def test_robot_repeatability_reproduces_the_paper(tmp_path):
 def test_robot_repeatability_follows_its_parameter():
     from sim.cell.robot_errors import RobotErrorModel
 
-    res = robot_repeatability(seed=0, show_progress=False, robot_errors=RobotErrorModel(repeatability_sigma_mm=0.02))
+    res = robot_repeatability(seed=0, show_progress=False, robot_errors=RobotErrorModel(repeatability_sigma_m=0.02e-3))
     assert res["summary"]["mean_mm"] == pytest.approx(4 * 0.02 / np.sqrt(np.pi), rel=0.1)
 
 

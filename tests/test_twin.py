@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import calib
-from sim.sensors.camera import get_profile, render_depth
+from sim.sensors.camera import get_profile
 from sim.cell.mesh import target_mesh
-from sim.sensors.raycast import render_depth_o3d
+from sim.twin.render import render_depth, render_depth_o3d
 from sim.cell.scene import Scene
 from sim.twin.run import TwinConfig, run_twin
 from sim.cli import main
@@ -105,7 +105,7 @@ def test_noisy_vertices_within_bound_from_noise_model(noisy):
 def test_noisy_transform_within_bound_from_noise_model(noisy):
     cfg = noisy.config
     sigma_v = _predicted_vertex_sigma(noisy) / np.sqrt(3)  # per axis
-    sigma_p = np.hypot(cfg.robot_errors.touch_sigma_mm, cfg.robot_errors.repeatability_sigma_mm) * 1e-3
+    sigma_p = np.hypot(cfg.robot_errors.touch_sigma_m, cfg.robot_errors.repeatability_sigma_m)
     sigma = float(np.sqrt(sigma_p**2 + np.mean(sigma_v**2)))  # per axis, per point pair
     touched = noisy.touch.touched_base
     q = touched - touched.mean(axis=0)
@@ -228,7 +228,7 @@ def test_capture_command_writes_cloud_depth_and_truth(tmp_path, capsys):
     assert set(doc["intrinsics"]) >= {"fx_px", "fy_px", "cx_px", "cy_px", "width_px", "height_px"}
     assert np.array(doc["vertices_camera_m"]).shape == (15, 3)
     intr = json.loads(depth.with_suffix(".json").read_text())
-    from calib._o3d import o3d
+    from calib import o3d
 
     img = np.asarray(o3d.io.read_image(str(depth)))
     assert img.dtype == np.uint16 and img.shape == (intr["height"], intr["width"])

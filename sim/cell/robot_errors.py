@@ -2,12 +2,15 @@
 
 Four sources, each configurable and each drawn from its own seeded stream:
 
-- **Touch positioning** (``touch_sigma_mm``, default 0.05 mm per axis): an
+Inside, every magnitude is SI (metres, radians: ``touch_sigma_m`` ...); millimetres and degrees only at the
+edges (the CLI's ``--touch-sigma-mm``, :meth:`RobotErrorModel.from_mm`, :meth:`RobotErrorModel.as_mm`).
+
+- **Touch positioning** (``touch_sigma_m``, default 0.05 mm per axis): an
   operator jogs the tip onto a corner by eye, at the slowest jog increment, and
   leaves it a little off. Per touch, an isotropic 3D Gaussian offset of the
   physical tip from the true corner. 0.05 mm is a careful operator with a
   pointed tip and a magnifier; by eye alone, 0.1-0.3 mm is common.
-- **Repeatability** (``repeatability_sigma_mm``): servo and encoder scatter
+- **Repeatability** (``repeatability_sigma_m``): servo and encoder scatter
   about the commanded joint angles, seen as an isotropic 3D Gaussian scatter of
   the physical tip, per move. The default (0.0027 mm per axis) gives the
   paper's measured mean all-vs-all distance of 0.006 mm (mean |X - Y| =
@@ -15,13 +18,13 @@ Four sources, each configurable and each drawn from its own seeded stream:
   (ISO 9283), a bound the scatter stays well inside.
 - **Absolute accuracy** (``absolute_accuracy``, off by default): the real arm's
   kinematic parameters differ from the nominal model the controller computes
-  with, by ``link_sigma_mm`` per axis on every joint origin (machining and
-  assembly of the castings) and ``joint_zero_sigma_deg`` on every joint's zero
+  with, by ``link_sigma_m`` per axis on every joint origin (machining and
+  assembly of the castings) and ``joint_zero_sigma_rad`` on every joint's zero
   (encoder mastering). The arm moves with the perturbed model and reports with
   the nominal one. The defaults (0.1 mm, 0.01 deg) give a TCP position error of
   about 0.6 mm RMS at the touches, the class of an uncalibrated small arm
   (``absolute_error_rms_mm`` measures it; the error budget prints it).
-- **TCP calibration error** (``tcp_error_mm``, default 0): the real tip sits
+- **TCP calibration error** (``tcp_error_m``, default 0): the real tip sits
   this far from the nominal ``tcp`` frame, in a direction drawn once per arm
   (a fixed offset, as a four-point TCP teach leaves it; 0.1-0.3 mm is
   typical).
@@ -42,35 +45,82 @@ import numpy as np
 from robots import Robot
 
 __all__ = ["RobotErrorModel", "PhysicalArm", "make_arm", "touch_with_errors", "replay_taught_points", "absolute_error_rms_mm",
-           "DEFAULT_REPEATABILITY_SIGMA_MM", "DEFAULT_TOUCH_SIGMA_MM", "ROBOT_SOURCES", "Touches", "robot_streams"]
+           "DEFAULT_REPEATABILITY_SIGMA_MM", "DEFAULT_TOUCH_SIGMA_MM", "DEFAULT_LINK_SIGMA_MM", "DEFAULT_JOINT_ZERO_SIGMA_DEG",
+           "ROBOT_SOURCES", "Touches", "robot_streams"]
 
 #: The paper's 0.006 mm mean all-vs-all distance: sigma = 0.006 sqrt(pi) / 4 per axis.
 DEFAULT_REPEATABILITY_SIGMA_MM = 0.006 * np.sqrt(np.pi) / 4.0
 DEFAULT_TOUCH_SIGMA_MM = 0.05
+#: Absolute accuracy, when on: per axis on every joint origin, and on every joint's zero.
+DEFAULT_LINK_SIGMA_MM = 0.1
+DEFAULT_JOINT_ZERO_SIGMA_DEG = 0.01
 #: The robot's error sources, by the names the error budget uses.
 ROBOT_SOURCES = ("touch", "repeatability", "absolute_accuracy", "tcp")
 
 
+_MM = 1e-3  # metres per millimetre
+
+
 @dataclass(frozen=True)
 class RobotErrorModel:
-    """Magnitudes of the robot-side error sources (see the module docstring)."""
+    """Magnitudes of the robot-side error sources (see the module docstring), SI units.
 
-    touch_sigma_mm: float = DEFAULT_TOUCH_SIGMA_MM
-    repeatability_sigma_mm: float = DEFAULT_REPEATABILITY_SIGMA_MM
+    Attributes
+    ----------
+    touch_sigma_m : float, metres
+        The operator's touch positioning error, per axis.
+    repeatability_sigma_m : float, metres
+        The tip's scatter per move, per axis.
+    absolute_accuracy : bool
+        The arm moves with perturbed kinematics (``link_sigma_m``, ``joint_zero_sigma_rad``).
+    link_sigma_m : float, metres
+        Per axis on every joint origin, when ``absolute_accuracy``.
+    joint_zero_sigma_rad : float, radians
+        On every joint's zero, when ``absolute_accuracy``.
+    tcp_error_m : float, metres
+        How far the real tip sits from the nominal ``tcp``.
+    """
+
+    touch_sigma_m: float = DEFAULT_TOUCH_SIGMA_MM * _MM
+    repeatability_sigma_m: float = DEFAULT_REPEATABILITY_SIGMA_MM * _MM
     absolute_accuracy: bool = False
-    link_sigma_mm: float = 0.1
-    joint_zero_sigma_deg: float = 0.01
-    tcp_error_mm: float = 0.0
+    link_sigma_m: float = DEFAULT_LINK_SIGMA_MM * _MM
+    joint_zero_sigma_rad: float = float(np.radians(DEFAULT_JOINT_ZERO_SIGMA_DEG))
+    tcp_error_m: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("touch_sigma_mm", "repeatability_sigma_mm", "link_sigma_mm", "joint_zero_sigma_deg", "tcp_error_mm"):
+        for name in ("touch_sigma_m", "repeatability_sigma_m", "link_sigma_m", "joint_zero_sigma_rad", "tcp_error_m"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"robot error {name} must be a finite number >= 0, got {value}")
 
+    @classmethod
+    def from_mm(cls, *, touch_sigma_mm: float = DEFAULT_TOUCH_SIGMA_MM, repeatability_sigma_mm: float = DEFAULT_REPEATABILITY_SIGMA_MM,
+                absolute_accuracy: bool = False, link_sigma_mm: float = DEFAULT_LINK_SIGMA_MM,
+                joint_zero_sigma_deg: float = DEFAULT_JOINT_ZERO_SIGMA_DEG, tcp_error_mm: float = 0.0) -> "RobotErrorModel":
+        """The model from magnitudes in millimetres and degrees, as the CLI and the sweep state them.
+
+        Raises
+        ------
+        ValueError
+            A magnitude that is negative or not finite (named by its SI field).
+        """
+        return cls(touch_sigma_m=touch_sigma_mm * _MM, repeatability_sigma_m=repeatability_sigma_mm * _MM, absolute_accuracy=absolute_accuracy,
+                   link_sigma_m=link_sigma_mm * _MM, joint_zero_sigma_rad=float(np.radians(joint_zero_sigma_deg)), tcp_error_m=tcp_error_mm * _MM)
+
+    def as_mm(self) -> dict:
+        """The magnitudes in millimetres and degrees, for reports: ``touch_sigma_mm``, ``repeatability_sigma_mm``,
+        ``link_sigma_mm``, ``joint_zero_sigma_deg``, ``tcp_error_mm`` (15 significant digits, so that 0.05 mm reads 0.05)."""
+        def show(value: float) -> float:
+            return float(f"{value:.15g}")
+
+        return {"touch_sigma_mm": show(self.touch_sigma_m / _MM), "repeatability_sigma_mm": show(self.repeatability_sigma_m / _MM),
+                "link_sigma_mm": show(self.link_sigma_m / _MM), "joint_zero_sigma_deg": show(float(np.degrees(self.joint_zero_sigma_rad))),
+                "tcp_error_mm": show(self.tcp_error_m / _MM)}
+
     def off(self) -> "RobotErrorModel":
         """No robot error at all."""
-        return replace(self, touch_sigma_mm=0.0, repeatability_sigma_mm=0.0, absolute_accuracy=False, tcp_error_mm=0.0)
+        return replace(self, touch_sigma_m=0.0, repeatability_sigma_m=0.0, absolute_accuracy=False, tcp_error_m=0.0)
 
     def only(self, source: str) -> "RobotErrorModel":
         """Just one source (``touch``, ``repeatability``, ``absolute_accuracy`` or ``tcp``) at this model's magnitude."""
@@ -78,15 +128,16 @@ class RobotErrorModel:
             raise ValueError(f"unknown robot error source {source!r}; expected one of {', '.join(ROBOT_SOURCES)}")
         off = self.off()
         return {
-            "touch": replace(off, touch_sigma_mm=self.touch_sigma_mm),
-            "repeatability": replace(off, repeatability_sigma_mm=self.repeatability_sigma_mm),
+            "touch": replace(off, touch_sigma_m=self.touch_sigma_m),
+            "repeatability": replace(off, repeatability_sigma_m=self.repeatability_sigma_m),
             "absolute_accuracy": replace(off, absolute_accuracy=True),
-            "tcp": replace(off, tcp_error_mm=self.tcp_error_mm),
+            "tcp": replace(off, tcp_error_m=self.tcp_error_m),
         }[source]
 
     @property
     def is_off(self) -> bool:
-        return self.touch_sigma_mm == 0 and self.repeatability_sigma_mm == 0 and not self.absolute_accuracy and self.tcp_error_mm == 0
+        """True if no source is on."""
+        return self.touch_sigma_m == 0 and self.repeatability_sigma_m == 0 and not self.absolute_accuracy and self.tcp_error_m == 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -124,11 +175,11 @@ def make_arm(robot: Robot, model: RobotErrorModel, streams: dict[str, np.random.
     origins, zeros = np.zeros((n, 3)), np.zeros(n)
     if model.absolute_accuracy:
         kin = streams["absolute_accuracy"]
-        origins = kin.standard_normal((n, 3)) * model.link_sigma_mm * 1e-3
-        zeros = kin.standard_normal(n) * np.radians(model.joint_zero_sigma_deg)
+        origins = kin.standard_normal((n, 3)) * model.link_sigma_m
+        zeros = kin.standard_normal(n) * model.joint_zero_sigma_rad
     direction = streams["tcp"].standard_normal(3)
-    offset = direction / np.linalg.norm(direction) * model.tcp_error_mm * 1e-3
-    if not model.absolute_accuracy and model.tcp_error_mm == 0:
+    offset = direction / np.linalg.norm(direction) * model.tcp_error_m
+    if not model.absolute_accuracy and model.tcp_error_m == 0:
         return PhysicalArm(robot, robot, origins, zeros, offset)
     physical = robot.perturbed(joint_origin_offsets_m=origins, joint_zero_offsets_rad=zeros, frame_offsets_m={"tcp": offset})
     return PhysicalArm(robot, physical, origins, zeros, offset)
@@ -155,8 +206,8 @@ def touch_with_errors(arm: PhysicalArm, joints_rad: np.ndarray, corners_base: np
     """
     joints_rad = np.asarray(joints_rad, float)
     corners = np.asarray(corners_base, float)
-    physical = corners + streams["touch"].standard_normal(corners.shape) * model.touch_sigma_mm * 1e-3
-    scatter = streams["repeatability"].standard_normal(corners.shape) * model.repeatability_sigma_mm * 1e-3
+    physical = corners + streams["touch"].standard_normal(corners.shape) * model.touch_sigma_m
+    scatter = streams["repeatability"].standard_normal(corners.shape) * model.repeatability_sigma_m
     reported = np.empty_like(corners)
     joints = joints_rad.copy()
     nominal = arm.nominal
@@ -181,7 +232,7 @@ def replay_taught_points(arm: PhysicalArm, joints_rad: np.ndarray, repetitions: 
                          rng: np.random.Generator) -> np.ndarray:
     """(R, V, 3) metres: where the physical tip is when the program replays the taught joints R times."""
     taught = np.array([arm.physical.fk(q, "tcp", reference="base")[:3, 3] for q in np.asarray(joints_rad, float)])
-    return taught[None] + rng.standard_normal((repetitions, *taught.shape)) * model.repeatability_sigma_mm * 1e-3
+    return taught[None] + rng.standard_normal((repetitions, *taught.shape)) * model.repeatability_sigma_m
 
 
 def absolute_error_rms_mm(arm: PhysicalArm, joints_rad: np.ndarray) -> float:

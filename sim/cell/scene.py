@@ -28,6 +28,8 @@ def _rot_z(yaw_rad: float) -> np.ndarray:
 
 
 def _quat_xyzw_from_matrix(r: np.ndarray) -> list[float]:
+    # Not calib.quat_xyzw_from_matrix: scipy's and calib's quaternions differ in the last bit for 2 of 3 yaws,
+    # and pybullet's target pose (its collision checks) would change with them.
     from scipy.spatial.transform import Rotation
 
     return Rotation.from_matrix(r).as_quat().tolist()

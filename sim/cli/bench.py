@@ -155,7 +155,7 @@ def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
 
     from ..sensors.camera import PROFILES
     from ..twin.capture import ScanOptions, capture
-    from ..sensors.raycast import RaycastWorld
+    from ..twin.render import raycast_world
     from ..cell.scene import Scene
     from ..sensors.structured_light import draw_capture, sense_frame
     from ..twin.run import DEFAULT_CAPTURE_JOINTS_DEG
@@ -171,7 +171,7 @@ def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
             if only and f"sensor_{short}" not in only and "sensor" not in only:
                 continue
             rng = np.random.default_rng(0)
-            world = RaycastWorld(scene, invert_transform(world_from_camera))
+            world = raycast_world(scene, invert_transform(world_from_camera))
             draw = draw_capture(profile.sensor, rng)
             sense_frame(world, profile.intrinsics, profile.sensor, rng=rng, draw=draw)  # warm-up
             t0 = time.perf_counter()
@@ -181,8 +181,7 @@ def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
             rows.append(_emit(f"sensor_{short}_fps", 1.0 / dt, "frames/s", pixels=profile.intrinsics.width_px * profile.intrinsics.height_px))
         kinect = PROFILES["kinect360"]
         if not only or "render" in only:
-            from ..sensors.camera import render_depth
-            from ..sensors.raycast import render_depth_o3d
+            from ..twin.render import render_depth, render_depth_o3d
 
             px = kinect.intrinsics.width_px * kinect.intrinsics.height_px
             t0 = time.perf_counter()

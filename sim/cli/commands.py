@@ -21,19 +21,19 @@ def _progress(msg: str) -> None:
 def _robot_errors_from_args(args: argparse.Namespace):
     from ..cell.robot_errors import RobotErrorModel
 
-    return RobotErrorModel(touch_sigma_mm=args.touch_sigma_mm, repeatability_sigma_mm=args.repeatability_sigma_mm,
-                           absolute_accuracy=args.absolute_accuracy, tcp_error_mm=args.tcp_error_mm)
+    return RobotErrorModel.from_mm(touch_sigma_mm=args.touch_sigma_mm, repeatability_sigma_mm=args.repeatability_sigma_mm,
+                                   absolute_accuracy=args.absolute_accuracy, tcp_error_mm=args.tcp_error_mm)
 
 
 def _add_robot_error_options(parser: argparse.ArgumentParser) -> None:
     from ..cell.robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM, RobotErrorModel
 
-    m = RobotErrorModel()
+    m = RobotErrorModel().as_mm()
     parser.add_argument("--touch-sigma-mm", type=float, default=DEFAULT_TOUCH_SIGMA_MM, help=f"operator's touch positioning error, per axis (default {DEFAULT_TOUCH_SIGMA_MM} mm)")
     parser.add_argument("--repeatability-sigma-mm", type=float, default=DEFAULT_REPEATABILITY_SIGMA_MM,
                         help=f"robot repeatability, per axis (default {DEFAULT_REPEATABILITY_SIGMA_MM:.4f} mm: the paper's 0.006 mm mean all-vs-all distance)")
     parser.add_argument("--absolute-accuracy", action="store_true",
-                        help=f"the arm moves with perturbed kinematics (joint origins {m.link_sigma_mm} mm, joint zeros {m.joint_zero_sigma_deg} deg per axis) and reports with the nominal ones")
+                        help=f"the arm moves with perturbed kinematics (joint origins {m['link_sigma_mm']} mm, joint zeros {m['joint_zero_sigma_deg']} deg per axis) and reports with the nominal ones")
     parser.add_argument("--tcp-error-mm", type=float, default=0.0, help="the real tool tip is this far from the nominal tcp, in a random direction (default 0)")
 
 
@@ -77,8 +77,8 @@ def _run_demo(args: argparse.Namespace) -> int:
 def _write_depth_png(path: Path, depth_m, scale_m: float) -> None:
     import numpy as np
 
-    from calib._io import atomic_write
-    from calib._o3d import o3d
+    from calib import atomic_write
+    from calib import o3d
 
     counts = np.round(depth_m / scale_m)
     if counts.max(initial=0) > 65535:

@@ -99,20 +99,20 @@ def run_study(args: argparse.Namespace) -> int:
         res = camera_repeatability(args.camera, captures=args.captures, seed=args.seed, out_dir=out, scan=_scan(args), robot=args.robot)
         print_camera(res["summary"], out)
     elif args.study == "robot-repeatability":
-        model = RobotErrorModel(repeatability_sigma_mm=args.repeatability_sigma_mm)
+        model = RobotErrorModel.from_mm(repeatability_sigma_mm=args.repeatability_sigma_mm)
         res = robot_repeatability(repetitions=args.repetitions, seed=args.seed, out_dir=out, robot_errors=model, robot=args.robot)
         print_robot(res["summary"], out)
     elif args.study == "calibration-error":
-        model = RobotErrorModel(touch_sigma_mm=args.touch_sigma_mm, repeatability_sigma_mm=args.repeatability_sigma_mm,
-                                absolute_accuracy=args.absolute_accuracy, tcp_error_mm=args.tcp_error_mm)
+        model = RobotErrorModel.from_mm(touch_sigma_mm=args.touch_sigma_mm, repeatability_sigma_mm=args.repeatability_sigma_mm,
+                                        absolute_accuracy=args.absolute_accuracy, tcp_error_mm=args.tcp_error_mm)
         res = calibration_error(args.camera, seed=args.seed, out_dir=out, robot_errors=model, scan=_scan(args), robot=args.robot, progress=_say)
         print_calibration(res["summary"], out)
     elif args.study == "compare-cameras":
         res = compare_cameras(seed=args.seed, captures=args.captures, out_dir=out, scan=_scan(args), robot_name=args.robot, progress=_say)
         print_compare(res, out)
     elif args.study == "error-budget":
-        model = RobotErrorModel(touch_sigma_mm=args.touch_sigma_mm, repeatability_sigma_mm=args.repeatability_sigma_mm, absolute_accuracy=True,
-                                link_sigma_mm=args.link_sigma_mm, joint_zero_sigma_deg=args.joint_zero_sigma_deg, tcp_error_mm=args.tcp_error_mm)
+        model = RobotErrorModel.from_mm(touch_sigma_mm=args.touch_sigma_mm, repeatability_sigma_mm=args.repeatability_sigma_mm, absolute_accuracy=True,
+                                        link_sigma_mm=args.link_sigma_mm, joint_zero_sigma_deg=args.joint_zero_sigma_deg, tcp_error_mm=args.tcp_error_mm)
         res = error_budget(args.camera, trials=args.trials, seed=args.seed, out_dir=out, robot_errors=model, scan=_scan(args), robot=args.robot)
         print_budget(res["budget"], out)
     elif args.study == "all":
@@ -135,8 +135,8 @@ def run_study(args: argparse.Namespace) -> int:
 
 
 def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> None:
-    from ..studies.budget import BUDGET_ROBOT_ERRORS
-    from ..cell.robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM
+    from ..studies.budget import BUDGET_TCP_ERROR_MM
+    from ..cell.robot_errors import DEFAULT_JOINT_ZERO_SIGMA_DEG, DEFAULT_LINK_SIGMA_MM, DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM
 
     study = sub.add_parser("study", help="the paper's error studies and the error budget, on the twin",
                            description="Each study writes its raw data (CSV) and a figure into --out and prints its headline figures.")
@@ -182,13 +182,13 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
                           description="Turn on one error source at a time (touch, robot repeatability, absolute accuracy, TCP, camera random, "
                                       "camera correlated, fusion drift), then all together, over several trials.")
     common(bud, camera=True)
-    m = BUDGET_ROBOT_ERRORS
+    # The budget's magnitudes (BUDGET_ROBOT_ERRORS), in the CLI's units.
     bud.add_argument("--trials", type=int, default=5, help="trials per source (default 5)")
-    bud.add_argument("--touch-sigma-mm", type=float, default=m.touch_sigma_mm, help=f"touch error when on, per axis (default {m.touch_sigma_mm} mm)")
-    bud.add_argument("--repeatability-sigma-mm", type=float, default=m.repeatability_sigma_mm, help=f"per axis (default {m.repeatability_sigma_mm:.4f} mm)")
-    bud.add_argument("--link-sigma-mm", type=float, default=m.link_sigma_mm, help=f"joint origin errors when on, per axis (default {m.link_sigma_mm} mm)")
-    bud.add_argument("--joint-zero-sigma-deg", type=float, default=m.joint_zero_sigma_deg, help=f"joint zero errors when on (default {m.joint_zero_sigma_deg} deg)")
-    bud.add_argument("--tcp-error-mm", type=float, default=m.tcp_error_mm, help=f"TCP offset when on (default {m.tcp_error_mm} mm)")
+    bud.add_argument("--touch-sigma-mm", type=float, default=DEFAULT_TOUCH_SIGMA_MM, help=f"touch error when on, per axis (default {DEFAULT_TOUCH_SIGMA_MM} mm)")
+    bud.add_argument("--repeatability-sigma-mm", type=float, default=DEFAULT_REPEATABILITY_SIGMA_MM, help=f"per axis (default {DEFAULT_REPEATABILITY_SIGMA_MM:.4f} mm)")
+    bud.add_argument("--link-sigma-mm", type=float, default=DEFAULT_LINK_SIGMA_MM, help=f"joint origin errors when on, per axis (default {DEFAULT_LINK_SIGMA_MM} mm)")
+    bud.add_argument("--joint-zero-sigma-deg", type=float, default=DEFAULT_JOINT_ZERO_SIGMA_DEG, help=f"joint zero errors when on (default {DEFAULT_JOINT_ZERO_SIGMA_DEG} deg)")
+    bud.add_argument("--tcp-error-mm", type=float, default=BUDGET_TCP_ERROR_MM, help=f"TCP offset when on (default {BUDGET_TCP_ERROR_MM} mm)")
 
     every = ssub.add_parser("all", help="every study for both cameras (compare-cameras, then the error budget per camera)",
                             description=f"Default counts {ALL_DEFAULTS}; --quick uses {ALL_QUICK}.")

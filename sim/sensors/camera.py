@@ -1,13 +1,8 @@
-"""Camera profiles (intrinsics + structured-light sensor model) and depth rendering with pybullet's rays.
+"""Camera profiles (intrinsics + structured-light sensor model), pixel rays and back-projection.
 
 Camera optical frame: x right, y down, z forward (OpenCV/ROS "RDF"). Pixel
 (u, v) has its centre at integer coordinates (OpenCV convention); the ray
 through it is ((u - cx)/fx, (v - cy)/fy, 1) in the optical frame.
-
-Depth is rendered by casting one ray per pixel with ``pybullet.rayTestBatch``
-against the world's collision shapes (double precision, exact for boxes and
-cylinders); pybullet's rasteriser quantises depth at the 0.1 mm level, which
-would hide the calibrator's micrometre behaviour.
 """
 
 from __future__ import annotations
@@ -24,7 +19,6 @@ __all__ = [
     "PROFILES",
     "get_profile",
     "pixel_rays",
-    "render_depth",
     "cloud_from_depth",
 ]
 
@@ -165,43 +159,6 @@ def pixel_rays(intrinsics: CameraIntrinsics) -> np.ndarray:
     rays[..., 1] = v[:, None]
     rays[..., 2] = 1.0
     return rays
-
-
-_BATCH = 16383  # pybullet's MAX_RAY_INTERSECTION_BATCH_SIZE is 16384
-
-
-def render_depth(client: int, world_from_camera: np.ndarray, intrinsics: CameraIntrinsics, *, max_range_m: float, exclude_bodies: tuple[int, ...] = ()) -> tuple[np.ndarray, np.ndarray]:
-    """Perfect depth image by casting one ray per pixel against the pybullet world.
-
-    Parameters
-    ----------
-    client : pybullet physics client id
-    world_from_camera : (4,4) pose of the camera optical frame (x right, y down, z forward) in the world
-    max_range_m : rays end at this depth (z) in metres
-
-    Returns
-    -------
-    depth_m : (H, W) float array, z in metres along the optical axis, 0 where the ray hits nothing
-    body : (H, W) int array, the pybullet body id hit (-1 for none)
-    """
-    from ..cell.bullet import p
-
-    rays = pixel_rays(intrinsics).reshape(-1, 3)
-    origin = world_from_camera[:3, 3]
-    ends = origin + (rays * max_range_m) @ world_from_camera[:3, :3].T
-    frac = np.ones(len(rays))
-    body = np.full(len(rays), -1, int)
-    starts = [origin.tolist()] * _BATCH
-    for i in range(0, len(rays), _BATCH):
-        chunk = ends[i : i + _BATCH]
-        res = p.rayTestBatch(starts[: len(chunk)], chunk.tolist(), numThreads=0, physicsClientId=client)
-        body[i : i + len(chunk)] = [r[0] for r in res]
-        frac[i : i + len(chunk)] = [r[2] for r in res]
-    hit = body >= 0
-    if exclude_bodies:
-        hit &= ~np.isin(body, exclude_bodies)
-    depth = np.where(hit, frac * max_range_m, 0.0)
-    return depth.reshape(intrinsics.height_px, intrinsics.width_px), np.where(hit, body, -1).reshape(intrinsics.height_px, intrinsics.width_px)
 
 
 def cloud_from_depth(depth_m: np.ndarray, intrinsics: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray]:

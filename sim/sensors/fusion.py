@@ -107,7 +107,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib import rotation_angle_rad
-from calib._o3d import o3d
+from calib import o3d
 
 from .camera import CameraIntrinsics
 

@@ -47,7 +47,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from calib._geometry import matmul_rows
+from calib import matmul_rows
 
 __all__ = ["StructuredLightModel", "CaptureDraw", "SensedFrame", "sense_frame", "draw_capture"]
 
@@ -145,6 +145,8 @@ def row_norms(v: np.ndarray) -> np.ndarray:
 
 
 def _small_rotation(rotvec: np.ndarray) -> np.ndarray:
+    # Rodrigues' formula, kept rather than calib.matrix_from_rotvec (through a quaternion): the two differ in
+    # the last bits, and this rotation is the capture's apparent pose error, so every noisy cloud would change.
     angle = np.linalg.norm(rotvec)
     if angle < 1e-15:
         return np.eye(3)

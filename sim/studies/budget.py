@@ -28,7 +28,7 @@ How each part is isolated:
 
 Metrics of each calibration against the truth: rotation error (deg), camera
 origin error (mm), and the mapping error over the work volume (RMS and max, mm,
-``sim.twin.run.work_volume_base``). A part's size is the root mean square of its
+``sim.twin.metrics.work_volume_base``). A part's size is the root mean square of its
 work-volume RMS over the trials; independent sources add in quadrature, so the
 shares are of the sum of squares, and the report compares the quadrature sum of
 the parts with the total.
@@ -47,13 +47,15 @@ from ..twin.capture import ScanOptions, capture
 from ..sensors.fusion import FusionError
 from ..cell.robot_errors import ROBOT_SOURCES, RobotErrorModel, absolute_error_rms_mm, make_arm, robot_streams, touch_with_errors
 from ..cell.scene import Scene
-from .paper import _plt, _progress_bar, _write_csv
+from ..twin.metrics import mapping_errors, pose_errors, work_volume_base
+from .common import plt as _plt, progress_bar as _progress_bar, write_csv as _write_csv
 
-__all__ = ["BUDGET_ROBOT_ERRORS", "error_budget", "budget_sources", "plot_budget"]
+__all__ = ["BUDGET_ROBOT_ERRORS", "BUDGET_TCP_ERROR_MM", "error_budget", "budget_sources", "plot_budget"]
 
 #: Magnitudes used when a robot source is on in the budget: the twin's defaults, plus the documented typical
 #: absolute accuracy of an uncalibrated arm and a typical TCP error of a four-point TCP teach.
-BUDGET_ROBOT_ERRORS = RobotErrorModel(absolute_accuracy=True, tcp_error_mm=0.2)
+BUDGET_TCP_ERROR_MM = 0.2
+BUDGET_ROBOT_ERRORS = RobotErrorModel.from_mm(absolute_accuracy=True, tcp_error_mm=BUDGET_TCP_ERROR_MM)
 CAMERA_SOURCES = ("camera_random", "camera_correlated", "fusion_drift")
 
 
@@ -62,13 +64,9 @@ def budget_sources(fused: bool) -> tuple[str, ...]:
 
 
 def _metrics(estimate: np.ndarray, truth: np.ndarray, work_base: np.ndarray) -> dict:
-    from ..twin.run import mapping_errors
-
-    error = calib.invert_transform(truth) @ estimate
     m = mapping_errors(estimate, truth, work_base)
     return {
-        "rotation_deg": float(np.degrees(calib.rotation_angle_rad(error[:3, :3]))),
-        "translation_mm": float(np.linalg.norm(estimate[:3, 3] - truth[:3, 3]) * 1e3),
+        **pose_errors(estimate, truth),
         "mapped_rms_mm": m["rms_mm"],
         "mapped_max_mm": m["max_mm"],
     }
@@ -90,7 +88,6 @@ def error_budget(
     Writes ``error_budget.csv`` (source, trial, rotation_deg, translation_mm, mapped_rms_mm,
     mapped_max_mm) and ``error_budget.png`` into ``out_dir`` when given.
     """
-    from ..twin.run import work_volume_base
     from ..cell.touch import touch_vertices
     from ..twin.views import check_view_range, default_cell
 
@@ -172,9 +169,7 @@ def error_budget(
     budget = summarise(rows, sources)
     budget.update({"camera": camera, "robot": robot, "trials": trials - len(failed), "failed_trials": failed, "seed": seed,
                    "absolute_accuracy_tcp_rms_mm": float(np.mean(abs_rms)) if abs_rms else None,
-                   "magnitudes": {"touch_sigma_mm": robot_errors.touch_sigma_mm, "repeatability_sigma_mm": robot_errors.repeatability_sigma_mm,
-                                  "link_sigma_mm": robot_errors.link_sigma_mm, "joint_zero_sigma_deg": robot_errors.joint_zero_sigma_deg,
-                                  "tcp_error_mm": robot_errors.tcp_error_mm}})
+                   "magnitudes": robot_errors.as_mm()})
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)

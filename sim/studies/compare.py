@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from ..twin.capture import ScanOptions
-from .paper import (PAPER_REPEATABILITY_BANDS_MM, _plt, calibration_error, camera_repeatability, plot_calibration_error,
+from .common import plt as _plt
+from .paper import (PAPER_REPEATABILITY_BANDS_MM, calibration_error, camera_repeatability, plot_calibration_error,
                        robot_repeatability)
 
 __all__ = ["CAMERAS", "compare_cameras", "conclusions"]

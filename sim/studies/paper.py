@@ -15,10 +15,7 @@ The camera comparison and the error budget build on these (``sim.studies.compare
 
 from __future__ import annotations
 
-import csv
 import itertools
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +25,7 @@ import calib
 from ..sensors.camera import get_profile
 from ..twin.capture import ScanOptions, capture
 from ..cell.scene import Scene
+from .common import plt as _plt, progress_bar as _progress_bar, write_csv as _write_csv
 
 __all__ = ["PAPER_REPEATABILITY_BANDS_MM", "camera_repeatability", "max_chi_share", "plot_repeatability", "robot_repeatability",
            "calibration_error", "pairwise_distance_rows"]
@@ -35,12 +33,6 @@ __all__ = ["PAPER_REPEATABILITY_BANDS_MM", "camera_repeatability", "max_chi_shar
 #: The paper's figure 7: where most of the pairwise distances lie (mm).
 PAPER_REPEATABILITY_BANDS_MM = {"zivid-one-plus-m": (0.1, 0.2), "kinect360": (1.8, 2.0)}
 PAPER_REPEATABILITY_SHARES = {"zivid-one-plus-m": 0.80, "kinect360": 0.60}
-
-
-def _progress_bar(total: int, desc: str, unit: str = "capture"):
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=desc, unit=unit, leave=True, dynamic_ncols=True)
 
 
 def camera_repeatability(
@@ -137,20 +129,6 @@ def max_chi_share(lo_mm: float, hi_mm: float, dof: int = 3) -> float:
     return float(-res.fun)
 
 
-def _write_csv(path: Path, header: list[str], rows: list[tuple]) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".csv", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(header)
-            w.writerows(rows)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def plot_repeatability(distances_mm: dict[str, np.ndarray], path: str | Path) -> None:
     """Probability histogram of the pairwise distances per camera, with the paper's band shaded (figure 7)."""
     import matplotlib
@@ -226,7 +204,7 @@ def robot_repeatability(*, repetitions: int = 10, seed: int = 0, out_dir: str | 
         "max_mm": float(dist.max()),
         "paper_mean_mm": PAPER_ROBOT_REPEATABILITY_MEAN_MM,
         "fanuc_spec_mm": FANUC_REPEATABILITY_SPEC_MM,
-        "repeatability_sigma_mm": model.repeatability_sigma_mm,
+        "repeatability_sigma_mm": model.as_mm()["repeatability_sigma_mm"],
     }
     if out_dir is not None:
         out = Path(out_dir)
@@ -234,15 +212,6 @@ def robot_repeatability(*, repetitions: int = 10, seed: int = 0, out_dir: str | 
         _write_csv(out / "robot_repeatability.csv", ["vertex", "repetition_a", "repetition_b", "distance_mm"], rows)
         plot_robot_repeatability(rows, summary, out / "robot_repeatability.png")
     return {"summary": summary, "distances_mm": dist, "tips_base": tips, "rows": rows}
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def plot_robot_repeatability(rows: list[tuple], summary: dict, path: str | Path) -> None:

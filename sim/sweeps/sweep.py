@@ -190,7 +190,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int = 1, executor: str = "
             if not force:
                 raise ValueError(f"{out} holds a different sweep ({meta_path}); use another --out, or --force to start this one afresh")
             rows_path.unlink(missing_ok=True)
-    from calib._io import write_json
+    from calib import write_json
 
     write_json(meta_path, meta)
     specs = build_trials(spec)
@@ -222,7 +222,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int = 1, executor: str = "
 
 
 def _write_table(out: Path, rows: list[dict], *, csv: bool) -> None:
-    from calib._io import atomic_write
+    from calib import atomic_write
 
     columns = list(rows[0]) if rows else []
     if csv:
@@ -270,7 +270,7 @@ def summarise(spec: SweepSpec, rows: list[dict]) -> dict:
 
 
 def _write_summary_md(path: Path, summary: dict) -> None:
-    from calib._io import _write_text
+    from calib import write_text
 
     head = "| cell | trials | refused | work-volume RMS mm (median, 10-90 %) | rotation deg (median) | within predicted 95 % |\n|---|---|---|---|---|---|\n"
     lines = []
@@ -281,7 +281,7 @@ def _write_summary_md(path: Path, summary: dict) -> None:
         rot = "-" if r["median"] is None else f"{r['median']:.4f}"
         share = "-" if c["within_bound95_share"] is None else f"{100 * c['within_bound95_share']:.0f} %"
         lines.append(f"| {name} | {c['trials']} | {c['refused']} | {band} | {rot} | {share} |")
-    _write_text(path, "# Sweep summary\n\n" + head + "\n".join(lines) + "\n")
+    write_text(path, "# Sweep summary\n\n" + head + "\n".join(lines) + "\n")
 
 
 def print_summary(summary: dict) -> None:
@@ -303,7 +303,7 @@ def _plot(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from calib._io import atomic_write
+    from calib import atomic_write
 
     for factor in spec.varied():
         levels = spec.levels[factor]

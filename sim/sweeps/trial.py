@@ -83,7 +83,7 @@ def run_trial(spec: dict) -> dict:
                 center_xy_m=(default.center_xy_m[0] if cell.get("target_x_mm") is None else cell["target_x_mm"] * 1e-3,
                              default.center_xy_m[1] if cell.get("target_y_mm") is None else cell["target_y_mm"] * 1e-3),
                 yaw_deg=default.yaw_deg if cell.get("target_yaw_deg") is None else cell["target_yaw_deg"])
-        errors_model = RobotErrorModel(touch_sigma_mm=cell["touch_sigma_mm"], repeatability_sigma_mm=cell["repeatability_sigma_mm"], tcp_error_mm=cell["tcp_error_mm"])
+        errors_model = RobotErrorModel.from_mm(touch_sigma_mm=cell["touch_sigma_mm"], repeatability_sigma_mm=cell["repeatability_sigma_mm"], tcp_error_mm=cell["tcp_error_mm"])
         config = TwinConfig(camera=cell["camera"], robot=cell["robot"], seed=spec["seed"], robot_errors=errors_model, noise_scale=cell["noise_scale"],
                             vertex_ids=tuple(spec["vertex_ids"]) if spec["vertex_ids"] else None, detection_voxel_mm=cell.get("detect_voxel_mm"), **kwargs)
         result = run_twin(config)

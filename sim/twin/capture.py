@@ -17,7 +17,7 @@ import numpy as np
 from calib import invert_transform
 
 from ..sensors.camera import CameraProfile, cloud_from_depth
-from ..sensors.raycast import RaycastWorld
+from .render import raycast_world
 from ..cell.scene import Scene
 from ..sensors.structured_light import SensedFrame, StructuredLightModel, draw_capture, sense_frame
 
@@ -102,7 +102,7 @@ def capture(
     scene.set_joints(q_capture_rad)
     world_from_camera = scene.world_from_link("camera_optical")
     if not use_fusion:
-        frame = sense_frame(RaycastWorld(scene, invert_transform(world_from_camera)), profile.intrinsics, model, rng=rng, draw=draw)
+        frame = sense_frame(raycast_world(scene, invert_transform(world_from_camera)), profile.intrinsics, model, rng=rng, draw=draw)
         cloud, _ = cloud_from_depth(frame.depth_m, profile.intrinsics)
         return Capture(profile, frame.depth_m, frame.body, cloud, world_from_camera, frame, stats=dict(frame.stats))
 
@@ -113,7 +113,7 @@ def capture(
     for i, q in enumerate(joints):
         scene.set_joints(q)
         world_from_frame = scene.world_from_link("camera_optical")
-        fr = sense_frame(RaycastWorld(scene, invert_transform(world_from_frame)), profile.intrinsics, model, rng=rng, draw=draw)
+        fr = sense_frame(raycast_world(scene, invert_transform(world_from_frame)), profile.intrinsics, model, rng=rng, draw=draw)
         depths.append(fr.depth_m)
         frames.append(fr)
         poses.append(invert_transform(world_from_camera) @ world_from_frame)

@@ -27,8 +27,8 @@ WINDOW_MARGIN_PX = 120
 
 
 def write_examples(out: Path, *, seed: int = EXAMPLE_SEED, progress=None) -> dict:
-    from calib._io import atomic_write
-    from calib._o3d import o3d
+    from calib import atomic_write
+    from calib import o3d
 
     from .run import TwinConfig, run_twin
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from calib import apply_transform
 
-from ..sensors.raycast import _primitive, urdf_collision_shapes
+from ..cell.geometry import primitive_mesh, urdf_collision_shapes
 
 __all__ = ["record_twin", "MAX_LOGGED_POINTS"]
 
@@ -59,7 +59,7 @@ def record_twin(path: str | Path, *, scene, result, trajectory_stride: int = 4) 
     # Robot links: shapes once (static, in link frames), poses on the step timeline.
     shapes: dict[str, list] = {}
     for link, link_from_shape, kind, dims in urdf_collision_shapes(str(scene.robot.urdf_path)):
-        m = _primitive(kind, dims)
+        m = primitive_mesh(kind, dims)
         v = np.asarray(m.vertices) @ link_from_shape[:3, :3].T + link_from_shape[:3, 3]
         shapes.setdefault(link, []).append((v, np.asarray(m.triangles)))
     for link, parts in shapes.items():

@@ -17,42 +17,47 @@ from pathlib import Path
 import numpy as np
 
 import calib
-from calib import apply_transform, invert_transform, rotation_angle_rad
-from robots import load_robot
+from calib import apply_transform, invert_transform
+from robots import available_robots
 
-from ..sensors.camera import CameraProfile, get_profile
+from ..sensors.camera import CameraProfile
 from .capture import Capture, ScanOptions, capture
 from ..sensors.structured_light import StructuredLightModel
 from ..cell.scene import Scene, TargetPlacement
 from ..cell.robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM, RobotErrorModel, robot_streams
 from ..cell.touch import TouchResult, teach_program
-from .views import capture_joints_for_twin, check_default_view, placement_for_twin
+from .metrics import calibration_errors, mapping_errors, work_volume_base
+from .views import DEFAULT_CAPTURE_JOINTS_DEG, ResolvedCell, check_camera_view, check_default_view, resolve_cell
 
 __all__ = ["TwinConfig", "TwinResult", "run_twin", "sensor_model", "work_volume_base", "mapping_errors", "DEFAULT_CAPTURE_JOINTS_DEG",
            "DEFAULT_REPEATABILITY_SIGMA_MM", "DEFAULT_TOUCH_SIGMA_MM"]
-
-#: Capture pose (URDF joint angles, degrees): the forearm camera sees the target from about 0.92 m.
-DEFAULT_CAPTURE_JOINTS_DEG = (-9.0, -32.0, -32.0, 0.0, 10.0, 0.0)
-#: The work volume over which mapping errors are reported: a box centred on the target in x and y,
-#: from the table up, where the robot would work on what the camera sees (metres).
-WORK_VOLUME_HALF_XY_M = 0.2
-WORK_VOLUME_HEIGHT_M = 0.3
-
 
 @dataclass(frozen=True)
 class TwinConfig:
     """Everything that defines one twin run. Lengths in the unit their name states.
 
-    ``capture_joints_deg`` and ``placement`` left at None become the robot's defaults (``sim.twin.views.robot_defaults``).
-    With ``camera_view`` = (distance_m, elevation_deg), the capture joints come from ``capture_joints_for_view`` and,
-    without a placement, the target is placed for the view (``placement_for_view``). Defaults filled in here are
-    recognised again, so that ``dataclasses.replace(config, robot=...)`` or ``camera_view=...`` re-derives them.
+    Plain data: nothing changes it. ``capture_joints_deg`` and ``placement`` left at None mean the robot's defaults
+    (``sim.twin.views.robot_defaults``). With ``camera_view`` = (distance_m, elevation_deg), the capture joints come
+    from ``capture_joints_for_view`` and, without a placement, the target is placed for the view
+    (``placement_for_view``). :func:`sim.twin.views.resolve_cell` resolves them, once per run, so that
+    ``dataclasses.replace(config, robot=...)`` or ``camera_view=...`` gives that robot's or that view's cell.
+
+    Raises
+    ------
+    ValueError
+        A bad ``camera_view``, ``camera_view`` together with ``capture_joints_deg``, capture joints that are not 6
+        angles, or an unknown robot.
     """
 
     def __post_init__(self) -> None:
-        from .views import resolve_twin_defaults
-
-        resolve_twin_defaults(self)
+        if self.camera_view is not None:
+            check_camera_view(self.camera_view)
+            if self.capture_joints_deg is not None:
+                raise ValueError("give camera_view or capture_joints_deg, not both: the view determines the capture joints")
+        elif self.capture_joints_deg is not None and len(self.capture_joints_deg) != 6:
+            raise ValueError(f"capture_joints_deg must hold 6 URDF joint angles in degrees; got {self.capture_joints_deg!r}")
+        if self.robot not in available_robots():
+            raise ValueError(f"unknown robot {self.robot!r}; available robots: {', '.join(available_robots())}")
 
     camera: str = "zivid-one-plus-m"
     seed: int = 0
@@ -73,6 +78,30 @@ class TwinConfig:
 
 @dataclass(frozen=True, eq=False)
 class TwinResult:
+    """What one twin run gave: the calibration, the truth it is compared with, and the errors.
+
+    Attributes
+    ----------
+    config : TwinConfig
+    calibration : calib.Calibration
+        The calibrator's answer, from the files a cell would hand over.
+    base_from_camera_true : (4, 4) float array, metres
+        The true camera optical frame (x right, y down, z forward) in ``base``.
+    vertices_camera_true : (15, 3) float array, metres, camera optical frame
+        The target's true vertices, in touch order.
+    capture_joints_rad : (6,) float array, radians, URDF joint angles
+    touch : TouchResult
+        The touching program and the touched points (``touched_base`` (15, 3), metres, as the controller reports them).
+    capture : Capture
+        The cloud (``cloud_camera`` (N, 3), metres, camera optical frame) and how it was made.
+    errors : dict
+        Against the truth, mm and degrees (``sim.twin.metrics.calibration_errors``).
+    timings_s : dict
+        Wall time of each step, seconds.
+    cell : ResolvedCell
+        The config's resolved cell (robot, target, placement, capture joints, camera).
+    """
+
     config: TwinConfig
     calibration: calib.Calibration
     base_from_camera_true: np.ndarray
@@ -82,10 +111,22 @@ class TwinResult:
     capture: Capture
     errors: dict
     timings_s: dict = field(default_factory=dict)
+    cell: ResolvedCell | None = None
 
 
 def sensor_model(profile: CameraProfile, *, noise: bool = True, correlated_errors: bool = True, noise_scale: float = 1.0) -> StructuredLightModel:
-    """The profile's sensor model with the error sources the run asks for, its sigmas times ``noise_scale``."""
+    """The profile's sensor model with the error sources the run asks for, its sigmas times ``noise_scale``.
+
+    Parameters
+    ----------
+    profile : CameraProfile
+    noise : bool
+        False: geometry only (shadows, ranges, the grazing limit).
+    correlated_errors : bool
+        False: the random per-pixel errors only.
+    noise_scale : float
+        Multiplies every error sigma.
+    """
     if not noise:
         return profile.sensor.without_noise()
     sensor = profile.sensor if noise_scale == 1.0 else profile.sensor.scaled(noise_scale)
@@ -112,12 +153,12 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
     t0 = time.perf_counter()
     step = progress or (lambda msg: None)
     touch_ss, sensor_ss = np.random.SeedSequence(config.seed).spawn(2)
-    robot = load_robot(config.robot)
-    target = calib.load_target(config.target_path)
-    profile = get_profile(config.camera)
-    scene = Scene(robot, target, config.placement if config.placement is not None else placement_for_twin(config, robot, target))
+    cell = resolve_cell(config)
+    target = cell.target
+    profile = cell.camera
+    scene = Scene(cell.robot, target, cell.placement)
     try:
-        check_default_view(config, scene)
+        check_default_view(cell, scene)
         step("touching the 15 vertices")
         errors_model = config.robot_errors if config.noise else config.robot_errors.off()
         program, _, touches = teach_program(scene, errors_model, robot_streams(touch_ss))
@@ -126,7 +167,7 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
 
         step(f"capturing with {profile.name}")
         t1 = time.perf_counter()
-        q_capture = np.radians(config.capture_joints_deg) if config.camera_view is None else capture_joints_for_twin(config, robot, scene)
+        q_capture = cell.capture_joints_rad
         model = sensor_model(profile, noise=config.noise, correlated_errors=config.correlated_errors, noise_scale=config.noise_scale)
         # Fusion drift is an error source too: a noise-free run captures a single (perfect) frame.
         fusion = config.fusion if config.noise else False
@@ -167,22 +208,9 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
         timings["calibrate_s"] = time.perf_counter() - t2
 
         # Only now: compare with the truth.
-        error = invert_transform(base_from_camera_true) @ cal.base_from_camera
-        vertex_err = np.linalg.norm(cal.vertices_camera - vertices_camera_true[cal.vertex_ids - 1], axis=1)
-        work = mapping_errors(cal.base_from_camera, base_from_camera_true, work_volume_base(scene))
-        errors = {
-            "rotation_error_deg": float(np.degrees(rotation_angle_rad(error[:3, :3]))),
-            "translation_error_mm": float(np.linalg.norm(cal.base_from_camera[:3, 3] - base_from_camera_true[:3, 3]) * 1e3),
-            "vertex_rms_mm": cal.rms_m * 1e3,
-            "vertex_max_mm": float(cal.residual_norms_m.max() * 1e3),
-            "vertex_detection_error_rms_mm": float(np.sqrt(np.mean(vertex_err**2)) * 1e3),
-            "vertex_detection_error_max_mm": float(vertex_err.max() * 1e3),
-            "target_mapping_error_max_mm": float(np.max(np.linalg.norm(apply_transform(cal.base_from_camera, vertices_camera_true) - apply_transform(base_from_camera_true, vertices_camera_true), axis=1)) * 1e3),
-            "work_volume_mapping_error_rms_mm": work["rms_mm"],
-            "work_volume_mapping_error_max_mm": work["max_mm"],
-        }
+        errors = calibration_errors(cal, base_from_camera_true, vertices_camera_true, work_volume_base(scene))
         timings["total_s"] = time.perf_counter() - t0
-        result = TwinResult(config, cal, base_from_camera_true, vertices_camera_true, q_capture, touch, cap, errors, timings)
+        result = TwinResult(config, cal, base_from_camera_true, vertices_camera_true, q_capture, touch, cap, errors, timings, cell)
         if out is not None:
             calib.write_matrix(staging / "base_from_camera.txt", cal.base_from_camera, comment=f"cubecal twin estimate, camera {profile.name}, seed {config.seed}")
             calib.write_json(staging / "report.json", twin_report(result))
@@ -206,29 +234,6 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
                 pass
 
 
-def work_volume_base(scene: Scene, *, n_xy: int = 5, n_z: int = 4) -> np.ndarray:
-    """(n_xy*n_xy*n_z, 3) grid points of the work volume in ``base``, metres.
-
-    A box centred on the target in x and y (+-WORK_VOLUME_HALF_XY_M), from the
-    table top up by WORK_VOLUME_HEIGHT_M: where parts the camera sees would lie.
-    """
-    base_from_world = invert_transform(scene.world_from_base)
-    centre = apply_transform(base_from_world, scene.world_from_target[:3, 3][None])[0]
-    table_z = apply_transform(base_from_world, np.array([[0.0, 0.0, scene.table_top_z_m]]))[0, 2]
-    xs = centre[0] + np.linspace(-WORK_VOLUME_HALF_XY_M, WORK_VOLUME_HALF_XY_M, n_xy)
-    ys = centre[1] + np.linspace(-WORK_VOLUME_HALF_XY_M, WORK_VOLUME_HALF_XY_M, n_xy)
-    zs = table_z + np.linspace(0.0, WORK_VOLUME_HEIGHT_M, n_z)
-    return np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), axis=-1).reshape(-1, 3)
-
-
-def mapping_errors(base_from_camera_estimate: np.ndarray, base_from_camera_true: np.ndarray, points_base: np.ndarray) -> dict:
-    """How far the estimate maps points that the true transform maps to ``points_base`` (mm)."""
-    camera_from_base_true = invert_transform(base_from_camera_true)
-    mapped = apply_transform(base_from_camera_estimate, apply_transform(camera_from_base_true, points_base))
-    d = np.linalg.norm(mapped - points_base, axis=1) * 1e3
-    return {"rms_mm": float(np.sqrt(np.mean(d**2))), "max_mm": float(d.max())}
-
-
 def _mm(m: np.ndarray) -> list:
     m = np.array(m, float)
     m[:3, 3] *= 1e3
@@ -236,6 +241,8 @@ def _mm(m: np.ndarray) -> list:
 
 
 def twin_report(result: TwinResult) -> dict:
+    """The run's ``report.json``: the errors (mm, degrees), both matrices (translation in mm), the config as given,
+    its resolved cell, the sensor model, the capture's statistics, the calibration report and the timings."""
     cfg = result.config
     return {
         "camera": cfg.camera,
@@ -247,6 +254,8 @@ def twin_report(result: TwinResult) -> dict:
         "capture_joints_rad": result.capture_joints_rad.tolist(),
         "capture_joints_convention": "URDF joint angles, radians (FANUC controller J3 = joint_3 - J2)",
         "config": {k: (asdict(v) if hasattr(v, "__dataclass_fields__") else v) for k, v in asdict(cfg).items()},
+        "cell": {"robot": result.cell.robot.name, "placement": asdict(result.cell.placement),
+                 "view": asdict(result.cell.view) if result.cell.view is not None else None, "default_pose": result.cell.default_pose},
         "sensor_model": sensor_model(result.capture.profile, noise=cfg.noise, correlated_errors=cfg.correlated_errors, noise_scale=cfg.noise_scale).describe(),
         "capture_stats": result.capture.stats,
         "cloud_points": int(len(result.capture.cloud_camera)),

@@ -20,7 +20,7 @@ possible is the converse: hold the camera at the view's elevation and put the
 target where the camera then sees it at the view's distance and azimuth
 (:func:`placement_for_view`, three joints for three conditions, the target's
 position and yaw for the rest). ``TwinConfig(camera_view=...)`` does that when
-it is given no placement.
+it is given no placement (:func:`resolve_cell`).
 
 Defaults
 --------
@@ -68,7 +68,7 @@ import calib
 from calib import apply_transform, invert_transform
 from robots import Robot, load_robot
 
-from ..sensors.camera import get_profile
+from ..sensors.camera import CameraProfile, get_profile
 from ..cell.bullet import p
 from ..cell.scene import BACKGROUND_BOXES, Scene, TargetPlacement
 
@@ -88,6 +88,10 @@ __all__ = [
     "check_default_view",
     "check_view_range",
     "default_cell",
+    "check_camera_view",
+    "ResolvedCell",
+    "resolve_cell",
+    "DEFAULT_CAPTURE_JOINTS_DEG",
 ]
 
 #: Every link must stay this far from the table, the target and the background at a capture pose (metres).
@@ -315,7 +319,7 @@ def target_visibility(scene: Scene, q_rad: np.ndarray, *, camera: str = SEARCH_C
         working range, ``RANGE_MARGIN_M`` inside), ``rays`` (rays cast to samples of the camera-facing faces),
         ``blocked_by_robot`` (of those, how many hit the robot first) and ``visible`` (all of it).
     """
-    from ..sensors.raycast import RaycastWorld
+    from .render import raycast_world
 
     profile = get_profile(camera)
     intr = profile.intrinsics
@@ -336,7 +340,7 @@ def target_visibility(scene: Scene, q_rad: np.ndarray, *, camera: str = SEARCH_C
     facing = np.einsum("ij,ij->i", normals, -a) > 0
     weights = np.array([(i, j, 6 - i - j) for i in range(1, 6) for j in range(1, 6 - i)], float) / 6.0
     samples = np.concatenate([w[0] * a[facing] + w[1] * b[facing] + w[2] * c[facing] for w in weights])
-    world = RaycastWorld(scene, camera_from_world)
+    world = raycast_world(scene, camera_from_world)
     distance = np.linalg.norm(samples, axis=1)
     t, _, body = world.cast(np.zeros_like(samples), samples / distance[:, None])
     blocked = int(np.count_nonzero((body == scene.robot_id) & (t < distance - RAY_HIT_TOL_M)))
@@ -540,14 +544,10 @@ def placement_for_view(robot: Robot, target: calib.Target, *, distance_m: float,
 # ------------------------------------------------------------------ defaults
 
 
+#: The LR Mate's capture pose (URDF joint angles, degrees): the forearm camera sees the target from about 0.92 m.
+DEFAULT_CAPTURE_JOINTS_DEG = (-9.0, -32.0, -32.0, 0.0, 10.0, 0.0)
 _DEFAULTS: dict[str, RobotDefaults] = {}
 _LRMATE_PLACEMENT = TargetPlacement()
-
-
-def is_automatic_value(value: object) -> bool:
-    """True if ``value`` is (the very object of) a robot default handed out here: ``TwinConfig`` treats it as not given."""
-    robot_defaults("lrmate200id")  # its defaults are module constants: known whether or not asked for yet
-    return any(value is d.capture_joints_deg or value is d.placement for d in _DEFAULTS.values())
 
 
 def robot_defaults(name: str) -> RobotDefaults:
@@ -562,8 +562,6 @@ def robot_defaults(name: str) -> RobotDefaults:
     if cached is not None:
         return cached
     if name == "lrmate200id":
-        from .run import DEFAULT_CAPTURE_JOINTS_DEG
-
         robot = load_robot(name)
         target = calib.load_target()
         q = np.radians(DEFAULT_CAPTURE_JOINTS_DEG)
@@ -719,7 +717,14 @@ def derive_defaults(robot: Robot, target: calib.Target | None = None, *, cameras
 # ------------------------------------------------------------------ TwinConfig
 
 
-def _check_camera_view(camera_view) -> View:
+def check_camera_view(camera_view) -> View:
+    """The :class:`View` of a ``TwinConfig.camera_view``, (distance_m, elevation_deg), azimuth 0.
+
+    Raises
+    ------
+    ValueError
+        If it is not two numbers, or not a valid view.
+    """
     try:
         distance_m, elevation_deg = (float(v) for v in camera_view)
     except (TypeError, ValueError):
@@ -727,37 +732,72 @@ def _check_camera_view(camera_view) -> View:
     return View(distance_m, elevation_deg)
 
 
-def resolve_twin_defaults(config) -> None:
-    """Fill a ``TwinConfig``'s robot defaults in place (its ``__post_init__``).
+@dataclass(frozen=True, eq=False)
+class ResolvedCell:
+    """The cell of one twin run: a ``TwinConfig`` with its robot's defaults resolved, once (:func:`resolve_cell`).
 
-    ``capture_joints_deg`` and ``placement`` that are None, or that are the very objects this module handed out as
-    some robot's defaults (they came along through ``dataclasses.replace``), become this robot's defaults; with a
-    ``camera_view`` they stay None for :func:`run_twin` to derive from the view.
+    Attributes
+    ----------
+    robot : robots.Robot
+    target : calib.Target
+    placement : TargetPlacement
+        Where the target stands (world frame: the robot's URDF root link, metres, degrees).
+    capture_joints_rad : (6,) float array, radians, URDF joint angles
+        The capture pose.
+    camera : CameraProfile
+    view : View or None
+        The view asked for (``camera_view``), the robot's default view at its default pose, or None for
+        capture joints given by hand.
+    default_pose : bool
+        The capture joints are the robot's default ones (:func:`check_default_view` applies to them).
+    """
+
+    robot: Robot
+    target: calib.Target
+    placement: TargetPlacement
+    capture_joints_rad: np.ndarray
+    camera: CameraProfile
+    view: View | None
+    default_pose: bool
+
+    @property
+    def capture_joints_deg(self) -> tuple[float, ...]:
+        """The capture pose, URDF joint angles in degrees."""
+        return tuple(float(a) for a in np.degrees(self.capture_joints_rad))
+
+
+def resolve_cell(config) -> ResolvedCell:
+    """Resolve a ``TwinConfig``'s robot, target, camera, placement and capture joints into a :class:`ResolvedCell`.
+
+    ``capture_joints_deg`` and ``placement`` left at None become the robot's defaults (:func:`robot_defaults`).
+    With ``camera_view`` = (distance_m, elevation_deg), the capture joints are solved for the view
+    (:func:`capture_joints_for_view`, in a scene of their own) and, without a placement, the target is placed
+    for the view first (:func:`placement_for_view`). The config is not changed: ``dataclasses.replace(config,
+    robot="ur5")`` resolves to the UR5's defaults.
 
     Raises
     ------
     ValueError
-        A bad ``camera_view``, ``camera_view`` together with ``capture_joints_deg``, or an unknown robot.
+        An unknown robot or camera, or a view the arm cannot reach.
     """
-    joints = config.capture_joints_deg
-    placement = config.placement
-    if joints is not None and is_automatic_value(joints):
-        joints = None
-    if placement is not None and is_automatic_value(placement):
-        placement = None
-    if config.camera_view is not None:
-        _check_camera_view(config.camera_view)
-        if joints is not None:
-            raise ValueError("give camera_view or capture_joints_deg, not both: the view determines the capture joints")
+    robot = load_robot(config.robot)
+    target = calib.load_target(config.target_path)
+    camera = get_profile(config.camera)
+    if config.camera_view is None:
+        defaults = robot_defaults(config.robot)
+        joints_deg = defaults.capture_joints_deg if config.capture_joints_deg is None else config.capture_joints_deg
+        placement = defaults.placement if config.placement is None else config.placement
+        default_pose = tuple(joints_deg) == tuple(defaults.capture_joints_deg)
+        return ResolvedCell(robot, target, placement, np.radians(joints_deg), camera, defaults.view if default_pose else None, default_pose)
+    view = check_camera_view(config.camera_view)
+    q0 = None
+    if config.placement is None:  # placed for the view: start from the joints that placed it
+        placement, q0 = placement_for_view(robot, target, distance_m=view.distance_m, elevation_deg=view.elevation_deg)
     else:
-        if joints is None or placement is None:
-            defaults = robot_defaults(config.robot)
-            joints = defaults.capture_joints_deg if joints is None else joints
-            placement = defaults.placement if placement is None else placement
-        if len(joints) != 6:
-            raise ValueError(f"capture_joints_deg must hold 6 URDF joint angles in degrees; got {joints!r}")
-    object.__setattr__(config, "capture_joints_deg", joints)
-    object.__setattr__(config, "placement", placement)
+        placement = config.placement
+    with Scene(robot, target, placement) as scene:
+        q_capture = capture_joints_for_view(robot, scene, distance_m=view.distance_m, elevation_deg=view.elevation_deg, q0_rad=q0)
+    return ResolvedCell(robot, target, placement, q_capture, camera, view, False)
 
 
 def check_view_range(scene: Scene, q_rad: np.ndarray, camera: str) -> None:
@@ -777,40 +817,23 @@ def check_view_range(scene: Scene, q_rad: np.ndarray, camera: str) -> None:
             f"(less a {RANGE_MARGIN_M * 1e3:.0f} mm margin at each end); give a camera view the arm can reach in that range, if any")
 
 
-def check_default_view(config, scene: Scene) -> None:
-    """Refuse a ``TwinConfig`` that uses its robot's default capture pose with a camera that cannot see the target from it.
+def check_default_view(cell: ResolvedCell, scene: Scene) -> None:
+    """Refuse a cell that uses its robot's default capture pose with a camera that cannot see the target from it.
 
     The default cell is searched for the Zivid (``SEARCH_CAMERA``); the LR Mate's, the UR5's and the UR10's also lie
     within the Kinect's 0.8-4.0 m, the UR3's (0.75 m) does not, and ``derive_defaults(ur3, cameras=("kinect360",))``
     passes none of the views it tries: the arm cannot hold its forearm camera that far from a piece it can still touch.
     User-given capture joints are not checked: the calibrator judges what the camera saw.
     """
-    if config.camera_view is not None or tuple(config.capture_joints_deg) != tuple(robot_defaults(config.robot).capture_joints_deg):
+    if not cell.default_pose:
         return
-    check_view_range(scene, np.radians(config.capture_joints_deg), config.camera)
+    check_view_range(scene, cell.capture_joints_rad, cell.camera.name)
 
 
 def default_cell(robot_name: str) -> tuple[Robot, TargetPlacement, np.ndarray]:
     """The robot, its default target placement and its default capture joints (radians), for the studies and ``cubecal capture``."""
     d = robot_defaults(robot_name)
     return load_robot(robot_name), d.placement, np.radians(d.capture_joints_deg)
-
-
-def placement_for_twin(config, robot: Robot, target: calib.Target) -> TargetPlacement:
-    """The target's placement of a ``TwinConfig`` whose ``placement`` is None: placed for its ``camera_view``."""
-    if config.camera_view is None:  # not reached through TwinConfig, whose defaults are filled in
-        return robot_defaults(robot.name).placement
-    view = _check_camera_view(config.camera_view)
-    return placement_for_view(robot, target, distance_m=view.distance_m, elevation_deg=view.elevation_deg)[0]
-
-
-def capture_joints_for_twin(config, robot: Robot, scene: Scene) -> np.ndarray:
-    """The capture joints (radians) of a ``TwinConfig`` with a ``camera_view``, by :func:`capture_joints_for_view`."""
-    view = _check_camera_view(config.camera_view)
-    q0 = None
-    if config.placement is None:  # placed for the view: start from the joints that placed it
-        q0 = placement_for_view(robot, scene.target, distance_m=view.distance_m, elevation_deg=view.elevation_deg)[1]
-    return capture_joints_for_view(robot, scene, distance_m=view.distance_m, elevation_deg=view.elevation_deg, q0_rad=q0)
 
 
 # ------------------------------------------------------------------ the default tool
@@ -824,11 +847,11 @@ def choose_tool(name: str, *, progress=None):
     """The default pointer of a zoo arm: the first of ``TOOL_SCALES`` times the LR Mate's torch with a default cell.
 
     A longer pointer keeps the wrist farther from the piece; a shorter one lifts the tip higher for a small arm.
-    :data:`robots._zoo.ZOO_ARMS` holds the result for each arm (a test checks it); this function is how it was found.
+    The zoo (``robots._zoo.ZOO_ARMS``) holds the result for each arm (a test checks it); this function is how it was found.
 
     Returns
     -------
-    tool : robots._zoo.TorchTool
+    tool : robots.TorchTool
     defaults : RobotDefaults
         The cell found with it.
 
@@ -837,7 +860,7 @@ def choose_tool(name: str, *, progress=None):
     ValueError
         If no candidate tool gives a cell; the message gives each one's reason.
     """
-    from robots._zoo import LRMATE_TORCH
+    from robots import LRMATE_TORCH
 
     reasons = []
     for scale in TOOL_SCALES:

@@ -1,0 +1,42 @@
+"""Helpers the studies share: the progress bar, CSV tables and matplotlib (headless)."""
+
+from __future__ import annotations
+
+import csv
+import os
+import tempfile
+from pathlib import Path
+
+__all__ = ["progress_bar", "write_csv", "plt"]
+
+
+def progress_bar(total: int, desc: str, unit: str = "capture"):
+    """A tqdm bar of ``total`` steps (``unit`` each), left on screen when done."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit=unit, leave=True, dynamic_ncols=True)
+
+
+def write_csv(path: Path, header: list[str], rows: list[tuple]) -> None:
+    """Write ``rows`` under a ``header`` row to ``path`` as CSV, atomically (units are in the column names)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".csv", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(header)
+            w.writerows(rows)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def plt():
+    """``matplotlib.pyplot`` on the Agg backend (no display needed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
