@@ -21,7 +21,7 @@ def _split(text: str) -> list[str]:
 
 
 def _run_sweep(args: argparse.Namespace) -> int:
-    from ..sweeps.sweep import SweepSpec, _check_levels, load_config, print_summary, run_sweep
+    from ..sweeps.sweep import SweepSpec, check_levels, load_config, print_summary, run_sweep
 
     config = load_config(args.config) if args.config else {"levels": {}}
     levels = dict(config["levels"])
@@ -29,7 +29,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
         text = getattr(args, flag)
         if text is not None:
             levels[factor] = _split(text)
-    levels = _check_levels(levels)
+    levels = check_levels(levels)
     trials = args.trials if args.trials is not None else int(config.get("trials", 5))
     seed = args.seed if args.seed is not None else int(config.get("seed", 0))
     workers = args.workers if args.workers is not None else int(config.get("workers", 1))

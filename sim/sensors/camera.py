@@ -144,6 +144,13 @@ PROFILES: dict[str, CameraProfile] = {
 
 
 def get_profile(name: str) -> CameraProfile:
+    """The camera profile called ``name`` (a key of :data:`PROFILES`).
+
+    Raises
+    ------
+    ValueError
+        An unknown name; the message lists the known ones.
+    """
     try:
         return PROFILES[name]
     except KeyError:

@@ -72,6 +72,27 @@ def markdown_table(camera_summaries: dict, calibration_summaries: dict, robot_su
 
 def compare_cameras(*, seed: int = 0, captures: int = 7, repetitions: int = 10, out_dir: str | Path | None = None,
                     scan: ScanOptions = ScanOptions(), robot_name: str = "lrmate200id", show_progress: bool = True, progress=None) -> dict:
+    """Compare the cameras with the robot on the same touches: each camera's repeatability and calibration error
+    (figures 7 and 8) beside the robot's repeatability (figure 9), and the conclusions they support.
+
+    Parameters
+    ----------
+    seed : int
+    captures : int
+        Captures per camera for the repeatability.
+    repetitions : int
+        Replays of the taught program for the robot's repeatability.
+    out_dir : str or Path, optional
+        Writes each study's files (a folder per camera), ``compare_cameras.md`` and ``compare_cameras.png``.
+    robot_name : str
+        The arm, at its default cell.
+
+    Returns
+    -------
+    dict
+        ``camera_repeatability``, ``calibration_error`` (summaries per camera, mm), ``robot_repeatability``,
+        ``conclusions``, ``same_touches`` and ``table_markdown``.
+    """
     camera_results, calibration_results = {}, {}
     out = Path(out_dir) if out_dir is not None else None
     robot = robot_repeatability(repetitions=repetitions, seed=seed, out_dir=out, robot=robot_name, show_progress=show_progress)

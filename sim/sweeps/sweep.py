@@ -69,7 +69,7 @@ class SweepSpec:
         return asdict(self)
 
 
-def _check_levels(levels: dict) -> dict:
+def check_levels(levels: dict) -> dict:
     from ..sensors.camera import PROFILES
 
     out = {}

@@ -27,6 +27,14 @@ WINDOW_MARGIN_PX = 120
 
 
 def write_examples(out: Path, *, seed: int = EXAMPLE_SEED, progress=None) -> dict:
+    """Write the example set (module docstring) into ``out``, from one Zivid twin run with ``seed``.
+
+    Returns
+    -------
+    dict
+        The truth written to ``truth.json`` (``base_from_camera`` with its translation in mm, vertices in the
+        camera optical frame, mm).
+    """
     from calib import atomic_write
     from calib import o3d
 
