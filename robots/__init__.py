@@ -16,7 +16,9 @@ the zoo: the 6-axis arms of the installed ``example-robot-data`` package
 (``ur3``, ``ur5``, ``ur10``), whose URDFs are generated from the package's,
 with its kinematics verbatim, primitive geometry, and the twin's camera and
 tool added (``robots._zoo``). A UR's joint angles are its URDF's, as its
-controller shows them.
+controller shows them. The tool of every arm is a welding-torch-like pointer
+(:class:`TorchTool`); :data:`LRMATE_TORCH` is the LR Mate's, and a zoo arm's
+is it, scaled.
 
 Frames and units
 ----------------
