@@ -13,6 +13,7 @@ from sim.cell.mesh import target_mesh
 from sim.twin.render import render_depth, render_depth_o3d
 from sim.cell.scene import Scene
 from sim.twin.run import TwinConfig, run_twin
+from sim.twin.views import resolve_cell
 from sim.cli import main
 
 #: Noise-free acceptance (issue): < 0.01 mm and < 0.001 deg.
@@ -177,7 +178,7 @@ def test_o3d_render_agrees_with_pybullet_rays():
 
     target = calib.load_target()
     with Scene(load_robot("lrmate200id"), target) as scene:
-        scene.set_joints(np.radians(TwinConfig().capture_joints_deg))
+        scene.set_joints(resolve_cell(TwinConfig()).capture_joints_rad)
         world_from_camera = scene.world_from_link("camera_optical")
         prof = get_profile("kinect360")
         d_o3d, b_o3d = render_depth_o3d(scene, np.linalg.inv(world_from_camera), prof.intrinsics, max_range_m=prof.max_range_m)
