@@ -203,8 +203,8 @@ class _Bar:
 
 
 def test_robot_study_progress_advances_with_each_touch_before_the_replays(monkeypatch) -> None:
-    import sim._robot_errors as robot_errors
-    import sim._studies as studies
+    import sim.cell.robot_errors as robot_errors
+    import sim.studies.paper as studies
 
     log: list = []
     monkeypatch.setattr(studies, "_progress_bar", lambda total, desc, unit="capture": _Bar(log, total))
@@ -226,7 +226,7 @@ class _Terminal(io.StringIO):
 
 
 def test_scan_progress_is_per_frame_on_a_terminal_and_one_line_per_stage_elsewhere() -> None:
-    from sim._capture import ScanProgress
+    from sim.twin.capture import ScanProgress
 
     said: list[str] = []
     quiet = ScanProgress(said.append, stream=io.StringIO())
@@ -248,10 +248,10 @@ def test_scan_progress_is_per_frame_on_a_terminal_and_one_line_per_stage_elsewhe
 
 
 def test_a_kinect_scan_reports_every_frame_of_both_stages() -> None:
-    from sim._camera import get_profile
-    from sim._capture import ScanOptions, capture
-    from sim._scene import Scene
-    from sim._views import default_cell
+    from sim.sensors.camera import get_profile
+    from sim.twin.capture import ScanOptions, capture
+    from sim.cell.scene import Scene
+    from sim.twin.views import default_cell
 
     robot, placement, q = default_cell("lrmate200id")
     events = []
@@ -357,8 +357,8 @@ def test_the_target_figure_labels_do_not_overlap_and_sit_nearest_their_vertex(tm
 
 def _fake_rows(spec, rng: np.random.Generator) -> list[dict]:
     """Rows as run_trial writes them, with made-up errors: the summary's format is under test, not the twin."""
-    from sim._sweep import build_trials
-    from sim._sweep_trial import trial_key
+    from sim.sweeps.sweep import build_trials
+    from sim.sweeps.trial import trial_key
 
     rows = []
     for s in build_trials(spec):
@@ -372,7 +372,7 @@ def _fake_rows(spec, rng: np.random.Generator) -> list[dict]:
 
 
 def _summary_md(tmp_path: Path, spec) -> str:
-    from sim._sweep import run_sweep
+    from sim.sweeps.sweep import run_sweep
 
     out = tmp_path / f"sweep{spec.trials}"
     out.mkdir()
@@ -383,7 +383,7 @@ def _summary_md(tmp_path: Path, spec) -> str:
 
 
 def test_sweep_summary_lists_the_fixed_factors_and_caveats_a_band_from_two_trials(tmp_path: Path) -> None:
-    from sim._sweep import FACTORS, SweepSpec
+    from sim.sweeps.sweep import FACTORS, SweepSpec
 
     text = _summary_md(tmp_path, SweepSpec(levels={"touch_sigma_mm": [0.0, 0.1], "camera": ["kinect360"]}, trials=2, seed=3))
     assert "2 trials per cell, seed 3" in text
@@ -398,7 +398,7 @@ def test_sweep_summary_lists_the_fixed_factors_and_caveats_a_band_from_two_trial
 
 
 def test_sweep_summary_with_ten_trials_shows_the_band_without_a_caveat(tmp_path: Path) -> None:
-    from sim._sweep import SweepSpec
+    from sim.sweeps.sweep import SweepSpec
 
     text = _summary_md(tmp_path, SweepSpec(levels={"touch_sigma_mm": [0.0, 0.1]}, trials=10))
     rows = [line for line in text.splitlines() if line.startswith("| touch_sigma_mm=")]

@@ -234,7 +234,7 @@ def test_organised_pcd_with_nan(tmp_path: Path, rng, binary: bool) -> None:
 
 
 def test_pcd_written_compressed_by_open3d(tmp_path: Path, rng) -> None:
-    from calib._o3d import o3d
+    from calib import o3d
 
     points = scene(rng).astype(np.float32).astype(np.float64)
     path = tmp_path / "compressed.pcd"
@@ -427,7 +427,7 @@ def depth_counts(rng: np.random.Generator) -> np.ndarray:
 
 def test_depth_png_as_capture_writes_it(tmp_path: Path, rng) -> None:
     """``cubecal capture --depth-out`` writes metres per count < 1 with its unit named."""
-    from sim.cli import _write_depth_png
+    from sim.cli.commands import _write_depth_png
 
     metres_per_count = 0.0005
     counts = depth_counts(rng)

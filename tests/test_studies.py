@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.stats import chi
 
-from sim._budget import error_budget
-from sim._compare import compare_cameras
-from sim._studies import calibration_error, camera_repeatability, max_chi_share, robot_repeatability
+from sim.studies.budget import error_budget
+from sim.studies.compare import compare_cameras
+from sim.studies.paper import calibration_error, camera_repeatability, max_chi_share, robot_repeatability
 from sim.cli import main
 
 
@@ -90,7 +90,7 @@ def test_robot_repeatability_reproduces_the_paper(tmp_path):
     rows = _csv(tmp_path / "robot_repeatability.csv")
     assert len(rows) == 15 * 45 and set(rows[0]) == {"vertex", "repetition_a", "repetition_b", "distance_mm"}
     assert {(r["repetition_a"], r["repetition_b"]) for r in rows if r["vertex"] == "7"} == {(str(a), str(b)) for a in range(1, 11) for b in range(a + 1, 11)}
-    from sim._robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM
+    from sim.cell.robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM
 
     mean_mm, se_mm = _mean_pairwise_distance_and_its_se(DEFAULT_REPEATABILITY_SIGMA_MM, repetitions=10, points=15)
     assert res["summary"]["mean_mm"] == pytest.approx(mean_mm, abs=K_SE * se_mm)
@@ -103,9 +103,9 @@ def test_robot_repeatability_reproduces_the_paper(tmp_path):
 
 
 def test_robot_repeatability_follows_its_parameter():
-    from sim._robot_errors import RobotErrorModel
+    from sim.cell.robot_errors import RobotErrorModel
 
-    res = robot_repeatability(repetitions=30, seed=0, show_progress=False, robot_errors=RobotErrorModel(repeatability_sigma_mm=0.02))
+    res = robot_repeatability(repetitions=30, seed=0, show_progress=False, robot_errors=RobotErrorModel(repeatability_sigma_m=0.02e-3))
     mean_mm, se_mm = _mean_pairwise_distance_and_its_se(0.02, repetitions=30, points=15)
     assert len(res["distances_mm"]) == 15 * 30 * 29 // 2
     assert res["summary"]["mean_mm"] == pytest.approx(mean_mm, abs=K_SE * se_mm)

@@ -19,26 +19,26 @@ def _progress(msg: str) -> None:
 
 
 def _robot_errors_from_args(args: argparse.Namespace):
-    from ._robot_errors import RobotErrorModel
+    from ..cell.robot_errors import RobotErrorModel
 
-    return RobotErrorModel(touch_sigma_mm=args.touch_sigma_mm, repeatability_sigma_mm=args.repeatability_sigma_mm,
-                           absolute_accuracy=args.absolute_accuracy, tcp_error_mm=args.tcp_error_mm)
+    return RobotErrorModel.from_mm(touch_sigma_mm=args.touch_sigma_mm, repeatability_sigma_mm=args.repeatability_sigma_mm,
+                                   absolute_accuracy=args.absolute_accuracy, tcp_error_mm=args.tcp_error_mm)
 
 
 def _add_robot_error_options(parser: argparse.ArgumentParser) -> None:
-    from ._robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM, RobotErrorModel
+    from ..cell.robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM, RobotErrorModel
 
-    m = RobotErrorModel()
+    m = RobotErrorModel().as_mm()
     parser.add_argument("--touch-sigma-mm", type=float, default=DEFAULT_TOUCH_SIGMA_MM, help=f"operator's touch positioning error, per axis (default {DEFAULT_TOUCH_SIGMA_MM} mm)")
     parser.add_argument("--repeatability-sigma-mm", type=float, default=DEFAULT_REPEATABILITY_SIGMA_MM,
                         help=f"robot repeatability, per axis (default {DEFAULT_REPEATABILITY_SIGMA_MM:.4f} mm: the paper's 0.006 mm mean all-vs-all distance)")
     parser.add_argument("--absolute-accuracy", action="store_true",
-                        help=f"the arm moves with perturbed kinematics (joint origins {m.link_sigma_mm} mm, joint zeros {m.joint_zero_sigma_deg} deg per axis) and reports with the nominal ones")
+                        help=f"the arm moves with perturbed kinematics (joint origins {m['link_sigma_mm']} mm, joint zeros {m['joint_zero_sigma_deg']} deg per axis) and reports with the nominal ones")
     parser.add_argument("--tcp-error-mm", type=float, default=0.0, help="the real tool tip is this far from the nominal tcp, in a random direction (default 0)")
 
 
 def _run_demo(args: argparse.Namespace) -> int:
-    from ._twin import TwinConfig, run_twin
+    from ..twin.run import TwinConfig, run_twin
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -83,8 +83,8 @@ def _run_demo(args: argparse.Namespace) -> int:
 def _write_depth_png(path: Path, depth_m, scale_m: float) -> None:
     import numpy as np
 
-    from calib._io import atomic_write
-    from calib._o3d import o3d
+    from calib import atomic_write
+    from calib import o3d
 
     counts = np.round(depth_m / scale_m)
     if counts.max(initial=0) > 65535:
@@ -104,10 +104,10 @@ def _run_capture(args: argparse.Namespace) -> int:
     import calib
     from calib.cli import check_output
 
-    from ._camera import get_profile
-    from ._capture import ScanOptions, ScanProgress, capture
-    from ._scene import Scene
-    from ._views import check_view_range, default_cell
+    from ..sensors.camera import get_profile
+    from ..twin.capture import ScanOptions, ScanProgress, capture
+    from ..cell.scene import Scene
+    from ..twin.views import check_view_range, default_cell
 
     outs = [("cloud", Path(args.out))] + [(w, Path(p)) for w, p in (("depth image", args.depth_out), ("truth file", args.truth_out)) if p]
     if args.depth_out:
@@ -154,7 +154,7 @@ def _run_robots(args: argparse.Namespace) -> int:
 
     from robots import available_robots, load_robot
 
-    from ._views import robot_defaults
+    from ..twin.views import robot_defaults
 
     print(f"{'robot':<12} {'DOF':>3} {'reach (m)':>9} {'capture (m)':>11} {'elev (deg)':>10} {'target (x, y) m':>16}  source URDF")
     for name in available_robots():
@@ -176,7 +176,7 @@ def _run_robots(args: argparse.Namespace) -> int:
 
 
 def _run_bench(args: argparse.Namespace) -> int:
-    from ._bench import run_bench
+    from .bench import run_bench
 
     run_bench(repeats=args.repeats, only=set(args.only.split(",")) if args.only else None)
     return 0
@@ -187,7 +187,7 @@ def _run_target(args: argparse.Namespace) -> int:
 
     import calib
 
-    from ._figures import plot_target
+    from ..cell.figures import plot_target
 
     target = calib.load_target(args.target)
     print(f"{target.name}: {target.n_faces} faces, {target.n_vertices} vertices (target frame, mm)")
@@ -201,7 +201,7 @@ def _run_target(args: argparse.Namespace) -> int:
 
 
 def _run_make_examples(args: argparse.Namespace) -> int:
-    from ._examples import write_examples
+    from ..twin.examples import write_examples
 
     out = Path(args.out)
     names = ["points.txt", "cloud_mm.ply", "depth.png", "depth.json", "truth.json"]
@@ -216,7 +216,7 @@ def _run_make_examples(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from ._camera import PROFILES
+    from ..sensors.camera import PROFILES
     parser = argparse.ArgumentParser(prog="cubecal", description="Eye-to-hand calibration of a robot arm with a forearm 3D camera and a three-cube target, with its digital twin.")
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help="run the digital twin end to end and check the calibration against ground truth",
@@ -244,10 +244,10 @@ def build_parser() -> argparse.ArgumentParser:
     cap.add_argument("--truth-out", help="JSON with the ground truth: base_from_camera (mm), vertices_camera_m, intrinsics, baseline_m")
     cap.add_argument("--force", action="store_true", help="replace existing output files")
     cap.set_defaults(func=_run_capture)
-    from ._study_cli import add_study_commands
+    from .study import add_study_commands
 
     add_study_commands(sub, cameras=sorted(PROFILES), add_robot_error_options=_add_robot_error_options)
-    from ._sweep_cli import add_sweep_command
+    from .sweep import add_sweep_command
 
     add_sweep_command(sub)
     rob = sub.add_parser("robots", help="list the robots the twin can use, with their default capture view",

@@ -62,9 +62,9 @@ def run_trial(spec: dict) -> dict:
 
     import calib
 
-    from ._robot_errors import RobotErrorModel
-    from ._scene import TargetPlacement
-    from ._twin import TwinConfig, run_twin
+    from ..cell.robot_errors import RobotErrorModel
+    from ..cell.scene import TargetPlacement
+    from ..twin.run import TwinConfig, run_twin
 
     cell = spec["cell"]
     row: dict = {**cell, "trial": spec["trial"], "seed": spec["seed"], "vertex_ids": ",".join(map(str, spec["vertex_ids"])) if spec["vertex_ids"] else "all"}
@@ -76,14 +76,14 @@ def run_trial(spec: dict) -> dict:
                 raise ValueError("a camera view needs both distance_mm and elevation_deg")
             kwargs["camera_view"] = (cell["distance_mm"] * 1e-3, cell["elevation_deg"])
         if cell.get("target_x_mm") is not None or cell.get("target_y_mm") is not None or cell.get("target_yaw_deg") is not None:
-            from ._views import robot_defaults
+            from ..twin.views import robot_defaults
 
             default = robot_defaults(cell["robot"]).placement
             kwargs["placement"] = TargetPlacement(
                 center_xy_m=(default.center_xy_m[0] if cell.get("target_x_mm") is None else cell["target_x_mm"] * 1e-3,
                              default.center_xy_m[1] if cell.get("target_y_mm") is None else cell["target_y_mm"] * 1e-3),
                 yaw_deg=default.yaw_deg if cell.get("target_yaw_deg") is None else cell["target_yaw_deg"])
-        errors_model = RobotErrorModel(touch_sigma_mm=cell["touch_sigma_mm"], repeatability_sigma_mm=cell["repeatability_sigma_mm"], tcp_error_mm=cell["tcp_error_mm"])
+        errors_model = RobotErrorModel.from_mm(touch_sigma_mm=cell["touch_sigma_mm"], repeatability_sigma_mm=cell["repeatability_sigma_mm"], tcp_error_mm=cell["tcp_error_mm"])
         config = TwinConfig(camera=cell["camera"], robot=cell["robot"], seed=spec["seed"], robot_errors=errors_model, noise_scale=cell["noise_scale"],
                             vertex_ids=tuple(spec["vertex_ids"]) if spec["vertex_ids"] else None, detection_voxel_mm=cell.get("detect_voxel_mm"), **kwargs)
         result = run_twin(config)

@@ -27,10 +27,18 @@ WINDOW_MARGIN_PX = 120
 
 
 def write_examples(out: Path, *, seed: int = EXAMPLE_SEED, progress=None) -> dict:
-    from calib._io import atomic_write
-    from calib._o3d import o3d
+    """Write the example set (module docstring) into ``out``, from one Zivid twin run with ``seed``.
 
-    from ._twin import TwinConfig, run_twin
+    Returns
+    -------
+    dict
+        The truth written to ``truth.json`` (``base_from_camera`` with its translation in mm, vertices in the
+        camera optical frame, mm).
+    """
+    from calib import atomic_write
+    from calib import o3d
+
+    from .run import TwinConfig, run_twin
 
     out.mkdir(parents=True, exist_ok=True)
     result = run_twin(TwinConfig(camera="zivid-one-plus-m", seed=seed), progress=progress)

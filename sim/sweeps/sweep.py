@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._sweep_trial import init_worker, run_trial, trial_key
+from .trial import init_worker, run_trial, trial_key
 
 __all__ = ["SweepSpec", "FACTORS", "build_trials", "run_sweep", "summarise", "load_config"]
 
@@ -69,8 +69,8 @@ class SweepSpec:
         return asdict(self)
 
 
-def _check_levels(levels: dict) -> dict:
-    from ._camera import PROFILES
+def check_levels(levels: dict) -> dict:
+    from ..sensors.camera import PROFILES
 
     out = {}
     for name, values in levels.items():
@@ -190,7 +190,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int = 1, executor: str = "
             if not force:
                 raise ValueError(f"{out} holds a different sweep ({meta_path}); use another --out, or --force to start this one afresh")
             rows_path.unlink(missing_ok=True)
-    from calib._io import write_json
+    from calib import write_json
 
     write_json(meta_path, meta)
     specs = build_trials(spec)
@@ -222,7 +222,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int = 1, executor: str = "
 
 
 def _write_table(out: Path, rows: list[dict], *, csv: bool) -> None:
-    from calib._io import atomic_write
+    from calib import atomic_write
 
     columns = list(rows[0]) if rows else []
     if csv:
@@ -284,7 +284,7 @@ def _few(cell: dict) -> bool:
 
 
 def _write_summary_md(path: Path, summary: dict) -> None:
-    from calib._io import _write_text
+    from calib import write_text
 
     spec = summary["spec"]
     fixed = summary.get("fixed", {})
@@ -309,7 +309,7 @@ def _write_summary_md(path: Path, summary: dict) -> None:
         lines.append(f"| {name} | {c['trials']} | {c['refused']} | {band} | {rot} | {share} |")
     note = (f"\n\n\\* fewer than {BAND_MIN_TRIALS} calibrated trials in the cell: a 10-90 % band is not meaningful from so few, so the column shows "
             "their min-max, and the share within the predicted 95 % bound is as rough; run more --trials for a band.") if few else ""
-    _write_text(path, "# Sweep summary\n\n" + intro + head + "\n".join(lines) + note + "\n")
+    write_text(path, "# Sweep summary\n\n" + intro + head + "\n".join(lines) + note + "\n")
 
 
 def print_summary(summary: dict) -> None:
@@ -333,7 +333,7 @@ def _plot(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from calib._io import atomic_write
+    from calib import atomic_write
 
     for factor in spec.varied():
         levels = spec.levels[factor]
