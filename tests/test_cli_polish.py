@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 import calib
-from sim.cli import build_parser, main
+from sim.cli import main
+from sim.cli.commands import build_parser
 
 from _synthetic import SEED, synthetic_capture  # noqa: E402
 

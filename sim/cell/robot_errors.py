@@ -39,10 +39,12 @@ angles say, so the report is off by the same scatter.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from robots import Robot
+if TYPE_CHECKING:  # the error model's defaults are read by the CLI's parser, which must not need pinocchio
+    from robots import Robot
 
 __all__ = ["RobotErrorModel", "PhysicalArm", "make_arm", "touch_with_errors", "replay_taught_points", "absolute_error_rms_mm",
            "DEFAULT_REPEATABILITY_SIGMA_MM", "DEFAULT_TOUCH_SIGMA_MM", "DEFAULT_LINK_SIGMA_MM", "DEFAULT_JOINT_ZERO_SIGMA_DEG",

@@ -13,6 +13,35 @@ from pathlib import Path
 from calib import CalibrationError
 from calib.cli import add_calibrator_commands
 
+#: What the calibrator-only install (``pip install cubecal``) runs; every other command needs ``cubecal[twin]``.
+CALIBRATOR_COMMANDS = ("calibrate", "verify", "transform", "target")
+#: The twin's dependencies (pyproject.toml, extra ``twin``): distribution -> the module it must make importable
+#: (None: data only; example-robot-data ships URDFs, no module).
+TWIN_REQUIREMENTS = {"pybullet": "pybullet", "pin": "pinocchio", "example-robot-data": None, "rerun-sdk": "rerun", "tqdm": "tqdm",
+                     "pyarrow": "pyarrow", "dask": "dask", "distributed": "distributed"}
+#: The modules among them.
+TWIN_MODULES = tuple(m for m in TWIN_REQUIREMENTS.values() if m is not None)
+
+
+def missing_twin_dependencies() -> list[str]:
+    """The distributions of the extra ``cubecal[twin]`` that are not installed here, or whose module cannot be imported
+    (found from the installed metadata and the import system, without importing them)."""
+    from importlib.metadata import PackageNotFoundError, distribution
+    from importlib.util import find_spec
+
+    def present(dist: str, module: str | None) -> bool:
+        try:
+            distribution(dist)
+        except PackageNotFoundError:
+            return False
+        if module is None:
+            return True
+        if module in sys.modules:  # imported already, or blocked (None)
+            return sys.modules[module] is not None
+        return find_spec(module) is not None
+
+    return sorted(dist for dist, module in TWIN_REQUIREMENTS.items() if not present(dist, module))
+
 
 def _progress(msg: str) -> None:
     print(f"[cubecal] {msg} ...", file=sys.stderr, flush=True)
@@ -276,6 +305,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command not in CALIBRATOR_COMMANDS:
+        missing = missing_twin_dependencies()
+        if missing:
+            print(f"cubecal {args.command}: error: this command needs the twin, whose dependencies are not installed ({', '.join(missing)}); "
+                  "install them with: pip install 'cubecal[twin]'", file=sys.stderr)
+            return 2
     try:
         return int(args.func(args) or 0)
     except (CalibrationError, ValueError, OSError) as exc:

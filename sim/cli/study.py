@@ -135,7 +135,7 @@ def run_study(args: argparse.Namespace) -> int:
 
 
 def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> None:
-    from ..studies.budget import BUDGET_TCP_ERROR_MM
+    from ..studies.common import BUDGET_TCP_ERROR_MM
     from ..cell.robot_errors import DEFAULT_JOINT_ZERO_SIGMA_DEG, DEFAULT_LINK_SIGMA_MM, DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM
 
     study = sub.add_parser("study", help="the paper's error studies and the error budget, on the twin",

@@ -48,13 +48,12 @@ from ..sensors.fusion import FusionError
 from ..cell.robot_errors import ROBOT_SOURCES, RobotErrorModel, absolute_error_rms_mm, make_arm, robot_streams, touch_with_errors
 from ..cell.scene import Scene
 from ..twin.metrics import mapping_errors, pose_errors, work_volume_base
-from .common import plt as _plt, progress_bar as _progress_bar, write_csv as _write_csv
+from .common import BUDGET_TCP_ERROR_MM, plt as _plt, progress_bar as _progress_bar, write_csv as _write_csv
 
 __all__ = ["BUDGET_ROBOT_ERRORS", "BUDGET_TCP_ERROR_MM", "error_budget", "budget_sources", "plot_budget"]
 
 #: Magnitudes used when a robot source is on in the budget: the twin's defaults, plus the documented typical
 #: absolute accuracy of an uncalibrated arm and a typical TCP error of a four-point TCP teach.
-BUDGET_TCP_ERROR_MM = 0.2
 BUDGET_ROBOT_ERRORS = RobotErrorModel.from_mm(absolute_accuracy=True, tcp_error_mm=BUDGET_TCP_ERROR_MM)
 CAMERA_SOURCES = ("camera_random", "camera_correlated", "fusion_drift")
 

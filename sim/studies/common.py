@@ -7,7 +7,10 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["progress_bar", "write_csv", "plt"]
+__all__ = ["progress_bar", "write_csv", "plt", "BUDGET_TCP_ERROR_MM"]
+
+#: The error budget's TCP offset when that source is on (mm; light here, so that the CLI's parser needs none of the twin).
+BUDGET_TCP_ERROR_MM = 0.2
 
 
 def progress_bar(total: int, desc: str, unit: str = "capture"):
