@@ -1,7 +1,9 @@
 """cubecal's calibrator: eye-to-hand calibration from touched vertices and one point cloud.
 
 It depends only on numpy and Open3D (never on the twin), so that it runs
-unchanged on a real capture. Frames: the camera optical frame is x right,
+unchanged on a real capture. On a cell's files, :func:`calibrate_files` does what ``cubecal calibrate``
+does (the CLI calls it); :func:`load_cloud` and :func:`load_touched` read the files with the CLI's unit
+detection and checks, and :func:`calibrate` works on arrays in metres. Frames: the camera optical frame is x right,
 y down, z forward; ``base`` is the robot's base (FANUC world) frame. Inside,
 everything is in metres; files state their units.
 """
@@ -34,7 +36,8 @@ from ._geometry import (
     rotation_angle_rad,
     transform_from_rt,
 )
-from ._io import atomic_write, read_cloud, read_matrix, read_points, write_cloud, write_json, write_matrix, write_points, write_text
+from ._files import FileCalibration, LoadedCloud, TouchedPoints, calibrate_files, load_cloud, load_touched
+from ._io import CloudData, detect_cloud_units, atomic_write, read_cloud, read_matrix, read_points, write_cloud, write_json, write_matrix, write_points, write_text
 from ._labelling import FaceLabelling, label_planes
 from ._planes import DetectedPlane, PlaneDetectionOptions, detect_planes
 from ._target import Cube, Target, default_target_path, load_target
@@ -45,6 +48,7 @@ __all__ = [
     "CalibrationError", "DegenerateGeometryError", "InputError", "PlaneDetectionError",
     "apply_transform", "fit_plane", "matmul_rows", "intersect_planes", "invert_transform", "rigid_transform_kabsch",
     "rotation_angle_rad", "transform_from_rt",
+    "calibrate_files", "load_cloud", "load_touched", "FileCalibration", "LoadedCloud", "TouchedPoints", "CloudData", "detect_cloud_units",
     "read_cloud", "read_matrix", "read_points", "write_cloud", "write_json", "write_matrix", "write_points", "atomic_write", "write_text",
     "FaceLabelling", "label_planes",
     "DetectedPlane", "PlaneDetectionOptions", "detect_planes",

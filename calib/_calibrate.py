@@ -12,7 +12,7 @@ from ._errors import CalibrationError, InputError, PlaneDetectionError
 from ._geometry import apply_transform, intersect_planes, invert_transform, matmul_rows, rigid_transform_kabsch
 from ._labelling import FaceLabelling, label_planes, pose_from_faces
 from ._planes import DetectedPlane, PlaneDetectionOptions, _find_background, _planes_of_cluster, refit_planes
-from ._target import Target
+from ._target import Target, load_target
 from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
 
 __all__ = ["FacePlane", "Calibration", "Exclusion", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located",
@@ -274,27 +274,37 @@ def calibrate(
     touched_base: np.ndarray,
     cloud_camera: np.ndarray,
     *,
-    target: Target,
     rng: np.random.Generator,
+    target: Target | None = None,
     detection: PlaneDetectionOptions = PlaneDetectionOptions(),
     options: SolveOptions = SolveOptions(),
 ) -> Calibration:
-    """Calibrate the camera to the robot base from touched vertices and one cloud.
+    """Calibrate the camera to the robot base from touched vertices and one cloud (arrays in metres).
+
+    To calibrate from files with the CLI's unit detection and checks, use :func:`calib.calibrate_files`.
 
     Parameters
     ----------
     touched_base : (N, 3) float array, metres, robot base frame; row k is vertex ``options.vertex_ids[k]``
         (default: the rows are vertices 1..V in touch order)
     cloud_camera : (M, 3) float array, metres, camera optical frame (x right, y down, z forward)
-    target : the target's geometry
-    rng : numpy Generator (seeds RANSAC)
+    rng : numpy Generator (seeds RANSAC; ``cubecal calibrate --seed S`` uses ``numpy.random.default_rng(S)``)
+    target : the target's geometry (default: the three-cube target, :func:`calib.load_target`)
+    detection : plane detection options
     options : correspondence, bad-touch rejection and uncertainty options
+
+    Returns
+    -------
+    Calibration
+        ``base_from_camera``: (4, 4) float array, metres, camera optical frame -> ``base``; ``residuals_m``,
+        ``rms_m``, ``uncertainty``, ``excluded``, ``lost`` and the located vertices beside it.
 
     Raises
     ------
     InputError, PlaneDetectionError, DegenerateGeometryError, CalibrationError
     """
     t0 = time.perf_counter()
+    target = load_target() if target is None else target
     touched, declared = check_touched(touched_base, target, options)
     located = locate_vertices(cloud_camera, target=target, rng=rng, detection=detection)
     cal = calibrate_located(touched, located, target=target, options=replace(options, vertex_ids=tuple(int(i) for i in declared)))

@@ -14,13 +14,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ._calibrate import SolveOptions, VerdictThresholds, calibrate_located, check_touched, locate_vertices, report_dict, verdict_of
-from ._correspondence import ASSIGN_TOL_M, assign_vertices, check_vertex_ids, parse_vertex_ids
-from ._errors import CalibrationError, InputError, PlaneDetectionError
+from ._calibrate import SolveOptions, VerdictThresholds, check_touched, verdict_of
+from ._correspondence import ASSIGN_TOL_M, assign_vertices, parse_vertex_ids
+from ._errors import CalibrationError, InputError
 from ._geometry import apply_transform, invert_transform
-from ._io import depth_scale_hint, detect_cloud_units, load_cloud, load_points_table, write_json, write_matrix
+from ._files import _locate_in_cloud, calibrate_files, load_cloud, load_touched
+from ._io import detect_cloud_units, load_cloud as load_cloud_raw, load_points_table, write_json, write_matrix
 from ._planes import RANSAC_BACKENDS, PlaneDetectionOptions
-from ._target import Target, load_target
+from ._target import load_target
 from ._uncertainty import CapturePrior
 
 __all__ = ["add_calibrator_commands", "add_calibrate_command", "refuse_overwrite", "check_output"]
@@ -28,7 +29,6 @@ __all__ = ["add_calibrator_commands", "add_calibrate_command", "refuse_overwrite
 EXIT_OK, EXIT_POOR, EXIT_FAIL = 0, 1, 2
 _UNIT_M = {"m": 1.0, "mm": 1e-3}
 FORMATS = ("json", "yaml", "urdf")
-MIN_CLOUD_POINTS = 1000
 
 
 class VerdictFailed(CalibrationError):
@@ -68,55 +68,6 @@ def _parse_roi(text: str | None) -> np.ndarray | None:
     return v.reshape(3, 2)
 
 
-def _load_cloud_m(args: argparse.Namespace, target: Target) -> tuple[np.ndarray, dict]:
-    """The cloud in metres, camera optical frame, with how its unit was decided; ROI applied."""
-    data = load_cloud(args.cloud, intrinsics=getattr(args, "intrinsics", None))
-    if len(data.points) < MIN_CLOUD_POINTS:
-        raise InputError(f"cloud {args.cloud} has {len(data.points)} points; a capture of the target needs at least {MIN_CLOUD_POINTS}")
-    note = ""
-    if args.cloud_units != "auto":
-        units, how = args.cloud_units, "given by --cloud-units"
-        try:
-            detected, reason = detect_cloud_units(data.points, target_size_m=target.size_m())
-            if detected != units:
-                note = f"the cloud looks like {detected} ({reason}), but --cloud-units {units} was given"
-        except InputError:
-            pass
-    elif data.units is not None:
-        units, how = data.units, f"stated by the {data.format} file"
-    else:
-        try:
-            units, reason = detect_cloud_units(data.points, target_size_m=target.size_m())
-        except InputError as exc:
-            raise InputError(f"cloud {args.cloud}: {exc}") from None
-        how = f"detected: {reason}"
-    cloud = data.points * _UNIT_M[units]
-    info = {"cloud_units": units, "cloud_units_how": how, "cloud_units_note": note, "cloud_points_read": data.n_read, "cloud_points_dropped": data.n_dropped,
-            "cloud_format": data.format}
-    roi = _parse_roi(getattr(args, "roi", None))
-    if roi is not None:
-        inside = np.all((cloud >= roi[:, 0]) & (cloud <= roi[:, 1]), axis=1)
-        info["roi_m"] = roi.tolist()
-        info["roi_points"] = int(inside.sum())
-        cloud = cloud[inside]
-        if len(cloud) == 0:
-            raise InputError(f"--roi {args.roi}: no point of cloud {args.cloud} lies inside it (camera optical frame, metres)")
-    return np.ascontiguousarray(cloud), info
-
-
-def _declared_ids(args: argparse.Namespace, table, target: Target) -> tuple[int, ...] | None:
-    """The vertex number of each row: from --vertex-ids, else the file's index column, else None (touch order)."""
-    given = parse_vertex_ids(args.vertex_ids, target) if args.vertex_ids else None
-    if table.ids is not None:
-        file_ids = check_vertex_ids(table.ids, target, what=f"points file {args.points}, index column")
-        if given is not None and not np.array_equal(given, file_ids):
-            raise InputError(f"--vertex-ids {args.vertex_ids} disagrees with the index column of points file {args.points} ({','.join(map(str, file_ids))}); give one or the other")
-        given = file_ids
-    if given is not None and len(given) != len(table.points_m):
-        raise InputError(f"points file {args.points} has {len(table.points_m)} rows but {len(given)} vertex ids were given; expected one id per row")
-    return None if given is None else tuple(int(i) for i in given)
-
-
 def _solve_options(args: argparse.Namespace, vertex_ids) -> SolveOptions:
     for name in ("outlier_mm", "working_distance_mm"):
         v = getattr(args, name, None)
@@ -141,25 +92,14 @@ def _thresholds(args: argparse.Namespace) -> VerdictThresholds:
 
 
 def _read_inputs(args: argparse.Namespace):
+    """The target, the touched points (checked) and the cloud (in metres), as :func:`calib.calibrate_files` reads them."""
+    options = _solve_options(args, None)
     target = load_target(args.target)
-    table = load_points_table(args.points)
-    options = _solve_options(args, _declared_ids(args, table, target))
-    touched, declared = check_touched(table.points_m, target, options, what=f"points file {args.points}")
-    cloud, cloud_info = _load_cloud_m(args, target)
-    return target, table, options, touched, declared, cloud, cloud_info
-
-
-def _locate(cloud: np.ndarray, args: argparse.Namespace, target: Target, cloud_info: dict) -> dict:
-    note = f"; note: {cloud_info['cloud_units_note']}" if cloud_info.get("cloud_units_note") else ""
-    if cloud_info.get("cloud_format") == "depth-png":
-        hint = depth_scale_hint(cloud[:, 2], args.cloud, getattr(args, "intrinsics", None))
-        note += f"; {hint}" if hint else ""
-    try:
-        return locate_vertices(cloud, target=target, rng=np.random.default_rng(args.seed), detection=PlaneDetectionOptions(ransac=args.ransac))
-    except PlaneDetectionError as exc:
-        raise PlaneDetectionError(f"cloud {args.cloud}: {str(exc).rsplit(' (found', 1)[0]}{note}", found=exc.found, needed=exc.needed) from None
-    except CalibrationError as exc:
-        raise type(exc)(f"cloud {args.cloud}: {exc}{note}") from None
+    touched = load_touched(args.points, target=target, vertex_ids=parse_vertex_ids(args.vertex_ids, target) if args.vertex_ids else None)
+    options = replace(options, vertex_ids=touched.vertex_ids)
+    touched_m, declared = check_touched(touched.points_m, target, options, what=f"points file {args.points}")
+    cloud = load_cloud(args.cloud, target=target, units=args.cloud_units, intrinsics=getattr(args, "intrinsics", None), roi_m=_parse_roi(getattr(args, "roi", None)))
+    return target, touched, options, touched_m, declared, cloud
 
 
 # ----------------------------------------------------------------- calibrate
@@ -233,11 +173,14 @@ def _run_calibrate(args: argparse.Namespace) -> int:
         if p == out or sum(q == p for q, _ in outputs) > 1:
             raise InputError(f"{what} {p}: the same file as another output")
     thresholds = _thresholds(args)
-    target, table, options, touched, declared, cloud, cloud_info = _read_inputs(args)
-    located = _locate(cloud, args, target, cloud_info)
-    cal = calibrate_located(touched, located, target=target, options=replace(options, vertex_ids=tuple(int(i) for i in declared)))
-    report = report_dict(cal, thresholds) | {"points_file": str(args.points), "cloud_file": str(args.cloud), "seed": args.seed, "ransac": args.ransac, "target": target.source,
-                                             "points_units": table.units, **cloud_info}
+    options = _solve_options(args, None)
+    target = load_target(args.target)
+    touched = load_touched(args.points, target=target, vertex_ids=parse_vertex_ids(args.vertex_ids, target) if args.vertex_ids else None)
+    check_touched(touched.points_m, target, replace(options, vertex_ids=touched.vertex_ids), what=f"points file {args.points}")  # before reading the cloud
+    cloud = load_cloud(args.cloud, target=target, units=args.cloud_units, intrinsics=args.intrinsics, roi_m=_parse_roi(args.roi))
+    result = calibrate_files(touched, cloud, target=target, seed=args.seed, intrinsics=args.intrinsics, options=options,
+                             detection=PlaneDetectionOptions(ransac=args.ransac), thresholds=thresholds)
+    cal, report, cloud_info = result.calibration, result.report, cloud.info()
     _print_calibration(report, cloud_info)
     for e in cal.excluded:
         _warn("calibrate", f"touch of vertex {e.vertex} (row {e.row} of {args.points}) excluded: {e.reason}")
@@ -272,8 +215,9 @@ def _run_verify(args: argparse.Namespace) -> int:
         check_output(Path(args.report), args.force, "report file")
     thresholds = _thresholds(args)
     base_from_camera = read_matrix(args.matrix)
-    target, table, options, touched, declared, cloud, cloud_info = _read_inputs(args)
-    located = _locate(cloud, args, target, cloud_info)
+    target, _, _, touched, declared, cloud = _read_inputs(args)
+    cloud_info = cloud.info()
+    located = _locate_in_cloud(cloud, target=target, seed=args.seed, detection=PlaneDetectionOptions(ransac=args.ransac), intrinsics=args.intrinsics)
     assignment = assign_vertices(touched, declared, target)
     vertices = located["vertices_camera"]
     rows = []
@@ -341,7 +285,7 @@ def _run_transform(args: argparse.Namespace) -> int:
         return EXIT_OK
     if dst.suffix.lower() not in _CLOUD_OUT_SUFFIXES:
         raise InputError(f"output {dst}: unknown cloud format {dst.suffix!r}; expected one of {', '.join(_CLOUD_OUT_SUFFIXES)}")
-    data = load_cloud(src, intrinsics=args.intrinsics)
+    data = load_cloud_raw(src, intrinsics=args.intrinsics)
     if args.cloud_units != "auto":
         units = args.cloud_units
     elif data.units is not None:
