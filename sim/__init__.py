@@ -18,6 +18,7 @@ camera optical frames are x right, y down, z forward. Units: SI inside, units st
 
 _EXPORTS = {
     "TwinConfig": "twin.run", "TwinResult": "twin.run", "run_twin": "twin.run", "sensor_model": "twin.run",
+    "SimulatedCell": "twin.run", "simulate_cell": "twin.run", "CellFiles": "twin.handover", "write_cell_files": "twin.handover",
     "ResolvedCell": "twin.views", "resolve_cell": "twin.views", "View": "twin.views", "RobotDefaults": "twin.views",
     "robot_defaults": "twin.views",
     "ScanOptions": "twin.capture", "Capture": "twin.capture", "capture": "twin.capture",

@@ -29,7 +29,7 @@ from ..cell.touch import TouchResult, teach_program
 from .metrics import calibration_errors, mapping_errors, work_volume_base
 from .views import DEFAULT_CAPTURE_JOINTS_DEG, ResolvedCell, check_camera_view, check_default_view, resolve_cell
 
-__all__ = ["TwinConfig", "TwinResult", "run_twin", "sensor_model", "work_volume_base", "mapping_errors", "DEFAULT_CAPTURE_JOINTS_DEG",
+__all__ = ["TwinConfig", "TwinResult", "SimulatedCell", "run_twin", "simulate_cell", "sensor_model", "work_volume_base", "mapping_errors", "DEFAULT_CAPTURE_JOINTS_DEG",
            "DEFAULT_REPEATABILITY_SIGMA_MM", "DEFAULT_TOUCH_SIGMA_MM"]
 
 @dataclass(frozen=True)
@@ -133,6 +133,76 @@ def sensor_model(profile: CameraProfile, *, noise: bool = True, correlated_error
     return sensor if correlated_errors else sensor.random_only()
 
 
+@dataclass(frozen=True, eq=False)
+class SimulatedCell:
+    """What the twin's cell produced before any calibration: the touches, the capture and the truth.
+
+    Attributes
+    ----------
+    touch : TouchResult
+        ``touch.touched_base`` (V, 3), metres, robot ``base`` frame, as the controller reports the touches.
+    capture : Capture
+        ``capture.cloud_camera`` (N, 3), metres, camera optical frame (x right, y down, z forward).
+    capture_joints_rad : (6,) float array, radians, URDF joint angles of the capture pose
+    base_from_camera_true : (4, 4) float array, metres: the true camera optical frame in ``base``
+    vertices_camera_true : (V, 3) float array, metres, camera optical frame: the target's true vertices, in touch order
+    timings_s : dict
+        ``touch_s`` and ``capture_s``, seconds.
+    """
+
+    touch: TouchResult
+    capture: Capture
+    capture_joints_rad: np.ndarray
+    base_from_camera_true: np.ndarray
+    vertices_camera_true: np.ndarray
+    timings_s: dict
+
+
+def _touch_and_capture(config: TwinConfig, cell: ResolvedCell, scene: Scene, touch_ss: np.random.SeedSequence, sensor_ss: np.random.SeedSequence,
+                       *, step, progress) -> SimulatedCell:
+    """Touch the vertices and capture the target in ``scene``, and keep the truth (steps 1 and 2 of the method)."""
+    t0 = time.perf_counter()
+    target, profile = cell.target, cell.camera
+    step("touching the 15 vertices")
+    errors_model = config.robot_errors if config.noise else config.robot_errors.off()
+    program, _, touches = teach_program(scene, errors_model, robot_streams(touch_ss))
+    touch = replace(program, touched_base=touches.reported_base, true_touch_base=touches.physical_base, joints_rad=touches.joints_rad)
+    timings = {"touch_s": time.perf_counter() - t0}
+
+    step(f"capturing with {profile.name}")
+    t1 = time.perf_counter()
+    q_capture = cell.capture_joints_rad
+    model = sensor_model(profile, noise=config.noise, correlated_errors=config.correlated_errors, noise_scale=config.noise_scale)
+    # Fusion drift is an error source too: a noise-free run captures a single (perfect) frame.
+    fusion = config.fusion if config.noise else False
+    cap = capture(scene, profile, q_capture, rng=np.random.default_rng(sensor_ss), model=model, fusion=fusion, scan=config.scan,
+                  progress=ScanProgress(step) if progress else None)
+    timings["capture_s"] = time.perf_counter() - t1
+
+    # Ground truth, kept here in the twin.
+    base_from_world = invert_transform(scene.world_from_base)
+    base_from_camera_true = base_from_world @ cap.world_from_camera
+    camera_from_target = invert_transform(cap.world_from_camera) @ scene.world_from_target
+    vertices_camera_true = apply_transform(camera_from_target, target.vertices_target)
+    return SimulatedCell(touch, cap, q_capture, base_from_camera_true, vertices_camera_true, timings)
+
+
+def simulate_cell(config: TwinConfig, *, progress=None) -> tuple[ResolvedCell, SimulatedCell]:
+    """Steps 1 and 2 of the twin run alone: the touches and the capture of ``config``'s cell, with the truth.
+
+    The same seed gives the same touches and cloud as :func:`run_twin` (the same random streams). Returns the
+    resolved cell and what it produced.
+    """
+    touch_ss, sensor_ss = np.random.SeedSequence(config.seed).spawn(2)
+    cell = resolve_cell(config)
+    scene = Scene(cell.robot, cell.target, cell.placement)
+    try:
+        check_default_view(cell, scene)
+        return cell, _touch_and_capture(config, cell, scene, touch_ss, sensor_ss, step=progress or (lambda msg: None), progress=progress)
+    finally:
+        scene.close()
+
+
 def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: bool = False, progress=None) -> TwinResult:
     """Run the whole twin once.
 
@@ -159,27 +229,10 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
     scene = Scene(cell.robot, target, cell.placement)
     try:
         check_default_view(cell, scene)
-        step("touching the 15 vertices")
-        errors_model = config.robot_errors if config.noise else config.robot_errors.off()
-        program, _, touches = teach_program(scene, errors_model, robot_streams(touch_ss))
-        touch = replace(program, touched_base=touches.reported_base, true_touch_base=touches.physical_base, joints_rad=touches.joints_rad)
-        timings["touch_s"] = time.perf_counter() - t0
-
-        step(f"capturing with {profile.name}")
-        t1 = time.perf_counter()
-        q_capture = cell.capture_joints_rad
-        model = sensor_model(profile, noise=config.noise, correlated_errors=config.correlated_errors, noise_scale=config.noise_scale)
-        # Fusion drift is an error source too: a noise-free run captures a single (perfect) frame.
-        fusion = config.fusion if config.noise else False
-        cap = capture(scene, profile, q_capture, rng=np.random.default_rng(sensor_ss), model=model, fusion=fusion, scan=config.scan,
-                      progress=ScanProgress(step) if progress else None)
-        timings["capture_s"] = time.perf_counter() - t1
-
-        # Ground truth, kept here in the twin.
-        base_from_world = invert_transform(scene.world_from_base)
-        base_from_camera_true = base_from_world @ cap.world_from_camera
-        camera_from_target = invert_transform(cap.world_from_camera) @ scene.world_from_target
-        vertices_camera_true = apply_transform(camera_from_target, target.vertices_target)
+        sim_cell = _touch_and_capture(config, cell, scene, touch_ss, sensor_ss, step=step, progress=progress)
+        touch, cap, q_capture = sim_cell.touch, sim_cell.capture, sim_cell.capture_joints_rad
+        base_from_camera_true, vertices_camera_true = sim_cell.base_from_camera_true, sim_cell.vertices_camera_true
+        timings.update(sim_cell.timings_s)
 
         # What a real cell hands to the calibrator: two files.
         out = Path(out_dir) if out_dir is not None else None
