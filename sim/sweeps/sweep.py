@@ -51,7 +51,18 @@ METRICS = ("work_volume_rms_mm", "rotation_error_deg", "translation_error_mm", "
 
 @dataclass(frozen=True)
 class SweepSpec:
-    """What a sweep runs: the levels of each factor, the trials per cell and the seed."""
+    """What a sweep runs: the levels of each factor, the trials per cell and the seed.
+
+    Attributes
+    ----------
+    levels : dict
+        Factor name (a key of ``FACTORS``: ``camera``, ``touch_sigma_mm``, ``noise_scale``, ...; units in the names)
+        -> list of levels. A factor left out takes its default. Check and convert them with :func:`check_levels`.
+    trials : int
+        Trials per cell. Trial t runs with the same seed in every cell (common random numbers).
+    seed : int
+        The sweep's seed; the same spec gives the same rows.
+    """
 
     levels: dict = field(default_factory=dict)  # factor -> list of levels; a factor left out takes its default
     trials: int = 5
@@ -179,7 +190,28 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int = 1, executor: str = "
               progress: bool = True, force: bool = False, pool_of_one: bool = False) -> list[dict]:
     """Run (or resume) a sweep into ``out``; returns every row in cell-then-trial order.
 
-    ``pool_of_one`` runs ``workers=1`` in a pool worker like those of ``workers=N`` (for the benchmark).
+    Parameters
+    ----------
+    spec : SweepSpec
+    out : Path
+        The sweep's folder: ``trials.jsonl`` (appended trial by trial, so an interrupted sweep resumes), ``sweep.json``,
+        ``trials.parquet`` (or ``trials.csv`` with ``csv``), ``summary.md``, ``summary.json`` and one figure per varied factor.
+    workers : int
+        1: trials in this process; N > 1: a pool of N spawned workers, one pinned core each.
+    executor : {"process", "dask"}
+        ``"dask"`` sends the trials to the Dask cluster at ``scheduler`` (``tcp://HOST:8786``).
+    csv, progress, force : bool
+        Write CSV instead of Parquet; show a progress bar; replace a different sweep in ``out``.
+    pool_of_one : bool
+        Run ``workers=1`` in a pool worker like those of ``workers=N`` (for the benchmark).
+
+    Returns
+    -------
+    list of dict
+        One row per trial: the factor levels, ``seed``, ``status`` (``"ok"`` or why it was refused), the true errors
+        (``work_volume_rms_mm``, ``rotation_error_deg``, ``translation_error_mm``, ``error_at_working_point_mm``), the
+        calibrator's ``residual_rms_mm``, ``predicted_sigma_mm`` and ``predicted_bound95_mm``, ``within_bound95``,
+        ``verdict`` and the wall time. Rows are identical whatever the executor and worker count, except the time.
     """
     out.mkdir(parents=True, exist_ok=True)
     meta_path, rows_path = out / "sweep.json", out / "trials.jsonl"
@@ -261,7 +293,21 @@ def fixed_factors(spec: SweepSpec) -> dict:
 
 
 def summarise(spec: SweepSpec, rows: list[dict]) -> dict:
-    """Per cell: trials, refusals, metric bands, and the share of trials within the predicted 95 % bound."""
+    """Per cell: trials, refusals, metric bands, and the share of trials within the predicted 95 % bound.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+    rows : list of dict
+        As :func:`run_sweep` returns them.
+
+    Returns
+    -------
+    dict
+        ``cells``: per cell, ``cell`` (its varied levels), ``trials``, ``refused``, ``within_bound95_share``,
+        ``verdicts``, and for each metric (mm or degrees, as named) its ``median``, ``p10``, ``p90``, ``min``, ``max``
+        and ``n``; beside them the fixed factors and the overall share within the bound.
+    """
     cells = []
     for cell in spec.cells():
         mine = [r for r in rows if all(r[k] == v for k, v in cell.items())]
