@@ -28,7 +28,7 @@ _EXPORTS = {
     "RobotErrorModel": "cell.robot_errors",
     "CameraProfile": "sensors.camera", "CameraIntrinsics": "sensors.camera", "PROFILES": "sensors.camera", "get_profile": "sensors.camera",
     "StructuredLightModel": "sensors.structured_light",
-    "SweepSpec": "sweeps.sweep", "run_sweep": "sweeps.sweep", "summarise": "sweeps.sweep",
+    "SweepSpec": "sweeps.sweep", "run_sweep": "sweeps.sweep", "summarise": "sweeps.sweep", "check_levels": "sweeps.sweep",
     "camera_repeatability": "studies.paper", "robot_repeatability": "studies.paper", "calibration_error": "studies.paper",
     "compare_cameras": "studies.compare", "error_budget": "studies.budget",
 }

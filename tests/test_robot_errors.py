@@ -120,7 +120,7 @@ def test_absolute_accuracy_reports_with_the_nominal_model(robot, program):
     # (mean tr(M) / V, variance 2 tr(M^2) / V^2 per arm).
     absolute = model.only("absolute_accuracy")
     rms = [absolute_error_rms_mm(make_arm(robot, absolute, robot_streams(np.random.SeedSequence(s))), program.joints_rad) for s in range(40)]
-    sigmas = np.concatenate([np.full(18, absolute.link_sigma_mm * 1e-3), np.full(6, np.radians(absolute.joint_zero_sigma_deg))])
+    sigmas = np.concatenate([np.full(18, absolute.link_sigma_m), np.full(6, absolute.joint_zero_sigma_rad)])
     b = _tip_sensitivities(robot, program.joints_rad) * sigmas  # (V, 3, 24) per standard normal draw
     m = np.einsum("vij,vik->jk", b, b)
     v = len(program.joints_rad)

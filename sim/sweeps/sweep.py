@@ -81,6 +81,24 @@ class SweepSpec:
 
 
 def check_levels(levels: dict) -> dict:
+    """Check a sweep's factor levels and convert them to each factor's type.
+
+    Parameters
+    ----------
+    levels : dict
+        Factor name (a key of ``FACTORS``) -> non-empty list of levels, e.g. ``{"touch_sigma_mm": [0, 0.1]}``.
+
+    Returns
+    -------
+    dict
+        The same factors with their levels converted (floats, ints or names).
+
+    Raises
+    ------
+    ValueError
+        An unknown factor, an empty list, a level of the wrong type or given twice, an unknown camera, a level out of range,
+        or a camera distance without an elevation.
+    """
     from ..sensors.camera import PROFILES
 
     out = {}
