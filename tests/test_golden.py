@@ -203,3 +203,109 @@ def test_readme_example_figures_are_the_golden_numbers(golden: Golden) -> None:
         nf = golden.data[f"demo --no-noise {camera}"]
         assert nf["rotation_error_deg"] <= float(noise_free.group(1)) and nf["translation_error_mm"] <= float(noise_free.group(2)), (camera, nf)
     assert np.isfinite(list(g.values())).all()
+
+
+# ----------------------------------------------------------------------------- the studies and the zoo (slow: pytest -m slow)
+
+ZOO = ("ur3", "ur5", "ur10")
+#: The paper's bands of the camera-repeatability histogram (mm), as the study uses them.
+PAPER_BANDS_MM = {"zivid-one-plus-m": (0.1, 0.2), "kinect360": (1.8, 2.0)}
+#: The error budget's sources in the README's rows.
+BUDGET_ROWS = {"touch (σ 0.05 mm)": "touch", "robot repeatability": "repeatability", "absolute accuracy (uncalibrated arm)": "absolute_accuracy",
+               "TCP error (0.2 mm)": "tcp", "camera random noise": "camera_random", "camera correlated error": "camera_correlated",
+               "fusion drift": "fusion_drift", "all together": "all"}
+
+
+def _csv_column(path: Path, column: str, **where: str) -> np.ndarray:
+    import csv
+
+    with open(path, newline="") as f:
+        return np.array([float(r[column]) for r in csv.DictReader(f) if all(r[k] == v for k, v in where.items())])
+
+
+def study_figures(out: Path) -> dict:
+    """The headline figures of ``cubecal study all``, recomputed from the CSV files it wrote (as the study prints them)."""
+    figures = {"robot_mean_mm": float(_csv_column(out / "robot_repeatability.csv", "distance_mm").mean())}
+    for camera, (lo, hi) in PAPER_BANDS_MM.items():
+        d = _csv_column(out / camera / "camera_repeatability.csv", "distance_mm")
+        e = _csv_column(out / camera / "calibration_error.csv", "error_mm")
+        figures.update({f"{camera} repeatability median_mm": float(np.median(d)), f"{camera} repeatability p10_mm": float(np.percentile(d, 10)),
+                        f"{camera} repeatability p90_mm": float(np.percentile(d, 90)), f"{camera} repeatability band_share": float(np.mean((d >= lo) & (d <= hi))),
+                        f"{camera} calibration error mean_mm": float(e.mean()), f"{camera} calibration error max_mm": float(e.max())})
+        import csv
+
+        with open(out / camera / "error_budget.csv", newline="") as f:
+            sources = list(dict.fromkeys(r["source"] for r in csv.DictReader(f)))
+        rms = {s: float(np.sqrt(np.mean(_csv_column(out / camera / "error_budget.csv", "mapped_rms_mm", source=s) ** 2))) for s in sources}
+        quadrature = float(np.sqrt(sum(v**2 for s, v in rms.items() if s != "all")))
+        figures.update({f"{camera} budget {s}_mm": v for s, v in rms.items()})
+        figures[f"{camera} budget quadrature_mm"] = quadrature
+    return figures
+
+
+@pytest.mark.slow
+def test_study_all_is_golden(tmp_path: Path, golden: Golden) -> None:
+    assert main(["study", "all", "--out", str(tmp_path / "study")]) == 0
+    golden.compare("study all", study_figures(tmp_path / "study"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", ZOO)
+def test_zoo_demo_is_golden(tmp_path: Path, golden: Golden, robot: str) -> None:
+    report = _demo(tmp_path, "--robot", robot)
+    golden.compare(f"demo --robot {robot}", {k: report[k] for k in ("rotation_error_deg", "translation_error_mm")})
+
+
+def _readme_rows(text: str, ncells: int) -> dict[str, list[str]]:
+    rows = {}
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if line.startswith("|") and len(cells) == ncells:
+            rows[cells[0]] = cells[1:]
+    return rows
+
+
+def test_readme_study_and_zoo_figures_are_the_golden_numbers(golden: Golden) -> None:
+    if golden.update:
+        pytest.skip("updating the golden file")
+    text = (ROOT / "README.md").read_text()
+    g = golden.data["study all"]
+    rows5 = _readme_rows(text, 5)
+    for label, camera in (("Zivid ONE+ M", "zivid-one-plus-m"), ("Kinect 360 (fused scans)", "kinect360")):
+        median, band, share = rows5[label][:3]
+        lo, hi = re.match(r"([0-9.]+)–([0-9.]+) mm", band).groups()
+        for shown, key in ((median, "repeatability median_mm"), (lo, "repeatability p10_mm"), (hi, "repeatability p90_mm")):
+            assert _agrees(shown, g[f"{camera} {key}"]), (label, key, shown, g[f"{camera} {key}"])
+        assert _agrees(share, 100 * g[f"{camera} repeatability band_share"]), (label, share)
+    rows3 = _readme_rows(text, 3)
+    pairs = {"camera repeatability: median": "repeatability median_mm", "calibration error per point: mean": "calibration error mean_mm",
+             "calibration error per point: max": "calibration error max_mm"}
+    for label, key in pairs.items():
+        for shown, camera in zip(rows3[label], PAPER_BANDS_MM):
+            assert _agrees(shown, g[f"{camera} {key}"]), (label, camera, shown, g[f"{camera} {key}"])
+    for label, key in (("true error: rotation", "rotation_error_deg"), ("true error: camera origin", "translation_error_mm"),
+                       ("true error: work-volume mapping RMS", "work_volume_mapping_error_rms_mm")):
+        for shown, camera in zip(rows3[label], PAPER_BANDS_MM):  # the calibration-error study is the demo's run (seed 0)
+            assert _agrees(shown, golden.data[f"demo {camera}"][key]), (label, camera, shown)
+    for label, source in BUDGET_ROWS.items():
+        for shown, camera in zip(rows3[label], PAPER_BANDS_MM):
+            key = f"{camera} budget {source}_mm"
+            if key not in g:
+                assert shown == "(single shot)", (label, camera, shown)
+                continue
+            assert _agrees(shown, g[key]), (label, camera, shown, g[key])
+            share = re.search(r"\(([0-9.]+) %\)", shown)
+            if share:
+                parts = sum(v**2 for k, v in g.items() if k.startswith(f"{camera} budget ") and not k.endswith(("all_mm", "quadrature_mm")))
+                assert _agrees(share.group(1), 100 * g[key] ** 2 / parts), (label, camera, shown)
+    for shown, camera in zip(rows3["parts in quadrature"], PAPER_BANDS_MM):
+        assert _agrees(shown, g[f"{camera} budget quadrature_mm"]), (camera, shown)
+    assert _agrees(re.search(r"It printed a mean of ([0-9.]+) mm", text).group(1), g["robot_mean_mm"])
+    zoo = _readme_rows(text, 5)
+    for robot in ZOO:
+        rotation, origin = re.match(r"([0-9.]+)° / ([0-9.]+) mm", zoo[robot][3]).groups()
+        z = golden.data[f"demo --robot {robot}"]
+        assert _agrees(rotation, z["rotation_error_deg"]) and _agrees(origin, z["translation_error_mm"]), (robot, zoo[robot][3])
+    rotation, origin = re.match(r"([0-9.]+)° / ([0-9.]+) mm", zoo["lrmate200id"][3]).groups()
+    z = golden.data["demo zivid-one-plus-m"]
+    assert _agrees(rotation, z["rotation_error_deg"]) and _agrees(origin, z["translation_error_mm"]), zoo["lrmate200id"]
