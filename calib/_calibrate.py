@@ -28,12 +28,22 @@ MIN_ON_PATCH_FRACTION = 0.7
 class FacePlane:
     """A target face as measured in the camera frame.
 
-    normal : (3,) unit outward normal, camera optical frame
-    offset_m : plane ``normal . x = offset_m``
-    n_inliers : points that support it (0 for a derived face)
-    rms_m : RMS residual of its inliers (NaN for a derived face)
-    derived_from : names of the parallel faces it was shifted from, empty if measured
-    inliers : (n_inliers,) indices into the cloud of the points of the final fit
+    Attributes
+    ----------
+    name : str
+        The face's name in the target description (``Target.face_names``).
+    normal : (3,) float array, unit outward normal, camera optical frame (x right, y down, z forward)
+    offset_m : float, metres, camera optical frame
+        The plane is ``normal . x = offset_m``.
+    n_inliers : int
+        Points that support it (0 for a derived face).
+    rms_m : float, metres
+        RMS orthogonal residual of its inliers (NaN for a derived face).
+    derived_from : tuple of str
+        Names of the measured parallel faces it was shifted from (by the target's known dimensions);
+        empty if measured.
+    inliers : (n_inliers,) int array
+        Indices into the cloud of the points of the final fit (empty for a derived face).
     """
 
     name: str
@@ -49,15 +59,26 @@ class FacePlane:
 class SolveOptions:
     """Options of the correspondence, the fit and its checks (SI units).
 
-    vertex_ids : the vertex number (1-based) of each touched row; None: the rows are vertices 1..V in touch order
-    strict_order : refuse, rather than reorder, when the geometry says a row is another vertex than declared
-    min_vertices : fewest vertices the fit may use (the paper recommends at least 9)
-    max_excluded : most touches excluded as bad
-    outlier_floor_m, outlier_k : a touch is bad when its leave-one-out residual exceeds
-        ``max(outlier_floor_m, outlier_k * sigma)``, sigma estimated robustly from all leave-one-out residuals
-    working_distance_m : distance along the camera's optical axis where the predicted error is given;
-        None: the vertices' mean depth
-    capture_prior : the camera's per-capture errors that the residuals cannot show (its datasheet trueness)
+    Attributes
+    ----------
+    vertex_ids : tuple of int or None
+        The vertex number (1-based) of each touched row; None: the rows are vertices 1..V in touch order.
+    strict_order : bool
+        Refuse, rather than reorder, when the geometry says a row is another vertex than declared.
+    min_vertices : int
+        Fewest vertices the fit may use (the paper recommends at least 9).
+    max_excluded : int
+        Most touches excluded as bad.
+    outlier_floor_m : float, metres
+        Floor of the bad-touch threshold.
+    outlier_k : float, dimensionless
+        A touch is bad when its leave-one-out residual exceeds ``max(outlier_floor_m, outlier_k * sigma)``,
+        sigma (metres, per axis) estimated robustly from all leave-one-out residuals.
+    working_distance_m : float or None, metres
+        Distance along the camera's optical axis (camera optical frame z, forward) where the predicted
+        error is given; None: the vertices' mean depth.
+    capture_prior : CapturePrior
+        The camera's per-capture errors that the residuals cannot show (its datasheet trueness).
     """
 
     vertex_ids: tuple[int, ...] | None = None
@@ -72,7 +93,19 @@ class SolveOptions:
 
 @dataclass(frozen=True)
 class VerdictThresholds:
-    """Residual limits of the verdict (metres): ``ok`` within the ok limits, ``poor`` within the poor ones, else ``fail``."""
+    """Residual limits of the verdict (metres): ``ok`` within the ok limits, ``poor`` within the poor ones, else ``fail``.
+
+    Attributes
+    ----------
+    ok_rms_m : float, metres
+        Largest RMS of the residual norms for ``ok``.
+    ok_max_m : float, metres
+        Largest residual norm for ``ok``.
+    poor_rms_m : float, metres
+        Largest RMS of the residual norms for ``poor`` (above it: ``fail``).
+    poor_max_m : float, metres
+        Largest residual norm for ``poor`` (above it: ``fail``).
+    """
 
     ok_rms_m: float = 0.5e-3
     ok_max_m: float = 1.0e-3
@@ -82,7 +115,19 @@ class VerdictThresholds:
 
 @dataclass(frozen=True)
 class Exclusion:
-    """A touched point left out of the fit: its row (1-based) in the points file, its vertex and why."""
+    """A touched point left out of the fit: its row (1-based) in the points file, its vertex and why.
+
+    Attributes
+    ----------
+    row : int
+        The row (1-based) of the touched point in the points file.
+    vertex : int
+        The vertex number (1-based) declared for that row.
+    reason : str
+        Why it was left out (no vertex near it, or its leave-one-out residual above the threshold).
+    loo_residual_m : float, metres
+        Its leave-one-out residual norm, robot ``base`` frame (NaN when no vertex explains it).
+    """
 
     row: int
     vertex: int
@@ -94,17 +139,52 @@ class Exclusion:
 class Calibration:
     """Result of a calibration. Arrays run over the n vertices used by the fit.
 
-    base_from_camera : (4,4), maps camera optical-frame points (x right, y down, z forward) to the robot base frame, metres
-    vertex_ids : (n,) vertex numbers used
-    vertices_camera : (n,3) vertices found in the cloud, metres, camera frame
-    touched_base : (n,3) touched vertices, metres, base frame
-    residuals_m : (n,3) touched_base - base_from_camera(vertices_camera), metres, base frame
-    vertex_conditions : (n,) condition number of each vertex's 3x3 plane intersection
-    rows : (n,) the points file's row (1-based) of each vertex used
-    assignment : which vertex each touched row is, from geometry
-    excluded : touches left out as bad; lost : (vertex, reason) of vertices the cloud did not determine
-    loo_residuals_m : (n,) leave-one-out residual of each vertex used; outlier_threshold_m : the limit applied
-    uncertainty : the predicted error of the result
+    Attributes
+    ----------
+    base_from_camera : (4, 4) float array, metres
+        Maps camera optical-frame points (x right, y down, z forward) to the robot ``base`` frame;
+        translation in metres.
+    vertex_ids : (n,) int array
+        Vertex numbers (1-based) used.
+    vertices_camera : (n, 3) float array, metres, camera optical frame
+        The vertices found in the cloud.
+    touched_base : (n, 3) float array, metres, robot ``base`` frame
+        The touched vertices.
+    residuals_m : (n, 3) float array, metres, robot ``base`` frame
+        ``touched_base - base_from_camera(vertices_camera)``.
+    vertex_conditions : (n,) float array, dimensionless
+        Condition number of each vertex's 3x3 plane intersection (1 for orthogonal faces).
+    vertex_derived : tuple of n tuples of str
+        For each vertex, the names of the derived (parallel-shifted) faces among its three planes.
+    faces : tuple of FacePlane
+        Every face found (measured or derived), camera optical frame.
+    planes : tuple of DetectedPlane
+        The planes detected in the cloud, camera optical frame.
+    labelling : FaceLabelling
+        Which face each detected plane is.
+    detection_info : dict
+        What the plane detection found (``threshold_m``, ``faces_measured``, ``vertices_missing``, ...);
+        lengths in metres, as the keys' ``_m`` says.
+    timings_s : dict of str to float, seconds
+        ``"kabsch"``; with :func:`calibrate` also ``"planes_and_vertices"`` and ``"total"``.
+    rows : (n,) int array
+        The points file's row (1-based) of each vertex used.
+    assignment : VertexAssignment or None
+        Which vertex each touched row is, from geometry.
+    excluded : tuple of Exclusion
+        Touches left out as bad.
+    lost : tuple of (int, str)
+        ``(vertex, reason)`` of the touched vertices the cloud did not determine.
+    loo_residuals_m : (n,) float array, metres
+        Leave-one-out residual norm of each vertex used, robot ``base`` frame.
+    outlier_threshold_m : float, metres
+        The bad-touch limit applied, ``max(outlier_floor_m, outlier_k * sigma)``.
+    uncertainty : Uncertainty or None
+        The predicted error of the result.
+    residual_norms_m : (n,) float array, metres (property)
+        Norm of each row of ``residuals_m``.
+    rms_m : float, metres (property)
+        RMS of the residual norms.
     """
 
     base_from_camera: np.ndarray
@@ -209,9 +289,37 @@ def locate_vertices(
 ) -> dict:
     """Steps 1-3 of the method: the target's vertices in the camera frame.
 
-    Returns a dict with ``vertices_camera`` ((V,3) metres, NaN where undetermined),
-    ``conditions`` (V,), ``derived`` (per vertex, the derived faces used), ``faces``,
-    ``planes``, ``labelling``, ``detection_info``.
+    Parameters
+    ----------
+    cloud_camera : (N, 3) float array, metres, camera optical frame (x right, y down, z forward)
+        The capture; N >= 1000.
+    target : Target
+        The target's geometry.
+    rng : numpy.random.Generator
+        Seeds RANSAC and the clustering.
+    detection : PlaneDetectionOptions
+        Plane detection options.
+
+    Returns
+    -------
+    dict
+        ``vertices_camera``: (V, 3) float array, metres, camera optical frame, NaN rows where a vertex is
+        undetermined (one of its faces neither found nor derivable); ``conditions``: (V,) float array,
+        condition number of each vertex's plane intersection (NaN where undetermined); ``derived``: tuple of V
+        tuples of str, the derived faces each vertex used; ``faces``: tuple of F ``FacePlane`` or None (camera
+        optical frame); ``planes``: tuple of ``DetectedPlane``; ``labelling``: ``FaceLabelling``;
+        ``detection_info``: dict (lengths in metres). V and F are the target's vertex and face counts;
+        rows run in ``target.vertex_ids`` order.
+
+    Raises
+    ------
+    InputError
+        The cloud is not (N, 3) or has fewer than 1000 points.
+    PlaneDetectionError
+        Too few planes, or none of the target-sized clusters tried matches the target's geometry.
+    CalibrationError
+        The vertices found do not form the target's shape (a vertex off by more than
+        ``max(2 mm, 2 * threshold)``).
     """
     cloud = np.asarray(cloud_camera, float)
     if cloud.ndim != 2 or cloud.shape[1] != 3:
@@ -314,7 +422,34 @@ def calibrate(
 
 
 def check_touched(touched_base: np.ndarray, target: Target, options: SolveOptions = SolveOptions(), *, what: str = "points file") -> tuple[np.ndarray, np.ndarray]:
-    """Shape, count, vertex numbers, and geometry of the touched points. Returns ``(touched (N,3), declared ids (N,))``."""
+    """Shape, count, vertex numbers, and geometry of the touched points. Returns ``(touched (N,3), declared ids (N,))``.
+
+    Parameters
+    ----------
+    touched_base : (N, 3) float array, metres, robot ``base`` frame
+        The touched vertices.
+    target : Target
+        The target's geometry.
+    options : SolveOptions
+        ``vertex_ids`` (the vertex of each row, or None for 1..V in touch order) and ``min_vertices``.
+    what : str
+        How error messages name the points (``"points file"`` by default).
+
+    Returns
+    -------
+    touched : (N, 3) float array, metres, robot ``base`` frame
+        ``touched_base`` as a float array.
+    declared : (N,) int array
+        The declared vertex number (1-based) of each row.
+
+    Raises
+    ------
+    InputError
+        Wrong shape, NaN or infinite values, a row count the target or the vertex ids do not allow,
+        vertex ids out of range or repeated, touched points in the wrong unit or not the target's size.
+    DegenerateGeometryError
+        The touched points are collinear, or coplanar where the named vertices are not.
+    """
     touched = np.asarray(touched_base, float)
     if touched.ndim != 2 or touched.shape[1] != 3:
         raise InputError(f"touched points must have shape (N, 3), got {touched.shape}")
@@ -369,6 +504,33 @@ def calibrate_located(touched_base: np.ndarray, located: dict, *, target: Target
     4. The uncertainty of the result from its residuals (``estimate_uncertainty``).
 
     The same cloud can be calibrated against several sets of touches without locating its vertices again.
+
+    Parameters
+    ----------
+    touched_base : (N, 3) float array, metres, robot ``base`` frame
+        The touched vertices; row k is vertex ``options.vertex_ids[k]`` (default: vertices 1..V in touch order).
+    located : dict
+        :func:`locate_vertices`'s result (``vertices_camera`` in metres, camera optical frame, x right,
+        y down, z forward).
+    target : Target
+        The target's geometry.
+    options : SolveOptions
+        Correspondence, bad-touch rejection and uncertainty options.
+
+    Returns
+    -------
+    Calibration
+        ``base_from_camera``: (4, 4) float array, metres, camera optical frame -> ``base``; the residuals,
+        exclusions, lost vertices and uncertainty beside it. Its ``timings_s`` holds ``"kabsch"`` only.
+
+    Raises
+    ------
+    InputError
+        Bad touched points (see :func:`check_touched`), or with ``strict_order`` touches out of the declared order.
+    DegenerateGeometryError
+        Collinear or coplanar touched points.
+    CalibrationError
+        More bad touches than ``max_excluded``, or fewer than ``min_vertices`` vertices left for the fit.
     """
     touched, declared = check_touched(touched_base, target, options)
     t1 = time.perf_counter()
@@ -438,7 +600,24 @@ def calibrate_located(touched_base: np.ndarray, located: dict, *, target: Target
 
 
 def verdict_of(rms_m: float, max_m: float, thresholds: VerdictThresholds = VerdictThresholds()) -> tuple[str, list[str]]:
-    """``("ok" | "poor" | "fail", reasons)`` for residuals of RMS ``rms_m`` and maximum ``max_m``."""
+    """``("ok" | "poor" | "fail", reasons)`` for residuals of RMS ``rms_m`` and maximum ``max_m``.
+
+    Parameters
+    ----------
+    rms_m : float, metres
+        RMS of the residual norms.
+    max_m : float, metres
+        Largest residual norm.
+    thresholds : VerdictThresholds
+        The limits, metres.
+
+    Returns
+    -------
+    verdict : {"ok", "poor", "fail"}
+        ``fail`` beyond a poor limit, ``poor`` beyond an ok limit, else ``ok``.
+    reasons : list of str
+        One line per limit exceeded, values in mm (empty for ``ok``).
+    """
     reasons = []
     if rms_m > thresholds.poor_rms_m or max_m > thresholds.poor_max_m:
         if rms_m > thresholds.poor_rms_m:
@@ -458,7 +637,25 @@ def _mm(v):
 
 
 def report_dict(cal: Calibration, thresholds: VerdictThresholds = VerdictThresholds()) -> dict:
-    """A JSON-ready report of a calibration (lengths in mm, angles in degrees), with its verdict."""
+    """A JSON-ready report of a calibration (lengths in mm, angles in degrees), with its verdict.
+
+    Parameters
+    ----------
+    cal : Calibration
+        The calibration (SI units).
+    thresholds : VerdictThresholds
+        The verdict's limits, metres.
+
+    Returns
+    -------
+    dict
+        ``verdict`` and ``verdict_reasons`` (:func:`verdict_of`), ``thresholds_mm``, ``base_from_camera``
+        (4 lists of 4 floats, camera optical frame (x right, y down, z forward) -> robot ``base``, translation
+        in mm), per-vertex residuals and coordinates in mm (``camera_xyz_mm`` camera optical frame,
+        ``touched_base_mm`` and ``residual_xyz_mm`` base frame), the correspondence, exclusions, lost
+        vertices, the uncertainty (:meth:`Uncertainty.as_dict`, mm and degrees), faces, detection
+        information (``_m`` keys converted to ``_mm``) and ``timings_s`` (seconds).
+    """
     m = cal.base_from_camera.copy()
     m[:3, 3] *= 1e3
     verdict, reasons = verdict_of(cal.rms_m, float(cal.residual_norms_m.max()), thresholds)

@@ -41,7 +41,25 @@ _UNIT_FACTORS = {1e-3: "the file's numbers look like metres read as mm: add a li
 
 
 def parse_vertex_ids(text: str, target: Target) -> np.ndarray:
-    """``"1,2,5"`` -> array([1, 2, 5]); ranges ``"1-9"`` too. Raises InputError naming what was wrong."""
+    """``"1,2,5"`` -> array([1, 2, 5]); ranges ``"1-9"`` too. Raises InputError naming what was wrong.
+
+    Parameters
+    ----------
+    text : str
+        Comma-separated vertex numbers (1-based) and inclusive ranges ``a-b``, as ``--vertex-ids`` takes them.
+    target : Target
+        The target whose vertex numbers they must be.
+
+    Returns
+    -------
+    (K,) int array
+        The vertex numbers, in the order given.
+
+    Raises
+    ------
+    InputError
+        A part that is not a number or range, a vertex out of ``1..V``, or a vertex named twice.
+    """
     ids: list[int] = []
     for part in (p.strip() for p in text.split(",")):
         if not part:
@@ -110,12 +128,22 @@ def check_touched_geometry(touched_base: np.ndarray, ids: np.ndarray, target: Ta
 class VertexAssignment:
     """Which target vertex each touched point is.
 
-    vertex_of_row : (N,) int, vertex number (1-based) found for each touched row, 0 where none
-    declared : (N,) int, the vertex numbers the file (or --vertex-ids, or the touch order) gave
-    distance_m : (N,) distance from each touched point to its vertex under the fitted pose (inf if none)
-    relabelled : rows whose found vertex differs from the declared one, as (row, declared, found), rows 1-based
-    unexplained : rows (1-based) that no vertex explains (bad touches)
-    base_from_target : (4,4) the target's pose in the base frame from the touched points alone
+    Attributes
+    ----------
+    vertex_of_row : (N,) int array
+        Vertex number (1-based) found for each touched row, 0 where none.
+    declared : (N,) int array
+        The vertex numbers the file (or --vertex-ids, or the touch order) gave.
+    distance_m : (N,) float array, metres, robot ``base`` frame
+        Distance from each touched point to its vertex under the fitted pose (inf if none).
+    relabelled : tuple of (int, int, int)
+        Rows whose found vertex differs from the declared one, as ``(row, declared, found)``, rows 1-based.
+    unexplained : tuple of int
+        Rows (1-based) that no vertex explains (bad touches).
+    base_from_target : (4, 4) float array, metres
+        The target's pose in the robot ``base`` frame (target frame -> ``base``) from the touched points alone.
+    in_declared_order : bool (property)
+        True when no row was relabelled.
     """
 
     vertex_of_row: np.ndarray
@@ -165,8 +193,24 @@ def assign_vertices(touched_base: np.ndarray, declared: np.ndarray, target: Targ
 
     Parameters
     ----------
-    touched_base : (N, 3) metres, robot base frame, N >= 4
-    declared : (N,) the vertex numbers the user gave (1-based)
+    touched_base : (N, 3) float array, metres, robot base frame, N >= 4
+    declared : (N,) int array
+        The vertex numbers the user gave (1-based).
+    target : Target
+        The target's geometry (vertices in the target frame, metres).
+    tol_m : float, metres
+        A touched point is a posed vertex only within this distance (default ``ASSIGN_TOL_M``, 4 mm).
+
+    Returns
+    -------
+    VertexAssignment
+        The vertex of each row (0 for a bad touch), its distance (metres), the relabelled and unexplained
+        rows, and ``base_from_target`` (4, 4), metres. The declared labels stand when they explain every touch.
+
+    Raises
+    ------
+    InputError
+        No rigid placement of the target explains more than three of the touched points (or all of them, when fewer than 4).
     """
     p = np.asarray(touched_base, float)
     v = target.vertices_target

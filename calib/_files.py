@@ -145,6 +145,12 @@ def load_cloud(path: str | Path, *, target: Target | None = None, units: str = "
     roi_m : (3, 2) float array, optional
         Crop box ``[[x0, x1], [y0, y1], [z0, z1]]``, metres, camera optical frame.
 
+    Returns
+    -------
+    LoadedCloud
+        ``points_m``: (N, 3) float64 array, metres, camera optical frame (x right, y down, z forward), cropped
+        to ``roi_m`` if given; with the unit decided and how (``units``, ``units_how``, ``units_note``).
+
     Raises
     ------
     InputError
@@ -198,6 +204,12 @@ def load_touched(path: str | Path, *, target: Target | None = None, vertex_ids: 
         Checks the vertex numbers (default: the three-cube target).
     vertex_ids : sequence of int, optional
         The vertex number of each row (as ``--vertex-ids``); must agree with an index column if the file has one.
+
+    Returns
+    -------
+    TouchedPoints
+        ``points_m``: (K, 3) float64 array, metres, robot ``base`` frame, in the file's row order;
+        ``vertex_ids``: the index column's or the given ones, None if neither.
 
     Raises
     ------

@@ -582,6 +582,18 @@ def write_urdf_snippet(
 ) -> None:
     """Write :func:`urdf_origin_snippet` to ``path``, atomically.
 
+    Parameters
+    ----------
+    path : str or Path
+        Output file; its folder must exist.
+    base_from_camera : (4, 4) float array
+        Pose of ``child_frame`` in ``parent_frame``; translation in metres.
+    parent_frame, child_frame : str
+        URDF link names (the child is the camera optical frame: x right, y down,
+        z forward).
+    joint_name : str
+        The joint's name.
+
     Raises
     ------
     InputError

@@ -69,7 +69,20 @@ def matmul_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def transform_from_rt(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
-    """4x4 homogeneous transform from a (3,3) rotation and a (3,) translation."""
+    """4x4 homogeneous transform from a (3,3) rotation and a (3,) translation.
+
+    Parameters
+    ----------
+    rotation : (3, 3) float array
+        Rotation ``target_from_source`` (not checked for orthonormality).
+    translation : (3,) float array
+        The source origin in the target frame, in the caller's length unit (metres in cubecal).
+
+    Returns
+    -------
+    (4, 4) float array
+        ``target_from_source``, last row ``0 0 0 1``, same length unit as ``translation``.
+    """
     out = np.eye(4)
     out[:3, :3] = rotation
     out[:3, 3] = translation
@@ -77,13 +90,37 @@ def transform_from_rt(rotation: np.ndarray, translation: np.ndarray) -> np.ndarr
 
 
 def invert_transform(target_from_source: np.ndarray) -> np.ndarray:
-    """Inverse of a rigid 4x4 transform: returns ``source_from_target``."""
+    """Inverse of a rigid 4x4 transform: returns ``source_from_target``.
+
+    Parameters
+    ----------
+    target_from_source : (4, 4) float array
+        A rigid transform (its 3x3 block a rotation); translation in any length unit (metres in cubecal).
+
+    Returns
+    -------
+    (4, 4) float array
+        ``source_from_target``, translation in the same unit (``R^T`` and ``-R^T t``; the rotation is not checked).
+    """
     r = target_from_source[:3, :3]
     return transform_from_rt(r.T, -r.T @ target_from_source[:3, 3])
 
 
 def apply_transform(target_from_source: np.ndarray, points_source: np.ndarray) -> np.ndarray:
-    """Map (N,3) points from the source frame to the target frame."""
+    """Map (N,3) points from the source frame to the target frame.
+
+    Parameters
+    ----------
+    target_from_source : (4, 4) float array
+        Transform from the source frame to the target frame; translation in the points' unit (metres in cubecal).
+    points_source : (N, 3) float array, source frame
+        E.g. ``vertices_camera`` (metres, camera optical frame) with ``base_from_camera``.
+
+    Returns
+    -------
+    (N, 3) float array, target frame, same unit as the points
+        ``R p + t`` for each row.
+    """
     points_source = np.asarray(points_source, dtype=float)
     out = matmul_rows(points_source, target_from_source[:3, :3].T)
     out += target_from_source[:3, 3]
@@ -91,7 +128,18 @@ def apply_transform(target_from_source: np.ndarray, points_source: np.ndarray) -
 
 
 def rotation_angle_rad(rotation: np.ndarray) -> float:
-    """Angle of a rotation matrix, radians, accurate for small angles too."""
+    """Angle of a rotation matrix, radians, accurate for small angles too.
+
+    Parameters
+    ----------
+    rotation : (3, 3) float array
+        A rotation matrix (e.g. ``R_estimate^T R_truth`` for an angular error).
+
+    Returns
+    -------
+    float, radians
+        The rotation's angle in ``[0, pi]``, from ``atan2(|skew|/2, (trace - 1)/2)``.
+    """
     # atan2 of |skew| and trace is accurate near 0 and pi, unlike arccos((tr-1)/2).
     skew = np.array([rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0], rotation[1, 0] - rotation[0, 1]])
     return float(np.arctan2(np.linalg.norm(skew) / 2.0, (np.trace(rotation) - 1.0) / 2.0))
@@ -151,6 +199,14 @@ def rigid_transform_kabsch(points_source: np.ndarray, points_target: np.ndarray,
 def intersect_planes(normals: np.ndarray, offsets: np.ndarray, *, max_condition: float = MAX_PLANE_CONDITION) -> tuple[np.ndarray, float]:
     """Point common to three planes ``normals[i] . x = offsets[i]``.
 
+    Parameters
+    ----------
+    normals : (3, 3) float array, one plane normal per row, any frame
+        Need not be unit length (each plane is normalised first).
+    offsets : (3,) float array, in the frame's length unit (metres in cubecal)
+    max_condition : float
+        Largest condition number accepted (default ``MAX_PLANE_CONDITION``).
+
     Returns
     -------
     point : (3,) float array, same frame and unit as the offsets
@@ -159,7 +215,9 @@ def intersect_planes(normals: np.ndarray, offsets: np.ndarray, *, max_condition:
     Raises
     ------
     DegenerateGeometryError
-        The planes are (nearly) parallel: condition above ``max_condition``.
+        The planes are (nearly) parallel: condition above ``max_condition``, or a normal is zero.
+    ValueError
+        Normals not (3, 3) or offsets not (3,), or NaN or infinite values.
     """
     n = np.asarray(normals, dtype=float)
     d = np.asarray(offsets, dtype=float)
@@ -183,6 +241,28 @@ def fit_plane(points: np.ndarray, weights: np.ndarray | None = None) -> tuple[np
 
     Returns ``(normal, offset, rms)``: unit normal (sign arbitrary), offset with
     ``normal . x = offset`` and the RMS orthogonal residual, in the points' unit.
+
+    Parameters
+    ----------
+    points : (N, 3) float array, any frame and length unit (metres in cubecal), N >= 3
+    weights : (N,) float array, optional
+        Non-negative weights of the points (normalised to sum 1); default equal weights.
+
+    Returns
+    -------
+    normal : (3,) float array, unit, the points' frame
+        Eigenvector of the smallest eigenvalue of the (weighted) covariance; sign arbitrary.
+    offset : float, the points' unit
+        ``normal . centroid``.
+    rms : float, the points' unit
+        (Weighted) RMS orthogonal residual.
+
+    Raises
+    ------
+    DegenerateGeometryError
+        Fewer than 3 points, or the points are collinear.
+    ValueError
+        Points not (N, 3), or NaN or infinite values.
     """
     p = _check_points("points", points)
     if len(p) < 3:

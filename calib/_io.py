@@ -92,12 +92,39 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> None:
 
 
 def write_text(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (a temporary file in the same folder, renamed onto it)."""
+    """Write ``text`` to ``path`` atomically (a temporary file in the same folder, renamed onto it).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write; its folder must exist.
+    text : str
+        The whole content.
+
+    Raises
+    ------
+    InputError
+        If the folder does not exist or ``path`` is a folder.
+    """
     atomic_write(path, lambda p: p.write_text(text))
 
 
 def write_json(path: str | Path, obj: object) -> None:
-    """Write JSON atomically."""
+    """Write JSON atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write; its folder must exist.
+    obj : object
+        JSON-serialisable; written with an indent of 2 and a final newline. Units are the caller's
+        (name them in the keys, as ``_mm`` or ``_m``).
+
+    Raises
+    ------
+    InputError
+        If the folder does not exist or ``path`` is a folder.
+    """
     write_text(path, json.dumps(obj, indent=2) + "\n")
 
 
@@ -353,12 +380,49 @@ def load_points_table(path: str | Path) -> PointsTable:
 
 
 def read_points(path: str | Path) -> np.ndarray:
-    """Read touched points (see :func:`load_points_table`). Returns (N, 3) float array, metres, robot base frame."""
+    """Read touched points (see :func:`load_points_table`). Returns (N, 3) float array, metres, robot base frame.
+
+    Parameters
+    ----------
+    path : str or Path
+        A points file: ``x y z`` or ``index x y z`` per line, robot ``base`` frame, mm unless it says
+        ``# units: m`` (or a column header names the unit).
+
+    Returns
+    -------
+    (N, 3) float64 array, metres, robot ``base`` frame
+        The touched vertices in file order (an index column is read but not returned).
+
+    Raises
+    ------
+    InputError
+        As :func:`load_points_table`: a missing or unreadable file, bad units, rows or index column.
+    """
     return load_points_table(path).points_m
 
 
 def write_points(path: str | Path, points_m: np.ndarray, *, frame: str = "base", units: str = "mm", comment: str = "", title: str | None = None) -> None:
-    """Write points (N,3, metres) as a points file in ``units``; ``title`` replaces the first header line (touched vertices in the robot ``frame`` frame)."""
+    """Write points (N,3, metres) as a points file in ``units``; ``title`` replaces the first header line (touched vertices in the robot ``frame`` frame).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write, atomically; its folder must exist.
+    points_m : (N, 3) float array, metres, in the robot frame named by ``frame``
+    frame : str
+        The frame named in the default first header line (``"base"``).
+    units : {"mm", "m"}
+        The unit of the numbers written (6 decimals in mm, 9 in m: 1 nm); stated in a ``# units:`` line.
+    comment : str
+        More header lines, each written after ``# ``.
+    title : str, optional
+        Replaces the first header line.
+
+    Raises
+    ------
+    InputError
+        If the folder does not exist or ``path`` is a folder.
+    """
     scale = 1.0 / _UNITS[units]
     decimals = 6 if units == "mm" else 9  # 1 nm either way
     head = f"# {title or f'touched vertices in the robot {frame} frame, in touch order'}\n# units: {units}\n"
@@ -369,7 +433,22 @@ def write_points(path: str | Path, points_m: np.ndarray, *, frame: str = "base",
 
 
 def write_matrix(path: str | Path, base_from_camera: np.ndarray, *, comment: str = "") -> None:
-    """Write ``base_from_camera`` (4x4, metres) with its translation in mm, loadable by numpy.loadtxt."""
+    """Write ``base_from_camera`` (4x4, metres) with its translation in mm, loadable by numpy.loadtxt.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write, atomically; its folder must exist.
+    base_from_camera : (4, 4) float array, translation in metres
+        Maps camera optical-frame coordinates (x right, y down, z forward) to robot ``base`` coordinates.
+    comment : str
+        More header lines, each written after ``# ``.
+
+    Raises
+    ------
+    InputError
+        If the folder does not exist or ``path`` is a folder.
+    """
     m = np.array(base_from_camera, float)
     m[:3, 3] *= 1e3
     head = (
@@ -383,7 +462,25 @@ def write_matrix(path: str | Path, base_from_camera: np.ndarray, *, comment: str
 
 
 def read_matrix(path: str | Path) -> np.ndarray:
-    """Read a matrix file. Returns ``base_from_camera`` (4x4) with its translation in metres."""
+    """Read a matrix file. Returns ``base_from_camera`` (4x4) with its translation in metres.
+
+    Parameters
+    ----------
+    path : str or Path
+        4 rows of 4 numbers, translation in mm unless a ``# units: m`` line says otherwise.
+
+    Returns
+    -------
+    (4, 4) float array
+        ``base_from_camera``: camera optical frame (x right, y down, z forward) -> robot ``base``,
+        translation in metres.
+
+    Raises
+    ------
+    InputError
+        A missing or unreadable file, not 4 rows of 4 numbers, a last row other than ``0 0 0 1``, or an
+        upper-left 3x3 that is not a rotation.
+    """
     path = Path(path)
     table, units = _parse_table(path, _read_lines(path, "matrix file"), "matrix file", 4, "mm")
     if table.shape != (4, 4):
@@ -1225,7 +1322,23 @@ def detect_cloud_units(points_raw: np.ndarray, *, target_size_m: float, source: 
 
 
 def write_cloud(path: str | Path, points_m: np.ndarray, *, colors: np.ndarray | None = None, units: str = "m") -> None:
-    """Write (N,3) points (metres) as PLY/PCD in ``units``, binary, atomically."""
+    """Write (N,3) points (metres) as PLY/PCD in ``units``, binary, atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write; its suffix (``.ply``, ``.pcd``) picks Open3D's writer; its folder must exist.
+    points_m : (N, 3) float array, metres, any frame (camera optical frame for a capture: x right, y down, z forward)
+    colors : (N, 3) float array, optional
+        RGB in ``[0, 1]``.
+    units : {"m", "mm"}
+        The unit of the numbers written (not stated in the file: PLY and PCD have no unit field).
+
+    Raises
+    ------
+    InputError
+        Open3D could not write the file, the folder does not exist or ``path`` is a folder.
+    """
     from ._o3d import o3d
 
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points_m, float) / _UNITS[units]))

@@ -33,8 +33,13 @@ MIN_TRIPLE_DET = 0.3
 class FaceLabelling:
     """Result of the labelling.
 
-    camera_from_target : (4,4) pose of the target in the camera optical frame (metres), from the planes alone
-    face_of_plane : (P,) int, the face matched to each detected plane, -1 where none
+    Attributes
+    ----------
+    camera_from_target : (4, 4) float array, metres
+        Pose of the target in the camera optical frame (target frame -> camera optical frame, x right,
+        y down, z forward), from the planes alone.
+    face_of_plane : (P,) int array
+        The face (index into ``Target.face_names``) matched to each detected plane, -1 where none.
     """
 
     camera_from_target: np.ndarray
@@ -151,10 +156,25 @@ def label_planes(planes: list[DetectedPlane], target: Target, *, max_seed_triple
     search would keep (the first with the most faces, then weight, then least cost, among the seeds
     up to the first that explains every face it can).
 
+    Parameters
+    ----------
+    planes : list of DetectedPlane
+        The planes found in the cloud (normals toward the camera, offsets in metres, camera optical frame:
+        x right, y down, z forward).
+    target : Target
+        The target's geometry (faces in the target frame, metres).
+    max_seed_triples : int
+        Most seed triples of planes tried, heaviest (most inliers) first.
+
+    Returns
+    -------
+    FaceLabelling
+        ``camera_from_target`` (4, 4), metres, refined on all matched planes, and ``face_of_plane`` (P,).
+
     Raises
     ------
     PlaneDetectionError
-        No three non-parallel planes match the target's geometry.
+        Fewer than three planes, or no three non-parallel planes match the target's geometry.
     """
     if len(planes) < 3:
         raise PlaneDetectionError("too few planes to locate the target", found=len(planes), needed=3)

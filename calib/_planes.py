@@ -57,12 +57,38 @@ _OPEN3D_RANDOM_LOCK = threading.Lock()
 class PlaneDetectionOptions:
     """Options of the plane detection (SI units).
 
-    threshold_m : RANSAC inlier distance; ``None`` derives it from the estimated noise.
-    voxel_m : detection voxel; ``None`` picks one from the target size.
-    probability : RANSAC success probability p in N = log(1-p)/log(1-u^3).
-    max_iterations : cap on RANSAC iterations per plane.
-    min_inliers : smallest plane kept, in detection points.
-    max_planes : most planes extracted.
+    Attributes
+    ----------
+    threshold_m : float or None, metres
+        RANSAC inlier distance; ``None`` derives it from the estimated noise.
+    voxel_m : float or None, metres
+        Detection voxel; ``None`` picks one from the target size (``max(diagonal / 160, 0.5 mm)``).
+    probability : float
+        RANSAC success probability p in N = log(1-p)/log(1-u^3).
+    max_iterations : int
+        Cap on RANSAC iterations per plane.
+    min_inliers : int
+        Smallest plane kept, in detection points.
+    max_planes : int
+        Most planes extracted.
+    remove_table : bool
+        Remove the table (the dominant plane wider than any face of the target) and what lies behind it
+        (module docstring, step 3).
+    normal_knn : int
+        Neighbours of each detection point in its normal estimate.
+    normal_group_deg : float, degrees
+        Points whose normals agree within this angle are searched for planes together.
+    table_clearance_m : float, metres
+        Points less than this above the table are the table (warped or fused tables).
+    cluster_rank : int
+        Which of the target-sized clusters to use, largest first (0: the largest).
+    ransac : {"numpy", "open3d"}
+        The RANSAC backend (module docstring, step 5).
+
+    Raises
+    ------
+    ValueError
+        An unknown ``ransac`` backend.
     """
 
     threshold_m: float | None = None
@@ -87,11 +113,20 @@ class PlaneDetectionOptions:
 class DetectedPlane:
     """A plane found in the cloud.
 
-    normal : (3,) unit normal, camera frame, oriented toward the camera (so ``offset_m < 0``)
-    offset_m : plane ``normal . x = offset_m``
-    inliers : (K,) int indices into the full-resolution cloud used in the final fit
-    rms_m : RMS orthogonal residual of the inliers
-    centroid : (3,) mean of the inliers, metres
+    Attributes
+    ----------
+    normal : (3,) float array, unit normal, camera optical frame (x right, y down, z forward)
+        Oriented toward the camera (so ``offset_m < 0``).
+    offset_m : float, metres, camera optical frame
+        The plane is ``normal . x = offset_m``.
+    inliers : (K,) int array
+        Indices into the full-resolution cloud of the points used in the final fit.
+    rms_m : float, metres
+        RMS orthogonal residual of the inliers.
+    centroid : (3,) float array, metres, camera optical frame
+        Mean of the inliers.
+    n_inliers : int (property)
+        ``len(inliers)``.
     """
 
     normal: np.ndarray

@@ -23,13 +23,29 @@ _PARALLEL_COS = np.cos(np.radians(1.0))
 
 
 def default_target_path() -> Path:
-    """Path of the default three-cube target description, ``calib/targets/three_cubes.json`` (package data: a wheel carries it)."""
+    """Path of the default three-cube target description, ``calib/targets/three_cubes.json`` (package data: a wheel carries it).
+
+    Returns
+    -------
+    Path
+        Absolute path of the JSON file (lengths in mm, as its ``"units"`` says).
+    """
     return Path(__file__).resolve().parent / "targets" / "three_cubes.json"
 
 
 @dataclass(frozen=True)
 class Cube:
-    """One axis-aligned cube of the piece, in the target frame (metres)."""
+    """One axis-aligned cube of the piece, in the target frame (metres).
+
+    Attributes
+    ----------
+    name : str
+        The cube's name in the target description.
+    edge_m : float, metres
+        Edge length.
+    min_corner_m : (float, float, float), metres, target frame
+        The corner with the smallest x, y and z; the cube spans ``min_corner_m + [0, edge_m]`` on each axis.
+    """
 
     name: str
     edge_m: float
@@ -110,6 +126,23 @@ def load_target(path: str | Path | None = None) -> Target:
 
     Every vertex must be the intersection of its three faces, lie on the
     piece's surface, and the faces must meet at well-separated angles.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        The target JSON (cubes, faces, vertices; lengths in its ``"units"``, ``"mm"`` by default, or ``"m"``).
+        Default: :func:`default_target_path`, the three-cube target.
+
+    Returns
+    -------
+    Target
+        Lengths in metres, target frame; unit face normals; each vertex computed as its three faces' intersection.
+
+    Raises
+    ------
+    InputError
+        A missing, unreadable or malformed file, duplicate face names, vertex ids not ``1..V``, faces that meet at
+        too small angles, or vertices off the piece's surface (or approach directions into it).
     """
     path = Path(path) if path is not None else default_target_path()
     try:

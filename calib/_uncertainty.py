@@ -59,9 +59,21 @@ def norm_quantile_m(cov: np.ndarray, z: float = _Z95) -> float:
 class CapturePrior:
     """The camera's per-capture errors that residuals cannot show (per-axis sigmas; SI units).
 
-    rotation_sigma_rad : rotation of the camera frame, per axis
-    translation_sigma_m : shift of the camera frame, per axis
-    scale_sigma : relative scale error of the capture
+    Attributes
+    ----------
+    rotation_sigma_rad : float, radians
+        Rotation of the camera frame, per axis (camera optical frame: x right, y down, z forward).
+    translation_sigma_m : float, metres
+        Shift of the camera frame, per axis.
+    scale_sigma : float, dimensionless
+        Relative scale error of the capture.
+    is_zero : bool (property)
+        True when all three sigmas are 0.
+
+    Raises
+    ------
+    ValueError
+        A sigma that is negative, NaN or infinite.
     """
 
     rotation_sigma_rad: float = 0.0
@@ -89,15 +101,42 @@ class CapturePrior:
 class Uncertainty:
     """The calibration's predicted error (metres, radians, robot base frame).
 
-    sigma_m : per-axis sigma of one correspondence, from the residuals
-    dof : degrees of freedom of that estimate, 3n - 6
-    centroid_base : (3,) the point about which the rotation is expressed
-    cov_rotation_rad2 : (3,3) covariance of the small rotation w (base axes)
-    cov_centroid_m2 : (3,3) covariance of the shift of the centroid
-    cov_camera_origin_m2 : (3,3) covariance of the camera origin (the matrix's translation)
-    working_point_base : (3,) the point on the camera's optical axis at the working distance
-    working_distance_m : its distance from the camera
-    cov_working_point_m2 : (3,3) covariance of a point mapped there
+    Attributes
+    ----------
+    sigma_m : float, metres
+        Per-axis sigma of one correspondence, from the residuals (NaN when ``dof <= 0``).
+    dof : int
+        Degrees of freedom of that estimate, 3n - 6.
+    centroid_base : (3,) float array, metres, robot ``base`` frame
+        The point about which the rotation is expressed (the mapped vertices' centroid).
+    cov_rotation_rad2 : (3, 3) float array, rad^2, ``base`` axes
+        Covariance of the small rotation w, from the residuals alone.
+    cov_centroid_m2 : (3, 3) float array, m^2, ``base`` frame
+        Covariance of the shift of the centroid, from the residuals alone.
+    cov_camera_origin_m2 : (3, 3) float array, m^2, ``base`` frame
+        Covariance of the camera origin (the matrix's translation), the prior included.
+    working_point_base : (3,) float array, metres, robot ``base`` frame
+        The point on the camera's optical axis (camera optical frame z, forward) at the working distance.
+    working_distance_m : float, metres
+        Its distance from the camera along the optical axis.
+    cov_working_point_m2 : (3, 3) float array, m^2, ``base`` frame
+        Covariance of a point mapped there, the prior included.
+    prior : CapturePrior
+        The camera's per-capture errors added to the residuals' covariance.
+    cov_working_point_residuals_m2 : (3, 3) float array or None, m^2, ``base`` frame
+        Covariance at the working point from the residuals alone (without the prior).
+    base_from_camera : (4, 4) float array or None, metres
+        The calibration (camera optical frame -> ``base``), used to map the prior.
+    centroid_camera : (3,) float array or None, metres, camera optical frame (x right, y down, z forward)
+        The vertices' centroid, where the prior's scale error acts.
+    rotation_sigma_rad : float, radians (property)
+        RMS of the rotation error's angle, ``sqrt(trace cov_rotation_rad2)``.
+    camera_origin_sigma_m : float, metres (property)
+        RMS (3-D) error of the camera origin.
+    working_point_sigma_m : float, metres (property)
+        Predicted RMS (3-D) error of a point at the working distance.
+    working_point_bound95_m : float, metres (property)
+        Radius holding that error with 95 % probability.
     """
 
     sigma_m: float
@@ -171,12 +210,19 @@ def estimate_uncertainty(base_from_camera: np.ndarray, vertices_camera: np.ndarr
 
     Parameters
     ----------
-    base_from_camera : (4,4) the estimate
+    base_from_camera : (4, 4) float array, metres, camera optical frame -> robot ``base``; the estimate
     vertices_camera : (n,3) metres, camera optical frame (x right, y down, z forward), the vertices used
     residuals_m : (n,3) metres, base frame, touched - base_from_camera(vertices)
     working_distance_m : where on the camera's optical axis to predict the error; default the vertices' mean depth
     prior : the camera's per-capture errors the residuals cannot show; its covariance is added at the camera
         origin and the working point (the rotation covariance stays the residuals' own)
+
+    Returns
+    -------
+    Uncertainty
+        Covariances in the robot ``base`` frame: rotation (rad^2) about the centroid of the mapped vertices,
+        the centroid's shift, the camera origin and the working point (m^2); ``sigma_m`` (metres, per axis)
+        is NaN when ``3n - 6 <= 0``.
     """
     x = vertices_camera @ base_from_camera[:3, :3].T + base_from_camera[:3, 3]
     n = len(x)

@@ -53,7 +53,13 @@ _ROBOTS: dict[str, _RobotSpec] = {
 
 
 def available_robots() -> tuple[str, ...]:
-    """Names accepted by :func:`load_robot`, sorted: the LR Mate and the zoo's arms (``robots._zoo``)."""
+    """Names accepted by :func:`load_robot`, sorted: the LR Mate and the zoo's arms (``robots._zoo``).
+
+    Returns
+    -------
+    tuple of str
+        Sorted robot names, e.g. ``("lrmate200id", "ur10", "ur3", "ur5")``.
+    """
     return tuple(sorted({*_ROBOTS, *ZOO_ARMS}))
 
 

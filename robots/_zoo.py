@@ -120,6 +120,19 @@ class TorchTool:
     touching program holds it pointing away from the robot, so the neck
     bends outward and the flange is steeper than the tip).
     :data:`LRMATE_TORCH` is the LR Mate's.
+
+    Attributes
+    ----------
+    body_radius_m, body_length_m : float, metres
+        The straight body along tool0 z from the flange.
+    neck_radius_m, neck_length_m : float, metres
+        The neck, bent toward tool0 +x.
+    tip_radius_m, tip_length_m : float, metres
+        The pointed tip at the end of the neck; ``tcp`` is its end.
+    bend_deg : float, degrees
+        Angle between the body (tool0 z) and the neck.
+    length_m : float, metres (property)
+        Flange-to-tip length along the tool (body + neck + tip).
     """
 
     body_radius_m: float = 0.022

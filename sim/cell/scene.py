@@ -37,7 +37,15 @@ def _quat_xyzw_from_matrix(r: np.ndarray) -> list[float]:
 
 @dataclass(frozen=True)
 class TargetPlacement:
-    """Where the target stands on the table: its footprint centre (world x, y, metres) and yaw about z."""
+    """Where the target stands on the table: its footprint centre (world x, y, metres) and yaw about z.
+
+    Attributes
+    ----------
+    center_xy_m : (float, float), metres, world frame (the robot's URDF root link)
+        x and y of the centre of the target's footprint (its bounding box's bottom face) on the table top.
+    yaw_deg : float, degrees
+        Rotation of the target frame about the world z axis.
+    """
 
     center_xy_m: tuple[float, float] = (0.50, -0.10)
     yaw_deg: float = 112.5
@@ -60,7 +68,50 @@ BACKGROUND_BOXES = (
 
 
 class Scene:
-    """A headless pybullet world (DIRECT) holding the table, the robot, the target and the cell's background."""
+    """A headless pybullet world (DIRECT) holding the table, the robot, the target and the cell's background.
+
+    The world frame is the robot's URDF root link (``base_link``, on the table top, z up); metres and radians.
+    Close it (``close()`` or a ``with`` block) to disconnect pybullet and remove the target's mesh file.
+
+    Parameters
+    ----------
+    robot : robots.Robot
+        The arm, loaded from its URDF with a fixed base at the world origin.
+    target : calib.Target
+        The calibration target (target frame, metres), added as a static triangle mesh.
+    placement : TargetPlacement
+        Where the target stands on the table.
+    background : bool
+        Add the cell's background boxes (``BACKGROUND_BOXES``: a wall, a tote and a fixture).
+
+    Attributes
+    ----------
+    robot : robots.Robot
+    target : calib.Target
+    placement : TargetPlacement
+    client : int or None
+        The pybullet physics client id (None once closed).
+    table_id, robot_id, target_id : int
+        pybullet body ids.
+    static_boxes : list of (str, (3,) tuple, (3,) tuple, int)
+        ``(name, centre, half extents, body id)`` of the table and the background boxes, metres, world frame.
+    joint_indices : list of int
+        pybullet joint index of each of ``robot.joint_names``, in that order.
+    link_index : dict of str to int
+        pybullet link index of each URDF link name.
+    world_from_target : (4, 4) float array, metres
+        The target frame in the world.
+    mesh_vertices : (M, 3) float array, metres, target frame
+        The target's mesh (``sim.cell.mesh.target_mesh``).
+    mesh_triangles : (K, 3) int array
+        Its triangles, counter-clockwise seen from outside.
+    world_from_base : (4, 4) float array, metres
+        The robot's ``base`` frame in the world (0.330 m above ``base_link`` for the LR Mate).
+    table_top_z_m : float, metres, world frame (property)
+        Height of the table top (0).
+    TABLE_HALF_EXTENTS_M, TABLE_CENTER_M : (3,) tuple, metres, world frame
+        The table box.
+    """
 
     TABLE_HALF_EXTENTS_M = (0.8, 0.8, 0.025)
     TABLE_CENTER_M = (0.4, 0.0, -0.025)

@@ -25,7 +25,20 @@ __all__ = [
 
 @dataclass(frozen=True)
 class CameraIntrinsics:
-    """Pinhole intrinsics (pixels)."""
+    """Pinhole intrinsics (pixels).
+
+    Pixel (u, v) has its centre at integer coordinates (OpenCV convention); the ray through it is
+    ``((u - cx_px)/fx_px, (v - cy_px)/fy_px, 1)`` in the camera optical frame (x right, y down, z forward).
+
+    Attributes
+    ----------
+    width_px, height_px : int, pixels
+        Image size.
+    fx_px, fy_px : float, pixels
+        Focal lengths along x (right) and y (down).
+    cx_px, cy_px : float, pixels
+        Principal point.
+    """
 
     width_px: int
     height_px: int
@@ -43,7 +56,25 @@ class CameraIntrinsics:
 
 @dataclass(frozen=True)
 class CameraProfile:
-    """A named camera: intrinsics and its structured-light sensor model (``sim.sensors.structured_light``)."""
+    """A named camera: intrinsics and its structured-light sensor model (``sim.sensors.structured_light``).
+
+    Attributes
+    ----------
+    name : str
+        The profile's key in :data:`PROFILES` (``"zivid-one-plus-m"``, ``"kinect360"``).
+    intrinsics : CameraIntrinsics
+        Pinhole intrinsics, pixels.
+    sensor : StructuredLightModel
+        The sensor model, SI units.
+    description : str
+        One line for reports.
+    fusion : bool
+        The capture is a KinectFusion scan (else a single shot).
+    depth_scale_m : float, metres per count
+        Unit of the 16-bit depth PNG.
+    min_range_m, max_range_m, baseline_m : float, metres (properties)
+        The sensor model's working range and projector-camera baseline.
+    """
 
     name: str
     intrinsics: CameraIntrinsics
@@ -145,6 +176,16 @@ PROFILES: dict[str, CameraProfile] = {
 
 def get_profile(name: str) -> CameraProfile:
     """The camera profile called ``name`` (a key of :data:`PROFILES`).
+
+    Parameters
+    ----------
+    name : str
+        ``"zivid-one-plus-m"`` or ``"kinect360"``.
+
+    Returns
+    -------
+    CameraProfile
+        The shared profile object (frozen); intrinsics in pixels, sensor model in SI units.
 
     Raises
     ------

@@ -54,7 +54,50 @@ __all__ = ["StructuredLightModel", "CaptureDraw", "SensedFrame", "sense_frame", 
 
 @dataclass(frozen=True)
 class StructuredLightModel:
-    """Parameters of a structured-light sensor (SI units unless the name says otherwise)."""
+    """Parameters of a structured-light sensor (SI units unless the name says otherwise).
+
+    The stages are those of the module docstring; frames are the camera optical frame (x right, y down, z forward).
+
+    Attributes
+    ----------
+    baseline_m : float, metres
+        Projector-camera baseline; the projector sits this far to the camera's left (-x).
+    disparity_step_px : float, pixels
+        Disparity quantum (0: no quantisation).
+    min_range_m, max_range_m : float, metres
+        Depth outside this range is dropped.
+    sigma_a_m : float, metres
+        Constant term a of the axial noise ``sigma_z = a + b (z - z0)^2 + c z^1.5 theta^2 / (pi/2 - theta)^2``.
+    sigma_b_per_m : float, 1/metre
+        Its quadratic term b (``b (z - z0)^2`` in metres).
+    z0_m : float, metres
+        Depth of the axial noise's minimum.
+    sigma_grazing_m : float, m^-0.5
+        Its incidence term c (``c z^1.5 ...`` in metres).
+    lateral_sigma_px : float, pixels
+        Jitter of each pixel's ray.
+    edge_window_px : int, pixels
+        Within this distance of a depth jump a pixel may be lost or flying.
+    edge_jump_m : float, metres
+        Smallest depth difference between neighbours that counts as a jump.
+    edge_drop_prob, edge_flying_prob : float, probabilities
+        Chance (next to the jump, falling off with distance from it) that a pixel is lost, or a flying pixel.
+    grazing_soft_deg, grazing_dropout_deg : float, degrees
+        Incidence angles where the dropout ramp starts, and beyond which no depth is measured.
+    distortion_sigma_px : tuple of 6 float, pixels
+        Sigma of each Legendre coefficient (terms 1, x, y, x^2, xy, y^2 over the image) of the per-capture
+        disparity distortion field.
+    pose_sigma_rad : float, radians
+        Per-axis sigma of the apparent camera rotation error, per capture.
+    pose_sigma_m : float, metres
+        Per-axis sigma of the apparent camera translation error, per capture.
+    scale_sigma : float, dimensionless
+        Sigma of the relative depth scale error, per capture (Zivid trueness).
+    planarity_sigma_m : float, metres
+        Sigma of the bowl-shaped depth error's amplitude, per capture (Zivid trueness).
+    frame_distortion_sigma_px : float, pixels
+        Frame-to-frame jitter of the distortion field's coefficients within a scan.
+    """
 
     baseline_m: float
     disparity_step_px: float

@@ -86,6 +86,41 @@ def error_budget(
 
     Writes ``error_budget.csv`` (source, trial, rotation_deg, translation_mm, mapped_rms_mm,
     mapped_max_mm) and ``error_budget.png`` into ``out_dir`` when given.
+
+    Parameters
+    ----------
+    camera : str
+        A camera profile (``sim.PROFILES``).
+    trials : int
+        Seeded trials per source, at least 1.
+    seed : int
+        Trial t draws from ``SeedSequence([seed, t])``; the plane detection uses ``default_rng(seed)``.
+    out_dir : str or Path, optional
+        Where to write the CSV and the plot (created if missing).
+    robot_errors : RobotErrorModel
+        Magnitudes of the robot sources when on, SI units (default: ``BUDGET_ROBOT_ERRORS``).
+    scan : ScanOptions
+        The scan settings, for a fused camera.
+    robot : str
+        One of ``robots.available_robots()``.
+    show_progress : bool
+        Show a progress bar on stderr.
+
+    Returns
+    -------
+    dict
+        ``rows``: list of (source, trial, rotation_deg, translation_mm, mapped_rms_mm, mapped_max_mm), trials
+        1-based, degrees and mm against the true ``base_from_camera``; ``budget``: :func:`summarise`'s dict (per
+        source the RMS over trials, mm and degrees, and the quadrature shares) with ``camera``, ``robot``,
+        ``trials`` (those that succeeded), ``failed_trials``, ``seed``, ``absolute_accuracy_tcp_rms_mm`` and the
+        ``magnitudes`` (mm).
+
+    Raises
+    ------
+    ValueError
+        Fewer than 1 trial, an unknown camera or robot, or a default pose outside the camera's range.
+    calib.CalibrationError
+        Every trial failed (a trial the calibrator refuses is dropped whole and reported in ``failed_trials``).
     """
     from ..cell.touch import touch_vertices
     from ..twin.views import check_view_range, default_cell

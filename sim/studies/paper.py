@@ -50,6 +50,40 @@ def camera_repeatability(
 
     Writes ``camera_repeatability.csv`` (vertex, capture_a, capture_b, distance_mm)
     and ``camera_repeatability.png`` into ``out_dir`` when given.
+
+    Parameters
+    ----------
+    camera : str
+        A camera profile (``sim.PROFILES``).
+    captures : int
+        Captures in a row, at least 2, without moving the robot or the piece.
+    seed : int
+        Seeds each capture's stream (``SeedSequence(seed)``) and the plane detection (``default_rng([seed, k])``).
+    out_dir : str or Path, optional
+        Where to write the CSV and the plot (created if missing).
+    scan : ScanOptions
+        The scan settings, for a fused camera.
+    capture_joints_deg : sequence of 6 float, optional, degrees, URDF joint angles
+        The capture pose (default: the robot's default one, checked against the camera's range).
+    robot : str
+        One of ``robots.available_robots()``.
+    show_progress : bool
+        Show a progress bar on stderr.
+
+    Returns
+    -------
+    dict
+        ``summary`` (dict: median, mean, 10th and 90th percentiles of the distances and the paper's band, mm;
+        shares), ``distances_mm`` ((V * C(captures, 2),) float array, mm, NaN where a vertex was not determined),
+        ``vertices_camera`` ((captures, V, 3) float array, metres, camera optical frame: x right, y down,
+        z forward) and ``rows`` (list of (vertex, capture_a, capture_b, distance_mm), captures 1-based).
+
+    Raises
+    ------
+    ValueError
+        Fewer than 2 captures, an unknown camera or robot, or a default pose outside the camera's range.
+    calib.PlaneDetectionError, calib.CalibrationError
+        A capture in which the target's vertices cannot be located.
     """
     from ..twin.views import check_view_range, default_cell
 
@@ -174,6 +208,34 @@ def robot_repeatability(*, repetitions: int = 10, seed: int = 0, out_dir: str | 
     repetitions (45 pairs for 10 repetitions, 675 distances in all), as a laser tracker
     would measure them. Writes ``robot_repeatability.csv`` (vertex, repetition_a,
     repetition_b, distance_mm) and ``robot_repeatability.png``.
+
+    Parameters
+    ----------
+    repetitions : int
+        Replays of the taught program, at least 2.
+    seed : int
+        Seeds the teaching and the replays (children of ``SeedSequence(seed)``).
+    out_dir : str or Path, optional
+        Where to write the CSV and the plot (created if missing); None writes nothing.
+    robot_errors : RobotErrorModel, optional
+        The robot's error sources, SI units (default: ``RobotErrorModel()``).
+    robot : str
+        One of ``robots.available_robots()``.
+    show_progress : bool
+        Show a progress bar on stderr.
+
+    Returns
+    -------
+    dict
+        ``summary`` (dict: mean, median and max distance, the paper's mean and FANUC's specification, and the
+        model's ``repeatability_sigma_mm``; mm), ``distances_mm`` ((V * C(repetitions, 2),) float array, mm),
+        ``tips_base`` ((repetitions, V, 3) float array, metres, robot ``base`` frame: the physical tip at each
+        replay) and ``rows`` (list of (vertex, repetition_a, repetition_b, distance_mm), repetitions 1-based).
+
+    Raises
+    ------
+    ValueError
+        Fewer than 2 repetitions, or an unknown robot.
     """
     from ..cell.robot_errors import RobotErrorModel, replay_taught_points, robot_streams
     from ..cell.touch import teach_program
@@ -245,6 +307,40 @@ def calibration_error(camera: str, *, seed: int = 0, out_dir: str | Path | None 
 
     Writes ``calibration_error.csv`` (vertex, error_mm, error_x_mm, error_y_mm, error_z_mm; the error is
     touched - mapped, base frame) and ``calibration_error.png``.
+
+    Parameters
+    ----------
+    camera : str
+        A camera profile (``sim.PROFILES``).
+    seed : int
+        The twin run's seed (``TwinConfig.seed``).
+    out_dir : str or Path, optional
+        Where to write the CSV and the plot (created if missing); None writes nothing.
+    robot_errors : RobotErrorModel, optional
+        The robot's error sources, SI units (default: ``RobotErrorModel()``).
+    scan : ScanOptions
+        The scan settings, for a fused camera.
+    robot : str
+        One of ``robots.available_robots()``.
+    progress : callable(str), optional
+        Called with a line per step of the run.
+
+    Returns
+    -------
+    dict
+        ``summary`` (dict: mean, max and RMS of the residual norms, mm; the transform's rotation error, degrees,
+        and translation error, mm; the work-volume mapping error, mm), ``rows`` (list of (vertex, error_mm,
+        error_x_mm, error_y_mm, error_z_mm), robot ``base`` frame), ``touched_base`` ((n, 3) float array, metres,
+        robot ``base`` frame: the touched vertices the fit used) and ``result`` (the ``TwinResult``).
+
+    Raises
+    ------
+    ValueError
+        An unknown camera or robot, or a default pose outside the camera's range.
+    calib.CalibrationError, calib.PlaneDetectionError, calib.InputError
+        The calibrator refuses the run's touches or cloud.
+    sim.sensors.fusion.FusionError
+        A scan's frames cannot be fused.
     """
     from ..cell.robot_errors import RobotErrorModel
     from ..twin.run import TwinConfig, run_twin

@@ -26,7 +26,24 @@ __all__ = ["Capture", "ScanOptions", "ScanProgress", "capture", "scan_joints"]
 
 @dataclass(frozen=True)
 class ScanOptions:
-    """A KinectFusion scan: ``frames`` frames over a loop of +-``sweep_deg`` on J1 and half that on J2/J3."""
+    """A KinectFusion scan: ``frames`` frames over a loop of +-``sweep_deg`` on J1 and half that on J2/J3.
+
+    Attributes
+    ----------
+    frames : int
+        Frames of the scan, the first at the capture pose.
+    sweep_deg : float, degrees
+        Amplitude of the loop on joint 1 (URDF joint angles); joints 2 and 3 move by up to the same amount
+        (``0.5 sweep (1 - cos)``).
+    voxel_m : float, metres
+        The TSDF voxel edge of the fused volume.
+    static_frames : int
+        The arm rests at the capture pose for the first frames, as scans start.
+    depth_max_m : float, metres
+        The fused volume's depth limit (at most the sensor's ``max_range_m``).
+    icp_max_pair_m : float, metres
+        ICP pairs farther apart are rejected (the fusion's depth outlier truncation).
+    """
 
     frames: int = 24
     sweep_deg: float = 2.5
@@ -79,10 +96,31 @@ class ScanProgress:
 class Capture:
     """One capture. cloud_camera (N,3) metres in the optical frame (x right, y down, z forward) at the capture pose.
 
-    depth_m : (H,W) the first (or only) raw frame, 0 = no data
-    fusion : a ``FusionResult`` for a scan, else None
-    first_from_frame_true : (F,4,4) true poses of a scan's frames in frame 0 (for the drift report only)
-    oracle_cloud_camera : for error studies only, the scan fused at its true poses
+    Attributes
+    ----------
+    profile : CameraProfile
+        The camera.
+    depth_m : (H, W) float array, metres
+        The first (or only) raw frame's depth (z in the camera optical frame), 0 = no data.
+    body : (H, W) int array
+        The pybullet body id each pixel of that frame sees, -1 for none.
+    cloud_camera : (N, 3) float array, metres, camera optical frame (x right, y down, z forward) at the capture pose
+        The single shot's back-projected depth, or the fused scan's points.
+    world_from_camera : (4, 4) float array, metres
+        The true camera optical frame at the capture pose in the world (the robot's URDF root link).
+    frame : SensedFrame or None
+        The first (or only) frame with its masks and statistics.
+    normals_camera : (N, 3) float array or None, unit vectors, camera optical frame
+        The fused points' normals (scans only).
+    fusion : FusionResult or None
+        The fusion's result for a scan, else None.
+    first_from_frame_true : (F, 4, 4) float array or None, metres
+        True poses of a scan's frames in frame 0's camera optical frame (for the drift report only).
+    stats : dict
+        A single shot's pixel counts (``valid_px``, ``shadow_px``, ...); a scan's ``frames``, ``voxel_mm``,
+        tracking RMSE and drift (mm, degrees), ``fusion_s_per_frame`` and ``fused_points``.
+    oracle_cloud_camera : (M, 3) float array or None, metres, camera optical frame
+        For error studies only (``tracking="both"``): the same frames fused at their true poses.
     """
 
     profile: CameraProfile
@@ -132,6 +170,40 @@ def capture(
     ``"true"``, integrate at the true poses; ``"both"``, the ICP result with the same frames fused
     at the true poses as well (``stats`` and ``oracle_cloud_camera``), so that an error budget can
     isolate the tracking drift.
+
+    Parameters
+    ----------
+    scene : Scene
+        The pybullet world; its joints are left at ``q_capture_rad``.
+    profile : CameraProfile
+        The camera (intrinsics in pixels).
+    q_capture_rad : (6,) float array, radians, URDF joint angles
+        The capture pose.
+    rng : numpy.random.Generator
+        Draws the capture's correlated errors and each frame's noise.
+    model : StructuredLightModel, optional
+        The sensor model (default: ``profile.sensor``).
+    fusion : bool, optional
+        Scan and fuse (True) or take a single shot (False); None follows ``profile.fusion``.
+    scan : ScanOptions
+        The scan's loop and fusion settings (scans only).
+    progress : callable(stage, i, n), optional
+        Called per frame with ``stage`` ``"render"`` or ``"fuse"`` (e.g. :class:`ScanProgress`).
+    tracking : {"icp", "true", "both"}
+        How a scan's frames are posed for fusion.
+
+    Returns
+    -------
+    Capture
+        ``cloud_camera`` (N, 3), metres, camera optical frame at the capture pose; ``world_from_camera``
+        (4, 4), metres, the true camera pose in the world (URDF root link).
+
+    Raises
+    ------
+    ValueError
+        An unknown ``tracking``.
+    FusionError
+        A scan's frames cannot be fused (a frame without depth, ICP tracking lost, no surface).
     """
     if tracking not in ("icp", "true", "both"):
         raise ValueError(f"tracking must be 'icp', 'true' or 'both', got {tracking!r}")

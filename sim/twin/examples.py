@@ -29,6 +29,15 @@ WINDOW_MARGIN_PX = 120
 def write_examples(out: Path, *, seed: int = EXAMPLE_SEED, progress=None) -> dict:
     """Write the example set (module docstring) into ``out``, from one Zivid twin run with ``seed``.
 
+    Parameters
+    ----------
+    out : Path
+        The folder to write into (created if missing); the files are written atomically, one by one.
+    seed : int
+        The twin run's seed (``EXAMPLE_SEED`` for the repository's set).
+    progress : callable(str), optional
+        Called with a line per step of the run.
+
     Returns
     -------
     dict

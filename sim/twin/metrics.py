@@ -24,6 +24,21 @@ def work_volume_base(scene, *, n_xy: int = 5, n_z: int = 4) -> np.ndarray:
     A box centred on the target in x and y (+-WORK_VOLUME_HALF_XY_M), from the
     table top up by WORK_VOLUME_HEIGHT_M: where parts the camera sees would lie.
     ``scene`` is a ``sim.cell.scene.Scene``.
+
+    Parameters
+    ----------
+    scene : sim.cell.scene.Scene
+        Gives the robot's ``base`` in the world, the target's position and the table's height.
+    n_xy : int
+        Grid points along x and along y.
+    n_z : int
+        Grid points along z.
+
+    Returns
+    -------
+    (n_xy * n_xy * n_z, 3) float array, metres, robot ``base`` frame
+        The grid, x varying slowest and z fastest, along the ``base`` axes: centred in x and y on the target
+        frame's origin (``scene.world_from_target``'s translation), from the table top up by ``WORK_VOLUME_HEIGHT_M``.
     """
     base_from_world = invert_transform(scene.world_from_base)
     centre = apply_transform(base_from_world, scene.world_from_target[:3, 3][None])[0]

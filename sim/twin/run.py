@@ -42,6 +42,40 @@ class TwinConfig:
     (``placement_for_view``). :func:`sim.twin.views.resolve_cell` resolves them, once per run, so that
     ``dataclasses.replace(config, robot=...)`` or ``camera_view=...`` gives that robot's or that view's cell.
 
+    Attributes
+    ----------
+    camera : str
+        The camera profile (``sim.PROFILES``): ``"zivid-one-plus-m"`` or ``"kinect360"``.
+    seed : int
+        Seeds the run's random streams (``SeedSequence(seed)``) and the calibrator's RANSAC (``default_rng(seed)``).
+    noise : bool
+        False: a noise-free run (no sensor noise, no robot errors, a single frame).
+    correlated_errors : bool
+        False: the sensor's random per-pixel errors only.
+    robot_errors : RobotErrorModel
+        The robot-side error sources, SI units.
+    capture_joints_deg : tuple of 6 float or None, degrees, URDF joint angles
+        The capture pose; None: the robot's default (or solved for ``camera_view``).
+    placement : TargetPlacement or None
+        Where the target stands (world frame: the robot's URDF root link, metres, degrees); None: the robot's
+        default, or placed for ``camera_view``.
+    robot : str
+        One of ``robots.available_robots()``: the LR Mate or a zoo arm.
+    camera_view : (float, float) or None
+        ``(distance_m, elevation_deg)`` of the camera's optical centre from the target's centre, metres and degrees.
+    target_path : str or None
+        A target JSON (default: the three-cube target).
+    fusion : bool or None
+        Scan and fuse; None: as the camera profile says (Kinect: KinectFusion scan).
+    scan : ScanOptions
+        The scan's loop and fusion settings.
+    noise_scale : float, dimensionless
+        Multiplies every sensor error sigma (random and correlated).
+    vertex_ids : tuple of int or None
+        The vertices (1-based) handed to the calibrator; None: all, in touch order.
+    detection_voxel_mm : float or None, millimetres
+        The calibrator's detection voxel; None: its default (the target's bounding-box diagonal / 160, at least 0.5 mm).
+
     Raises
     ------
     ValueError
@@ -126,6 +160,17 @@ def sensor_model(profile: CameraProfile, *, noise: bool = True, correlated_error
         False: the random per-pixel errors only.
     noise_scale : float
         Multiplies every error sigma.
+
+    Returns
+    -------
+    StructuredLightModel
+        ``profile.sensor`` without noise (``noise=False``; ``noise_scale`` then has no effect), or scaled by
+        ``noise_scale`` and, with ``correlated_errors=False``, without the errors correlated across a capture.
+
+    Raises
+    ------
+    ValueError
+        A negative, NaN or infinite ``noise_scale``.
     """
     if not noise:
         return profile.sensor.without_noise()
@@ -192,6 +237,28 @@ def simulate_cell(config: TwinConfig, *, progress=None) -> tuple[ResolvedCell, S
 
     The same seed gives the same touches and cloud as :func:`run_twin` (the same random streams). Returns the
     resolved cell and what it produced.
+
+    Parameters
+    ----------
+    config : TwinConfig
+        The run's configuration.
+    progress : callable(str), optional
+        Called with a line per step (and drives a scan's per-frame progress).
+
+    Returns
+    -------
+    cell : ResolvedCell
+        The config's robot, target, placement, capture joints (radians) and camera.
+    simulated : SimulatedCell
+        ``touch.touched_base`` (V, 3), metres, robot ``base`` frame; ``capture.cloud_camera`` (N, 3), metres,
+        camera optical frame (x right, y down, z forward); and the truth (``base_from_camera_true`` (4, 4), metres).
+
+    Raises
+    ------
+    ValueError
+        An unknown robot or camera, a view the arm cannot reach, or a default pose outside the camera's range.
+    sim.sensors.fusion.FusionError
+        A scan's frames cannot be fused.
     """
     touch_ss, sensor_ss = np.random.SeedSequence(config.seed).spawn(2)
     cell = resolve_cell(config)
@@ -215,6 +282,32 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
     noise come from independent children of ``SeedSequence(seed)``; the calibrator's RANSAC uses
     ``default_rng(seed)``, exactly as ``cubecal calibrate --seed`` does, so the
     files written reproduce the demo's matrix.
+
+    Parameters
+    ----------
+    config : TwinConfig
+        The run's configuration.
+    out_dir : str or Path, optional
+        Where to write the files (created if missing); None writes nothing and calibrates the arrays directly.
+    record : bool
+        Also write a Rerun recording (``recording.rrd``), with ``out_dir``.
+    progress : callable(str), optional
+        Called with a line per step.
+
+    Returns
+    -------
+    TwinResult
+        ``calibration.base_from_camera`` (4, 4), metres, camera optical frame (x right, y down, z forward) ->
+        robot ``base``; ``base_from_camera_true`` beside it; ``errors`` against the truth in mm and degrees.
+
+    Raises
+    ------
+    ValueError
+        An unknown robot or camera, a view the arm cannot reach, or a default pose outside the camera's range.
+    calib.InputError, calib.PlaneDetectionError, calib.DegenerateGeometryError, calib.CalibrationError
+        The calibrator refuses the touches or the cloud; nothing is written then.
+    sim.sensors.fusion.FusionError
+        A scan's frames cannot be fused.
     """
     timings: dict[str, float] = {}
     staging: Path | None = None

@@ -134,7 +134,24 @@ SEARCH_VERSION = 2
 
 @dataclass(frozen=True)
 class View:
-    """A camera view of the target (see the module docstring). Metres and degrees."""
+    """A camera view of the target (see the module docstring). Metres and degrees.
+
+    Attributes
+    ----------
+    distance_m : float, metres
+        From the target's centre (its bounding box's centre) to the camera's optical centre (``camera_optical``:
+        x right, y down, z forward), the optical axis through the target's centre.
+    elevation_deg : float, degrees
+        Above the table plane, in (0, 90).
+    azimuth_deg : float, degrees
+        About the vertical, in the target's frame, from the robot's default view's side (0); positive turns the
+        camera counter-clockwise seen from above.
+
+    Raises
+    ------
+    ValueError
+        A distance that is not positive, an elevation outside (0, 90) degrees, or a non-finite value.
+    """
 
     distance_m: float
     elevation_deg: float
@@ -553,6 +570,18 @@ _LRMATE_PLACEMENT = TargetPlacement()
 def robot_defaults(name: str) -> RobotDefaults:
     """The robot's default capture joints, target placement and view (module docstring), for the default target.
 
+    Parameters
+    ----------
+    name : str
+        One of ``robots.available_robots()``.
+
+    Returns
+    -------
+    RobotDefaults
+        ``capture_joints_deg`` (6,), degrees, URDF joint angles; ``placement`` (world frame: the robot's URDF
+        root link, metres, degrees); the ``view`` (metres, degrees) at those joints. Cached in memory (and,
+        for a zoo arm, on disk).
+
     Raises
     ------
     ValueError
@@ -774,6 +803,18 @@ def resolve_cell(config) -> ResolvedCell:
     (:func:`capture_joints_for_view`, in a scene of their own) and, without a placement, the target is placed
     for the view first (:func:`placement_for_view`). The config is not changed: ``dataclasses.replace(config,
     robot="ur5")`` resolves to the UR5's defaults.
+
+    Parameters
+    ----------
+    config : TwinConfig
+        The run's configuration (not changed).
+
+    Returns
+    -------
+    ResolvedCell
+        The robot, the target (target frame, metres), the placement (world frame: the robot's URDF root link,
+        metres, degrees), ``capture_joints_rad`` (6,), radians, URDF joint angles, the camera profile, the view
+        (None for capture joints given by hand) and whether the pose is the robot's default one.
 
     Raises
     ------
