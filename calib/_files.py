@@ -18,7 +18,7 @@ import numpy as np
 from ._calibrate import Calibration, SolveOptions, VerdictThresholds, calibrate_located, check_touched, locate_vertices, report_dict
 from ._correspondence import check_vertex_ids
 from ._errors import CalibrationError, InputError, PlaneDetectionError
-from ._io import depth_scale_hint, detect_cloud_units
+from ._io import _UNITS, depth_scale_hint, detect_cloud_units
 from ._io import load_cloud as _load_cloud_raw
 from ._io import load_points_table
 from ._planes import PlaneDetectionOptions
@@ -26,7 +26,6 @@ from ._target import Target, load_target
 
 __all__ = ["LoadedCloud", "TouchedPoints", "FileCalibration", "load_cloud", "load_touched", "calibrate_files", "MIN_CLOUD_POINTS"]
 
-_UNIT_M = {"m": 1.0, "mm": 1e-3}
 #: Fewer points than this cannot hold the target's faces.
 MIN_CLOUD_POINTS = 1000
 
@@ -157,7 +156,7 @@ def load_cloud(path: str | Path, *, target: Target | None = None, units: str = "
         Unreadable or unsupported file, too few points, an undecidable unit, an empty crop.
     """
     target = _target(target)
-    if units not in ("auto", *_UNIT_M):
+    if units not in ("auto", *_UNITS):
         raise InputError(f"cloud units {units!r}: expected 'auto', 'm' or 'mm'")
     data = _load_cloud_raw(path, intrinsics=intrinsics)
     if len(data.points) < MIN_CLOUD_POINTS:
@@ -179,7 +178,7 @@ def load_cloud(path: str | Path, *, target: Target | None = None, units: str = "
         except InputError as exc:
             raise InputError(f"cloud {path}: {exc}") from None
         how = f"detected: {reason}"
-    cloud = data.points * _UNIT_M[units]
+    cloud = data.points * _UNITS[units]
     roi = None
     if roi_m is not None:
         roi = np.asarray(roi_m, float)

@@ -19,7 +19,7 @@ from ._correspondence import ASSIGN_TOL_M, assign_vertices, parse_vertex_ids
 from ._errors import CalibrationError, InputError
 from ._geometry import apply_transform, invert_transform
 from ._files import _locate_in_cloud, calibrate_files, load_cloud, load_touched
-from ._io import detect_cloud_units, load_cloud as load_cloud_raw, load_points_table, write_json, write_matrix
+from ._io import _UNITS, detect_cloud_units, load_cloud as load_cloud_raw, load_points_table, write_json, write_matrix
 from ._planes import RANSAC_BACKENDS, PlaneDetectionOptions
 from ._target import load_target
 from ._uncertainty import CapturePrior
@@ -27,7 +27,6 @@ from ._uncertainty import CapturePrior
 __all__ = ["add_calibrator_commands", "add_calibrate_command", "refuse_overwrite", "check_output"]
 
 EXIT_OK, EXIT_POOR, EXIT_FAIL = 0, 1, 2
-_UNIT_M = {"m": 1.0, "mm": 1e-3}
 FORMATS = ("json", "yaml", "urdf")
 
 
@@ -173,14 +172,12 @@ def _run_calibrate(args: argparse.Namespace) -> int:
         if p == out or sum(q == p for q, _ in outputs) > 1:
             raise InputError(f"{what} {p}: the same file as another output")
     thresholds = _thresholds(args)
-    options = _solve_options(args, None)
     target = load_target(args.target)
-    touched = load_touched(args.points, target=target, vertex_ids=parse_vertex_ids(args.vertex_ids, target) if args.vertex_ids else None)
-    check_touched(touched.points_m, target, replace(options, vertex_ids=touched.vertex_ids), what=f"points file {args.points}")  # before reading the cloud
-    cloud = load_cloud(args.cloud, target=target, units=args.cloud_units, intrinsics=args.intrinsics, roi_m=_parse_roi(args.roi))
-    result = calibrate_files(touched, cloud, target=target, seed=args.seed, intrinsics=args.intrinsics, options=options,
-                             detection=PlaneDetectionOptions(ransac=args.ransac), thresholds=thresholds)
-    cal, report, cloud_info = result.calibration, result.report, cloud.info()
+    # The touches are read and checked before the cloud, so that a bad points file fails before the long read.
+    result = calibrate_files(args.points, args.cloud, target=target, seed=args.seed, cloud_units=args.cloud_units, intrinsics=args.intrinsics,
+                             roi_m=_parse_roi(args.roi), vertex_ids=parse_vertex_ids(args.vertex_ids, target) if args.vertex_ids else None,
+                             options=_solve_options(args, None), detection=PlaneDetectionOptions(ransac=args.ransac), thresholds=thresholds)
+    cal, report, cloud_info = result.calibration, result.report, result.cloud.info()
     _print_calibration(report, cloud_info)
     for e in cal.excluded:
         _warn("calibrate", f"touch of vertex {e.vertex} (row {e.row} of {args.points}) excluded: {e.reason}")
@@ -292,7 +289,7 @@ def _run_transform(args: argparse.Namespace) -> int:
         units = data.units
     else:
         units, _ = detect_cloud_units(data.points, target_size_m=load_target().size_m())
-    scale = _UNIT_M[units]
+    scale = _UNITS[units]
     in_to_out = out_from_in.copy()
     in_to_out[:3, 3] /= scale  # the cloud stays in its own unit
     keep_attributes = data.format in ("ply", "pcd") and dst.suffix.lower() in (".ply", ".pcd")

@@ -17,6 +17,7 @@ with, and a machine with other kernels is told so instead of being compared.
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import platform
@@ -216,30 +217,29 @@ BUDGET_ROWS = {"touch (σ 0.05 mm)": "touch", "robot repeatability": "repeatabil
                "fusion drift": "fusion_drift", "all together": "all"}
 
 
-def _csv_column(path: Path, column: str, **where: str) -> np.ndarray:
-    import csv
-
+def _csv_rows(path: Path) -> list[dict]:
     with open(path, newline="") as f:
-        return np.array([float(r[column]) for r in csv.DictReader(f) if all(r[k] == v for k, v in where.items())])
+        return list(csv.DictReader(f))
+
+
+def _column(rows: list[dict], column: str, **where: str) -> np.ndarray:
+    return np.array([float(r[column]) for r in rows if all(r[k] == v for k, v in where.items())])
 
 
 def study_figures(out: Path) -> dict:
     """The headline figures of ``cubecal study all``, recomputed from the CSV files it wrote (as the study prints them)."""
-    figures = {"robot_mean_mm": float(_csv_column(out / "robot_repeatability.csv", "distance_mm").mean())}
+    figures = {"robot_mean_mm": float(_column(_csv_rows(out / "robot_repeatability.csv"), "distance_mm").mean())}
     for camera, (lo, hi) in PAPER_BANDS_MM.items():
-        d = _csv_column(out / camera / "camera_repeatability.csv", "distance_mm")
-        e = _csv_column(out / camera / "calibration_error.csv", "error_mm")
+        d = _column(_csv_rows(out / camera / "camera_repeatability.csv"), "distance_mm")
+        e = _column(_csv_rows(out / camera / "calibration_error.csv"), "error_mm")
         figures.update({f"{camera} repeatability median_mm": float(np.median(d)), f"{camera} repeatability p10_mm": float(np.percentile(d, 10)),
                         f"{camera} repeatability p90_mm": float(np.percentile(d, 90)), f"{camera} repeatability band_share": float(np.mean((d >= lo) & (d <= hi))),
                         f"{camera} calibration error mean_mm": float(e.mean()), f"{camera} calibration error max_mm": float(e.max())})
-        import csv
-
-        with open(out / camera / "error_budget.csv", newline="") as f:
-            sources = list(dict.fromkeys(r["source"] for r in csv.DictReader(f)))
-        rms = {s: float(np.sqrt(np.mean(_csv_column(out / camera / "error_budget.csv", "mapped_rms_mm", source=s) ** 2))) for s in sources}
-        quadrature = float(np.sqrt(sum(v**2 for s, v in rms.items() if s != "all")))
+        budget = _csv_rows(out / camera / "error_budget.csv")
+        sources = list(dict.fromkeys(r["source"] for r in budget))
+        rms = {s: float(np.sqrt(np.mean(_column(budget, "mapped_rms_mm", source=s) ** 2))) for s in sources}
         figures.update({f"{camera} budget {s}_mm": v for s, v in rms.items()})
-        figures[f"{camera} budget quadrature_mm"] = quadrature
+        figures[f"{camera} budget quadrature_mm"] = float(np.sqrt(sum(v**2 for s, v in rms.items() if s != "all")))
     return figures
 
 

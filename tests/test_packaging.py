@@ -20,8 +20,10 @@ from sim.cli.commands import CALIBRATOR_COMMANDS, TWIN_MODULES
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "assets" / "examples"
-#: The calibration of the example set must land this close to its truth (README: 0.41 mm predicted for the camera origin).
-ORIGIN_TOL_MM = 3.0
+#: The example's camera origin must lie within this many times the calibrator's own predicted RMS error of it (3-D) from
+#: its truth. That prediction here comes from the residuals alone, blind to the camera's per-capture errors, so it is
+#: short: the error was 0.72 mm against a predicted 0.40 mm. 4x leaves room for that and still fails a wrong calibration.
+ORIGIN_SIGMAS = 4.0
 
 _RUNNER = """
 import sys
@@ -46,7 +48,8 @@ def test_the_calibrator_commands_run_without_the_twin(tmp_path: Path) -> None:
     cal = _run_without_the_twin(["calibrate", "--points", points, "--cloud", cloud, "--out", "m.txt", "--report", "r.json", "--format", "json,yaml,urdf"], tmp_path)
     assert cal.returncode == 0, cal.stderr
     truth = np.array(json.loads((EXAMPLES / "truth.json").read_text())["base_from_camera"])
-    assert np.linalg.norm(np.loadtxt(tmp_path / "m.txt")[:3, 3] - truth[:3, 3]) < ORIGIN_TOL_MM
+    sigma_mm = json.loads((tmp_path / "r.json").read_text())["uncertainty"]["translation_sigma_mm"]
+    assert np.linalg.norm(np.loadtxt(tmp_path / "m.txt")[:3, 3] - truth[:3, 3]) < ORIGIN_SIGMAS * sigma_mm
     ver = _run_without_the_twin(["verify", "--matrix", "m.txt", "--points", points, "--cloud", str(EXAMPLES / "depth.png")], tmp_path)
     assert ver.returncode == 0, ver.stderr
     tra = _run_without_the_twin(["transform", "--matrix", "m.txt", points, "points_camera.txt", "--inverse"], tmp_path)
