@@ -5,7 +5,8 @@ unchanged on a real capture. On a cell's files, :func:`calibrate_files` does wha
 does (the CLI calls it); :func:`load_cloud` and :func:`load_touched` read the files with the CLI's unit
 detection and checks, and :func:`calibrate` works on arrays in metres. Frames: the camera optical frame is x right,
 y down, z forward; ``base`` is the robot's base (FANUC world) frame. Inside,
-everything is in metres; files state their units.
+everything is in metres; files state their units. For a camera on the arm, :class:`UrdfArm` gives the arm's
+forward kinematics from its URDF (numpy only) and :func:`camera_pose` the camera's pose at any joints.
 """
 
 from ._calibrate import (
@@ -38,6 +39,7 @@ from ._geometry import (
 )
 from ._files import FileCalibration, LoadedCloud, TouchedPoints, calibrate_files, load_cloud, load_touched
 from ._io import CloudData, detect_cloud_units, atomic_write, read_cloud, read_matrix, read_points, write_cloud, write_json, write_matrix, write_points, write_text
+from ._kinematics import JOINT_CONVENTIONS, UrdfArm, camera_pose, default_joint_convention, joints_in_convention, urdf_joints_rad
 from ._labelling import FaceLabelling, label_planes
 from ._planes import DetectedPlane, PlaneDetectionOptions, detect_planes
 from ._target import Cube, Target, default_target_path, load_target
@@ -50,6 +52,7 @@ __all__ = [
     "rotation_angle_rad", "transform_from_rt",
     "calibrate_files", "load_cloud", "load_touched", "FileCalibration", "LoadedCloud", "TouchedPoints", "CloudData", "detect_cloud_units",
     "read_cloud", "read_matrix", "read_points", "write_cloud", "write_json", "write_matrix", "write_points", "atomic_write", "write_text",
+    "JOINT_CONVENTIONS", "UrdfArm", "camera_pose", "default_joint_convention", "joints_in_convention", "urdf_joints_rad",
     "FaceLabelling", "label_planes",
     "DetectedPlane", "PlaneDetectionOptions", "detect_planes",
     "Cube", "Target", "default_target_path", "load_target",
