@@ -24,6 +24,15 @@ from ._calibrate import (
 from ._correspondence import VertexAssignment, assign_vertices, parse_vertex_ids
 from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
 from ._formats import read_easy_handeye_yaml, read_transform_json, urdf_origin_snippet, write_easy_handeye_yaml, write_transform_json, write_urdf_snippet
+from ._formats import (
+    mount_easy_handeye_yaml,
+    mount_transform_json_dict,
+    mount_urdf_joint_snippet,
+    replace_urdf_joint,
+    write_mount_easy_handeye_yaml,
+    write_mount_transform_json,
+    write_mount_urdf_snippet,
+)
 from ._rotations import matrix_from_quat_xyzw, matrix_from_rotvec, matrix_from_rpy, quat_xyzw_from_matrix, rotvec_from_matrix, rpy_from_matrix
 from ._errors import CalibrationError, DegenerateGeometryError, InputError, PlaneDetectionError
 from ._geometry import (
@@ -54,6 +63,8 @@ __all__ = [
     "DetectedPlane", "PlaneDetectionOptions", "detect_planes",
     "Cube", "Target", "default_target_path", "load_target",
     "read_easy_handeye_yaml", "read_transform_json", "urdf_origin_snippet", "write_easy_handeye_yaml", "write_transform_json", "write_urdf_snippet",
+    "mount_easy_handeye_yaml", "mount_transform_json_dict", "mount_urdf_joint_snippet", "replace_urdf_joint",
+    "write_mount_easy_handeye_yaml", "write_mount_transform_json", "write_mount_urdf_snippet",
     "matrix_from_quat_xyzw", "matrix_from_rotvec", "matrix_from_rpy", "quat_xyzw_from_matrix", "rotvec_from_matrix", "rpy_from_matrix",
     "o3d",
 ]
