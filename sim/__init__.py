@@ -7,7 +7,8 @@ The folders, from the bottom up:
 - ``sim.sensors``: the camera profiles (``PROFILES``, ``CameraProfile``), the structured-light sensor model, the
   ray caster and KinectFusion; it knows nothing of the cell, nor the cell of it;
 - ``sim.twin``: one run (``run_twin(TwinConfig(...))``) composing the two: the views and default cells
-  (``resolve_cell``), the capture (``ScanOptions``), the metrics, the Rerun recording and the example set;
+  (``resolve_cell``), the sets of capture and unseen poses (``capture_pose_set``, ``unseen_pose_set``), the
+  capture (``ScanOptions``), the metrics, the Rerun recording and the example set;
 - ``sim.studies``, ``sim.sweeps``: the paper's studies, the error budget and the accuracy sweeps;
 - ``sim.cli``: the ``cubecal`` command.
 
@@ -21,6 +22,7 @@ _EXPORTS = {
     "SimulatedCell": "twin.run", "simulate_cell": "twin.run", "CellFiles": "twin.handover", "write_cell_files": "twin.handover",
     "ResolvedCell": "twin.views", "resolve_cell": "twin.views", "View": "twin.views", "RobotDefaults": "twin.views",
     "robot_defaults": "twin.views",
+    "capture_pose_set": "twin.poses", "unseen_pose_set": "twin.poses",
     "ScanOptions": "twin.capture", "Capture": "twin.capture", "capture": "twin.capture",
     "calibration_errors": "twin.metrics", "mapping_errors": "twin.metrics", "work_volume_base": "twin.metrics",
     "write_examples": "twin.examples",

@@ -1,0 +1,368 @@
+"""Sets of capture poses for a calibration from several views, and unseen poses to verify it on.
+
+The camera rides on the forearm, so only the joints that move ``camera_optical``
+(``robot.joints_moving("camera_optical")``: J1-J3 on the LR Mate and the zoo
+arms) change its view; the wrist keeps the default pose's angles in every pose.
+
+Candidates
+----------
+The candidates are the default capture joints plus offsets on a regular grid,
+``GRID_STEP_DEG`` apart, in the box of +-``max_offset_deg`` about the default
+on each camera joint (``DEFAULT_MAX_OFFSET_DEG`` = 15 deg: 13 x 13 x 13 = 2197
+candidates). Of those, the checks below pass 945 for the LR Mate with the
+Zivid ONE+ M (0.6-1.6 m) and 1503 with the Kinect (0.8-4.0 m), and 969, 717
+and 799 for the UR5, UR3 and UR10 with the Zivid: room for spread sets, whose
+optical centres range over 0.24-0.40 m and turn by up to 19-27 deg from the
+default. A wider box adds more and more poses from which the arm hides part
+of the target: at +-20 deg the LR Mate's links block 165 of the Zivid's 1623
+in-image candidates (3 of 948 at +-15 deg), and 487 of the Kinect's 2735.
+
+Checks
+------
+A pose is valid when it passes, in this order (cheapest first, each result
+cached for the call):
+
+1. every joint within the robot's limits;
+2. every corner of the target's mesh in the image and within the camera's
+   working range (the projection test of :func:`sim.twin.views.target_visibility`,
+   done on the pinocchio forward kinematics of all candidates at once, with a
+   slack of ``PREFILTER_SLACK_PX`` and ``PREFILTER_SLACK_M`` so that it only
+   discards what the full test would refuse);
+3. :func:`sim.twin.views.capture_problems` empty: every link at least
+   ``CAPTURE_CLEARANCE_M`` from the table, the target and the background, and
+   no self-collision (about 1 ms a pose);
+4. :func:`sim.twin.views.target_visibility` ``["visible"]``: in the image
+   ``IMAGE_MARGIN_FRACTION`` from the border, within the range
+   ``RANGE_MARGIN_M`` inside, and no ray to the target's camera-facing faces
+   blocked by the robot (about 5-10 ms a pose: it casts rays).
+
+Checks 3 and 4 run only on the candidates the selection reaches.
+
+Selection
+---------
+Greedy farthest-point selection in camera pose space: the first pose is the
+default; each next one is, of the candidates not yet refused, the one whose
+camera pose is farthest from the nearest pose already chosen; it is checked
+(3, 4) and, if refused, the next farthest is tried. The distance between two
+camera poses is ``sqrt(|dp|^2 + (d0 * angle)^2)``: ``dp`` the move of the
+optical centre (metres, world frame), ``angle`` the rotation between the two
+optical frames (radians), and ``d0`` the default view's distance from the
+optical centre to the target's centre, so that a turn weighs like the sweep it
+gives the line of sight at the target. :func:`unseen_pose_set` starts the same
+selection from the capture poses (not returned, never chosen again), so the
+unseen poses are those farthest from every pose the fit saw, and from each
+other.
+
+Determinism
+-----------
+No randomness: the grid, the checks and the selection (ties go to the first
+candidate in grid order) give the same poses, bit for bit, for the same call.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+from calib import apply_transform, invert_transform
+
+from ..cell.scene import Scene
+from ..sensors.camera import CameraProfile, get_profile
+from .views import IMAGE_MARGIN_FRACTION, RANGE_MARGIN_M, capture_problems, target_visibility
+
+__all__ = ["capture_pose_set", "unseen_pose_set", "DEFAULT_MAX_OFFSET_DEG", "GRID_STEP_DEG"]
+
+#: Half-width of the box of offsets on each camera joint about the default capture pose (degrees).
+DEFAULT_MAX_OFFSET_DEG = 15.0
+#: Spacing of the candidates' grid of offsets (degrees).
+GRID_STEP_DEG = 2.5
+#: The image and range prefilter is this much more lenient than target_visibility (pixels, metres).
+PREFILTER_SLACK_PX = 0.5
+PREFILTER_SLACK_M = 1e-4
+#: Two poses whose joint angles all agree within this are the same pose (radians).
+SAME_POSE_ATOL_RAD = 1e-9
+#: Refuse a grid larger than this (more camera joints or a finer grid).
+MAX_CANDIDATES = 100_000
+
+
+def _camera_name(camera: str | CameraProfile) -> str:
+    if isinstance(camera, CameraProfile):
+        return camera.name
+    return get_profile(camera).name  # raises for an unknown camera
+
+
+def _check_q(q_rad, name: str) -> np.ndarray:
+    q = np.array(q_rad, dtype=float)
+    if q.shape != (6,) or not np.all(np.isfinite(q)):
+        raise ValueError(f"{name} must be 6 finite URDF joint angles in radians; got shape {q.shape}")
+    return q
+
+
+def _check_rows(rows_rad, name: str) -> np.ndarray:
+    if rows_rad is None:
+        return np.zeros((0, 6))
+    rows = np.array(rows_rad, dtype=float)
+    if rows.ndim == 1 and rows.size == 6:
+        rows = rows[None]
+    if rows.ndim != 2 or rows.shape[1] != 6 or not np.all(np.isfinite(rows)):
+        raise ValueError(f"{name} must be an (N, 6) array of finite URDF joint angles in radians; got shape {rows.shape}")
+    return rows
+
+
+def _check_count(count) -> int:
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+        raise ValueError(f"count must be a positive whole number of poses; got {count!r}")
+    return int(count)
+
+
+def _check_offset(max_offset_deg) -> float:
+    try:
+        value = float(max_offset_deg)
+    except (TypeError, ValueError):
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"max_offset_deg must be a positive number of degrees; got {max_offset_deg!r}")
+    return value
+
+
+def _grid_offsets_rad(n_joints: int, max_offset_deg: float) -> np.ndarray:
+    """(N, n_joints) offsets, radians: the multiples of GRID_STEP_DEG within +-max_offset_deg, in lexicographic order."""
+    k = int(math.floor(max_offset_deg / GRID_STEP_DEG + 1e-9))
+    steps = np.arange(-k, k + 1) * GRID_STEP_DEG
+    if len(steps) ** n_joints > MAX_CANDIDATES:
+        raise ValueError(f"a grid of {len(steps)} offsets on each of {n_joints} camera joints is {len(steps) ** n_joints} candidates, "
+                         f"more than {MAX_CANDIDATES}; ask for a smaller max_offset_deg")
+    return np.radians(np.array(list(itertools.product(steps, repeat=n_joints)), float).reshape(-1, n_joints))
+
+
+class _Selector:
+    """The candidates of one call, their camera poses and their cached checks."""
+
+    def __init__(self, scene: Scene, q_default: np.ndarray, camera: str, max_offset_deg: float):
+        robot = scene.robot
+        self.scene, self.camera, self.robot = scene, camera, robot
+        moving = robot.joints_moving("camera_optical")
+        if not moving:
+            raise ValueError(f"robot {robot.name!r}: camera_optical does not move with any joint, so there is only one view")
+        self.moving = moving
+        offsets = _grid_offsets_rad(len(moving), max_offset_deg)
+        q = np.repeat(q_default[None], len(offsets), axis=0)
+        q[:, list(moving)] += offsets
+        # 1. joint limits
+        lower, upper = np.asarray(robot.lower_rad), np.asarray(robot.upper_rad)
+        q = q[np.all((q >= lower) & (q <= upper), axis=1)]
+        self.q = q
+        self.world_from_camera = np.array([self._fk(row) for row in q]).reshape(-1, 4, 4)
+        # 2. image and range, all candidates at once
+        self.prefilter = self._in_image_and_range(self.world_from_camera)
+        self._checked: dict[int, bool] = {}
+        self.checked_count = 0
+        world_from_default = self._fk(q_default)
+        lo, hi = scene.target.bounds_m()
+        centre = apply_transform(scene.world_from_target, ((lo + hi) / 2)[None])[0]
+        #: metres per radian of turn in the pose distance (module docstring)
+        self.rotation_weight_m = float(np.linalg.norm(world_from_default[:3, 3] - centre))
+
+    def _fk(self, q_rad: np.ndarray) -> np.ndarray:
+        return self.robot.fk(q_rad, "camera_optical", reference=self.robot.root_frame)
+
+    def _in_image_and_range(self, world_from_camera: np.ndarray) -> np.ndarray:
+        profile = get_profile(self.camera)
+        intr = profile.intrinsics
+        if len(world_from_camera) == 0:
+            return np.zeros(0, bool)
+        camera_from_world = np.array([invert_transform(m) for m in world_from_camera])
+        camera_from_target = camera_from_world @ self.scene.world_from_target
+        corners = np.einsum("nij,mj->nmi", camera_from_target[:, :3, :3], self.scene.mesh_vertices) + camera_from_target[:, None, :3, 3]
+        z = corners[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = intr.fx_px * corners[..., 0] / z + intr.cx_px
+            v = intr.fy_px * corners[..., 1] / z + intr.cy_px
+        mu = IMAGE_MARGIN_FRACTION * intr.width_px - PREFILTER_SLACK_PX
+        mv = IMAGE_MARGIN_FRACTION * intr.height_px - PREFILTER_SLACK_PX
+        in_image = np.all((z > 0) & (u >= mu) & (u <= intr.width_px - 1 - mu) & (v >= mv) & (v <= intr.height_px - 1 - mv), axis=1)
+        in_range = ((z.min(axis=1) >= profile.min_range_m + RANGE_MARGIN_M - PREFILTER_SLACK_M)
+                    & (z.max(axis=1) <= profile.max_range_m - RANGE_MARGIN_M + PREFILTER_SLACK_M))
+        return in_image & in_range
+
+    def valid(self, i: int) -> bool:
+        """Checks 3 and 4 of candidate i (module docstring), cached."""
+        if i not in self._checked:
+            self.checked_count += 1
+            q = self.q[i]
+            self._checked[i] = not capture_problems(self.scene, q) and bool(target_visibility(self.scene, q, camera=self.camera)["visible"])
+        return self._checked[i]
+
+    def distances_m(self, world_from_camera: np.ndarray) -> np.ndarray:
+        """(N,) pose distance of every candidate's camera from one camera pose (module docstring), metres."""
+        dp = np.linalg.norm(self.world_from_camera[:, :3, 3] - world_from_camera[:3, 3], axis=1)
+        # |Ra - Rb|_F = 2 sqrt(2) sin(angle / 2): exact for small angles, unlike the trace formula.
+        frobenius = np.linalg.norm(self.world_from_camera[:, :3, :3] - world_from_camera[:3, :3], axis=(1, 2))
+        angle = 2.0 * np.arcsin(np.clip(frobenius / (2.0 * math.sqrt(2.0)), 0.0, 1.0))
+        return np.hypot(dp, self.rotation_weight_m * angle)
+
+    def same_as(self, rows_rad: np.ndarray) -> np.ndarray:
+        """(N,) bool: the candidate equals one of the rows."""
+        if len(rows_rad) == 0 or len(self.q) == 0:
+            return np.zeros(len(self.q), bool)
+        return np.any(np.all(np.abs(self.q[:, None, :] - rows_rad[None]) <= SAME_POSE_ATOL_RAD, axis=2), axis=1)
+
+    def select(self, count: int, *, start_rad: np.ndarray, exclude_rad: np.ndarray) -> tuple[np.ndarray, int, bool]:
+        """Up to ``count`` candidates by farthest-point selection from the poses ``start_rad``.
+
+        Returns the chosen joints, how many valid candidates were found, and whether that count is exact (False:
+        fewer candidates passed the prefilter than ``count``, so none was checked further and the count is a bound).
+        """
+        nearest = np.full(len(self.q), np.inf)
+        for row in start_rad:
+            nearest = np.minimum(nearest, self.distances_m(self._fk(row)))
+        open_ = self.prefilter & ~self.same_as(np.concatenate([start_rad, exclude_rad]))
+        if open_.sum() < count:
+            return self.q[:0], int(open_.sum()), False
+        chosen: list[int] = []
+        while len(chosen) < count and open_.any():
+            i = int(np.argmax(np.where(open_, nearest, -np.inf)))
+            open_[i] = False
+            if self.valid(i):
+                chosen.append(i)
+                nearest = np.minimum(nearest, self.distances_m(self.world_from_camera[i]))
+        return self.q[chosen], len(chosen), True
+
+
+def _refuse(scene: Scene, camera: str, what: str, needed: int, found: int, exact: bool, selector: _Selector, max_offset_deg: float,
+            hint: str) -> ValueError:
+    prefiltered = int(selector.prefilter.sum())
+    how = f"found {found}" if exact else f"at most {found} exist"
+    small = (f"; a box narrower than the grid's step, {GRID_STEP_DEG:g} deg, holds no pose but the default"
+             if max_offset_deg < GRID_STEP_DEG else "")
+    return ValueError(
+        f"robot {scene.robot.name!r} with camera {camera!r}: {what} needs {needed} poses and {how}: of {len(selector.q)} "
+        f"candidates within the joint limits in the +-{max_offset_deg:g} deg box on the camera joints, {prefiltered} see the "
+        f"target in the image and in range, {selector.checked_count} were checked for the robot blocking the view and for "
+        f"collisions{small}; {hint}")
+
+
+def _default_problem(scene: Scene, q_default: np.ndarray, camera: str) -> str | None:
+    robot = scene.robot
+    if np.any(q_default < robot.lower_rad) or np.any(q_default > robot.upper_rad):
+        return "is outside the joint limits"
+    seen = target_visibility(scene, q_default, camera=camera)
+    if not seen["visible"]:
+        return (f"does not show the whole target (in image {seen['in_image']}, in range {seen['in_range']} at "
+                f"{seen['depth_min_m']:.3f}-{seen['depth_max_m']:.3f} m, {seen['blocked_by_robot']} of {seen['rays']} rays blocked by the robot)")
+    problems = capture_problems(scene, q_default)
+    if problems:
+        return f"collides: {'; '.join(problems)}"
+    return None
+
+
+def capture_pose_set(scene: Scene, q_default_rad, count: int, *, camera: str | CameraProfile,
+                     max_offset_deg: float = DEFAULT_MAX_OFFSET_DEG, exclude_rad=None) -> np.ndarray:
+    """``count`` capture poses, spread, from which ``camera`` sees the whole target, collision-free (module docstring).
+
+    Parameters
+    ----------
+    scene : Scene
+        The cell: its robot, target and placement, and the world to check rays and collisions against. Its joints
+        are restored when the call returns.
+    q_default_rad : (6,) float array, radians, URDF joint angles
+        The default capture pose: the first row; the wrist's angles of every row.
+    count : int
+        How many poses (at least 1).
+    camera : str or CameraProfile
+        The camera profile (``"zivid-one-plus-m"``, ``"kinect360"``) whose image and working range must hold the target.
+    max_offset_deg : float, degrees
+        Half-width of the box of offsets on each camera joint (J1-J3) about the default.
+    exclude_rad : (N, 6) float array, radians, URDF joint angles, optional
+        Poses that must not be chosen (equal within ``SAME_POSE_ATOL_RAD``).
+
+    Returns
+    -------
+    (count, 6) float array, radians, URDF joint angles
+        Row 0 is ``q_default_rad``; the others differ from it on the camera joints only, by multiples of
+        ``GRID_STEP_DEG`` within +-``max_offset_deg``, in the order they were chosen. All within the joint limits,
+        the target visible (``target_visibility(...)["visible"]``) and no capture problem (``capture_problems``).
+
+    Raises
+    ------
+    ValueError
+        Bad arguments; a default pose that is excluded, outside the limits, does not show the target or collides;
+        or fewer than ``count`` valid poses in the box (the message says how many were found, for which robot
+        and camera, and what to change).
+    """
+    q_default = _check_q(q_default_rad, "q_default_rad")
+    count = _check_count(count)
+    max_offset_deg = _check_offset(max_offset_deg)
+    exclude = _check_rows(exclude_rad, "exclude_rad")
+    name = _camera_name(camera)
+    if len(exclude) and np.any(np.all(np.abs(exclude - q_default) <= SAME_POSE_ATOL_RAD, axis=1)):
+        raise ValueError("the default capture pose q_default_rad is in exclude_rad, but it is the first capture pose; "
+                         "exclude only other poses")
+    q_before = scene.joints()
+    try:
+        problem = _default_problem(scene, q_default, name)
+        if problem:
+            raise ValueError(f"robot {scene.robot.name!r} with camera {name!r}: the default capture pose "
+                             f"{np.degrees(q_default).round(3).tolist()} deg {problem}; start from a pose that shows the target")
+        if count == 1:
+            return q_default[None].copy()
+        selector = _Selector(scene, q_default, name, max_offset_deg)
+        chosen, found, exact = selector.select(count - 1, start_rad=q_default[None], exclude_rad=exclude)
+        if found < count - 1:
+            raise _refuse(scene, name, "a capture set", count, found + 1, exact, selector, max_offset_deg,
+                          "ask for fewer poses, a larger max_offset_deg, or a camera with a wider view or range")
+        return np.vstack([q_default[None], chosen])
+    finally:
+        scene.set_joints(q_before)
+
+
+def unseen_pose_set(scene: Scene, q_default_rad, count: int, *, camera: str | CameraProfile, capture_poses_rad,
+                    max_offset_deg: float = DEFAULT_MAX_OFFSET_DEG) -> np.ndarray:
+    """``count`` verification poses that no capture pose equals, the farthest from the capture poses (module docstring).
+
+    Parameters
+    ----------
+    scene : Scene
+        As for :func:`capture_pose_set`; its joints are restored when the call returns.
+    q_default_rad : (6,) float array, radians, URDF joint angles
+        The default capture pose: the centre of the box and the wrist's angles of every row.
+    count : int
+        How many poses (at least 1).
+    camera : str or CameraProfile
+        The camera profile whose image and working range must hold the target.
+    capture_poses_rad : (K, 6) float array, radians, URDF joint angles
+        The poses the fit saw (:func:`capture_pose_set`): none is chosen again, and the selection starts from them.
+    max_offset_deg : float, degrees
+        Half-width of the box of offsets on each camera joint about the default.
+
+    Returns
+    -------
+    (count, 6) float array, radians, URDF joint angles
+        Valid by the same checks as :func:`capture_pose_set`, none within ``SAME_POSE_ATOL_RAD`` of a capture pose,
+        in the order they were chosen (the farthest from the capture poses first).
+
+    Raises
+    ------
+    ValueError
+        Bad arguments, no capture poses, or fewer than ``count`` valid poses besides the capture poses (the message
+        says how many were found, for which robot and camera, and what to change).
+    """
+    q_default = _check_q(q_default_rad, "q_default_rad")
+    count = _check_count(count)
+    max_offset_deg = _check_offset(max_offset_deg)
+    captures = _check_rows(capture_poses_rad, "capture_poses_rad")
+    if len(captures) == 0:
+        raise ValueError("capture_poses_rad is empty; give the poses the fit saw (capture_pose_set)")
+    name = _camera_name(camera)
+    q_before = scene.joints()
+    try:
+        selector = _Selector(scene, q_default, name, max_offset_deg)
+        chosen, found, exact = selector.select(count, start_rad=captures, exclude_rad=np.zeros((0, 6)))
+        if found < count:
+            raise _refuse(scene, name, f"an unseen set beside {len(captures)} capture poses", count, found, exact, selector, max_offset_deg,
+                          "ask for fewer unseen or capture poses, or a larger max_offset_deg")
+        return chosen
+    finally:
+        scene.set_joints(q_before)
