@@ -80,7 +80,7 @@ _CAPTURE_POSE_LINES = (
     "stands at the joint angles of the capture. Do not publish it as a static transform while",
     "the arm moves. For the transform that holds at every pose (mount_from_camera, parented to",
     "the mount link), run: cubecal calibrate --robot NAME --joints J1,...,J6",
-    "(NAME the robot, J1..J6 the joint angles of the capture pose).",
+    "(NAME the robot or its URDF, J1..J6 the capture pose's joint angles in degrees as the controller shows them).",
 )
 _CAPTURE_POSE_WARNING = " ".join(_CAPTURE_POSE_LINES)
 _CAPTURE_POSE_URDF = (

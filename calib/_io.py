@@ -432,17 +432,23 @@ def write_points(path: str | Path, points_m: np.ndarray, *, frame: str = "base",
     write_text(path, head + body)
 
 
-def write_matrix(path: str | Path, base_from_camera: np.ndarray, *, comment: str = "") -> None:
-    """Write ``base_from_camera`` (4x4, metres) with its translation in mm, loadable by numpy.loadtxt.
+def write_matrix(path: str | Path, base_from_camera: np.ndarray, *, comment: str = "", name: str = "base_from_camera",
+                 maps: str = "camera optical-frame coordinates (x right, y down, z forward) to robot base coordinates") -> None:
+    """Write a 4x4 transform (metres) with its translation in mm, loadable by numpy.loadtxt.
 
     Parameters
     ----------
     path : str or Path
         The file to write, atomically; its folder must exist.
     base_from_camera : (4, 4) float array, translation in metres
-        Maps camera optical-frame coordinates (x right, y down, z forward) to robot ``base`` coordinates.
+        The transform; by default ``base_from_camera``, which maps camera optical-frame coordinates (x right,
+        y down, z forward) to robot ``base`` coordinates.
     comment : str
         More header lines, each written after ``# ``.
+    name : str
+        The transform's name in the header (``mount_from_camera`` for a forearm calibration).
+    maps : str
+        What it maps, for the header.
 
     Raises
     ------
@@ -452,7 +458,7 @@ def write_matrix(path: str | Path, base_from_camera: np.ndarray, *, comment: str
     m = np.array(base_from_camera, float)
     m[:3, 3] *= 1e3
     head = (
-        "# base_from_camera: maps camera optical-frame coordinates (x right, y down, z forward) to robot base coordinates\n"
+        f"# {name}: maps {maps}\n"
         "# 4x4 homogeneous matrix, rotation unitless, translation in mm\n"
     )
     if comment:

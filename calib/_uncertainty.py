@@ -204,8 +204,8 @@ class Uncertainty:
         }
 
 
-def estimate_uncertainty(base_from_camera: np.ndarray, vertices_camera: np.ndarray, residuals_m: np.ndarray, *, working_distance_m: float | None = None,
-                         prior: CapturePrior = CapturePrior()) -> Uncertainty:
+def estimate_uncertainty(base_from_camera: np.ndarray, vertices_camera: np.ndarray, residuals_m: np.ndarray | None, *, working_distance_m: float | None = None,
+                         prior: CapturePrior = CapturePrior(), sigma_m: float | None = None, dof: int | None = None) -> Uncertainty:
     """Covariance of the calibration from its residuals (see the module docstring).
 
     Parameters
@@ -216,6 +216,8 @@ def estimate_uncertainty(base_from_camera: np.ndarray, vertices_camera: np.ndarr
     working_distance_m : where on the camera's optical axis to predict the error; default the vertices' mean depth
     prior : the camera's per-capture errors the residuals cannot show; its covariance is added at the camera
         origin and the working point (the rotation covariance stays the residuals' own)
+    sigma_m, dof : per-axis sigma (metres) of one correspondence and its degrees of freedom, when estimated elsewhere
+        (several captures' stacked residuals); ``residuals_m`` is then not used and may be None
 
     Returns
     -------
@@ -226,8 +228,12 @@ def estimate_uncertainty(base_from_camera: np.ndarray, vertices_camera: np.ndarr
     """
     x = vertices_camera @ base_from_camera[:3, :3].T + base_from_camera[:3, 3]
     n = len(x)
-    dof = 3 * n - 6
-    sigma2 = float(np.sum(residuals_m**2) / dof) if dof > 0 else float("nan")
+    if sigma_m is None:
+        dof = 3 * n - 6
+        sigma2 = float(np.sum(residuals_m**2) / dof) if dof > 0 else float("nan")
+    else:
+        sigma2 = float(sigma_m) ** 2
+        dof = 3 * n - 6 if dof is None else int(dof)
     c = x.mean(axis=0)
     a = x - c
     normal = np.sum(np.einsum("ij,ij->i", a, a)) * np.eye(3) - a.T @ a

@@ -158,14 +158,55 @@ def _print_calibration(report: dict, cloud_info: dict) -> None:
                   f"scale {prior['scale_sigma_ppm']:.4g} ppm; residuals alone: {u['predicted_error_from_residuals_alone_mm']:.4f} mm)")
 
 
+def _print_mounted(report: dict) -> None:
+    """The several-captures part of a forearm calibration's printout."""
+    print(f"verdict: {report['verdict']}" + (f" ({'; '.join(report['verdict_reasons'])})" if report["verdict_reasons"] else ""))
+    print(f"captures: {report['captures_used']} of {report['captures_given']} used" +
+          (f", bad-capture limit {report['capture_threshold_mm']:.3f} mm" if report.get("capture_threshold_mm") is not None else ""))
+    print(f"{'capture':>7} {'used':>4} {'vertices':>8} {'residual_mm':>11} {'loco_mm':>8} {'own_dev_mm':>10} {'own_dev_deg':>11}  cloud")
+    for c in report["captures"]:
+        def f(v, spec):
+            return "-" if v is None else format(v, spec)
+        print(f"{c['capture']:>7} {'yes' if c['used'] else 'no':>4} {c['vertices']:>8} {f(c['residual_rms_mm'], '.4f'):>11} {f(c['loco_rms_mm'], '.4f'):>8} "
+              f"{f(c['own_deviation_working_point_mm'], '.4f'):>10} {f(c['own_deviation_rotation_deg'], '.4f'):>11}  {c['name']}" + (f"  ({c['reason']})" if c["reason"] else ""))
+    s = report["spread"]
+    if s["working_point_sd_mm"] is not None:
+        print(f"spread of the captures' own estimates at {report['working_distance_mm']:.0f} mm along the optical axis: sd {s['working_point_sd_mm']:.4f} mm, "
+              f"standard error of their mean {s['working_point_se_mm']:.4f} mm; rotation RMS {s['rotation_rms_deg']:.4f} deg")
+    for e in report["excluded"]:
+        print(f"excluded: vertex {e['vertex']} (row {e['row']}): {e['reason']}")
+    print(f"touches used: {len(report['touches'])}, stacked residual RMS {report['vertex_rms_mm']:.4f} mm, max {report['vertex_max_mm']:.4f} mm")
+    u = report["uncertainty"]
+    print(f"uncertainty at capture 1's pose (sigma {u['sigma_per_axis_mm']:.4f} mm per axis): rotation {u['rotation_sigma_deg']:.4f} deg, "
+          f"camera origin {u['translation_sigma_mm']:.4f} mm; a point {u['working_distance_mm']:.0f} mm along the optical axis: "
+          f"{u['predicted_error_at_working_distance_mm']:.4f} mm RMS, 95 % within {u['predicted_error_bound95_at_working_distance_mm']:.4f} mm")
+
+
 def _run_calibrate(args: argparse.Namespace) -> int:
+    from ._captures import calibrate_mounted_files
+    from ._cli_arm import arm_from_args, joints_from_args
+    from ._mounted import write_mount_matrix
     from ._formats import write_easy_handeye_yaml, write_transform_json, write_urdf_snippet
 
+    forearm = bool(args.joints or args.captures)
+    if args.cloud and args.captures:
+        raise InputError("give --cloud (one capture) or --captures (a file of several), not both")
+    if not args.cloud and not args.captures:
+        raise InputError("missing the capture: give --cloud FILE, or --captures CSV with --robot")
+    if forearm and not args.robot:
+        raise InputError(f"{'--joints' if args.joints else '--captures'} needs --robot (a robot name or its URDF), to map the joints to the camera's mount")
+    if args.robot and not forearm:
+        raise InputError("--robot needs --joints (the capture pose's joint angles) or --captures")
+    if args.joints and args.captures:
+        raise InputError("--joints is for one --cloud; a --captures file carries each capture's joints")
+    if args.mount_out and not forearm:
+        raise InputError("--mount-out needs the capture joints: give --robot and --joints (or --captures)")
     out = Path(args.out)
     check_output(out, args.force, "matrix file")
     formats = _parse_formats(args.format)
     format_paths = _format_paths(out, formats)
     outputs = [(Path(args.report), "report file")] if args.report else []
+    outputs += [(Path(args.mount_out), "mount matrix file")] if args.mount_out else []
     outputs += [(p, f"{f} file") for f, p in format_paths.items()]
     for p, what in outputs:
         check_output(p, args.force, what)
@@ -173,33 +214,92 @@ def _run_calibrate(args: argparse.Namespace) -> int:
             raise InputError(f"{what} {p}: the same file as another output")
     thresholds = _thresholds(args)
     target = load_target(args.target)
-    # The touches are read and checked before the cloud, so that a bad points file fails before the long read.
-    result = calibrate_files(args.points, args.cloud, target=target, seed=args.seed, cloud_units=args.cloud_units, intrinsics=args.intrinsics,
-                             roi_m=_parse_roi(args.roi), vertex_ids=parse_vertex_ids(args.vertex_ids, target) if args.vertex_ids else None,
-                             options=_solve_options(args, None), detection=PlaneDetectionOptions(ransac=args.ransac), thresholds=thresholds)
-    cal, report, cloud_info = result.calibration, result.report, result.cloud.info()
-    _print_calibration(report, cloud_info)
-    for e in cal.excluded:
-        _warn("calibrate", f"touch of vertex {e.vertex} (row {e.row} of {args.points}) excluded: {e.reason}")
-    if cal.assignment is not None and cal.assignment.relabelled:
+    vertex_ids = parse_vertex_ids(args.vertex_ids, target) if args.vertex_ids else None
+    detection = PlaneDetectionOptions(ransac=args.ransac)
+    mount = None
+    if forearm:
+        arm = arm_from_args(args)
+        mount_link = args.mount_link or arm.default_mount_link(args.camera_link)
+        if args.joints:
+            given, _, convention, unit = joints_from_args(args, arm, args.joints)
+            captures = [(args.cloud, given)]
+        else:
+            captures, convention, unit = args.captures, args.joint_convention, args.joint_units
+        if args.roi:
+            raise InputError("--roi is for a cloud without joints; crop each capture's cloud before listing it")
+        mounted = calibrate_mounted_files(args.points, captures, arm=arm, mount_link=mount_link, camera_link=args.camera_link, convention=convention, unit=unit,
+                                          target=target, seed=args.seed, cloud_units=args.cloud_units, intrinsics=args.intrinsics, vertex_ids=vertex_ids,
+                                          options=_solve_options(args, None), detection=detection, thresholds=thresholds)
+        report, base_from_camera, mount = mounted.report, mounted.base_from_camera, mounted.mount_from_camera
+        if mounted.single is not None:
+            cal = mounted.single.calibration
+            _print_calibration(report, mounted.single.cloud.info())
+            excluded = [(e.vertex, e.row, e.reason) for e in cal.excluded]
+            lost = list(cal.lost)
+            relabelled = cal.assignment is not None and cal.assignment.relabelled
+        else:
+            _print_mounted(report)
+            excluded = [(e["vertex"], e["row"], e["reason"]) for e in report["excluded"]]
+            lost = []
+            relabelled = bool(mounted.mounted.assignment.relabelled)
+            for c in report["captures"]:
+                if not c["used"]:
+                    _warn("calibrate", f"capture {c['capture']} ({c['name']}) excluded: {c['reason']}")
+        q = report["capture_joints"]
+        print(f"capture joints ({q['convention']}, {q['unit']}): " + "; ".join(", ".join(f"{v:g}" for v in row) for row in q["as_given"]))
+    else:
+        # The touches are read and checked before the cloud, so that a bad points file fails before the long read.
+        result = calibrate_files(args.points, args.cloud, target=target, seed=args.seed, cloud_units=args.cloud_units, intrinsics=args.intrinsics,
+                                 roi_m=_parse_roi(args.roi), vertex_ids=vertex_ids, options=_solve_options(args, None), detection=detection, thresholds=thresholds)
+        cal, report, base_from_camera = result.calibration, result.report, result.calibration.base_from_camera
+        _print_calibration(report, result.cloud.info())
+        excluded = [(e.vertex, e.row, e.reason) for e in cal.excluded]
+        lost = list(cal.lost)
+        relabelled = cal.assignment is not None and cal.assignment.relabelled
+    for vertex, row, reason in excluded:
+        _warn("calibrate", f"touch of vertex {vertex} (row {row} of {args.points}) excluded: {reason}")
+    if relabelled:
         _warn("calibrate", f"points file {args.points} is not in the declared order; the correspondence was recovered from geometry (see 'touch order')")
-    for v, why in cal.lost:
+    for v, why in lost:
         _warn("calibrate", f"vertex {v} left out: {why}")
     if report["verdict"] == "fail":
         raise VerdictFailed(f"verdict fail ({'; '.join(report['verdict_reasons'])}); nothing written")
+    if not forearm:
+        print("note: the camera rides on the forearm, so this base_from_camera holds at the capture pose only; "
+              "give --robot and --joints (the capture pose) for mount_from_camera, which holds at every pose")
     # Write the report and the extra formats first, the matrix last: a matrix file exists only if everything was written.
     if args.report:
         write_json(args.report, report)
-    frames = {"parent_frame": args.parent_frame, "child_frame": args.child_frame}
-    writers = {"json": write_transform_json, "yaml": write_easy_handeye_yaml, "urdf": write_urdf_snippet}
-    for f, p in format_paths.items():
-        writers[f](p, cal.base_from_camera, **frames)
-    write_matrix(out, cal.base_from_camera, comment=f"from {args.points} and {args.cloud}, seed {args.seed}, verdict {report['verdict']}")
-    print(f"base_from_camera written to {out} (translation in mm)" + "".join(f", {p}" for p in format_paths.values()))
+    if forearm:
+        _write_mount_formats(format_paths, mount, arm=arm, mount_link=mount_link, camera_link=args.camera_link)
+        if args.mount_out:
+            write_mount_matrix(args.mount_out, mount, mount_link=mount_link, camera_link=args.camera_link, robot=f"{arm.name} ({arm.source})",
+                               comment=f"from {args.points} and {args.cloud or args.captures}, seed {args.seed}, verdict {report['verdict']}")
+    else:
+        frames = {"parent_frame": args.parent_frame, "child_frame": args.child_frame}
+        writers = {"json": write_transform_json, "yaml": write_easy_handeye_yaml, "urdf": write_urdf_snippet}
+        for f, p in format_paths.items():
+            writers[f](p, base_from_camera, **frames, capture_pose_only=True)
+    source = f"{args.points} and {args.cloud or args.captures}"
+    write_matrix(out, base_from_camera, comment=f"from {source}, seed {args.seed}, verdict {report['verdict']}" + (
+        f"\nat the capture joints {report['capture_joints']['as_given'][0]} ({report['capture_joints']['convention']}, {report['capture_joints']['unit']}) only" if forearm else
+        "\nat the capture pose only (the camera rides the forearm)"))
+    print(f"base_from_camera written to {out} (translation in mm)" + (f", mount_from_camera ({mount_link} -> {args.camera_link}) to {args.mount_out}" if args.mount_out else "")
+          + "".join(f", {p}" for p in format_paths.values()))
     if report["verdict"] == "poor":
         _warn("calibrate", f"verdict poor ({'; '.join(report['verdict_reasons'])}); the matrix was written, check the setup before relying on it")
         return EXIT_POOR
     return EXIT_OK
+
+
+def _write_mount_formats(format_paths: dict, mount_from_camera, *, arm, mount_link: str, camera_link: str) -> None:
+    """The --format files of a forearm calibration: mount_from_camera with the mount link as parent."""
+    from ._formats import write_mount_easy_handeye_yaml, write_mount_transform_json, write_mount_urdf_snippet
+
+    writers = {"json": write_mount_transform_json, "yaml": write_mount_easy_handeye_yaml, "urdf": write_mount_urdf_snippet}
+    replaces, _ = arm.parent_joint(camera_link)
+    for f, p in format_paths.items():
+        writers[f](p, mount_from_camera, mount_link=mount_link, child_frame=camera_link, replaces_joint=replaces)
 
 
 # ----------------------------------------------------------------- verify
@@ -211,7 +311,16 @@ def _run_verify(args: argparse.Namespace) -> int:
     if args.report:
         check_output(Path(args.report), args.force, "report file")
     thresholds = _thresholds(args)
-    base_from_camera = read_matrix(args.matrix)
+    if bool(args.matrix) == bool(args.mount):
+        raise InputError("give --matrix (base_from_camera at this capture's pose) or --mount with --robot and --joints (a forearm calibration), one of them")
+    if args.matrix:
+        if args.robot or args.joints:
+            raise InputError("--robot and --joints go with --mount; a --matrix holds at its own capture pose only")
+        base_from_camera, pose_info = read_matrix(args.matrix), {"matrix_file": str(args.matrix)}
+    else:
+        from ._cli_arm import base_from_camera_at
+
+        base_from_camera, pose_info = base_from_camera_at(args)
     target, _, _, touched, declared, cloud = _read_inputs(args)
     cloud_info = cloud.info()
     located = _locate_in_cloud(cloud, target=target, seed=args.seed, detection=PlaneDetectionOptions(ransac=args.ransac), intrinsics=args.intrinsics)
@@ -233,10 +342,11 @@ def _run_verify(args: argparse.Namespace) -> int:
         raise CalibrationError(f"only {len(measured)} touched vertices could be compared with cloud {args.cloud}; a verification needs at least 3")
     rms, mx = float(np.sqrt(np.mean(measured**2))), float(measured.max())
     verdict, reasons = verdict_of(rms, mx, thresholds)
-    report = {"verdict": verdict, "verdict_reasons": reasons, "matrix_file": str(args.matrix), "points_file": str(args.points), "cloud_file": str(args.cloud),
+    report = {"verdict": verdict, "verdict_reasons": reasons, **pose_info, "points_file": str(args.points), "cloud_file": str(args.cloud),
               "distance_rms_mm": rms * 1e3, "distance_max_mm": mx * 1e3, "points": rows, "units": {"distances": "mm"}, **cloud_info,
               "thresholds_mm": {k[:-2]: v * 1e3 for k, v in vars(thresholds).items()}}
-    print(f"verify {args.matrix}: verdict {verdict}" + (f" ({'; '.join(reasons)})" if reasons else ""))
+    what = args.matrix or f"{args.mount} at joints {args.joints}"
+    print(f"verify {what}: verdict {verdict}" + (f" ({'; '.join(reasons)})" if reasons else ""))
     print(f"cloud: units {cloud_info['cloud_units']} ({cloud_info['cloud_units_how']})")
     print(f"{len(measured)} touched vertices compared: distance RMS {rms * 1e3:.4f} mm, max {mx * 1e3:.4f} mm")
     print(f"{'vertex':>6} {'row':>4} {'distance_mm':>12}  note")
@@ -245,7 +355,7 @@ def _run_verify(args: argparse.Namespace) -> int:
     if args.report:
         write_json(args.report, report)
     if verdict == "fail":
-        print(f"cubecal verify: error: the touches disagree with {args.matrix} ({'; '.join(reasons)})", file=sys.stderr)
+        print(f"cubecal verify: error: the touches disagree with {what} ({'; '.join(reasons)})", file=sys.stderr)
         return EXIT_FAIL
     if verdict == "poor":
         _warn("verify", f"verdict poor ({'; '.join(reasons)})")
@@ -335,9 +445,9 @@ class _DeprecatedAlias(argparse.Action):
         setattr(namespace, self.dest, values)
 
 
-def _add_common(p: argparse.ArgumentParser, *, uncertainty: bool = True) -> None:
+def _add_common(p: argparse.ArgumentParser, *, uncertainty: bool = True, cloud_required: bool = True) -> None:
     p.add_argument("--points", required=True, help="touched vertices in the robot base frame: 'x y z' or 'id x y z' per line, spaces or commas (mm unless '# units: m')")
-    p.add_argument("--cloud", required=True, help="point cloud in the camera optical frame: PLY, PCD, XYZ/PTS/CSV text, NPY, or a 16-bit depth PNG with --intrinsics")
+    p.add_argument("--cloud", required=cloud_required, help="point cloud in the camera optical frame: PLY, PCD, XYZ/PTS/CSV text, NPY, or a 16-bit depth PNG with --intrinsics")
     p.add_argument("--intrinsics", help="intrinsics JSON of a depth PNG (fx, fy, cx, cy, width, height, depth_scale); default: the PNG's name with .json")
     p.add_argument("--cloud-units", choices=("auto", "m", "mm"), default="auto", help="unit of the cloud's coordinates (default auto: detected from the target's size and the camera's range)")
     p.add_argument("--roi", help="keep only the cloud inside x0,x1,y0,y1,z0,z1 (camera optical frame, metres); optional")
@@ -363,33 +473,54 @@ def _add_common(p: argparse.ArgumentParser, *, uncertainty: bool = True) -> None
     p.add_argument("--force", action="store_true", help="replace existing output files")
 
 
-def add_calibrate_command(sub: "argparse._SubParsersAction") -> None:
+def add_calibrate_command(sub: "argparse._SubParsersAction", *, robot_resolver=None) -> None:
+    from ._cli_arm import add_arm_options
+
     p = sub.add_parser(
         "calibrate",
         help="calibrate camera -> robot base from a points file and a cloud (the real-data path)",
         description="Run the paper's method on files: RANSAC planes in the cloud, labelled faces, vertices by plane intersection, the touch "
         "correspondence from geometry, bad touches by leave-one-out residuals, and the rigid transform by SVD. Writes base_from_camera "
-        "(4x4, translation in mm). Exit 0 ok, 1 poor (written, with a warning), 2 fail or bad input (nothing written).",
+        "(4x4, translation in mm), which holds at the capture pose. With --robot and --joints (or --captures, several captures at their joints) "
+        "also mount_from_camera, the camera on its forearm link, which holds at every pose (--mount-out). "
+        "Exit 0 ok, 1 poor (written, with a warning), 2 fail or bad input (nothing written).",
     )
-    _add_common(p)
-    p.add_argument("--out", required=True, help="matrix file to write (base_from_camera, translation in mm)")
-    p.add_argument("--format", help="also write: comma list of json (ROS tf2 / static_transform_publisher), yaml (easy_handeye), urdf (<origin> snippet), beside --out")
-    p.add_argument("--parent-frame", default="base", help="parent frame name in the json/yaml/urdf files (default base)")
-    p.add_argument("--child-frame", default="camera_optical", help="child frame name in the json/yaml/urdf files (default camera_optical)")
+    _add_common(p, cloud_required=False)
+    p.add_argument("--captures", help="several captures of the unmoved target instead of --cloud: a CSV with a header cloud,j1,...,j6 and one row per capture "
+                                      "(the cloud's path relative to the CSV, then the joints); needs --robot")
+    add_arm_options(p, joints_help="the capture pose's joint angles, J1,...,J6 (or a file of them), in --joint-convention and --joint-units; with --robot, "
+                                   "the calibration also gives mount_from_camera", resolver=robot_resolver)
+    p.add_argument("--out", required=True, help="matrix file to write (base_from_camera at the (first) capture pose, translation in mm)")
+    p.add_argument("--mount-out", help="matrix file to write mount_from_camera to (camera optical frame -> the mount link, translation in mm); needs --joints or --captures")
+    p.add_argument("--format", help="also write: comma list of json (ROS tf2 / static_transform_publisher), yaml (easy_handeye), urdf (<joint> snippet), beside --out; "
+                                    "with joints they hold mount_from_camera with the mount link as parent")
+    p.add_argument("--parent-frame", default="base", help="parent frame name in the json/yaml/urdf files without joints (default base)")
+    p.add_argument("--child-frame", default="camera_optical", help="child frame name in the json/yaml/urdf files without joints (default camera_optical)")
     p.add_argument("--strict-order", action="store_true", help="refuse, rather than reorder, points touched out of the declared order")
     p.add_argument("--max-excluded", type=int, default=2, help="most bad touches excluded before refusing (default 2)")
     p.add_argument("--outlier-mm", type=float, default=0.5, help="a touch is bad when its leave-one-out residual exceeds the larger of this and 5 sigma (default 0.5)")
     p.set_defaults(func=_run_calibrate)
 
 
-def add_calibrator_commands(sub: "argparse._SubParsersAction") -> None:
-    add_calibrate_command(sub)
+def add_calibrator_commands(sub: "argparse._SubParsersAction", *, robot_resolver=None) -> None:
+    """The calibrator's subcommands on ``sub``: calibrate, verify, transform and camera-pose.
+
+    ``robot_resolver``: a callable from a robot name to its URDF path, for ``--robot NAME`` (without it, ``--robot``
+    takes URDF paths only).
+    """
+    from ._cli_arm import add_arm_options, add_camera_pose_command
+
+    add_calibrate_command(sub, robot_resolver=robot_resolver)
     p = sub.add_parser("verify", help="touch test: compare touched vertices with a capture mapped by an existing calibration",
-                       description="Locate the target's vertices in the cloud, map them to the base frame with --matrix, and report the distance to each "
+                       description="Locate the target's vertices in the cloud, map them to the base frame with --matrix (base_from_camera at the capture pose), "
+                       "or with --mount and the capture's --joints (a forearm calibration at a new pose), and report the distance to each "
                        "touched vertex, without recalibrating. Exit 0 ok, 1 poor, 2 fail or bad input.")
-    p.add_argument("--matrix", required=True, help="matrix file base_from_camera (translation in mm)")
+    p.add_argument("--matrix", help="matrix file base_from_camera (translation in mm), valid at this capture's pose")
+    p.add_argument("--mount", help="matrix file mount_from_camera (cubecal calibrate --mount-out), with --robot and --joints of this capture")
     _add_common(p, uncertainty=False)
+    add_arm_options(p, joints_help="this capture's joint angles, J1,...,J6 (or a file of them), with --mount", resolver=robot_resolver)
     p.set_defaults(func=_run_verify)
+    add_camera_pose_command(sub, resolver=robot_resolver)
     t = sub.add_parser("transform", help="apply a calibration to points or a cloud (camera -> base, or --inverse)",
                        description="Map a points file (.txt/.csv, its unit kept) or a cloud (PLY/PCD keep colours and normals; XYZ, NPY, depth PNG) "
                        "from the camera optical frame to the robot base frame with base_from_camera, or back with --inverse.")

@@ -41,20 +41,36 @@ Examples
 True
 """
 
-from robots._errors import IKError
-from robots._ik import IKResult
-from robots._kinematics import fanuc_from_urdf_joints, urdf_from_fanuc_joints
-from robots._robot import Robot, available_robots, load_robot
-from robots._zoo import LRMATE_TORCH, TorchTool
+from robots._descriptions import controller_joint_convention, robot_urdf_path
 
-__all__ = [
-    "IKError",
-    "IKResult",
-    "LRMATE_TORCH",
-    "Robot",
-    "TorchTool",
-    "available_robots",
-    "fanuc_from_urdf_joints",
-    "load_robot",
-    "urdf_from_fanuc_joints",
-]
+# The names below need pinocchio; they are imported on first use, so that ``robots.robot_urdf_path`` and
+# ``robots.controller_joint_convention`` work on a calibrator-only install (no pinocchio).
+_EXPORTS = {
+    "IKError": "robots._errors",
+    "IKResult": "robots._ik",
+    "LRMATE_TORCH": "robots._zoo",
+    "Robot": "robots._robot",
+    "TorchTool": "robots._zoo",
+    "available_robots": "robots._robot",
+    "fanuc_from_urdf_joints": "robots._kinematics",
+    "load_robot": "robots._robot",
+    "urdf_from_fanuc_joints": "robots._kinematics",
+}
+
+__all__ = sorted([*_EXPORTS, "controller_joint_convention", "robot_urdf_path"])
+
+
+def __getattr__(name: str):
+    """The pinocchio-backed names, imported on first use."""
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'robots' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])

@@ -10,6 +10,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from robots._descriptions import PACKAGED_URDFS
 from robots._errors import IKError
 from robots._ik import IKResult, solve_ik
 from robots._kinematics import N_JOINTS
@@ -41,7 +42,7 @@ _ROBOTS: dict[str, _RobotSpec] = {
     # ready: forearm horizontal, wrist bent down (J5 = -90 deg): tool0 z points
     # straight down in front of the robot, away from every singularity.
     "lrmate200id": _RobotSpec(
-        urdf_relative_path="lrmate200id/lrmate200id.urdf",
+        urdf_relative_path=PACKAGED_URDFS["lrmate200id"],
         ready_rad=(0.0, 0.0, 0.0, 0.0, -math.pi / 2, 0.0),
         camera_link="link_3",
         description="FANUC LR Mate 200iD (ROS-Industrial kinematics, hand-written primitive geometry)",

@@ -109,7 +109,7 @@ def rotation_about_z(angle_rad: float) -> np.ndarray:
 def test_public_api_is_exported() -> None:
     assert set(robots.__all__) == {
         "IKError", "IKResult", "Robot", "available_robots", "fanuc_from_urdf_joints",
-        "load_robot", "urdf_from_fanuc_joints", "LRMATE_TORCH", "TorchTool",
+        "load_robot", "urdf_from_fanuc_joints", "LRMATE_TORCH", "TorchTool", "controller_joint_convention", "robot_urdf_path",
     }  # fmt: skip
     docstring = " ".join(robots.__doc__.replace("*", "").split())
     assert "takes and returns URDF joint angles in radians" in docstring

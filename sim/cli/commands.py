@@ -14,7 +14,7 @@ from calib import CalibrationError
 from calib.cli import add_calibrator_commands
 
 #: What the calibrator-only install (``pip install cubecal``) runs; every other command needs ``cubecal[twin]``.
-CALIBRATOR_COMMANDS = ("calibrate", "verify", "transform", "target")
+CALIBRATOR_COMMANDS = ("calibrate", "verify", "transform", "camera-pose", "target")
 #: The twin's dependencies (pyproject.toml, extra ``twin``): distribution -> the module it must make importable
 #: (None: data only; example-robot-data ships URDFs, no module).
 TWIN_REQUIREMENTS = {"pybullet": "pybullet", "pin": "pinocchio", "example-robot-data": None, "rerun-sdk": "rerun", "tqdm": "tqdm",
@@ -41,6 +41,27 @@ def missing_twin_dependencies() -> list[str]:
         return find_spec(module) is not None
 
     return sorted(dist for dist, module in TWIN_REQUIREMENTS.items() if not present(dist, module))
+
+
+def resolve_robot_urdf(name: str) -> Path:
+    """The URDF of a project robot, for the calibrator's ``--robot NAME``: the LR Mate's file without the twin, a zoo arm's with it.
+
+    Raises
+    ------
+    calib.InputError
+        An unknown robot, or a zoo arm without the twin's dependencies (the message says how to install them,
+        or to pass the URDF's path).
+    """
+    from calib import InputError
+    from robots import robot_urdf_path
+
+    try:
+        return robot_urdf_path(name)
+    except ImportError:  # a zoo arm's URDF needs pinocchio and example-robot-data
+        raise InputError(f"--robot {name!r}: not a URDF file; without the twin's dependencies ({', '.join(missing_twin_dependencies())} missing) the only robot "
+                         "name known is lrmate200id (the zoo's ur3, ur5, ur10 need pip install 'cubecal[twin]'); or pass the arm's URDF path") from None
+    except ValueError as exc:  # an unknown name: load_robot lists the known ones
+        raise InputError(f"--robot {name!r}: not a URDF file nor a known robot ({str(exc).split(';', 1)[-1].strip()})") from None
 
 
 def _progress(msg: str) -> None:
@@ -259,7 +280,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the recording")
     demo.add_argument("--force", action="store_true", help="replace files in --out that a demo did not write")
     demo.set_defaults(func=_run_demo)
-    add_calibrator_commands(sub)
+    add_calibrator_commands(sub, robot_resolver=resolve_robot_urdf)
     cap = sub.add_parser("capture", help="one synthetic capture of the target at the capture pose, with its ground truth",
                          description="Render the target with the camera's full sensor model. The Kinect scans and fuses with KinectFusion unless --no-fusion.")
     cap.add_argument("--camera", choices=sorted(PROFILES), required=True, help="camera profile to capture with")

@@ -159,6 +159,7 @@ def capture(
     scan: ScanOptions = ScanOptions(),
     progress=None,
     tracking: str = "icp",
+    world_from_camera_at=None,
 ) -> Capture:
     """Capture the target at the capture pose: a single shot, or (Kinect) a fused scan.
 
@@ -191,6 +192,9 @@ def capture(
         Called per frame with ``stage`` ``"render"`` or ``"fuse"`` (e.g. :class:`ScanProgress`).
     tracking : {"icp", "true", "both"}
         How a scan's frames are posed for fusion.
+    world_from_camera_at : callable((6,) radians) -> (4, 4), optional
+        Where the camera really is at given joints (world frame, metres): a physical arm whose kinematics differ
+        from the nominal model the scene's arm moves with. Default: the scene's ``camera_optical`` link.
 
     Returns
     -------
@@ -210,8 +214,11 @@ def capture(
     model = model or profile.sensor
     use_fusion = profile.fusion if fusion is None else fusion
     draw = draw_capture(model, rng)
+    def camera_at(q: np.ndarray) -> np.ndarray:
+        return scene.world_from_link("camera_optical") if world_from_camera_at is None else np.asarray(world_from_camera_at(q), float)
+
     scene.set_joints(q_capture_rad)
-    world_from_camera = scene.world_from_link("camera_optical")
+    world_from_camera = camera_at(q_capture_rad)
     if not use_fusion:
         frame = sense_frame(raycast_world(scene, invert_transform(world_from_camera)), profile.intrinsics, model, rng=rng, draw=draw)
         cloud, _ = cloud_from_depth(frame.depth_m, profile.intrinsics)
@@ -223,7 +230,7 @@ def capture(
     depths, poses, frames = [], [], []
     for i, q in enumerate(joints):
         scene.set_joints(q)
-        world_from_frame = scene.world_from_link("camera_optical")
+        world_from_frame = camera_at(q)
         fr = sense_frame(raycast_world(scene, invert_transform(world_from_frame)), profile.intrinsics, model, rng=rng, draw=draw)
         depths.append(fr.depth_m)
         frames.append(fr)

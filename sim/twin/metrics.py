@@ -10,7 +10,7 @@ import numpy as np
 
 from calib import apply_transform, invert_transform, rotation_angle_rad
 
-__all__ = ["WORK_VOLUME_HALF_XY_M", "WORK_VOLUME_HEIGHT_M", "work_volume_base", "mapping_errors", "pose_errors", "calibration_errors"]
+__all__ = ["WORK_VOLUME_HALF_XY_M", "WORK_VOLUME_HEIGHT_M", "work_volume_base", "mapping_errors", "pose_errors", "calibration_errors", "unseen_pose_errors"]
 
 #: The work volume over which mapping errors are reported: a box centred on the target in x and y,
 #: from the table up, where the robot would work on what the camera sees (metres).
@@ -82,17 +82,24 @@ def pose_errors(base_from_camera_estimate: np.ndarray, base_from_camera_true: np
     }
 
 
-def calibration_errors(calibration, base_from_camera_true: np.ndarray, vertices_camera_true: np.ndarray, work_base: np.ndarray) -> dict:
+def calibration_errors(calibration, base_from_camera_true: np.ndarray, vertices_camera_true: np.ndarray | None, work_base: np.ndarray, *,
+                       base_from_camera: np.ndarray | None = None, stacked_residuals_m: np.ndarray | None = None) -> dict:
     """A twin run's errors against the ground truth (the ``errors`` of its report).
 
     Parameters
     ----------
     calibration : calib.Calibration
+        The calibration (with several captures: the reference capture's own, for its located vertices).
     base_from_camera_true : (4, 4) float array, metres
-    vertices_camera_true : (15, 3) float array, metres, camera optical frame (x right, y down, z forward)
-        The target's true vertices, in touch order.
+    vertices_camera_true : (15, 3) float array or None, metres, camera optical frame (x right, y down, z forward)
+        The target's true vertices, in touch order, in the calibration's capture (None: the located vertices' error
+        is not reported).
     work_base : (N, 3) float array, metres, ``base`` frame
         The work volume (:func:`work_volume_base`).
+    base_from_camera : (4, 4) float array, optional, metres
+        The estimate whose errors are wanted (default: the calibration's own); a several-capture fit's.
+    stacked_residuals_m : (P, 3) float array, optional, metres
+        Its residuals (default: the calibration's).
 
     Returns
     -------
@@ -103,17 +110,62 @@ def calibration_errors(calibration, base_from_camera_true: np.ndarray, vertices_
         / ``_max_mm``). Millimetres and degrees.
     """
     cal = calibration
-    pose = pose_errors(cal.base_from_camera, base_from_camera_true)
-    vertex_err = np.linalg.norm(cal.vertices_camera - vertices_camera_true[cal.vertex_ids - 1], axis=1)
-    work = mapping_errors(cal.base_from_camera, base_from_camera_true, work_base)
-    return {
+    estimate = cal.base_from_camera if base_from_camera is None else np.asarray(base_from_camera, float)
+    residuals = cal.residuals_m if stacked_residuals_m is None else np.asarray(stacked_residuals_m, float)
+    norms = np.linalg.norm(residuals, axis=1)
+    pose = pose_errors(estimate, base_from_camera_true)
+    work = mapping_errors(estimate, base_from_camera_true, work_base)
+    out = {
         "rotation_error_deg": pose["rotation_deg"],
         "translation_error_mm": pose["translation_mm"],
-        "vertex_rms_mm": cal.rms_m * 1e3,
-        "vertex_max_mm": float(cal.residual_norms_m.max() * 1e3),
-        "vertex_detection_error_rms_mm": float(np.sqrt(np.mean(vertex_err**2)) * 1e3),
-        "vertex_detection_error_max_mm": float(vertex_err.max() * 1e3),
-        "target_mapping_error_max_mm": float(np.max(np.linalg.norm(apply_transform(cal.base_from_camera, vertices_camera_true) - apply_transform(base_from_camera_true, vertices_camera_true), axis=1)) * 1e3),
-        "work_volume_mapping_error_rms_mm": work["rms_mm"],
-        "work_volume_mapping_error_max_mm": work["max_mm"],
+        "vertex_rms_mm": (cal.rms_m if stacked_residuals_m is None else float(np.sqrt(np.mean(np.sum(residuals**2, axis=1))))) * 1e3,
+        "vertex_max_mm": float(norms.max() * 1e3),
     }
+    if vertices_camera_true is not None:
+        vertex_err = np.linalg.norm(cal.vertices_camera - vertices_camera_true[cal.vertex_ids - 1], axis=1)
+        out.update(vertex_detection_error_rms_mm=float(np.sqrt(np.mean(vertex_err**2)) * 1e3), vertex_detection_error_max_mm=float(vertex_err.max() * 1e3))
+        target_true = apply_transform(base_from_camera_true, vertices_camera_true)
+        out["target_mapping_error_max_mm"] = float(np.max(np.linalg.norm(apply_transform(estimate, vertices_camera_true) - target_true, axis=1)) * 1e3)
+    else:
+        out.update(vertex_detection_error_rms_mm=float("nan"), vertex_detection_error_max_mm=float("nan"), target_mapping_error_max_mm=float("nan"))
+    out.update(work_volume_mapping_error_rms_mm=work["rms_mm"], work_volume_mapping_error_max_mm=work["max_mm"])
+    return out
+
+
+def unseen_pose_errors(arm, mount_from_camera_estimate: np.ndarray, mount_link: str, joints_rad: np.ndarray, base_from_camera_true: np.ndarray,
+                       work_base: np.ndarray) -> dict:
+    """The mapping error over the work volume seen from poses the calibration never saw.
+
+    At each pose q the calibrator's answer is ``base_from_mount(q) @ mount_from_camera_estimate`` through the arm's
+    nominal kinematics (:func:`calib.camera_pose`); the truth is the camera's real pose there (the physical arm's,
+    with its absolute-accuracy errors when that source is on).
+
+    Parameters
+    ----------
+    arm : calib.UrdfArm
+        The calibrator's arm (the nominal URDF).
+    mount_from_camera_estimate : (4, 4) float array, metres
+    mount_link : str
+    joints_rad : (M, 6) float array, radians, URDF joint angles
+    base_from_camera_true : (M, 4, 4) float array, metres
+    work_base : (N, 3) float array, metres, ``base`` frame
+
+    Returns
+    -------
+    dict
+        ``rms_mm`` and ``max_mm`` over every pose and work-volume point (NaN when M = 0), and ``poses``: per pose
+        ``joints_deg`` (URDF), ``mapping_error_rms_mm`` and ``mapping_error_max_mm``.
+    """
+    from calib import camera_pose
+
+    q = np.asarray(joints_rad, float)
+    if len(q) == 0:
+        return {"rms_mm": float("nan"), "max_mm": float("nan"), "poses": []}
+    estimates = camera_pose(arm, mount_from_camera_estimate, q, mount_link=mount_link)
+    poses, squares, worst = [], [], 0.0
+    for qi, est, true in zip(q, estimates, base_from_camera_true):
+        e = mapping_errors(est, true, work_base)
+        poses.append({"joints_deg": np.degrees(qi).tolist(), "mapping_error_rms_mm": e["rms_mm"], "mapping_error_max_mm": e["max_mm"]})
+        squares.append(e["rms_mm"] ** 2)
+        worst = max(worst, e["max_mm"])
+    return {"rms_mm": float(np.sqrt(np.mean(squares))), "max_mm": float(worst), "poses": poses}

@@ -18,7 +18,7 @@ import numpy as np
 
 import calib
 from calib import apply_transform, invert_transform
-from robots import available_robots
+from robots import available_robots, controller_joint_convention
 
 from ..sensors.camera import CameraProfile
 from .capture import Capture, ScanOptions, ScanProgress, capture
@@ -26,11 +26,17 @@ from ..sensors.structured_light import StructuredLightModel
 from ..cell.scene import Scene, TargetPlacement
 from ..cell.robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM, RobotErrorModel, robot_streams
 from ..cell.touch import TouchResult, teach_program
-from .metrics import calibration_errors, mapping_errors, work_volume_base
+from .metrics import calibration_errors, mapping_errors, pose_errors, unseen_pose_errors, work_volume_base
 from .views import DEFAULT_CAPTURE_JOINTS_DEG, ResolvedCell, check_camera_view, check_default_view, resolve_cell
 
 __all__ = ["TwinConfig", "TwinResult", "SimulatedCell", "run_twin", "simulate_cell", "sensor_model", "work_volume_base", "mapping_errors", "DEFAULT_CAPTURE_JOINTS_DEG",
            "DEFAULT_REPEATABILITY_SIGMA_MM", "DEFAULT_TOUCH_SIGMA_MM"]
+
+#: Most captures (and unseen poses) one run takes.
+MAX_CAPTURES = 64
+#: Unseen poses at which a run measures the estimate by default.
+DEFAULT_UNSEEN_POSES = 5
+
 
 @dataclass(frozen=True)
 class TwinConfig:
@@ -75,6 +81,12 @@ class TwinConfig:
         The vertices (1-based) handed to the calibrator; None: all, in touch order.
     detection_voxel_mm : float or None, millimetres
         The calibrator's detection voxel; None: its default (the target's bounding-box diagonal / 160, at least 0.5 mm).
+    captures : int
+        Captures of the unmoved target: the first at the capture pose, the others at poses around it with J1-J3 varied
+        (:func:`sim.twin.poses.capture_pose_set`); the calibrator fits one ``mount_from_camera`` to all of them.
+    unseen_poses : int
+        Poses the fit never saw (:func:`sim.twin.poses.unseen_pose_set`), at which the estimate's mapping error over the
+        work volume is measured as well (0: none).
 
     Raises
     ------
@@ -92,6 +104,10 @@ class TwinConfig:
             raise ValueError(f"capture_joints_deg must hold 6 URDF joint angles in degrees; got {self.capture_joints_deg!r}")
         if self.robot not in available_robots():
             raise ValueError(f"unknown robot {self.robot!r}; available robots: {', '.join(available_robots())}")
+        if not (isinstance(self.captures, int) and 1 <= self.captures <= MAX_CAPTURES):
+            raise ValueError(f"captures must be a whole number of captures 1..{MAX_CAPTURES}, got {self.captures!r}")
+        if not (isinstance(self.unseen_poses, int) and 0 <= self.unseen_poses <= MAX_CAPTURES):
+            raise ValueError(f"unseen_poses must be a whole number 0..{MAX_CAPTURES}, got {self.unseen_poses!r}")
 
     camera: str = "zivid-one-plus-m"
     seed: int = 0
@@ -108,6 +124,8 @@ class TwinConfig:
     noise_scale: float = 1.0  # multiplies every sensor error sigma (random and correlated)
     vertex_ids: tuple[int, ...] | None = None  # the vertices handed to the calibrator (None: all, in touch order)
     detection_voxel_mm: float | None = None  # the calibrator's detection voxel (None: its default, the target's diagonal / 160)
+    captures: int = 1  # captures of the unmoved target from different J1-J3 poses (sim.twin.poses), fitted as one mount_from_camera
+    unseen_poses: int = DEFAULT_UNSEEN_POSES  # poses the fit never saw, where the mapping error is measured too
 
 
 @dataclass(frozen=True, eq=False)
@@ -134,6 +152,21 @@ class TwinResult:
         Wall time of each step, seconds.
     cell : ResolvedCell
         The config's resolved cell (robot, target, placement, capture joints, camera).
+    mounted : calib.MountCalibration or None
+        With several captures: the stacked fit (``calibration`` is then its reference capture's own calibration, and
+        ``base_from_camera_true`` that capture's truth).
+    base_from_camera_estimate : (4, 4) float array, metres
+        The estimate the errors are of: the calibration's (one capture) or the stacked fit's at the reference capture.
+    mount_from_camera_estimate, mount_from_camera_true : (4, 4) float arrays, metres
+        Camera optical frame -> the mount link, estimated (through the nominal kinematics) and true (the physical arm's).
+    mount_link : str
+        The link the camera hangs on.
+    simulated : SimulatedCell
+        The touches, every capture and the truth at every pose.
+    unseen : dict
+        The mapping error at the poses the fit never saw (:func:`sim.twin.metrics.unseen_pose_errors`).
+    joint_convention : str
+        How the cell's files give the joints (its controller's convention), in degrees.
     """
 
     config: TwinConfig
@@ -146,6 +179,14 @@ class TwinResult:
     errors: dict
     timings_s: dict = field(default_factory=dict)
     cell: ResolvedCell | None = None
+    mounted: calib.MountCalibration | None = None
+    base_from_camera_estimate: np.ndarray | None = None
+    mount_from_camera_estimate: np.ndarray | None = None
+    mount_from_camera_true: np.ndarray | None = None
+    mount_link: str = ""
+    simulated: SimulatedCell | None = None
+    unseen: dict = field(default_factory=dict)
+    joint_convention: str = "urdf"
 
 
 def sensor_model(profile: CameraProfile, *, noise: bool = True, correlated_errors: bool = True, noise_scale: float = 1.0) -> StructuredLightModel:
@@ -180,19 +221,31 @@ def sensor_model(profile: CameraProfile, *, noise: bool = True, correlated_error
 
 @dataclass(frozen=True, eq=False)
 class SimulatedCell:
-    """What the twin's cell produced before any calibration: the touches, the capture and the truth.
+    """What the twin's cell produced before any calibration: the touches, the captures and the truth.
 
     Attributes
     ----------
     touch : TouchResult
         ``touch.touched_base`` (V, 3), metres, robot ``base`` frame, as the controller reports the touches.
     capture : Capture
-        ``capture.cloud_camera`` (N, 3), metres, camera optical frame (x right, y down, z forward).
-    capture_joints_rad : (6,) float array, radians, URDF joint angles of the capture pose
-    base_from_camera_true : (4, 4) float array, metres: the true camera optical frame in ``base``
+        The first capture: ``capture.cloud_camera`` (N, 3), metres, camera optical frame (x right, y down, z forward).
+    capture_joints_rad : (6,) float array, radians, URDF joint angles of the first capture's pose
+    base_from_camera_true : (4, 4) float array, metres: the true camera optical frame in ``base`` at the first capture
     vertices_camera_true : (V, 3) float array, metres, camera optical frame: the target's true vertices, in touch order
     timings_s : dict
         ``touch_s`` and ``capture_s``, seconds.
+    captures : tuple of K Capture
+        Every capture, the first one first.
+    captures_joints_rad : (K, 6) float array, radians, URDF joint angles
+    captures_base_from_camera_true : (K, 4, 4) float array, metres
+    unseen_joints_rad : (M, 6) float array, radians, URDF joint angles
+        Poses no capture was taken at, for verification.
+    unseen_base_from_camera_true : (M, 4, 4) float array, metres
+        The true camera pose there.
+    mount_from_camera_true : (4, 4) float array, metres
+        The camera optical frame in its mount link (the arm's physical one), constant.
+    mount_link : str
+        The link the camera hangs on (``link_3``, ``forearm_link``).
     """
 
     touch: TouchResult
@@ -201,35 +254,82 @@ class SimulatedCell:
     base_from_camera_true: np.ndarray
     vertices_camera_true: np.ndarray
     timings_s: dict
+    captures: tuple = ()
+    captures_joints_rad: np.ndarray | None = None
+    captures_base_from_camera_true: np.ndarray | None = None
+    unseen_joints_rad: np.ndarray | None = None
+    unseen_base_from_camera_true: np.ndarray | None = None
+    mount_from_camera_true: np.ndarray | None = None
+    mount_link: str = ""
+
+
+#: Pose sets, by (robot, placement, target, camera, default joints, K, M): deterministic, and a few ray casts to find.
+_POSE_SETS: dict = {}
+
+
+def pose_sets(cell: ResolvedCell, scene: Scene, *, captures: int, unseen: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(capture poses (K, 6), unseen poses (M, 6))``, radians, URDF joint angles, of a cell (cached per cell).
+
+    The unseen poses are chosen first, from the default pose alone, and the capture poses then avoid them: so the
+    unseen poses are the same for every K, and the K-capture set is the first K of a larger one (the selection is
+    greedy), and levels of K compare on the same poses.
+    """
+    from .poses import capture_pose_set, unseen_pose_set
+
+    q0 = np.asarray(cell.capture_joints_rad, float)
+    key = (cell.robot.name, repr(cell.placement), cell.target.source, cell.camera.name, tuple(q0.tolist()), captures, unseen)
+    if key not in _POSE_SETS:
+        unseen_q = unseen_pose_set(scene, q0, unseen, camera=cell.camera, capture_poses_rad=q0[None]) if unseen else np.zeros((0, len(q0)))
+        capture_q = capture_pose_set(scene, q0, captures, camera=cell.camera, exclude_rad=unseen_q if unseen else None) if captures > 1 else q0[None]
+        _POSE_SETS[key] = (capture_q, unseen_q)
+    capture_q, unseen_q = _POSE_SETS[key]
+    return capture_q.copy(), unseen_q.copy()
+
+
+def _capture_stream(sensor_ss: np.random.SeedSequence, k: int) -> np.random.SeedSequence:
+    """Capture k's sensor stream: the run's own for the first (as with one capture), derived children for the others."""
+    if k == 0:
+        return sensor_ss
+    return np.random.SeedSequence(sensor_ss.entropy, spawn_key=(*sensor_ss.spawn_key, 2000 + k), pool_size=sensor_ss.pool_size)
 
 
 def _touch_and_capture(config: TwinConfig, cell: ResolvedCell, scene: Scene, touch_ss: np.random.SeedSequence, sensor_ss: np.random.SeedSequence,
                        *, step, progress) -> SimulatedCell:
     """Touch the vertices and capture the target in ``scene``, and keep the truth (steps 1 and 2 of the method)."""
     t0 = time.perf_counter()
-    target, profile = cell.target, cell.camera
+    target, profile, robot = cell.target, cell.camera, cell.robot
     step("touching the 15 vertices")
     errors_model = config.robot_errors if config.noise else config.robot_errors.off()
-    program, _, touches = teach_program(scene, errors_model, robot_streams(touch_ss))
+    program, arm, touches = teach_program(scene, errors_model, robot_streams(touch_ss))
     touch = replace(program, touched_base=touches.reported_base, true_touch_base=touches.physical_base, joints_rad=touches.joints_rad)
     timings = {"touch_s": time.perf_counter() - t0}
 
-    step(f"capturing with {profile.name}")
     t1 = time.perf_counter()
-    q_capture = cell.capture_joints_rad
+    capture_q, unseen_q = pose_sets(cell, scene, captures=config.captures, unseen=config.unseen_poses)
+    # The camera rides the physical arm: with absolute-accuracy errors, where its kinematics put it, not the nominal model.
+    physical = arm.physical if errors_model.absolute_accuracy else robot
+    camera_at = (lambda q: physical.fk(q, "camera_optical", reference=robot.root_frame)) if errors_model.absolute_accuracy else None
     model = sensor_model(profile, noise=config.noise, correlated_errors=config.correlated_errors, noise_scale=config.noise_scale)
     # Fusion drift is an error source too: a noise-free run captures a single (perfect) frame.
     fusion = config.fusion if config.noise else False
-    cap = capture(scene, profile, q_capture, rng=np.random.default_rng(sensor_ss), model=model, fusion=fusion, scan=config.scan,
-                  progress=ScanProgress(step) if progress else None)
+    caps = []
+    for k, q in enumerate(capture_q):
+        step(f"capturing with {profile.name}" + (f" ({k + 1} of {len(capture_q)})" if len(capture_q) > 1 else ""))
+        caps.append(capture(scene, profile, q, rng=np.random.default_rng(_capture_stream(sensor_ss, k)), model=model, fusion=fusion, scan=config.scan,
+                            progress=ScanProgress(step) if progress else None, world_from_camera_at=camera_at))
+    scene.set_joints(capture_q[0])
     timings["capture_s"] = time.perf_counter() - t1
 
     # Ground truth, kept here in the twin.
     base_from_world = invert_transform(scene.world_from_base)
-    base_from_camera_true = base_from_world @ cap.world_from_camera
-    camera_from_target = invert_transform(cap.world_from_camera) @ scene.world_from_target
+    base_from_camera_true = np.array([base_from_world @ c.world_from_camera for c in caps])
+    camera_from_target = invert_transform(caps[0].world_from_camera) @ scene.world_from_target
     vertices_camera_true = apply_transform(camera_from_target, target.vertices_target)
-    return SimulatedCell(touch, cap, q_capture, base_from_camera_true, vertices_camera_true, timings)
+    unseen_true = np.array([base_from_world @ physical.fk(q, "camera_optical", reference=robot.root_frame) for q in unseen_q]).reshape(-1, 4, 4)
+    mount_link = robot.camera_link
+    mount_from_camera_true = invert_transform(physical.fk(capture_q[0], mount_link, reference=robot.root_frame)) @ physical.fk(capture_q[0], "camera_optical", reference=robot.root_frame)
+    return SimulatedCell(touch, caps[0], capture_q[0], base_from_camera_true[0], vertices_camera_true, timings, tuple(caps), capture_q, base_from_camera_true,
+                         unseen_q, unseen_true, mount_from_camera_true, mount_link)
 
 
 def simulate_cell(config: TwinConfig, *, progress=None) -> tuple[ResolvedCell, SimulatedCell]:
@@ -324,41 +424,83 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
         check_default_view(cell, scene)
         sim_cell = _touch_and_capture(config, cell, scene, touch_ss, sensor_ss, step=step, progress=progress)
         touch, cap, q_capture = sim_cell.touch, sim_cell.capture, sim_cell.capture_joints_rad
-        base_from_camera_true, vertices_camera_true = sim_cell.base_from_camera_true, sim_cell.vertices_camera_true
+        vertices_camera_true = sim_cell.vertices_camera_true
         timings.update(sim_cell.timings_s)
+        n_captures = len(sim_cell.captures)
+        # The calibrator's view of the arm: the robot's nominal URDF, read by calib's own kinematics.
+        arm = calib.UrdfArm.from_urdf(cell.robot.urdf_path)
+        mount_link = arm.default_mount_link("camera_optical")
+        convention = controller_joint_convention(cell.robot.name)
+        joints_given = calib.joints_in_convention(sim_cell.captures_joints_rad, convention=convention, unit="deg")
 
-        # What a real cell hands to the calibrator: two files.
+        # What a real cell hands to the calibrator: the points file and the clouds (with their joints, for several).
         out = Path(out_dir) if out_dir is not None else None
+        clouds = [c.cloud_camera for c in sim_cell.captures]
         if out is not None:
             created = out if not out.exists() else None
             out.mkdir(parents=True, exist_ok=True)
             staging = Path(tempfile.mkdtemp(prefix=".cubecal-partial-", dir=out))
-            points_path, cloud_path = staging / "points.txt", staging / "cloud.ply"
+            points_path = staging / "points.txt"
+            cloud_names = ["cloud.ply"] + [f"cloud_{k + 1}.ply" for k in range(1, n_captures)]
             calib.write_points(points_path, touch.touched_base, comment=f"cubecal twin, camera {profile.name}, seed {config.seed}")
-            calib.write_cloud(cloud_path, cap.cloud_camera)
-            touched, cloud = calib.read_points(points_path), calib.read_cloud(cloud_path)
+            for name, c in zip(cloud_names, sim_cell.captures):
+                calib.write_cloud(staging / name, c.cloud_camera)
+            calib.write_captures_csv(staging / "captures.csv", cloud_names, joints_given, convention=convention, unit="deg",
+                                     comment=f"cubecal twin, robot {cell.robot.name}, camera {profile.name}, seed {config.seed}")
+            touched, clouds = calib.read_points(points_path), [calib.read_cloud(staging / name) for name in cloud_names]
+            joints_given = calib.read_captures_csv(staging / "captures.csv").joints  # as a cell's file gives them
         else:
-            touched, cloud = touch.touched_base, cap.cloud_camera
+            touched = touch.touched_base
+        q_given = calib.urdf_joints_rad(joints_given, convention=convention, unit="deg")
+        base_from_mount = arm.fk(q_given, mount_link)
 
         step("calibrating")
         t2 = time.perf_counter()
         # The camera's datasheet-level per-capture errors (not this capture's draw) feed the predicted uncertainty.
-        prior = (profile.capture_prior(float(np.median(cloud[:, 2])), noise_scale=config.noise_scale) if config.noise and config.correlated_errors
+        prior = (profile.capture_prior(float(np.median(clouds[0][:, 2])), noise_scale=config.noise_scale) if config.noise and config.correlated_errors
                  else calib.CapturePrior())
         ids = None if config.vertex_ids is None else tuple(int(i) for i in config.vertex_ids)
         if ids is not None:
             touched = touched[np.array(ids) - 1]
         detection = calib.PlaneDetectionOptions() if config.detection_voxel_mm is None else calib.PlaneDetectionOptions(voxel_m=config.detection_voxel_mm * 1e-3)
-        cal = calib.calibrate(touched, cloud, target=target, rng=np.random.default_rng(config.seed), detection=detection,
-                              options=calib.SolveOptions(capture_prior=prior, vertex_ids=ids))
+        options = calib.SolveOptions(capture_prior=prior, vertex_ids=ids)
+        mounted = None
+        if n_captures == 1:
+            cal = calib.calibrate(touched, clouds[0], target=target, rng=np.random.default_rng(config.seed), detection=detection, options=options)
+            base_from_camera_estimate = cal.base_from_camera
+            mount_from_camera_estimate = calib.mount_from_single(cal.base_from_camera, base_from_mount[0])
+            reference = 0
+        else:
+            located: list = []
+            for k, cloud in enumerate(clouds):
+                try:
+                    located.append(calib.locate_vertices(cloud, target=target, rng=np.random.default_rng(config.seed), detection=detection))
+                except calib.CalibrationError as exc:  # that capture is excluded, with this reason, as cubecal calibrate --captures does
+                    located.append(exc)
+            mounted = calib.calibrate_mounted(touched, located, base_from_mount, target=target, options=options,
+                                              names=[f"capture {k + 1}" for k in range(n_captures)])
+            reference = mounted.reference
+            cal = mounted.captures[reference].calibration
+            base_from_camera_estimate, mount_from_camera_estimate = mounted.base_from_camera, mounted.mount_from_camera
         timings["calibrate_s"] = time.perf_counter() - t2
 
         # Only now: compare with the truth.
-        errors = calibration_errors(cal, base_from_camera_true, vertices_camera_true, work_volume_base(scene))
+        base_from_camera_true = sim_cell.captures_base_from_camera_true[reference]
+        work = work_volume_base(scene)
+        errors = calibration_errors(cal, base_from_camera_true, vertices_camera_true if reference == 0 else None, work, base_from_camera=base_from_camera_estimate,
+                                    stacked_residuals_m=None if mounted is None else mounted.residuals_m)
+        unseen = unseen_pose_errors(arm, mount_from_camera_estimate, mount_link, sim_cell.unseen_joints_rad, sim_cell.unseen_base_from_camera_true, work)
+        errors.update(unseen_pose_mapping_error_rms_mm=unseen["rms_mm"], unseen_pose_mapping_error_max_mm=unseen["max_mm"])
         timings["total_s"] = time.perf_counter() - t0
-        result = TwinResult(config, cal, base_from_camera_true, vertices_camera_true, q_capture, touch, cap, errors, timings, cell)
+        result = TwinResult(config, cal, base_from_camera_true, vertices_camera_true, q_capture, touch, cap, errors, timings, cell,
+                            mounted=mounted, base_from_camera_estimate=base_from_camera_estimate, mount_from_camera_estimate=mount_from_camera_estimate,
+                            mount_from_camera_true=sim_cell.mount_from_camera_true, mount_link=mount_link, simulated=sim_cell, unseen=unseen,
+                            joint_convention=convention)
         if out is not None:
-            calib.write_matrix(staging / "base_from_camera.txt", cal.base_from_camera, comment=f"cubecal twin estimate, camera {profile.name}, seed {config.seed}")
+            calib.write_matrix(staging / "base_from_camera.txt", base_from_camera_estimate, comment=f"cubecal twin estimate, camera {profile.name}, seed {config.seed}"
+                               + ("" if n_captures == 1 else f", at the joints of capture {reference + 1} of captures.csv"))
+            calib.write_mount_matrix(staging / "mount_from_camera.txt", mount_from_camera_estimate, mount_link=mount_link, robot=cell.robot.name,
+                                     comment=f"cubecal twin estimate from {n_captures} capture{'s' if n_captures > 1 else ''}, camera {profile.name}, seed {config.seed}")
             calib.write_json(staging / "report.json", twin_report(result))
             if record:
                 step("writing the Rerun recording")
@@ -390,15 +532,27 @@ def twin_report(result: TwinResult) -> dict:
     """The run's ``report.json``: the errors (mm, degrees), both matrices (translation in mm), the config as given,
     its resolved cell, the sensor model, the capture's statistics, the calibration report and the timings."""
     cfg = result.config
+    sim = result.simulated
     return {
         "camera": cfg.camera,
         "seed": cfg.seed,
         "noise": cfg.noise,
         **result.errors,
         "base_from_camera_true": _mm(result.base_from_camera_true),
-        "base_from_camera_estimate": _mm(result.calibration.base_from_camera),
+        "base_from_camera_estimate": _mm(result.base_from_camera_estimate),
         "capture_joints_rad": result.capture_joints_rad.tolist(),
         "capture_joints_convention": "URDF joint angles, radians (FANUC controller J3 = joint_3 - J2)",
+        "mount_link": result.mount_link,
+        "mount_from_camera_true": _mm(result.mount_from_camera_true),
+        "mount_from_camera_estimate": _mm(result.mount_from_camera_estimate),
+        "mount_from_camera_units": "translation in mm; camera optical frame (x right, y down, z forward) -> the mount link",
+        "mount_from_camera_error": pose_errors(result.mount_from_camera_estimate, result.mount_from_camera_true),
+        "captures": len(sim.captures),
+        "captures_joints_deg": np.degrees(sim.captures_joints_rad).tolist(),
+        "captures_joints_controller_deg": calib.joints_in_convention(sim.captures_joints_rad, convention=result.joint_convention, unit="deg").tolist(),
+        "joints_convention": f"captures_joints_deg: URDF joint angles; captures_joints_controller_deg and captures.csv: {result.joint_convention}",
+        "unseen_poses": result.unseen.get("poses", []),
+        "mounted_calibration": None if result.mounted is None else calib.mount_report_dict(result.mounted),
         "config": {k: (asdict(v) if hasattr(v, "__dataclass_fields__") else v) for k, v in asdict(cfg).items()},
         "cell": {"robot": result.cell.robot.name, "placement": asdict(result.cell.placement),
                  "view": asdict(result.cell.view) if result.cell.view is not None else None, "default_pose": result.cell.default_pose},

@@ -1,0 +1,398 @@
+"""A forearm camera's calibration from a cell's files: the touches, one or several clouds, their joints and the arm.
+
+- :func:`read_captures_csv`: a captures file, one row per capture: the cloud's path (relative to the file) and the
+  arm's joint angles when it was taken;
+- :func:`calibrate_mounted_files`: ``mount_from_camera`` (and ``base_from_camera`` at the first capture) from
+  those files, as ``cubecal calibrate --robot R --joints ... | --captures CSV`` runs it.
+
+Joint angles are given in a convention (``calib.JOINT_CONVENTIONS``: ``fanuc``, the FANUC controller's J1-J6 with
+its J2/J3 coupling, or ``urdf``, the URDF's joint angles) and a unit (``deg`` or ``rad``); everything inside is in
+URDF radians and metres.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from ._calibrate import SolveOptions, VerdictThresholds, check_touched
+from ._errors import CalibrationError, InputError
+from ._files import FileCalibration, LoadedCloud, TouchedPoints, _locate_in_cloud, calibrate_files, load_cloud, load_touched
+from ._kinematics import JOINT_CONVENTIONS, UrdfArm, default_joint_convention, urdf_joints_rad
+from ._mounted import MountCalibration, calibrate_mounted, mount_from_single, mount_report_dict
+from ._planes import PlaneDetectionOptions
+from ._target import Target, load_target
+
+__all__ = ["CapturesTable", "MountedFileCalibration", "read_captures_csv", "write_captures_csv", "calibrate_mounted_files", "parse_joints", "check_joint_limits", "JOINT_UNITS"]
+
+JOINT_UNITS = ("deg", "rad")
+_MAX_CAPTURES = 1000
+_JOINTS_COMMENT = re.compile(r"^#\s*joints\s*:\s*([A-Za-z]+)\s*[, ]\s*([A-Za-z]+)\s*$", re.IGNORECASE)
+
+
+@dataclass(frozen=True)
+class CapturesTable:
+    """A captures file.
+
+    Attributes
+    ----------
+    clouds : tuple of Path
+        Each capture's cloud file (resolved against the captures file's folder).
+    joints : (K, n) float array
+        Each capture's joint angles as the file gives them, in ``convention`` and ``unit``.
+    convention : str or None
+        As the file's ``# joints: CONVENTION, UNIT`` line states it; None if it does not.
+    unit : str or None
+        ``deg`` or ``rad`` as that line states it; None if it does not.
+    source : str
+        The file read.
+    """
+
+    clouds: tuple[Path, ...]
+    joints: np.ndarray
+    convention: str | None
+    unit: str | None
+    source: str
+
+
+def _check_convention(convention: str | None, unit: str | None, where: str) -> None:
+    if convention is not None and convention not in JOINT_CONVENTIONS:
+        raise InputError(f"{where}: joint convention {convention!r}; expected one of {', '.join(JOINT_CONVENTIONS)}")
+    if unit is not None and unit not in JOINT_UNITS:
+        raise InputError(f"{where}: joint unit {unit!r}; expected one of {', '.join(JOINT_UNITS)}")
+
+
+def read_captures_csv(path: str | Path) -> CapturesTable:
+    """Read a captures file: a header ``cloud,j1,...,jn``, then one row per capture (``cloud_path,angle,...``).
+
+    ``#`` starts a comment line; a line ``# joints: urdf, deg`` (or ``fanuc``/``rad``) states the joints'
+    convention and unit. Cloud paths are relative to the file's folder (or absolute) and may not contain commas.
+
+    Parameters
+    ----------
+    path : str or Path
+        The captures file.
+
+    Returns
+    -------
+    CapturesTable
+        The clouds (paths), the joints (K, n) as given, and the convention and unit the file states.
+
+    Raises
+    ------
+    InputError
+        Unreadable file, no header or no rows, rows of different lengths, a field that is not a number, a cloud
+        file that does not exist or is listed twice, or a bad ``# joints:`` line.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"captures file {path}: not found (expected a CSV of cloud path and joint angles per capture)")
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"captures file {path}: cannot be read as UTF-8 text ({exc})") from None
+    convention = unit = None
+    header: list[str] | None = None
+    clouds: list[Path] = []
+    joints: list[list[float]] = []
+    for lineno, raw in enumerate(lines, start=1):
+        line = raw.strip()
+        if not line:
+            continue
+        if line.startswith("#"):
+            m = _JOINTS_COMMENT.match(line)
+            if m:
+                convention, unit = m.group(1).lower(), m.group(2).lower()
+                _check_convention(convention, unit, f"captures file {path}, line {lineno}")
+            elif line[1:].strip().lower().startswith("joints"):
+                raise InputError(f"captures file {path}, line {lineno}: {line!r}; expected '# joints: CONVENTION, UNIT' with CONVENTION one of "
+                                 f"{', '.join(JOINT_CONVENTIONS)} and UNIT one of {', '.join(JOINT_UNITS)}")
+            continue
+        fields = [f.strip() for f in line.split(",")]
+        if header is None:
+            if fields[0].lower() not in ("cloud", "cloud_path", "path", "file"):
+                raise InputError(f"captures file {path}, line {lineno}: expected a header 'cloud,j1,...,j6' first, got {line!r}")
+            if len(fields) < 2:
+                raise InputError(f"captures file {path}, line {lineno}: the header names no joint column")
+            header = fields
+            continue
+        if len(fields) != len(header):
+            raise InputError(f"captures file {path}, line {lineno}: {len(fields)} fields, but the header has {len(header)} ({','.join(header)})")
+        try:
+            values = [float(v) for v in fields[1:]]
+        except ValueError:
+            raise InputError(f"captures file {path}, line {lineno}: the joint angles {fields[1:]} are not all numbers") from None
+        if not np.all(np.isfinite(values)):
+            raise InputError(f"captures file {path}, line {lineno}: joint angles must be finite, got {fields[1:]}")
+        cloud = Path(fields[0])
+        cloud = cloud if cloud.is_absolute() else path.parent / cloud
+        if not cloud.is_file():
+            raise InputError(f"captures file {path}, line {lineno}: cloud {fields[0]!r} not found (looked for {cloud}; paths are relative to the captures file)")
+        if cloud.resolve() in {c.resolve() for c in clouds}:
+            raise InputError(f"captures file {path}, line {lineno}: cloud {fields[0]!r} is listed twice")
+        clouds.append(cloud)
+        joints.append(values)
+        if len(clouds) > _MAX_CAPTURES:
+            raise InputError(f"captures file {path}: more than {_MAX_CAPTURES} captures")
+    if header is None or not clouds:
+        raise InputError(f"captures file {path}: no captures (expected a header 'cloud,j1,...,j6' and one row per capture)")
+    return CapturesTable(tuple(clouds), np.array(joints, float), convention, unit, str(path))
+
+
+def write_captures_csv(path: str | Path, clouds: list[str], joints: np.ndarray, *, convention: str, unit: str, comment: str = "") -> None:
+    """Write a captures file that :func:`read_captures_csv` reads (atomically).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write; its folder must exist.
+    clouds : list of K str
+        Each capture's cloud path, relative to the file's folder (no commas).
+    joints : (K, n) float array
+        The joint angles, in ``convention`` and ``unit``.
+    convention, unit : str
+        Stated in the file's ``# joints:`` line.
+    comment : str
+        More header lines.
+
+    Raises
+    ------
+    InputError
+        A path with a comma, mismatched lengths, a bad convention or unit.
+    """
+    from ._io import write_text
+
+    _check_convention(convention, unit, "write_captures_csv")
+    q = np.asarray(joints, float)
+    if q.ndim != 2 or len(q) != len(clouds):
+        raise InputError(f"write_captures_csv: {len(clouds)} clouds but joints of shape {q.shape}")
+    if any("," in c for c in clouds):
+        raise InputError("write_captures_csv: cloud paths may not contain commas")
+    head = "# cubecal captures: one row per capture of the unmoved target; the cloud's path is relative to this file\n"
+    head += "".join(f"# {c}\n" for c in comment.splitlines() if c)
+    head += f"# joints: {convention}, {unit}\n"
+    head += "cloud," + ",".join(f"j{i + 1}" for i in range(q.shape[1])) + "\n"
+    body = "".join(c + "," + ",".join(f"{v:.12g}" for v in row) + "\n" for c, row in zip(clouds, q))
+    write_text(path, head + body)
+
+
+#: Joint angles may lie this far outside the URDF's limits (rounding of a controller's display), radians.
+JOINT_LIMIT_TOL_RAD = 1e-6
+
+
+def check_joint_limits(arm: UrdfArm, q_urdf_rad: np.ndarray, *, where: str, convention: str, unit: str) -> None:
+    """Refuse joint angles outside the arm's URDF limits: most often the wrong unit or convention.
+
+    Parameters
+    ----------
+    arm : UrdfArm
+        The arm.
+    q_urdf_rad : (n,) or (K, n) float array, radians, URDF joint angles
+    where : str
+        How the message names the joints' source.
+    convention, unit : str
+        How they were given (for the message).
+
+    Raises
+    ------
+    InputError
+        Naming the first joint outside its limits.
+    """
+    q = np.atleast_2d(q_urdf_rad)
+    lo, hi = arm.joint_limits_rad[:, 0], arm.joint_limits_rad[:, 1]
+    for k, row in enumerate(q):
+        bad = np.flatnonzero((np.isfinite(lo) & (row < lo - JOINT_LIMIT_TOL_RAD)) | (np.isfinite(hi) & (row > hi + JOINT_LIMIT_TOL_RAD)))
+        if len(bad):
+            j = int(bad[0])
+            raise InputError(f"{where}{f', capture {k + 1}' if len(q) > 1 else ''}: {arm.joint_names[j]} = {np.degrees(row[j]):.4g} deg (URDF) is outside its limits "
+                             f"{np.degrees(lo[j]):.4g}..{np.degrees(hi[j]):.4g} deg; the joints were read as {convention} angles in {unit}: "
+                             f"check --joint-convention and --joint-units")
+
+
+def parse_joints(text: str) -> np.ndarray:
+    """Joint angles from ``--joints``: a comma (or space) list of numbers, or a file holding them (``#`` comments).
+
+    Parameters
+    ----------
+    text : str
+        ``"-9,-32,-32,0,10,0"`` or the path of a file with those numbers.
+
+    Returns
+    -------
+    (n,) float array
+        The numbers as given (no unit or convention applied).
+
+    Raises
+    ------
+    InputError
+        Not numbers, or not finite.
+    """
+    source = text
+    candidate = Path(text)
+    if not re.fullmatch(r"[-+0-9.eE, \t]+", text) and candidate.is_file():
+        lines = [ln.split("#", 1)[0] for ln in candidate.read_text(encoding="utf-8").splitlines()]
+        text = " ".join(lines)
+        source = f"joints file {candidate}"
+    else:
+        source = f"--joints {text!r}"
+    fields = [f for f in re.split(r"[,\s;]+", text.strip()) if f]
+    try:
+        values = np.array([float(f) for f in fields], float)
+    except ValueError:
+        raise InputError(f"{source}: expected joint angles as numbers separated by commas (J1,J2,...), or a file of them") from None
+    if len(values) == 0 or not np.all(np.isfinite(values)):
+        raise InputError(f"{source}: expected finite joint angles, got {fields}")
+    return values
+
+
+@dataclass(frozen=True, eq=False)
+class MountedFileCalibration:
+    """What :func:`calibrate_mounted_files` answers.
+
+    Attributes
+    ----------
+    mount_from_camera : (4, 4) float array, metres
+        Camera optical frame (x right, y down, z forward) -> the mount link; constant over the joints.
+    base_from_camera : (4, 4) float array, metres
+        At the first (used) capture's joints.
+    joints_urdf_rad : (K, n) float array, radians, URDF joint angles
+        Each capture's joints.
+    report : dict
+        The JSON report (mm, degrees), with ``verdict``, both transforms, the capture joints and the robot.
+    single : FileCalibration or None
+        With one capture: the single-capture calibration (as ``cubecal calibrate`` without joints).
+    mounted : MountCalibration or None
+        With several captures: the stacked fit.
+    """
+
+    mount_from_camera: np.ndarray
+    base_from_camera: np.ndarray
+    joints_urdf_rad: np.ndarray
+    report: dict
+    single: FileCalibration | None = None
+    mounted: MountCalibration | None = None
+
+    @property
+    def verdict(self) -> str:
+        """``"ok"``, ``"poor"`` or ``"fail"``."""
+        return self.report["verdict"]
+
+
+def _robot_report(arm: UrdfArm, mount_link: str, camera_link: str, convention: str, unit: str, given: np.ndarray, urdf_rad: np.ndarray) -> dict:
+    return {"robot": {"name": arm.name, "urdf": str(arm.source), "mount_link": mount_link, "camera_link": camera_link, "joint_names": list(arm.joint_names)},
+            "capture_joints": {"convention": convention, "unit": unit, "as_given": np.atleast_2d(given).tolist(),
+                               "urdf_deg": np.degrees(np.atleast_2d(urdf_rad)).tolist()}}
+
+
+def calibrate_mounted_files(
+    points: str | Path | TouchedPoints,
+    captures: str | Path | CapturesTable | list[tuple[str | Path, np.ndarray]],
+    *,
+    arm: UrdfArm,
+    mount_link: str | None = None,
+    camera_link: str = "camera_optical",
+    convention: str | None = None,
+    unit: str | None = None,
+    target: Target | None = None,
+    seed: int = 0,
+    cloud_units: str = "auto",
+    intrinsics: str | Path | None = None,
+    vertex_ids: tuple[int, ...] | list[int] | None = None,
+    options: SolveOptions = SolveOptions(),
+    detection: PlaneDetectionOptions = PlaneDetectionOptions(),
+    thresholds: VerdictThresholds = VerdictThresholds(),
+) -> MountedFileCalibration:
+    """Calibrate a camera that rides on the arm, from a cell's files (``cubecal calibrate --robot ... --joints | --captures``).
+
+    One capture: :func:`calib.calibrate_files` (the same numbers), then ``mount_from_camera = inv(base_from_mount(q))
+    @ base_from_camera``. Several: each cloud located (RANSAC seeded ``default_rng(seed)``), then
+    :func:`calib.calibrate_mounted`.
+
+    Parameters
+    ----------
+    points : path or TouchedPoints
+        The touched vertices (robot ``base`` frame).
+    captures : path, CapturesTable, or list of (cloud path, joints)
+        The captures; joints in ``convention`` and ``unit``.
+    arm : UrdfArm
+        The arm's description.
+    mount_link : str, optional
+        The link the camera hangs on (default: ``arm.default_mount_link(camera_link)``).
+    camera_link : str
+        The camera optical frame's link name (for the default mount and the report).
+    convention, unit : str, optional
+        How the joints are given (default: as the captures file states, else the arm's controller convention,
+        :func:`calib.default_joint_convention`, in degrees). A value that contradicts the file is refused.
+    target, seed, cloud_units, intrinsics, vertex_ids, options, detection, thresholds
+        As for :func:`calib.calibrate_files`.
+
+    Returns
+    -------
+    MountedFileCalibration
+        ``mount_from_camera`` and ``base_from_camera`` (4, 4), metres, the joints in URDF radians and the report.
+
+    Raises
+    ------
+    InputError, PlaneDetectionError, DegenerateGeometryError, CalibrationError
+        Bad input, or data that cannot support a calibration; messages name the file.
+    """
+    target = load_target() if target is None else target
+    if isinstance(captures, (str, Path)):
+        captures = read_captures_csv(captures)
+    if isinstance(captures, CapturesTable):
+        table = captures
+        for name, given, stated in (("convention", convention, table.convention), ("unit", unit, table.unit)):
+            if given is not None and stated is not None and given != stated:
+                raise InputError(f"captures file {table.source} states joint {name} {stated!r}, but {given!r} was given; give one or the other")
+        convention = convention or table.convention
+        unit = unit or table.unit
+        clouds, given_joints, where = list(table.clouds), table.joints, f"captures file {table.source}"
+    else:
+        clouds = [Path(c) for c, _ in captures]
+        given_joints = np.array([np.asarray(q, float) for _, q in captures])
+        where = "capture joints"
+    convention = convention or default_joint_convention(arm)
+    unit = unit or "deg"
+    _check_convention(convention, unit, where)
+    if given_joints.ndim != 2 or given_joints.shape[1] != len(arm.joint_names):
+        raise InputError(f"{where}: {given_joints.shape[-1] if given_joints.ndim else 0} joint angles per capture, but robot {arm.name!r} has "
+                         f"{len(arm.joint_names)} ({', '.join(arm.joint_names)})")
+    q_urdf = urdf_joints_rad(given_joints, convention=convention, unit=unit)
+    check_joint_limits(arm, q_urdf, where=where, convention=convention, unit=unit)
+    mount_link = arm.default_mount_link(camera_link) if mount_link is None else mount_link
+    base_from_mount = arm.fk(q_urdf, mount_link)
+    robot = _robot_report(arm, mount_link, camera_link, convention, unit, given_joints, q_urdf)
+
+    touched = points if isinstance(points, TouchedPoints) else load_touched(points, target=target, vertex_ids=vertex_ids)
+    if len(clouds) == 1:
+        single = calibrate_files(touched, clouds[0], target=target, seed=seed, cloud_units=cloud_units, intrinsics=intrinsics,
+                                 options=options, detection=detection, thresholds=thresholds)
+        mount = mount_from_single(single.calibration.base_from_camera, base_from_mount[0])
+        m = mount.copy()
+        m[:3, 3] *= 1e3
+        report = single.report | robot | {"mount_from_camera": m.tolist(),
+                                          "frames_mount": f"mount_from_camera maps the camera optical frame (x right, y down, z forward) to {mount_link}, "
+                                                          "the same at every joint vector; base_from_camera holds at the capture joints"}
+        return MountedFileCalibration(mount, single.calibration.base_from_camera, q_urdf, report, single=single)
+
+    solve = replace(options, vertex_ids=touched.vertex_ids)
+    touched_m, declared = check_touched(touched.points_m, target, solve, what=f"points file {touched.source}")
+    solve = replace(solve, vertex_ids=tuple(int(i) for i in declared))
+    located: list[dict | CalibrationError] = []
+    loaded: list[LoadedCloud] = []
+    for cloud in clouds:
+        lc = load_cloud(cloud, target=target, units=cloud_units, intrinsics=intrinsics)
+        loaded.append(lc)
+        try:
+            located.append(_locate_in_cloud(lc, target=target, seed=seed, detection=detection, intrinsics=intrinsics))
+        except CalibrationError as exc:  # the capture is excluded with this reason; calibrate_mounted says so
+            located.append(exc)
+    mounted = calibrate_mounted(touched_m, located, base_from_mount, target=target, options=solve, names=[c.name for c in clouds])
+    report = mount_report_dict(mounted, thresholds) | robot | {
+        "points_file": touched.source, "captures_file": table.source if isinstance(captures, CapturesTable) else None,
+        "seed": seed, "ransac": detection.ransac, "target": target.source, "points_units": touched.units,
+        "clouds": [lc.info() | {"cloud_file": lc.source} for lc in loaded]}
+    return MountedFileCalibration(mounted.mount_from_camera, mounted.base_from_camera, q_urdf, report, mounted=mounted)

@@ -1,0 +1,610 @@
+"""A camera that rides on the arm: ``mount_from_camera`` from one or several captures at known joints.
+
+The camera hangs on a link of the arm (the *mount*: ``link_3`` of the LR Mate, the forearm of a UR), so
+``base_from_camera`` changes with the joints that move that link, while
+
+    base_from_camera(q) = base_from_mount(q) @ mount_from_camera
+
+holds at every joint vector ``q`` with one constant ``mount_from_camera``. The arm's kinematics give
+``base_from_mount(q)`` (:class:`calib.UrdfArm`); this module takes those matrices, so it needs no robot model.
+
+One capture: ``mount_from_camera = inv(base_from_mount(q)) @ base_from_camera``, exactly.
+
+Several captures of the same, unmoved target from K joint vectors: capture k's vertices ``v_ki`` (camera
+frame) and the touched vertices ``p_i`` (base frame) give the pairs
+
+    mount_from_base_k p_i  =  mount_from_camera v_ki,
+
+so the fit stays one rigid registration (Kabsch) of the stacked pairs. Touches, shared by every capture, are
+judged by the stacked pairs' leave-one-touch-out residuals (the single capture's rule); captures by their
+leave-one-capture-out residuals. Each capture's own estimate, ``inv(base_from_mount_k) @ base_from_camera_k``,
+is kept: their spread is an empirical measure of the camera's per-capture error, which one capture's residuals
+cannot show.
+
+Uncertainty (at the first capture's pose, in the ``base`` frame): the residual model of
+:func:`calib.estimate_uncertainty` with sigma from all stacked residuals but the geometry of the n distinct
+touches (a touch's error is shared by every capture, so K captures do not make its n touches K n independent
+points), plus the camera's per-capture prior with its variance divided by the number of captures used (the
+prior's errors are per capture, drawn anew each time). An error common to every capture (a camera drifting
+slowly over the session) is not averaged by more captures; state it as a one-capture prior if you expect it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ._calibrate import _CHI3_MEDIAN, Calibration, SolveOptions, VerdictThresholds, calibrate_located, check_touched, verdict_of
+from ._correspondence import ASSIGN_TOL_M, VertexAssignment, assign_vertices
+from ._errors import CalibrationError, InputError
+from ._geometry import apply_transform, invert_transform, rigid_transform_kabsch, rotation_angle_rad
+from ._target import Target
+from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
+
+__all__ = ["CaptureResult", "MountCalibration", "calibrate_mounted", "mount_from_single", "mount_report_dict", "check_rigid_transform",
+           "write_mount_matrix", "read_mount_matrix"]
+
+#: A rigid 4x4 must have an orthonormal rotation to this tolerance and a last row (0, 0, 0, 1).
+RIGID_TOL = 1e-6
+
+
+def check_rigid_transform(matrix: np.ndarray, what: str) -> np.ndarray:
+    """``matrix`` as a (4, 4) float array, if it is a rigid transform (rotation orthonormal, det +1, last row 0 0 0 1).
+
+    Parameters
+    ----------
+    matrix : (4, 4) array_like
+        The transform; translation in metres.
+    what : str
+        How error messages name it.
+
+    Returns
+    -------
+    (4, 4) float array
+        A copy.
+
+    Raises
+    ------
+    InputError
+        Wrong shape, non-finite values, or not rigid.
+    """
+    m = np.array(matrix, float)
+    if m.shape != (4, 4) or not np.all(np.isfinite(m)):
+        raise InputError(f"{what}: expected a finite 4x4 matrix, got shape {m.shape}")
+    r = m[:3, :3]
+    if np.abs(r.T @ r - np.eye(3)).max() > RIGID_TOL or np.linalg.det(r) < 0 or np.abs(m[3] - [0, 0, 0, 1]).max() > RIGID_TOL:
+        raise InputError(f"{what}: not a rigid transform (its rotation must be orthonormal with determinant +1 and its last row 0 0 0 1)")
+    return m
+
+
+def mount_from_single(base_from_camera: np.ndarray, base_from_mount: np.ndarray) -> np.ndarray:
+    """``mount_from_camera`` of one capture: ``inv(base_from_mount) @ base_from_camera`` (4, 4), metres.
+
+    Parameters
+    ----------
+    base_from_camera : (4, 4) float array, metres
+        The calibration at the capture pose: camera optical frame (x right, y down, z forward) -> ``base``.
+    base_from_mount : (4, 4) float array, metres
+        The mount link's pose in ``base`` at the capture joints (the arm's forward kinematics).
+
+    Returns
+    -------
+    (4, 4) float array, metres
+        ``mount_from_camera``: camera optical frame -> the mount link's frame, the same at every joint vector.
+
+    Raises
+    ------
+    InputError
+        Either matrix is not a rigid 4x4.
+    """
+    b = check_rigid_transform(base_from_camera, "base_from_camera")
+    m = check_rigid_transform(base_from_mount, "base_from_mount")
+    return invert_transform(m) @ b
+
+
+@dataclass(frozen=True, eq=False)
+class CaptureResult:
+    """One capture of a forearm-mounted calibration.
+
+    Attributes
+    ----------
+    name : str
+        How the capture is named in messages (its cloud file).
+    base_from_mount : (4, 4) float array, metres
+        The mount link in ``base`` at the capture's joints.
+    used : bool
+        The capture is part of the fit.
+    reason : str
+        Why not (empty when used).
+    calibration : Calibration or None
+        The capture's own single-capture calibration (None if it could not be made).
+    mount_from_camera_own : (4, 4) float array or None, metres
+        That calibration's ``mount_from_camera``.
+    vertex_ids : (m,) int array
+        The vertices (1-based) this capture gave to the stacked fit.
+    residuals_m : (m, 3) float array, metres, robot ``base`` frame at this capture's pose
+        ``touched - base_from_mount @ mount_from_camera @ vertex`` under the stacked fit.
+    loco_rms_m : float, metres
+        RMS residual norm of this capture's pairs under the fit of the other captures (NaN with fewer than 2 others... or
+        when not computed).
+    deviation_rotation_rad : float, radians
+        Angle between the capture's own ``mount_from_camera`` and the stacked one.
+    deviation_working_point_m : float, metres
+        How far the two map the working point (on the optical axis at the working distance).
+    residual_rms_m : float, metres (property)
+        RMS of the norms of ``residuals_m`` (NaN when empty).
+    """
+
+    name: str
+    base_from_mount: np.ndarray
+    used: bool
+    reason: str = ""
+    calibration: Calibration | None = None
+    mount_from_camera_own: np.ndarray | None = None
+    vertex_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    residuals_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    loco_rms_m: float = float("nan")
+    deviation_rotation_rad: float = float("nan")
+    deviation_working_point_m: float = float("nan")
+
+    @property
+    def residual_rms_m(self) -> float:
+        if len(self.residuals_m) == 0:
+            return float("nan")
+        return float(np.sqrt(np.mean(np.sum(self.residuals_m**2, axis=1))))
+
+
+@dataclass(frozen=True, eq=False)
+class MountCalibration:
+    """A calibration of a camera on the arm's mount link, from K >= 1 captures.
+
+    Attributes
+    ----------
+    mount_from_camera : (4, 4) float array, metres
+        Camera optical frame (x right, y down, z forward) -> the mount link's frame; constant over the joints.
+    base_from_camera : (4, 4) float array, metres
+        At the reference capture's joints (the first capture used): ``base_from_mount_ref @ mount_from_camera``.
+    reference : int
+        Index of that capture.
+    captures : tuple of CaptureResult
+        Every capture given, used or not, in the given order.
+    touch_rows : (n,) int array
+        Rows (1-based) of the points file the fit used.
+    touch_vertex_ids : (n,) int array
+        Their vertices (1-based).
+    touch_rms_m : (n,) float array, metres
+        RMS over the captures of each touch's residual norm.
+    touch_loo_m : (n,) float array, metres
+        Each touch's leave-one-touch-out residual (RMS over the captures).
+    excluded : tuple of Exclusion-like (row, vertex, reason, loo_residual_m)
+        Touches left out as bad.
+    outlier_threshold_m : float, metres
+        The bad-touch limit applied.
+    capture_threshold_m : float, metres
+        The bad-capture limit applied (NaN with fewer than 3 captures).
+    spread : dict
+        Between the used captures' own estimates (see :func:`mount_report_dict`): ``rotation_rms_rad``,
+        ``working_point_rms_m`` (RMS deviation from the stacked estimate), ``working_point_sd_m`` (sample standard
+        deviation, 3-D) and ``working_point_se_m`` (its standard error of the mean, ``sd / sqrt(K)``); NaN for K < 2.
+    uncertainty : Uncertainty
+        The predicted error at the reference pose (module docstring).
+    working_distance_m : float, metres
+        Where the working point lies on the optical axis.
+    assignment : VertexAssignment
+        Which vertex each touched row is.
+    timings_s : dict of str to float, seconds
+    n_used : int (property)
+        Captures used.
+    residuals_m : (P, 3) float array, metres (property)
+        All used captures' residuals, stacked.
+    rms_m : float, metres (property)
+        RMS of their norms.
+    """
+
+    mount_from_camera: np.ndarray
+    base_from_camera: np.ndarray
+    reference: int
+    captures: tuple[CaptureResult, ...]
+    touch_rows: np.ndarray
+    touch_vertex_ids: np.ndarray
+    touch_rms_m: np.ndarray
+    touch_loo_m: np.ndarray
+    excluded: tuple
+    outlier_threshold_m: float
+    capture_threshold_m: float
+    spread: dict
+    uncertainty: Uncertainty
+    working_distance_m: float
+    assignment: VertexAssignment
+    timings_s: dict
+
+    @property
+    def n_used(self) -> int:
+        return sum(c.used for c in self.captures)
+
+    @property
+    def residuals_m(self) -> np.ndarray:
+        parts = [c.residuals_m for c in self.captures if c.used]
+        return np.concatenate(parts) if parts else np.zeros((0, 3))
+
+    @property
+    def rms_m(self) -> float:
+        r = self.residuals_m
+        return float(np.sqrt(np.mean(np.sum(r**2, axis=1)))) if len(r) else float("nan")
+
+
+@dataclass(frozen=True)
+class _Pairs:
+    """The stacked pairs: capture index, touch row (1-based), camera vertex, touched point in the mount frame."""
+
+    capture: np.ndarray
+    row: np.ndarray
+    vertex_camera: np.ndarray
+    touched_mount: np.ndarray
+
+    def take(self, keep: np.ndarray) -> "_Pairs":
+        return _Pairs(self.capture[keep], self.row[keep], self.vertex_camera[keep], self.touched_mount[keep])
+
+    def fit(self) -> np.ndarray:
+        return rigid_transform_kabsch(self.vertex_camera, self.touched_mount)
+
+    def residual_norms(self, mount_from_camera: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(self.touched_mount - apply_transform(mount_from_camera, self.vertex_camera), axis=1)
+
+
+def _rms(values: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(values)))) if len(values) else float("nan")
+
+
+def _leave_one_out(pairs: _Pairs, groups: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """For each label, the RMS residual norm of its pairs under the fit of the pairs of every other label."""
+    out = np.empty(len(labels))
+    for k, label in enumerate(labels):
+        mine = groups == label
+        out[k] = _rms(pairs.take(mine).residual_norms(pairs.take(~mine).fit()))
+    return out
+
+
+def calibrate_mounted(
+    touched_base: np.ndarray,
+    located: list[dict | Exception],
+    base_from_mount: list[np.ndarray] | np.ndarray,
+    *,
+    target: Target,
+    options: SolveOptions = SolveOptions(),
+    names: list[str] | None = None,
+    max_excluded_captures: int | None = None,
+) -> MountCalibration:
+    """Fit one ``mount_from_camera`` to K captures of the unmoved target taken at known joints.
+
+    Parameters
+    ----------
+    touched_base : (N, 3) float array, metres, robot ``base`` frame
+        The touched vertices; row k is vertex ``options.vertex_ids[k]`` (default: vertices 1..V in touch order).
+    located : list of K dicts or exceptions
+        Each capture's :func:`calib.locate_vertices` result (``vertices_camera`` in metres, camera optical frame,
+        x right, y down, z forward), or the ``CalibrationError`` locating it raised (the capture is then excluded
+        with that reason).
+    base_from_mount : (K, 4, 4) float array, metres
+        The mount link's pose in ``base`` at each capture's joints (the arm's forward kinematics).
+    target : Target
+        The target's geometry.
+    options : SolveOptions
+        As for :func:`calib.calibrate_located`; ``capture_prior`` is the camera's per-capture error (its variance is
+        divided by the number of captures used), ``outlier_k`` and ``outlier_floor_m`` also set the bad-capture limit.
+    names : list of K str, optional
+        How messages name the captures (default ``capture 1`` ...).
+    max_excluded_captures : int, optional
+        Most captures excluded as bad (default: K - 2, keeping two that agree).
+
+    Returns
+    -------
+    MountCalibration
+        ``mount_from_camera`` (4, 4), metres, and ``base_from_camera`` at the first used capture, with the per-capture
+        results, the touches' residuals, exclusions, the captures' spread and the uncertainty.
+
+    Raises
+    ------
+    InputError
+        Bad touched points or mismatched inputs.
+    CalibrationError
+        No capture usable, too many bad touches or captures, two captures that disagree (no third to decide), or
+        fewer than ``min_vertices`` touches left.
+    """
+    t0 = time.perf_counter()
+    touched, declared = check_touched(touched_base, target, options)
+    poses = [check_rigid_transform(m, f"base_from_mount of capture {k + 1}") for k, m in enumerate(np.asarray(base_from_mount, float))]
+    n_cap = len(located)
+    if n_cap == 0:
+        raise InputError("no captures given; a calibration needs at least one")
+    if len(poses) != n_cap:
+        raise InputError(f"{n_cap} captures but {len(poses)} mount poses; expected one base_from_mount per capture")
+    names = [f"capture {k + 1}" for k in range(n_cap)] if names is None else list(names)
+    if len(names) != n_cap:
+        raise InputError(f"{n_cap} captures but {len(names)} names")
+    max_excluded_captures = max(n_cap - 2, 0) if max_excluded_captures is None else max_excluded_captures
+    solve = replace(options, vertex_ids=tuple(int(i) for i in declared))
+
+    # Each capture's own calibration: its own estimate, and the judge of whether its cloud holds the target at all.
+    own: list[Calibration | None] = []
+    reasons = [""] * n_cap
+    for k, loc in enumerate(located):
+        if isinstance(loc, Exception):
+            if not isinstance(loc, CalibrationError):
+                raise TypeError(f"located[{k}] is a {type(loc).__name__}; only a CalibrationError may stand for a capture that failed") from loc
+            own.append(None)
+            reasons[k] = f"its cloud gave no calibration: {loc}"
+            continue
+        try:
+            own.append(calibrate_located(touched, loc, target=target, options=solve))
+        except CalibrationError as exc:
+            own.append(None)
+            reasons[k] = f"its cloud gave no calibration: {exc}"
+    if all(c is None for c in own):
+        raise CalibrationError("no capture gave a calibration: " + "; ".join(f"{names[k]}: {reasons[k]}" for k in range(n_cap)))
+
+    assignment = assign_vertices(touched, declared, target)
+    excluded: list[tuple[int, int, str, float]] = [
+        (r, int(declared[r - 1]), f"no vertex of the target within {ASSIGN_TOL_M * 1e3:.0f} mm of it under the pose that fits the other touches", float("nan"))
+        for r in assignment.unexplained]
+    if len(excluded) > options.max_excluded:
+        raise CalibrationError(f"too many touches disagree with the target's geometry: rows {', '.join(str(e[0]) for e in excluded)}, more than --max-excluded {options.max_excluded}")
+
+    # The stacked pairs of every capture that gave a calibration.
+    cap_idx, rows, v_cam, t_mount = [], [], [], []
+    for k, cal in enumerate(own):
+        if cal is None:
+            continue
+        vertices = located[k]["vertices_camera"]
+        mount_from_base = invert_transform(poses[k])
+        for r, vid in enumerate(assignment.vertex_of_row, start=1):
+            if vid == 0 or not np.isfinite(vertices[vid - 1, 0]):
+                continue
+            cap_idx.append(k)
+            rows.append(r)
+            v_cam.append(vertices[vid - 1])
+            t_mount.append(apply_transform(mount_from_base, touched[r - 1:r])[0])
+    pairs = _Pairs(np.array(cap_idx, int), np.array(rows, int), np.array(v_cam, float).reshape(-1, 3), np.array(t_mount, float).reshape(-1, 3))
+
+    def refuse_if_too_few() -> None:
+        n = len(np.unique(pairs.row))
+        if n < options.min_vertices:
+            raise CalibrationError(f"only {n} touched vertices remain for the fit, fewer than the minimum of {options.min_vertices}"
+                                   + (": excluded touches " + ", ".join(f"vertex {e[1]} (row {e[0]})" for e in excluded) if excluded else ""))
+
+    refuse_if_too_few()
+    # Bad touches: leave each touch out of every capture at once.
+    while True:
+        labels = np.unique(pairs.row)
+        loo = _leave_one_out(pairs, pairs.row, labels)
+        sigma = float(np.median(loo) / _CHI3_MEDIAN)
+        threshold = max(options.outlier_floor_m, options.outlier_k * sigma)
+        worst = int(np.argmax(loo))
+        if loo[worst] <= threshold:
+            break
+        if len(excluded) >= options.max_excluded:
+            bad = [f"vertex {assignment.vertex_of_row[labels[k] - 1]} (row {labels[k]}, {loo[k] * 1e3:.2f} mm)" for k in np.argsort(-loo) if loo[k] > threshold]
+            raise CalibrationError(f"too many touches disagree with the clouds: {', '.join(bad)} beyond {threshold * 1e3:.2f} mm after {len(excluded)} exclusion(s), "
+                                   f"more than --max-excluded {options.max_excluded}; check the tool centre point and the touch order")
+        row = int(labels[worst])
+        excluded.append((row, int(assignment.vertex_of_row[row - 1]), f"leave-one-out residual over the captures {loo[worst] * 1e3:.3f} mm > {threshold * 1e3:.3f} mm (a slipped tip or a wrong corner?)", float(loo[worst])))
+        pairs = pairs.take(pairs.row != row)
+        refuse_if_too_few()
+
+    # Bad captures: each against the fit of the others, with the captures' own residuals as the yardstick.
+    capture_threshold = float("nan")
+    loco_of: dict[int, float] = {}
+    used = sorted(set(pairs.capture.tolist()))
+    while len(used) >= 2:
+        labels = np.array(used)
+        loco = _leave_one_out(pairs, pairs.capture, labels)
+        loco_of.update({int(k): float(v) for k, v in zip(labels, loco)})
+        own_rms = np.array([_rms(pairs.take(pairs.capture == k).residual_norms(pairs.take(pairs.capture == k).fit())) for k in labels])
+        capture_threshold = max(options.outlier_floor_m, options.outlier_k * float(np.median(own_rms)))
+        worst = int(np.argmax(loco))
+        if loco[worst] <= capture_threshold:
+            break
+        if len(used) == 2:
+            raise CalibrationError(f"the two captures disagree: each maps the touches {loco.min() * 1e3:.2f}-{loco.max() * 1e3:.2f} mm off under the other's fit, "
+                                   f"beyond {capture_threshold * 1e3:.2f} mm, and with two a bad one cannot be told from a good one; "
+                                   f"check the joints recorded with each cloud, or add a third capture")
+        n_bad = sum(1 for r in reasons if r.startswith("its pose"))
+        if n_bad >= max_excluded_captures:
+            raise CalibrationError(f"too many captures disagree with the others: {names[labels[worst]]} maps the touches {loco[worst] * 1e3:.2f} mm off "
+                                   f"(limit {capture_threshold * 1e3:.2f} mm) after {n_bad} exclusion(s); check the joints recorded with each cloud and the mount link")
+        k_bad = int(labels[worst])
+        reasons[k_bad] = (f"its pose disagrees with the other captures: under their fit its touches are {loco[worst] * 1e3:.3f} mm off, "
+                          f"> {capture_threshold * 1e3:.3f} mm (wrong joints recorded, or the target moved?)")
+        pairs = pairs.take(pairs.capture != k_bad)
+        used.remove(k_bad)
+        refuse_if_too_few()
+
+    mount_from_camera = pairs.fit()
+    reference = used[0]
+    base_from_camera = poses[reference] @ mount_from_camera
+    working_distance = (float(np.mean(pairs.take(pairs.capture == reference).vertex_camera[:, 2])) if options.working_distance_m is None
+                        else float(options.working_distance_m))
+    work_camera = np.array([0.0, 0.0, working_distance])
+    final_rows = np.unique(pairs.row)
+
+    results = []
+    for k in range(n_cap):
+        mine = pairs.take(pairs.capture == k)
+        own_mount = None if own[k] is None else invert_transform(poses[k]) @ own[k].base_from_camera
+        if k not in used:
+            results.append(CaptureResult(names[k], poses[k], False, reasons[k], own[k], own_mount, loco_rms_m=loco_of.get(k, float("nan"))))
+            continue
+        residuals = apply_transform(poses[k], mine.touched_mount) - apply_transform(poses[k] @ mount_from_camera, mine.vertex_camera)
+        dev_rot = rotation_angle_rad((invert_transform(mount_from_camera) @ own_mount)[:3, :3])
+        dev_work = float(np.linalg.norm(apply_transform(own_mount, work_camera[None])[0] - apply_transform(mount_from_camera, work_camera[None])[0]))
+        ids = assignment.vertex_of_row[mine.row - 1]
+        results.append(CaptureResult(names[k], poses[k], True, "", own[k], own_mount, ids, residuals, loco_of.get(k, float("nan")), dev_rot, dev_work))
+
+    # The captures' spread: the empirical per-capture error.
+    used_results = [results[k] for k in used]
+    spread = {"captures": len(used), "rotation_rms_rad": float("nan"), "working_point_rms_m": float("nan"), "working_point_sd_m": float("nan"),
+              "working_point_se_m": float("nan")}
+    if len(used) >= 2:
+        work_points = np.array([apply_transform(r.mount_from_camera_own, work_camera[None])[0] for r in used_results])
+        sd = float(np.sqrt(np.sum((work_points - work_points.mean(axis=0)) ** 2) / (len(used) - 1)))
+        spread.update(rotation_rms_rad=_rms(np.array([r.deviation_rotation_rad for r in used_results])),
+                      working_point_rms_m=_rms(np.array([r.deviation_working_point_m for r in used_results])),
+                      working_point_sd_m=sd, working_point_se_m=sd / np.sqrt(len(used)))
+
+    # Touch-level summaries and the uncertainty at the reference pose.
+    touch_rms = np.array([_rms(pairs.take(pairs.row == r).residual_norms(mount_from_camera)) for r in final_rows])
+    touch_loo = _leave_one_out(pairs, pairs.row, final_rows) if len(final_rows) > 3 else np.full(len(final_rows), np.nan)
+    residual_all = pairs.touched_mount - apply_transform(mount_from_camera, pairs.vertex_camera)
+    dof = 3 * len(pairs.row) - 6
+    sigma2 = float(np.sum(residual_all**2) / dof) if dof > 0 else float("nan")
+    ref_camera_from_mount = invert_transform(mount_from_camera)
+    # The distinct touches, as the reference camera would see them: the touched point in the reference camera frame.
+    distinct_camera = np.array([apply_transform(ref_camera_from_mount @ invert_transform(poses[reference]), touched[r - 1:r])[0] for r in final_rows])
+    k_used = len(used)
+    prior = options.capture_prior
+    prior = CapturePrior(prior.rotation_sigma_rad / np.sqrt(k_used), prior.translation_sigma_m / np.sqrt(k_used), prior.scale_sigma / np.sqrt(k_used))
+    uncertainty = estimate_uncertainty(base_from_camera, distinct_camera, None, working_distance_m=working_distance, prior=prior,
+                                       sigma_m=float(np.sqrt(sigma2)), dof=dof)
+    return MountCalibration(
+        mount_from_camera=mount_from_camera, base_from_camera=base_from_camera, reference=reference, captures=tuple(results),
+        touch_rows=final_rows, touch_vertex_ids=assignment.vertex_of_row[final_rows - 1], touch_rms_m=touch_rms, touch_loo_m=touch_loo,
+        excluded=tuple(excluded), outlier_threshold_m=threshold, capture_threshold_m=capture_threshold, spread=spread, uncertainty=uncertainty,
+        working_distance_m=working_distance, assignment=assignment, timings_s={"fit_s": time.perf_counter() - t0},
+    )
+
+
+def _matrix_mm(m: np.ndarray) -> list:
+    m = np.array(m, float)
+    m[:3, 3] *= 1e3
+    return m.tolist()
+
+
+def _mm(v: float):
+    return None if v is None or not np.isfinite(v) else float(v) * 1e3
+
+
+def mount_report_dict(mc: MountCalibration, thresholds: VerdictThresholds = VerdictThresholds()) -> dict:
+    """A JSON-ready report of a forearm-mounted calibration (lengths in mm, angles in degrees), with its verdict.
+
+    Parameters
+    ----------
+    mc : MountCalibration
+        The calibration (SI units).
+    thresholds : VerdictThresholds
+        The verdict's limits (metres), applied to all the used captures' stacked residuals.
+
+    Returns
+    -------
+    dict
+        ``verdict``, ``verdict_reasons``, ``mount_from_camera`` and ``base_from_camera`` (at the reference capture;
+        4 lists of 4, translation in mm), ``captures`` (per capture: used, reason, vertices, residual RMS,
+        leave-one-capture-out RMS, its own estimate's deviation), ``spread`` (mm, degrees), ``touches``,
+        ``excluded``, ``uncertainty`` (:meth:`Uncertainty.as_dict`) and ``frames``.
+    """
+    norms = np.linalg.norm(mc.residuals_m, axis=1)
+    verdict, reasons = verdict_of(mc.rms_m, float(norms.max()) if len(norms) else float("nan"), thresholds)
+    s = mc.spread
+    return {
+        "verdict": verdict,
+        "verdict_reasons": reasons,
+        "mount_from_camera": _matrix_mm(mc.mount_from_camera),
+        "base_from_camera": _matrix_mm(mc.base_from_camera),
+        "base_from_camera_at": f"the joints of capture {mc.reference + 1} ({mc.captures[mc.reference].name})",
+        "frames": "mount_from_camera maps the camera optical frame (x right, y down, z forward) to the mount link's frame, the same at every joint vector; "
+                  "base_from_camera = base_from_mount(joints) @ mount_from_camera",
+        "units": {"translation": "mm", "residuals": "mm", "angles": "deg"},
+        "captures_given": len(mc.captures),
+        "captures_used": mc.n_used,
+        "vertex_rms_mm": mc.rms_m * 1e3,
+        "vertex_max_mm": float(norms.max() * 1e3) if len(norms) else None,
+        "captures": [
+            {"capture": k + 1, "name": c.name, "used": c.used, "reason": c.reason,
+             "vertices": len(c.vertex_ids), "residual_rms_mm": _mm(c.residual_rms_m), "loco_rms_mm": _mm(c.loco_rms_m),
+             "own_residual_rms_mm": None if c.calibration is None else c.calibration.rms_m * 1e3,
+             "own_deviation_rotation_deg": None if not np.isfinite(c.deviation_rotation_rad) else float(np.degrees(c.deviation_rotation_rad)),
+             "own_deviation_working_point_mm": _mm(c.deviation_working_point_m),
+             "own_mount_from_camera": None if c.mount_from_camera_own is None else _matrix_mm(c.mount_from_camera_own),
+             "base_from_mount": _matrix_mm(c.base_from_mount)}
+            for k, c in enumerate(mc.captures)],
+        "capture_threshold_mm": _mm(mc.capture_threshold_m),
+        "spread": {"captures": s["captures"],
+                   "rotation_rms_deg": None if not np.isfinite(s["rotation_rms_rad"]) else float(np.degrees(s["rotation_rms_rad"])),
+                   "working_point_rms_mm": _mm(s["working_point_rms_m"]), "working_point_sd_mm": _mm(s["working_point_sd_m"]),
+                   "working_point_se_mm": _mm(s["working_point_se_m"]),
+                   "meaning": "how far each capture's own mount_from_camera lies from the stacked fit (RMS), their sample standard deviation "
+                              "and its standard error of the mean, at the working point: an empirical measure of the camera's per-capture error"},
+        "working_distance_mm": mc.working_distance_m * 1e3,
+        "touches": [{"row": int(r), "vertex": int(v), "residual_rms_mm": float(x * 1e3), "loo_residual_mm": _mm(lo)}
+                    for r, v, x, lo in zip(mc.touch_rows, mc.touch_vertex_ids, mc.touch_rms_m, mc.touch_loo_m)],
+        "excluded": [{"row": r, "vertex": v, "reason": why, "loo_residual_mm": _mm(lo)} for r, v, why, lo in mc.excluded],
+        "outlier_threshold_mm": _mm(mc.outlier_threshold_m),
+        "uncertainty": mc.uncertainty.as_dict() | {
+            "model_mounted": "sigma from all stacked residuals, geometry of the distinct touches; the camera's per-capture prior averaged over the captures used; "
+                             "at the reference capture's pose, without the arm's absolute accuracy at other poses"},
+        "timings_s": mc.timings_s,
+    }
+
+
+_MOUNT_MAPS = "camera optical-frame coordinates (x right, y down, z forward) to the mount link's coordinates (see mount_link below)"
+
+
+def write_mount_matrix(path, mount_from_camera: np.ndarray, *, mount_link: str, camera_link: str = "camera_optical", robot: str = "", comment: str = "") -> None:
+    """Write ``mount_from_camera`` as a matrix file (translation in mm) whose header names the mount link, the camera link and the robot.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write, atomically; its folder must exist.
+    mount_from_camera : (4, 4) float array, metres
+        Camera optical frame (x right, y down, z forward) -> the mount link.
+    mount_link, camera_link : str
+        The URDF links it joins (``camera-pose`` and ``verify`` check ``mount_link``).
+    robot : str
+        The robot (name and URDF), for the header.
+    comment : str
+        More header lines.
+
+    Raises
+    ------
+    InputError
+        Not a rigid transform, or the folder does not exist.
+    """
+    from ._io import write_matrix
+
+    m = check_rigid_transform(mount_from_camera, "mount_from_camera")
+    lines = [f"mount_link: {mount_link}", f"camera_link: {camera_link}"] + ([f"robot: {robot}"] if robot else [])
+    lines.append("base_from_camera(q) = base_from_mount(q) @ this matrix, at every joint vector q")
+    write_matrix(path, m, name="mount_from_camera", maps=_MOUNT_MAPS, comment="\n".join(lines + ([comment] if comment else [])))
+
+
+def read_mount_matrix(path) -> tuple[np.ndarray, str | None]:
+    """Read a ``mount_from_camera`` matrix file: ``(matrix (4, 4), translation in metres; the mount link its header names, or None)``.
+
+    Parameters
+    ----------
+    path : str or Path
+        A file :func:`write_mount_matrix` wrote (or any matrix file, translation in mm).
+
+    Returns
+    -------
+    matrix : (4, 4) float array, metres
+    mount_link : str or None
+
+    Raises
+    ------
+    InputError
+        Unreadable, or not a 4x4 matrix file.
+    """
+    from pathlib import Path
+
+    from ._io import read_matrix
+
+    matrix = read_matrix(path)
+    mount = None
+    for line in Path(path).read_text(encoding="utf-8", errors="replace").splitlines():
+        text = line.strip()
+        if text.startswith("#") and text.lstrip("#").strip().lower().startswith("mount_link:"):
+            mount = text.lstrip("#").split(":", 1)[1].strip()
+    return matrix, mount
