@@ -212,8 +212,11 @@ def check_joint_limits(arm: UrdfArm, q_urdf_rad: np.ndarray, *, where: str, conv
                              f"check --joint-convention and --joint-units")
 
 
-def parse_joints(text: str) -> np.ndarray:
-    """Joint angles from ``--joints``: a comma (or space) list of numbers, or a file holding them (``#`` comments).
+def parse_joints(text: str) -> tuple[np.ndarray, str | None, str | None]:
+    """Joint angles from ``--joints``: a comma (or space) list of numbers, or a file holding them.
+
+    In a file, ``#`` starts a comment, and a line ``# joints: CONVENTION, UNIT`` (as in a captures file) states how the
+    angles are given.
 
     Parameters
     ----------
@@ -222,20 +225,28 @@ def parse_joints(text: str) -> np.ndarray:
 
     Returns
     -------
-    (n,) float array
+    values : (n,) float array
         The numbers as given (no unit or convention applied).
+    convention, unit : str or None
+        As the file states them (None for a list, or a file without the line).
 
     Raises
     ------
     InputError
-        Not numbers, or not finite.
+        Not numbers, not finite, or a bad ``# joints:`` line.
     """
-    source = text
+    convention = unit = None
     candidate = Path(text)
-    if not re.fullmatch(r"[-+0-9.eE, \t]+", text) and candidate.is_file():
-        lines = [ln.split("#", 1)[0] for ln in candidate.read_text(encoding="utf-8").splitlines()]
-        text = " ".join(lines)
+    if not re.fullmatch(r"[-+0-9.eE, \t;]+", text) and candidate.is_file():
         source = f"joints file {candidate}"
+        kept = []
+        for lineno, line in enumerate(candidate.read_text(encoding="utf-8").splitlines(), start=1):
+            m = _JOINTS_COMMENT.match(line.strip())
+            if m:
+                convention, unit = m.group(1).lower(), m.group(2).lower()
+                _check_convention(convention, unit, f"{source}, line {lineno}")
+            kept.append(line.split("#", 1)[0])
+        text = " ".join(kept)
     else:
         source = f"--joints {text!r}"
     fields = [f for f in re.split(r"[,\s;]+", text.strip()) if f]
@@ -245,7 +256,7 @@ def parse_joints(text: str) -> np.ndarray:
         raise InputError(f"{source}: expected joint angles as numbers separated by commas (J1,J2,...), or a file of them") from None
     if len(values) == 0 or not np.all(np.isfinite(values)):
         raise InputError(f"{source}: expected finite joint angles, got {fields}")
-    return values
+    return values, convention, unit
 
 
 @dataclass(frozen=True, eq=False)

@@ -62,9 +62,12 @@ def joints_from_args(args: argparse.Namespace, arm: UrdfArm, text: str) -> tuple
     InputError
         Not numbers, the wrong count for the arm, or outside the joint limits.
     """
-    given = parse_joints(text)
-    convention = args.joint_convention or default_joint_convention(arm)
-    unit = args.joint_units or "deg"
+    given, stated_convention, stated_unit = parse_joints(text)
+    for name, flag, stated in (("convention", args.joint_convention, stated_convention), ("unit", args.joint_units, stated_unit)):
+        if flag is not None and stated is not None and flag != stated:
+            raise InputError(f"--joints {text}: the file states joint {name} {stated!r}, but --joint-{'units' if name == 'unit' else name} {flag} was given; give one or the other")
+    convention = args.joint_convention or stated_convention or default_joint_convention(arm)
+    unit = args.joint_units or stated_unit or "deg"
     if len(given) != len(arm.joint_names):
         raise InputError(f"--joints {text!r}: {len(given)} angles, but robot {arm.name!r} has {len(arm.joint_names)} joints ({', '.join(arm.joint_names)})")
     q = urdf_joints_rad(given, convention=convention, unit=unit)

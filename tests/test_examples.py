@@ -13,7 +13,7 @@ from sim.sensors.camera import get_profile
 from sim.cli import main
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "assets" / "examples"
-FILES = ("points.txt", "cloud_mm.ply", "depth.png", "depth.json", "truth.json")
+FILES = ("points.txt", "cloud_mm.ply", "depth.png", "depth.json", "joints.txt", "truth.json")
 # The calibration's error at the target may reach this many of its predicted sigmas (3-D, chi(3): P(> 3 sigma) < 2 %).
 SIGMAS_ALLOWED = 3.0
 
@@ -76,5 +76,5 @@ def test_the_examples_are_made_again_identically(tmp_path: Path) -> None:
     from sim.twin.examples import write_examples
 
     write_examples(tmp_path)
-    for name in ("points.txt", "depth.json", "truth.json", "depth.png", "cloud_mm.ply"):
+    for name in ("points.txt", "depth.json", "joints.txt", "truth.json", "depth.png", "cloud_mm.ply"):
         assert (tmp_path / name).read_bytes() == (EXAMPLES / name).read_bytes(), name

@@ -43,7 +43,7 @@ def _run_without_the_twin(argv: list[str], cwd: Path) -> subprocess.CompletedPro
 
 
 def test_the_calibrator_commands_run_without_the_twin(tmp_path: Path) -> None:
-    assert set(CALIBRATOR_COMMANDS) == {"calibrate", "verify", "transform", "target"}
+    assert set(CALIBRATOR_COMMANDS) == {"calibrate", "verify", "transform", "camera-pose", "target"}
     points, cloud = str(EXAMPLES / "points.txt"), str(EXAMPLES / "cloud_mm.ply")
     cal = _run_without_the_twin(["calibrate", "--points", points, "--cloud", cloud, "--out", "m.txt", "--report", "r.json", "--format", "json,yaml,urdf"], tmp_path)
     assert cal.returncode == 0, cal.stderr
@@ -54,6 +54,18 @@ def test_the_calibrator_commands_run_without_the_twin(tmp_path: Path) -> None:
     assert ver.returncode == 0, ver.stderr
     tra = _run_without_the_twin(["transform", "--matrix", "m.txt", points, "points_camera.txt", "--inverse"], tmp_path)
     assert tra.returncode == 0, tra.stderr
+    # The forearm calibration: the LR Mate's URDF and kinematics need nothing of the twin.
+    joints = str(EXAMPLES / "joints.txt")
+    mnt = _run_without_the_twin(["calibrate", "--points", points, "--cloud", cloud, "--robot", "lrmate200id", "--joints", joints, "--out", "m2.txt",
+                                 "--mount-out", "mount.txt", "--format", "urdf"], tmp_path)
+    assert mnt.returncode == 0, mnt.stderr
+    true_mount = np.array(json.loads((EXAMPLES / "truth.json").read_text())["mount_from_camera"])
+    assert np.linalg.norm(np.loadtxt(tmp_path / "mount.txt")[:3, 3] - true_mount[:3, 3]) < ORIGIN_SIGMAS * sigma_mm
+    pose = _run_without_the_twin(["camera-pose", "--mount", "mount.txt", "--robot", "lrmate200id", "--joints", joints, "--out", "pose.txt"], tmp_path)
+    assert pose.returncode == 0, pose.stderr
+    np.testing.assert_allclose(np.loadtxt(tmp_path / "pose.txt"), np.loadtxt(tmp_path / "m2.txt"), atol=1e-6)  # at the capture joints: the calibration itself
+    zoo = _run_without_the_twin(["camera-pose", "--mount", "mount.txt", "--robot", "ur5", "--joints", joints], tmp_path)
+    assert zoo.returncode == 2 and "cubecal[twin]" in zoo.stderr and len(zoo.stderr.strip().splitlines()) == 1
     tgt = _run_without_the_twin(["target"], tmp_path)
     assert tgt.returncode == 0, tgt.stderr
     assert "15" in tgt.stdout

@@ -88,24 +88,32 @@ def _add_robot_error_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_demo(args: argparse.Namespace) -> int:
+    from ..twin.metrics import pose_errors
     from ..twin.run import TwinConfig, run_twin
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CalibrationError(f"--out {out} exists and is not a folder")
-    mine = ["points.txt", "cloud.ply", "base_from_camera.txt", "report.json", "recording.rrd"]
+    if not 1 <= args.captures <= 64:
+        raise CalibrationError(f"--captures must lie in 1..64, got {args.captures}")
+    if not 0 <= args.unseen_poses <= 64:
+        raise CalibrationError(f"--unseen-poses must lie in 0..64, got {args.unseen_poses}")
+    mine = ["points.txt", "cloud.ply", *(f"cloud_{k}.ply" for k in range(2, args.captures + 1)), "captures.csv", "base_from_camera.txt", "mount_from_camera.txt",
+            "report.json", "recording.rrd"]
     existing = [n for n in mine if (out / n).exists()]
     if existing:
         if not (out / "report.json").exists() and not args.force:
             raise CalibrationError(f"{out} holds {', '.join(existing)} not written by a cubecal demo; pass --force to replace them")
         print(f"[cubecal] replacing the previous demo's files in {out}", file=sys.stderr)
-    config = TwinConfig(camera=args.camera, seed=args.seed, noise=not args.no_noise, robot_errors=_robot_errors_from_args(args), robot=args.robot)
+    config = TwinConfig(camera=args.camera, seed=args.seed, noise=not args.no_noise, robot_errors=_robot_errors_from_args(args), robot=args.robot,
+                        captures=args.captures, unseen_poses=args.unseen_poses)
     t0 = time.perf_counter()
     result = run_twin(config, out_dir=out, record=True, progress=_progress)
     wall = time.perf_counter() - t0
     e = result.errors
     print(f"cubecal demo: {'' if config.robot == 'lrmate200id' else f'robot {config.robot}, '}camera {config.camera}, seed {config.seed}, "
-          f"noise {'on' if config.noise else 'off'}, {len(result.capture.cloud_camera)} cloud points")
+          f"noise {'on' if config.noise else 'off'}, {len(result.capture.cloud_camera)} cloud points"
+          + (f", {config.captures} captures ({result.mounted.n_used} used)" if result.mounted is not None else ""))
     print(f"  {'error against ground truth':<38} {'value':>12}")
     print(f"  {'rotation of base_from_camera (deg)':<38} {e['rotation_error_deg']:>12.6f}")
     print(f"  {'camera origin position (mm)':<38} {e['translation_error_mm']:>12.6f}")
@@ -114,8 +122,13 @@ def _run_demo(args: argparse.Namespace) -> int:
     print(f"  {'vertex residual RMS (mm)':<38} {e['vertex_rms_mm']:>12.6f}")
     print(f"  {'vertex residual max (mm)':<38} {e['vertex_max_mm']:>12.6f}")
     print(f"  {'vertex detection error RMS (mm)':<38} {e['vertex_detection_error_rms_mm']:>12.6f}")
+    mount = pose_errors(result.mount_from_camera_estimate, result.mount_from_camera_true)
+    print(f"  {'mount_from_camera rotation (deg)':<38} {mount['rotation_deg']:>12.6f}")
+    print(f"  {'mount_from_camera translation (mm)':<38} {mount['translation_mm']:>12.6f}")
+    if config.unseen_poses:
+        print(f"  {f'mapping error, {config.unseen_poses} unseen poses RMS (mm)':<38} {e['unseen_pose_mapping_error_rms_mm']:>12.6f}")
     print(f"  wall time {wall:.2f} s (touch {result.timings_s['touch_s']:.2f}, capture {result.timings_s['capture_s']:.2f}, calibrate {result.timings_s['calibrate_s']:.2f})")
-    print(f"  wrote {', '.join(mine)} to {out}")
+    print(f"  wrote {', '.join(n for n in mine if (out / n).exists())} to {out}")
     if args.spawn:
         import os
         import subprocess
@@ -276,6 +289,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="cubecal-demo", help="output folder (default ./cubecal-demo)")
     demo.add_argument("--no-noise", action="store_true", help="turn off every error source: sensor noise, touch error and robot error")
     demo.add_argument("--robot", default="lrmate200id", help="the arm: lrmate200id (default) or a zoo arm; 'cubecal robots' lists them")
+    demo.add_argument("--captures", type=int, default=1, help="captures of the unmoved target from different J1-J3 poses, fitted as one mount_from_camera (default 1)")
+    demo.add_argument("--unseen-poses", type=int, default=5, help="poses the fit never saw, where the mapping error is measured too (default 5)")
     _add_robot_error_options(demo)
     demo.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the recording")
     demo.add_argument("--force", action="store_true", help="replace files in --out that a demo did not write")

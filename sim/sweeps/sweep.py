@@ -45,8 +45,11 @@ FACTORS: dict[str, tuple[type, object]] = {
     "target_y_mm": (float, None),
     "target_yaw_deg": (float, None),
     "detect_voxel_mm": (float, None),
+    "captures": (int, 1),
+    "absolute_accuracy": (int, 0),
 }
-METRICS = ("work_volume_rms_mm", "rotation_error_deg", "translation_error_mm", "error_at_working_point_mm", "residual_rms_mm", "predicted_sigma_mm")
+METRICS = ("work_volume_rms_mm", "unseen_pose_rms_mm", "rotation_error_deg", "translation_error_mm", "error_at_working_point_mm", "residual_rms_mm",
+           "predicted_sigma_mm")
 
 
 @dataclass(frozen=True)
@@ -118,6 +121,10 @@ def check_levels(levels: dict) -> dict:
             bad = [v for v in vals if v not in PROFILES]
             if bad:
                 raise ValueError(f"factor camera: unknown camera {bad[0]!r}; expected one of {', '.join(sorted(PROFILES))}")
+        if name == "captures" and any(not 1 <= v <= 64 for v in vals):
+            raise ValueError(f"factor captures: levels must lie in 1..64, got {vals}")
+        if name == "absolute_accuracy" and any(v not in (0, 1) for v in vals):
+            raise ValueError(f"factor absolute_accuracy: levels are 0 (off) and 1 (on: the arm's kinematic errors), got {vals}")
         if name == "vertices" and any(not 9 <= v <= 15 for v in vals):
             raise ValueError(f"factor vertices: levels must lie in 9..15 (the paper recommends at least 9), got {vals}")
         if typ is float and any(not np.isfinite(v) or (v < 0 and name not in ("target_x_mm", "target_y_mm", "target_yaw_deg", "elevation_deg")) for v in vals):

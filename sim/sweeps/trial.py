@@ -83,15 +83,24 @@ def run_trial(spec: dict) -> dict:
                 center_xy_m=(default.center_xy_m[0] if cell.get("target_x_mm") is None else cell["target_x_mm"] * 1e-3,
                              default.center_xy_m[1] if cell.get("target_y_mm") is None else cell["target_y_mm"] * 1e-3),
                 yaw_deg=default.yaw_deg if cell.get("target_yaw_deg") is None else cell["target_yaw_deg"])
-        errors_model = RobotErrorModel.from_mm(touch_sigma_mm=cell["touch_sigma_mm"], repeatability_sigma_mm=cell["repeatability_sigma_mm"], tcp_error_mm=cell["tcp_error_mm"])
+        errors_model = RobotErrorModel.from_mm(touch_sigma_mm=cell["touch_sigma_mm"], repeatability_sigma_mm=cell["repeatability_sigma_mm"], tcp_error_mm=cell["tcp_error_mm"],
+                                               absolute_accuracy=bool(cell.get("absolute_accuracy", 0)))
         config = TwinConfig(camera=cell["camera"], robot=cell["robot"], seed=spec["seed"], robot_errors=errors_model, noise_scale=cell["noise_scale"],
-                            vertex_ids=tuple(spec["vertex_ids"]) if spec["vertex_ids"] else None, detection_voxel_mm=cell.get("detect_voxel_mm"), **kwargs)
+                            vertex_ids=tuple(spec["vertex_ids"]) if spec["vertex_ids"] else None, detection_voxel_mm=cell.get("detect_voxel_mm"),
+                            captures=int(cell.get("captures", 1)), **kwargs)
         result = run_twin(config)
-        cal = result.calibration
-        u = cal.uncertainty
+        cal, mounted = result.calibration, result.mounted
+        u = cal.uncertainty if mounted is None else mounted.uncertainty
         work = np.array([[0.0, 0.0, u.working_distance_m]])
-        true_at_work_mm = float(np.linalg.norm(calib.apply_transform(cal.base_from_camera, work) - calib.apply_transform(result.base_from_camera_true, work)) * 1e3)
-        verdict, _ = calib.verdict_of(cal.rms_m, float(cal.residual_norms_m.max()))
+        true_at_work_mm = float(np.linalg.norm(calib.apply_transform(result.base_from_camera_estimate, work) - calib.apply_transform(result.base_from_camera_true, work)) * 1e3)
+        if mounted is None:
+            verdict, _ = calib.verdict_of(cal.rms_m, float(cal.residual_norms_m.max()))
+            vertices_used, excluded = int(len(cal.vertex_ids)), ",".join(str(x.vertex) for x in cal.excluded)
+            captures_used, spread_mm = 1, _nan()
+        else:
+            verdict, _ = calib.verdict_of(mounted.rms_m, float(np.linalg.norm(mounted.residuals_m, axis=1).max()))
+            vertices_used, excluded = int(len(mounted.touch_rows)), ",".join(str(x[1]) for x in mounted.excluded)
+            captures_used, spread_mm = mounted.n_used, mounted.spread["working_point_sd_m"] * 1e3
         e = result.errors
         row.update(status="ok", rotation_error_deg=e["rotation_error_deg"], translation_error_mm=e["translation_error_mm"],
                    work_volume_rms_mm=e["work_volume_mapping_error_rms_mm"], work_volume_max_mm=e["work_volume_mapping_error_max_mm"],
@@ -99,11 +108,14 @@ def run_trial(spec: dict) -> dict:
                    residual_rms_mm=e["vertex_rms_mm"], residual_max_mm=e["vertex_max_mm"],
                    predicted_sigma_mm=u.working_point_sigma_m * 1e3, predicted_bound95_mm=u.working_point_bound95_m * 1e3,
                    predicted_rotation_sigma_deg=float(np.degrees(u.rotation_sigma_rad)), within_bound95=bool(true_at_work_mm <= u.working_point_bound95_m * 1e3),
-                   verdict=verdict, vertices_used=int(len(cal.vertex_ids)), excluded=",".join(str(x.vertex) for x in cal.excluded))
+                   verdict=verdict, vertices_used=vertices_used, excluded=excluded, unseen_pose_rms_mm=e["unseen_pose_mapping_error_rms_mm"],
+                   unseen_pose_max_mm=e["unseen_pose_mapping_error_max_mm"], captures_used=captures_used, capture_spread_sd_mm=spread_mm,
+                   mount_rotation_error_deg=float(np.degrees(calib.rotation_angle_rad((calib.invert_transform(result.mount_from_camera_true) @ result.mount_from_camera_estimate)[:3, :3]))))
     except (calib.CalibrationError, ValueError) as exc:
         row.update(status="refused: " + (str(exc).splitlines()[0] if str(exc) else type(exc).__name__), rotation_error_deg=_nan(), translation_error_mm=_nan(),
                    work_volume_rms_mm=_nan(), work_volume_max_mm=_nan(), target_max_mm=_nan(), error_at_working_point_mm=_nan(),
                    residual_rms_mm=_nan(), residual_max_mm=_nan(), predicted_sigma_mm=_nan(), predicted_bound95_mm=_nan(),
-                   predicted_rotation_sigma_deg=_nan(), within_bound95=False, verdict="fail", vertices_used=0, excluded="")
+                   predicted_rotation_sigma_deg=_nan(), within_bound95=False, verdict="fail", vertices_used=0, excluded="", unseen_pose_rms_mm=_nan(),
+                   unseen_pose_max_mm=_nan(), captures_used=0, capture_spread_sd_mm=_nan(), mount_rotation_error_deg=_nan())
     row["wall_s"] = time.perf_counter() - t0
     return row

@@ -6,7 +6,8 @@
   (with the table and the clutter near it), so that the repository stays small;
 - ``depth.png`` + ``depth.json``: the same window as a 16-bit depth image (0.1 mm per count)
   with its intrinsics (principal point shifted by the window's corner);
-- ``truth.json``: the twin's ground truth (``base_from_camera`` in mm, the vertices in the camera frame).
+- ``joints.txt``: the capture pose as the FANUC controller shows it (J1-J6, degrees), for ``--robot lrmate200id --joints``;
+- ``truth.json``: the twin's ground truth (``base_from_camera`` and ``mount_from_camera`` in mm, the vertices in the camera frame).
 
 ``cubecal make-examples --out DIR`` writes them again (same seed, same files).
 """
@@ -96,5 +97,14 @@ def write_examples(out: Path, *, seed: int = EXAMPLE_SEED, progress=None) -> dic
         "files": {"points.txt": "touched vertices, base frame, mm", "cloud_mm.ply": f"{len(cloud_mm)} points, float32, mm, camera optical frame",
                   "depth.png": f"{u1 - u0}x{v1 - v0} window at ({u0}, {v0}) of the {k.width_px}x{k.height_px} image, 16-bit, 0.1 mm per count"},
     }
+    # The capture pose as the controller shows it (FANUC J1-J6, degrees): what cubecal calibrate --robot lrmate200id --joints takes.
+    fanuc_deg = calib.joints_in_convention(result.capture_joints_rad, convention="fanuc", unit="deg")
+    calib.write_text(out / "joints.txt", "# capture pose of the example cell's lrmate200id, as its FANUC controller shows it: J1-J6, degrees\n"
+                     "# joints: fanuc, deg\n" + " ".join(f"{v:.9f}" for v in fanuc_deg) + "\n")
+    mount = result.mount_from_camera_true.copy()
+    mount[:3, 3] *= 1e3
+    truth["mount_from_camera"] = mount.tolist()
+    truth["mount_link"] = result.mount_link
+    truth["files"]["joints.txt"] = "the capture pose, FANUC controller J1-J6, degrees"
     calib.write_json(out / "truth.json", truth)
     return truth

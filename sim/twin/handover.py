@@ -81,7 +81,7 @@ def _truth(config: TwinConfig, cell: ResolvedCell, sim_cell: SimulatedCell) -> d
 
 
 def _joints_text(cell: ResolvedCell, q_rad: np.ndarray) -> str:
-    lines = [f"# capture pose of {cell.robot.name}: URDF joint angles joint_1 .. joint_6, degrees"]
+    lines = [f"# capture pose of {cell.robot.name}: URDF joint angles joint_1 .. joint_6, degrees", "# joints: urdf, deg"]
     if cell.robot.name == "lrmate200id":
         from robots import fanuc_from_urdf_joints
 

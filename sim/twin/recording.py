@@ -111,12 +111,25 @@ def record_twin(path: str | Path, *, scene, result, trajectory_stride: int = 4) 
     used_ids = [str(i) for i in cal.vertex_ids]
     rec.log("world/camera_true/vertices_detected", rr.Points3D(cal.vertices_camera, labels=used_ids, radii=0.002, colors=[[40, 200, 255]]))
 
-    world_from_camera_est = scene.world_from_base @ cal.base_from_camera
+    world_from_camera_est = scene.world_from_base @ (cal.base_from_camera if result.base_from_camera_estimate is None else result.base_from_camera_estimate)
     rec.log("world/camera_estimated", _transform(rr, world_from_camera_est), rr.TransformAxes3D(0.12))
     estimated_world = apply_transform(world_from_camera_est, cal.vertices_camera)
     err = estimated_world - apply_transform(scene.world_from_base, cal.touched_base)
     labels = [f"{i}: {np.linalg.norm(e) * 1e3:.3f} mm" for i, e in zip(used_ids, err)]
     rec.log("world/vertex_errors_x100", rr.Arrows3D(origins=apply_transform(scene.world_from_base, cal.touched_base), vectors=err * 100.0, labels=labels, colors=[[255, 120, 0]]))
+    # The other poses: the camera where it really was (captures) or would be (unseen poses), and where the calibration puts it.
+    sim_cell = result.simulated
+    if sim_cell is not None and result.mount_from_camera_estimate is not None:
+        from calib import UrdfArm, camera_pose
+
+        arm = UrdfArm.from_urdf(scene.robot.urdf_path)
+        for kind, joints, truths in (("captures", sim_cell.captures_joints_rad[1:], sim_cell.captures_base_from_camera_true[1:]),
+                                     ("unseen_poses", sim_cell.unseen_joints_rad, sim_cell.unseen_base_from_camera_true)):
+            for k, (q, true) in enumerate(zip(joints, truths)):
+                est = camera_pose(arm, result.mount_from_camera_estimate, q, mount_link=result.mount_link)
+                name = f"world/{kind}/{k + 2 if kind == 'captures' else k + 1}"
+                rec.log(f"{name}/true", _transform(rr, scene.world_from_base @ true), rr.TransformAxes3D(0.06))
+                rec.log(f"{name}/estimated", _transform(rr, scene.world_from_base @ est), rr.TransformAxes3D(0.08))
     rec.flush()
     rr_disconnect = getattr(rec, "disconnect", None)
     if rr_disconnect is not None:
