@@ -195,6 +195,8 @@ class MountCalibration:
     assignment : VertexAssignment
         Which vertex each touched row is.
     timings_s : dict of str to float, seconds
+    warnings : tuple of str
+        What the fit doubts without refusing (two captures that disagree more than their errors explain).
     n_used : int (property)
         Captures used.
     residuals_m : (P, 3) float array, metres (property)
@@ -219,6 +221,7 @@ class MountCalibration:
     working_distance_m: float
     assignment: VertexAssignment
     timings_s: dict
+    warnings: tuple[str, ...] = ()
 
     @property
     def n_used(self) -> int:
@@ -256,6 +259,15 @@ class _Pairs:
 
 def _rms(values: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(values)))) if len(values) else float("nan")
+
+
+def _prior_deviation_m(prior: CapturePrior, points_camera: np.ndarray) -> float:
+    """RMS over the points of the expected distance between two independent captures' mappings under the prior (metres)."""
+    if prior.is_zero:
+        return 0.0
+    centroid = points_camera.mean(axis=0)
+    variance = [np.trace(prior.covariance_camera_m2(p, centroid)) for p in points_camera]
+    return float(np.sqrt(2.0 * np.mean(variance)))
 
 
 def _leave_one_out(pairs: _Pairs, groups: np.ndarray, labels: np.ndarray) -> np.ndarray:
@@ -393,33 +405,47 @@ def calibrate_mounted(
         pairs = pairs.take(pairs.row != row)
         refuse_if_too_few()
 
-    # Bad captures: each against the fit of the others, with the captures' own residuals as the yardstick.
-    capture_threshold = float("nan")
-    loco_of: dict[int, float] = {}
+    # Bad captures. Each capture's own estimate (its pairs alone) maps the target's region; a capture is bad when even its
+    # nearest other capture maps it far off: with K >= 3 the good ones agree with one another, a bad one with none. The yardstick
+    # is the captures' own typical nearest distance (the camera's per-capture error, which their residuals cannot show), the
+    # datasheet prior's expectation of it, and the bad-touch floor, whichever is largest.
     used = sorted(set(pairs.capture.tolist()))
+    region_camera = pairs.take(pairs.capture == used[0]).vertex_camera  # the target's vertices, in a camera frame at a capture pose
+    prior_term = options.outlier_k * _prior_deviation_m(options.capture_prior, region_camera)
+    capture_threshold = float("nan")
+    warnings: list[str] = []
+    own_fit: dict[int, np.ndarray] = {}
     while len(used) >= 2:
-        labels = np.array(used)
-        loco = _leave_one_out(pairs, pairs.capture, labels)
-        loco_of.update({int(k): float(v) for k, v in zip(labels, loco)})
-        own_rms = np.array([_rms(pairs.take(pairs.capture == k).residual_norms(pairs.take(pairs.capture == k).fit())) for k in labels])
-        capture_threshold = max(options.outlier_floor_m, options.outlier_k * float(np.median(own_rms)))
-        worst = int(np.argmax(loco))
-        if loco[worst] <= capture_threshold:
-            break
+        own_fit = {k: pairs.take(pairs.capture == k).fit() for k in used}
+        distance = np.zeros((len(used), len(used)))
+        for i, ki in enumerate(used):
+            for j, kj in enumerate(used[:i]):
+                distance[i, j] = distance[j, i] = _rms(np.linalg.norm(apply_transform(own_fit[ki], region_camera) - apply_transform(own_fit[kj], region_camera), axis=1))
+        nearest = np.where(np.eye(len(used), dtype=bool), np.inf, distance).min(axis=1)
         if len(used) == 2:
-            raise CalibrationError(f"the two captures disagree: each maps the touches {loco.min() * 1e3:.2f}-{loco.max() * 1e3:.2f} mm off under the other's fit, "
-                                   f"beyond {capture_threshold * 1e3:.2f} mm, and with two a bad one cannot be told from a good one; "
-                                   f"check the joints recorded with each cloud, or add a third capture")
+            own_rms = max(_rms(pairs.take(pairs.capture == k).residual_norms(own_fit[k])) for k in used)
+            capture_threshold = max(options.outlier_floor_m, prior_term, options.outlier_k * own_rms)
+            if nearest[0] > capture_threshold:
+                warnings.append(f"the two captures' own estimates map the target {nearest[0] * 1e3:.3f} mm apart, more than {capture_threshold * 1e3:.3f} mm "
+                                "(their residuals and the camera's stated per-capture error explain): the camera's per-capture error is larger than stated, "
+                                "or one capture's joints are wrong; a third capture would tell which")
+            break
+        capture_threshold = max(options.outlier_floor_m, prior_term, options.outlier_k * float(np.median(nearest)))
+        worst = int(np.argmax(nearest))
+        if nearest[worst] <= capture_threshold:
+            break
         n_bad = sum(1 for r in reasons if r.startswith("its pose"))
         if n_bad >= max_excluded_captures:
-            raise CalibrationError(f"too many captures disagree with the others: {names[labels[worst]]} maps the touches {loco[worst] * 1e3:.2f} mm off "
-                                   f"(limit {capture_threshold * 1e3:.2f} mm) after {n_bad} exclusion(s); check the joints recorded with each cloud and the mount link")
-        k_bad = int(labels[worst])
-        reasons[k_bad] = (f"its pose disagrees with the other captures: under their fit its touches are {loco[worst] * 1e3:.3f} mm off, "
-                          f"> {capture_threshold * 1e3:.3f} mm (wrong joints recorded, or the target moved?)")
+            raise CalibrationError(f"too many captures disagree with the others: {names[used[worst]]}'s own estimate maps the target {nearest[worst] * 1e3:.2f} mm from "
+                                   f"the nearest other capture's (limit {capture_threshold * 1e3:.2f} mm) after {n_bad} exclusion(s); check the joints recorded with each cloud and the mount link")
+        k_bad = used[worst]
+        reasons[k_bad] = (f"its pose disagrees with the other captures: its own estimate maps the target {nearest[worst] * 1e3:.3f} mm from the nearest other "
+                          f"capture's, > {capture_threshold * 1e3:.3f} mm (wrong joints recorded, or the target moved?)")
         pairs = pairs.take(pairs.capture != k_bad)
         used.remove(k_bad)
         refuse_if_too_few()
+    labels = np.array(used)
+    loco_of = dict(zip(used, _leave_one_out(pairs, pairs.capture, labels).tolist())) if len(used) >= 2 else {}
 
     mount_from_camera = pairs.fit()
     reference = used[0]
@@ -432,7 +458,9 @@ def calibrate_mounted(
     results = []
     for k in range(n_cap):
         mine = pairs.take(pairs.capture == k)
-        own_mount = None if own[k] is None else invert_transform(poses[k]) @ own[k].base_from_camera
+        own_mount = own_fit.get(k, None if own[k] is None else invert_transform(poses[k]) @ own[k].base_from_camera)
+        if len(used) == 1 and k in used:
+            own_mount = mine.fit()
         if k not in used:
             results.append(CaptureResult(names[k], poses[k], False, reasons[k], own[k], own_mount, loco_rms_m=loco_of.get(k, float("nan"))))
             continue
@@ -471,7 +499,7 @@ def calibrate_mounted(
         mount_from_camera=mount_from_camera, base_from_camera=base_from_camera, reference=reference, captures=tuple(results),
         touch_rows=final_rows, touch_vertex_ids=assignment.vertex_of_row[final_rows - 1], touch_rms_m=touch_rms, touch_loo_m=touch_loo,
         excluded=tuple(excluded), outlier_threshold_m=threshold, capture_threshold_m=capture_threshold, spread=spread, uncertainty=uncertainty,
-        working_distance_m=working_distance, assignment=assignment, timings_s={"fit_s": time.perf_counter() - t0},
+        working_distance_m=working_distance, assignment=assignment, timings_s={"fit_s": time.perf_counter() - t0}, warnings=tuple(warnings),
     )
 
 
@@ -543,6 +571,7 @@ def mount_report_dict(mc: MountCalibration, thresholds: VerdictThresholds = Verd
         "uncertainty": mc.uncertainty.as_dict() | {
             "model_mounted": "sigma from all stacked residuals, geometry of the distinct touches; the camera's per-capture prior averaged over the captures used; "
                              "at the reference capture's pose, without the arm's absolute accuracy at other poses"},
+        "warnings": list(mc.warnings),
         "timings_s": mc.timings_s,
     }
 

@@ -242,6 +242,8 @@ def _run_calibrate(args: argparse.Namespace) -> int:
             excluded = [(e["vertex"], e["row"], e["reason"]) for e in report["excluded"]]
             lost = []
             relabelled = bool(mounted.mounted.assignment.relabelled)
+            for w in report["warnings"]:
+                _warn("calibrate", w)
             for c in report["captures"]:
                 if not c["used"]:
                     _warn("calibrate", f"capture {c['capture']} ({c['name']}) excluded: {c['reason']}")

@@ -106,12 +106,27 @@ def test_a_capture_with_wrong_joints_is_excluded_with_a_reason() -> None:
     assert report["captures_used"] == 3 and not report["captures"][2]["used"]
 
 
-def test_two_captures_that_disagree_are_refused() -> None:
+def test_two_captures_that_disagree_are_kept_with_a_warning() -> None:
+    """With two, a bad capture cannot be told from a good one: both are kept, and the fit says so."""
     rng = np.random.default_rng(5)
     touched, located, poses, _ = cell(rng, 2, camera_sigma_m=5e-5)
+    agree = calib.calibrate_mounted(touched, located, poses, target=TARGET)
+    assert agree.warnings == ()
     poses[1] = poses[1] @ transform_from_rt(np.eye(3), [0.01, 0.0, 0.0])
-    with pytest.raises(calib.CalibrationError, match="two captures disagree"):
-        calib.calibrate_mounted(touched, located, poses, target=TARGET)
+    mc = calib.calibrate_mounted(touched, located, poses, target=TARGET)
+    assert mc.n_used == 2 and len(mc.warnings) == 1 and "a third capture would tell which" in mc.warnings[0]
+
+
+def test_captures_that_differ_as_much_as_the_prior_says_are_all_kept() -> None:
+    """A camera whose per-capture error is large (the Kinect's) is not a bad capture: the prior's expectation is the yardstick."""
+    rng = np.random.default_rng(11)
+    touched, located, poses, _ = cell(rng, 8, camera_sigma_m=2e-5)
+    for loc in located:  # each capture's camera frame off by a rigid error of 0.6 mm and 0.05 deg
+        shift = calib.transform_from_rt(Rotation.from_rotvec(rng.normal(size=3) * np.radians(0.05)).as_matrix(), rng.normal(size=3) * 6e-4)
+        loc["vertices_camera"] = apply_transform(shift, loc["vertices_camera"])
+    prior = calib.CapturePrior(rotation_sigma_rad=np.radians(0.05), translation_sigma_m=6e-4)
+    mc = calib.calibrate_mounted(touched, located, poses, target=TARGET, options=calib.SolveOptions(capture_prior=prior))
+    assert mc.n_used == 8, [c.reason for c in mc.captures]
 
 
 def test_a_capture_whose_cloud_failed_is_excluded() -> None:

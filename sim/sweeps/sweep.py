@@ -253,6 +253,12 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int = 1, executor: str = "
     specs = build_trials(spec)
     done = _read_done(rows_path)
     todo = [s for s in specs if trial_key(s["cell"], s["trial"]) not in done]
+    if any(c["captures"] > 1 for c in spec.cells()):
+        # Capture k of a seed is the same at every level of captures (the same poses and streams): keep each once, on disk,
+        # and run the largest levels first so that the smaller ones find theirs.
+        for s in todo:
+            s["capture_cache"] = str(out / "capture-cache")
+        todo.sort(key=lambda s: -s["cell"]["captures"])
     if progress:
         print(f"[cubecal] sweep: {len(spec.cells())} cells x {spec.trials} trials = {len(specs)}; {len(specs) - len(todo)} already done, {len(todo)} to run", file=sys.stderr)
     from tqdm import tqdm
@@ -397,8 +403,13 @@ def print_summary(summary: dict) -> None:
         print(f"  (cells with fewer than {BAND_MIN_TRIALS} calibrated trials: their 10-90 % band is not meaningful; summary.md shows min-max)")
 
 
+#: The metrics drawn against each varied factor.
+PLOTTED_METRICS = ("work_volume_rms_mm", "unseen_pose_rms_mm", "error_at_working_point_mm", "rotation_error_deg")
+
+
 def _plot(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
-    """One PNG per varied factor: each metric's median and 10-90 % band against the factor's levels."""
+    """One PNG per varied factor: each metric's median and 10-90 % band against the factor's levels, one line per
+    combination of the other varied factors' levels."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -406,35 +417,43 @@ def _plot(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
 
     from calib import atomic_write
 
-    for factor in spec.varied():
+    varied = spec.varied()
+    for factor in varied:
         levels = spec.levels[factor]
         numeric = FACTORS[factor][0] is not str
         x = np.array(levels, float) if numeric else np.arange(len(levels))
-        fig, axes = plt.subplots(1, 3, figsize=(13, 4))
-        for ax, metric in zip(axes, ("work_volume_rms_mm", "rotation_error_deg", "error_at_working_point_mm")):
-            med, lo, hi = [], [], []
-            for lev in levels:
-                v = np.array([r[metric] for r in rows if r[factor] == lev and r["status"] == "ok"], float)
-                b = _band(v)
-                med.append(np.nan if b["median"] is None else b["median"])
-                lo.append(np.nan if b["p10"] is None else b["p10"])
-                hi.append(np.nan if b["p90"] is None else b["p90"])
-            ax.fill_between(x, lo, hi, alpha=0.25, label="10-90 %")
-            ax.plot(x, med, "o-", label="median")
-            if metric == "error_at_working_point_mm":
-                pred = [np.nanmedian([r["predicted_bound95_mm"] for r in rows if r[factor] == lev and r["status"] == "ok"] or [np.nan]) for lev in levels]
-                ax.plot(x, pred, "s--", label="predicted 95 % bound (median)")
+        others = [f for f in varied if f != factor]
+        groups = [dict(zip(others, combo)) for combo in itertools.product(*(spec.levels[f] for f in others))] or [{}]
+        metrics = [m for m in PLOTTED_METRICS if any(np.isfinite(r.get(m, np.nan)) for r in rows if r["status"] == "ok")]
+        fig, axes = plt.subplots(1, len(metrics), figsize=(4.4 * len(metrics), 4.2), squeeze=False)
+        for ax, metric in zip(axes[0], metrics):
+            for g, group in enumerate(groups):
+                mine = [r for r in rows if r["status"] == "ok" and all(r[k] == v for k, v in group.items())]
+                bands = [_band(np.array([r[metric] for r in mine if r[factor] == lev], float)) for lev in levels]
+                med = [np.nan if b["median"] is None else b["median"] for b in bands]
+                lo = [np.nan if b["p10"] is None else b["p10"] for b in bands]
+                hi = [np.nan if b["p90"] is None else b["p90"] for b in bands]
+                label = ", ".join(f"{k}={v}" for k, v in group.items()) or "median"
+                color = f"C{g % 10}"
+                ax.fill_between(x, lo, hi, alpha=0.18, color=color)
+                ax.plot(x, med, "o-", color=color, label=label)
+                if metric == "error_at_working_point_mm":
+                    pred = [np.nanmedian([r["predicted_bound95_mm"] for r in mine if r[factor] == lev] or [np.nan]) for lev in levels]
+                    ax.plot(x, pred, "s--", color=color, alpha=0.7, label=f"predicted 95 % bound{' (' + label + ')' if group else ''}")
             ax.set_xlabel(factor)
             ax.set_ylabel(metric)
             if not numeric:
                 ax.set_xticks(x, [str(v) for v in levels])
+            elif factor == "captures":
+                ax.set_xscale("log", base=2)
+                ax.set_xticks(x, [str(v) for v in levels])
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=8)
-        fig.suptitle(f"sweep: error against {factor} (pooled over the other factors, {spec.trials} trials per cell)")
+            ax.legend(fontsize=7)
+        how = f"one line per {', '.join(others)}" if others else "median"
+        fig.suptitle(f"sweep: error against {factor} ({how}; band 10-90 %; {spec.trials} trials per cell)")
         fig.tight_layout()
         atomic_write(out / f"sweep_{factor}.png", lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
         plt.close(fig)
-
 
 
 def bench_throughput(workers: int, *, trials: int = 4, seed: int = 0, in_process: bool = False) -> tuple[float, float]:

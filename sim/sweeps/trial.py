@@ -88,7 +88,7 @@ def run_trial(spec: dict) -> dict:
         config = TwinConfig(camera=cell["camera"], robot=cell["robot"], seed=spec["seed"], robot_errors=errors_model, noise_scale=cell["noise_scale"],
                             vertex_ids=tuple(spec["vertex_ids"]) if spec["vertex_ids"] else None, detection_voxel_mm=cell.get("detect_voxel_mm"),
                             captures=int(cell.get("captures", 1)), **kwargs)
-        result = run_twin(config)
+        result = run_twin(config, capture_cache=spec.get("capture_cache"))
         cal, mounted = result.calibration, result.mounted
         u = cal.uncertainty if mounted is None else mounted.uncertainty
         work = np.array([[0.0, 0.0, u.working_distance_m]])

@@ -293,8 +293,39 @@ def _capture_stream(sensor_ss: np.random.SeedSequence, k: int) -> np.random.Seed
     return np.random.SeedSequence(sensor_ss.entropy, spawn_key=(*sensor_ss.spawn_key, 2000 + k), pool_size=sensor_ss.pool_size)
 
 
+#: Bump when the capture's code changes what it produces, so that a capture cache made before is not read.
+CAPTURE_CACHE_VERSION = 1
+
+
+def _cached_capture(cache: Path | None, config: TwinConfig, k: int, q_rad: np.ndarray, make) -> Capture:
+    """Capture k of ``config``'s run from ``cache`` (a folder), or made by ``make()`` and stored there.
+
+    The key holds everything a capture depends on: the config without its capture and unseen-pose counts (the first K
+    captures of a run are the same for every larger K: the same poses and per-capture streams), the capture's index and
+    joints, and ``CAPTURE_CACHE_VERSION``. What is stored is the capture without the fusion's working objects.
+    """
+    if cache is None:
+        return make()
+    import hashlib
+    import json
+    import pickle
+
+    fields = {k2: v for k2, v in asdict(config).items() if k2 not in ("captures", "unseen_poses")}
+    key = hashlib.sha256(json.dumps({"config": fields, "k": k, "q": [float(v) for v in q_rad], "version": CAPTURE_CACHE_VERSION},
+                                    sort_keys=True, default=str).encode()).hexdigest()[:32]
+    path = Path(cache) / f"capture-{key}.pkl"
+    if path.is_file():
+        with open(path, "rb") as f:
+            return pickle.load(f)
+    cap = make()
+    kept = replace(cap, fusion=None, frame=None, oracle_cloud_camera=None)
+    Path(cache).mkdir(parents=True, exist_ok=True)
+    calib.atomic_write(path, lambda tmp: tmp.write_bytes(pickle.dumps(kept, protocol=5)))
+    return kept
+
+
 def _touch_and_capture(config: TwinConfig, cell: ResolvedCell, scene: Scene, touch_ss: np.random.SeedSequence, sensor_ss: np.random.SeedSequence,
-                       *, step, progress) -> SimulatedCell:
+                       *, step, progress, capture_cache: Path | None = None) -> SimulatedCell:
     """Touch the vertices and capture the target in ``scene``, and keep the truth (steps 1 and 2 of the method)."""
     t0 = time.perf_counter()
     target, profile, robot = cell.target, cell.camera, cell.robot
@@ -315,8 +346,9 @@ def _touch_and_capture(config: TwinConfig, cell: ResolvedCell, scene: Scene, tou
     caps = []
     for k, q in enumerate(capture_q):
         step(f"capturing with {profile.name}" + (f" ({k + 1} of {len(capture_q)})" if len(capture_q) > 1 else ""))
-        caps.append(capture(scene, profile, q, rng=np.random.default_rng(_capture_stream(sensor_ss, k)), model=model, fusion=fusion, scan=config.scan,
-                            progress=ScanProgress(step) if progress else None, world_from_camera_at=camera_at))
+        caps.append(_cached_capture(capture_cache, config, k, q, lambda: capture(
+            scene, profile, q, rng=np.random.default_rng(_capture_stream(sensor_ss, k)), model=model, fusion=fusion, scan=config.scan,
+            progress=ScanProgress(step) if progress else None, world_from_camera_at=camera_at)))
     scene.set_joints(capture_q[0])
     timings["capture_s"] = time.perf_counter() - t1
 
@@ -370,7 +402,7 @@ def simulate_cell(config: TwinConfig, *, progress=None) -> tuple[ResolvedCell, S
         scene.close()
 
 
-def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: bool = False, progress=None) -> TwinResult:
+def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: bool = False, progress=None, capture_cache: str | Path | None = None) -> TwinResult:
     """Run the whole twin once.
 
     With ``out_dir``, writes ``points.txt``, ``cloud.ply``, ``base_from_camera.txt``,
@@ -393,6 +425,9 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
         Also write a Rerun recording (``recording.rrd``), with ``out_dir``.
     progress : callable(str), optional
         Called with a line per step.
+    capture_cache : str or Path, optional
+        A folder where captures are kept and found again (a sweep of the number of captures takes capture k of a
+        seed once for every level; see ``_cached_capture``). A cached capture has no fusion object or first frame.
 
     Returns
     -------
@@ -422,7 +457,8 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
     scene = Scene(cell.robot, target, cell.placement)
     try:
         check_default_view(cell, scene)
-        sim_cell = _touch_and_capture(config, cell, scene, touch_ss, sensor_ss, step=step, progress=progress)
+        sim_cell = _touch_and_capture(config, cell, scene, touch_ss, sensor_ss, step=step, progress=progress,
+                                      capture_cache=None if capture_cache is None else Path(capture_cache))
         touch, cap, q_capture = sim_cell.touch, sim_cell.capture, sim_cell.capture_joints_rad
         vertices_camera_true = sim_cell.vertices_camera_true
         timings.update(sim_cell.timings_s)
