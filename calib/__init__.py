@@ -1,9 +1,11 @@
-"""cubecal's calibrator: eye-to-hand calibration from touched vertices and one point cloud.
+"""cubecal's calibrator: eye-to-hand calibration from touched vertices and one point cloud, or several at known joints.
 
 It depends only on numpy and Open3D (never on the twin), so that it runs
 unchanged on a real capture. On a cell's files, :func:`calibrate_files` does what ``cubecal calibrate``
 does (the CLI calls it); :func:`load_cloud` and :func:`load_touched` read the files with the CLI's unit
-detection and checks, and :func:`calibrate` works on arrays in metres. Frames: the camera optical frame is x right,
+detection and checks, and :func:`calibrate` works on arrays in metres. A camera on the arm's forearm:
+:func:`calibrate_mounted_files` (``cubecal calibrate --robot R --joints ... | --captures CSV``) gives ``mount_from_camera``,
+:class:`UrdfArm` reads the arm's URDF (numpy forward kinematics) and :func:`camera_pose` gives ``base_from_camera`` at any joints. Frames: the camera optical frame is x right,
 y down, z forward; ``base`` is the robot's base (FANUC world) frame. Inside,
 everything is in metres; files state their units. For a camera on the arm, :class:`UrdfArm` gives the arm's
 forward kinematics from its URDF (numpy only) and :func:`camera_pose` the camera's pose at any joints.

@@ -315,6 +315,7 @@ def calibrate_mounted_files(
     options: SolveOptions = SolveOptions(),
     detection: PlaneDetectionOptions = PlaneDetectionOptions(),
     thresholds: VerdictThresholds = VerdictThresholds(),
+    roi_m: np.ndarray | None = None,
 ) -> MountedFileCalibration:
     """Calibrate a camera that rides on the arm, from a cell's files (``cubecal calibrate --robot ... --joints | --captures``).
 
@@ -339,6 +340,8 @@ def calibrate_mounted_files(
         :func:`calib.default_joint_convention`, in degrees). A value that contradicts the file is refused.
     target, seed, cloud_units, intrinsics, vertex_ids, options, detection, thresholds
         As for :func:`calib.calibrate_files`.
+    roi_m : (3, 2) float array, optional
+        Crop box of a single capture (camera optical frame, metres); several captures are cropped before they are listed.
 
     Returns
     -------
@@ -380,7 +383,7 @@ def calibrate_mounted_files(
     touched = points if isinstance(points, TouchedPoints) else load_touched(points, target=target, vertex_ids=vertex_ids)
     if len(clouds) == 1:
         single = calibrate_files(touched, clouds[0], target=target, seed=seed, cloud_units=cloud_units, intrinsics=intrinsics,
-                                 options=options, detection=detection, thresholds=thresholds)
+                                 options=options, detection=detection, thresholds=thresholds, roi_m=roi_m)
         mount = mount_from_single(single.calibration.base_from_camera, base_from_mount[0])
         m = mount.copy()
         m[:3, 3] *= 1e3
@@ -389,6 +392,8 @@ def calibrate_mounted_files(
                                                           "the same at every joint vector; base_from_camera holds at the capture joints"}
         return MountedFileCalibration(mount, single.calibration.base_from_camera, q_urdf, report, single=single)
 
+    if roi_m is not None:
+        raise InputError("a crop box is for a single capture; crop each capture's cloud before listing it in the captures file")
     solve = replace(options, vertex_ids=touched.vertex_ids)
     touched_m, declared = check_touched(touched.points_m, target, solve, what=f"points file {touched.source}")
     solve = replace(solve, vertex_ids=tuple(int(i) for i in declared))

@@ -225,11 +225,11 @@ def _run_calibrate(args: argparse.Namespace) -> int:
             captures = [(args.cloud, given)]
         else:
             captures, convention, unit = args.captures, args.joint_convention, args.joint_units
-        if args.roi:
-            raise InputError("--roi is for a cloud without joints; crop each capture's cloud before listing it")
+        if args.roi and args.captures:
+            raise InputError("--roi crops one --cloud; crop each capture's cloud before listing it in --captures")
         mounted = calibrate_mounted_files(args.points, captures, arm=arm, mount_link=mount_link, camera_link=args.camera_link, convention=convention, unit=unit,
                                           target=target, seed=args.seed, cloud_units=args.cloud_units, intrinsics=args.intrinsics, vertex_ids=vertex_ids,
-                                          options=_solve_options(args, None), detection=detection, thresholds=thresholds)
+                                          options=_solve_options(args, None), detection=detection, thresholds=thresholds, roi_m=_parse_roi(args.roi))
         report, base_from_camera, mount = mounted.report, mounted.base_from_camera, mounted.mount_from_camera
         if mounted.single is not None:
             cal = mounted.single.calibration

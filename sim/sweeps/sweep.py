@@ -360,6 +360,15 @@ def _few(cell: dict) -> bool:
     return 0 < cell["work_volume_rms_mm"].get("n", BAND_MIN_TRIALS) < BAND_MIN_TRIALS
 
 
+def _band_text(b: dict, few: bool) -> str:
+    """A metric's median and 10-90 % band (min-max when too few), or ``-``."""
+    if b["median"] is None:
+        return "-"
+    if few:
+        return f"{b['median']:.4f} (min-max {b['min']:.4f}-{b['max']:.4f})"
+    return f"{b['median']:.4f} ({b['p10']:.4f}-{b['p90']:.4f})"
+
+
 def _write_summary_md(path: Path, summary: dict) -> None:
     from calib import write_text
 
@@ -369,8 +378,8 @@ def _write_summary_md(path: Path, summary: dict) -> None:
     facts = [f"- {k}: " + ("as in the robot's default cell" if v is None else f"{v}{'' if k in given else ' (default)'}") for k, v in fixed.items()]
     intro = (f"{spec['trials']} trials per cell, seed {spec['seed']}.\n\nFixed factors (one level each):\n\n" + "\n".join(facts) + "\n\n") if fixed else ""
     few = any(_few(c) for c in summary["cells"])
-    head = ("| cell | trials | refused | work-volume RMS mm (median, 10-90 %" + (" or min-max\\*" if few else "") + ") | rotation deg (median) | within predicted 95 % |\n"
-            "|---|---|---|---|---|---|\n")
+    head = ("| cell | trials | refused | work-volume RMS mm (median, 10-90 %" + (" or min-max\\*" if few else "") + ") | unseen-pose RMS mm (median, 10-90 %) "
+            "| rotation deg (median) | within predicted 95 % |\n|---|---|---|---|---|---|---|\n")
     lines = []
     for c in summary["cells"]:
         w, r = c["work_volume_rms_mm"], c["rotation_error_deg"]
@@ -383,7 +392,7 @@ def _write_summary_md(path: Path, summary: dict) -> None:
             band = f"{w['median']:.4f} ({w['p10']:.4f}-{w['p90']:.4f})"
         rot = "-" if r["median"] is None else f"{r['median']:.4f}"
         share = "-" if c["within_bound95_share"] is None else f"{100 * c['within_bound95_share']:.0f} %"
-        lines.append(f"| {name} | {c['trials']} | {c['refused']} | {band} | {rot} | {share} |")
+        lines.append(f"| {name} | {c['trials']} | {c['refused']} | {band} | {_band_text(c['unseen_pose_rms_mm'], _few(c))} | {rot} | {share} |")
     note = (f"\n\n\\* fewer than {BAND_MIN_TRIALS} calibrated trials in the cell: a 10-90 % band is not meaningful from so few, so the column shows "
             "their min-max, and the share within the predicted 95 % bound is as rough; run more --trials for a band.") if few else ""
     write_text(path, "# Sweep summary\n\n" + intro + head + "\n".join(lines) + note + "\n")
@@ -392,13 +401,15 @@ def _write_summary_md(path: Path, summary: dict) -> None:
 def print_summary(summary: dict) -> None:
     print(f"sweep: {summary['trials']} trials, {summary['refused']} refused; true error within the predicted 95 % bound in "
           + ("-" if summary["within_bound95_share"] is None else f"{100 * summary['within_bound95_share']:.1f} %") + " of the calibrated trials")
-    print(f"  {'cell':<52} {'n':>3} {'ref':>3} {'work RMS mm: median [10-90 %]':>32} {'rot deg':>8} {'in 95 %':>8}")
+    print(f"  {'cell':<52} {'n':>3} {'ref':>3} {'work RMS mm: median [10-90 %]':>32} {'unseen RMS mm: median [10-90 %]':>32} {'rot deg':>8} {'in 95 %':>8}")
     for c in summary["cells"]:
         w, r = c["work_volume_rms_mm"], c["rotation_error_deg"]
         name = ", ".join(f"{k}={v}" for k, v in c["cell"].items())
         band = "-" if w["median"] is None else f"{w['median']:.4f} [{w['p10']:.4f}-{w['p90']:.4f}]"
         share = "-" if c["within_bound95_share"] is None else f"{100 * c['within_bound95_share']:.0f} %"
-        print(f"  {name[:52]:<52} {c['trials']:>3} {c['refused']:>3} {band:>32} {('-' if r['median'] is None else format(r['median'], '.4f')):>8} {share:>8}")
+        u = c["unseen_pose_rms_mm"]
+        unseen = "-" if u["median"] is None else f"{u['median']:.4f} [{u['p10']:.4f}-{u['p90']:.4f}]"
+        print(f"  {name[:52]:<52} {c['trials']:>3} {c['refused']:>3} {band:>32} {unseen:>32} {('-' if r['median'] is None else format(r['median'], '.4f')):>8} {share:>8}")
     if any(_few(c) for c in summary["cells"]):
         print(f"  (cells with fewer than {BAND_MIN_TRIALS} calibrated trials: their 10-90 % band is not meaningful; summary.md shows min-max)")
 
