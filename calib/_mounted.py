@@ -36,48 +36,16 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ._calibrate import _CHI3_MEDIAN, Calibration, SolveOptions, VerdictThresholds, calibrate_located, check_touched, verdict_of
+from ._calibrate import _CHI3_MEDIAN, _mm, Calibration, SolveOptions, VerdictThresholds, calibrate_located, check_touched, verdict_of
 from ._correspondence import ASSIGN_TOL_M, VertexAssignment, assign_vertices
 from ._errors import CalibrationError, InputError
 from ._geometry import apply_transform, invert_transform, rigid_transform_kabsch, rotation_angle_rad
+from ._kinematics import _check_rigid
 from ._target import Target
 from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
 
-__all__ = ["CaptureResult", "MountCalibration", "calibrate_mounted", "mount_from_single", "mount_report_dict", "check_rigid_transform",
+__all__ = ["CaptureResult", "MountCalibration", "calibrate_mounted", "mount_from_single", "mount_report_dict",
            "write_mount_matrix", "read_mount_matrix"]
-
-#: A rigid 4x4 must have an orthonormal rotation to this tolerance and a last row (0, 0, 0, 1).
-RIGID_TOL = 1e-6
-
-
-def check_rigid_transform(matrix: np.ndarray, what: str) -> np.ndarray:
-    """``matrix`` as a (4, 4) float array, if it is a rigid transform (rotation orthonormal, det +1, last row 0 0 0 1).
-
-    Parameters
-    ----------
-    matrix : (4, 4) array_like
-        The transform; translation in metres.
-    what : str
-        How error messages name it.
-
-    Returns
-    -------
-    (4, 4) float array
-        A copy.
-
-    Raises
-    ------
-    InputError
-        Wrong shape, non-finite values, or not rigid.
-    """
-    m = np.array(matrix, float)
-    if m.shape != (4, 4) or not np.all(np.isfinite(m)):
-        raise InputError(f"{what}: expected a finite 4x4 matrix, got shape {m.shape}")
-    r = m[:3, :3]
-    if np.abs(r.T @ r - np.eye(3)).max() > RIGID_TOL or np.linalg.det(r) < 0 or np.abs(m[3] - [0, 0, 0, 1]).max() > RIGID_TOL:
-        raise InputError(f"{what}: not a rigid transform (its rotation must be orthonormal with determinant +1 and its last row 0 0 0 1)")
-    return m
-
 
 def mount_from_single(base_from_camera: np.ndarray, base_from_mount: np.ndarray) -> np.ndarray:
     """``mount_from_camera`` of one capture: ``inv(base_from_mount) @ base_from_camera`` (4, 4), metres.
@@ -99,8 +67,8 @@ def mount_from_single(base_from_camera: np.ndarray, base_from_mount: np.ndarray)
     InputError
         Either matrix is not a rigid 4x4.
     """
-    b = check_rigid_transform(base_from_camera, "base_from_camera")
-    m = check_rigid_transform(base_from_mount, "base_from_mount")
+    b = _check_rigid(base_from_camera, "base_from_camera")
+    m = _check_rigid(base_from_mount, "base_from_mount")
     return invert_transform(m) @ b
 
 
@@ -327,7 +295,7 @@ def calibrate_mounted(
     """
     t0 = time.perf_counter()
     touched, declared = check_touched(touched_base, target, options)
-    poses = [check_rigid_transform(m, f"base_from_mount of capture {k + 1}") for k, m in enumerate(np.asarray(base_from_mount, float))]
+    poses = [_check_rigid(m, f"base_from_mount of capture {k + 1}") for k, m in enumerate(np.asarray(base_from_mount, float))]
     n_cap = len(located)
     if n_cap == 0:
         raise InputError("no captures given; a calibration needs at least one")
@@ -509,10 +477,6 @@ def _matrix_mm(m: np.ndarray) -> list:
     return m.tolist()
 
 
-def _mm(v: float):
-    return None if v is None or not np.isfinite(v) else float(v) * 1e3
-
-
 def mount_report_dict(mc: MountCalibration, thresholds: VerdictThresholds = VerdictThresholds()) -> dict:
     """A JSON-ready report of a forearm-mounted calibration (lengths in mm, angles in degrees), with its verdict.
 
@@ -602,7 +566,7 @@ def write_mount_matrix(path, mount_from_camera: np.ndarray, *, mount_link: str, 
     """
     from ._io import write_matrix
 
-    m = check_rigid_transform(mount_from_camera, "mount_from_camera")
+    m = _check_rigid(mount_from_camera, "mount_from_camera")
     lines = [f"mount_link: {mount_link}", f"camera_link: {camera_link}"] + ([f"robot: {robot}"] if robot else [])
     lines.append("base_from_camera(q) = base_from_mount(q) @ this matrix, at every joint vector q")
     write_matrix(path, m, name="mount_from_camera", maps=_MOUNT_MAPS, comment="\n".join(lines + ([comment] if comment else [])))

@@ -41,7 +41,10 @@ REL_TOL = 1e-6
 NOISE_FREE_ABS_TOL = {"rotation_error_deg": 5e-6, "translation_error_mm": 5e-5}
 
 DEMO_KEYS = ("rotation_error_deg", "translation_error_mm", "target_mapping_error_max_mm", "work_volume_mapping_error_rms_mm",
-             "vertex_rms_mm", "vertex_max_mm", "vertex_detection_error_rms_mm", "cloud_points")
+             "vertex_rms_mm", "vertex_max_mm", "vertex_detection_error_rms_mm", "cloud_points", "unseen_pose_mapping_error_rms_mm")
+#: The forearm figures of a several-capture demo (report.json keys; the mount's error under mount_from_camera_error).
+CAPTURES_KEYS = ("rotation_error_deg", "translation_error_mm", "work_volume_mapping_error_rms_mm", "unseen_pose_mapping_error_rms_mm")
+CAPTURES_DEMO = 4
 PREDICTED_KEYS = ("predicted_error_at_working_distance_mm", "predicted_error_bound95_at_working_distance_mm",
                   "predicted_error_from_residuals_alone_mm")
 
@@ -106,6 +109,7 @@ def _demo(tmp_path: Path, *args: str) -> dict:
 
 def _demo_figures(report: dict) -> dict:
     figures = {k: report[k] for k in DEMO_KEYS}
+    figures["mount_rotation_deg"] = report["mount_from_camera_error"]["rotation_deg"]
     figures.update({k: report["calibration"]["uncertainty"][k] for k in PREDICTED_KEYS})
     return figures
 
@@ -254,6 +258,42 @@ def test_study_all_is_golden(tmp_path: Path, golden: Golden) -> None:
 def test_zoo_demo_is_golden(tmp_path: Path, golden: Golden, robot: str) -> None:
     report = _demo(tmp_path, "--robot", robot)
     golden.compare(f"demo --robot {robot}", {k: report[k] for k in ("rotation_error_deg", "translation_error_mm")})
+
+
+def _captures_figures(report: dict) -> dict:
+    figures = {k: report[k] for k in CAPTURES_KEYS}
+    figures.update({"mount_rotation_deg": report["mount_from_camera_error"]["rotation_deg"], "mount_translation_mm": report["mount_from_camera_error"]["translation_mm"],
+                    "captures_used": report["mounted_calibration"]["captures_used"],
+                    "spread_sd_mm": report["mounted_calibration"]["spread"]["working_point_sd_mm"]})
+    return figures
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("camera", ["zivid-one-plus-m", "kinect360"])
+def test_captures_demo_is_golden(tmp_path: Path, golden: Golden, camera: str) -> None:
+    golden.compare(f"demo --captures {CAPTURES_DEMO} {camera}", _captures_figures(_demo(tmp_path, "--camera", camera, "--captures", str(CAPTURES_DEMO))))
+
+
+#: The README's forearm table (under "A camera on the forearm"): row label -> figure.
+README_CAPTURES_ROWS = {"mapping error over the work volume at the first capture's pose, RMS": "work_volume_mapping_error_rms_mm",
+                        "mapping error over the work volume from 5 unseen poses, RMS": "unseen_pose_mapping_error_rms_mm",
+                        "rotation error of `mount_from_camera`": "mount_rotation_deg",
+                        "spread of the captures' own estimates at the working point (sd)": "spread_sd_mm"}
+
+
+def test_readme_captures_table_is_the_golden_numbers(golden: Golden) -> None:
+    if golden.update:
+        pytest.skip("updating the golden file")
+    rows = _readme_rows((ROOT / "README.md").read_text(), 5)
+    for label, key in README_CAPTURES_ROWS.items():
+        assert label in rows, label
+        z1, k1, z4, k4 = rows[label]
+        for shown, entry in ((z1, "demo zivid-one-plus-m"), (k1, "demo kinect360"), (z4, f"demo --captures {CAPTURES_DEMO} zivid-one-plus-m"),
+                             (k4, f"demo --captures {CAPTURES_DEMO} kinect360")):
+            if key not in golden.data[entry]:
+                assert shown == "-", (label, entry, shown)
+                continue
+            assert _agrees(shown, golden.data[entry][key]), (label, entry, shown, golden.data[entry][key])
 
 
 def _readme_rows(text: str, ncells: int) -> dict[str, list[str]]:

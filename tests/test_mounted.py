@@ -172,7 +172,7 @@ def test_mismatched_inputs_are_refused() -> None:
         calib.calibrate_mounted(touched, located, poses[:1], target=TARGET)
     squashed = poses.copy()
     squashed[0][:3, :3] *= 1.1
-    with pytest.raises(calib.InputError, match="not a rigid transform"):
+    with pytest.raises(calib.InputError, match="is not a rotation"):
         calib.calibrate_mounted(touched, located, squashed, target=TARGET)
     with pytest.raises(calib.InputError, match="no captures"):
         calib.calibrate_mounted(touched, [], np.zeros((0, 4, 4)), target=TARGET)

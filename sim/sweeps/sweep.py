@@ -347,7 +347,7 @@ def summarise(spec: SweepSpec, rows: list[dict]) -> dict:
                  "within_bound95_share": float(np.mean([r["within_bound95"] for r in ok])) if ok else None,
                  "verdicts": {v: sum(r["verdict"] == v for r in mine) for v in ("ok", "poor", "fail")}}
         for m in METRICS:
-            entry[m] = _band(np.array([r[m] for r in ok], float))
+            entry[m] = _band(np.array([r.get(m, np.nan) for r in ok], float))  # a metric newer than a resumed row: NaN
         cells.append(entry)
     ok_all = [r for r in rows if r["status"] == "ok"]
     return {"spec": spec.as_dict(), "varied": spec.varied(), "fixed": fixed_factors(spec), "cells": cells, "trials": len(rows), "refused": len(rows) - len(ok_all),
@@ -440,7 +440,7 @@ def _plot(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
         for ax, metric in zip(axes[0], metrics):
             for g, group in enumerate(groups):
                 mine = [r for r in rows if r["status"] == "ok" and all(r[k] == v for k, v in group.items())]
-                bands = [_band(np.array([r[metric] for r in mine if r[factor] == lev], float)) for lev in levels]
+                bands = [_band(np.array([r.get(metric, np.nan) for r in mine if r[factor] == lev], float)) for lev in levels]
                 med = [np.nan if b["median"] is None else b["median"] for b in bands]
                 lo = [np.nan if b["p10"] is None else b["p10"] for b in bands]
                 hi = [np.nan if b["p90"] is None else b["p90"] for b in bands]
