@@ -20,7 +20,7 @@ import calib
 from calib import apply_transform, invert_transform
 from robots import available_robots, controller_joint_convention
 
-from ..sensors.camera import CameraProfile
+from ..sensors.camera import CameraProfile, get_profile
 from .capture import Capture, ScanOptions, ScanProgress, capture
 from ..sensors.structured_light import StructuredLightModel
 from ..cell.scene import Scene, TargetPlacement
@@ -300,12 +300,13 @@ CAPTURE_CACHE_VERSION = 1
 def _cached_capture(cache: Path | None, config: TwinConfig, k: int, q_rad: np.ndarray, make) -> Capture:
     """Capture k of ``config``'s run from ``cache`` (a folder), or made by ``make()`` and stored there.
 
-    The key holds everything a capture depends on: the config without its capture and unseen-pose counts (the first K
+    Only fused scans are kept (a scan takes tens of seconds; a single shot is made again). The key holds everything a
+    capture depends on: the config without its capture and unseen-pose counts (the first K
     captures of a run are the same for every larger K: the same poses and per-capture streams), the capture's index and
     joints, and ``CAPTURE_CACHE_VERSION``. What is stored is the capture without the fusion's working objects.
     """
-    if cache is None:
-        return make()
+    if cache is None or not (config.fusion if config.fusion is not None else get_profile(config.camera).fusion) or not config.noise:
+        return make()  # a single shot takes about a second to make again, less than its 85 MB (Zivid) take to store and read
     import hashlib
     import json
     import pickle
