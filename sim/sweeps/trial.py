@@ -96,11 +96,12 @@ def run_trial(spec: dict) -> dict:
         if mounted is None:
             verdict, _ = calib.verdict_of(cal.rms_m, float(cal.residual_norms_m.max()))
             vertices_used, excluded = int(len(cal.vertex_ids)), ",".join(str(x.vertex) for x in cal.excluded)
-            captures_used, spread_mm = 1, _nan()
+            captures_used, spread_mm = 1, None  # none to spread (None, not NaN: rows compare equal after a JSON round trip)
         else:
             verdict, _ = calib.verdict_of(mounted.rms_m, float(np.linalg.norm(mounted.residuals_m, axis=1).max()))
             vertices_used, excluded = int(len(mounted.touch_rows)), ",".join(str(x[1]) for x in mounted.excluded)
-            captures_used, spread_mm = mounted.n_used, mounted.spread["working_point_sd_m"] * 1e3
+            sd = mounted.spread["working_point_sd_m"]
+            captures_used, spread_mm = mounted.n_used, (float(sd) * 1e3 if np.isfinite(sd) else None)
         e = result.errors
         row.update(status="ok", rotation_error_deg=e["rotation_error_deg"], translation_error_mm=e["translation_error_mm"],
                    work_volume_rms_mm=e["work_volume_mapping_error_rms_mm"], work_volume_max_mm=e["work_volume_mapping_error_max_mm"],
@@ -116,6 +117,6 @@ def run_trial(spec: dict) -> dict:
                    work_volume_rms_mm=_nan(), work_volume_max_mm=_nan(), target_max_mm=_nan(), error_at_working_point_mm=_nan(),
                    residual_rms_mm=_nan(), residual_max_mm=_nan(), predicted_sigma_mm=_nan(), predicted_bound95_mm=_nan(),
                    predicted_rotation_sigma_deg=_nan(), within_bound95=False, verdict="fail", vertices_used=0, excluded="", unseen_pose_rms_mm=_nan(),
-                   unseen_pose_max_mm=_nan(), captures_used=0, capture_spread_sd_mm=_nan(), mount_rotation_error_deg=_nan())
+                   unseen_pose_max_mm=_nan(), captures_used=0, capture_spread_sd_mm=None, mount_rotation_error_deg=_nan())
     row["wall_s"] = time.perf_counter() - t0
     return row
