@@ -95,8 +95,8 @@ class CaptureResult:
     residuals_m : (m, 3) float array, metres, robot ``base`` frame at this capture's pose
         ``touched - base_from_mount @ mount_from_camera @ vertex`` under the stacked fit.
     loco_rms_m : float, metres
-        RMS residual norm of this capture's pairs under the fit of the other captures (NaN with fewer than 2 others... or
-        when not computed).
+        RMS residual norm of this capture's pairs under the fit of the other used captures (NaN when fewer than two
+        captures are used, or for a capture left out).
     deviation_rotation_rad : float, radians
         Angle between the capture's own ``mount_from_camera`` and the stacked one.
     deviation_working_point_m : float, metres

@@ -46,7 +46,7 @@ def test_noise_free_mount_gives_the_true_camera_pose_at_other_joints(robot_name:
                  "--report", str(tmp_path / "r.json"), "--format", "json,yaml,urdf"])
     assert code == 0, capsys.readouterr().err
     robot = load_robot(robot_name)
-    q0 = np.asarray(files.capture_joints_rad if hasattr(files, "capture_joints_rad") else np.radians(np.loadtxt(cell / "joints.txt")), float)
+    q0 = np.asarray(files.capture_joints_rad, float)
     mount, mount_link = calib.read_mount_matrix(tmp_path / "mount.txt")
     assert mount_link == robot.camera_link
     report = json.loads((tmp_path / "r.json").read_text())
