@@ -338,6 +338,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _is_refusal(exc: BaseException) -> bool:
+    """Whether ``exc`` is bad input or a capture that cannot be made: a one-line error and exit 2, not a traceback.
+
+    A scan KinectFusion cannot fuse (``sim.sensors.fusion.FusionError``) is one; that module is only looked up if it
+    was imported, since nothing else can have raised its errors.
+    """
+    if isinstance(exc, (CalibrationError, ValueError, OSError)):
+        return True
+    fusion = sys.modules.get("sim.sensors.fusion")
+    return fusion is not None and isinstance(exc, fusion.FusionError)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -349,7 +361,9 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     try:
         return int(args.func(args) or 0)
-    except (CalibrationError, ValueError, OSError) as exc:
+    except Exception as exc:
+        if not _is_refusal(exc):
+            raise  # a programming error crashes loudly
         msg = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
         print(f"cubecal {args.command}: error: {msg}", file=sys.stderr)
         return 2

@@ -36,6 +36,8 @@ def _check_out(out: Path) -> Path:
 def print_camera(s: dict, out: Path | None) -> None:
     lo, hi = s["paper_band_mm"]
     print(f"camera repeatability, {s['camera']}: {s['distances']} distances from {s['captures']} captures")
+    for f in s.get("failed_captures", []):
+        print(f"  capture {f['capture']} failed, its vertices undetermined: {f['reason']}")
     print(f"  median {s['median_mm']:.4f} mm, mean {s['mean_mm']:.4f} mm, 10-90 % {s['p10_mm']:.4f}-{s['p90_mm']:.4f} mm")
     print(f"  share in the paper's band {lo}-{hi} mm: {s['share_in_paper_band']:.0%} (paper: about {s['paper_share']:.0%}; "
           f"the most any Gaussian per-capture error can give: {s['gaussian_max_share_in_band']:.1%})")

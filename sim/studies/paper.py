@@ -23,6 +23,7 @@ import numpy as np
 import calib
 
 from ..sensors.camera import get_profile
+from ..sensors.fusion import FusionError
 from ..twin.capture import ScanOptions, capture
 from ..cell.scene import Scene
 from .common import plt as _plt, progress_bar as _progress_bar, write_csv as _write_csv
@@ -82,8 +83,10 @@ def camera_repeatability(
     ------
     ValueError
         Fewer than 2 captures, an unknown camera or robot, or a default pose outside the camera's range.
-    calib.PlaneDetectionError, calib.CalibrationError
-        A capture in which the target's vertices cannot be located.
+    calib.CalibrationError
+        Fewer than 2 captures in which the vertices could be located. A capture that cannot be fused, or in which
+        the calibrator cannot locate the vertices, is kept as undetermined vertices and listed in the summary's
+        ``failed_captures`` (capture number and reason).
     """
     from ..twin.views import check_view_range, default_cell
 
@@ -96,18 +99,26 @@ def camera_repeatability(
         q = np.radians(capture_joints_deg)
     streams = np.random.SeedSequence(seed).spawn(captures)
     vertices = []
+    failed: list[dict] = []
     with Scene(arm, target, placement) as scene:
         if capture_joints_deg is None:
             check_view_range(scene, q, camera)
         bar = _progress_bar(captures, f"{camera} captures") if show_progress else None
         for k in range(captures):
-            cap = capture(scene, profile, q, rng=np.random.default_rng(streams[k]), scan=scan)
-            loc = calib.locate_vertices(cap.cloud_camera, target=target, rng=np.random.default_rng([seed, k]))
-            vertices.append(loc["vertices_camera"])
+            try:
+                cap = capture(scene, profile, q, rng=np.random.default_rng(streams[k]), scan=scan)
+                loc = calib.locate_vertices(cap.cloud_camera, target=target, rng=np.random.default_rng([seed, k]))
+                vertices.append(loc["vertices_camera"])
+            except (FusionError, calib.CalibrationError) as exc:  # a failed capture is a result: its vertices are undetermined
+                vertices.append(np.full((target.n_vertices, 3), np.nan))
+                failed.append({"capture": k + 1, "reason": str(exc).splitlines()[0] if str(exc) else type(exc).__name__})
             if bar is not None:
                 bar.update(1)
     if bar is not None:
         bar.close()
+    if len(failed) > captures - 2:
+        raise calib.CalibrationError(f"{len(failed)} of {captures} captures failed, fewer than 2 to compare; the first: capture "
+                                     f"{failed[0]['capture']}: {failed[0]['reason']}")
     vertices = np.array(vertices)  # (captures, V, 3) metres
     rows = pairwise_distance_rows(vertices, target.vertex_ids)
     dist = np.array([r[3] for r in rows])
@@ -126,6 +137,7 @@ def camera_repeatability(
         "gaussian_max_share_in_band": max_chi_share(lo, hi) if np.isfinite(lo) else None,
         "paper_share": PAPER_REPEATABILITY_SHARES.get(camera),
         "undetermined_vertices": int(np.isnan(vertices[..., 0]).sum()),
+        "failed_captures": failed,
     }
     if out_dir is not None:
         out = Path(out_dir)

@@ -55,8 +55,8 @@ def run_trial(spec: dict) -> dict:
     """Run one twin trial from a JSON-ready spec and return its row (inputs, truth errors, the calibrator's own view).
 
     ``spec``: ``{"cell": {factor: value}, "trial": int, "seed": int, "vertex_ids": [..] | None}``.
-    A trial the calibrator refuses (or whose view the arm cannot reach) is a row with ``status`` naming why
-    and NaN errors: refusals are results too.
+    A trial the calibrator refuses, whose view the arm cannot reach, or whose scan cannot be fused (KinectFusion lost
+    track of too many frames) is a row with ``status`` naming why and NaN errors: refusals are results too.
     """
     import numpy as np
 
@@ -64,6 +64,7 @@ def run_trial(spec: dict) -> dict:
 
     from ..cell.robot_errors import RobotErrorModel
     from ..cell.scene import TargetPlacement
+    from ..sensors.fusion import FusionError
     from ..twin.run import TwinConfig, run_twin
 
     cell = spec["cell"]
@@ -112,7 +113,7 @@ def run_trial(spec: dict) -> dict:
                    verdict=verdict, vertices_used=vertices_used, excluded=excluded, unseen_pose_rms_mm=e["unseen_pose_mapping_error_rms_mm"],
                    unseen_pose_max_mm=e["unseen_pose_mapping_error_max_mm"], captures_used=captures_used, capture_spread_sd_mm=spread_mm,
                    mount_rotation_error_deg=float(np.degrees(calib.rotation_angle_rad((calib.invert_transform(result.mount_from_camera_true) @ result.mount_from_camera_estimate)[:3, :3]))))
-    except (calib.CalibrationError, ValueError) as exc:
+    except (calib.CalibrationError, FusionError, ValueError) as exc:  # a scan that cannot be fused is a result too
         row.update(status="refused: " + (str(exc).splitlines()[0] if str(exc) else type(exc).__name__), rotation_error_deg=_nan(), translation_error_mm=_nan(),
                    work_volume_rms_mm=_nan(), work_volume_max_mm=_nan(), target_max_mm=_nan(), error_at_working_point_mm=_nan(),
                    residual_rms_mm=_nan(), residual_max_mm=_nan(), predicted_sigma_mm=_nan(), predicted_bound95_mm=_nan(),
