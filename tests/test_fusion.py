@@ -26,8 +26,8 @@ from sim.sensors.fusion import FusionError, FusionOptions, FusionResult, Trackin
 
 KINECT = CameraIntrinsics(width_px=640, height_px=480, fx_px=575.8, fy_px=575.8, cx_px=314.5, cy_px=235.5)
 VOXEL_M = FusionOptions().voxel_m
-#: The defaults but fewer blocks allocated up front (the map grows as needed): 0.5 s less per run.
-SMALL_GRID = FusionOptions(block_count=4000)
+#: The defaults but fewer blocks allocated up front (the map grows as needed).
+SMALL_GRID = FusionOptions(block_count=8000)
 
 #: Acceptance bounds (issue).
 NOISE_FREE_DRIFT_M = 1e-3
@@ -212,18 +212,22 @@ def test_model_ray_cast_lies_on_the_rendered_depth(sweep):
     _, frames = sweep
     options = SMALL_GRID
     depth = _fusion._check_depth(0, frames[0], KINECT, options.depth_max_m)
-    grid = o3d.t.geometry.VoxelBlockGrid(("tsdf", "weight"), (o3d.core.float32, o3d.core.float32), ((1), (1)), options.voxel_m, 16, 4000)
+    grid = o3d.t.geometry.VoxelBlockGrid(("tsdf", "weight"), (o3d.core.float32, o3d.core.float32), ((1), (1)), options.voxel_m,
+                                         options.block_resolution, options.block_count)
     identity = o3d.core.Tensor(np.eye(4))
     blocks = grid.compute_unique_block_coordinates(
         o3d.t.geometry.Image(o3d.core.Tensor(depth)), o3d.core.Tensor(_fusion._intrinsic_matrix(KINECT)), identity, 1.0, 1.6, 4.0
     )
     upsampled = o3d.t.geometry.Image(o3d.core.Tensor(_fusion._upsample_depth(depth, 4, 0.008)))
     grid.integrate(blocks, upsampled, o3d.core.Tensor(_fusion._integration_matrix(KINECT, 4)), identity, 1.0, 1.6, 4.0)
-    vertices, normals = _fusion._ray_cast_model(grid, np.eye(4), KINECT, _fusion._pixel_rays(KINECT), options=options, weight_threshold=1.0)
-    both = np.isfinite(vertices[..., 2]) & (depth > 0)
-    assert both.sum() > 0.9 * (depth > 0).sum()
-    assert np.median(np.abs(vertices[..., 2][both] - depth[both])) < RAY_CAST_MEDIAN_M
-    assert np.mean(np.isfinite(normals[..., 0][both])) > 0.9
+    # Seeded by Open3D's own ray cast, and (as a scan does) by the depth measured from the same pose: the same surface.
+    for seeds in (None, depth):
+        vertices, normals = _fusion._ray_cast_model(grid, np.eye(4), KINECT, _fusion._pixel_rays(KINECT), options=options, weight_threshold=1.0,
+                                                    seed_depth_m=seeds)
+        both = np.isfinite(vertices[..., 2]) & (depth > 0)
+        assert both.sum() > 0.9 * (depth > 0).sum()
+        assert np.median(np.abs(vertices[..., 2][both] - depth[both])) < RAY_CAST_MEDIAN_M
+        assert np.mean(np.isfinite(normals[..., 0][both])) > 0.9
 
 
 def test_noise_free_sweep_tracks_and_fuses_onto_the_truth(sweep, fused_clean):
@@ -334,12 +338,21 @@ def test_empty_frames_and_lost_tracking_raise(sweep):
     with pytest.raises(FusionError, match="depth frame 0 has no valid depth"):
         fuse_depth_frames([np.zeros_like(frames[0])], KINECT, options=SMALL_GRID)
     far = np.full_like(frames[0], 2.0)  # all beyond depth_max_m
-    with pytest.raises(FusionError, match="depth frame 1 has no valid depth"):
-        fuse_depth_frames([frames[0], far], KINECT, options=SMALL_GRID)
     nearly_empty = np.zeros_like(frames[1])
     nearly_empty[:5, :5] = frames[1][:5, :5]
-    with pytest.raises(TrackingLostError, match="frame 1"):
-        fuse_depth_frames([frames[0], nearly_empty], KINECT, options=SMALL_GRID)
+    # A frame without depth, or one ICP cannot track, is dropped with its reason, and the scan goes on.
+    result = fuse_depth_frames([frames[0], far, frames[1], nearly_empty, frames[2]], KINECT, options=SMALL_GRID)
+    assert [i for i, _ in result.dropped] == [1, 3]
+    assert "no valid depth" in result.dropped[0][1] and "ICP fitness" in result.dropped[1][1]
+    assert result.tracked.tolist() == [True, False, True, False, True]
+    assert np.isnan(result.first_from_frame_estimated[[1, 3]]).all() and np.isfinite(result.first_from_frame_estimated[[0, 2, 4]]).all()
+    # Frames 2 and 4 (the sweep's frames 1 and 2) were tracked across the dropped frames, onto their true poses.
+    drift = result.drift(first_from_frame_true(sweep[0])[[0, 0, 1, 1, 2]])
+    assert np.isnan(drift["translation_m"][[1, 3]]).all() and drift["max_translation_m"] < NOISE_FREE_DRIFT_M
+    # More than half the frames dropped: the scan fails, naming the frames and why, in one line.
+    with pytest.raises(TrackingLostError, match=r"lost track of 2 of 3 frames, more than the 50% a scan may drop \(frame 1: no valid depth") as lost:
+        fuse_depth_frames([frames[0], far, nearly_empty], KINECT, options=SMALL_GRID)
+    assert [i for i, _ in lost.value.dropped] == [1, 2] and "\n" not in str(lost.value)
 
 
 def test_fusion_at_known_poses_is_for_studies_only(sweep):

@@ -13,7 +13,7 @@ from sim.sweeps.sweep import SweepSpec, build_trials, run_sweep
 from sim.cli import main
 
 SPEC = SweepSpec(levels={"touch_sigma_mm": [0.0, 0.2]}, trials=1, seed=4)
-NOT_COMPARED = {"wall_s"}
+NOT_COMPARED = {"wall_s", "capture_s"}  # timings
 #: Coverage: the count of trials within the bound must lie within this many binomial standard deviations of 95 %.
 K_BINOMIAL = 4.0
 COVERAGE_TRIALS = 48

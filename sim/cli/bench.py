@@ -147,8 +147,10 @@ def _twin_capture_slowdown_beside_spin() -> tuple[float, float, float]:
 
 
 def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
-    """Sensor-model frame rate per profile, fusion time per frame, vertex location and calibration time per
-    profile, whole twin trials and sweep throughput (groups: sensor, render, fusion, calibrate, trial, sweep)."""
+    """Sensor-model frame rate per profile, fusion time per frame (with each stage's part: ``fusion_<stage>_s_per_frame``,
+    ``fusion_icp_level<k>_s_per_frame`` coarsest first, and the scan's render and sensor model per frame), vertex location
+    and calibration time per profile, whole twin trials and sweep throughput (groups: sensor, render, fusion, calibrate,
+    trial, sweep)."""
     import calib
     from calib import invert_transform
     from robots import load_robot
@@ -191,8 +193,24 @@ def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
             render_depth_o3d(scene, invert_transform(world_from_camera), kinect.intrinsics, max_range_m=kinect.max_range_m)
             rows.append(_emit("render_open3d_rays_per_s", px / (time.perf_counter() - t0), "rays/s", pixels=px))
         if not only or "fusion" in only:
-            cap = capture(scene, kinect, q, rng=np.random.default_rng(1), scan=ScanOptions(frames=12))
-            rows.append(_emit("fusion_kinect_s_per_frame", cap.stats["fusion_s_per_frame"], "s", frames=12, voxel_mm=cap.stats["voxel_mm"]))
+            # The default 24-frame scan: the render and the sensor model per frame, then each stage of the fusion per frame
+            # (its compiled kernels are warmed up by a 2-frame scan first, as every scan after the first in a process finds them).
+            capture(scene, kinect, q, rng=np.random.default_rng(1), scan=ScanOptions(frames=2, static_frames=1))
+            frames = ScanOptions().frames
+            t0 = time.perf_counter()
+            cap = capture(scene, kinect, q, rng=np.random.default_rng(1), scan=ScanOptions(frames=frames))
+            wall = time.perf_counter() - t0
+            t = cap.fusion.timings_s
+            rows.append(_emit("fusion_kinect_s_per_frame", cap.stats["fusion_s_per_frame"], "s", frames=frames, voxel_mm=cap.stats["voxel_mm"],
+                              frames_dropped=cap.stats["frames_dropped"]))
+            rows.append(_emit("scan_kinect_render_and_sensor_s_per_frame", (wall - t["total_s"]) / frames, "s", frames=frames))
+            from ..sensors.fusion import STAGE_NAMES
+
+            for name in STAGE_NAMES:
+                rows.append(_emit(f"fusion_{name[:-2]}_s_per_frame", t[name] / frames, "s", frames=frames))
+            for level, seconds in enumerate(t["icp_levels_s"]):
+                rows.append(_emit(f"fusion_icp_level{level}_s_per_frame", seconds / frames, "s", frames=frames,
+                                  stride=2 ** (len(t["icp_levels_s"]) - 1 - level)))
         if not only or "calibrate" in only:
             for name, profile in PROFILES.items():
                 short = name.split("-")[0]

@@ -38,28 +38,51 @@ pixel's footprint there):
   into the nearest sub-pixel (``_integration_matrix``).
 - ``ray_cast`` marches with the TSDF of the voxel *below* each sample (floor,
   no interpolation), so its depth lies 1 to 2 mm (median; up to 7 mm) in front
-  of the model surface. Each ray-cast depth is refined here on the trilinearly
-  interpolated TSDF (a Newton and a secant step along the ray;
-  ``_VoxelSampler`` reads the grid's buffers directly).
+  of the model surface, and it costs as much as the rest of a frame's tracking.
+  The scan ray casts the model from the last tracked frame's pose, whose own
+  despeckled depth lies within the truncation of the model's surface; each
+  pixel's depth is found from that seed on the trilinearly interpolated TSDF
+  (Newton steps, then a secant step; ``_fusion_kernels.refine_from_seeds``
+  reads the grid's buffers directly). Open3D's ray cast remains as the other
+  seed (``_ray_cast_model(seed_depth_m=None)``), and a test checks both.
 - The TSDF gradient (``ray_cast``'s ``normal``) is biased while the model holds
   one or a few noisy frames (8 degrees towards the camera with 2 mm noise), so
   the model's normals are computed from its refined vertex map instead
   (``_normal_map``), as are the new frame's.
 
+Noise-aware tracking
+--------------------
+A scan must keep track at any noise the sensor can have, and a real one does
+not know how noisy its sensor is today. ``FusionOptions.noise`` gives the
+shape of the expected noise, sigma(z, theta) (the camera's datasheet model);
+its size is estimated from the first frame's second differences
+(``estimate_noise_scale``), so the datasheet is never taken on trust. From it:
+the TSDF's truncation is at least 3 sigma at the first frame's median depth
+(a truncation inside the noise leaves the voxels behind a noisy surface
+unobserved and the model full of holes: at twice the Kinect's noise every scan
+lost track at frame 1 with the fixed 8 mm); the despeckle threshold is at
+least 4 sigma at each pixel's depth; each ICP pair is weighted by 1/sigma^2 at
+its depth and incidence (Huber beyond 3 sigma), kept within 5 sigma, and its
+normals compared within the larger of 45 degrees and three times their own
+noise. A frame that cannot be tracked (too few pairs, residuals more than 3
+times their expected noise, or a jump beyond 10 degrees or 10 cm) is dropped
+with its reason and the scan goes on from the last tracked pose; the scan
+fails only when more than half its frames were dropped.
+
 Why the ICP is not Open3D's odometry
 ------------------------------------
 ``o3d.t.pipelines.odometry.compute_odometry_result_point_to_plane`` is one
-Gauss-Newton step of exactly this projective point-to-plane ICP, and once the
-model is corrected as above it tracks the test scenes as well (drift within
-0.05 mm of this module's) and five to seven times faster. But it is not
-reproducible: it sums its float32 normal equations in an OpenMP reduction,
-and 20 identical calls here returned 14 to 20 different transforms, up to
-1e-5 (m, rad) apart, even with OMP_NUM_THREADS=1. It also rejects pairs on the point-to-plane residual only
-(no normal test), and its ``inlier_rmse`` is the mean Huber loss, not an RMSE.
-The ICP here is the same algorithm in numpy, with the paper's pair tests
-(point distance below ``depth_outlier_trunc_m``, normals within 45 degrees),
-an iteratively reweighted Huber loss (``huber_delta_m``) and the normal
-equations summed in float64.
+Gauss-Newton step of projective point-to-plane ICP, and once the model is
+corrected as above it tracks the test scenes as well (drift within 0.05 mm of
+this module's) and five to seven times faster than this module's numpy ICP
+did. But it is not reproducible: it sums its float32 normal equations in an
+OpenMP reduction, and 20 identical calls here returned 14 to 20 different
+transforms, up to 1e-5 (m, rad) apart, even with OMP_NUM_THREADS=1. It also
+rejects pairs on the point-to-plane residual only (no normal test) and knows
+no per-pair noise. The ICP here is the same algorithm with the noise-aware
+tests above, compiled with numba (``_fusion_kernels.icp_pass``: one serial
+pass over a level's pixels per iteration, the normal equations summed in
+float64 in pixel order, so the same input gives the same bits).
 
 Frames, units, conventions
 --------------------------
@@ -91,11 +114,14 @@ extracted points, depends on thread scheduling, so the points are sorted
 before they are returned; everything else is computed per voxel or per pixel
 (Open3D) or in numpy, so the same input gives the same output arrays.
 
-Memory: Open3D allocates ``block_count`` blocks up front and grows the map if
-a frame needs more (growing keeps every voxel: the fused points are the same).
-A block of 16^3 voxels with float32 tsdf and weight takes 32 kB; the default
-4096 blocks (128 MB) hold the twin's 24-frame scan (about 2000 blocks) without
-growing. (40 000 blocks, the earlier default, took 1.3 GB and 0.5-1.3 s to allocate.)
+Memory and blocks: Open3D allocates ``block_count`` blocks up front and grows
+the map if a frame needs more (growing keeps every voxel: the fused points are
+the same). The blocks are 8^3 voxels (16 mm at 2 mm voxels): a frame's blocks
+hold its +-truncation band more tightly than 16^3 blocks did, and Open3D's
+integration, whose cost is per voxel of the frame's blocks, took 50 ms per
+frame instead of 86 (a scratch measurement of the twin's scan). A block with
+float32 tsdf and weight takes 4 kB; the default 16 384 blocks (64 MB) hold the
+twin's 24-frame scan.
 """
 
 from __future__ import annotations
@@ -109,9 +135,11 @@ import numpy as np
 from calib import rotation_angle_rad
 from calib import o3d
 
+from ._fusion_kernels import (clear_blocks, despeckle, icp_pass, integrate, normal_map, refine_from_seeds, sigma_eff, smooth_cells, target_noise,
+                              upsample_depth, vertex_map)
 from .camera import CameraIntrinsics
 
-__all__ = ["FusionOptions", "FusionResult", "FusionError", "TrackingLostError", "fuse_depth_frames", "fuse_at_known_poses"]
+__all__ = ["DepthNoise", "FusionOptions", "FusionResult", "FusionError", "TrackingLostError", "estimate_noise_scale", "fuse_depth_frames", "fuse_at_known_poses"]
 
 _O3C = o3d.core
 
@@ -120,40 +148,94 @@ _O3C = o3d.core
 _WEIGHT_THRESHOLD = 3.0
 # Integration upsamples the depth by this factor (bilinear within surfaces).
 _UPSAMPLE = 4
-# KinectFusion's normal-compatibility test of ICP pairs.
+# KinectFusion's normal-compatibility test of ICP pairs (widened where the normals' own noise is larger).
 _MAX_NORMAL_ANGLE_DEG = 45.0
 # Normals of the vertex maps (the new frame's and the model's): see _normal_map.
 _NORMAL_STEP_PX = 2
 _NORMAL_WINDOW_PX = 5
 _MAX_SURFACE_SLOPE = 3.7  # tan(75 deg)
+# The normals' noise is about sigma f / (step window z) radians for depth noise sigma (see _track).
+_NORMAL_SIGMA_FACTOR = 1.0 / (_NORMAL_STEP_PX * _NORMAL_WINDOW_PX)
 # A pyramid level stops when the Gauss-Newton step is below both of these.
 _CONVERGED_RAD = 1e-7
 _CONVERGED_M = 1e-7
-# Tracking is lost with fewer ICP pairs than this, or a smaller fitness.
+# A frame is dropped with fewer ICP pairs than this, or a smaller fitness.
 _MIN_ICP_PAIRS = 100
 _MIN_TRACKING_FITNESS = 0.05
+# ICP pairs are kept within this many expected noise sigmas (or depth_outlier_trunc_m, the larger).
+_PAIR_SIGMAS = 5.0
 # A refined ray-cast vertex is kept if the TSDF after the first Newton step is within
 # this many voxels of zero (the secant step that follows is then accurate).
 _REFINE_TOLERANCE_VOXELS = 1.0
 # Depths below this are ignored (and the ray cast starts here).
 _DEPTH_MIN_M = 0.1
+# The truncation distance is at least this many expected noise sigmas at the first frame's median depth.
+_TRUNC_SIGMAS = 3.0
+# The model's own error (the TSDF's discretisation), in quadrature with the sensor's noise in the ICP's tests, in voxels.
+_MODEL_SIGMA_VOXELS = 0.25
+# The despeckle threshold is at least this many expected noise sigmas at the pixel's depth.
+_DESPECKLE_SIGMAS = 4.0
 
 
 class FusionError(RuntimeError):
-    """The frames cannot be fused (a frame without depth, no surface in the volume)."""
+    """The frames cannot be fused (the first frame without depth, too many frames lost, no surface in the volume)."""
 
 
 class TrackingLostError(FusionError):
-    """Frame-to-model ICP found too few correspondences for a frame."""
+    """Frame-to-model ICP could not track more of the scan's frames than ``FusionOptions.max_dropped_share`` allows.
 
-    def __init__(self, message: str, *, frame: int, fitness: float, pairs: int):
-        super().__init__(
-            f"{message} (frame {frame}: ICP fitness {fitness:.3f} with {pairs} pairs; "
-            f"needed {_MIN_TRACKING_FITNESS} and {_MIN_ICP_PAIRS})"
-        )
-        self.frame = frame
-        self.fitness = fitness
-        self.pairs = pairs
+    ``dropped`` lists (frame, reason) for every frame that was dropped; ``frames`` is the scan's length.
+    """
+
+    def __init__(self, dropped: Sequence[tuple[int, str]], frames: int, max_share: float):
+        shown = "; ".join(f"frame {i}: {why}" for i, why in dropped[:2]) + ("; ..." if len(dropped) > 2 else "")
+        super().__init__(f"KinectFusion lost track of {len(dropped)} of {frames} frames, more than the {max_share:.0%} a scan may drop ({shown})")
+        self.dropped = tuple(dropped)
+        self.frames = frames
+
+
+@dataclass(frozen=True)
+class DepthNoise:
+    """The depth sensor's expected noise, whose shape scales the tracking's tests (KinectFusion's noise-aware variants).
+
+    sigma(z, theta) = s sqrt(sigma_z^2 + q(z)^2 / 12), with the axial noise sigma_z = a + b (z - z0)^2 +
+    c z^1.5 theta^2 / (pi/2 - theta)^2 (Nguyen, Izadi & Lovell 2012; theta the incidence angle), the depth step of
+    one disparity quantum q(z) = quantum_per_m * z^2, and s a scale the fusion estimates from the first frame
+    (``estimate_noise_scale``): the datasheet gives the shape, the data its size, so a sensor noisier than its
+    datasheet is tracked as it is. The default, a flat 1 mm, leaves the estimate to set the size alone.
+
+    Attributes
+    ----------
+    sigma_a_m : metres; sigma_b_per_m : 1/metre; z0_m : metres; sigma_grazing_m : m^-0.5
+        The axial noise's terms a, b, z0, c.
+    quantum_per_m : 1/metre
+        q(z) / z^2 = disparity step / (focal length in pixels x baseline); 0 without quantisation.
+    """
+
+    sigma_a_m: float = 1e-3
+    sigma_b_per_m: float = 0.0
+    z0_m: float = 0.0
+    sigma_grazing_m: float = 0.0
+    quantum_per_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        values = (self.sigma_a_m, self.sigma_b_per_m, self.sigma_grazing_m, self.quantum_per_m)
+        if not all(np.isfinite(v) and v >= 0 for v in values) or not (self.sigma_a_m > 0 or self.sigma_b_per_m > 0 or self.quantum_per_m > 0):
+            raise ValueError(f"DepthNoise needs finite terms >= 0 and a non-zero noise at some depth, got {self}")
+
+    @classmethod
+    def from_sensor(cls, sensor, focal_px: float) -> "DepthNoise":
+        """The datasheet noise of a ``sim.sensors.structured_light.StructuredLightModel`` (its profile's, not a scaled copy)."""
+        quantum = sensor.disparity_step_px / (focal_px * sensor.baseline_m) if sensor.disparity_step_px > 0 else 0.0
+        return cls(float(sensor.sigma_a_m), float(sensor.sigma_b_per_m), float(sensor.z0_m), float(sensor.sigma_grazing_m), float(quantum))
+
+    def terms(self) -> tuple[float, float, float, float, float]:
+        return (self.sigma_a_m, self.sigma_b_per_m, self.z0_m, self.sigma_grazing_m, self.quantum_per_m)
+
+    def sigma_m(self, z_m: np.ndarray, scale: float = 1.0, floor_m: float = 0.0) -> np.ndarray:
+        """Expected noise (metres) at depths ``z_m`` seen head-on, times ``scale``, with ``floor_m`` in quadrature; NaN where z <= 0."""
+        z = np.asarray(z_m, dtype=np.float64)
+        return sigma_eff(z.reshape(-1), *self.terms(), float(scale), float(floor_m)).reshape(z.shape)
 
 
 @dataclass(frozen=True)
@@ -163,8 +245,11 @@ class FusionOptions:
     Attributes
     ----------
     voxel_m : TSDF voxel edge, metres.
-    trunc_voxels : truncation distance of the TSDF in voxels (sdf_trunc = trunc_voxels * voxel_m).
-        Also the depth jump, in the same units, beyond which integration stops interpolating depth.
+    trunc_voxels : least truncation distance of the TSDF in voxels; the scan uses the larger of
+        trunc_voxels * voxel_m and 3 expected noise sigmas at the first frame's median depth, so that
+        the truncation does not clip the noise (which would pull the surface towards the camera) nor
+        leave the voxels behind a noisy surface unobserved. Also the depth jump, in the same units,
+        beyond which integration stops interpolating depth.
     block_resolution : voxels per block edge of the sparse grid.
     block_count : blocks allocated up front (block_count * block_resolution^3 * 8 bytes); Open3D
         grows the map if a frame needs more.
@@ -174,38 +259,59 @@ class FusionOptions:
         of the full-resolution maps, so the last entry runs at full resolution. One entry gives
         single-level ICP at full resolution. A level stops early when a step is below 1e-7
         (radians and metres).
-    depth_outlier_trunc_m : ICP pairs farther apart than this (3-D distance, metres) are rejected.
-    huber_delta_m : Huber parameter of the ICP loss on the point-to-plane residual, metres.
-    despeckle_m : a pixel whose depth differs from its 5x5 median by more than this is dropped
-        before tracking and integration (0 turns it off). KinectFusion filters the raw depth
-        (bilaterally) for the same reason: flying pixels at depth jumps, and the jittered edge
-        pixels of lateral noise, otherwise pair with the wrong surfaces and drag the pose. Measured
-        on the twin's Kinect scan (16 frames): 29 mm of drift without it, with random noise only.
+    depth_outlier_trunc_m : ICP pairs farther apart than the larger of this and 5 expected noise
+        sigmas at the pair (3-D distance, metres) are rejected.
+    huber_k : the ICP weighs each pair by 1 / sigma^2, sigma its expected noise (``noise``), and the
+        Huber loss reduces pairs beyond ``huber_k`` sigmas.
+    despeckle_m : a pixel whose depth differs from its 5x5 median by more than the larger of this and
+        4 expected noise sigmas at its depth is dropped before tracking and integration (0 turns it
+        off). KinectFusion filters the raw depth (bilaterally) for the same reason: flying pixels at
+        depth jumps, and the jittered edge pixels of lateral noise, otherwise pair with the wrong
+        surfaces and drag the pose. Measured on the twin's Kinect scan (16 frames): 29 mm of drift
+        without it, with random noise only.
+    noise : the sensor's expected depth noise (``DepthNoise``); its size is estimated from the first frame.
+    max_dropped_share : a frame that cannot be tracked is dropped (not integrated) and the scan goes on;
+        the scan fails (``TrackingLostError``) when more than this share of its frames was dropped.
+    max_step_rad, max_step_m : a frame whose tracked pose moved more than this from the previous
+        tracked frame's is dropped (a scan moves the camera smoothly; ICP that jumps has locked onto
+        the wrong surfaces).
+    max_residual_sigmas : a frame is dropped when the RMS of its ICP residuals over their expected
+        noise (each clipped at 5) exceeds this: the pairs do not fit as the sensor's noise would.
     """
 
     voxel_m: float = 0.002
     trunc_voxels: float = 4.0
-    block_resolution: int = 16
-    block_count: int = 4096
+    block_resolution: int = 8
+    block_count: int = 16384
     depth_max_m: float = 1.6
     icp_iterations: tuple[int, ...] = (10, 6, 3)
     depth_outlier_trunc_m: float = 0.05
-    huber_delta_m: float = 0.01
+    huber_k: float = 3.0
     despeckle_m: float = 0.015
+    noise: DepthNoise = DepthNoise()
+    max_dropped_share: float = 0.5
+    max_step_rad: float = float(np.radians(10.0))
+    max_step_m: float = 0.1
+    max_residual_sigmas: float = 3.0
 
     def __post_init__(self) -> None:
         if not self.voxel_m > 0:
             raise ValueError(f"voxel_m must be > 0, got {self.voxel_m}")
         if not self.trunc_voxels >= 1:
             raise ValueError(f"trunc_voxels must be >= 1, got {self.trunc_voxels}")
-        if self.block_resolution < 1 or self.block_count < 1:
-            raise ValueError(f"block_resolution and block_count must be >= 1, got {self.block_resolution} and {self.block_count}")
+        if self.block_resolution < 1 or self.block_resolution & (self.block_resolution - 1) or self.block_count < 1:
+            raise ValueError(f"block_resolution must be a power of two and block_count >= 1, got {self.block_resolution} and {self.block_count}")
         if not self.depth_max_m > _DEPTH_MIN_M:
             raise ValueError(f"depth_max_m must be > {_DEPTH_MIN_M} m, got {self.depth_max_m}")
         if len(self.icp_iterations) < 1 or any(int(n) < 1 for n in self.icp_iterations):
             raise ValueError(f"icp_iterations must be one or more positive counts, got {self.icp_iterations}")
-        if not (self.depth_outlier_trunc_m > 0 and self.huber_delta_m > 0):
-            raise ValueError(f"depth_outlier_trunc_m and huber_delta_m must be > 0, got {self.depth_outlier_trunc_m} and {self.huber_delta_m}")
+        if not (self.depth_outlier_trunc_m > 0 and self.huber_k > 0):
+            raise ValueError(f"depth_outlier_trunc_m and huber_k must be > 0, got {self.depth_outlier_trunc_m} and {self.huber_k}")
+        if not 0 <= self.max_dropped_share < 1:
+            raise ValueError(f"max_dropped_share must be in [0, 1), got {self.max_dropped_share}")
+        if not (self.max_step_rad > 0 and self.max_step_m > 0 and self.max_residual_sigmas > 1):
+            raise ValueError(f"max_step_rad and max_step_m must be > 0 and max_residual_sigmas > 1, got {self.max_step_rad}, "
+                             f"{self.max_step_m} and {self.max_residual_sigmas}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -218,14 +324,17 @@ class FusionResult:
         z forward). The TSDF's zero crossings, sorted by x, then y, then z.
     normals_camera : (N, 3) float array, unit normals (TSDF gradient, pointing to free space), same frame.
     first_from_frame_estimated : (F, 4, 4) float array, estimated pose of each frame's optical frame
-        in the first frame's, by frame-to-model ICP; ``[0]`` is the identity. Metres.
+        in the first frame's, by frame-to-model ICP; ``[0]`` is the identity; NaN for a dropped frame. Metres.
     tracking_rmse_m : (F,) float array, metres, RMS point-to-plane residual of the ICP pairs at the
         last iteration (full resolution, before its update) of each frame; 0 for frame 0.
     tracking_fitness : (F,) float array, fraction of the frame's valid pixels that paired at that
         iteration; 1 for frame 0.
     timings_s : dict of seconds: ``per_frame_s`` (``total_s`` / F), ``total_s`` (including the grid
-        allocation), and the totals ``allocation_s``, ``raycast_s``, ``tracking_s``,
-        ``integration_s``, ``extraction_s``.
+        allocation), and the totals of each stage (``stage_names``), ``icp_levels_s`` a list with the
+        ICP's time per pyramid level, coarsest first.
+    dropped : ((frame, reason), ...) the frames that could not be tracked and were not integrated.
+    noise_scale : the size of the expected noise (``FusionOptions.noise``) estimated from the first frame.
+    sdf_trunc_m : the truncation distance the scan used, metres.
     """
 
     points_camera: np.ndarray
@@ -234,6 +343,14 @@ class FusionResult:
     tracking_rmse_m: np.ndarray
     tracking_fitness: np.ndarray
     timings_s: dict
+    dropped: tuple = ()
+    noise_scale: float = float("nan")
+    sdf_trunc_m: float = float("nan")
+
+    @property
+    def tracked(self) -> np.ndarray:
+        """(F,) bool: the frame was tracked and integrated."""
+        return np.isfinite(self.first_from_frame_estimated[:, 0, 0])
 
     def drift(self, first_from_frame_true: np.ndarray) -> dict:
         """Tracking error against true poses, frame by frame.
@@ -247,8 +364,9 @@ class FusionResult:
         -------
         dict
             ``translation_m`` (F,) distance between the estimated and true frame origins, metres;
-            ``rotation_rad`` (F,) angle of ``R_estimated^T R_true``, radians; and their maxima
-            ``max_translation_m`` and ``max_rotation_rad`` (floats).
+            ``rotation_rad`` (F,) angle of ``R_estimated^T R_true``, radians (both NaN for a dropped
+            frame); and their maxima over the tracked frames ``max_translation_m`` and
+            ``max_rotation_rad`` (floats).
         """
         true = np.asarray(first_from_frame_true, dtype=float)
         estimated = self.first_from_frame_estimated
@@ -256,12 +374,12 @@ class FusionResult:
             raise ValueError(f"first_from_frame_true has shape {true.shape}; expected {estimated.shape} (one 4x4 pose per frame)")
         translation = np.linalg.norm(estimated[:, :3, 3] - true[:, :3, 3], axis=1)
         relative = np.einsum("fji,fjk->fik", estimated[:, :3, :3], true[:, :3, :3])
-        rotation = np.array([rotation_angle_rad(r) for r in relative])
+        rotation = np.array([rotation_angle_rad(r) if np.all(np.isfinite(r)) else np.nan for r in relative])
         return {
             "translation_m": translation,
             "rotation_rad": rotation,
-            "max_translation_m": float(translation.max()),
-            "max_rotation_rad": float(rotation.max()),
+            "max_translation_m": float(np.nanmax(translation)),
+            "max_rotation_rad": float(np.nanmax(rotation)),
         }
 
 
@@ -316,7 +434,8 @@ def _upsample_depth(depth: np.ndarray, factor: int, jump_m: float) -> np.ndarray
     Sub-pixel j has its centre at original coordinate (j + 0.5) / factor - 0.5, so the factor^2
     sub-pixels tile their parent pixel (Open3D's ``Image.resize`` follows this convention). A
     sub-pixel is interpolated when the four pixels around it are valid and span less than
-    ``jump_m``; otherwise it keeps its parent's value (0 stays 0).
+    ``jump_m``; otherwise it keeps its parent's value (0 stays 0). Compiled
+    (``_fusion_kernels.upsample_depth``): one pass writes each sub-pixel once.
 
     Parameters
     ----------
@@ -328,25 +447,7 @@ def _upsample_depth(depth: np.ndarray, factor: int, jump_m: float) -> np.ndarray
     """
     if factor == 1:
         return depth
-    h, w = depth.shape
-    image = o3d.t.geometry.Image(_O3C.Tensor(depth))
-    linear = image.resize(float(factor), o3d.t.geometry.InterpType.Linear).as_tensor().numpy()[..., 0]
-    nearest = image.resize(float(factor), o3d.t.geometry.InterpType.Nearest).as_tensor().numpy()[..., 0]
-    # Cell (y, x) = pixels (y..y+1, x..x+1): valid and without a jump.
-    d00, d01, d10, d11 = depth[:-1, :-1], depth[:-1, 1:], depth[1:, :-1], depth[1:, 1:]
-    lo = np.minimum(np.minimum(d00, d01), np.minimum(d10, d11))
-    hi = np.maximum(np.maximum(d00, d01), np.maximum(d10, d11))
-    smooth_cell = (lo > 0) & (hi - lo < jump_m)
-
-    def cells_per_sub_pixel(n: int) -> np.ndarray:
-        """How many sub-pixels fall in each cell: the cell of sub-pixel j never decreases with j."""
-        x = (np.arange(n * factor) + 0.5) / factor - 0.5
-        return np.bincount(np.clip(np.floor(x).astype(np.int64), 0, n - 2), minlength=n - 1)
-
-    smooth = np.repeat(np.repeat(smooth_cell, cells_per_sub_pixel(h), axis=0), cells_per_sub_pixel(w), axis=1)
-    out = np.array(nearest, copy=True)
-    np.copyto(out, linear, where=smooth)
-    return out
+    return upsample_depth(np.ascontiguousarray(depth, dtype=np.float32), int(factor), float(jump_m))
 
 
 def _pixel_rays(intrinsics: CameraIntrinsics) -> np.ndarray:
@@ -362,9 +463,7 @@ def _pixel_rays(intrinsics: CameraIntrinsics) -> np.ndarray:
 
 def _vertex_map(depth: np.ndarray, rays: np.ndarray) -> np.ndarray:
     """(H, W, 3) float32 vertices in the frame's optical frame, NaN where depth is 0."""
-    vertices = rays * depth[..., None]
-    vertices[depth <= 0] = np.nan
-    return vertices
+    return vertex_map(np.ascontiguousarray(depth, dtype=np.float32), rays)
 
 
 def _normal_map(vertices: np.ndarray, focal_px: float) -> np.ndarray:
@@ -378,51 +477,23 @@ def _normal_map(vertices: np.ndarray, focal_px: float) -> np.ndarray:
     ``_MAX_SURFACE_SLOPE`` against the pixel footprint z / f) are left out, so normals do not
     mix surfaces across occlusion edges; at creases they are blended over the window.
     """
-    from scipy.ndimage import uniform_filter
-
-    k = _NORMAL_STEP_PX
-    h, w = vertices.shape[:2]
-    x, y, z = vertices[..., 0], vertices[..., 1], vertices[..., 2]
-    inner = (slice(k, h - k), slice(k, w - k))
-
-    def differences(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return c[k : h - k, 2 * k :] - c[k : h - k, : w - 2 * k], c[2 * k :, k : w - k] - c[: h - 2 * k, k : w - k]
-
-    (ux, vx), (uy, vy), (uz, vz) = differences(x), differences(y), differences(z)
-    with np.errstate(invalid="ignore"):
-        limit = np.float32(2 * k * _MAX_SURFACE_SLOPE / focal_px) * z[inner]
-        ok = (np.abs(uz) < limit) & (np.abs(vz) < limit)
-    m = _NORMAL_WINDOW_PX
-    summed = []
-    for component in (uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx):
-        full = np.zeros((h, w), dtype=np.float32)
-        full[inner] = np.where(ok, component, np.float32(0.0))
-        summed.append(uniform_filter(full, size=m, mode="constant"))
-    support = np.zeros((h, w), dtype=np.float32)
-    support[inner] = ok
-    support = uniform_filter(support, size=m, mode="constant")
-    nx, ny, nz = summed
-    with np.errstate(invalid="ignore", divide="ignore"):
-        scale = np.float32(1.0) / np.sqrt(nx * nx + ny * ny + nz * nz)
-        scale = np.where(nx * x + ny * y + nz * z > 0, -scale, scale)  # towards the camera
-    scale[~((support >= 0.5) & np.isfinite(z))] = np.nan
-    return np.stack([nx * scale, ny * scale, nz * scale], axis=-1)
+    return normal_map(np.ascontiguousarray(vertices, dtype=np.float32), float(focal_px), _NORMAL_STEP_PX, _NORMAL_WINDOW_PX, _MAX_SURFACE_SLOPE)
 
 
-class _VoxelSampler:
-    """Trilinear samples of the TSDF at arbitrary points, from the grid's buffers (no copy).
+class _VoxelTable:
+    """Where each block of the grid lives in its buffers, as a dense table the compiled sampler reads.
 
-    Voxel (x, y, z) sits at (x, y, z) * voxel_m in the first frame; its block is (x, y, z) //
-    block_resolution and its value is at ``buffer * res^3 + (z_local * res + y_local) * res +
-    x_local`` of the attribute buffers (Open3D's layout). Blocks are found through a dense
-    table over the bounding box of the active blocks, rebuilt per frame.
+    Voxel (x, y, z) sits at (x, y, z) * voxel_m in the first frame; its block is (x, y, z) >>
+    log2(block_resolution) and its value is at ``buffer * res^3 + (z_local * res + y_local) * res +
+    x_local`` of the attribute buffers (Open3D's layout; the buffers are read without a copy).
+    The table covers the bounding box of the active blocks with a block of margin (-1: not
+    allocated) and is rebuilt per frame (about a millisecond).
     """
 
     def __init__(self, grid, options: FusionOptions):
         hashmap = grid.hashmap()
         buffers = hashmap.active_buf_indices().to(_O3C.int64).numpy()
         keys = hashmap.key_tensor().numpy()[buffers].astype(np.int64)
-        # One empty block of margin on each side: coordinates are clipped into it.
         self.low = keys.min(axis=0) - 1
         self.shape = keys.max(axis=0) - self.low + 2
         table = np.full(self.shape, -1, dtype=np.int64)
@@ -431,57 +502,6 @@ class _VoxelSampler:
         self.res = int(options.block_resolution)
         self.tsdf = grid.attribute("tsdf").numpy().reshape(-1)
         self.weight = grid.attribute("weight").numpy().reshape(-1)
-
-    def _buffer(self, block: np.ndarray) -> np.ndarray:
-        """Buffer index of (3, M) block coordinates, -1 where the block is not allocated."""
-        x = np.clip(block[0] - self.low[0], 0, self.shape[0] - 1)
-        y = np.clip(block[1] - self.low[1], 0, self.shape[1] - 1)
-        z = np.clip(block[2] - self.low[2], 0, self.shape[2] - 1)
-        return np.take(self.table, (x * self.shape[1] + y) * self.shape[2] + z)
-
-    def _split(self, voxel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(block, local) coordinates of integer voxel coordinates (floor division)."""
-        res = self.res
-        if res & (res - 1) == 0:  # a power of two: shifts are floor divisions, and much faster
-            shift = res.bit_length() - 1
-            return voxel >> shift, voxel & (res - 1)
-        block = voxel // res
-        return block, voxel - block * res
-
-    def sample(self, points_voxel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """TSDF (normalised by sdf_trunc) at (3, M) points in voxel units; and whether all 8 voxels are observed."""
-        res = self.res
-        base = np.floor(points_voxel)
-        frac = (points_voxel - base).astype(np.float32)
-        base = base.astype(np.int64)
-        block, local = self._split(base)
-        buffer = self._buffer(block)
-        linear = ((buffer * res + local[2]) * res + local[1]) * res + local[0]
-        linear[buffer < 0] = -1
-        # Cells with a corner in the next block (local index res - 1 on some axis) look their
-        # corners up one by one; the others add the corner offset to the base voxel's index.
-        last = res - 1
-        crossing = np.nonzero((local[0] == last) | (local[1] == last) | (local[2] == last))[0]
-        base_crossing = base[:, crossing]
-        corners = np.empty((8, points_voxel.shape[1]), dtype=np.int64)
-        for k in range(8):
-            offset = np.array([k & 1, (k >> 1) & 1, (k >> 2) & 1])
-            corners[k] = np.where(linear >= 0, linear + ((offset[2] * res + offset[1]) * res + offset[0]), -1)
-            if len(crossing):
-                b, lc = self._split(base_crossing + offset[:, None])
-                lb = self._buffer(b)
-                corners[k, crossing] = np.where(lb >= 0, ((lb * res + lc[2]) * res + lc[1]) * res + lc[0], -1)
-        observed = np.all(corners >= 0, axis=0)
-        corners[:, ~observed] = 0
-        observed &= np.all(np.take(self.weight, corners) > 0, axis=0)
-        v = np.take(self.tsdf, corners)
-        fx, fy, fz = frac
-        gx, gy, gz = 1 - fx, 1 - fy, 1 - fz
-        value = (
-            gz * (gy * (gx * v[0] + fx * v[1]) + fy * (gx * v[2] + fx * v[3]))
-            + fz * (gy * (gx * v[4] + fx * v[5]) + fy * (gx * v[6] + fx * v[7]))
-        )
-        return value, observed
 
 
 def _ray_cast_model(
@@ -492,65 +512,76 @@ def _ray_cast_model(
     *,
     options: FusionOptions,
     weight_threshold: float,
+    trunc_voxels: float | None = None,
+    timings: dict | None = None,
+    seed_depth_m: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Vertex and normal maps of the model seen from ``first_from_camera``, in that camera's optical frame.
 
-    Open3D's ray cast finds each ray's zero crossing between two samples taken at the voxel
-    below each point (no interpolation), which leaves it 1 to 2 mm (median) in front of the
-    surface here. Its depth t is refined on the trilinear TSDF F along the ray: a Newton step
-    t1 = t + F(t) * sdf_trunc (F normalised by sdf_trunc; Open3D's sdf is depth - z in the
-    integrating camera, which falls by 1 per metre of depth along the rays of any camera near
-    it), then a secant step through t and t1. Pixels whose eight voxels are not all observed,
-    or that are still more than a voxel from the surface after the first step, get no vertex.
-    The normals come from the refined vertex map (``_normal_map``), not from the TSDF gradient,
+    Each ray's depth is found on the trilinearly interpolated TSDF F (``_fusion_kernels.refine_from_seeds``):
+    Newton steps t <- t + F(t) sdf_trunc from a seed depth (F normalised by sdf_trunc; Open3D's sdf is depth - z in
+    the integrating camera, which falls by 1 per metre of depth along the rays of any camera near it), then a secant
+    step. The seeds:
+
+    - ``seed_depth_m`` (H, W), the depth the camera measured from this very pose (the scan ray casts from the last
+      tracked frame, whose despeckled depth lies within the truncation of the model's surface): what the scan uses;
+    - else Open3D's ray cast, which marches to each ray's first zero crossing between two samples taken at the voxel
+      below each point (no interpolation, so 1 to 2 mm, median, in front of the surface here) and costs as much as
+      the rest of a frame's tracking together.
+
+    Pixels whose samples' eight voxels are not all observed, whose interpolated weight is below
+    ``weight_threshold``, or that are still more than a voxel from the surface after the Newton steps get
+    no vertex. The normals come from the refined vertex map (``_normal_map``), not from the TSDF gradient,
     which is biased while the model is one or a few noisy frames.
+
+    ``trunc_voxels``: the scan's truncation in voxels (default ``options.trunc_voxels``). ``timings``: its
+    ``raycast_s``, ``refine_s`` and ``normals_s`` grow by the seconds of the seeding ray cast, the refinement
+    and the normal map.
 
     Returns
     -------
     vertices, normals : (H, W, 3) float32 arrays, metres and unit vectors, NaN where no surface was found.
     """
-    hashmap = grid.hashmap()
-    block_coords = hashmap.key_tensor()[hashmap.active_buf_indices().to(_O3C.int64)]
-    out = grid.ray_cast(
-        block_coords,
-        _O3C.Tensor(_intrinsic_matrix(intrinsics)),
-        _O3C.Tensor(np.linalg.inv(first_from_camera)),
-        intrinsics.width_px,
-        intrinsics.height_px,
-        ["depth"],
-        1.0,
-        _DEPTH_MIN_M,
-        options.depth_max_m,
-        weight_threshold,
-        options.trunc_voxels,
-    )
+    trunc = float(options.trunc_voxels if trunc_voxels is None else trunc_voxels)
+    t_start = time.perf_counter()
     h, w = intrinsics.height_px, intrinsics.width_px
-    depth = out["depth"].numpy().reshape(-1)
-    pixels = np.nonzero(depth > 0)[0]
-    t = depth[pixels].astype(np.float64)
+    if seed_depth_m is None:
+        hashmap = grid.hashmap()
+        block_coords = hashmap.key_tensor()[hashmap.active_buf_indices().to(_O3C.int64)]
+        out = grid.ray_cast(
+            block_coords,
+            _O3C.Tensor(_intrinsic_matrix(intrinsics)),
+            _O3C.Tensor(np.linalg.inv(first_from_camera)),
+            intrinsics.width_px,
+            intrinsics.height_px,
+            ["depth"],
+            1.0,
+            _DEPTH_MIN_M,
+            options.depth_max_m,
+            weight_threshold,
+            trunc,
+        )
+        seeds = out["depth"].numpy().reshape(-1)
+    else:
+        seeds = np.asarray(seed_depth_m, dtype=np.float32).reshape(-1)
+    t_cast = time.perf_counter()
+    pixels = np.flatnonzero(seeds > 0)
     # Ray points in voxel units of the first frame: origin + t * direction.
-    origin = first_from_camera[:3, 3][:, None] / options.voxel_m
-    direction = (first_from_camera[:3, :3] / options.voxel_m) @ np.take(rays.reshape(-1, 3), pixels, axis=0).T.astype(np.float64)
-    sampler = _VoxelSampler(grid, options)
-    sdf_trunc_m = options.trunc_voxels * options.voxel_m
-    # g(t) = F * sdf_trunc, metres. Newton with the nominal slope dg/dt = -1, then a secant step
-    # with the measured slope (kept within [-4, -1/4]): trilinear interpolation of a noisy
-    # frame's depths tilts the slope along off-axis rays.
-    value, observed = sampler.sample(origin + direction * t)
-    g0 = value * sdf_trunc_m
-    t1 = t + g0
-    value, observed_1 = sampler.sample(origin + direction * t1)
-    g1 = value * sdf_trunc_m
-    with np.errstate(invalid="ignore", divide="ignore"):
-        slope = np.where(g0 != 0, (g1 - g0) / g0, -1.0)
-    slope = np.clip(slope, -4.0, -0.25)
-    t2 = t1 - g1 / slope
-    converged = observed & observed_1 & (np.abs(g1) <= _REFINE_TOLERANCE_VOXELS * options.voxel_m)
-    t = t2
+    origin = first_from_camera[:3, 3] / options.voxel_m
+    direction = np.take(rays.reshape(-1, 3), pixels, axis=0).astype(np.float64) @ (first_from_camera[:3, :3] / options.voxel_m).T
+    table = _VoxelTable(grid, options)
+    depth = refine_from_seeds(origin, direction, seeds[pixels], table.table, table.low, table.shape, table.res, table.tsdf, table.weight,
+                              trunc * options.voxel_m, float(weight_threshold), _REFINE_TOLERANCE_VOXELS * options.voxel_m)
     refined = np.zeros(h * w, dtype=np.float32)
-    refined[pixels[converged]] = t[converged]
+    refined[pixels] = depth
     vertices = _vertex_map(refined.reshape(h, w), rays)
-    return vertices, _normal_map(vertices, intrinsics.fx_px)
+    t_refine = time.perf_counter()
+    normals = _normal_map(vertices, intrinsics.fx_px)
+    if timings is not None:
+        timings["raycast_s"] += t_cast - t_start
+        timings["refine_s"] += t_refine - t_cast
+        timings["normals_s"] += time.perf_counter() - t_refine
+    return vertices, normals
 
 
 def _exp_se3(xi: np.ndarray) -> np.ndarray:
@@ -570,84 +601,50 @@ def _exp_se3(xi: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class _Level:
-    """One pyramid level, stored as rows (structure of arrays) for fast numpy gathers.
+    """One pyramid level, stored as rows (structure of arrays) for the compiled ICP pass.
 
     float32 like the maps (0.06 um resolution at 1 m); the normal equations are summed in float64.
     """
 
     source_points: np.ndarray  # (3, M) valid source vertices, source optical frame
     source_normals: np.ndarray  # (3, M) their normals, NaN where unknown
-    target: np.ndarray  # (6, h * w) target vertex and normal per pixel, NaN = none
+    target: np.ndarray  # (h * w, 8) target vertex, normal, expected noise and least normal cosine per pixel, NaN = none
     width: int
     height: int
-    k: np.ndarray  # (3, 3) float32
+    k: np.ndarray  # (3, 3) float64
 
 
-def _make_level(source_vertices, source_normals, target_vertices, target_normals, intrinsics, stride) -> _Level:
+def _make_level(source_vertices, source_normals, target, intrinsics, stride) -> _Level:
+    """Level of every ``stride``-th pixel; ``target`` is the full-resolution (H, W, 8) target."""
     src = source_vertices[::stride, ::stride].reshape(-1, 3)
-    valid = np.nonzero(np.isfinite(src[:, 0]))[0]
-    tgt_v = target_vertices[::stride, ::stride]
-    h, w = tgt_v.shape[:2]
-    target = np.empty((6, h * w), dtype=np.float32)
-    target[:3] = tgt_v.reshape(-1, 3).T
-    target[3:] = target_normals[::stride, ::stride].reshape(-1, 3).T
+    valid = np.flatnonzero(np.isfinite(src[:, 0]))
+    sub = target[::stride, ::stride]
+    h, w = sub.shape[:2]
     return _Level(
         source_points=np.ascontiguousarray(src[valid].T),
         source_normals=np.ascontiguousarray(source_normals[::stride, ::stride].reshape(-1, 3)[valid].T),
-        target=target,
+        target=np.ascontiguousarray(sub).reshape(h * w, 8),
         width=w,
         height=h,
-        k=_intrinsic_matrix(intrinsics, stride=stride).astype(np.float32),
+        k=_intrinsic_matrix(intrinsics, stride=stride),
     )
 
 
-def _rotate_rows(rotation: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Rotate (3, M) row-stored vectors; returns the three rows of rotation @ rows."""
-    x, y, z = rows
-    return tuple(rotation[i, 0] * x + rotation[i, 1] * y + rotation[i, 2] * z for i in range(3))
+def _target_maps(target_vertices, target_normals, intrinsics, options, noise_scale) -> np.ndarray:
+    """(H, W, 8) float32: the model's vertex and normal per pixel, its expected noise and least normal cosine (NaN = none).
 
-
-def _associate(target_from_source: np.ndarray, level: _Level, options: FusionOptions) -> tuple[np.ndarray, np.ndarray]:
-    """Projective data association with KinectFusion's tests.
-
-    A source point p, moved into the target camera, is paired with the target pixel it projects
-    to (nearest pixel). The pair is kept if the target has a vertex q and a normal n there, if
-    |p - q| <= ``depth_outlier_trunc_m`` and if the normals agree within ``_MAX_NORMAL_ANGLE_DEG``
-    (pairs whose source normal is unknown are kept on distance alone).
-
-    Returns
-    -------
-    residual_m : (P,) float64 point-to-plane residuals (p - q) . n of the kept pairs.
-    jacobian : (6, P) float64 d residual / d [omega, v] for a left perturbation in the target
-        frame: [p x n; n].
+    A pixel's eight values are adjacent (32 bytes), so the ICP's gather of a pair reads one cache line.
     """
-    rotation = target_from_source[:3, :3].astype(np.float32)
-    translation = target_from_source[:3, 3].astype(np.float32)
-    px, py, pz = _rotate_rows(rotation, level.source_points)
-    px += translation[0]
-    py += translation[1]
-    pz += translation[2]
-    k = level.k
-    with np.errstate(invalid="ignore", divide="ignore"):
-        inv_z = np.float32(1.0) / pz
-        u = np.rint(k[0, 0] * px * inv_z + k[0, 2])
-        v = np.rint(k[1, 1] * py * inv_z + k[1, 2])
-    inside = np.nonzero((pz > 0) & (u >= 0) & (u <= level.width - 1) & (v >= 0) & (v <= level.height - 1))[0]
-    pixel = np.take(v, inside).astype(np.int64) * level.width + np.take(u, inside).astype(np.int64)
-    qx, qy, qz, nx, ny, nz = np.take(level.target, pixel, axis=1)
-    px, py, pz = np.take(px, inside), np.take(py, inside), np.take(pz, inside)
-    dx, dy, dz = px - qx, py - qy, pz - qz
-    sx, sy, sz = _rotate_rows(rotation, np.take(level.source_normals, inside, axis=1))
-    cos_angle = np.abs(sx * nx + sy * ny + sz * nz)
-    with np.errstate(invalid="ignore"):
-        keep = dx * dx + dy * dy + dz * dz <= np.float32(options.depth_outlier_trunc_m**2)
-        keep &= ~(cos_angle < np.float32(np.cos(np.radians(_MAX_NORMAL_ANGLE_DEG))))
-    keep &= np.isfinite(nx)
-    keep = np.nonzero(keep)[0]
-    px, py, pz, nx, ny, nz, dx, dy, dz = (np.take(a, keep) for a in (px, py, pz, nx, ny, nz, dx, dy, dz))
-    residual = (dx * nx + dy * ny + dz * nz).astype(np.float64)
-    jacobian = np.stack([py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx, nx, ny, nz]).astype(np.float64)
-    return residual, jacobian
+    h, w = target_vertices.shape[:2]
+    target = np.empty((h, w, 8), dtype=np.float32)
+    target[..., :3] = target_vertices
+    target[..., 3:6] = target_normals
+    sigma, least_cos = target_noise(target_vertices.reshape(-1, 3), target_normals.reshape(-1, 3), *options.noise.terms(), float(noise_scale),
+                                    _MODEL_SIGMA_VOXELS * options.voxel_m, float(np.cos(np.radians(_MAX_NORMAL_ANGLE_DEG))),
+                                    _NORMAL_SIGMA_FACTOR * intrinsics.fx_px)
+    target[..., 6] = sigma.reshape(h, w)
+    target[..., 7] = least_cos.reshape(h, w)
+    return target
 
 
 def _track(
@@ -656,19 +653,26 @@ def _track(
     target_normals: np.ndarray,
     intrinsics: CameraIntrinsics,
     options: FusionOptions,
-) -> tuple[np.ndarray, float, float, int]:
-    """Point-to-plane ICP of a frame against the model's ray-cast maps, coarse to fine.
+    noise_scale: float,
+    level_times: list[float],
+) -> tuple[np.ndarray, float, float, int, float]:
+    """Noise-aware point-to-plane ICP of a frame against the model's ray-cast maps, coarse to fine.
 
-    Gauss-Newton on sum rho(r), r = (T p - q) . n over the pairs of ``_associate`` and rho the
-    Huber loss (iteratively reweighted: w = min(1, delta / |r|)), T <- exp(xi) T from the
-    identity (the previous pose). Level k (from the finest) takes every 2^k-th pixel of all maps
-    with the intrinsics divided accordingly.
+    Gauss-Newton on sum w rho(r / sigma), r = (T p - q) . n over the pairs of projective association
+    (``_fusion_kernels.icp_pass``: a source point pairs with the target pixel it projects to,
+    if the two are within the larger of ``depth_outlier_trunc_m`` and 5 sigma and their normals agree
+    within the larger of 45 degrees and three times the normals' own noise), sigma the sensor's expected
+    noise at the point's depth and incidence (``options.noise`` times ``noise_scale``, with a quarter voxel, the
+    model's own error, in quadrature), rho the Huber
+    loss at ``huber_k`` sigma; T <- exp(xi) T from the identity (the previous pose). Level k (from the
+    finest) takes every 2^k-th pixel of all maps with the intrinsics divided accordingly.
 
     Parameters
     ----------
     source_vertices : (H, W, 3) float32, the new frame's vertex map in its optical frame, NaN = no data.
     target_vertices, target_normals : (H, W, 3) float32, the model ray cast from the previous pose,
         in the previous optical frame, NaN = no surface.
+    level_times : the seconds of each level are added to it (coarsest first).
 
     Returns
     -------
@@ -676,44 +680,96 @@ def _track(
     rmse_m : RMS point-to-plane residual of the pairs at the last iteration (before its update).
     fitness : pairs / valid source pixels at that iteration.
     pairs : number of pairs at that iteration.
+    residual_sigmas : RMS of the residuals over their expected noise (each clipped at 5) at that iteration.
     """
     source_normals = _normal_map(source_vertices, intrinsics.fx_px)
+    target = _target_maps(target_vertices, target_normals, intrinsics, options, noise_scale)
     target_from_source = np.eye(4)
-    rmse, fitness, pairs = float("nan"), 0.0, 0
+    rmse, fitness, pairs, ratio = float("nan"), 0.0, 0, float("nan")
     n_levels = len(options.icp_iterations)
-    for level_index, iterations in zip(range(n_levels - 1, -1, -1), options.icp_iterations):
-        level = _make_level(source_vertices, source_normals, target_vertices, target_normals, intrinsics, 2**level_index)
-        for _ in range(int(iterations)):
-            residual, jacobian = _associate(target_from_source, level, options)
-            pairs = len(residual)
-            fitness = pairs / max(level.source_points.shape[1], 1)
-            if pairs < _MIN_ICP_PAIRS:
-                return target_from_source, float("nan"), fitness, pairs
-            rmse = float(np.sqrt(np.mean(residual**2)))
-            weight = options.huber_delta_m / np.maximum(np.abs(residual), options.huber_delta_m)
-            weighted = jacobian * weight
-            try:
-                xi = np.linalg.solve(weighted @ jacobian.T, -(weighted @ residual))
-            except np.linalg.LinAlgError:
-                return target_from_source, rmse, 0.0, 0
-            target_from_source = _exp_se3(xi) @ target_from_source
-            if np.linalg.norm(xi[:3]) < _CONVERGED_RAD and np.linalg.norm(xi[3:]) < _CONVERGED_M:
-                break
-    return target_from_source, rmse, fitness, pairs
+    for slot, (level_index, iterations) in enumerate(zip(range(n_levels - 1, -1, -1), options.icp_iterations)):
+        t0 = time.perf_counter()
+        level = _make_level(source_vertices, source_normals, target, intrinsics, 2**level_index)
+        k = level.k
+        try:
+            for _ in range(int(iterations)):
+                hessian, gradient, pairs, sum_r2, sum_u2 = icp_pass(
+                    target_from_source[:3, :3], target_from_source[:3, 3], level.source_points, level.source_normals, level.target,
+                    level.width, level.height, k[0, 0], k[1, 1], k[0, 2], k[1, 2], float(options.depth_outlier_trunc_m), _PAIR_SIGMAS,
+                    float(options.huber_k))
+                fitness = pairs / max(level.source_points.shape[1], 1)
+                if pairs < _MIN_ICP_PAIRS:
+                    return target_from_source, float("nan"), fitness, pairs, float("nan")
+                rmse = float(np.sqrt(sum_r2 / pairs))
+                ratio = float(np.sqrt(sum_u2 / pairs))
+                try:
+                    xi = np.linalg.solve(hessian, -gradient)
+                except np.linalg.LinAlgError:
+                    return target_from_source, rmse, 0.0, 0, ratio
+                target_from_source = _exp_se3(xi) @ target_from_source
+                if np.linalg.norm(xi[:3]) < _CONVERGED_RAD and np.linalg.norm(xi[3:]) < _CONVERGED_M:
+                    break
+        finally:
+            level_times[slot] += time.perf_counter() - t0
+    return target_from_source, rmse, fitness, pairs, ratio
 
 
-def _despeckle(depth: np.ndarray, threshold_m: float) -> np.ndarray:
-    """Drop pixels farther than ``threshold_m`` from their 5x5 median (no-data pixels count as 0).
+def _despeckle(depth: np.ndarray, threshold_m: np.ndarray | float) -> np.ndarray:
+    """Drop pixels farther than ``threshold_m`` (a scalar or one per pixel) from their 5x5 median (no-data pixels count as 0).
 
-    The median is ``scipy.ndimage.median_filter(depth, size=5, mode="nearest")``'s, selected from each
-    pixel's 25 window values laid out in a row (a partition is exact, and three times faster here).
+    The median is ``scipy.ndimage.median_filter(depth, size=5, mode="nearest")``'s, compared without being formed:
+    it lies above d + t exactly when 13 of the 25 window values do, below d - t exactly when 13 do
+    (``_fusion_kernels.despeckle``; a test checks it against scipy's median).
     """
-    from numpy.lib.stride_tricks import sliding_window_view
+    threshold = np.ascontiguousarray(np.broadcast_to(np.asarray(threshold_m, dtype=np.float32), depth.shape))
+    return despeckle(np.ascontiguousarray(depth, dtype=np.float32), threshold)
 
-    windows = sliding_window_view(np.pad(depth, 2, mode="edge"), (5, 5)).reshape(-1, 25)  # a copy
-    windows.partition(12, axis=1)
-    med = windows[:, 12].reshape(depth.shape)
-    return np.where(np.abs(depth - med) > threshold_m, 0.0, depth).astype(depth.dtype)
+
+def _despeckle_threshold(depth: np.ndarray, options: FusionOptions, noise_scale: float) -> np.ndarray:
+    """(H, W) float32 despeckle threshold: the larger of ``despeckle_m`` and 4 expected noise sigmas at each depth."""
+    sigma = options.noise.sigma_m(depth, noise_scale).astype(np.float32)
+    return np.fmax(np.float32(options.despeckle_m), np.float32(_DESPECKLE_SIGMAS) * sigma)
+
+
+#: Second differences beyond this quantile are left out of the noise estimate (edges, flying pixels), and the
+#: mean square of the rest is divided by what that cut leaves of a Gaussian's: E[x^2 | x^2 < q] for chi^2(1) at q = 0.98.
+_NOISE_TRIM_QUANTILE = 0.98
+_NOISE_TRIM_FACTOR = 0.8735
+
+
+def estimate_noise_scale(depth_m: np.ndarray, noise: DepthNoise = DepthNoise()) -> float:
+    """How many times ``noise`` the depth image's own noise is, from its second differences.
+
+    Along rows and columns, e = z[i-1] - 2 z[i] + z[i+1] over three valid pixels: on a plane it is noise
+    alone (the curvature of z along a row of a plane is far below the noise here) and for independent
+    pixels Var e = 6 sigma^2. The estimate is sqrt(mean(e^2 / (6 sigma^2))) over the pairs below the
+    98th percentile (edges, flying pixels and creases lie above it), corrected for the cut. Quantisation
+    is part of ``noise`` (``quantum_per_m``), so a quiet sensor with coarse steps is estimated as such.
+
+    Parameters
+    ----------
+    depth_m : (H, W) float array, metres, 0 where there is no data.
+    noise : the expected noise's shape.
+
+    Returns
+    -------
+    float
+        The scale (1: the image is as noisy as ``noise`` says); 1 if fewer than 1000 pixel triples are valid.
+    """
+    z = np.asarray(depth_m, dtype=np.float64)
+    ratios = []
+    for e, centre, ok in (
+        (z[:, :-2] - 2 * z[:, 1:-1] + z[:, 2:], z[:, 1:-1], (z[:, :-2] > 0) & (z[:, 1:-1] > 0) & (z[:, 2:] > 0)),
+        (z[:-2] - 2 * z[1:-1] + z[2:], z[1:-1], (z[:-2] > 0) & (z[1:-1] > 0) & (z[2:] > 0)),
+    ):
+        sigma = noise.sigma_m(centre[ok])
+        ratios.append(e[ok] ** 2 / (6.0 * sigma**2))
+    r = np.concatenate(ratios)
+    if len(r) < 1000:
+        return 1.0
+    cut = np.quantile(r, _NOISE_TRIM_QUANTILE)
+    kept = r[r <= cut]
+    return float(np.sqrt(np.mean(kept) / _NOISE_TRIM_FACTOR))
 
 
 def fuse_depth_frames(
@@ -732,29 +788,33 @@ def fuse_depth_frames(
     intrinsics : ``sim.sensors.camera.CameraIntrinsics`` of the depth camera, (H, W) = (height_px, width_px),
         pixel centres at integer coordinates.
     options : volume and tracking parameters.
-    progress : called as ``progress(i, F)`` after frame i has been integrated.
+    progress : called as ``progress(i, F)`` after frame i has been integrated (or dropped).
 
     Returns
     -------
     FusionResult
         Surface points and normals in the first frame's optical frame (x right, y down, z forward),
-        the estimated ``first_from_frame`` poses, per-frame ICP statistics, and timings.
+        the estimated ``first_from_frame`` poses, per-frame ICP statistics, the dropped frames with
+        their reasons, the estimated noise scale, and timings.
 
     Raises
     ------
     ValueError
         If there are no frames, or a frame has the wrong shape or dtype.
     TrackingLostError
-        If ICP finds fewer than 100 pairs, or pairs for fewer than 5 % of a frame's valid pixels.
+        If more than ``options.max_dropped_share`` of the frames were dropped. A frame is dropped when
+        it has no valid depth, or when its ICP finds fewer than 100 pairs, pairs for fewer than 5 % of
+        its valid pixels, residuals more than ``max_residual_sigmas`` times their expected noise, or a
+        step beyond ``max_step_rad`` / ``max_step_m``.
     FusionError
-        If a frame has no valid depth, or the volume holds no surface at the end.
+        If the first frame has no valid depth, or the volume holds no surface at the end.
 
     Notes
     -----
     Depths below 0.1 m or beyond ``options.depth_max_m`` count as no data. Each frame is tracked
-    from the previous frame's pose (no motion model), against the voxels observed at least
-    min(i, 3) times; the surface is extracted from the voxels observed at least min(F, 3)
-    times. The grid's allocation is included in the timings.
+    from the last tracked frame's pose (no motion model), against the voxels observed at least
+    min(n, 3) times (n the frames integrated so far); the surface is extracted from the voxels
+    observed at least min(n, 3) times. The grid's allocation is included in the timings.
     """
     return _fuse(depth_frames_m, intrinsics, options=options, progress=progress, known_first_from_frame=None)
 
@@ -777,13 +837,39 @@ def fuse_at_known_poses(
     return _fuse(depth_frames_m, intrinsics, options=options, progress=None, known_first_from_frame=poses)
 
 
+def _integrate(grid, depth, smooth, frame_from_first, intrinsics, options, trunc_voxels, sdf_trunc_m) -> None:
+    """Integrate one frame: Open3D finds and activates the frame's blocks (within the truncation of its depths), the
+    compiled ``_fusion_kernels.integrate`` updates their voxels in the grid's own buffers (Open3D's ``integrate`` on
+    the 4x upsampled depth took 50 to 90 ms a frame here; the kernel reads the sub-pixels from the original depth)."""
+    block_coords = grid.compute_unique_block_coordinates(
+        o3d.t.geometry.Image(_O3C.Tensor.from_numpy(depth)), _O3C.Tensor(_intrinsic_matrix(intrinsics)), _O3C.Tensor(frame_from_first),
+        1.0, options.depth_max_m, trunc_voxels)
+    hashmap = grid.hashmap()
+    fresh, activated = hashmap.activate(block_coords)
+    buffers, _ = hashmap.find(block_coords)  # every coordinate was just activated
+    tsdf = grid.attribute("tsdf").numpy().reshape(-1)  # after activating: the buffers may have grown
+    weight = grid.attribute("weight").numpy().reshape(-1)
+    new = fresh.to(_O3C.int64).numpy()[activated.numpy()]
+    clear_blocks(new, int(options.block_resolution), tsdf, weight)
+    buffers = buffers.to(_O3C.int64).numpy()
+    integrate(depth, smooth, _UPSAMPLE, block_coords.numpy(), buffers, int(options.block_resolution), float(options.voxel_m), frame_from_first,
+              float(intrinsics.fx_px), float(intrinsics.fy_px), float(intrinsics.cx_px), float(intrinsics.cy_px), float(sdf_trunc_m),
+              float(options.depth_max_m), tsdf, weight)
+
+
+#: The stages of a scan whose seconds ``FusionResult.timings_s`` sums (besides ``icp_levels_s``).
+STAGE_NAMES = ("allocation_s", "check_s", "noise_s", "despeckle_s", "raycast_s", "refine_s", "normals_s", "tracking_s", "upsample_s",
+               "integration_s", "extraction_s")
+
+
 def _fuse(depth_frames_m, intrinsics, *, options, progress, known_first_from_frame) -> FusionResult:
     frames = list(depth_frames_m)
     if not frames:
         raise ValueError("depth_frames_m is empty; need at least one (H, W) depth frame")
     n_frames = len(frames)
     t_start = time.perf_counter()
-    timings = {"allocation_s": 0.0, "raycast_s": 0.0, "tracking_s": 0.0, "integration_s": 0.0, "extraction_s": 0.0}
+    timings: dict = {name: 0.0 for name in STAGE_NAMES}
+    level_times = [0.0] * len(options.icp_iterations)
 
     grid = o3d.t.geometry.VoxelBlockGrid(
         attr_names=("tsdf", "weight"),
@@ -795,54 +881,88 @@ def _fuse(depth_frames_m, intrinsics, *, options, progress, known_first_from_fra
         device=_O3C.Device("CPU:0"),
     )
     timings["allocation_s"] = time.perf_counter() - t_start
-    k_blocks = _O3C.Tensor(_intrinsic_matrix(intrinsics))
-    k_integrate = _O3C.Tensor(_integration_matrix(intrinsics, _UPSAMPLE))
-    sdf_trunc_m = options.trunc_voxels * options.voxel_m
     rays = _pixel_rays(intrinsics)
 
-    first_from_frame = np.zeros((n_frames, 4, 4))
+    first_from_frame = np.full((n_frames, 4, 4), np.nan)
     first_from_frame[0] = np.eye(4)
     rmse = np.zeros(n_frames)
     fitness = np.zeros(n_frames)
     fitness[0] = 1.0
+    dropped: list[tuple[int, str]] = []
+    last, last_depth = 0, None  # the last frame tracked and integrated: the next one is tracked from its pose, seeded by its depth
+    noise_scale, sdf_trunc_m, trunc_voxels = 1.0, options.trunc_voxels * options.voxel_m, options.trunc_voxels
+
+    def drop(i: int, why: str) -> None:
+        dropped.append((i, why))
+        if len(dropped) > options.max_dropped_share * n_frames:
+            raise TrackingLostError(dropped, n_frames, options.max_dropped_share)
+        if progress is not None:
+            progress(i, n_frames)
 
     for i, raw in enumerate(frames):
+        t0 = time.perf_counter()
         depth = _check_depth(i, raw, intrinsics, options.depth_max_m)
+        timings["check_s"] += time.perf_counter() - t0
+        if i == 0:
+            if not np.any(depth > 0):
+                raise FusionError(f"depth frame 0 has no valid depth in [{_DEPTH_MIN_M}, {options.depth_max_m}] m; the first frame defines the scan's frame")
+            # The noise's size, and from it the truncation, from the first frame (despeckled at the datasheet's size first).
+            t0 = time.perf_counter()
+            quiet = _despeckle(depth, _despeckle_threshold(depth, options, 1.0)) if options.despeckle_m > 0 else depth
+            noise_scale = estimate_noise_scale(quiet, options.noise)
+            median_z = float(np.median(quiet[quiet > 0])) if np.any(quiet > 0) else float(np.median(depth[depth > 0]))
+            sdf_trunc_m = max(options.trunc_voxels * options.voxel_m, _TRUNC_SIGMAS * float(options.noise.sigma_m(median_z, noise_scale)))
+            trunc_voxels = sdf_trunc_m / options.voxel_m
+            timings["noise_s"] += time.perf_counter() - t0
         if options.despeckle_m > 0:
-            depth = _despeckle(depth, options.despeckle_m)
-        if not np.any(depth > 0):
-            raise FusionError(f"depth frame {i} has no valid depth in [{_DEPTH_MIN_M}, {options.depth_max_m}] m")
+            t0 = time.perf_counter()
+            depth = _despeckle(depth, _despeckle_threshold(depth, options, noise_scale))
+            timings["despeckle_s"] += time.perf_counter() - t0
+        if i > 0 and not np.any(depth > 0):
+            drop(i, f"no valid depth in [{_DEPTH_MIN_M}, {options.depth_max_m}] m")
+            continue
         if i > 0 and known_first_from_frame is not None:
             first_from_frame[i] = np.asarray(known_first_from_frame[i], float)
         elif i > 0:
-            t0 = time.perf_counter()
+            tracked_so_far = i - len(dropped)
             model_vertices, model_normals = _ray_cast_model(
-                grid, first_from_frame[i - 1], intrinsics, rays, options=options, weight_threshold=min(float(i), _WEIGHT_THRESHOLD)
+                grid, first_from_frame[last], intrinsics, rays, options=options, weight_threshold=min(float(tracked_so_far), _WEIGHT_THRESHOLD),
+                trunc_voxels=trunc_voxels, timings=timings, seed_depth_m=last_depth,
             )
             t1 = time.perf_counter()
-            prev_from_frame, rmse[i], fitness[i], pairs = _track(_vertex_map(depth, rays), model_vertices, model_normals, intrinsics, options)
-            timings["raycast_s"] += t1 - t0
+            prev_from_frame, rmse[i], fitness[i], pairs, ratio = _track(_vertex_map(depth, rays), model_vertices, model_normals, intrinsics, options,
+                                                                        noise_scale, level_times)
             timings["tracking_s"] += time.perf_counter() - t1
+            step_rad = rotation_angle_rad(prev_from_frame[:3, :3])
+            step_m = float(np.linalg.norm(prev_from_frame[:3, 3]))
             if pairs < _MIN_ICP_PAIRS or not fitness[i] >= _MIN_TRACKING_FITNESS:
-                raise TrackingLostError("frame-to-model ICP lost track", frame=i, fitness=float(fitness[i]), pairs=pairs)
-            first_from_frame[i] = first_from_frame[i - 1] @ prev_from_frame
+                drop(i, f"ICP fitness {fitness[i]:.3f} with {pairs} pairs; needed {_MIN_TRACKING_FITNESS} and {_MIN_ICP_PAIRS}")
+                continue
+            if not ratio <= options.max_residual_sigmas:
+                drop(i, f"ICP residuals {ratio:.2f} times their expected noise; at most {options.max_residual_sigmas}")
+                continue
+            if step_rad > options.max_step_rad or step_m > options.max_step_m:
+                drop(i, f"ICP moved the camera {np.degrees(step_rad):.1f} deg and {step_m * 1e3:.0f} mm from frame {last}; "
+                        f"at most {np.degrees(options.max_step_rad):.0f} deg and {options.max_step_m * 1e3:.0f} mm")
+                continue
+            first_from_frame[i] = first_from_frame[last] @ prev_from_frame
         t0 = time.perf_counter()
-        frame_from_first = _O3C.Tensor(np.linalg.inv(first_from_frame[i]))
-        # The blocks come from the frame itself; the voxels see its upsampled depth.
-        block_coords = grid.compute_unique_block_coordinates(
-            o3d.t.geometry.Image(_O3C.Tensor(depth)), k_blocks, frame_from_first, 1.0, options.depth_max_m, options.trunc_voxels
-        )
-        upsampled = o3d.t.geometry.Image(_O3C.Tensor(_upsample_depth(depth, _UPSAMPLE, sdf_trunc_m)))
-        grid.integrate(block_coords, upsampled, k_integrate, frame_from_first, 1.0, options.depth_max_m, options.trunc_voxels)
-        timings["integration_s"] += time.perf_counter() - t0
+        frame_from_first = np.linalg.inv(first_from_frame[i])
+        smooth = smooth_cells(depth, np.float32(sdf_trunc_m))
+        t1 = time.perf_counter()
+        _integrate(grid, depth, smooth, frame_from_first, intrinsics, options, trunc_voxels, sdf_trunc_m)
+        timings["upsample_s"] += t1 - t0
+        timings["integration_s"] += time.perf_counter() - t1
+        last, last_depth = i, depth
         if progress is not None:
             progress(i, n_frames)
 
     t0 = time.perf_counter()
     # extract_point_cloud keeps voxels with weight > threshold (strict); ray_cast those with >=.
     no_surface = "the fused volume has no surface point; are the depth frames empty or beyond depth_max_m?"
+    integrated = n_frames - len(dropped)
     try:
-        cloud = grid.extract_point_cloud(weight_threshold=min(float(n_frames), _WEIGHT_THRESHOLD) - 0.5)
+        cloud = grid.extract_point_cloud(weight_threshold=min(float(integrated), _WEIGHT_THRESHOLD) - 0.5)
     except RuntimeError as error:  # Open3D 0.20 raises (on an empty colour tensor) when nothing is found
         raise FusionError(no_surface) from error
     if "positions" not in cloud.point or len(cloud.point.positions) == 0:
@@ -855,6 +975,7 @@ def _fuse(depth_frames_m, intrinsics, *, options, progress, known_first_from_fra
     timings["extraction_s"] = time.perf_counter() - t0
     timings["total_s"] = time.perf_counter() - t_start
     timings["per_frame_s"] = timings["total_s"] / n_frames
+    timings["icp_levels_s"] = level_times
     return FusionResult(
         points_camera=points,
         normals_camera=normals,
@@ -862,4 +983,7 @@ def _fuse(depth_frames_m, intrinsics, *, options, progress, known_first_from_fra
         tracking_rmse_m=rmse,
         tracking_fitness=fitness,
         timings_s=timings,
+        dropped=tuple(dropped),
+        noise_scale=float(noise_scale),
+        sdf_trunc_m=float(sdf_trunc_m),
     )

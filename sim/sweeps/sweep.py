@@ -47,6 +47,7 @@ FACTORS: dict[str, tuple[type, object]] = {
     "detect_voxel_mm": (float, None),
     "captures": (int, 1),
     "absolute_accuracy": (int, 0),
+    "frames": (int, 24),
 }
 METRICS = ("work_volume_rms_mm", "unseen_pose_rms_mm", "rotation_error_deg", "translation_error_mm", "error_at_working_point_mm", "residual_rms_mm",
            "predicted_sigma_mm")
@@ -123,6 +124,8 @@ def check_levels(levels: dict) -> dict:
                 raise ValueError(f"factor camera: unknown camera {bad[0]!r}; expected one of {', '.join(sorted(PROFILES))}")
         if name == "captures" and any(not 1 <= v <= 64 for v in vals):
             raise ValueError(f"factor captures: levels must lie in 1..64, got {vals}")
+        if name == "frames" and any(not 2 <= v <= 96 for v in vals):
+            raise ValueError(f"factor frames: levels must lie in 2..96 (frames of a KinectFusion scan), got {vals}")
         if name == "absolute_accuracy" and any(v not in (0, 1) for v in vals):
             raise ValueError(f"factor absolute_accuracy: levels are 0 (off) and 1 (on: the arm's kinematic errors), got {vals}")
         if name == "vertices" and any(not 9 <= v <= 15 for v in vals):
@@ -310,12 +313,22 @@ def _write_table(out: Path, rows: list[dict], *, csv: bool) -> None:
 BAND_MIN_TRIALS = 10
 
 
+#: Bootstrap resamples for the median's standard error (seeded: the same rows give the same figure).
+MEDIAN_SE_RESAMPLES = 2000
+
+
 def _band(values: np.ndarray) -> dict:
+    """Median, 10-90 % band, min-max and the median's standard error (``median_se``: the sd of the medians of
+    2000 bootstrap resamples, ``default_rng(0)``; None for fewer than 2 values) of the finite values."""
     v = values[np.isfinite(values)]
     if not len(v):
-        return {"median": None, "p10": None, "p90": None, "min": None, "max": None, "n": 0}
+        return {"median": None, "p10": None, "p90": None, "min": None, "max": None, "n": 0, "median_se": None}
     p10, p50, p90 = np.percentile(v, [10, 50, 90])
-    return {"median": float(p50), "p10": float(p10), "p90": float(p90), "min": float(v.min()), "max": float(v.max()), "n": int(len(v))}
+    se = None
+    if len(v) >= 2:
+        resamples = np.random.default_rng(0).integers(0, len(v), size=(MEDIAN_SE_RESAMPLES, len(v)))
+        se = float(np.median(v[resamples], axis=1).std())
+    return {"median": float(p50), "p10": float(p10), "p90": float(p90), "min": float(v.min()), "max": float(v.max()), "n": int(len(v)), "median_se": se}
 
 
 def fixed_factors(spec: SweepSpec) -> dict:
@@ -401,15 +414,16 @@ def _write_summary_md(path: Path, summary: dict) -> None:
 def print_summary(summary: dict) -> None:
     print(f"sweep: {summary['trials']} trials, {summary['refused']} refused; true error within the predicted 95 % bound in "
           + ("-" if summary["within_bound95_share"] is None else f"{100 * summary['within_bound95_share']:.1f} %") + " of the calibrated trials")
-    print(f"  {'cell':<52} {'n':>3} {'ref':>3} {'work RMS mm: median [10-90 %]':>32} {'unseen RMS mm: median [10-90 %]':>32} {'rot deg':>8} {'in 95 %':>8}")
+    print(f"  {'cell':<52} {'n':>3} {'ref':>3} {'work RMS mm: median +-se [10-90 %]':>42} {'unseen RMS mm: median [10-90 %]':>32} {'rot deg':>8} {'in 95 %':>8}")
     for c in summary["cells"]:
         w, r = c["work_volume_rms_mm"], c["rotation_error_deg"]
         name = ", ".join(f"{k}={v}" for k, v in c["cell"].items())
-        band = "-" if w["median"] is None else f"{w['median']:.4f} [{w['p10']:.4f}-{w['p90']:.4f}]"
+        se = "" if w.get("median_se") is None else f" +-{w['median_se']:.4f}"
+        band = "-" if w["median"] is None else f"{w['median']:.4f}{se} [{w['p10']:.4f}-{w['p90']:.4f}]"
         share = "-" if c["within_bound95_share"] is None else f"{100 * c['within_bound95_share']:.0f} %"
         u = c["unseen_pose_rms_mm"]
         unseen = "-" if u["median"] is None else f"{u['median']:.4f} [{u['p10']:.4f}-{u['p90']:.4f}]"
-        print(f"  {name[:52]:<52} {c['trials']:>3} {c['refused']:>3} {band:>32} {unseen:>32} {('-' if r['median'] is None else format(r['median'], '.4f')):>8} {share:>8}")
+        print(f"  {name[:52]:<52} {c['trials']:>3} {c['refused']:>3} {band:>42} {unseen:>32} {('-' if r['median'] is None else format(r['median'], '.4f')):>8} {share:>8}")
     if any(_few(c) for c in summary["cells"]):
         print(f"  (cells with fewer than {BAND_MIN_TRIALS} calibrated trials: their 10-90 % band is not meaningful; summary.md shows min-max)")
 

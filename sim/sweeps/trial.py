@@ -12,7 +12,7 @@ import time
 
 __all__ = ["run_trial", "limit_threads", "init_worker", "trial_key"]
 
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS", "TBB_NUM_THREADS")
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS", "TBB_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
 def limit_threads(n: int = 1) -> None:
@@ -86,6 +86,12 @@ def run_trial(spec: dict) -> dict:
                 yaw_deg=default.yaw_deg if cell.get("target_yaw_deg") is None else cell["target_yaw_deg"])
         errors_model = RobotErrorModel.from_mm(touch_sigma_mm=cell["touch_sigma_mm"], repeatability_sigma_mm=cell["repeatability_sigma_mm"], tcp_error_mm=cell["tcp_error_mm"],
                                                absolute_accuracy=bool(cell.get("absolute_accuracy", 0)))
+        if cell.get("frames") is not None:
+            from dataclasses import replace
+
+            from ..twin.capture import ScanOptions
+
+            kwargs["scan"] = replace(ScanOptions(), frames=int(cell["frames"]), static_frames=min(ScanOptions().static_frames, int(cell["frames"]) - 1))
         config = TwinConfig(camera=cell["camera"], robot=cell["robot"], seed=spec["seed"], robot_errors=errors_model, noise_scale=cell["noise_scale"],
                             vertex_ids=tuple(spec["vertex_ids"]) if spec["vertex_ids"] else None, detection_voxel_mm=cell.get("detect_voxel_mm"),
                             captures=int(cell.get("captures", 1)), **kwargs)
@@ -112,12 +118,15 @@ def run_trial(spec: dict) -> dict:
                    predicted_rotation_sigma_deg=float(np.degrees(u.rotation_sigma_rad)), within_bound95=bool(true_at_work_mm <= u.working_point_bound95_m * 1e3),
                    verdict=verdict, vertices_used=vertices_used, excluded=excluded, unseen_pose_rms_mm=e["unseen_pose_mapping_error_rms_mm"],
                    unseen_pose_max_mm=e["unseen_pose_mapping_error_max_mm"], captures_used=captures_used, capture_spread_sd_mm=spread_mm,
-                   mount_rotation_error_deg=float(np.degrees(calib.rotation_angle_rad((calib.invert_transform(result.mount_from_camera_true) @ result.mount_from_camera_estimate)[:3, :3]))))
+                   mount_rotation_error_deg=float(np.degrees(calib.rotation_angle_rad((calib.invert_transform(result.mount_from_camera_true) @ result.mount_from_camera_estimate)[:3, :3]))),
+                   capture_s=float(result.timings_s["capture_s"]), frames_dropped=result.capture.stats.get("frames_dropped"),
+                   noise_scale_estimated=result.capture.stats.get("noise_scale_estimated"))
     except (calib.CalibrationError, FusionError, ValueError) as exc:  # a scan that cannot be fused is a result too
         row.update(status="refused: " + (str(exc).splitlines()[0] if str(exc) else type(exc).__name__), rotation_error_deg=_nan(), translation_error_mm=_nan(),
                    work_volume_rms_mm=_nan(), work_volume_max_mm=_nan(), target_max_mm=_nan(), error_at_working_point_mm=_nan(),
                    residual_rms_mm=_nan(), residual_max_mm=_nan(), predicted_sigma_mm=_nan(), predicted_bound95_mm=_nan(),
                    predicted_rotation_sigma_deg=_nan(), within_bound95=False, verdict="fail", vertices_used=0, excluded="", unseen_pose_rms_mm=_nan(),
-                   unseen_pose_max_mm=_nan(), captures_used=0, capture_spread_sd_mm=None, mount_rotation_error_deg=_nan())
+                   unseen_pose_max_mm=_nan(), captures_used=0, capture_spread_sd_mm=None, mount_rotation_error_deg=_nan(), capture_s=_nan(),
+                   frames_dropped=None, noise_scale_estimated=None)
     row["wall_s"] = time.perf_counter() - t0
     return row

@@ -224,7 +224,7 @@ def capture(
         cloud, _ = cloud_from_depth(frame.depth_m, profile.intrinsics)
         return Capture(profile, frame.depth_m, frame.body, cloud, world_from_camera, frame, stats=dict(frame.stats))
 
-    from ..sensors.fusion import FusionOptions, fuse_at_known_poses, fuse_depth_frames
+    from ..sensors.fusion import DepthNoise, FusionOptions, fuse_at_known_poses, fuse_depth_frames
 
     joints = scan_joints(q_capture_rad, scan)
     depths, poses, frames = [], [], []
@@ -239,7 +239,10 @@ def capture(
             progress("render", i + 1, len(joints))
     scene.set_joints(q_capture_rad)
     first_from_frame_true = np.array(poses)
-    fusion_options = FusionOptions(voxel_m=scan.voxel_m, depth_max_m=min(model.max_range_m, scan.depth_max_m), depth_outlier_trunc_m=scan.icp_max_pair_m)
+    # The tracking's noise model is the camera's datasheet (the profile's sensor), never the twin's scaled one: the
+    # fusion estimates the noise's size from the first frame, as a real scan must.
+    fusion_options = FusionOptions(voxel_m=scan.voxel_m, depth_max_m=min(model.max_range_m, scan.depth_max_m), depth_outlier_trunc_m=scan.icp_max_pair_m,
+                                   noise=DepthNoise.from_sensor(profile.sensor, profile.intrinsics.fx_px))
     if tracking == "true":
         fused = fuse_at_known_poses(depths, profile.intrinsics, first_from_frame_true, options=fusion_options)
     else:
@@ -252,11 +255,14 @@ def capture(
     stats = {
         "frames": scan.frames,
         "voxel_mm": scan.voxel_m * 1e3,
-        "tracking_rmse_mm_mean": float(np.mean(fused.tracking_rmse_m[1:]) * 1e3) if scan.frames > 1 else 0.0,
+        "tracking_rmse_mm_mean": float(np.mean(fused.tracking_rmse_m[1:][fused.tracked[1:]]) * 1e3) if fused.tracked[1:].any() else 0.0,
         "drift_translation_mm_max": float(drift["max_translation_m"] * 1e3),
         "drift_rotation_deg_max": float(np.degrees(drift["max_rotation_rad"])),
         "fusion_s_per_frame": float(fused.timings_s.get("per_frame_s", np.nan)),
         "fused_points": int(len(fused.points_camera)),
+        "frames_dropped": len(fused.dropped),
+        "noise_scale_estimated": float(fused.noise_scale),
+        "sdf_trunc_mm": float(fused.sdf_trunc_m * 1e3),
     }
     return Capture(profile, frames[0].depth_m, frames[0].body, np.asarray(fused.points_camera, float), world_from_camera, frames[0],
                    np.asarray(fused.normals_camera, float), fused, first_from_frame_true, stats, oracle)

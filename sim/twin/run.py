@@ -294,7 +294,7 @@ def _capture_stream(sensor_ss: np.random.SeedSequence, k: int) -> np.random.Seed
 
 
 #: Bump when the capture's code changes what it produces, so that a capture cache made before is not read.
-CAPTURE_CACHE_VERSION = 1
+CAPTURE_CACHE_VERSION = 2
 
 
 def _cached_capture(cache: Path | None, config: TwinConfig, k: int, q_rad: np.ndarray, make) -> Capture:

@@ -1,0 +1,114 @@
+"""KinectFusion keeps track at any noise the Kinect can have, and a scan it cannot fuse is a result, not a crash.
+
+The twin's own Kinect scans (24 frames, every error on) at 0.5 to 3 times the profile's noise, two seeds
+each, and at 1.5 m (a UR10, the one arm of the zoo that reaches that view): no frame may be dropped and the
+tracking may drift by at most a quarter of the scan's own motion. The fusion never sees the noise scale: its
+tracking tests scale the datasheet's sigma(z, theta) by the size it estimates from the first frame, and that
+estimate is checked against the scaled model's own expected sigma (an independent, analytic value).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim.cell.scene import Scene
+from sim.sensors.camera import PROFILES
+from sim.sensors.fusion import DepthNoise, TrackingLostError
+from sim.twin.capture import capture
+from sim.twin.run import TwinConfig, sensor_model
+from sim.twin.views import resolve_cell
+
+KINECT = PROFILES["kinect360"]
+#: "Keeps track": the largest tracking error of any frame, against the scan's motion (about 40 mm at 0.9 m).
+MAX_DRIFT_MM = 10.0
+MAX_DRIFT_DEG = 1.0
+#: The estimated noise size against the expected one (second differences of one frame).
+NOISE_ESTIMATE_TOLERANCE = 0.15
+
+
+def _scan(config: TwinConfig, seed: int):
+    cell = resolve_cell(config)
+    model = sensor_model(KINECT, noise_scale=config.noise_scale)
+    with Scene(cell.robot, cell.target, cell.placement) as scene:
+        return capture(scene, KINECT, cell.capture_joints_rad, rng=np.random.default_rng(seed), model=model)
+
+
+def _expected_scale(noise_scale: float, depth_m: np.ndarray) -> float:
+    """The size of the scaled sensor's noise in units of the datasheet's, at the frame's median depth (head-on)."""
+    z = float(np.median(depth_m[depth_m > 0]))
+    datasheet = DepthNoise.from_sensor(KINECT.sensor, KINECT.intrinsics.fx_px)
+    scaled = KINECT.sensor.scaled(noise_scale)
+    step = datasheet.quantum_per_m * z**2
+    true_sigma = np.hypot(float(scaled.sigma_z_m(z)), step / np.sqrt(12.0))
+    return true_sigma / float(datasheet.sigma_m(z))
+
+
+@pytest.mark.parametrize("noise_scale,seed", [(0.5, 1), (0.5, 2), (1.0, 1), (1.0, 2), (2.0, 9), (2.0, 10), (3.0, 9), (3.0, 10)])
+def test_scans_keep_track_at_any_noise_the_sensor_can_have(noise_scale: float, seed: int) -> None:
+    cap = _scan(TwinConfig(camera="kinect360", noise_scale=noise_scale), seed)
+    s = cap.stats
+    assert s["frames_dropped"] == 0, cap.fusion.dropped
+    assert s["drift_translation_mm_max"] < MAX_DRIFT_MM and s["drift_rotation_deg_max"] < MAX_DRIFT_DEG, s
+    expected = _expected_scale(noise_scale, cap.depth_m)
+    assert abs(s["noise_scale_estimated"] / expected - 1.0) < NOISE_ESTIMATE_TOLERANCE, (s["noise_scale_estimated"], expected)
+    # The truncation follows the noise: at least 3 expected sigmas at the first frame's median depth, never below 4 voxels.
+    assert s["sdf_trunc_mm"] >= 8.0 - 1e-9
+
+
+def test_a_scan_at_one_and_a_half_metres_keeps_track() -> None:
+    config = TwinConfig(camera="kinect360", robot="ur10", camera_view=(1.5, 30.0))
+    cap = _scan(config, 3)
+    z = float(np.median(cap.depth_m[cap.depth_m > 0]))
+    assert z > 1.3, f"the scan's median depth is {z:.2f} m"
+    s = cap.stats
+    assert s["frames_dropped"] == 0, cap.fusion.dropped
+    assert s["drift_translation_mm_max"] < MAX_DRIFT_MM and s["drift_rotation_deg_max"] < MAX_DRIFT_DEG, s
+
+
+def test_a_scan_that_cannot_be_fused_is_a_refused_sweep_row_and_a_one_line_cli_error(monkeypatch, tmp_path, capfd) -> None:
+    """The failure is KinectFusion's own TrackingLostError (raised by the fusion on frames it cannot track, here frames
+    with no depth); the sweep keeps it as a row, the CLI says it in one line with exit 2."""
+    import sim.sensors.fusion as fusion
+    from sim.cli import main
+    from sim.sweeps.trial import run_trial
+
+    real = fusion.fuse_depth_frames
+
+    def blind_after_the_first(depths, intrinsics, *, options, progress=None):
+        return real([depths[0]] + [np.zeros_like(d) for d in depths[1:]], intrinsics, options=options, progress=progress)
+
+    monkeypatch.setattr(fusion, "fuse_depth_frames", blind_after_the_first)
+    cell = {"camera": "kinect360", "robot": "lrmate200id", "noise_scale": 1.0, "touch_sigma_mm": 0.05, "repeatability_sigma_mm": 0.01,
+            "tcp_error_mm": 0.0}
+    row = run_trial({"cell": cell, "trial": 0, "seed": 1, "vertex_ids": None})
+    assert row["status"].startswith("refused: KinectFusion lost track of 13 of 24 frames"), row["status"]
+    assert np.isnan(row["work_volume_rms_mm"]) and row["verdict"] == "fail"
+
+    out = tmp_path / "demo"
+    assert main(["demo", "--camera", "kinect360", "--out", str(out)]) == 2
+    err = capfd.readouterr().err.strip().splitlines()  # progress lines ([cubecal] ...), then the error
+    errors = [line for line in err if not line.startswith("[cubecal]")]
+    assert len(errors) == 1 and errors[0].startswith("cubecal demo: error: KinectFusion lost track of 13 of 24 frames"), err
+    assert "Traceback" not in "\n".join(err)
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_a_programming_error_in_the_fusion_still_crashes(monkeypatch) -> None:
+    import sim.sensors.fusion as fusion
+    from sim.sweeps.trial import run_trial
+
+    def broken(*args, **kwargs):
+        raise TypeError("a bug")
+
+    monkeypatch.setattr(fusion, "fuse_depth_frames", broken)
+    cell = {"camera": "kinect360", "robot": "lrmate200id", "noise_scale": 1.0, "touch_sigma_mm": 0.05, "repeatability_sigma_mm": 0.01,
+            "tcp_error_mm": 0.0}
+    with pytest.raises(TypeError, match="a bug"):
+        run_trial({"cell": cell, "trial": 0, "seed": 1, "vertex_ids": None})
+
+
+def test_tracking_lost_names_the_frames_in_one_line() -> None:
+    error = TrackingLostError([(1, "ICP fitness 0.012 with 1797 pairs; needed 0.05 and 100"), (2, "no valid depth"), (3, "no valid depth")], 5, 0.5)
+    assert str(error) == ("KinectFusion lost track of 3 of 5 frames, more than the 50% a scan may drop (frame 1: ICP fitness 0.012 with "
+                          "1797 pairs; needed 0.05 and 100; frame 2: no valid depth; ...)")
