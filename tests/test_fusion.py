@@ -367,3 +367,19 @@ def test_fusion_at_known_poses_is_for_studies_only(sweep):
     assert np.median(distance) < SURFACE_MEDIAN_M
     with pytest.raises(ValueError, match="shape"):
         fuse_at_known_poses(frames[:4], KINECT, truth[:3], options=SMALL_GRID)
+
+
+def test_despeckle_drops_exactly_the_pixels_far_from_scipys_median(noisy_frames):
+    """The compiled despeckle compares each pixel with its 5x5 median by counting, never forming it: against scipy's median."""
+    from scipy.ndimage import median_filter
+
+    depth = _fusion._check_depth(0, noisy_frames[0], KINECT, FusionOptions().depth_max_m)
+    depth[::7, ::5] = 0.0  # holes count as 0 in the window
+    depth[100:104, 200:260] += 0.05  # a strip of outliers
+    rng = np.random.default_rng(3)
+    threshold = rng.uniform(0.002, 0.02, depth.shape).astype(np.float32)
+    median = median_filter(depth, size=5, mode="nearest")
+    expected = np.where(np.abs(depth.astype(np.float64) - median) > threshold, 0.0, depth).astype(np.float32)
+    got = _fusion._despeckle(depth, threshold)
+    assert np.count_nonzero(expected != depth) > 1000  # the comparison drops pixels
+    np.testing.assert_array_equal(got, expected)

@@ -77,6 +77,26 @@ def test_an_interrupted_sweep_resumes_and_skips_what_it_has(inline_sweep, tmp_pa
     assert _comparable(again) == _comparable(rows)
 
 
+def test_a_sweep_written_before_the_frames_factor_resumes_without_running_again(inline_sweep, tmp_path: Path, monkeypatch) -> None:
+    """Rows written before ``frames`` existed have no such column and were keyed without it: they still count as done."""
+    out, rows = inline_sweep
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "sweep.json").write_text((out / "sweep.json").read_text())
+    lines = []
+    for line in (out / "trials.jsonl").read_text().splitlines():
+        row = json.loads(line)
+        row.pop("frames")
+        cell = {k: row[k] for k in sweep.FACTORS if k != "frames"}
+        row["_key"] = json.dumps({"cell": cell, "trial": row["trial"]}, sort_keys=True)
+        lines.append(json.dumps(row))
+    (old / "trials.jsonl").write_text("\n".join(lines) + "\n")
+    calls = []
+    monkeypatch.setattr(sweep, "run_trial", lambda s: calls.append(s) or {})
+    run_sweep(SPEC, old, workers=1, progress=False)
+    assert calls == []
+
+
 def test_a_different_sweep_in_the_same_folder_is_refused(inline_sweep) -> None:
     out, _ = inline_sweep
     with pytest.raises(ValueError, match="holds a different sweep"):

@@ -204,6 +204,8 @@ def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
             rows.append(_emit("fusion_kinect_s_per_frame", cap.stats["fusion_s_per_frame"], "s", frames=frames, voxel_mm=cap.stats["voxel_mm"],
                               frames_dropped=cap.stats["frames_dropped"]))
             rows.append(_emit("scan_kinect_render_and_sensor_s_per_frame", (wall - t["total_s"]) / frames, "s", frames=frames))
+            for name, seconds in cap.stats["scan_timings_s"].items():  # the arm's pose, the world's meshes, ray casting, the sensor model
+                rows.append(_emit(f"scan_{name[:-2]}_s_per_frame", seconds / frames, "s", frames=frames))
             from ..sensors.fusion import STAGE_NAMES
 
             for name in STAGE_NAMES:

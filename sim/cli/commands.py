@@ -18,7 +18,7 @@ CALIBRATOR_COMMANDS = ("calibrate", "verify", "transform", "camera-pose", "targe
 #: The twin's dependencies (pyproject.toml, extra ``twin``): distribution -> the module it must make importable
 #: (None: data only; example-robot-data ships URDFs, no module).
 TWIN_REQUIREMENTS = {"pybullet": "pybullet", "pin": "pinocchio", "example-robot-data": None, "rerun-sdk": "rerun", "tqdm": "tqdm",
-                     "pyarrow": "pyarrow", "dask": "dask", "distributed": "distributed"}
+                     "pyarrow": "pyarrow", "dask": "dask", "distributed": "distributed", "numba": "numba"}
 #: The modules among them.
 TWIN_MODULES = tuple(m for m in TWIN_REQUIREMENTS.values() if m is not None)
 

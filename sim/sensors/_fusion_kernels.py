@@ -189,6 +189,15 @@ def icp_pass(rotation, translation, source, source_normals, target, width, heigh
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _buffer_of(vx, vy, vz, table, low, shape, shift):
+    """Buffer index of the block holding voxel (vx, vy, vz), -1 where none is allocated."""
+    kx, ky, kz = (vx >> shift) - low[0], (vy >> shift) - low[1], (vz >> shift) - low[2]
+    if kx < 0 or ky < 0 or kz < 0 or kx >= shape[0] or ky >= shape[1] or kz >= shape[2]:
+        return -1
+    return table[(kx * shape[1] + ky) * shape[2] + kz]
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _sample(px, py, pz, table, low, shape, res, shift, tsdf, weight):
     """Trilinear TSDF and weight at a point in voxel units; (value, weight, observed: all 8 voxels have weight > 0).
 
@@ -200,36 +209,22 @@ def _sample(px, py, pz, table, low, shape, res, shift, tsdf, weight):
     ix, iy, iz = int(bx), int(by), int(bz)
     mask = res - 1
     lx, ly, lz = ix & mask, iy & mask, iz & mask
+    inside = lx < mask and ly < mask and lz < mask
+    buffer = _buffer_of(ix, iy, iz, table, low, shape, shift) if inside else 0
+    if buffer < 0:
+        return 0.0, 0.0, False
     value = 0.0
     wsum = 0.0
-    if lx < mask and ly < mask and lz < mask:
-        kx, ky, kz = (ix >> shift) - low[0], (iy >> shift) - low[1], (iz >> shift) - low[2]
-        if kx < 0 or ky < 0 or kz < 0 or kx >= shape[0] or ky >= shape[1] or kz >= shape[2]:
-            return 0.0, 0.0, False
-        buffer = table[(kx * shape[1] + ky) * shape[2] + kz]
-        if buffer < 0:
-            return 0.0, 0.0, False
-        base = ((buffer * res + lz) * res + ly) * res + lx
-        for corner in range(8):
-            ox, oy, oz = corner & 1, (corner >> 1) & 1, (corner >> 2) & 1
-            lin = base + (oz * res + oy) * res + ox
-            w = float(weight[lin])
-            if not w > 0:
-                return 0.0, 0.0, False
-            c = (fx if ox else 1.0 - fx) * (fy if oy else 1.0 - fy) * (fz if oz else 1.0 - fz)
-            value += c * float(tsdf[lin])
-            wsum += c * w
-        return value, wsum, True
     for corner in range(8):
         ox, oy, oz = corner & 1, (corner >> 1) & 1, (corner >> 2) & 1
-        vx, vy, vz = ix + ox, iy + oy, iz + oz
-        kx, ky, kz = (vx >> shift) - low[0], (vy >> shift) - low[1], (vz >> shift) - low[2]
-        if kx < 0 or ky < 0 or kz < 0 or kx >= shape[0] or ky >= shape[1] or kz >= shape[2]:
-            return 0.0, 0.0, False
-        buffer = table[(kx * shape[1] + ky) * shape[2] + kz]
-        if buffer < 0:
-            return 0.0, 0.0, False
-        lin = ((buffer * res + (vz & mask)) * res + (vy & mask)) * res + (vx & mask)
+        if inside:
+            lin = ((buffer * res + lz + oz) * res + ly + oy) * res + lx + ox
+        else:
+            vx, vy, vz = ix + ox, iy + oy, iz + oz
+            corner_buffer = _buffer_of(vx, vy, vz, table, low, shape, shift)
+            if corner_buffer < 0:
+                return 0.0, 0.0, False
+            lin = ((corner_buffer * res + (vz & mask)) * res + (vy & mask)) * res + (vx & mask)
         w = float(weight[lin])
         if not w > 0:
             return 0.0, 0.0, False

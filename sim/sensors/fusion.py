@@ -20,22 +20,26 @@ normals (the TSDF gradient). Ground-truth poses are never an input.
 
 What is Open3D's, and what is done here
 ---------------------------------------
-Open3D (``o3d.t.geometry.VoxelBlockGrid``) holds the TSDF and does the
-integration (``integrate``), the ray casting (``ray_cast``) and the surface
-extraction (``extract_point_cloud``). This module runs the loop and the ICP,
-and works around behaviours of Open3D 0.20's kernels that otherwise cost
-millimetres at 0.9 m with 2 mm voxels (a voxel about as large as a Kinect
-pixel's footprint there):
+Open3D (``o3d.t.geometry.VoxelBlockGrid``) holds the TSDF: its hash map of
+voxel blocks, the blocks a frame touches (``compute_unique_block_coordinates``)
+and the surface extraction (``extract_point_cloud``). This module runs the
+loop, the ICP, the integration and the model's ray cast (compiled with numba,
+``_fusion_kernels``), because Open3D 0.20's own kernels cost millimetres at
+0.9 m with 2 mm voxels (a voxel about as large as a Kinect pixel's footprint
+there), and time:
 
-- ``integrate`` associates a voxel with pixel ``int(u)`` (truncation), not the
-  nearest pixel, and does not interpolate the depth. The first shifts the
-  surface by half a pixel (a single noise-free frame is fused 0.7 mm off the
-  true surface, median). The second makes the TSDF of a slanted surface a
-  staircase of flat pixel footprints, whose gradient leans 4 degrees towards
-  the camera. Both are fixed by integrating the depth upsampled 4 times
-  (bilinear within surfaces, nearest across depth jumps; ``_upsample_depth``)
-  with intrinsics whose principal point carries the +0.5 that turns ``int``
-  into the nearest sub-pixel (``_integration_matrix``).
+- Open3D's ``integrate`` associates a voxel with pixel ``int(u)``
+  (truncation), not the nearest pixel, and does not interpolate the depth. The
+  first shifts the surface by half a pixel (a single noise-free frame is fused
+  0.7 mm off the true surface, median). The second makes the TSDF of a slanted
+  surface a staircase of flat pixel footprints, whose gradient leans 4 degrees
+  towards the camera. Both were fixed by integrating the depth upsampled 4
+  times (bilinear within surfaces, nearest across depth jumps;
+  ``_upsample_depth``) with intrinsics whose principal point carries the +0.5
+  that turns ``int`` into the nearest sub-pixel (``_integration_matrix``).
+  ``_fusion_kernels.integrate`` does the same integration, voxel for voxel,
+  reading each voxel's sub-pixel value from the original depth instead of a
+  20 MB upsampled image.
 - ``ray_cast`` marches with the TSDF of the voxel *below* each sample (floor,
   no interpolation), so its depth lies 1 to 2 mm (median; up to 7 mm) in front
   of the model surface, and it costs as much as the rest of a frame's tracking.
@@ -857,8 +861,11 @@ def _integrate(grid, depth, smooth, frame_from_first, intrinsics, options, trunc
               float(options.depth_max_m), tsdf, weight)
 
 
-#: The stages of a scan whose seconds ``FusionResult.timings_s`` sums (besides ``icp_levels_s``).
-STAGE_NAMES = ("allocation_s", "check_s", "noise_s", "despeckle_s", "raycast_s", "refine_s", "normals_s", "tracking_s", "upsample_s",
+#: The stages of a scan whose seconds ``FusionResult.timings_s`` sums (besides ``icp_levels_s``): the grid's allocation, the
+#: depth checks, the noise estimate (first frame), despeckling, the model's seeding ray cast (0 when seeded by the last
+#: frame's depth), its refinement, its normals, the new frame's back-projection to a vertex map, the tracking (the new frame's normals, the target maps and the ICP), the
+#: sub-pixel cells for the integration, the integration, and the final extraction.
+STAGE_NAMES = ("allocation_s", "check_s", "noise_s", "despeckle_s", "raycast_s", "refine_s", "normals_s", "backproject_s", "tracking_s", "cells_s",
                "integration_s", "extraction_s")
 
 
@@ -930,9 +937,12 @@ def _fuse(depth_frames_m, intrinsics, *, options, progress, known_first_from_fra
                 trunc_voxels=trunc_voxels, timings=timings, seed_depth_m=last_depth,
             )
             t1 = time.perf_counter()
-            prev_from_frame, rmse[i], fitness[i], pairs, ratio = _track(_vertex_map(depth, rays), model_vertices, model_normals, intrinsics, options,
+            source_vertices = _vertex_map(depth, rays)
+            t2 = time.perf_counter()
+            prev_from_frame, rmse[i], fitness[i], pairs, ratio = _track(source_vertices, model_vertices, model_normals, intrinsics, options,
                                                                         noise_scale, level_times)
-            timings["tracking_s"] += time.perf_counter() - t1
+            timings["backproject_s"] += t2 - t1
+            timings["tracking_s"] += time.perf_counter() - t2
             step_rad = rotation_angle_rad(prev_from_frame[:3, :3])
             step_m = float(np.linalg.norm(prev_from_frame[:3, 3]))
             if pairs < _MIN_ICP_PAIRS or not fitness[i] >= _MIN_TRACKING_FITNESS:
@@ -951,7 +961,7 @@ def _fuse(depth_frames_m, intrinsics, *, options, progress, known_first_from_fra
         smooth = smooth_cells(depth, np.float32(sdf_trunc_m))
         t1 = time.perf_counter()
         _integrate(grid, depth, smooth, frame_from_first, intrinsics, options, trunc_voxels, sdf_trunc_m)
-        timings["upsample_s"] += t1 - t0
+        timings["cells_s"] += t1 - t0
         timings["integration_s"] += time.perf_counter() - t1
         last, last_depth = i, depth
         if progress is not None:

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .trial import init_worker, run_trial, trial_key
+from .trial import LATER_FACTORS, init_worker, run_trial, trial_key
 
 __all__ = ["SweepSpec", "FACTORS", "build_trials", "run_sweep", "summarise", "load_config"]
 
@@ -50,7 +50,7 @@ FACTORS: dict[str, tuple[type, object]] = {
     "frames": (int, 24),
 }
 METRICS = ("work_volume_rms_mm", "unseen_pose_rms_mm", "rotation_error_deg", "translation_error_mm", "error_at_working_point_mm", "residual_rms_mm",
-           "predicted_sigma_mm")
+           "predicted_sigma_mm", "capture_s")
 
 
 @dataclass(frozen=True)
@@ -186,6 +186,8 @@ def _read_done(path: Path) -> dict[str, dict]:
             row = json.loads(line)
         except json.JSONDecodeError:
             continue  # a line cut by an interruption: the trial runs again
+        for name, default in LATER_FACTORS.items():  # a row written before the factor existed ran at its default
+            row.setdefault(name, default)
         done[row["_key"]] = row
     return done
 
@@ -392,7 +394,7 @@ def _write_summary_md(path: Path, summary: dict) -> None:
     intro = (f"{spec['trials']} trials per cell, seed {spec['seed']}.\n\nFixed factors (one level each):\n\n" + "\n".join(facts) + "\n\n") if fixed else ""
     few = any(_few(c) for c in summary["cells"])
     head = ("| cell | trials | refused | work-volume RMS mm (median, 10-90 %" + (" or min-max\\*" if few else "") + ") | unseen-pose RMS mm (median, 10-90 %) "
-            "| rotation deg (median) | within predicted 95 % |\n|---|---|---|---|---|---|---|\n")
+            "| rotation deg (median) | within predicted 95 % | capture s (median) |\n|---|---|---|---|---|---|---|---|\n")
     lines = []
     for c in summary["cells"]:
         w, r = c["work_volume_rms_mm"], c["rotation_error_deg"]
@@ -405,7 +407,9 @@ def _write_summary_md(path: Path, summary: dict) -> None:
             band = f"{w['median']:.4f} ({w['p10']:.4f}-{w['p90']:.4f})"
         rot = "-" if r["median"] is None else f"{r['median']:.4f}"
         share = "-" if c["within_bound95_share"] is None else f"{100 * c['within_bound95_share']:.0f} %"
-        lines.append(f"| {name} | {c['trials']} | {c['refused']} | {band} | {_band_text(c['unseen_pose_rms_mm'], _few(c))} | {rot} | {share} |")
+        capture = c.get("capture_s", {}).get("median")  # a summary of rows older than the column has none
+        lines.append(f"| {name} | {c['trials']} | {c['refused']} | {band} | {_band_text(c['unseen_pose_rms_mm'], _few(c))} | {rot} | {share} | "
+                     + ("-" if capture is None else f"{capture:.2f}") + " |")
     note = (f"\n\n\\* fewer than {BAND_MIN_TRIALS} calibrated trials in the cell: a 10-90 % band is not meaningful from so few, so the column shows "
             "their min-max, and the share within the predicted 95 % bound is as rough; run more --trials for a band.") if few else ""
     write_text(path, "# Sweep summary\n\n" + intro + head + "\n".join(lines) + note + "\n")

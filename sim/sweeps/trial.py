@@ -40,11 +40,17 @@ def init_worker(counter, threads: int = 1) -> None:
     os.sched_setaffinity(0, {cores[index % len(cores)]})
 
 
+#: Factors added after sweep folders were first written, with their defaults: at the default they are left out of a trial's
+#: key, so that a folder written before them resumes instead of running every trial again.
+LATER_FACTORS = {"frames": 24}
+
+
 def trial_key(cell: dict, trial: int) -> str:
     """A stable key of a trial: the cell's factor values and the trial number."""
     import json
 
-    return json.dumps({"cell": cell, "trial": trial}, sort_keys=True)
+    kept = {k: v for k, v in cell.items() if not (k in LATER_FACTORS and v == LATER_FACTORS[k])}
+    return json.dumps({"cell": kept, "trial": trial}, sort_keys=True)
 
 
 def _nan() -> float:

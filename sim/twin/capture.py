@@ -10,6 +10,7 @@ small frame-to-frame jitter of the distortion field.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -90,6 +91,27 @@ class ScanProgress:
         if self.bar is not None:
             self.bar.close()
             self.bar = None
+
+
+class _TimedWorld:
+    """A ``RaycastWorld`` whose ray casts add their seconds to ``clock["raycast_s"]`` (the scan's stage timings)."""
+
+    def __init__(self, world, clock: dict):
+        self._world, self._clock = world, clock
+
+    def cast(self, origins, directions):
+        t0 = time.perf_counter()
+        try:
+            return self._world.cast(origins, directions)
+        finally:
+            self._clock["raycast_s"] += time.perf_counter() - t0
+
+    def blocked_before(self, origin, directions, margin_m):
+        t0 = time.perf_counter()
+        try:
+            return self._world.blocked_before(origin, directions, margin_m)
+        finally:
+            self._clock["raycast_s"] += time.perf_counter() - t0
 
 
 @dataclass(frozen=True, eq=False)
@@ -228,10 +250,19 @@ def capture(
 
     joints = scan_joints(q_capture_rad, scan)
     depths, poses, frames = [], [], []
+    clock = {"pose_s": 0.0, "world_s": 0.0, "raycast_s": 0.0, "sensor_s": 0.0}
     for i, q in enumerate(joints):
+        t0 = time.perf_counter()
         scene.set_joints(q)
         world_from_frame = camera_at(q)
-        fr = sense_frame(raycast_world(scene, invert_transform(world_from_frame)), profile.intrinsics, model, rng=rng, draw=draw)
+        t1 = time.perf_counter()
+        world = _TimedWorld(raycast_world(scene, invert_transform(world_from_frame)), clock)
+        t2 = time.perf_counter()
+        fr = sense_frame(world, profile.intrinsics, model, rng=rng, draw=draw)
+        t3 = time.perf_counter()
+        clock["pose_s"] += t1 - t0
+        clock["world_s"] += t2 - t1
+        clock["sensor_s"] += t3 - t2  # less the ray casting inside it, below
         depths.append(fr.depth_m)
         frames.append(fr)
         poses.append(invert_transform(world_from_camera) @ world_from_frame)
@@ -261,6 +292,7 @@ def capture(
         "fusion_s_per_frame": float(fused.timings_s.get("per_frame_s", np.nan)),
         "fused_points": int(len(fused.points_camera)),
         "frames_dropped": len(fused.dropped),
+        "scan_timings_s": {**clock, "sensor_s": clock["sensor_s"] - clock["raycast_s"]},
         "noise_scale_estimated": float(fused.noise_scale),
         "sdf_trunc_mm": float(fused.sdf_trunc_m * 1e3),
     }
