@@ -334,7 +334,7 @@ class FusionResult:
     tracking_fitness : (F,) float array, fraction of the frame's valid pixels that paired at that
         iteration; 1 for frame 0.
     timings_s : dict of seconds: ``per_frame_s`` (``total_s`` / F), ``total_s`` (including the grid
-        allocation), and the totals of each stage (``stage_names``), ``icp_levels_s`` a list with the
+        allocation), and the totals of each stage (``STAGE_NAMES``), ``icp_levels_s`` a list with the
         ICP's time per pyramid level, coarsest first.
     dropped : ((frame, reason), ...) the frames that could not be tracked and were not integrated.
     noise_scale : the size of the expected noise (``FusionOptions.noise``) estimated from the first frame.
