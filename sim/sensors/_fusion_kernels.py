@@ -283,10 +283,10 @@ def refine_from_seeds(origin, directions, seeds, table, low, shape, res, tsdf, w
 
 
 @njit(cache=True, nogil=True)
-def _box_sum(a, half):
-    """Sum of each pixel's (2 half + 1)^2 window, zeros outside the image (``uniform_filter(mode="constant")`` times its size)."""
+def _row_window_sums(a, half):
+    """Sum of each pixel's (2 half + 1) window along its row, zeros outside the image (a running sum)."""
     h, w = a.shape
-    rows = np.zeros((h, w), dtype=np.float64)
+    out = np.zeros((h, w), dtype=np.float64)
     for v in range(h):
         acc = 0.0
         for u in range(min(half, w)):
@@ -296,19 +296,15 @@ def _box_sum(a, half):
                 acc += a[v, u + half]
             if u - half - 1 >= 0:
                 acc -= a[v, u - half - 1]
-            rows[v, u] = acc
-    out = np.zeros((h, w), dtype=np.float64)
-    for u in range(w):
-        acc = 0.0
-        for v in range(min(half, h)):
-            acc += rows[v, u]
-        for v in range(h):
-            if v + half < h:
-                acc += rows[v + half, u]
-            if v - half - 1 >= 0:
-                acc -= rows[v - half - 1, u]
             out[v, u] = acc
     return out
+
+
+@njit(cache=True, nogil=True)
+def _box_sum(a, half):
+    """Sum of each pixel's (2 half + 1)^2 window, zeros outside the image (``uniform_filter(mode="constant")`` times its size)."""
+    rows = _row_window_sums(a, half)
+    return _row_window_sums(np.ascontiguousarray(rows.T), half).T
 
 
 @njit(cache=True, nogil=True)
