@@ -410,13 +410,7 @@ def upsample_depth(depth, factor, jump_m):
             for jx in range(w * factor):
                 out[jy, jx] = depth[jy // factor, jx // factor]
         return out
-    smooth = np.zeros((h - 1, w - 1), dtype=np.bool_)
-    for y in range(h - 1):
-        for x in range(w - 1):
-            d00, d01, d10, d11 = depth[y, x], depth[y, x + 1], depth[y + 1, x], depth[y + 1, x + 1]
-            lo = min(min(d00, d01), min(d10, d11))
-            hi = max(max(d00, d01), max(d10, d11))
-            smooth[y, x] = lo > 0 and hi - lo < jump_m
+    smooth = smooth_cells(depth, jump_m)
     cell_x, offset_x, parent_x = _cells(w, factor)
     cell_y, offset_y, parent_y = _cells(h, factor)
     for jy in range(h * factor):
