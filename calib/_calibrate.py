@@ -11,13 +11,17 @@ from ._correspondence import ASSIGN_TOL_M, VertexAssignment, assign_vertices, ch
 from ._errors import CalibrationError, InputError, PlaneDetectionError
 from ._geometry import apply_transform, intersect_planes, invert_transform, matmul_rows, rigid_transform_kabsch
 from ._labelling import FaceLabelling, label_planes, pose_from_faces
+from ._model_fit import fit_target_pose
 from ._planes import DetectedPlane, PlaneDetectionOptions, _find_background, _planes_of_cluster, refit_planes
 from ._target import Target, load_target
+from ._cameras import CameraModel, NoiseCheck, cloud_noise_check
 from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
 
-__all__ = ["FacePlane", "Calibration", "Exclusion", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located",
+__all__ = ["FacePlane", "Calibration", "Exclusion", "PriorDecision", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "capture_prior_for",
            "check_touched", "locate_vertices", "report_dict", "verdict_of"]
 
+#: The vertex estimators of :func:`locate_vertices`.
+ESTIMATORS = ("intersect", "model")
 #: At most this many target-sized clusters are tried, largest first.
 MAX_CLUSTERS_TRIED = 4
 #: A measured face must have this share of its inliers on the target's face patch (under the fitted pose).
@@ -77,8 +81,17 @@ class SolveOptions:
     working_distance_m : float or None, metres
         Distance along the camera's optical axis (camera optical frame z, forward) where the predicted
         error is given; None: the vertices' mean depth.
-    capture_prior : CapturePrior
-        The camera's per-capture errors that the residuals cannot show (its datasheet trueness).
+    capture_prior : CapturePrior or None
+        The camera's per-capture errors that the residuals cannot show (its datasheet trueness); None: the
+        ``camera_model``'s at the vertices' depth (zero without a camera model).
+    camera_model : CameraModel or None
+        The camera's datasheet (``calib.camera_model(name)``): the prior's default, and the point noise the cloud's
+        faces are checked against. A cloud noisier than its datasheet widens the prior by the ratio.
+    estimator : {"intersect", "model"}
+        How :func:`calibrate` finds the vertices in the cloud (:func:`locate_vertices`).
+    robot_accuracy_sigma_m : float, metres
+        The arm's absolute accuracy at the touches, per axis: an error common to every touch, which no residual shows
+        (0: a calibrated arm, stated as an assumption in the report).
     """
 
     vertex_ids: tuple[int, ...] | None = None
@@ -88,7 +101,10 @@ class SolveOptions:
     outlier_floor_m: float = 0.5e-3
     outlier_k: float = 5.0
     working_distance_m: float | None = None
-    capture_prior: CapturePrior = CapturePrior()
+    capture_prior: CapturePrior | None = None
+    camera_model: CameraModel | None = None
+    estimator: str = "intersect"
+    robot_accuracy_sigma_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -286,8 +302,18 @@ def locate_vertices(
     target: Target,
     rng: np.random.Generator,
     detection: PlaneDetectionOptions = PlaneDetectionOptions(),
+    estimator: str = "intersect",
 ) -> dict:
     """Steps 1-3 of the method: the target's vertices in the camera frame.
+
+    Two estimators of the vertices (``estimator``):
+
+    - ``"intersect"``: the paper's. Each face's plane is fitted alone (a hidden face is derived from a measured parallel
+      one), and each vertex is the intersection of its three planes.
+    - ``"model"``: the target's pose in the camera, ``camera_from_target``, is fitted jointly to every measured face's
+      inliers by robust point-to-plane least squares on the rigid model (:func:`calib.fit_target_pose`, started from
+      the intersected vertices), and every vertex, hidden ones included, is the posed model's. The fit's covariance
+      (``camera_from_target_covariance``) carries the cloud's random error into the uncertainty.
 
     Parameters
     ----------
@@ -299,6 +325,8 @@ def locate_vertices(
         Seeds RANSAC and the clustering.
     detection : PlaneDetectionOptions
         Plane detection options.
+    estimator : {"intersect", "model"}
+        How the vertices are found from the measured faces (above).
 
     Returns
     -------
@@ -309,7 +337,10 @@ def locate_vertices(
         tuples of str, the derived faces each vertex used; ``faces``: tuple of F ``FacePlane`` or None (camera
         optical frame); ``planes``: tuple of ``DetectedPlane``; ``labelling``: ``FaceLabelling``;
         ``detection_info``: dict (lengths in metres). V and F are the target's vertex and face counts;
-        rows run in ``target.vertex_ids`` order.
+        rows run in ``target.vertex_ids`` order (with ``"model"``: every vertex, posed by the fit); ``estimator``;
+        ``camera_from_target`` (4, 4) and ``camera_from_target_covariance`` (6, 6, left twist [omega; v] in the camera
+        optical frame) with ``"model"``, else None; ``face_points``: dict of face index -> (n, 3) float array, metres,
+        camera optical frame, each measured face's inliers.
 
     Raises
     ------
@@ -321,6 +352,8 @@ def locate_vertices(
         The vertices found do not form the target's shape (a vertex off by more than
         ``max(2 mm, 2 * threshold)``).
     """
+    if estimator not in ESTIMATORS:
+        raise InputError(f"estimator {estimator!r}: expected one of {', '.join(ESTIMATORS)}")
     cloud = np.asarray(cloud_camera, float)
     if cloud.ndim != 2 or cloud.shape[1] != 3:
         raise InputError(f"cloud must have shape (N, 3), got {cloud.shape}")
@@ -374,8 +407,18 @@ def locate_vertices(
             raise CalibrationError(
                 f"the vertices found in the cloud do not form the target's shape (vertex {worst} is {deviation.max() * 1e3:.2f} mm off, limit {limit * 1e3:.1f} mm)"
             )
-    return {"vertices_camera": vertices, "conditions": conditions, "derived": tuple(derived), "faces": tuple(faces),
-            "planes": tuple(planes), "labelling": labelling, "detection_info": info}
+    face_points = {f: cloud[face.inliers] for f, face in enumerate(faces) if face is not None and not face.derived_from}
+    model_fit = None
+    if estimator == "model":
+        camera_from_target0 = rigid_transform_kabsch(target.vertices_target[ok], vertices[ok])
+        model_fit = fit_target_pose(cloud, [(f, face.inliers) for f, face in enumerate(faces) if face is not None and not face.derived_from],
+                                    target, camera_from_target0)
+        vertices = apply_transform(model_fit.camera_from_target, target.vertices_target)
+        info = dict(info, vertices_missing=[], vertex_missing_faces={}, model_fit_rms_m=model_fit.rms_m, model_fit_iterations=model_fit.iterations)
+    return {"vertices_camera": vertices, "estimator": estimator,
+            "camera_from_target": None if model_fit is None else model_fit.camera_from_target,
+            "camera_from_target_covariance": None if model_fit is None else model_fit.covariance_twist, "conditions": conditions, "derived": tuple(derived), "faces": tuple(faces),
+            "planes": tuple(planes), "labelling": labelling, "detection_info": info, "face_points": face_points}
 
 
 def calibrate(
@@ -414,7 +457,7 @@ def calibrate(
     t0 = time.perf_counter()
     target = load_target() if target is None else target
     touched, declared = check_touched(touched_base, target, options)
-    located = locate_vertices(cloud_camera, target=target, rng=rng, detection=detection)
+    located = locate_vertices(cloud_camera, target=target, rng=rng, detection=detection, estimator=options.estimator)
     cal = calibrate_located(touched, located, target=target, options=replace(options, vertex_ids=tuple(int(i) for i in declared)))
     t1 = time.perf_counter()
     cal.timings_s.update({"planes_and_vertices": t1 - t0 - cal.timings_s["kabsch"], "total": t1 - t0})
@@ -588,7 +631,10 @@ def calibrate_located(touched_base: np.ndarray, located: dict, *, target: Target
         refuse_if_too_few(len(rows_arr))
     base_from_camera = rigid_transform_kabsch(v_cam, t_base)
     residuals = t_base - apply_transform(base_from_camera, v_cam)
-    uncertainty = estimate_uncertainty(base_from_camera, v_cam, residuals, working_distance_m=options.working_distance_m, prior=options.capture_prior)
+    prior = capture_prior_for([located], options, depth_m=float(np.mean(v_cam[:, 2])))
+    uncertainty = estimate_uncertainty(base_from_camera, v_cam, residuals, working_distance_m=options.working_distance_m, prior=prior.prior,
+                                       cov_fit_twist_camera=located.get("camera_from_target_covariance"), prior_stated=prior.stated, inflation=prior.inflation, inflation_reasons=prior.reasons,
+                                       assumptions=prior.assumptions, noise_ratio=prior.noise_ratio, robot_accuracy_sigma_m=options.robot_accuracy_sigma_m)
     t2 = time.perf_counter()
     return Calibration(
         base_from_camera=base_from_camera, vertex_ids=ids.copy(), vertices_camera=v_cam, touched_base=t_base,
@@ -597,6 +643,85 @@ def calibrate_located(touched_base: np.ndarray, located: dict, *, target: Target
         detection_info=located["detection_info"], timings_s={"kabsch": t2 - t1}, rows=rows_arr.copy(), assignment=assignment,
         excluded=tuple(excluded), lost=tuple(lost), loo_residuals_m=loo, outlier_threshold_m=threshold, uncertainty=uncertainty,
     )
+
+
+@dataclass(frozen=True)
+class PriorDecision:
+    """The per-capture prior the uncertainty uses, and how it was arrived at.
+
+    Attributes
+    ----------
+    stated : CapturePrior
+        As given (``SolveOptions.capture_prior``) or as the camera model's datasheet states it at the vertices' depth.
+    prior : CapturePrior
+        ``stated`` widened by ``inflation``.
+    inflation : float
+        >= 1: the cloud's noise over the datasheet's, when larger (the per-capture errors assumed to grow alike).
+    reasons : tuple of str
+        Why it was widened.
+    assumptions : tuple of str
+        What the data cannot show and the bound takes on trust.
+    noise_ratio : float
+        The captures' median noise ratio (NaN without a camera model).
+    noise_checks : tuple of NoiseCheck
+        Each capture's face-by-face comparison.
+    """
+
+    stated: CapturePrior
+    prior: CapturePrior
+    inflation: float
+    reasons: tuple[str, ...]
+    assumptions: tuple[str, ...]
+    noise_ratio: float
+    noise_checks: tuple[NoiseCheck, ...] = ()
+
+
+def capture_prior_for(located: list[dict], options: SolveOptions, *, depth_m: float) -> PriorDecision:
+    """The prior for captures ``located`` (``locate_vertices`` results) at the vertices' depth ``depth_m`` (metres).
+
+    The stated prior is ``options.capture_prior``, else the camera model's at ``depth_m``, else zero. With a camera
+    model, each measured face's fit RMS is compared with the datasheet's point noise there (:func:`calib.cloud_noise_check`);
+    when the median ratio over the captures exceeds 1, the prior is widened by it, and the report says so.
+
+    Parameters
+    ----------
+    located : list of dict
+        The captures' :func:`calib.locate_vertices` results (``faces``, ``face_points``: camera optical frame, metres).
+    options : SolveOptions
+        ``capture_prior`` and ``camera_model``.
+    depth_m : float, metres
+        The vertices' depth, where the camera model's depth offset is evaluated.
+
+    Returns
+    -------
+    PriorDecision
+    """
+    model = options.camera_model
+    stated = options.capture_prior if options.capture_prior is not None else (model.capture_prior(depth_m) if model is not None else CapturePrior())
+    checks = tuple(c for c in (cloud_noise_check(loc["faces"], loc.get("face_points", {}), model) for loc in located) if c is not None) if model is not None else ()
+    ratio = float(np.median([c.ratio for c in checks])) if checks else float("nan")
+    inflation, reasons = 1.0, []
+    if np.isfinite(ratio) and ratio > 1.0:
+        inflation = ratio
+        reasons.append(f"the faces' fit residuals are {ratio:.2f} x the {model.name} datasheet's point noise: the camera is noisier than stated, "
+                       f"and its per-capture errors are taken to be {ratio:.2f} x the stated ones")
+    assumptions = []
+    if stated.is_zero:
+        assumptions.append("no camera prior was given (--camera-model or --camera-*-sigma): the camera's per-capture errors (its frame's rotation, "
+                           "shift and scale), which no residual of one capture shows, are taken as zero")
+    else:
+        source = "as stated by --camera-*-sigma" if options.capture_prior is not None else f"as the {model.name} datasheet states them"
+        assumptions.append(f"the camera's per-capture errors (its frame's rotation, shift and scale), which one capture's residuals cannot show, are {source}"
+                           + (", widened with the cloud's noise (assumed to grow in proportion to it)" if inflation > 1.0 else ""))
+    if model is None:
+        assumptions.append("the cloud's noise was not compared with a datasheet (give --camera-model)")
+    if options.robot_accuracy_sigma_m > 0:
+        assumptions.append(f"the arm's absolute accuracy at the touches is {options.robot_accuracy_sigma_m * 1e3:.3g} mm per axis (--robot-accuracy-mm), "
+                           "an error common to every touch that no residual shows; a TCP offset is not in the bound")
+    else:
+        assumptions.append("the touches' errors are independent between vertices: an error common to every touch (a TCP offset, the arm's absolute "
+                           "accuracy at the target) moves the result without a trace in the residuals and is not in the bound (state it with --robot-accuracy-mm)")
+    return PriorDecision(stated, stated.scaled(inflation), inflation, tuple(reasons), tuple(assumptions), ratio, checks)
 
 
 def verdict_of(rms_m: float, max_m: float, thresholds: VerdictThresholds = VerdictThresholds()) -> tuple[str, list[str]]:

@@ -403,7 +403,7 @@ def calibrate_mounted_files(
         lc = load_cloud(cloud, target=target, units=cloud_units, intrinsics=intrinsics)
         loaded.append(lc)
         try:
-            located.append(_locate_in_cloud(lc, target=target, seed=seed, detection=detection, intrinsics=intrinsics))
+            located.append(_locate_in_cloud(lc, target=target, seed=seed, detection=detection, intrinsics=intrinsics, estimator=options.estimator))
         except CalibrationError as exc:  # the capture is excluded with this reason; calibrate_mounted says so
             located.append(exc)
     mounted = calibrate_mounted(touched_m, located, base_from_mount, target=target, options=solve, names=[c.name for c in clouds])

@@ -229,14 +229,14 @@ def load_touched(path: str | Path, *, target: Target | None = None, vertex_ids: 
 
 
 def _locate_in_cloud(loaded: LoadedCloud, *, target: Target, seed: int, detection: PlaneDetectionOptions,
-                     intrinsics: str | Path | None = None) -> dict:
+                     intrinsics: str | Path | None = None, estimator: str = "intersect") -> dict:
     """Steps 1-3 on a loaded cloud (:func:`calib.locate_vertices`), with errors that name the file and any unit or depth-scale doubt."""
     note = f"; note: {loaded.units_note}" if loaded.units_note else ""
     if loaded.format == "depth-png":
         hint = depth_scale_hint(loaded.points_m[:, 2], loaded.source, intrinsics)
         note += f"; {hint}" if hint else ""
     try:
-        return locate_vertices(loaded.points_m, target=target, rng=np.random.default_rng(seed), detection=detection)
+        return locate_vertices(loaded.points_m, target=target, rng=np.random.default_rng(seed), detection=detection, estimator=estimator)
     except PlaneDetectionError as exc:
         raise PlaneDetectionError(f"cloud {loaded.source}: {str(exc).rsplit(' (found', 1)[0]}{note}", found=exc.found, needed=exc.needed) from None
     except CalibrationError as exc:
@@ -283,7 +283,7 @@ def calibrate_files(points: str | Path | TouchedPoints, cloud: str | Path | Load
     solve = replace(options, vertex_ids=touched.vertex_ids)
     touched_m, declared = check_touched(touched.points_m, target, solve, what=f"points file {touched.source}")
     loaded = cloud if isinstance(cloud, LoadedCloud) else load_cloud(cloud, target=target, units=cloud_units, intrinsics=intrinsics, roi_m=roi_m)
-    located = _locate_in_cloud(loaded, target=target, seed=seed, detection=detection, intrinsics=intrinsics)
+    located = _locate_in_cloud(loaded, target=target, seed=seed, detection=detection, intrinsics=intrinsics, estimator=options.estimator)
     cal = calibrate_located(touched_m, located, target=target, options=replace(solve, vertex_ids=tuple(int(i) for i in declared)))
     report = report_dict(cal, thresholds) | {"points_file": touched.source, "cloud_file": loaded.source, "seed": seed, "ransac": detection.ransac,
                                              "target": target.source, "points_units": touched.units, **loaded.info()}

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ._calibrate import _CHI3_MEDIAN, _mm, Calibration, SolveOptions, VerdictThresholds, calibrate_located, check_touched, verdict_of
+from ._calibrate import _CHI3_MEDIAN, _mm, Calibration, SolveOptions, VerdictThresholds, calibrate_located, capture_prior_for, check_touched, verdict_of
 from ._correspondence import ASSIGN_TOL_M, VertexAssignment, assign_vertices
 from ._errors import CalibrationError, InputError
 from ._geometry import apply_transform, invert_transform, rigid_transform_kabsch, rotation_angle_rad
@@ -379,7 +379,8 @@ def calibrate_mounted(
     # datasheet prior's expectation of it, and the bad-touch floor, whichever is largest.
     used = sorted(set(pairs.capture.tolist()))
     region_camera = pairs.take(pairs.capture == used[0]).vertex_camera  # the target's vertices, in a camera frame at a capture pose
-    prior_term = options.outlier_k * _prior_deviation_m(options.capture_prior, region_camera)
+    decision = capture_prior_for([located[k] for k in used], options, depth_m=float(np.mean(region_camera[:, 2])))
+    prior_term = options.outlier_k * _prior_deviation_m(decision.prior, region_camera)
     capture_threshold = float("nan")
     warnings: list[str] = []
     own_fit: dict[int, np.ndarray] = {}
@@ -459,10 +460,29 @@ def calibrate_mounted(
     # The distinct touches, as the reference camera would see them: the touched point in the reference camera frame.
     distinct_camera = np.array([apply_transform(ref_camera_from_mount @ invert_transform(poses[reference]), touched[r - 1:r])[0] for r in final_rows])
     k_used = len(used)
-    prior = options.capture_prior
-    prior = CapturePrior(prior.rotation_sigma_rad / np.sqrt(k_used), prior.translation_sigma_m / np.sqrt(k_used), prior.scale_sigma / np.sqrt(k_used))
-    uncertainty = estimate_uncertainty(base_from_camera, distinct_camera, None, working_distance_m=working_distance, prior=prior,
-                                       sigma_m=float(np.sqrt(sigma2)), dof=dof)
+    # The per-capture prior, widened by the clouds' noise (capture_prior_for) and, with two or more captures, by their spread:
+    # the captures' own estimates scatter at the working point by the per-capture error itself (the touches are common to all).
+    per_capture, inflation, why = decision.prior, decision.inflation, list(decision.reasons)
+    sd = spread["working_point_sd_m"]
+    if k_used >= 2 and np.isfinite(sd):
+        predicted = float(np.sqrt(np.trace(per_capture.covariance_camera_m2(work_camera, distinct_camera.mean(axis=0)))))
+        if sd > predicted:
+            if predicted > 0:
+                per_capture, inflation = per_capture.scaled(sd / predicted), inflation * sd / predicted
+            else:
+                per_capture = CapturePrior(translation_sigma_m=sd / np.sqrt(3.0))
+            why.append(f"the {k_used} captures' own estimates spread {sd * 1e3:.4f} mm (sd) at the working point, more than the {predicted * 1e3:.4f} mm "
+                       "the per-capture prior predicts: the prior is widened to the spread")
+    prior = per_capture.scaled(1.0 / np.sqrt(k_used))
+    assumptions = decision.assumptions + (f"the camera's per-capture errors are independent between captures: averaged over the {k_used} used, "
+                                          "their variance divided by it (an error common to every capture, a slow drift, is not averaged)",)
+    # The model estimator's per-capture fit errors, independent between captures: their mean's covariance (camera frame).
+    fits = [located[k].get("camera_from_target_covariance") for k in used]
+    cov_fit = None if any(c is None for c in fits) else np.sum(fits, axis=0) / k_used**2
+    uncertainty = estimate_uncertainty(base_from_camera, distinct_camera, None, working_distance_m=working_distance, prior=prior, cov_fit_twist_camera=cov_fit,
+                                       sigma_m=float(np.sqrt(sigma2)), dof=3 * len(final_rows) - 6, prior_stated=decision.stated, inflation=inflation,
+                                       inflation_reasons=tuple(why), assumptions=assumptions, noise_ratio=decision.noise_ratio,
+                                       robot_accuracy_sigma_m=options.robot_accuracy_sigma_m)
     return MountCalibration(
         mount_from_camera=mount_from_camera, base_from_camera=base_from_camera, reference=reference, captures=tuple(results),
         touch_rows=final_rows, touch_vertex_ids=assignment.vertex_of_row[final_rows - 1], touch_rms_m=touch_rms, touch_loo_m=touch_loo,

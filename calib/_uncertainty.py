@@ -30,6 +30,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ._model_fit import compose_base_from_camera_covariance, point_covariance
+
 __all__ = ["CapturePrior", "Uncertainty", "estimate_uncertainty", "norm_quantile_m"]
 
 #: z of the one-sided 95 % normal quantile (Wilson-Hilferty approximation of chi-square quantiles).
@@ -89,6 +91,15 @@ class CapturePrior:
     @property
     def is_zero(self) -> bool:
         return self.rotation_sigma_rad == 0 and self.translation_sigma_m == 0 and self.scale_sigma == 0
+
+    def scaled(self, factor: float) -> "CapturePrior":
+        """Every sigma times ``factor`` (>= 0)."""
+        return CapturePrior(self.rotation_sigma_rad * factor, self.translation_sigma_m * factor, self.scale_sigma * factor)
+
+    def as_dict(self) -> dict:
+        """JSON-ready: degrees, mm and ppm."""
+        return {"rotation_sigma_deg": float(np.degrees(self.rotation_sigma_rad)), "translation_sigma_mm": self.translation_sigma_m * 1e3,
+                "scale_sigma_ppm": self.scale_sigma * 1e6}
 
     def covariance_camera_m2(self, point_camera: np.ndarray, centroid_camera: np.ndarray) -> np.ndarray:
         """(3,3) covariance, camera frame, of the error this prior puts on a camera point."""
@@ -152,16 +163,52 @@ class Uncertainty:
     cov_working_point_residuals_m2: np.ndarray | None = None
     base_from_camera: np.ndarray | None = None
     centroid_camera: np.ndarray | None = None
+    prior_stated: CapturePrior | None = None
+    inflation: float = 1.0
+    inflation_reasons: tuple[str, ...] = ()
+    assumptions: tuple[str, ...] = ()
+    noise_ratio: float = float("nan")
+    cov_fit_twist_camera: np.ndarray | None = None
+    robot_accuracy_sigma_m: float = 0.0
+
+    def point_covariance_parts_m2(self, point_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The (3,3) covariances (metres^2) at a base-frame point: (from the residuals' estimated sigma, from the stated sigmas)."""
+        y = np.asarray(point_base, float)
+        a = _skew(y - self.centroid_base)
+        residual = a @ self.cov_rotation_rad2 @ a.T + self.cov_centroid_m2
+        known = np.zeros((3, 3))
+        if not self.prior.is_zero and self.base_from_camera is not None:
+            r, t = self.base_from_camera[:3, :3], self.base_from_camera[:3, 3]
+            known = known + r @ self.prior.covariance_camera_m2(r.T @ (y - t), self.centroid_camera) @ r.T
+        known = known + self.robot_accuracy_sigma_m**2 * np.eye(3)
+        if self.cov_fit_twist_camera is not None and self.base_from_camera is not None:
+            known = known + point_covariance(compose_base_from_camera_covariance(np.zeros((6, 6)), self.cov_fit_twist_camera, self.base_from_camera), y)
+        return residual, known
 
     def point_covariance_m2(self, point_base: np.ndarray) -> np.ndarray:
         """(3,3) covariance of the calibration's error at a base-frame point (metres^2)."""
-        y = np.asarray(point_base, float)
-        a = _skew(y - self.centroid_base)
-        cov = a @ self.cov_rotation_rad2 @ a.T + self.cov_centroid_m2
-        if not self.prior.is_zero and self.base_from_camera is not None:
-            r, t = self.base_from_camera[:3, :3], self.base_from_camera[:3, 3]
-            cov = cov + r @ self.prior.covariance_camera_m2(r.T @ (y - t), self.centroid_camera) @ r.T
-        return cov
+        residual, known = self.point_covariance_parts_m2(point_base)
+        return residual + known
+
+    def bound_m(self, level: float = 0.95, point_base: np.ndarray | None = None, *, extra_cov_m2: np.ndarray | None = None) -> float:
+        """Radius (metres) that holds the error at ``point_base`` (default the working point) with probability ``level``.
+
+        The residuals' part of the covariance rests on a sigma estimated with ``dof`` degrees of freedom: it is widened
+        by ``3 F(3, dof; level) / chi2(3; level)``, the Student-like factor that makes a bound from an estimated sigma hold
+        at its nominal level; the stated part (prior, model fit, the arm's accuracy) is taken as known. ``extra_cov_m2``
+        (3, 3), metres^2, base frame: a further known covariance (a what-if: an arm accuracy not stated).
+        """
+        from scipy import stats
+
+        if not 0.0 < level < 1.0:
+            raise ValueError(f"level must lie in (0, 1), got {level}")
+        residual, known = self.point_covariance_parts_m2(self.working_point_base if point_base is None else point_base)
+        widen = 1.0
+        if self.dof > 0 and np.isfinite(self.sigma_m):
+            widen = float(3.0 * stats.f.ppf(level, 3, self.dof) / stats.chi2.ppf(level, 3))
+        if extra_cov_m2 is not None:
+            known = known + np.asarray(extra_cov_m2, float)
+        return norm_quantile_m(widen * residual + known, z=float(stats.norm.ppf(level)))
 
     @property
     def rotation_sigma_rad(self) -> float:
@@ -179,8 +226,8 @@ class Uncertainty:
 
     @property
     def working_point_bound95_m(self) -> float:
-        """Radius that holds the error of a point at the working distance with 95 % probability."""
-        return norm_quantile_m(self.cov_working_point_m2)
+        """Radius that holds the error of a point at the working distance with 95 % probability (:meth:`bound_m`)."""
+        return self.bound_m(0.95)
 
     def as_dict(self) -> dict:
         """JSON-ready, lengths in mm and angles in degrees."""
@@ -199,13 +246,20 @@ class Uncertainty:
             "predicted_error_at_working_distance_mm": self.working_point_sigma_m * 1e3,
             "predicted_error_bound95_at_working_distance_mm": self.working_point_bound95_m * 1e3,
             "predicted_error_from_residuals_alone_mm": None if self.cov_working_point_residuals_m2 is None else float(np.sqrt(np.trace(self.cov_working_point_residuals_m2)) * 1e3),
-            "capture_prior": {"rotation_sigma_deg": float(np.degrees(self.prior.rotation_sigma_rad)), "translation_sigma_mm": self.prior.translation_sigma_m * 1e3,
-                              "scale_sigma_ppm": self.prior.scale_sigma * 1e6},
+            "capture_prior": self.prior.as_dict(),
+            "capture_prior_stated": None if self.prior_stated is None else self.prior_stated.as_dict(),
+            "prior_inflation": self.inflation,
+            "prior_inflation_reasons": list(self.inflation_reasons),
+            "cloud_noise_over_datasheet": None if not np.isfinite(self.noise_ratio) else self.noise_ratio,
+            "model_fit_included": self.cov_fit_twist_camera is not None,
+            "robot_accuracy_sigma_mm": self.robot_accuracy_sigma_m * 1e3,
+            "assumptions": list(self.assumptions),
         }
 
 
 def estimate_uncertainty(base_from_camera: np.ndarray, vertices_camera: np.ndarray, residuals_m: np.ndarray | None, *, working_distance_m: float | None = None,
-                         prior: CapturePrior = CapturePrior(), sigma_m: float | None = None, dof: int | None = None) -> Uncertainty:
+                         prior: CapturePrior = CapturePrior(), sigma_m: float | None = None, dof: int | None = None,
+                         cov_fit_twist_camera: np.ndarray | None = None, **described) -> Uncertainty:
     """Covariance of the calibration from its residuals (see the module docstring).
 
     Parameters
@@ -218,6 +272,12 @@ def estimate_uncertainty(base_from_camera: np.ndarray, vertices_camera: np.ndarr
         origin and the working point (the rotation covariance stays the residuals' own)
     sigma_m, dof : per-axis sigma (metres) of one correspondence and its degrees of freedom, when estimated elsewhere
         (several captures' stacked residuals); ``residuals_m`` is then not used and may be None
+    cov_fit_twist_camera : (6, 6) covariance of the model-based estimator's ``camera_from_target`` as a left twist
+        [omega (rad); v (m)] in the camera optical frame; its error is invisible in the residuals (which then hold the
+        touches' error alone) and is added as known
+    described : ``prior_stated``, ``inflation``, ``inflation_reasons``, ``assumptions``, ``noise_ratio``: how the prior
+        was arrived at, for the report; ``robot_accuracy_sigma_m``: the arm's stated absolute accuracy at the touches (metres
+        per axis, an error common to every touch), added at every point
 
     Returns
     -------
@@ -246,6 +306,6 @@ def estimate_uncertainty(base_from_camera: np.ndarray, vertices_camera: np.ndarr
     u = Uncertainty(sigma_m=float(np.sqrt(sigma2)), dof=dof, centroid_base=c, cov_rotation_rad2=cov_w, cov_centroid_m2=cov_s,
                     cov_camera_origin_m2=np.zeros((3, 3)), working_point_base=work, working_distance_m=d, cov_working_point_m2=np.zeros((3, 3)),
                     prior=prior, cov_working_point_residuals_m2=residual_only, base_from_camera=np.array(base_from_camera, float),
-                    centroid_camera=vertices_camera.mean(axis=0))
+                    centroid_camera=vertices_camera.mean(axis=0), cov_fit_twist_camera=cov_fit_twist_camera, **described)
     # One formula for every point (``point_covariance_m2``): the camera origin and the working point are two of them.
     return replace(u, cov_camera_origin_m2=u.point_covariance_m2(base_from_camera[:3, 3]), cov_working_point_m2=u.point_covariance_m2(work))

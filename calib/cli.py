@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._calibrate import SolveOptions, VerdictThresholds, check_touched, verdict_of
+from ._calibrate import ESTIMATORS, SolveOptions, VerdictThresholds, check_touched, verdict_of
 from ._correspondence import ASSIGN_TOL_M, assign_vertices, parse_vertex_ids
 from ._errors import CalibrationError, InputError
 from ._geometry import apply_transform, invert_transform
@@ -22,6 +22,7 @@ from ._files import _locate_in_cloud, calibrate_files, load_cloud, load_touched
 from ._io import _UNITS, detect_cloud_units, load_cloud as load_cloud_raw, load_points_table, write_json, write_matrix
 from ._planes import RANSAC_BACKENDS, PlaneDetectionOptions
 from ._target import load_target
+from ._cameras import CAMERA_MODELS, camera_model
 from ._uncertainty import CapturePrior
 
 __all__ = ["add_calibrator_commands", "add_calibrate_command", "refuse_overwrite", "check_output"]
@@ -68,6 +69,8 @@ def _parse_roi(text: str | None) -> np.ndarray | None:
 
 
 def _solve_options(args: argparse.Namespace, vertex_ids) -> SolveOptions:
+    if getattr(args, "robot_accuracy_mm", 0.0) is not None and not (np.isfinite(args.robot_accuracy_mm) and args.robot_accuracy_mm >= 0):
+        raise InputError(f"--robot-accuracy-mm must be a number >= 0, got {args.robot_accuracy_mm}")
     for name in ("outlier_mm", "working_distance_mm"):
         v = getattr(args, name, None)
         if v is not None and not v > 0:
@@ -75,12 +78,27 @@ def _solve_options(args: argparse.Namespace, vertex_ids) -> SolveOptions:
     if args.min_vertices < 4:
         raise InputError(f"--min-vertices must be at least 4 (a rigid fit with residuals), got {args.min_vertices}")
     prior_args = (args.camera_rotation_sigma_deg, args.camera_translation_sigma_mm, args.camera_scale_sigma_ppm)
-    if not all(np.isfinite(v) and v >= 0 for v in prior_args):
+    if not all(v is None or (np.isfinite(v) and v >= 0) for v in prior_args):
         raise InputError("--camera-rotation-sigma-deg, --camera-translation-sigma-mm and --camera-scale-sigma-ppm must be numbers >= 0")
-    prior = CapturePrior(rotation_sigma_rad=float(np.radians(prior_args[0])), translation_sigma_m=prior_args[1] * 1e-3, scale_sigma=prior_args[2] * 1e-6)
+    model, prior = None, None
+    if getattr(args, "camera_model", None):
+        # The datasheet's preset; an explicit sigma replaces its value (the shift's replaces the depth offset's share too).
+        model = camera_model(args.camera_model)
+        changes = {}
+        if prior_args[0] is not None:
+            changes["rotation_sigma_rad"] = float(np.radians(prior_args[0]))
+        if prior_args[1] is not None:
+            changes.update(translation_sigma_m=prior_args[1] * 1e-3, disparity_offset_sigma_px=0.0)
+        if prior_args[2] is not None:
+            changes["scale_sigma"] = prior_args[2] * 1e-6
+        model = replace(model, **changes)
+    elif any(v is not None for v in prior_args):
+        prior = CapturePrior(rotation_sigma_rad=float(np.radians(prior_args[0] or 0.0)), translation_sigma_m=(prior_args[1] or 0.0) * 1e-3,
+                             scale_sigma=(prior_args[2] or 0.0) * 1e-6)
     return SolveOptions(vertex_ids=vertex_ids, strict_order=getattr(args, "strict_order", False), min_vertices=args.min_vertices,
                         max_excluded=getattr(args, "max_excluded", 2), outlier_floor_m=getattr(args, "outlier_mm", 0.5) * 1e-3,
-                        working_distance_m=None if args.working_distance_mm is None else args.working_distance_mm * 1e-3, capture_prior=prior)
+                        working_distance_m=None if args.working_distance_mm is None else args.working_distance_mm * 1e-3, capture_prior=prior,
+                        camera_model=model, estimator=getattr(args, "estimator", "intersect"), robot_accuracy_sigma_m=getattr(args, "robot_accuracy_mm", 0.0) * 1e-3)
 
 
 def _thresholds(args: argparse.Namespace) -> VerdictThresholds:
@@ -149,13 +167,24 @@ def _print_calibration(report: dict, cloud_info: dict) -> None:
         print(f"uncertainty (from the residuals, sigma {u['sigma_per_axis_mm']:.4f} mm per axis): rotation {u['rotation_sigma_deg']:.4f} deg, "
               f"camera origin {u['translation_sigma_mm']:.4f} mm; a point {u['working_distance_mm']:.0f} mm along the optical axis: "
               f"{u['predicted_error_at_working_distance_mm']:.4f} mm RMS, 95 % within {u['predicted_error_bound95_at_working_distance_mm']:.4f} mm")
-        prior = u["capture_prior"]
-        if not any(prior.values()):
-            print("  (residuals only: blind to the camera's per-capture errors; state them with --camera-rotation-sigma-deg, "
-                  "--camera-translation-sigma-mm, --camera-scale-sigma-ppm)")
-        else:
-            print(f"  (with the camera's per-capture errors: rotation {prior['rotation_sigma_deg']:.4g} deg, shift {prior['translation_sigma_mm']:.4g} mm, "
-                  f"scale {prior['scale_sigma_ppm']:.4g} ppm; residuals alone: {u['predicted_error_from_residuals_alone_mm']:.4f} mm)")
+        _print_prior(u)
+
+
+def _print_prior(u: dict) -> None:
+    """How the uncertainty's prior was arrived at: stated, widened (why), and what it assumes."""
+    prior = u["capture_prior"]
+    if not any(prior.values()):
+        print("  (residuals only: blind to the camera's per-capture errors; state them with --camera-model, or --camera-rotation-sigma-deg, "
+              "--camera-translation-sigma-mm, --camera-scale-sigma-ppm)")
+    else:
+        print(f"  (with the camera's per-capture errors: rotation {prior['rotation_sigma_deg']:.4g} deg, shift {prior['translation_sigma_mm']:.4g} mm, "
+              f"scale {prior['scale_sigma_ppm']:.4g} ppm; residuals alone: {u['predicted_error_from_residuals_alone_mm']:.4f} mm)")
+    if u.get("cloud_noise_over_datasheet") is not None:
+        print(f"  the cloud's faces: fit residuals {u['cloud_noise_over_datasheet']:.2f} x the datasheet's point noise")
+    for why in u.get("prior_inflation_reasons", []):
+        print(f"  widened: {why}")
+    for a in u.get("assumptions", []):
+        print(f"  assumes: {a}")
 
 
 def _print_mounted(report: dict) -> None:
@@ -180,6 +209,7 @@ def _print_mounted(report: dict) -> None:
     print(f"uncertainty at capture 1's pose (sigma {u['sigma_per_axis_mm']:.4f} mm per axis): rotation {u['rotation_sigma_deg']:.4f} deg, "
           f"camera origin {u['translation_sigma_mm']:.4f} mm; a point {u['working_distance_mm']:.0f} mm along the optical axis: "
           f"{u['predicted_error_at_working_distance_mm']:.4f} mm RMS, 95 % within {u['predicted_error_bound95_at_working_distance_mm']:.4f} mm")
+    _print_prior(u)
 
 
 def _run_calibrate(args: argparse.Namespace) -> int:
@@ -325,7 +355,8 @@ def _run_verify(args: argparse.Namespace) -> int:
         base_from_camera, pose_info = base_from_camera_at(args)
     target, _, _, touched, declared, cloud = _read_inputs(args)
     cloud_info = cloud.info()
-    located = _locate_in_cloud(cloud, target=target, seed=args.seed, detection=PlaneDetectionOptions(ransac=args.ransac), intrinsics=args.intrinsics)
+    located = _locate_in_cloud(cloud, target=target, seed=args.seed, detection=PlaneDetectionOptions(ransac=args.ransac), intrinsics=args.intrinsics,
+                               estimator=args.estimator)
     assignment = assign_vertices(touched, declared, target)
     vertices = located["vertices_camera"]
     rows = []
@@ -458,15 +489,23 @@ def _add_common(p: argparse.ArgumentParser, *, uncertainty: bool = True, cloud_r
     p.add_argument("--ransac", choices=RANSAC_BACKENDS, default="numpy",
                    help="RANSAC backend: numpy (default, the faster here) or open3d (Open3D's segment_plane); both reproducible from --seed")
     p.add_argument("--target", help="target description JSON (default: the three-cube target, calib/targets/three_cubes.json)")
+    p.add_argument("--estimator", choices=ESTIMATORS, default="intersect",
+                   help="how the vertices are found: intersect (the paper's: each face's plane alone, vertices by intersection) or model "
+                        "(the target's pose fitted jointly to every face's points; README 'Estimators'); default intersect")
     p.add_argument("--report", help="JSON report to write")
     p.add_argument("--min-vertices", type=int, default=9, help="fewest vertices the result may rest on (default 9, the paper's recommendation)")
     if uncertainty:  # the predicted error: calibrate only (verify does not estimate a transform)
         p.add_argument("--working-distance-mm", type=float, help="where along the camera's optical axis to predict the error (default: the target's depth)")
-        p.add_argument("--camera-rotation-sigma-deg", type=float, default=0.0, help="the camera's per-capture rotation error, per axis (its datasheet trueness; default 0)")
-        p.add_argument("--camera-translation-sigma-mm", type=float, default=0.0, help="the camera's per-capture shift, per axis (default 0)")
-        p.add_argument("--camera-scale-sigma-ppm", type=float, default=0.0, help="the camera's per-capture scale error (default 0)")
+        p.add_argument("--camera-model", choices=sorted(CAMERA_MODELS),
+                       help="the camera's datasheet (README, 'Camera models'): presets the per-capture sigmas below, and the point noise the cloud is checked against")
+        p.add_argument("--camera-rotation-sigma-deg", type=float, help="the camera's per-capture rotation error, per axis (its datasheet trueness; default: the --camera-model's, else 0)")
+        p.add_argument("--camera-translation-sigma-mm", type=float, help="the camera's per-capture shift, per axis (default: the --camera-model's, else 0)")
+        p.add_argument("--camera-scale-sigma-ppm", type=float, help="the camera's per-capture scale error (default: the --camera-model's, else 0)")
+        p.add_argument("--robot-accuracy-mm", type=float, default=0.0,
+                       help="the arm's absolute accuracy at the touches, per axis: an error common to every touch, which no residual shows "
+                            "(default 0: a calibrated arm; an uncalibrated small arm is about 0.4)")
     else:
-        p.set_defaults(working_distance_mm=None, camera_rotation_sigma_deg=0.0, camera_translation_sigma_mm=0.0, camera_scale_sigma_ppm=0.0)
+        p.set_defaults(robot_accuracy_mm=0.0, working_distance_mm=None, camera_model=None, camera_rotation_sigma_deg=None, camera_translation_sigma_mm=None, camera_scale_sigma_ppm=None)
     v = VerdictThresholds()
     p.add_argument("--ok-rms-mm", type=float, default=v.ok_rms_m * 1e3, help=f"verdict ok up to this residual RMS (default {v.ok_rms_m * 1e3:g})")
     p.add_argument("--ok-max-mm", type=float, default=v.ok_max_m * 1e3, help=f"verdict ok up to this largest residual (default {v.ok_max_m * 1e3:g})")

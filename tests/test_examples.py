@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 import calib
-from sim.sensors.camera import get_profile
 from sim.cli import main
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "assets" / "examples"
@@ -25,9 +24,7 @@ def _truth() -> np.ndarray:
 
 
 def _prior_args() -> list[str]:
-    p = get_profile("zivid-one-plus-m").capture_prior(0.9)
-    return ["--camera-rotation-sigma-deg", f"{np.degrees(p.rotation_sigma_rad):.6g}", "--camera-translation-sigma-mm", f"{p.translation_sigma_m * 1e3:.6g}",
-            "--camera-scale-sigma-ppm", f"{p.scale_sigma * 1e6:.6g}"]
+    return ["--camera-model", "zivid-one-plus-m"]  # the README's command: the camera's datasheet
 
 
 def test_the_example_set_is_complete_and_small() -> None:

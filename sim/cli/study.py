@@ -117,6 +117,31 @@ def run_study(args: argparse.Namespace) -> int:
                                         link_sigma_mm=args.link_sigma_mm, joint_zero_sigma_deg=args.joint_zero_sigma_deg, tcp_error_mm=args.tcp_error_mm)
         res = error_budget(args.camera, trials=args.trials, seed=args.seed, out_dir=out, robot_errors=model, scan=_scan(args), robot=args.robot)
         print_budget(res["budget"], out)
+    elif args.study == "trust":
+        from ..studies.trust import print_trust, run_trust
+
+        if args.executor == "dask" and not args.scheduler:
+            raise CalibrationError("--executor dask needs --scheduler ADDRESS (an existing Dask scheduler, e.g. tcp://10.0.0.5:8786)")
+        if args.workers < 1:
+            raise CalibrationError(f"--workers must be at least 1, got {args.workers}")
+        cameras = tuple(c.strip() for c in args.cameras.split(",") if c.strip())
+        from ..studies.trust import TRUST_CAMERAS
+
+        bad = [c for c in cameras if c not in TRUST_CAMERAS]
+        if bad or not cameras:
+            raise CalibrationError(f"--cameras {args.cameras!r}: expected a comma list of {', '.join(TRUST_CAMERAS)}")
+        try:
+            summary = run_trust(out, trials=args.trials, seed=args.seed, workers=args.workers, executor=args.executor, scheduler=args.scheduler, cameras=cameras)
+        except ValueError as exc:  # a folder holding another study, or a bad count: the user's input
+            raise CalibrationError(str(exc)) from None
+        print_trust(summary, out)
+    elif args.study == "efficiency":
+        from ..studies.efficiency import print_efficiency, run_efficiency
+
+        if args.trials < 2 or args.workers < 1:
+            raise CalibrationError(f"--trials must be at least 2 and --workers at least 1, got {args.trials} and {args.workers}")
+        table = run_efficiency(out, trials=args.trials, seed=args.seed, workers=args.workers)
+        print_efficiency(table, out)
     elif args.study == "all":
         counts = ALL_QUICK if args.quick else ALL_DEFAULTS
         from ..twin.capture import ScanOptions
@@ -191,6 +216,30 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
     bud.add_argument("--link-sigma-mm", type=float, default=DEFAULT_LINK_SIGMA_MM, help=f"joint origin errors when on, per axis (default {DEFAULT_LINK_SIGMA_MM} mm)")
     bud.add_argument("--joint-zero-sigma-deg", type=float, default=DEFAULT_JOINT_ZERO_SIGMA_DEG, help=f"joint zero errors when on (default {DEFAULT_JOINT_ZERO_SIGMA_DEG} deg)")
     bud.add_argument("--tcp-error-mm", type=float, default=BUDGET_TCP_ERROR_MM, help=f"TCP offset when on (default {BUDGET_TCP_ERROR_MM} mm)")
+
+    tr = ssub.add_parser("trust", help="does the error bar hold? randomised trials, every factor drawn, the calibrator told none of them",
+                         description="Each trial draws the camera, robot, the camera's true noise scale (0.5-3x its datasheet), the touch sigma (0-0.3 mm), "
+                                     "9-15 vertices, the view, the arm's absolute accuracy and 1-4 captures; the calibrator has only the camera's datasheet. "
+                                     "Writes trust.csv, summary.json (coverage of the 95 % bound overall and per factor level, ok verdicts beyond 3 sigma, "
+                                     "a confusion table), reliability.png and coverage_noise.png. Resumable: run again with more --trials.")
+    tr.add_argument("--trials", type=int, default=500, help="trials (default 500)")
+    tr.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
+    tr.add_argument("--executor", choices=("process", "dask"), default="process", help="process pool (default) or an existing Dask cluster")
+    tr.add_argument("--scheduler", help="Dask scheduler address, with --executor dask")
+    tr.add_argument("--cameras", default="zivid-one-plus-m,kinect360", help="cameras drawn from (default both)")
+    tr.add_argument("--seed", type=int, default=0, help="seed of every draw (default 0)")
+    tr.add_argument("--out", default="cubecal-trust", help="output folder (default ./cubecal-trust)")
+    tr.set_defaults(func=run_study)
+
+    ef = ssub.add_parser("efficiency", help="the estimators' error against the Cramer-Rao bound, per camera and noise setting",
+                         description="Per camera and noise setting (camera random; random with touch error; all sources), N twin cells captured once and "
+                                     "calibrated by both estimators (intersect, model); their RMS error at the working point over the bound computed for "
+                                     "the configured noise. Writes efficiency.csv, efficiency_trials.csv and efficiency.png.")
+    ef.add_argument("--trials", type=int, default=80, help="cells per camera and noise setting (default 80: the ratio to about +-5 %%)")
+    ef.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
+    ef.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    ef.add_argument("--out", default="cubecal-efficiency", help="output folder (default ./cubecal-efficiency)")
+    ef.set_defaults(func=run_study)
 
     every = ssub.add_parser("all", help="every study for both cameras (compare-cameras, then the error budget per camera)",
                             description=f"Default counts {ALL_DEFAULTS}; --quick uses {ALL_QUICK}.")

@@ -13,7 +13,7 @@ _FLAGS = {  # CLI flag -> factor
     "touch_sigma_mm": "touch_sigma_mm", "repeatability_sigma_mm": "repeatability_sigma_mm", "tcp_error_mm": "tcp_error_mm",
     "vertices": "vertices", "target_x_mm": "target_x_mm", "target_y_mm": "target_y_mm", "target_yaw_deg": "target_yaw_deg",
     "detect_voxel_mm": "detect_voxel_mm", "captures": "captures", "absolute_accuracy": "absolute_accuracy",
-    "frames": "frames",
+    "frames": "frames", "estimator": "estimator",
 }
 
 
@@ -74,6 +74,7 @@ def add_sweep_command(sub: "argparse._SubParsersAction") -> None:
     p.add_argument("--detect-voxel-mm", help="the calibrator's detection voxels (its refits always use every point; default the target's diagonal / 160)")
     p.add_argument("--captures", help="numbers of captures from different J1-J3 poses, fitted as one mount_from_camera (e.g. 1,2,4,8)")
     p.add_argument("--frames", help="frames of a KinectFusion scan (fused cameras only; default 24), e.g. 6,12,24,48")
+    p.add_argument("--estimator", help="the calibrator's vertex estimators: intersect (default, the paper's), model (the joint model fit), or both")
     p.add_argument("--absolute-accuracy", help="the arm's absolute-accuracy errors: 0 off (default), 1 on (sigma 0.1 mm per joint origin, 0.01 deg per joint zero)")
     p.add_argument("--trials", type=int, help="seeded trials per cell (default 5)")
     p.add_argument("--workers", type=int, help="worker processes (default 1: in this process)")

@@ -83,18 +83,13 @@ class CameraProfile:
     fusion: bool = False  # the capture is a KinectFusion scan
     depth_scale_m: float = 1e-3  # unit of the 16-bit depth PNG
 
-    def capture_prior(self, depth_m: float, *, noise_scale: float = 1.0):
-        """The profile's per-capture errors as its datasheet would state them, for the calibrator's uncertainty.
-
-        Rotation and scale are the model's own sigmas. The translation adds to the pose sigma the depth offset
-        that the constant term of the disparity distortion field makes at ``depth_m``
-        (dz = z^2 / (f b) * d_disparity), spread over three axes so that the total variance is right.
-        """
+    @property
+    def datasheet(self):
+        """The camera's datasheet as the calibrator is given it (``calib.camera_model(name)``): fixed per camera model,
+        never the twin's noise settings. At ``noise_scale`` 1 the twin's sensor model has the datasheet's values (a test checks it)."""
         import calib
 
-        s = self.sensor.scaled(noise_scale)
-        dz = depth_m**2 / (self.intrinsics.fx_px * s.baseline_m) * s.distortion_sigma_px[0]
-        return calib.CapturePrior(rotation_sigma_rad=s.pose_sigma_rad, translation_sigma_m=float(np.sqrt(s.pose_sigma_m**2 + dz**2 / 3.0)), scale_sigma=s.scale_sigma)
+        return calib.camera_model(self.name)
 
     @property
     def min_range_m(self) -> float:

@@ -28,7 +28,7 @@ import numpy as np
 
 from .trial import LATER_FACTORS, init_worker, run_trial, trial_key
 
-__all__ = ["SweepSpec", "FACTORS", "build_trials", "run_sweep", "summarise", "load_config"]
+__all__ = ["SweepSpec", "FACTORS", "build_trials", "executor_map", "run_sweep", "summarise", "load_config", "trial_seed"]
 
 #: Factor name -> (type, default level). The defaults are the twin's.
 FACTORS: dict[str, tuple[type, object]] = {
@@ -48,6 +48,7 @@ FACTORS: dict[str, tuple[type, object]] = {
     "captures": (int, 1),
     "absolute_accuracy": (int, 0),
     "frames": (int, 24),
+    "estimator": (str, "intersect"),
 }
 METRICS = ("work_volume_rms_mm", "unseen_pose_rms_mm", "rotation_error_deg", "translation_error_mm", "error_at_working_point_mm", "residual_rms_mm",
            "predicted_sigma_mm", "capture_s")
@@ -103,6 +104,8 @@ def check_levels(levels: dict) -> dict:
         An unknown factor, an empty list, a level of the wrong type or given twice, an unknown camera, a level out of range,
         or a camera distance without an elevation.
     """
+    from calib import ESTIMATORS
+
     from ..sensors.camera import PROFILES
 
     out = {}
@@ -122,6 +125,8 @@ def check_levels(levels: dict) -> dict:
             bad = [v for v in vals if v not in PROFILES]
             if bad:
                 raise ValueError(f"factor camera: unknown camera {bad[0]!r}; expected one of {', '.join(sorted(PROFILES))}")
+        if name == "estimator" and any(v not in ESTIMATORS for v in vals):
+            raise ValueError(f"factor estimator: levels are {', '.join(ESTIMATORS)}, got {vals}")
         if name == "captures" and any(not 1 <= v <= 64 for v in vals):
             raise ValueError(f"factor captures: levels must lie in 1..64, got {vals}")
         if name == "frames" and any(not 2 <= v <= 96 for v in vals):
@@ -192,26 +197,47 @@ def _read_done(path: Path) -> dict[str, dict]:
     return done
 
 
-def _executor_map(specs: list[dict], *, workers: int, executor: str, scheduler: str | None, pool_of_one: bool = False):
-    """Yield rows as trials finish, with the chosen executor (``pool_of_one``: one worker in a pool, not in this process)."""
+def executor_map(specs: list[dict], *, workers: int, executor: str = "process", scheduler: str | None = None, pool_of_one: bool = False, fn=run_trial):
+    """Yield ``fn(spec)`` for every spec as the trials finish, with the chosen executor.
+
+    Parameters
+    ----------
+    specs : list of dict
+        JSON-ready trial specs.
+    workers : int
+        1: in this process (unless ``pool_of_one``); N > 1: a pool of N spawned workers, one pinned core each.
+    executor : {"process", "dask"}
+        ``"dask"``: the Dask cluster at ``scheduler`` (``tcp://HOST:8786``).
+    scheduler : str or None
+        The Dask scheduler's address.
+    pool_of_one : bool
+        Run ``workers=1`` in a pool worker like those of ``workers=N``.
+    fn : callable(dict) -> dict
+        The trial function; a module-level function (a pool or a Dask worker imports it by name).
+
+    Yields
+    ------
+    dict
+        Each trial's row, in the order they finish.
+    """
     if executor == "dask":
         from dask.distributed import Client, as_completed
 
         with Client(scheduler) as client:
-            futures = client.map(run_trial, specs, pure=False)
+            futures = client.map(fn, specs, pure=False)
             for fut in as_completed(futures):
                 yield client.gather(fut)
         return
     if workers <= 1 and not pool_of_one:
         for s in specs:
-            yield run_trial(s)
+            yield fn(s)
         return
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed as cf_completed
 
     context = mp.get_context("spawn")
     with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=context, initializer=init_worker, initargs=(context.Value("i", 0),)) as pool:
-        futures = [pool.submit(run_trial, s) for s in specs]
+        futures = [pool.submit(fn, s) for s in specs]
         for fut in cf_completed(futures):
             yield fut.result()
 
@@ -270,7 +296,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int = 1, executor: str = "
 
     bar = tqdm(total=len(specs), initial=len(specs) - len(todo), unit="trial", disable=not progress, file=sys.stderr, smoothing=0.1)
     with open(rows_path, "a") as fh:
-        for row in _executor_map(todo, workers=workers, executor=executor, scheduler=scheduler, pool_of_one=pool_of_one):
+        for row in executor_map(todo, workers=workers, executor=executor, scheduler=scheduler, pool_of_one=pool_of_one):
             key = trial_key({k: row[k] for k in FACTORS}, row["trial"])
             row["_key"] = key
             fh.write(json.dumps(row) + "\n")

@@ -42,7 +42,7 @@ def init_worker(counter, threads: int = 1) -> None:
 
 #: Factors added after sweep folders were first written, with their defaults: at the default they are left out of a trial's
 #: key, so that a folder written before them resumes instead of running every trial again.
-LATER_FACTORS = {"frames": 24}
+LATER_FACTORS = {"frames": 24, "estimator": "intersect"}
 
 
 def trial_key(cell: dict, trial: int) -> str:
@@ -51,6 +51,13 @@ def trial_key(cell: dict, trial: int) -> str:
 
     kept = {k: v for k, v in cell.items() if not (k in LATER_FACTORS and v == LATER_FACTORS[k])}
     return json.dumps({"cell": kept, "trial": trial}, sort_keys=True)
+
+
+#: A what-if a row records beside the bound: the 95 % bound had the user stated an uncalibrated arm's absolute accuracy
+#: (mm per axis at the touches; the error budget's 0.675 mm RMS over the work volume for the twin's kinematic errors, over sqrt 3).
+ARM_ACCURACY_WHAT_IF_MM = 0.4
+#: The nominal levels (besides 95 %) whose predicted bound a row records, for reliability diagrams.
+BOUND_LEVELS = (0.5, 0.6, 0.7, 0.8, 0.9, 0.99)
 
 
 def _nan() -> float:
@@ -100,7 +107,7 @@ def run_trial(spec: dict) -> dict:
             kwargs["scan"] = replace(ScanOptions(), frames=int(cell["frames"]), static_frames=min(ScanOptions().static_frames, int(cell["frames"]) - 1))
         config = TwinConfig(camera=cell["camera"], robot=cell["robot"], seed=spec["seed"], robot_errors=errors_model, noise_scale=cell["noise_scale"],
                             vertex_ids=tuple(spec["vertex_ids"]) if spec["vertex_ids"] else None, detection_voxel_mm=cell.get("detect_voxel_mm"),
-                            captures=int(cell.get("captures", 1)), **kwargs)
+                            captures=int(cell.get("captures", 1)), estimator=cell.get("estimator", "intersect"), **kwargs)
         result = run_twin(config, capture_cache=spec.get("capture_cache"))
         cal, mounted = result.calibration, result.mounted
         u = cal.uncertainty if mounted is None else mounted.uncertainty
@@ -126,13 +133,18 @@ def run_trial(spec: dict) -> dict:
                    unseen_pose_max_mm=e["unseen_pose_mapping_error_max_mm"], captures_used=captures_used, capture_spread_sd_mm=spread_mm,
                    mount_rotation_error_deg=float(np.degrees(calib.rotation_angle_rad((calib.invert_transform(result.mount_from_camera_true) @ result.mount_from_camera_estimate)[:3, :3]))),
                    capture_s=float(result.timings_s["capture_s"]), frames_dropped=result.capture.stats.get("frames_dropped"),
-                   noise_scale_estimated=result.capture.stats.get("noise_scale_estimated"))
+                   noise_scale_estimated=result.capture.stats.get("noise_scale_estimated"), prior_inflation=float(u.inflation),
+                   cloud_noise_over_datasheet=float(u.noise_ratio) if np.isfinite(u.noise_ratio) else None,
+                   **{f"predicted_bound{int(round(q * 100))}_mm": u.bound_m(q) * 1e3 for q in BOUND_LEVELS},
+                   predicted_bound95_arm_mm=u.bound_m(0.95, extra_cov_m2=(ARM_ACCURACY_WHAT_IF_MM * 1e-3) ** 2 * np.eye(3)) * 1e3)
+        row["within_bound95_arm"] = bool(true_at_work_mm <= row["predicted_bound95_arm_mm"])
     except (calib.CalibrationError, FusionError, ValueError) as exc:  # a scan that cannot be fused is a result too
         row.update(status="refused: " + (str(exc).splitlines()[0] if str(exc) else type(exc).__name__), rotation_error_deg=_nan(), translation_error_mm=_nan(),
                    work_volume_rms_mm=_nan(), work_volume_max_mm=_nan(), target_max_mm=_nan(), error_at_working_point_mm=_nan(),
                    residual_rms_mm=_nan(), residual_max_mm=_nan(), predicted_sigma_mm=_nan(), predicted_bound95_mm=_nan(),
                    predicted_rotation_sigma_deg=_nan(), within_bound95=False, verdict="fail", vertices_used=0, excluded="", unseen_pose_rms_mm=_nan(),
                    unseen_pose_max_mm=_nan(), captures_used=0, capture_spread_sd_mm=None, mount_rotation_error_deg=_nan(), capture_s=_nan(),
-                   frames_dropped=None, noise_scale_estimated=None)
+                   frames_dropped=None, noise_scale_estimated=None, prior_inflation=_nan(), cloud_noise_over_datasheet=None,
+                   **{f"predicted_bound{int(round(q * 100))}_mm": _nan() for q in BOUND_LEVELS}, predicted_bound95_arm_mm=_nan(), within_bound95_arm=False)
     row["wall_s"] = time.perf_counter() - t0
     return row

@@ -87,6 +87,8 @@ class TwinConfig:
     unseen_poses : int
         Poses the fit never saw (:func:`sim.twin.poses.unseen_pose_set`), at which the estimate's mapping error over the
         work volume is measured as well (0: none).
+    estimator : str
+        The calibrator's vertex estimator, ``"intersect"`` or ``"model"`` (``calib.locate_vertices``).
 
     Raises
     ------
@@ -106,6 +108,8 @@ class TwinConfig:
             raise ValueError(f"unknown robot {self.robot!r}; available robots: {', '.join(available_robots())}")
         if not (isinstance(self.captures, int) and 1 <= self.captures <= MAX_CAPTURES):
             raise ValueError(f"captures must be a whole number of captures 1..{MAX_CAPTURES}, got {self.captures!r}")
+        if self.estimator not in calib.ESTIMATORS:
+            raise ValueError(f"unknown estimator {self.estimator!r}; expected one of {', '.join(calib.ESTIMATORS)}")
         if not (isinstance(self.unseen_poses, int) and 0 <= self.unseen_poses <= MAX_CAPTURES):
             raise ValueError(f"unseen_poses must be a whole number 0..{MAX_CAPTURES}, got {self.unseen_poses!r}")
 
@@ -126,6 +130,7 @@ class TwinConfig:
     detection_voxel_mm: float | None = None  # the calibrator's detection voxel (None: its default, the target's diagonal / 160)
     captures: int = 1  # captures of the unmoved target from different J1-J3 poses (sim.twin.poses), fitted as one mount_from_camera
     unseen_poses: int = DEFAULT_UNSEEN_POSES  # poses the fit never saw, where the mapping error is measured too
+    estimator: str = "intersect"  # the calibrator's vertex estimator (calib.ESTIMATORS): the paper's plane intersection, or the model fit
 
 
 @dataclass(frozen=True, eq=False)
@@ -493,14 +498,13 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
 
         step("calibrating")
         t2 = time.perf_counter()
-        # The camera's datasheet-level per-capture errors (not this capture's draw) feed the predicted uncertainty.
-        prior = (profile.capture_prior(float(np.median(clouds[0][:, 2])), noise_scale=config.noise_scale) if config.noise and config.correlated_errors
-                 else calib.CapturePrior())
+        # What a user types: the camera's datasheet (--camera-model). It never follows the twin's noise, correlated_errors or
+        # noise_scale settings; a camera worse than its datasheet must show in the data.
         ids = None if config.vertex_ids is None else tuple(int(i) for i in config.vertex_ids)
         if ids is not None:
             touched = touched[np.array(ids) - 1]
         detection = calib.PlaneDetectionOptions() if config.detection_voxel_mm is None else calib.PlaneDetectionOptions(voxel_m=config.detection_voxel_mm * 1e-3)
-        options = calib.SolveOptions(capture_prior=prior, vertex_ids=ids)
+        options = calib.SolveOptions(camera_model=profile.datasheet, vertex_ids=ids, estimator=config.estimator)
         mounted = None
         if n_captures == 1:
             cal = calib.calibrate(touched, clouds[0], target=target, rng=np.random.default_rng(config.seed), detection=detection, options=options)
@@ -511,7 +515,8 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
             located: list = []
             for k, cloud in enumerate(clouds):
                 try:
-                    located.append(calib.locate_vertices(cloud, target=target, rng=np.random.default_rng(config.seed), detection=detection))
+                    located.append(calib.locate_vertices(cloud, target=target, rng=np.random.default_rng(config.seed), detection=detection,
+                                                         estimator=config.estimator))
                 except calib.CalibrationError as exc:  # that capture is excluded, with this reason, as cubecal calibrate --captures does
                     located.append(exc)
             mounted = calib.calibrate_mounted(touched, located, base_from_mount, target=target, options=options,

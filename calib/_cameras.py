@@ -1,0 +1,209 @@
+"""Camera datasheets: what a user types for a camera model, and what the calibrator checks the cloud against.
+
+A :class:`CameraModel` holds the values a camera's datasheet (or its integrator's acceptance test) states, and
+nothing a particular capture drew. ``cubecal calibrate --camera-model NAME`` presets the uncertainty's
+per-capture prior from it, and the calibrator compares each measured face's fit residual with the point noise
+the datasheet predicts there: a camera noisier than its datasheet (a warm shop floor, a dirty lens, a
+reflective part) is then noticed in the data, and the bound widened.
+
+Noise model (the structured-light shape both datasheets are given in, at normal incidence plus a grazing term,
+``theta`` the angle between the viewing ray and the surface normal):
+
+    sigma_z(z, theta) = a + b (z - z0)^2 + c z^1.5 theta^2 / (pi/2 - theta)^2      (metres, along the ray)
+
+A point on a face moves along its ray, so its distance to the face's plane has
+``sigma_n = sigma_z |p . n| / z``; the depth is quantised in steps of ``z^2 / (f b) * step_px``, which adds
+``step^2 / 12``. A KinectFusion cloud is the fused surface of many frames: its point noise is
+``fused_noise_factor`` times a single frame's.
+
+The per-capture prior: rotation, shift and scale sigmas of the camera frame (its trueness), the shift
+including the depth offset that the disparity field's constant term makes at the working depth,
+``dz = z^2 / (f b) * d_px``, spread over three axes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._errors import InputError
+from ._uncertainty import CapturePrior
+
+__all__ = ["CameraModel", "CAMERA_MODELS", "NoiseCheck", "camera_model", "cloud_noise_check"]
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """A camera's datasheet values (SI units). See the module docstring for the model.
+
+    Attributes
+    ----------
+    name : str
+        The key in :data:`CAMERA_MODELS` (``--camera-model``).
+    description : str
+        One line: the camera and how the cloud is made.
+    noise_a_m, noise_b_per_m, noise_z0_m, noise_grazing_m : float
+        sigma_z's constant (m), curvature (1/m), vertex depth (m) and grazing term (m^-0.5).
+    focal_px : float, pixels
+        The depth camera's focal length.
+    baseline_m : float, metres
+        Projector-camera baseline.
+    disparity_step_px : float, pixels
+        Disparity quantisation step.
+    disparity_offset_sigma_px : float, pixels
+        Per-capture sigma of the disparity field's constant term (a depth offset growing with z^2).
+    rotation_sigma_rad : float, radians
+        Per-capture rotation of the camera frame, per axis.
+    translation_sigma_m : float, metres
+        Per-capture shift of the camera frame, per axis.
+    scale_sigma : float, dimensionless
+        Per-capture relative scale error.
+    fused_noise_factor : float
+        The cloud's point noise over a single frame's (1 for a single shot).
+    source : str
+        Where the values come from.
+    """
+
+    name: str
+    description: str
+    noise_a_m: float
+    noise_b_per_m: float
+    noise_z0_m: float
+    noise_grazing_m: float
+    focal_px: float
+    baseline_m: float
+    disparity_step_px: float
+    disparity_offset_sigma_px: float
+    rotation_sigma_rad: float
+    translation_sigma_m: float
+    scale_sigma: float = 0.0
+    fused_noise_factor: float = 1.0
+    source: str = ""
+
+    def sigma_z_m(self, z_m: np.ndarray, incidence_rad: np.ndarray | float = 0.0) -> np.ndarray:
+        """Axial noise (metres, along the ray) of a single frame at depth ``z_m`` and incidence ``incidence_rad``."""
+        z = np.asarray(z_m, float)
+        th = np.minimum(np.asarray(incidence_rad, float), np.radians(89.0))
+        return self.noise_a_m + self.noise_b_per_m * (z - self.noise_z0_m) ** 2 + self.noise_grazing_m * z**1.5 * th**2 / (np.pi / 2 - th) ** 2
+
+    def plane_noise_m(self, points_camera: np.ndarray, normal_camera: np.ndarray) -> np.ndarray:
+        """(n,) expected sigma (metres) of each point's distance to its face's plane, in this camera's cloud.
+
+        Parameters
+        ----------
+        points_camera : (n, 3) float array, metres, camera optical frame (x right, y down, z forward)
+        normal_camera : (3,) unit normal of the face, camera optical frame
+        """
+        p = np.asarray(points_camera, float)
+        n = np.asarray(normal_camera, float)
+        z = np.maximum(p[:, 2], 1e-6)
+        along = np.abs(p @ n) / np.linalg.norm(p, axis=1)  # cos of the angle between the ray and the normal
+        incidence = np.arccos(np.clip(along, 0.0, 1.0))
+        step_z = z**2 / (self.focal_px * self.baseline_m) * self.disparity_step_px
+        sigma_depth = np.sqrt(self.sigma_z_m(z, incidence) ** 2 + step_z**2 / 12.0)
+        return self.fused_noise_factor * sigma_depth * np.abs(p @ n) / z
+
+    def capture_prior(self, depth_m: float) -> CapturePrior:
+        """The per-capture prior at working depth ``depth_m`` (metres): the datasheet's trueness, nothing drawn."""
+        if not (np.isfinite(depth_m) and depth_m > 0):
+            raise InputError(f"camera model {self.name}: the working depth must be a positive number of metres, got {depth_m}")
+        dz = depth_m**2 / (self.focal_px * self.baseline_m) * self.disparity_offset_sigma_px
+        return CapturePrior(rotation_sigma_rad=self.rotation_sigma_rad, translation_sigma_m=float(np.sqrt(self.translation_sigma_m**2 + dz**2 / 3.0)),
+                            scale_sigma=self.scale_sigma)
+
+    def as_dict(self) -> dict:
+        """JSON-ready, lengths in mm and angles in degrees."""
+        return {"name": self.name, "description": self.description, "noise_a_mm": self.noise_a_m * 1e3, "noise_b_per_m_mm": self.noise_b_per_m * 1e3,
+                "noise_z0_mm": self.noise_z0_m * 1e3, "noise_grazing_mm": self.noise_grazing_m * 1e3, "focal_px": self.focal_px,
+                "baseline_mm": self.baseline_m * 1e3, "disparity_step_px": self.disparity_step_px, "disparity_offset_sigma_px": self.disparity_offset_sigma_px,
+                "rotation_sigma_deg": float(np.degrees(self.rotation_sigma_rad)), "translation_sigma_mm": self.translation_sigma_m * 1e3,
+                "scale_sigma_ppm": self.scale_sigma * 1e6, "fused_noise_factor": self.fused_noise_factor, "source": self.source}
+
+
+#: The presets of ``--camera-model``. Their values and sources are in README.md ("Camera models").
+CAMERA_MODELS: dict[str, CameraModel] = {
+    "zivid-one-plus-m": CameraModel(
+        name="zivid-one-plus-m", description="Zivid ONE+ M structured-light camera, single shot",
+        noise_a_m=0.06e-3, noise_b_per_m=0.12e-3, noise_z0_m=0.6, noise_grazing_m=0.01e-3, focal_px=2760.0, baseline_m=0.135,
+        disparity_step_px=1.0 / 256.0, disparity_offset_sigma_px=0.02, rotation_sigma_rad=0.05e-3, translation_sigma_m=0.03e-3, scale_sigma=60e-6,
+        source="Zivid ONE+ M datasheet: point precision 60 um at 0.6 m, trueness < 0.2 % of distance, 1920x1200, baseline 135 mm; see README"),
+    "kinect360": CameraModel(
+        name="kinect360", description="Microsoft Kinect 360 (v1), KinectFusion scan of 24 frames",
+        noise_a_m=1.2e-3, noise_b_per_m=1.9e-3, noise_z0_m=0.4, noise_grazing_m=0.1e-3, focal_px=575.8, baseline_m=0.075,
+        disparity_step_px=1.0 / 8.0, disparity_offset_sigma_px=0.045, rotation_sigma_rad=0.6e-3, translation_sigma_m=0.4e-3,
+        fused_noise_factor=0.18,
+        source="Khoshelham & Elberink 2012 and Nguyen et al. 2012 (noise, 1/8 px disparity step, 75 mm baseline); fused factor: cubecal's KinectFusion at 24 frames; see README"),
+}
+
+
+def camera_model(name: str) -> CameraModel:
+    """The preset called ``name`` (a key of :data:`CAMERA_MODELS`).
+
+    Parameters
+    ----------
+    name : str
+        ``"zivid-one-plus-m"`` or ``"kinect360"``.
+
+    Returns
+    -------
+    CameraModel
+
+    Raises
+    ------
+    InputError
+        An unknown name; the message lists the known ones.
+    """
+    try:
+        return CAMERA_MODELS[name]
+    except KeyError:
+        raise InputError(f"unknown camera model {name!r}; expected one of {', '.join(CAMERA_MODELS)}") from None
+
+
+@dataclass(frozen=True)
+class NoiseCheck:
+    """The cloud's noise against the datasheet's: each measured face's fit residual over the point noise predicted there.
+
+    Attributes
+    ----------
+    camera : str
+        The camera model compared with.
+    ratio : float
+        Median over the measured faces of ``rms_m / expected_m`` (1: as the datasheet says).
+    faces : tuple of (str, int, float, float)
+        Per measured face: name, inliers, fit RMS (metres), the datasheet's expected RMS there (metres).
+    """
+
+    camera: str
+    ratio: float
+    faces: tuple[tuple[str, int, float, float], ...]
+
+    def as_dict(self) -> dict:
+        return {"camera_model": self.camera, "ratio": self.ratio,
+                "faces": [{"face": f, "inliers": n, "rms_mm": r * 1e3, "datasheet_mm": e * 1e3} for f, n, r, e in self.faces]}
+
+
+def cloud_noise_check(faces, face_points: dict, model: CameraModel) -> NoiseCheck | None:
+    """Compare each measured face's fit RMS with ``model``'s point noise over its inliers.
+
+    Parameters
+    ----------
+    faces : sequence of FacePlane or None, one per target face (``locate_vertices``'s ``faces``)
+    face_points : dict of face index -> (n, 3) float array, metres, camera optical frame (x right, y down, z forward)
+        Each measured face's inliers.
+    model : CameraModel
+
+    Returns
+    -------
+    NoiseCheck, or None when no face was measured.
+    """
+    rows = []
+    for f, face in enumerate(faces):
+        if face is None or face.derived_from or f not in face_points or face.n_inliers < 10:
+            continue
+        expected = float(np.sqrt(np.mean(model.plane_noise_m(face_points[f], face.normal) ** 2)))
+        if expected > 0:
+            rows.append((face.name, int(face.n_inliers), float(face.rms_m), expected))
+    if not rows:
+        return None
+    return NoiseCheck(model.name, float(np.median([r / e for _, _, r, e in rows])), tuple(rows))

@@ -1,0 +1,188 @@
+"""How close do the estimators come to the physical limit? Their error against the Cramér-Rao bound, on the twin.
+
+Per camera and noise setting, N seeded twin cells are touched and captured once (:func:`sim.twin.run.simulate_cell`),
+and both vertex estimators calibrate the same data (``calib.locate_vertices(..., estimator=...)``):
+
+- ``intersect``: the paper's, each face's plane alone, vertices by intersection, Kabsch on equal weights;
+- ``model``: ``camera_from_target`` fitted jointly to every face's inliers (``calib.fit_target_pose``).
+
+The bound is computed for the configured noise, from each trial's own inliers (``calib.crlb_camera_from_target``,
+each point's sigma along its face's normal from the camera's noise model at the twin's noise scale) and touches
+(``calib.crlb_touch``), composed at the true ``base_from_camera`` (``calib.compose_base_from_camera_covariance``) and
+evaluated at the working point (the vertices' mean depth on the optical axis). ``rms_mm`` is the estimator's RMS 3-D
+error there over the N trials, ``crlb_mm`` the RMS of the trials' bounds, ``ratio`` their quotient (1: efficient).
+
+Noise settings: ``camera random`` (the sensor's random errors, no touch error: the estimators' own part),
+``random`` (the sensor's random errors and the touch and repeatability errors), ``all`` (correlated camera errors
+on too; the bound ignores them, so the ratio shows how much of the error no one-capture estimator can remove).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["NOISE_SETTINGS", "efficiency_trial", "run_efficiency", "print_efficiency"]
+
+#: Noise setting -> (correlated camera errors, touch error and repeatability on).
+NOISE_SETTINGS = {"camera random": (False, False), "random": (False, True), "all": (True, True)}
+CAMERAS = ("zivid-one-plus-m", "kinect360")
+
+
+def efficiency_trial(spec: dict) -> dict:
+    """One cell, both estimators: ``spec`` = ``{"camera", "noise", "seed"}``; returns the errors and bounds at the working point (mm)."""
+    import calib
+
+    from ..cell.robot_errors import DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM, RobotErrorModel
+    from ..sensors.fusion import FusionError
+    from ..twin.run import TwinConfig, simulate_cell
+
+    correlated, touch_on = NOISE_SETTINGS[spec["noise"]]
+    touch_mm, repeat_mm = (DEFAULT_TOUCH_SIGMA_MM, DEFAULT_REPEATABILITY_SIGMA_MM) if touch_on else (0.0, 0.0)
+    config = TwinConfig(camera=spec["camera"], seed=spec["seed"], correlated_errors=correlated,
+                        robot_errors=RobotErrorModel.from_mm(touch_sigma_mm=touch_mm, repeatability_sigma_mm=repeat_mm), unseen_poses=0)
+    row = {**spec, "status": "ok"}
+    try:
+        cell, sim_cell = simulate_cell(config)
+    except FusionError as exc:
+        return {**row, "status": f"refused: {exc}"}
+    target, profile = cell.target, cell.camera
+    touched = sim_cell.touch.touched_base
+    truth = sim_cell.base_from_camera_true
+    cloud = sim_cell.capture.cloud_camera
+    options = calib.SolveOptions(camera_model=profile.datasheet)
+    sigma_t_m = float(np.hypot(touch_mm, repeat_mm)) * 1e-3
+    for estimator in calib.ESTIMATORS:
+        try:
+            located = calib.locate_vertices(cloud, target=target, rng=np.random.default_rng(spec["seed"]), estimator=estimator)
+            cal = calib.calibrate_located(touched, located, target=target, options=options)
+        except calib.CalibrationError as exc:
+            row[f"{estimator}_status"] = f"refused: {str(exc).splitlines()[0]}"
+            continue
+        depth = float(np.mean(cal.vertices_camera[:, 2]))
+        work_camera = np.array([[0.0, 0.0, depth]])
+        work_base = calib.apply_transform(truth, work_camera)[0]
+        error = calib.apply_transform(cal.base_from_camera, work_camera)[0] - work_base
+        # The bound for the configured noise, on this trial's own inliers and touches (the same for both estimators' data).
+        faces = [(located["face_points"][f], face.normal, config.noise_scale * profile.datasheet.plane_noise_m(located["face_points"][f], face.normal))
+                 for f, face in enumerate(located["faces"]) if face is not None and not face.derived_from]
+        cov_camera = calib.crlb_camera_from_target(faces)
+        used = cal.touched_base
+        cov_touch = calib.crlb_touch(used, sigma_t_m) if sigma_t_m > 0 else np.zeros((6, 6))
+        cov = calib.compose_base_from_camera_covariance(cov_touch, cov_camera, truth)
+        row.update({f"{estimator}_status": "ok", f"{estimator}_error_m2": float(error @ error),
+                    f"{estimator}_crlb_m2": float(np.trace(calib.point_covariance(cov, work_base)))})
+    return row
+
+
+def run_efficiency(out: Path, *, trials: int = 80, seed: int = 0, workers: int = 1, cameras: tuple[str, ...] = CAMERAS,
+                   noises: tuple[str, ...] = tuple(NOISE_SETTINGS), progress: bool = True) -> list[dict]:
+    """Run the efficiency study into ``out``: ``efficiency.csv``, ``efficiency_trials.csv`` and ``efficiency.png``.
+
+    Parameters
+    ----------
+    out : Path
+        Output folder.
+    trials : int
+        Cells per camera and noise setting (80 give the ratio to about +-5 %: the RMS of a 3-D Gaussian error from N
+        draws has a relative standard error of about 0.41 / sqrt(N)).
+    seed : int
+        Trial t of every setting runs with seed ``SeedSequence((seed, t))``'s (common random numbers).
+    workers : int
+        Process-pool workers (1: in this process).
+    cameras, noises : tuple of str
+        The cameras and noise settings (keys of :data:`NOISE_SETTINGS`).
+    progress : bool
+        Show a progress bar.
+
+    Returns
+    -------
+    list of dict
+        One row per estimator, camera and noise: ``trials``, ``rms_mm``, ``crlb_mm``, ``ratio`` and its standard error ``ratio_se``.
+    """
+    import csv
+    import sys
+
+    from calib import atomic_write
+    from tqdm import tqdm
+
+    from ..sweeps.sweep import executor_map, trial_seed
+
+    if trials < 2:
+        raise ValueError(f"--trials must be at least 2, got {trials}")
+    out.mkdir(parents=True, exist_ok=True)
+    specs = [{"camera": c, "noise": n, "trial": t, "seed": trial_seed(seed, t)} for c in cameras for n in noises for t in range(trials)]
+    rows = []
+    with tqdm(total=len(specs), unit="trial", disable=not progress, file=sys.stderr) as bar:
+        for row in executor_map(specs, workers=workers, executor="process", scheduler=None, fn=efficiency_trial):
+            rows.append(row)
+            bar.update(1)
+    rows.sort(key=lambda r: (cameras.index(r["camera"]), noises.index(r["noise"]), r["trial"]))
+    import calib
+
+    table = []
+    for c in cameras:
+        for n in noises:
+            for est in calib.ESTIMATORS:
+                mine = [r for r in rows if r["camera"] == c and r["noise"] == n and r.get(f"{est}_status") == "ok"]
+                e2 = np.array([r[f"{est}_error_m2"] for r in mine])
+                b2 = np.array([r[f"{est}_crlb_m2"] for r in mine])
+                rms, crlb = float(np.sqrt(e2.mean())) if len(e2) else float("nan"), float(np.sqrt(b2.mean())) if len(b2) else float("nan")
+                # The ratio's standard error: the delta method on the mean of |e|^2 (the bound's mean is nearly exact).
+                se = float(0.5 * e2.std(ddof=1) / e2.mean() / np.sqrt(len(e2)) * rms / crlb) if len(e2) > 1 else float("nan")
+                table.append({"estimator": est, "camera": c, "noise": n, "trials": len(mine), "refused": trials - len(mine),
+                              "rms_mm": rms * 1e3, "crlb_mm": crlb * 1e3, "ratio": rms / crlb, "ratio_se": se})
+
+    def write(path: Path, data: list[dict], columns: list[str]) -> None:
+        def w(tmp: Path) -> None:
+            with open(tmp, "w", newline="") as fh:
+                wr = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
+                wr.writeheader()
+                wr.writerows(data)
+
+        atomic_write(path, w)
+
+    write(out / "efficiency.csv", table, ["estimator", "camera", "noise", "trials", "refused", "rms_mm", "crlb_mm", "ratio", "ratio_se"])
+    trial_columns = ["camera", "noise", "trial", "seed", "status"] + [f"{e}_{k}" for e in calib.ESTIMATORS for k in ("status", "error_m2", "crlb_m2")]
+    write(out / "efficiency_trials.csv", rows, trial_columns)
+    _plot(out / "efficiency.png", table, cameras, noises)
+    return table
+
+
+def print_efficiency(table: list[dict], out: Path | None = None) -> None:
+    """The table on stdout."""
+    print(f"{'estimator':<10} {'camera':<17} {'noise':<14} {'trials':>6} {'rms_mm':>9} {'crlb_mm':>9} {'ratio':>12}")
+    for r in table:
+        print(f"{r['estimator']:<10} {r['camera']:<17} {r['noise']:<14} {r['trials']:>6} {r['rms_mm']:>9.4f} {r['crlb_mm']:>9.4f} {r['ratio']:>6.3f} +-{r['ratio_se']:.3f}")
+    if out is not None:
+        print(f"wrote {out / 'efficiency.csv'}, {out / 'efficiency_trials.csv'} and {out / 'efficiency.png'}")
+
+
+def _plot(path: Path, table: list[dict], cameras, noises) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    import calib
+    from calib import atomic_write
+
+    fig, axes = plt.subplots(1, len(cameras), figsize=(5.0 * len(cameras), 4.2), squeeze=False)
+    for ax, c in zip(axes[0], cameras):
+        x = np.arange(len(noises))
+        for i, est in enumerate(calib.ESTIMATORS):
+            mine = [next(r for r in table if r["camera"] == c and r["noise"] == n and r["estimator"] == est) for n in noises]
+            ax.bar(x + (i - 0.5) * 0.38, [r["ratio"] for r in mine], 0.36, yerr=[r["ratio_se"] for r in mine], capsize=3, label=est)
+        ax.axhline(1.0, color="k", lw=0.8)
+        ax.axhline(1.1, color="r", lw=0.8, ls="--", label="goal 1.1")
+        ax.set_yscale("log")
+        ax.set_xticks(x, list(noises))
+        ax.set_ylabel("RMS error / Cramér-Rao bound at the working point")
+        ax.set_title(c)
+        ax.grid(alpha=0.3, axis="y")
+        ax.legend(fontsize=8)
+    fig.suptitle("estimator efficiency (1 = at the physical limit)")
+    fig.tight_layout()
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    plt.close(fig)

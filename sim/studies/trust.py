@@ -1,0 +1,349 @@
+"""Does the calibrator's error bar hold? Randomised twin trials, every factor drawn per trial, the calibrator told none of them.
+
+Each trial draws, from its own seed (``SeedSequence((seed, trial))``):
+
+- the camera (Zivid ONE+ M or Kinect 360) and the robot (the LR Mate or a zoo arm that can hold that camera's view);
+- the camera's true noise scale, uniform in 0.5-3 times its datasheet (every random and correlated sigma);
+- the touch sigma, uniform in 0-0.3 mm per axis;
+- 9-15 touched vertices (which ones drawn too);
+- the view: the robot's default, or half the time a distance 0.95-1.15 times it (1.0-1.2 for the Kinect, whose range starts at 0.8 m)
+  and an elevation within 8 degrees of it;
+- the arm's absolute accuracy (its kinematic errors) on or off;
+- 1-4 captures.
+
+The calibrator gets what a cell gives it and the camera's datasheet (``--camera-model``), never the drawn values.
+A trial is one sweep trial (:func:`sim.sweeps.run_trial`): the same executors (in process, a process pool, Dask), and
+the study resumes from ``DIR/trust.jsonl`` like a sweep. It writes ``trust.csv`` (one row per trial), ``summary.json``
+(coverage of the 95 % bound overall and per factor level, ``ok`` verdicts beyond 3 predicted sigma, the verdict
+against the true error), a reliability diagram and the coverage against the noise scale.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..sweeps.trial import ARM_ACCURACY_WHAT_IF_MM
+
+__all__ = ["TRUST_CAMERAS", "TRUST_LEVELS", "draw_trial", "run_trust", "summarise_trust", "print_trust"]
+
+#: The cameras drawn from, and the robots that can hold each one's view (the UR3 cannot hold the Kinect's: README, Robot zoo).
+TRUST_CAMERAS = {"zivid-one-plus-m": ("lrmate200id", "ur3", "ur5", "ur10"), "kinect360": ("lrmate200id", "ur5", "ur10")}
+#: Nominal levels of the reliability diagram.
+TRUST_LEVELS = (0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99)
+#: How factor levels are grouped for the per-level coverage: continuous factors in bins (lower edges).
+BINS = {"noise_scale": (0.5, 1.0, 1.5, 2.0, 2.5), "touch_sigma_mm": (0.0, 0.1, 0.2)}
+#: True error classes of the confusion table, by the verdict's RMS limits (mm): ok up to 0.5, poor up to 2.
+TRUE_CLASSES = ((0.5, "<= 0.5 mm"), (2.0, "0.5-2 mm"), (float("inf"), "> 2 mm"))
+
+
+def draw_trial(seed: int, trial: int, *, cameras: tuple[str, ...] = tuple(TRUST_CAMERAS)) -> dict:
+    """The JSON-ready spec of trial ``trial``: its factors drawn from ``SeedSequence((seed, trial))``, as :func:`sim.sweeps.run_trial` takes it.
+
+    Parameters
+    ----------
+    seed : int
+        The study's seed.
+    trial : int
+        The trial's number (0-based); the draws of trial t do not depend on how many trials run.
+    cameras : tuple of str
+        The cameras drawn from (keys of :data:`TRUST_CAMERAS`).
+
+    Returns
+    -------
+    dict
+        ``{"cell": {factor: value}, "trial": t, "seed": s, "vertex_ids": [...] or None}``; lengths in mm and angles in degrees.
+    """
+    from ..sweeps.sweep import FACTORS
+    from ..twin.views import robot_defaults
+
+    rng = np.random.default_rng(np.random.SeedSequence((seed, trial)))
+    camera = str(cameras[int(rng.integers(len(cameras)))])
+    robots = TRUST_CAMERAS[camera]
+    robot = str(robots[int(rng.integers(len(robots)))])
+    noise_scale = float(np.round(rng.uniform(0.5, 3.0), 4))
+    touch = float(np.round(rng.uniform(0.0, 0.3), 4))
+    n_vertices = int(rng.integers(9, 16))
+    varied_view = bool(rng.random() < 0.5)
+    distance_factor, elevation_shift = float(rng.uniform(0.0, 1.0)), float(rng.uniform(-8.0, 8.0))
+    distance_factor = (1.0 + 0.2 * distance_factor) if camera == "kinect360" else (0.95 + 0.2 * distance_factor)
+    absolute = int(rng.random() < 0.5)
+    captures = int(rng.integers(1, 5))
+    trial_seed = int(rng.integers(2**31))
+    ids = sorted(int(i) for i in rng.choice(np.arange(1, 16), size=n_vertices, replace=False)) if n_vertices < 15 else None
+    cell = {name: default for name, (_, default) in FACTORS.items()}
+    cell.update(camera=camera, robot=robot, noise_scale=noise_scale, touch_sigma_mm=touch, vertices=n_vertices, absolute_accuracy=absolute, captures=captures)
+    if varied_view:
+        view = robot_defaults(robot).view
+        cell.update(distance_mm=float(np.round(view.distance_m * distance_factor * 1e3, 1)), elevation_deg=float(np.round(view.elevation_deg + elevation_shift, 2)))
+    return {"cell": cell, "trial": trial, "seed": trial_seed, "vertex_ids": ids, "view": "varied" if varied_view else "default"}
+
+
+def _key(trial: int, seed: int) -> str:
+    return json.dumps({"trial": trial, "seed": seed})
+
+
+def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, executor: str = "process", scheduler: str | None = None,
+              cameras: tuple[str, ...] = tuple(TRUST_CAMERAS), progress: bool = True) -> dict:
+    """Run (or resume) ``trials`` trust trials into ``out`` and summarise them.
+
+    Parameters
+    ----------
+    out : Path
+        The study's folder: ``trust.jsonl`` (appended trial by trial), ``trust.json`` (seed, cameras), ``trust.csv``,
+        ``summary.json``, ``reliability.png``, ``coverage_noise.png``.
+    trials : int
+        Trials to have; those already in ``out`` are kept (trial t's draws depend only on the seed and t).
+    seed : int
+        The study's seed; a folder holding another seed's trials is refused.
+    workers, executor, scheduler
+        As for :func:`sim.sweeps.run_sweep`.
+    cameras : tuple of str
+        The cameras drawn from.
+    progress : bool
+        Show a progress bar.
+
+    Returns
+    -------
+    dict
+        The summary (``summary.json``'s content).
+
+    Raises
+    ------
+    ValueError
+        ``out`` holds a study with another seed or other cameras, or a bad trial count.
+    """
+    from calib import atomic_write, write_json
+
+    from ..sweeps.sweep import executor_map
+
+    if trials < 1:
+        raise ValueError(f"--trials must be at least 1, got {trials}")
+    out.mkdir(parents=True, exist_ok=True)
+    meta_path, rows_path = out / "trust.json", out / "trust.jsonl"
+    meta = {"seed": seed, "cameras": list(cameras), "format": 1}
+    if meta_path.exists():
+        old = json.loads(meta_path.read_text())
+        if old != meta:
+            raise ValueError(f"{out} holds a trust study with seed {old.get('seed')} and cameras {old.get('cameras')}; use another --out")
+    write_json(meta_path, meta)
+    specs = [draw_trial(seed, t, cameras=cameras) for t in range(trials)]
+    done: dict[str, dict] = {}
+    if rows_path.exists():
+        for line in rows_path.read_text().splitlines():
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                continue  # a line cut by an interruption: that trial runs again
+            done[row["_key"]] = row
+    todo = [s for s in specs if _key(s["trial"], s["seed"]) not in done]
+    if progress:
+        print(f"[cubecal] trust: {trials} trials, {trials - len(todo)} already done, {len(todo)} to run", file=sys.stderr)
+    from tqdm import tqdm
+
+    views = {s["trial"]: s["view"] for s in specs}
+    bar = tqdm(total=trials, initial=trials - len(todo), unit="trial", disable=not progress, file=sys.stderr, smoothing=0.1)
+    with open(rows_path, "a") as fh:
+        for row in executor_map(todo, workers=workers, executor=executor, scheduler=scheduler):
+            row["_key"] = _key(row["trial"], row["seed"])
+            row["view"] = views[row["trial"]]
+            fh.write(json.dumps(row) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+            done[row["_key"]] = row
+            bar.update(1)
+    bar.close()
+    rows = [{k: v for k, v in done[_key(s["trial"], s["seed"])].items() if k != "_key"} for s in specs]
+    _write_csv(out / "trust.csv", rows)
+    summary = summarise_trust(rows)
+    summary.update(seed=seed, cameras=list(cameras))
+    write_json(out / "summary.json", summary)
+    _plot(out, rows, summary)
+    return summary
+
+
+#: The columns of trust.csv, in order: the drawn factors, the truth, the calibrator's prediction and the verdict.
+CSV_COLUMNS = ("trial", "seed", "camera", "robot", "noise_scale", "touch_sigma_mm", "vertices", "vertex_ids", "view", "distance_mm", "elevation_deg",
+               "absolute_accuracy", "captures", "status", "error_at_working_point_mm", "work_volume_rms_mm", "work_volume_max_mm",
+               "predicted_sigma_mm", "predicted_bound95_mm", *(f"predicted_bound{int(round(q * 100))}_mm" for q in TRUST_LEVELS if q != 0.95),
+               "within_bound95", "predicted_bound95_arm_mm", "within_bound95_arm", "verdict", "residual_rms_mm", "prior_inflation", "cloud_noise_over_datasheet", "captures_used", "wall_s")
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    import csv
+
+    from calib import atomic_write
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=CSV_COLUMNS, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(rows)
+
+    atomic_write(path, write)
+
+
+def _bound(row: dict, level: float) -> float:
+    name = "predicted_bound95_mm" if level == 0.95 else f"predicted_bound{int(round(level * 100))}_mm"
+    return float(row.get(name, np.nan))
+
+
+def _level_of(name: str, value) -> str:
+    if name in BINS:
+        edges = BINS[name]
+        lo = max(e for e in edges if value >= e - 1e-12)
+        i = edges.index(lo)
+        hi = edges[i + 1] if i + 1 < len(edges) else (3.0 if name == "noise_scale" else 0.3)
+        return f"{lo:g}-{hi:g}"
+    return str(value)
+
+
+FACTOR_NAMES = ("camera", "robot", "noise_scale", "touch_sigma_mm", "vertices", "view", "absolute_accuracy", "captures")
+
+
+def _wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval of a binomial share k/n (95 %)."""
+    if n == 0:
+        return float("nan"), float("nan")
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return float(centre - half), float(centre + half)
+
+
+def summarise_trust(rows: list[dict]) -> dict:
+    """Coverage overall and per factor level, ``ok`` verdicts beyond 3 predicted sigma, the confusion table and the reliability.
+
+    Parameters
+    ----------
+    rows : list of dict
+        The trials' rows (:func:`sim.sweeps.run_trial` plus ``view``).
+
+    Returns
+    -------
+    dict
+        ``trials``, ``refused`` (with their reasons counted), ``calibrated``, ``coverage_95`` (share of calibrated trials
+        whose true error at the working point lies within the predicted 95 % bound) with its Wilson 95 % interval,
+        ``coverage_by_factor`` (factor -> level -> {n, coverage, interval}), ``ok_beyond_3sigma`` (and the trials),
+        ``confusion`` (verdict -> true error class -> count), ``reliability`` (nominal level -> observed share),
+        ``ratio_median`` (true error over predicted sigma).
+    """
+    ok = [r for r in rows if r["status"] == "ok"]
+    refused = [r for r in rows if r["status"] != "ok"]
+    inside = [bool(r["within_bound95"]) for r in ok]
+    by_factor: dict = {}
+    for name in FACTOR_NAMES:
+        groups: dict[str, list[bool]] = {}
+        for r in ok:
+            groups.setdefault(_level_of(name, r[name]), []).append(bool(r["within_bound95"]))
+        by_factor[name] = {lev: {"n": len(v), "coverage": float(np.mean(v)), "interval": _wilson(int(sum(v)), len(v))} for lev, v in sorted(groups.items())}
+    beyond = [r for r in ok if r["verdict"] == "ok" and r["error_at_working_point_mm"] > 3.0 * r["predicted_sigma_mm"]]
+    confusion = {v: {label: 0 for _, label in TRUE_CLASSES} for v in ("ok", "poor", "fail")}
+    for r in ok:
+        label = next(lab for edge, lab in TRUE_CLASSES if r["error_at_working_point_mm"] <= edge)
+        confusion[r["verdict"]][label] += 1
+    reliability = {f"{q:.2f}": float(np.mean([r["error_at_working_point_mm"] <= _bound(r, q) for r in ok])) if ok else None for q in TRUST_LEVELS}
+    reasons: dict[str, int] = {}
+    for r in refused:
+        reasons[r["status"][:120]] = reasons.get(r["status"][:120], 0) + 1
+    arm = {lev: {"n": len(v), "coverage": float(np.mean(v))} for lev, v in
+           ((lev, [bool(r["within_bound95_arm"]) for r in ok if str(r["absolute_accuracy"]) == lev]) for lev in ("0", "1")) if v}
+    worst = min(((name, lev, d) for name, levels in by_factor.items() for lev, d in levels.items()), key=lambda x: x[2]["coverage"], default=None)
+    return {
+        "trials": len(rows), "calibrated": len(ok), "refused": len(refused), "refusal_reasons": reasons,
+        "coverage_95": float(np.mean(inside)) if ok else None, "coverage_95_interval": _wilson(int(sum(inside)), len(inside)),
+        "coverage_by_factor": by_factor,
+        "lowest_level": None if worst is None else {"factor": worst[0], "level": worst[1], **worst[2]},
+        "coverage_95_if_arm_stated": float(np.mean([bool(r["within_bound95_arm"]) for r in ok])) if ok else None,
+        "coverage_95_if_arm_stated_by_absolute_accuracy": arm,
+        "arm_accuracy_what_if_mm": ARM_ACCURACY_WHAT_IF_MM,
+        "ok_beyond_3sigma": len(beyond), "ok_beyond_3sigma_trials": [r["trial"] for r in beyond],
+        "confusion": confusion, "confusion_rows": "the calibrator's verdict", "confusion_columns": "the true error at the working point",
+        "reliability": reliability,
+        "ratio_median": float(np.median([r["error_at_working_point_mm"] / r["predicted_sigma_mm"] for r in ok])) if ok else None,
+        "goals": {"coverage_95": [0.93, 0.97], "coverage_95_every_level_at_least": 0.90, "ok_beyond_3sigma": 0},
+    }
+
+
+def print_trust(s: dict, out: Path | None = None) -> None:
+    """The summary's headline figures on stdout."""
+    lo, hi = s["coverage_95_interval"]
+    print(f"trust: {s['trials']} trials, {s['calibrated']} calibrated, {s['refused']} refused")
+    if s["coverage_95"] is not None:
+        print(f"  true error within the predicted 95 % bound: {100 * s['coverage_95']:.1f} % (95 % interval {100 * lo:.1f}-{100 * hi:.1f} %); "
+              f"goal 93-97 %")
+        print(f"  'ok' verdicts beyond 3 predicted sigma: {s['ok_beyond_3sigma']} (goal 0); median true / predicted sigma {s['ratio_median']:.2f}")
+        print("  reliability (nominal -> observed): " + ", ".join(f"{k} -> {v:.3f}" for k, v in s["reliability"].items()))
+        print(f"  coverage per factor level (goal >= 90 % each):")
+        for name, levels in s["coverage_by_factor"].items():
+            print(f"    {name:<18} " + "  ".join(f"{lev}: {100 * d['coverage']:.0f} % (n={d['n']})" for lev, d in levels.items()))
+        arm = s["coverage_95_if_arm_stated_by_absolute_accuracy"]
+        print(f"  what if the user had stated an uncalibrated arm (--robot-accuracy-mm {s['arm_accuracy_what_if_mm']}): "
+              f"{100 * s['coverage_95_if_arm_stated']:.1f} % overall; " + ", ".join(f"absolute_accuracy {k}: {100 * v['coverage']:.0f} %" for k, v in arm.items()))
+        w = s["lowest_level"]
+        print(f"  lowest: {w['factor']} = {w['level']}, {100 * w['coverage']:.1f} % of {w['n']}")
+        print("  verdict vs true error at the working point: " + "; ".join(f"{v}: " + ", ".join(f"{c} {n}" for c, n in row.items()) for v, row in s["confusion"].items()))
+    for why, n in s["refusal_reasons"].items():
+        print(f"  refused x{n}: {why}")
+    if out is not None:
+        print(f"  wrote {out / 'trust.csv'}, {out / 'summary.json'}, {out / 'reliability.png'} and {out / 'coverage_noise.png'}")
+
+
+def _plot(out: Path, rows: list[dict], summary: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from calib import atomic_write
+
+    ok = [r for r in rows if r["status"] == "ok"]
+    fig, ax = plt.subplots(figsize=(5.2, 4.6))
+    levels = np.array(TRUST_LEVELS)
+    for camera, marker in (("zivid-one-plus-m", "o"), ("kinect360", "s"), (None, "D")):
+        mine = [r for r in ok if camera is None or r["camera"] == camera]
+        if not mine:
+            continue
+        shares = np.array([np.mean([r["error_at_working_point_mm"] <= _bound(r, q) for r in mine]) for q in levels])
+        ci = np.array([_wilson(int(round(s * len(mine))), len(mine)) for s in shares])
+        ax.errorbar(levels, shares, yerr=[np.maximum(shares - ci[:, 0], 0), np.maximum(ci[:, 1] - shares, 0)], marker=marker, capsize=3,
+                    label=f"{camera or 'all'} (n={len(mine)})", lw=1.5 if camera is None else 1, alpha=1 if camera is None else 0.7)
+    ax.plot([0.45, 1.0], [0.45, 1.0], "k--", lw=0.8, label="ideal")
+    ax.set_xlabel("nominal level of the predicted bound")
+    ax.set_ylabel("share of trials whose true error lies within it")
+    ax.set_title(f"reliability of the error bar ({summary['calibrated']} calibrated trials)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    atomic_write(out / "reliability.png", lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6.0, 4.2))
+    edges = list(BINS["noise_scale"]) + [3.0]
+    centres = [(a + b) / 2 for a, b in zip(edges[:-1], edges[1:])]
+    for camera, marker in (("zivid-one-plus-m", "o"), ("kinect360", "s"), (None, "D")):
+        mine = [r for r in ok if camera is None or r["camera"] == camera]
+        cov, lo, hi, xs = [], [], [], []
+        for a, b, c in zip(edges[:-1], edges[1:], centres):
+            v = [bool(r["within_bound95"]) for r in mine if a <= r["noise_scale"] < b + (1e-9 if b == 3.0 else 0)]
+            if v:
+                k = int(sum(v))
+                w = _wilson(k, len(v))
+                cov.append(k / len(v)), lo.append(max(k / len(v) - w[0], 0.0)), hi.append(max(w[1] - k / len(v), 0.0)), xs.append(c)
+        if xs:
+            ax.errorbar(xs, cov, yerr=[lo, hi], marker=marker, capsize=3, label=camera or "all", alpha=1 if camera is None else 0.7)
+    ax.axhspan(0.93, 0.97, color="green", alpha=0.12, label="goal 93-97 %")
+    ax.axhline(0.95, color="k", lw=0.8, ls="--")
+    ax.set_xlabel("the camera's true noise scale (x its datasheet; the calibrator is not told)")
+    ax.set_ylabel("share within the predicted 95 % bound")
+    ax.set_ylim(0.5, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("coverage of the 95 % bound against the camera's noise")
+    fig.tight_layout()
+    atomic_write(out / "coverage_noise.png", lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    plt.close(fig)

@@ -1,0 +1,153 @@
+"""Issue 13: an error bar that stays honest when the camera is worse than its datasheet.
+
+- No oracle: the calibrator's prior is the camera model's datasheet, the same whatever the twin's noise settings.
+- The datasheet presets agree with the twin's sensor models at noise scale 1 (the twin's camera is as its datasheet says).
+- A noisier cloud than the datasheet's is noticed (face-fit RMS against the model's noise) and widens the bound.
+- The bound from an estimated sigma holds at its nominal level (Student-like widening), by Monte Carlo.
+- A small trust run's coverage agrees with its nominal 95 % within a binomial tolerance (slow).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy import stats
+from scipy.spatial.transform import Rotation
+
+import calib
+from sim.sensors.camera import PROFILES, get_profile
+from sim.twin.run import TwinConfig, run_twin
+
+# The face-fit RMS follows the noise scale: the noise estimate from ~10^4-10^5 inliers per face is good to ~1 %;
+# the datasheet's model (depth, incidence, quantisation) describes the twin's Zivid cloud to within 5 %.
+NOISE_RATIO_RTOL = 0.05
+
+
+def _handed_options(monkeypatch, config: TwinConfig):
+    """Run the twin and keep the SolveOptions it hands the calibrator."""
+    seen = []
+    real = calib.calibrate
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs["options"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(calib, "calibrate", spy)
+    result = run_twin(config)
+    monkeypatch.undo()
+    assert len(seen) == 1
+    return seen[0], result
+
+
+def test_the_prior_handed_to_the_calibrator_does_not_follow_the_twins_noise(monkeypatch) -> None:
+    """The same capture at the twin's noise scale 1 and 2 (and with its correlated errors off): the calibrator gets the
+    identical datasheet, and the bound widens only because the cloud shows the extra noise."""
+    base = TwinConfig(camera="zivid-one-plus-m", seed=3)
+    opts1, run1 = _handed_options(monkeypatch, base)
+    opts2, run2 = _handed_options(monkeypatch, replace(base, noise_scale=2.0))
+    opts3, _ = _handed_options(monkeypatch, replace(base, correlated_errors=False))
+    datasheet = calib.camera_model("zivid-one-plus-m")
+    for opts in (opts1, opts2, opts3):
+        assert opts.camera_model == datasheet and opts.capture_prior is None
+    u1, u2 = run1.calibration.uncertainty, run2.calibration.uncertainty
+    # The stated prior is the datasheet's at the vertices' depth (which moves by micrometres between the two clouds).
+    for name in ("rotation_sigma_rad", "scale_sigma"):
+        assert getattr(u1.prior_stated, name) == getattr(u2.prior_stated, name) == getattr(datasheet, name)
+    assert u1.prior_stated.translation_sigma_m == pytest.approx(u2.prior_stated.translation_sigma_m, rel=1e-4)
+    # What the data show: the cloud's noise as the datasheet's at scale 1, twice it at scale 2, and the bound widened so.
+    assert u1.noise_ratio == pytest.approx(1.0, rel=NOISE_RATIO_RTOL)
+    assert u2.noise_ratio == pytest.approx(2.0, rel=NOISE_RATIO_RTOL)
+    assert u1.inflation == pytest.approx(max(1.0, u1.noise_ratio))
+    assert u2.inflation == pytest.approx(u2.noise_ratio) and u2.inflation_reasons
+    assert u2.prior.rotation_sigma_rad == pytest.approx(u2.inflation * datasheet.rotation_sigma_rad)
+    assert any("datasheet" in a for a in u1.assumptions)
+
+
+@pytest.mark.parametrize("name", sorted(PROFILES))
+def test_the_datasheet_presets_are_the_twins_sensor_models_at_noise_scale_1(name: str) -> None:
+    profile, model = get_profile(name), calib.camera_model(name)
+    s = profile.sensor
+    assert (model.noise_a_m, model.noise_b_per_m, model.noise_z0_m, model.noise_grazing_m) == (s.sigma_a_m, s.sigma_b_per_m, s.z0_m, s.sigma_grazing_m)
+    assert (model.baseline_m, model.disparity_step_px, model.focal_px) == (s.baseline_m, s.disparity_step_px, profile.intrinsics.fx_px)
+    assert model.disparity_offset_sigma_px == s.distortion_sigma_px[0]
+    assert (model.rotation_sigma_rad, model.translation_sigma_m, model.scale_sigma) == (s.pose_sigma_rad, s.pose_sigma_m, s.scale_sigma)
+    z = np.linspace(0.5, 2.0, 7)
+    np.testing.assert_allclose(model.sigma_z_m(z, 0.3), s.sigma_z_m(z, 0.3), rtol=1e-12)
+    assert (model.fused_noise_factor != 1.0) == profile.fusion
+
+
+def test_the_kinectfusion_clouds_noise_matches_its_presets_fused_factor() -> None:
+    """The Kinect preset's fused-noise factor (a datasheet value of the scan pipeline) against a scan it was not tuned on."""
+    run = run_twin(TwinConfig(camera="kinect360", seed=11))
+    assert run.calibration.uncertainty.noise_ratio == pytest.approx(1.0, abs=0.15)
+
+
+def test_the_bound_from_an_estimated_sigma_holds_its_level() -> None:
+    """Kabsch on 9 points with isotropic noise, sigma estimated from 21 degrees of freedom: ``bound_m`` covers the error at
+    its level (binomial 99.9 % band over 4000 trials); the plain Gaussian quantile of the estimated covariance does not."""
+    rng = np.random.default_rng(5)
+    target = calib.load_target()
+    points = target.vertices_target[:9] + np.array([0.0, 0.0, 0.8])
+    truth = calib.transform_from_rt(Rotation.from_rotvec([0.2, -0.1, 0.3]).as_matrix(), np.array([0.4, -0.1, 0.3]))
+    sigma, trials, level = 0.2e-3, 4000, 0.95
+    inside, inside_plain = 0, 0
+    for _ in range(trials):
+        touched = calib.apply_transform(truth, points) + rng.normal(0.0, sigma, points.shape)
+        fit = calib.rigid_transform_kabsch(points, touched)
+        u = calib.estimate_uncertainty(fit, points, touched - calib.apply_transform(fit, points))
+        work = np.array([[0.0, 0.0, u.working_distance_m]])
+        err = np.linalg.norm(calib.apply_transform(fit, work) - calib.apply_transform(truth, work))
+        inside += err <= u.bound_m(level)
+        inside_plain += err <= replace(u, dof=0).bound_m(level)  # dof 0: no widening, the plain quantile
+    lo, hi = stats.binom.ppf([0.0005, 0.9995], trials, level) / trials
+    assert lo <= inside / trials <= hi, (inside / trials, lo, hi)
+    assert inside_plain / trials < lo, inside_plain / trials  # without the widening it under-covers: the test can fail
+
+
+def test_calibrate_takes_a_camera_model_and_an_override(tmp_path, capfd) -> None:
+    from sim.cli import main
+
+    examples = __import__("pathlib").Path(__file__).resolve().parents[1] / "assets" / "examples"
+    args = ["calibrate", "--points", str(examples / "points.txt"), "--cloud", str(examples / "cloud_mm.ply")]
+    assert main([*args, "--out", str(tmp_path / "a.txt"), "--report", str(tmp_path / "a.json"), "--camera-model", "zivid-one-plus-m"]) == 0
+    assert main([*args, "--out", str(tmp_path / "b.txt"), "--report", str(tmp_path / "b.json"), "--camera-model", "zivid-one-plus-m",
+                 "--camera-rotation-sigma-deg", "0.01"]) == 0
+    out, _ = capfd.readouterr()
+    import json
+
+    a, b = (json.loads((tmp_path / f"{n}.json").read_text())["uncertainty"] for n in "ab")
+    model = calib.camera_model("zivid-one-plus-m")
+    assert a["capture_prior_stated"]["rotation_sigma_deg"] == pytest.approx(np.degrees(model.rotation_sigma_rad))
+    assert b["capture_prior_stated"]["rotation_sigma_deg"] == pytest.approx(0.01)
+    assert b["capture_prior_stated"]["translation_sigma_mm"] == a["capture_prior_stated"]["translation_sigma_mm"]
+    assert 0.9 < a["cloud_noise_over_datasheet"] < 1.1 and a["prior_inflation"] == pytest.approx(max(1.0, a["cloud_noise_over_datasheet"]))
+    assert "assumes:" in out
+    with pytest.raises(SystemExit) as exc:  # argparse's one-line refusal of an unknown choice
+        main([*args, "--out", str(tmp_path / "c.txt"), "--camera-model", "webcam"])
+    assert exc.value.code == 2 and not (tmp_path / "c.txt").exists()
+
+
+@pytest.mark.parametrize("camera", ["zivid-one-plus-m", "kinect360"])
+def test_the_model_estimator_recovers_a_noise_free_cell(camera: str) -> None:
+    run = run_twin(TwinConfig(camera=camera, seed=0, noise=False, estimator="model"))
+    assert run.errors["rotation_error_deg"] < 1e-4 and run.errors["translation_error_mm"] < 2e-3, run.errors
+    assert len(run.calibration.vertex_ids) == 15  # every vertex posed by the model, hidden ones too
+    assert run.calibration.uncertainty.cov_fit_twist_camera is not None
+
+
+@pytest.mark.slow
+def test_a_small_trust_runs_coverage_agrees_with_its_nominal_level(tmp_path) -> None:
+    """30 randomised Zivid trials (every factor drawn, the calibrator told none): the share within the 95 % bound is not
+    below the binomial 99.5 % lower limit for its count, and no 'ok' verdict lies beyond 3 predicted sigma."""
+    from sim.studies.trust import run_trust
+
+    s = run_trust(tmp_path, trials=30, seed=1, cameras=("zivid-one-plus-m",), progress=False)
+    n = s["calibrated"]
+    assert n >= 20, s["refusal_reasons"]
+    lowest = stats.binom.ppf(0.005, n, 0.95) / n
+    assert s["coverage_95"] >= lowest, (s["coverage_95"], lowest, n)
+    assert s["ok_beyond_3sigma"] == 0
+    for name in ("trust.csv", "summary.json", "reliability.png", "coverage_noise.png"):
+        assert (tmp_path / name).stat().st_size > 0
