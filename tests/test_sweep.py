@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sim.sweeps.trial import LATER_FACTORS
+
 import sim.sweeps.sweep as sweep
 from sim.sweeps.sweep import SweepSpec, build_trials, run_sweep
 from sim.cli import main
@@ -78,7 +80,7 @@ def test_an_interrupted_sweep_resumes_and_skips_what_it_has(inline_sweep, tmp_pa
 
 
 def test_a_sweep_written_before_the_frames_factor_resumes_without_running_again(inline_sweep, tmp_path: Path, monkeypatch) -> None:
-    """Rows written before ``frames`` existed have no such column and were keyed without it: they still count as done."""
+    """Rows written before ``frames`` and ``estimator`` existed have no such columns and were keyed without them: they still count as done."""
     out, rows = inline_sweep
     old = tmp_path / "old"
     old.mkdir()
@@ -86,8 +88,9 @@ def test_a_sweep_written_before_the_frames_factor_resumes_without_running_again(
     lines = []
     for line in (out / "trials.jsonl").read_text().splitlines():
         row = json.loads(line)
-        row.pop("frames")
-        cell = {k: row[k] for k in sweep.FACTORS if k != "frames"}
+        for name in LATER_FACTORS:
+            row.pop(name)
+        cell = {k: row[k] for k in sweep.FACTORS if k not in LATER_FACTORS}
         row["_key"] = json.dumps({"cell": cell, "trial": row["trial"]}, sort_keys=True)
         lines.append(json.dumps(row))
     (old / "trials.jsonl").write_text("\n".join(lines) + "\n")

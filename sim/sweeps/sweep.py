@@ -197,7 +197,7 @@ def _read_done(path: Path) -> dict[str, dict]:
     return done
 
 
-def executor_map(specs: list[dict], *, workers: int, executor: str = "process", scheduler: str | None = None, pool_of_one: bool = False, fn=run_trial):
+def executor_map(specs: list[dict], *, workers: int, executor: str = "process", scheduler: str | None = None, pool_of_one: bool = False, fn=None):
     """Yield ``fn(spec)`` for every spec as the trials finish, with the chosen executor.
 
     Parameters
@@ -212,14 +212,15 @@ def executor_map(specs: list[dict], *, workers: int, executor: str = "process", 
         The Dask scheduler's address.
     pool_of_one : bool
         Run ``workers=1`` in a pool worker like those of ``workers=N``.
-    fn : callable(dict) -> dict
-        The trial function; a module-level function (a pool or a Dask worker imports it by name).
+    fn : callable(dict) -> dict, optional
+        The trial function, a module-level one (a pool or a Dask worker imports it by name); default :func:`run_trial`.
 
     Yields
     ------
     dict
         Each trial's row, in the order they finish.
     """
+    fn = run_trial if fn is None else fn
     if executor == "dask":
         from dask.distributed import Client, as_completed
 
