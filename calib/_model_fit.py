@@ -51,6 +51,7 @@ import numpy as np
 
 from ._errors import DegenerateGeometryError, InputError
 from ._geometry import transform_from_rt
+from ._kinematics import _check_rigid
 from ._rotations import matrix_from_rotvec, rotvec_from_matrix
 from ._target import Target
 
@@ -93,24 +94,6 @@ def _adjoint_of_shift(centre: np.ndarray) -> np.ndarray:
     ad = np.eye(6)
     ad[3:, :3] = _skew(centre)
     return ad
-
-
-def _check_transform(value: object, name: str) -> np.ndarray:
-    try:
-        m = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"{name}: expected a 4x4 rigid transform, got {type(value).__name__}") from None
-    if m.shape != (4, 4):
-        raise InputError(f"{name}: expected shape (4, 4), got {m.shape}")
-    if not np.all(np.isfinite(m)):
-        raise InputError(f"{name}: expected finite numbers, got NaN or infinity")
-    if not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0], rtol=0.0, atol=1e-12):
-        raise InputError(f"{name}: last row is {m[3].tolist()}, expected [0, 0, 0, 1]")
-    r = m[:3, :3]
-    err = float(np.max(np.abs(r.T @ r - np.eye(3))))
-    if err > 1e-6 or np.linalg.det(r) < 0:
-        raise InputError(f"{name}: expected a proper rotation block (|R^T R - I| <= 1e-6, det +1), got |R^T R - I| = {err:.3g}, det = {np.linalg.det(r):.6g}")
-    return m
 
 
 def _check_points(value: object, name: str, *, min_rows: int = 1) -> np.ndarray:
@@ -212,7 +195,7 @@ def twist_from_transform(target_from_source: np.ndarray) -> np.ndarray:
     InputError
         Not a finite 4x4 rigid transform.
     """
-    m = _check_transform(target_from_source, "target_from_source")
+    m = _check_rigid(target_from_source, "target_from_source")
     omega = rotvec_from_matrix(m[:3, :3])
     angle = float(np.linalg.norm(omega))
     k = _skew(omega)
@@ -438,7 +421,7 @@ def compose_base_from_camera_covariance(
     """
     c_touch = _check_covariance(cov_touch, "cov_touch")
     c_camera = _check_covariance(cov_camera_from_target, "cov_camera_from_target")
-    m = _check_transform(base_from_camera, "base_from_camera")
+    m = _check_rigid(base_from_camera, "base_from_camera")
     r, t = m[:3, :3], m[:3, 3]
     ad = np.zeros((6, 6))
     ad[:3, :3] = r
@@ -598,7 +581,7 @@ def fit_target_pose(
         raise InputError(f"cloud_camera: expected an (N, 3) array of numbers, got {type(cloud_camera).__name__}") from None
     if cloud.ndim != 2 or cloud.shape[1] != 3:
         raise InputError(f"cloud_camera: expected shape (N, 3), got {cloud.shape}")
-    pose = _check_transform(camera_from_target_initial, "camera_from_target_initial")
+    pose = _check_rigid(camera_from_target_initial, "camera_from_target_initial")
     if not (isinstance(huber_k, (int, float)) and huber_k > 0):
         raise InputError(f"huber_k: expected a positive number of sigmas (math.inf for least squares), got {huber_k!r}")
     if isinstance(max_iterations, bool) or not (isinstance(max_iterations, (int, np.integer)) and max_iterations >= 1):

@@ -320,7 +320,7 @@ def test_bad_inputs_are_refused(design: dict) -> None:
         fit_target_pose(cloud, faces + [faces[0]], TARGET, CAMERA_FROM_TARGET)
     with pytest.raises(InputError, match="expected rows of the 2000-point cloud"):
         fit_target_pose(cloud, [(faces[0][0], faces[0][1] + 5000)] + faces[1:], TARGET, CAMERA_FROM_TARGET)
-    with pytest.raises(InputError, match=r"camera_from_target_initial: expected shape \(4, 4\)"):
+    with pytest.raises(InputError, match=r"camera_from_target_initial: expected a 4x4 rigid transform \(metres\), got shape \(3, 3\)"):
         fit_target_pose(cloud, faces, TARGET, np.eye(3))
     with pytest.raises(DegenerateGeometryError, match="at least 3 non-collinear"):
         crlb_touch(np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0]]), 1e-3)

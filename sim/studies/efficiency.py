@@ -101,11 +101,11 @@ def run_efficiency(out: Path, *, trials: int = 80, seed: int = 0, workers: int =
     list of dict
         One row per estimator, camera and noise: ``trials``, ``rms_mm``, ``crlb_mm``, ``ratio`` and its standard error ``ratio_se``.
     """
-    import csv
     import sys
 
-    from calib import atomic_write
     from tqdm import tqdm
+
+    from .common import write_csv
 
     from ..sweeps.sweep import executor_map, trial_seed
 
@@ -135,13 +135,7 @@ def run_efficiency(out: Path, *, trials: int = 80, seed: int = 0, workers: int =
                               "rms_mm": rms * 1e3, "crlb_mm": crlb * 1e3, "ratio": rms / crlb, "ratio_se": se})
 
     def write(path: Path, data: list[dict], columns: list[str]) -> None:
-        def w(tmp: Path) -> None:
-            with open(tmp, "w", newline="") as fh:
-                wr = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
-                wr.writeheader()
-                wr.writerows(data)
-
-        atomic_write(path, w)
+        write_csv(path, columns, [tuple(r.get(c) for c in columns) for r in data])
 
     write(out / "efficiency.csv", table, ["estimator", "camera", "noise", "trials", "refused", "rms_mm", "crlb_mm", "ratio", "ratio_se"])
     trial_columns = ["camera", "noise", "trial", "seed", "status"] + [f"{e}_{k}" for e in calib.ESTIMATORS for k in ("status", "error_m2", "crlb_m2")]
@@ -160,13 +154,12 @@ def print_efficiency(table: list[dict], out: Path | None = None) -> None:
 
 
 def _plot(path: Path, table: list[dict], cameras, noises) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     import calib
     from calib import atomic_write
+
+    from .common import plt as pyplot
+
+    plt = pyplot()
 
     fig, axes = plt.subplots(1, len(cameras), figsize=(5.0 * len(cameras), 4.2), squeeze=False)
     for ax, c in zip(axes[0], cameras):

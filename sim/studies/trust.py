@@ -117,7 +117,7 @@ def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, execut
     ValueError
         ``out`` holds a study with another seed or other cameras, or a bad trial count.
     """
-    from calib import atomic_write, write_json
+    from calib import write_json
 
     from ..sweeps.sweep import executor_map
 
@@ -174,17 +174,9 @@ CSV_COLUMNS = ("trial", "seed", "camera", "robot", "noise_scale", "touch_sigma_m
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
-    import csv
+    from .common import write_csv
 
-    from calib import atomic_write
-
-    def write(tmp: Path) -> None:
-        with open(tmp, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=CSV_COLUMNS, extrasaction="ignore")
-            w.writeheader()
-            w.writerows(rows)
-
-    atomic_write(path, write)
+    write_csv(path, list(CSV_COLUMNS), [tuple(r.get(c) for c in CSV_COLUMNS) for r in rows])
 
 
 def _bound(row: dict, level: float) -> float:
@@ -235,12 +227,18 @@ def summarise_trust(rows: list[dict]) -> dict:
     ok = [r for r in rows if r["status"] == "ok"]
     refused = [r for r in rows if r["status"] != "ok"]
     inside = [bool(r["within_bound95"]) for r in ok]
-    by_factor: dict = {}
-    for name in FACTOR_NAMES:
-        groups: dict[str, list[bool]] = {}
-        for r in ok:
-            groups.setdefault(_level_of(name, r[name]), []).append(bool(r["within_bound95"]))
-        by_factor[name] = {lev: {"n": len(v), "coverage": float(np.mean(v)), "interval": _wilson(int(sum(v)), len(v))} for lev, v in sorted(groups.items())}
+
+    def per_level(chosen: list[dict]) -> dict:
+        out: dict = {}
+        for name in FACTOR_NAMES:
+            groups: dict[str, list[bool]] = {}
+            for r in chosen:
+                groups.setdefault(_level_of(name, r[name]), []).append(bool(r["within_bound95"]))
+            out[name] = {lev: {"n": len(v), "coverage": float(np.mean(v)), "interval": _wilson(int(sum(v)), len(v))} for lev, v in sorted(groups.items())}
+        return out
+
+    by_factor = per_level(ok)
+    accurate = [r for r in ok if not r["absolute_accuracy"]]
     beyond = [r for r in ok if r["verdict"] == "ok" and r["error_at_working_point_mm"] > 3.0 * r["predicted_sigma_mm"]]
     confusion = {v: {label: 0 for _, label in TRUE_CLASSES} for v in ("ok", "poor", "fail")}
     for r in ok:
@@ -257,6 +255,11 @@ def summarise_trust(rows: list[dict]) -> dict:
         "trials": len(rows), "calibrated": len(ok), "refused": len(refused), "refusal_reasons": reasons,
         "coverage_95": float(np.mean(inside)) if ok else None, "coverage_95_interval": _wilson(int(sum(inside)), len(inside)),
         "coverage_by_factor": by_factor,
+        "calibrated_arm": {"calibrated": len(accurate), "coverage_95": float(np.mean([r["within_bound95"] for r in accurate])) if accurate else None,
+                           "coverage_95_interval": _wilson(int(sum(r["within_bound95"] for r in accurate)), len(accurate)),
+                           "coverage_by_factor": per_level(accurate),
+                           "ok_beyond_3sigma": sum(1 for r in beyond if not r["absolute_accuracy"]),
+                           "what": "the trials whose arm had no absolute-accuracy error, which is what the calibrator assumes unless told (--robot-accuracy-mm)"},
         "lowest_level": None if worst is None else {"factor": worst[0], "level": worst[1], **worst[2]},
         "coverage_95_if_arm_stated": float(np.mean([bool(r["within_bound95_arm"]) for r in ok])) if ok else None,
         "coverage_95_if_arm_stated_by_absolute_accuracy": arm,
@@ -281,6 +284,13 @@ def print_trust(s: dict, out: Path | None = None) -> None:
         print(f"  coverage per factor level (goal >= 90 % each):")
         for name, levels in s["coverage_by_factor"].items():
             print(f"    {name:<18} " + "  ".join(f"{lev}: {100 * d['coverage']:.0f} % (n={d['n']})" for lev, d in levels.items()))
+        c = s["calibrated_arm"]
+        if c["coverage_95"] is not None:
+            print(f"  the {c['calibrated']} trials whose arm was accurate (what the calibrator assumes unless told): {100 * c['coverage_95']:.1f} % "
+                  f"(95 % interval {100 * c['coverage_95_interval'][0]:.1f}-{100 * c['coverage_95_interval'][1]:.1f} %), 'ok' beyond 3 sigma {c['ok_beyond_3sigma']}; per level:")
+            for name, levels in c["coverage_by_factor"].items():
+                if name != "absolute_accuracy":
+                    print(f"    {name:<18} " + "  ".join(f"{lev}: {100 * d['coverage']:.0f} % (n={d['n']})" for lev, d in levels.items()))
         arm = s["coverage_95_if_arm_stated_by_absolute_accuracy"]
         print(f"  what if the user had stated an uncalibrated arm (--robot-accuracy-mm {s['arm_accuracy_what_if_mm']}): "
               f"{100 * s['coverage_95_if_arm_stated']:.1f} % overall; " + ", ".join(f"absolute_accuracy {k}: {100 * v['coverage']:.0f} %" for k, v in arm.items()))
@@ -294,13 +304,11 @@ def print_trust(s: dict, out: Path | None = None) -> None:
 
 
 def _plot(out: Path, rows: list[dict], summary: dict) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from calib import atomic_write
 
+    from .common import plt as pyplot
+
+    plt = pyplot()
     ok = [r for r in rows if r["status"] == "ok"]
     fig, ax = plt.subplots(figsize=(5.2, 4.6))
     levels = np.array(TRUST_LEVELS)
