@@ -341,13 +341,14 @@ def build_parser() -> argparse.ArgumentParser:
 def _is_refusal(exc: BaseException) -> bool:
     """Whether ``exc`` is bad input or a capture that cannot be made: a one-line error and exit 2, not a traceback.
 
-    A scan KinectFusion cannot fuse (``sim.sensors.fusion.FusionError``) is one; that module is only looked up if it
-    was imported, since nothing else can have raised its errors.
+    A scan KinectFusion cannot fuse (``sim.sensors.fusion.FusionError``) is one, and so is a target the tool cannot touch
+    everywhere (``sim.cell.touch.TouchError``); those modules are only looked up if they were imported, since nothing
+    else can have raised their errors.
     """
     if isinstance(exc, (CalibrationError, ValueError, OSError)):
         return True
-    fusion = sys.modules.get("sim.sensors.fusion")
-    return fusion is not None and isinstance(exc, fusion.FusionError)
+    fusion, touch = sys.modules.get("sim.sensors.fusion"), sys.modules.get("sim.cell.touch")
+    return (fusion is not None and isinstance(exc, fusion.FusionError)) or (touch is not None and isinstance(exc, touch.TouchError))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -237,10 +237,16 @@ def executor_map(specs: list[dict], *, workers: int, executor: str = "process", 
     from concurrent.futures import ProcessPoolExecutor, as_completed as cf_completed
 
     context = mp.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=context, initializer=init_worker, initargs=(context.Value("i", 0),)) as pool:
-        futures = [pool.submit(fn, s) for s in specs]
+    pool = ProcessPoolExecutor(max_workers=max(1, workers), mp_context=context, initializer=init_worker, initargs=(context.Value("i", 0),))
+    try:
+        futures = {pool.submit(fn, s): s for s in specs}
         for fut in cf_completed(futures):
+            exc = fut.exception()
+            if exc is not None:  # a programming error in a trial: stop now (not after every other trial), naming the trial
+                raise RuntimeError(f"a trial raised {type(exc).__name__}; its spec: {futures[fut]}") from exc
             yield fut.result()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)  # also when the consumer stops early: the pending trials are not run
 
 
 def run_sweep(spec: SweepSpec, out: Path, *, workers: int = 1, executor: str = "process", scheduler: str | None = None, csv: bool = False,

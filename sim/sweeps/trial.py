@@ -68,8 +68,9 @@ def run_trial(spec: dict) -> dict:
     """Run one twin trial from a JSON-ready spec and return its row (inputs, truth errors, the calibrator's own view).
 
     ``spec``: ``{"cell": {factor: value}, "trial": int, "seed": int, "vertex_ids": [..] | None}``.
-    A trial the calibrator refuses, whose view the arm cannot reach, or whose scan cannot be fused (KinectFusion lost
-    track of too many frames) is a row with ``status`` naming why and NaN errors: refusals are results too.
+    A trial the calibrator refuses, whose view the arm cannot reach, whose target the tool cannot touch at every vertex,
+    or whose scan cannot be fused (KinectFusion lost track of too many frames) is a row with ``status`` naming why and
+    NaN errors: refusals are results too.
     """
     import numpy as np
 
@@ -77,6 +78,7 @@ def run_trial(spec: dict) -> dict:
 
     from ..cell.robot_errors import RobotErrorModel
     from ..cell.scene import TargetPlacement
+    from ..cell.touch import TouchError
     from ..sensors.fusion import FusionError
     from ..twin.run import TwinConfig, run_twin
 
@@ -138,7 +140,7 @@ def run_trial(spec: dict) -> dict:
                    **{f"predicted_bound{int(round(q * 100))}_mm": u.bound_m(q) * 1e3 for q in BOUND_LEVELS},
                    predicted_bound95_arm_mm=u.bound_m(0.95, extra_cov_m2=(ARM_ACCURACY_WHAT_IF_MM * 1e-3) ** 2 * np.eye(3)) * 1e3)
         row["within_bound95_arm"] = bool(true_at_work_mm <= row["predicted_bound95_arm_mm"])
-    except (calib.CalibrationError, FusionError, ValueError) as exc:  # a scan that cannot be fused is a result too
+    except (calib.CalibrationError, FusionError, TouchError, ValueError) as exc:  # a scan that cannot be fused, a target the tool cannot touch: results too
         row.update(status="refused: " + (str(exc).splitlines()[0] if str(exc) else type(exc).__name__), rotation_error_deg=_nan(), translation_error_mm=_nan(),
                    work_volume_rms_mm=_nan(), work_volume_max_mm=_nan(), target_max_mm=_nan(), error_at_working_point_mm=_nan(),
                    residual_rms_mm=_nan(), residual_max_mm=_nan(), predicted_sigma_mm=_nan(), predicted_bound95_mm=_nan(),
