@@ -176,3 +176,23 @@ def test_mismatched_inputs_are_refused() -> None:
         calib.calibrate_mounted(touched, located, squashed, target=TARGET)
     with pytest.raises(calib.InputError, match="no captures"):
         calib.calibrate_mounted(touched, [], np.zeros((0, 4, 4)), target=TARGET)
+
+
+def test_captures_that_scatter_more_than_the_prior_widen_it_to_their_spread() -> None:
+    """Issue 13: the captures' spread measures the per-capture error. Each capture's frame off by 0.6 mm per axis while the
+    stated prior says 0.1 mm: the bound widens to the spread (the reason reported), and stays as stated when they agree."""
+    rng = np.random.default_rng(12)
+    touched, located, poses, _ = cell(rng, 6, camera_sigma_m=1e-5)
+    for loc in located:
+        loc["vertices_camera"] = loc["vertices_camera"] + rng.normal(size=3) * 6e-4
+    stated = calib.CapturePrior(translation_sigma_m=1e-4)
+    mc = calib.calibrate_mounted(touched, located, poses, target=TARGET, options=calib.SolveOptions(capture_prior=stated))
+    u = mc.uncertainty
+    sd = mc.spread["working_point_sd_m"]
+    assert sd > 3 * np.sqrt(3) * 1e-4  # the planted scatter is well beyond the stated prior's
+    # Widened so that the per-capture prior predicts the spread: sqrt(3) * sigma_t * inflation = sd at the working point.
+    assert u.inflation == pytest.approx(sd / (np.sqrt(3) * 1e-4), rel=1e-6) and any("spread" in r for r in u.inflation_reasons)
+    assert u.prior.translation_sigma_m == pytest.approx(sd / np.sqrt(3) / np.sqrt(mc.n_used), rel=1e-6)
+    calm = calib.calibrate_mounted(touched, [located_of(apply_transform(invert_transform(b @ mc.mount_from_camera), touched)) for b in poses], poses,
+                                   target=TARGET, options=calib.SolveOptions(capture_prior=stated))
+    assert calm.uncertainty.inflation == 1.0 and not calm.uncertainty.inflation_reasons

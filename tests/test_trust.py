@@ -151,3 +151,16 @@ def test_a_small_trust_runs_coverage_agrees_with_its_nominal_level(tmp_path) -> 
     assert s["ok_beyond_3sigma"] == 0
     for name in ("trust.csv", "summary.json", "reliability.png", "coverage_noise.png"):
         assert (tmp_path / name).stat().st_size > 0
+
+
+def test_an_efficiency_trial_bounds_both_estimators_on_the_same_data() -> None:
+    """Both estimators calibrate one capture; the bound is computed once for its inliers and touches (the same for both),
+    and the camera-only bound is far below the bound with the touch error."""
+    from sim.studies.efficiency import efficiency_trial
+
+    cam = efficiency_trial({"camera": "zivid-one-plus-m", "noise": "camera random", "trial": 0, "seed": 5})
+    touch = efficiency_trial({"camera": "zivid-one-plus-m", "noise": "random", "trial": 0, "seed": 5})
+    for row in (cam, touch):
+        assert row["intersect_status"] == row["model_status"] == "ok"
+        assert row["intersect_crlb_m2"] == pytest.approx(row["model_crlb_m2"], rel=1e-9) and row["model_crlb_m2"] > 0
+    assert cam["model_crlb_m2"] < 0.1 * touch["model_crlb_m2"]

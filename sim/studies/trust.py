@@ -207,6 +207,14 @@ def _wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     return float(centre - half), float(centre + half)
 
 
+def _quantiles(values: list[float]) -> dict:
+    v = np.asarray(values, float)
+    if not len(v):
+        return {"n": 0, "median": None, "p10": None, "p90": None}
+    p10, p50, p90 = np.percentile(v, [10, 50, 90])
+    return {"n": int(len(v)), "median": float(p50), "p10": float(p10), "p90": float(p90)}
+
+
 def summarise_trust(rows: list[dict]) -> dict:
     """Coverage overall and per factor level, ``ok`` verdicts beyond 3 predicted sigma, the confusion table and the reliability.
 
@@ -267,6 +275,8 @@ def summarise_trust(rows: list[dict]) -> dict:
         "ok_beyond_3sigma": len(beyond), "ok_beyond_3sigma_trials": [r["trial"] for r in beyond],
         "confusion": confusion, "confusion_rows": "the calibrator's verdict", "confusion_columns": "the true error at the working point",
         "reliability": reliability,
+        "noise_seen_over_true_scale": {c: _quantiles([r["cloud_noise_over_datasheet"] / r["noise_scale"] for r in ok if r["camera"] == c
+                                                      and r.get("cloud_noise_over_datasheet") is not None]) for c in sorted({r["camera"] for r in ok})},
         "ratio_median": float(np.median([r["error_at_working_point_mm"] / r["predicted_sigma_mm"] for r in ok])) if ok else None,
         "goals": {"coverage_95": [0.93, 0.97], "coverage_95_every_level_at_least": 0.90, "ok_beyond_3sigma": 0},
     }
@@ -280,6 +290,9 @@ def print_trust(s: dict, out: Path | None = None) -> None:
         print(f"  true error within the predicted 95 % bound: {100 * s['coverage_95']:.1f} % (95 % interval {100 * lo:.1f}-{100 * hi:.1f} %); "
               f"goal 93-97 %")
         print(f"  'ok' verdicts beyond 3 predicted sigma: {s['ok_beyond_3sigma']} (goal 0); median true / predicted sigma {s['ratio_median']:.2f}")
+        for c, q in s["noise_seen_over_true_scale"].items():
+            if q["n"]:
+                print(f"  {c}: the cloud's noise over the datasheet's, divided by the true noise scale: median {q['median']:.3f} [10-90 % {q['p10']:.3f}-{q['p90']:.3f}] (n={q['n']})")
         print("  reliability (nominal -> observed): " + ", ".join(f"{k} -> {v:.3f}" for k, v in s["reliability"].items()))
         print(f"  coverage per factor level (goal >= 90 % each):")
         for name, levels in s["coverage_by_factor"].items():
