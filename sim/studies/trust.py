@@ -236,12 +236,12 @@ def summarise_trust(rows: list[dict]) -> dict:
     refused = [r for r in rows if r["status"] != "ok"]
     inside = [bool(r["within_bound95"]) for r in ok]
 
-    def per_level(chosen: list[dict]) -> dict:
+    def per_level(chosen: list[dict], key: str = "within_bound95") -> dict:
         out: dict = {}
         for name in FACTOR_NAMES:
             groups: dict[str, list[bool]] = {}
             for r in chosen:
-                groups.setdefault(_level_of(name, r[name]), []).append(bool(r["within_bound95"]))
+                groups.setdefault(_level_of(name, r[name]), []).append(bool(r[key]))
             out[name] = {lev: {"n": len(v), "coverage": float(np.mean(v)), "interval": _wilson(int(sum(v)), len(v))} for lev, v in sorted(groups.items())}
         return out
 
@@ -270,6 +270,11 @@ def summarise_trust(rows: list[dict]) -> dict:
                            "what": "the trials whose arm had no absolute-accuracy error, which is what the calibrator assumes unless told (--robot-accuracy-mm)"},
         "lowest_level": None if worst is None else {"factor": worst[0], "level": worst[1], **worst[2]},
         "coverage_95_if_arm_stated": float(np.mean([bool(r["within_bound95_arm"]) for r in ok])) if ok else None,
+        "if_arm_stated": {"coverage_95_interval": _wilson(int(sum(r["within_bound95_arm"] for r in ok)), len(ok)),
+                          "coverage_by_factor": per_level(ok, "within_bound95_arm"),
+                          "ok_beyond_3sigma": sum(1 for r in ok if r["verdict"] == "ok" and r["error_at_working_point_mm"]
+                                                  > 3.0 * np.sqrt(r["predicted_sigma_mm"] ** 2 + 3.0 * ARM_ACCURACY_WHAT_IF_MM**2)),
+                          "what": "the same trials, had the user stated an uncalibrated arm's absolute accuracy (--robot-accuracy-mm) in every one"},
         "coverage_95_if_arm_stated_by_absolute_accuracy": arm,
         "arm_accuracy_what_if_mm": ARM_ACCURACY_WHAT_IF_MM,
         "ok_beyond_3sigma": len(beyond), "ok_beyond_3sigma_trials": [r["trial"] for r in beyond],
@@ -307,6 +312,10 @@ def print_trust(s: dict, out: Path | None = None) -> None:
         arm = s["coverage_95_if_arm_stated_by_absolute_accuracy"]
         print(f"  what if the user had stated an uncalibrated arm (--robot-accuracy-mm {s['arm_accuracy_what_if_mm']}): "
               f"{100 * s['coverage_95_if_arm_stated']:.1f} % overall; " + ", ".join(f"absolute_accuracy {k}: {100 * v['coverage']:.0f} %" for k, v in arm.items()))
+        a = s["if_arm_stated"]
+        print(f"    its 95 % interval {100 * a['coverage_95_interval'][0]:.1f}-{100 * a['coverage_95_interval'][1]:.1f} %, 'ok' beyond 3 sigma {a['ok_beyond_3sigma']}; per level:")
+        for name, levels in a["coverage_by_factor"].items():
+            print(f"    {name:<18} " + "  ".join(f"{lev}: {100 * d['coverage']:.0f} % (n={d['n']})" for lev, d in levels.items()))
         w = s["lowest_level"]
         print(f"  lowest: {w['factor']} = {w['level']}, {100 * w['coverage']:.1f} % of {w['n']}")
         print("  verdict vs true error at the working point: " + "; ".join(f"{v}: " + ", ".join(f"{c} {n}" for c, n in row.items()) for v, row in s["confusion"].items()))
