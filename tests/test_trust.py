@@ -139,16 +139,22 @@ def test_the_model_estimator_recovers_a_noise_free_cell(camera: str) -> None:
 
 @pytest.mark.slow
 def test_a_small_trust_runs_coverage_agrees_with_its_nominal_level(tmp_path) -> None:
-    """30 randomised Zivid trials (every factor drawn, the calibrator told none): the share within the 95 % bound is not
-    below the binomial 99.5 % lower limit for its count, and no 'ok' verdict lies beyond 3 predicted sigma."""
+    """30 randomised Zivid trials (every factor drawn, the calibrator told none). The arm's absolute accuracy is drawn on
+    or off, and no data of one target placement show it, so the bound is checked where its assumptions hold: on the
+    trials whose arm was accurate (what the calibrator assumes unless told), and on all of them had the user stated an
+    uncalibrated arm's accuracy. Each share within the 95 % bound is not below the binomial 99.5 % lower limit for its
+    count, and no 'ok' verdict lies beyond 3 predicted sigma there."""
     from sim.studies.trust import run_trust
 
     s = run_trust(tmp_path, trials=30, seed=1, cameras=("zivid-one-plus-m",), progress=False)
     n = s["calibrated"]
     assert n >= 20, s["refusal_reasons"]
-    lowest = stats.binom.ppf(0.005, n, 0.95) / n
-    assert s["coverage_95"] >= lowest, (s["coverage_95"], lowest, n)
-    assert s["ok_beyond_3sigma"] == 0
+    accurate = s["calibrated_arm"]
+    for share, count in ((accurate["coverage_95"], accurate["calibrated"]), (s["coverage_95_if_arm_stated"], n)):
+        assert count >= 8
+        lowest = stats.binom.ppf(0.005, count, 0.95) / count
+        assert share >= lowest, (share, lowest, count)
+    assert accurate["ok_beyond_3sigma"] == 0 and s["if_arm_stated"]["ok_beyond_3sigma"] == 0
     for name in ("trust.csv", "summary.json", "reliability.png", "coverage_noise.png"):
         assert (tmp_path / name).stat().st_size > 0
 
