@@ -9,7 +9,9 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -109,14 +111,12 @@ def test_the_bound_from_an_estimated_sigma_holds_its_level() -> None:
 def test_calibrate_takes_a_camera_model_and_an_override(tmp_path, capfd) -> None:
     from sim.cli import main
 
-    examples = __import__("pathlib").Path(__file__).resolve().parents[1] / "assets" / "examples"
+    examples = Path(__file__).resolve().parents[1] / "assets" / "examples"
     args = ["calibrate", "--points", str(examples / "points.txt"), "--cloud", str(examples / "cloud_mm.ply")]
     assert main([*args, "--out", str(tmp_path / "a.txt"), "--report", str(tmp_path / "a.json"), "--camera-model", "zivid-one-plus-m"]) == 0
     assert main([*args, "--out", str(tmp_path / "b.txt"), "--report", str(tmp_path / "b.json"), "--camera-model", "zivid-one-plus-m",
                  "--camera-rotation-sigma-deg", "0.01"]) == 0
     out, _ = capfd.readouterr()
-    import json
-
     a, b = (json.loads((tmp_path / f"{n}.json").read_text())["uncertainty"] for n in "ab")
     model = calib.camera_model("zivid-one-plus-m")
     assert a["capture_prior_stated"]["rotation_sigma_deg"] == pytest.approx(np.degrees(model.rotation_sigma_rad))

@@ -68,8 +68,7 @@ def efficiency_trial(spec: dict) -> dict:
         faces = [(located["face_points"][f], face.normal, config.noise_scale * profile.datasheet.plane_noise_m(located["face_points"][f], face.normal))
                  for f, face in enumerate(located["faces"]) if face is not None and not face.derived_from]
         cov_camera = calib.crlb_camera_from_target(faces)
-        used = cal.touched_base
-        cov_touch = calib.crlb_touch(used, sigma_t_m) if sigma_t_m > 0 else np.zeros((6, 6))
+        cov_touch = calib.crlb_touch(cal.touched_base, sigma_t_m) if sigma_t_m > 0 else np.zeros((6, 6))
         cov = calib.compose_base_from_camera_covariance(cov_touch, cov_camera, truth)
         row.update({f"{estimator}_status": "ok", f"{estimator}_error_m2": float(error @ error),
                     f"{estimator}_crlb_m2": float(np.trace(calib.point_covariance(cov, work_base)))})
