@@ -60,8 +60,10 @@ from ._files import FileCalibration, LoadedCloud, TouchedPoints, calibrate_files
 from ._io import CloudData, detect_cloud_units, atomic_write, read_cloud, read_matrix, read_points, write_cloud, write_json, write_matrix, write_points, write_text
 from ._kinematics import JOINT_CONVENTIONS, UrdfArm, camera_pose, default_joint_convention, joints_in_convention, urdf_joints_rad
 from ._labelling import FaceLabelling, label_planes
-from ._planes import DetectedPlane, PlaneDetectionOptions, detect_planes
+from ._planes import DETECTORS, DetectedPlane, PlaneDetectionOptions, detect_planes
 from ._target import Cube, Target, default_target_path, load_target
+from ._design import ARRANGEMENTS as TARGET_ARRANGEMENTS, arrangement_cubes, design_checks, design_from_cubes, design_summary, design_target, faces_visible
+from ._design import symmetries as target_symmetries
 
 __all__ = [
     "ESTIMATORS", "Calibration", "Exclusion", "FacePlane", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "check_touched",
@@ -77,8 +79,9 @@ __all__ = [
     "read_cloud", "read_matrix", "read_points", "write_cloud", "write_json", "write_matrix", "write_points", "atomic_write", "write_text",
     "JOINT_CONVENTIONS", "UrdfArm", "camera_pose", "default_joint_convention", "joints_in_convention", "urdf_joints_rad",
     "FaceLabelling", "label_planes",
-    "DetectedPlane", "PlaneDetectionOptions", "detect_planes",
+    "DETECTORS", "DetectedPlane", "PlaneDetectionOptions", "detect_planes",
     "Cube", "Target", "default_target_path", "load_target",
+    "TARGET_ARRANGEMENTS", "arrangement_cubes", "design_checks", "design_from_cubes", "design_summary", "design_target", "faces_visible", "target_symmetries",
     "read_easy_handeye_yaml", "read_transform_json", "urdf_origin_snippet", "write_easy_handeye_yaml", "write_transform_json", "write_urdf_snippet",
     "mount_easy_handeye_yaml", "mount_transform_json_dict", "mount_urdf_joint_snippet", "replace_urdf_joint",
     "write_mount_easy_handeye_yaml", "write_mount_transform_json", "write_mount_urdf_snippet",

@@ -369,13 +369,13 @@ def locate_vertices(
     rank = 0
     while True:
         rng.bit_generator.state = background.rng_state
-        planes, info = _planes_of_cluster(background, target_size_m=target.size_m(), rng=rng, options=replace(detection, cluster_rank=rank))
-        try:
+        try:  # a cluster with no planes, or whose planes are not the target's: the next one
+            planes, info = _planes_of_cluster(background, target_size_m=target.size_m(), rng=rng, options=replace(detection, cluster_rank=rank))
             labelling = label_planes(planes, target)
             break
         except PlaneDetectionError:
             rank += 1
-            if rank >= min(info.get("clusters_of_target_size", 0), MAX_CLUSTERS_TRIED):
+            if rank >= min(len(background.sized), MAX_CLUSTERS_TRIED):
                 raise
     faces = _face_planes(cloud, planes, labelling, target, edge_guard_m=2.0 * info["threshold_m"])
     vertices = np.full((target.n_vertices, 3), np.nan)
@@ -601,14 +601,16 @@ def calibrate_located(touched_base: np.ndarray, located: dict, *, target: Target
         rows.append(r)
     rows_arr = np.array(rows, int)
 
+    floor = min(options.min_vertices, target.n_vertices)  # a target with fewer vertices than the minimum: all of them
+
     def refuse_if_too_few(n: int) -> None:
-        if n < options.min_vertices:
+        if n < floor:
             parts = []
             if lost:
                 parts.append("lost in the cloud: " + ", ".join(f"{v} ({why})" for v, why in lost))
             if excluded:
                 parts.append("excluded touches: " + ", ".join(f"vertex {e.vertex} (row {e.row})" for e in excluded))
-            raise CalibrationError(f"only {n} vertices remain for the fit, fewer than the minimum of {options.min_vertices}" + (": " + "; ".join(parts) if parts else ""))
+            raise CalibrationError(f"only {n} vertices remain for the fit, fewer than the minimum of {floor}" + (": " + "; ".join(parts) if parts else ""))
 
     refuse_if_too_few(len(rows_arr))
     ids = assignment.vertex_of_row[rows_arr - 1]

@@ -348,10 +348,12 @@ def calibrate_mounted(
             t_mount.append(apply_transform(mount_from_base, touched[r - 1:r])[0])
     pairs = _Pairs(np.array(cap_idx, int), np.array(rows, int), np.array(v_cam, float).reshape(-1, 3), np.array(t_mount, float).reshape(-1, 3))
 
+    floor = min(options.min_vertices, target.n_vertices)  # a target with fewer vertices than the minimum: all of them
+
     def refuse_if_too_few() -> None:
         n = len(np.unique(pairs.row))
-        if n < options.min_vertices:
-            raise CalibrationError(f"only {n} touched vertices remain for the fit, fewer than the minimum of {options.min_vertices}"
+        if n < floor:
+            raise CalibrationError(f"only {n} touched vertices remain for the fit, fewer than the minimum of {floor}"
                                    + (": excluded touches " + ", ".join(f"vertex {e[1]} (row {e[0]})" for e in excluded) if excluded else ""))
 
     refuse_if_too_few()

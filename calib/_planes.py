@@ -49,6 +49,11 @@ __all__ = ["DetectedPlane", "PlaneDetectionOptions", "detect_planes", "ransac_pl
 
 #: The RANSAC backends (module docstring, step 5).
 RANSAC_BACKENDS = ("numpy", "open3d")
+#: How far from a planar patch's box centre, along its normal, its plane may lie (``_patch_planes``).
+PATCH_OFFSET_WINDOW_M = 3e-3
+#: The plane detectors of step 5 (``PlaneDetectionOptions.detector``, ``cubecal calibrate --planes``), and their names in messages.
+DETECTORS = ("ransac", "hough", "patches")
+DETECTOR_NAMES = {"ransac": "RANSAC", "hough": "the Hough transform", "patches": "planar patch detection"}
 #: Open3D's random generator is global to the process: a seed and the call that draws from it go together.
 _OPEN3D_RANDOM_LOCK = threading.Lock()
 
@@ -84,11 +89,19 @@ class PlaneDetectionOptions:
         Which of the target-sized clusters to use, largest first (0: the largest).
     ransac : {"numpy", "open3d"}
         The RANSAC backend (module docstring, step 5).
+    detector : {"ransac", "hough", "patches"}
+        How step 5 finds the planes (module docstring): sequential RANSAC, the randomized 3-D Hough transform
+        (``calib._hough``), or Open3D's robust planar patches. All feed the same labelling and refits.
+    patch_normal_variance_deg, patch_coplanarity_deg, patch_outlier_ratio, patch_knn
+        ``detect_planar_patches``' parameters (``detector="patches"``): how far a patch's normals may spread, how
+        coplanar its points must be, the share of outliers it may hold, and the neighbours of its normal estimates.
+        Tighter than Open3D's defaults (60 deg, 75 deg, 0.75, 30), which let a patch take the edge points of the next
+        face on the twin's Zivid example (patch boxes 1.1-1.6 mm thick against 0.1-0.3 mm).
 
     Raises
     ------
     ValueError
-        An unknown ``ransac`` backend.
+        An unknown ``ransac`` backend or ``detector``.
     """
 
     threshold_m: float | None = None
@@ -103,10 +116,17 @@ class PlaneDetectionOptions:
     table_clearance_m: float = 3e-3  # points less than this above the table are the table (warped or fused tables)
     cluster_rank: int = 0  # which of the target-sized clusters, largest first
     ransac: str = "numpy"  # the RANSAC backend, "numpy" or "open3d" (module docstring, step 5)
+    detector: str = "ransac"  # step 5's detector: "ransac", "hough" or "patches"
+    patch_normal_variance_deg: float = 30.0
+    patch_coplanarity_deg: float = 80.0
+    patch_outlier_ratio: float = 0.5
+    patch_knn: int = 30
 
     def __post_init__(self) -> None:
         if self.ransac not in RANSAC_BACKENDS:
             raise ValueError(f"PlaneDetectionOptions.ransac must be one of {', '.join(RANSAC_BACKENDS)}; got {self.ransac!r}")
+        if self.detector not in DETECTORS:
+            raise ValueError(f"PlaneDetectionOptions.detector must be one of {', '.join(DETECTORS)}; got {self.detector!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -701,6 +721,30 @@ def _planes_of_cluster(bg: _Background, *, target_size_m: float, rng: np.random.
     cpcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(options.normal_knn))
     normals = np.asarray(cpcd.normals)
     normals = np.where((np.einsum("ij,ij->i", normals, cpts) > 0)[:, None], -normals, normals)
+    info["detector"] = options.detector
+    if options.detector == "ransac":
+        found = _ransac_planes(ds, cluster, normals, thr, eps, rng, options)
+    elif options.detector == "patches":
+        found = _patch_planes(ds, cluster, cpcd, thr, eps, options)
+    else:
+        found = _hough_planes(ds, cluster, thr, eps, rng, options)
+
+    if not found:
+        raise PlaneDetectionError(f"{DETECTOR_NAMES[options.detector]} found no plane on the target", found=0, needed=3)
+
+    # Each plane keeps the full-resolution points of its voxels; the refit on them follows labelling
+    # (see ``refit_planes``), so that only the target's faces compete for edge points.
+    planes: list[DetectedPlane] = []
+    for (n, d, _), cand in zip(found, _points_of_voxel_sets(bg.voxel_of, len(ds), [vox for _, _, vox in found])):
+        r = matmul_rows(pts[cand], n) - d
+        planes.append(DetectedPlane(n, float(d), cand, float(np.sqrt(np.mean(r**2))), pts[cand].mean(axis=0)))
+    planes.sort(key=lambda pl: -pl.n_inliers)
+    return planes, info
+
+
+def _ransac_planes(ds: np.ndarray, cluster: np.ndarray, normals: np.ndarray, thr: float, eps: float, rng: np.random.Generator,
+                   options: PlaneDetectionOptions) -> list[tuple[np.ndarray, float, np.ndarray]]:
+    """Step 5 with ``detector="ransac"``: sequential RANSAC within normal groups, each plane's largest connected part."""
     found: list[tuple[np.ndarray, float, np.ndarray]] = []
     for group in _normal_groups(normals, cos_tol=np.cos(np.radians(options.normal_group_deg)), min_size=options.min_inliers, rng=rng):
         pool = cluster[group]
@@ -716,18 +760,74 @@ def _planes_of_cluster(bg: _Background, *, target_size_m: float, rng: np.random.
             n, d = _orient_to_camera(n, d)
             found.append((n, d, pool[part]))
             pool = np.delete(pool, part)
+    return found
 
-    if not found:
-        raise PlaneDetectionError("RANSAC found no plane on the target", found=0, needed=3)
 
-    # Each plane keeps the full-resolution points of its voxels; the refit on them follows labelling
-    # (see ``refit_planes``), so that only the target's faces compete for edge points.
-    planes: list[DetectedPlane] = []
-    for (n, d, _), cand in zip(found, _points_of_voxel_sets(bg.voxel_of, len(ds), [vox for _, _, vox in found])):
-        r = matmul_rows(pts[cand], n) - d
-        planes.append(DetectedPlane(n, float(d), cand, float(np.sqrt(np.mean(r**2))), pts[cand].mean(axis=0)))
-    planes.sort(key=lambda pl: -pl.n_inliers)
-    return planes, info
+def _connected_planes(ds: np.ndarray, members: np.ndarray, eps: float, min_inliers: int) -> list[tuple[np.ndarray, float, np.ndarray]]:
+    """A detected plane's points split into their connected parts (DBSCAN), each of ``min_inliers`` or more refitted alone.
+
+    Two coplanar faces that do not touch (the podium's flush back faces, seen from behind) are one plane to a detector that
+    sees only the plane's parameters; the labelling needs them as two.
+    """
+    from ._o3d import o3d
+    if len(members) < min_inliers:
+        return []
+    labels = np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(ds[members])).cluster_dbscan(eps=eps, min_points=3, print_progress=False))
+    out = []
+    for lab in range(labels.max(initial=-1) + 1):
+        part = members[labels == lab]
+        if len(part) >= min_inliers:
+            n, d, _ = fit_plane(ds[part])
+            n, d = _orient_to_camera(n, d)
+            out.append((n, d, part))
+    return out
+
+
+def _patch_planes(ds: np.ndarray, cluster: np.ndarray, cpcd, thr: float, eps: float,
+                  options: PlaneDetectionOptions) -> list[tuple[np.ndarray, float, np.ndarray]]:
+    """Step 5 with ``detector="patches"``: Open3D's robust planar patches (Araujo & Oliveira 2020) on the cluster's normals.
+
+    ``detect_planar_patches`` returns each patch as an oriented box whose third axis is the plane's normal; it has no
+    randomness. The box's centre is not always on the plane: on the noise-free synthetic capture it lay up to 0.9 mm
+    off it along the normal, the box 0 mm thick. So each patch's plane keeps the box's normal and takes its offset
+    from the points in the box's extent whose normals agree (within 18 deg) and which lie within a window of the
+    centre (``PATCH_OFFSET_WINDOW_M``, or 4 thresholds; parallel faces of a target are farther apart): their median.
+    A cluster point then belongs to the patch whose plane is nearest among those whose box (grown in its plane by the
+    threshold) holds it, if that plane is within the threshold.
+    """
+    from ._o3d import o3d
+    boxes = cpcd.detect_planar_patches(normal_variance_threshold_deg=options.patch_normal_variance_deg, coplanarity_deg=options.patch_coplanarity_deg,
+                                       outlier_ratio=options.patch_outlier_ratio, min_plane_edge_length=0.0, min_num_points=options.min_inliers,
+                                       search_param=o3d.geometry.KDTreeSearchParamKNN(options.patch_knn))
+    cpts = ds[cluster]
+    normals = np.asarray(cpcd.normals)
+    best = np.full(len(cpts), np.inf)
+    owner = np.full(len(cpts), -1)
+    window = max(PATCH_OFFSET_WINDOW_M, 4.0 * thr)
+    for j, box in enumerate(boxes):
+        rotation, centre, half = np.asarray(box.R), np.asarray(box.center), 0.5 * np.asarray(box.extent)
+        local = (cpts - centre) @ rotation  # the box's axes: two in the plane, the third its normal
+        inside = (np.abs(local[:, 0]) <= half[0] + thr) & (np.abs(local[:, 1]) <= half[1] + thr)
+        agree = inside & (np.abs(normals @ rotation[:, 2]) > np.cos(np.radians(18.0))) & (np.abs(local[:, 2]) < window)
+        if not agree.any():
+            continue
+        dist = np.abs(local[:, 2] - np.median(local[agree, 2]))
+        take = inside & (dist < thr) & (dist < best)
+        best[take], owner[take] = dist[take], j
+    found = []
+    for j in range(len(boxes)):
+        found.extend(_connected_planes(ds, cluster[owner == j], eps, options.min_inliers))
+    return sorted(found, key=lambda p: -len(p[2]))[:options.max_planes]
+
+
+def _hough_planes(ds: np.ndarray, cluster: np.ndarray, thr: float, eps: float, rng: np.random.Generator,
+                  options: PlaneDetectionOptions) -> list[tuple[np.ndarray, float, np.ndarray]]:
+    """Step 5 with ``detector="hough"``: the randomized 3-D Hough transform with a ball accumulator (``calib._hough``)."""
+    from ._hough import hough_planes
+    found = []
+    for n, d, idx in hough_planes(ds[cluster], threshold_m=thr, rng=rng, min_inliers=options.min_inliers, max_planes=options.max_planes):
+        found.extend(_connected_planes(ds, cluster[idx], eps, options.min_inliers))
+    return found[:options.max_planes]
 
 
 def _points_of_voxel_sets(voxel_of: np.ndarray, n_voxels: int, voxel_sets: list[np.ndarray]) -> list[np.ndarray]:

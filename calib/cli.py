@@ -20,7 +20,7 @@ from ._errors import CalibrationError, InputError
 from ._geometry import apply_transform, invert_transform
 from ._files import _locate_in_cloud, calibrate_files, load_cloud, load_touched
 from ._io import _UNITS, detect_cloud_units, load_cloud as load_cloud_raw, load_points_table, write_json, write_matrix
-from ._planes import RANSAC_BACKENDS, PlaneDetectionOptions
+from ._planes import DETECTORS, RANSAC_BACKENDS, PlaneDetectionOptions
 from ._target import load_target
 from ._cameras import CAMERA_MODELS, camera_model
 from ._uncertainty import CapturePrior
@@ -245,7 +245,7 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     thresholds = _thresholds(args)
     target = load_target(args.target)
     vertex_ids = parse_vertex_ids(args.vertex_ids, target) if args.vertex_ids else None
-    detection = PlaneDetectionOptions(ransac=args.ransac)
+    detection = PlaneDetectionOptions(ransac=args.ransac, detector=args.planes)
     mount = None
     if forearm:
         arm = arm_from_args(args)
@@ -355,7 +355,7 @@ def _run_verify(args: argparse.Namespace) -> int:
         base_from_camera, pose_info = base_from_camera_at(args)
     target, _, _, touched, declared, cloud = _read_inputs(args)
     cloud_info = cloud.info()
-    located = _locate_in_cloud(cloud, target=target, seed=args.seed, detection=PlaneDetectionOptions(ransac=args.ransac), intrinsics=args.intrinsics,
+    located = _locate_in_cloud(cloud, target=target, seed=args.seed, detection=PlaneDetectionOptions(ransac=args.ransac, detector=args.planes), intrinsics=args.intrinsics,
                                estimator=args.estimator)
     assignment = assign_vertices(touched, declared, target)
     vertices = located["vertices_camera"]
@@ -488,6 +488,9 @@ def _add_common(p: argparse.ArgumentParser, *, uncertainty: bool = True, cloud_r
     p.add_argument("--seed", type=int, default=0, help="seed of the RANSAC sampling (default 0)")
     p.add_argument("--ransac", choices=RANSAC_BACKENDS, default="numpy",
                    help="RANSAC backend: numpy (default, the faster here) or open3d (Open3D's segment_plane); both reproducible from --seed")
+    p.add_argument("--planes", choices=DETECTORS, default="ransac",
+                   help="plane detector: ransac (default, the paper's), hough (randomized 3-D Hough transform, ball accumulator) or "
+                        "patches (Open3D's robust planar patches); all feed the same labelling and refits")
     p.add_argument("--target", help="target description JSON (default: the three-cube target, calib/targets/three_cubes.json)")
     p.add_argument("--estimator", choices=ESTIMATORS, default="intersect",
                    help="how the vertices are found: intersect (the paper's: each face's plane alone, vertices by intersection) or model "

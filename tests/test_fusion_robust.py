@@ -9,6 +9,8 @@ estimate is checked against the scaled model's own expected sigma (an independen
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -112,3 +114,23 @@ def test_tracking_lost_names_the_frames_in_one_line() -> None:
     error = TrackingLostError([(1, "ICP fitness 0.012 with 1797 pairs; needed 0.05 and 100"), (2, "no valid depth"), (3, "no valid depth")], 5, 0.5)
     assert str(error) == ("KinectFusion lost track of 3 of 5 frames, more than the 50% a scan may drop (frame 1: ICP fitness 0.012 with "
                           "1797 pairs; needed 0.05 and 100; frame 2: no valid depth; ...)")
+
+
+def test_a_bare_value_error_is_a_bug_not_bad_input(monkeypatch, tmp_path: Path) -> None:
+    """numpy raises ValueError for a shape mismatch: in a trial and on the command line it must crash, not refuse."""
+    import sim.sweeps.trial as trial_module
+    import sim.twin.run as run
+    from sim.cli import main
+
+    def broken(*args, **kwargs):
+        raise ValueError("operands could not be broadcast together with shapes (3,) (4,)")
+
+    monkeypatch.setattr(run, "_touch_and_capture", broken)
+    cell = {"camera": "zivid-one-plus-m", "robot": "lrmate200id", "noise_scale": 1.0, "touch_sigma_mm": 0.05, "repeatability_sigma_mm": 0.01,
+            "tcp_error_mm": 0.0}
+    with pytest.raises(ValueError, match="broadcast"):
+        trial_module.run_trial({"cell": cell, "trial": 0, "seed": 1, "vertex_ids": None})
+    with pytest.raises(ValueError, match="broadcast"):
+        main(["demo", "--out", str(tmp_path / "demo")])
+    # The twin's own checks of a setting are calib.InputError, a ValueError that the command line does refuse in one line.
+    assert main(["sweep", "--camera", "nope", "--out", str(tmp_path / "sweep")]) == 2

@@ -43,6 +43,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from calib import InputError
+
 if TYPE_CHECKING:  # the error model's defaults are read by the CLI's parser, which must not need pinocchio
     from robots import Robot
 
@@ -94,7 +96,7 @@ class RobotErrorModel:
         for name in ("touch_sigma_m", "repeatability_sigma_m", "link_sigma_m", "joint_zero_sigma_rad", "tcp_error_m"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
-                raise ValueError(f"robot error {name} must be a finite number >= 0, got {value}")
+                raise InputError(f"robot error {name} must be a finite number >= 0, got {value}")
 
     @classmethod
     def from_mm(cls, *, touch_sigma_mm: float = DEFAULT_TOUCH_SIGMA_MM, repeatability_sigma_mm: float = DEFAULT_REPEATABILITY_SIGMA_MM,
@@ -127,7 +129,7 @@ class RobotErrorModel:
     def only(self, source: str) -> "RobotErrorModel":
         """Just one source (``touch``, ``repeatability``, ``absolute_accuracy`` or ``tcp``) at this model's magnitude."""
         if source not in ROBOT_SOURCES:
-            raise ValueError(f"unknown robot error source {source!r}; expected one of {', '.join(ROBOT_SOURCES)}")
+            raise InputError(f"unknown robot error source {source!r}; expected one of {', '.join(ROBOT_SOURCES)}")
         off = self.off()
         return {
             "touch": replace(off, touch_sigma_m=self.touch_sigma_m),

@@ -106,7 +106,7 @@ def _run_demo(args: argparse.Namespace) -> int:
             raise CalibrationError(f"{out} holds {', '.join(existing)} not written by a cubecal demo; pass --force to replace them")
         print(f"[cubecal] replacing the previous demo's files in {out}", file=sys.stderr)
     config = TwinConfig(camera=args.camera, seed=args.seed, noise=not args.no_noise, robot_errors=_robot_errors_from_args(args), robot=args.robot,
-                        captures=args.captures, unseen_poses=args.unseen_poses)
+                        captures=args.captures, unseen_poses=args.unseen_poses, target_path=args.target)
     t0 = time.perf_counter()
     result = run_twin(config, out_dir=out, record=True, progress=_progress)
     wall = time.perf_counter() - t0
@@ -170,7 +170,8 @@ def _run_capture(args: argparse.Namespace) -> int:
     from ..sensors.camera import get_profile
     from ..twin.capture import ScanOptions, ScanProgress, capture
     from ..cell.scene import Scene
-    from ..twin.views import check_view_range, default_cell
+    from ..twin.run import TwinConfig
+    from ..twin.views import check_view_range, resolve_cell
 
     outs = [("cloud", Path(args.out))] + [(w, Path(p)) for w, p in (("depth image", args.depth_out), ("truth file", args.truth_out)) if p]
     if args.depth_out:
@@ -182,8 +183,8 @@ def _run_capture(args: argparse.Namespace) -> int:
     if not args.voxel_mm > 0:
         raise CalibrationError(f"--voxel-mm must be positive, got {args.voxel_mm}")
     profile = get_profile(args.camera)
-    target = calib.load_target()
-    robot, placement, q = default_cell(args.robot)
+    cell = resolve_cell(TwinConfig(camera=profile.name, robot=args.robot, target_path=args.target))
+    robot, target, placement, q = cell.robot, cell.target, cell.placement, cell.capture_joints_rad
     with Scene(robot, target, placement) as scene:
         check_view_range(scene, q, profile.name)
 
@@ -201,7 +202,7 @@ def _run_capture(args: argparse.Namespace) -> int:
         m = base_from_camera.copy()
         m[:3, 3] *= 1e3
         calib.write_json(args.truth_out, {
-            "camera": profile.name, "robot": args.robot, "seed": args.seed, "base_from_camera": m.tolist(), "base_from_camera_units": "translation in mm",
+            "camera": profile.name, "robot": args.robot, "seed": args.seed, "target": target.source, "base_from_camera": m.tolist(), "base_from_camera_units": "translation in mm",
             "vertices_camera_m": vertices_camera.tolist(), "intrinsics": profile.intrinsics.as_dict(), "baseline_m": profile.baseline_m,
             "capture_joints_rad": q.tolist(), "capture_stats": cap.stats,
         })
@@ -252,6 +253,10 @@ def _run_target(args: argparse.Namespace) -> int:
 
     from ..cell.figures import plot_target
 
+    if args.design is not None:
+        return _run_target_design(args)
+    if args.out or args.edges:
+        raise CalibrationError("--out and --edges go with --design (cubecal target --design podium --edges 60,45,30 --out design.json)")
     target = calib.load_target(args.target)
     print(f"{target.name}: {target.n_faces} faces, {target.n_vertices} vertices (target frame, mm)")
     print(f"{'vertex':>6} {'x':>8} {'y':>8} {'z':>8}  faces")
@@ -259,6 +264,75 @@ def _run_target(args: argparse.Namespace) -> int:
         print(f"{vid:>6} {p[0]:>8.2f} {p[1]:>8.2f} {p[2]:>8.2f}  {', '.join(target.face_names[i] for i in f)}")
     if args.figure:
         plot_target(target, args.figure)
+        print(f"figure written to {args.figure}")
+    return 0
+
+
+def _run_target_design(args: argparse.Namespace) -> int:
+    """``cubecal target --design``: generate a design, check it without and (with the twin) in the cell, write it."""
+    import json
+    import tempfile
+
+    import numpy as np
+
+    import calib
+    from calib.cli import check_output
+    from calib import TARGET_ARRANGEMENTS as ARRANGEMENTS, design_checks, design_target, target_symmetries as symmetries
+
+    from ..cell.figures import plot_target
+
+    if args.target:
+        raise CalibrationError("--target and --design exclude each other: --design writes a new target description")
+    if not args.out:
+        raise CalibrationError("--design needs --out FILE (the design's JSON)")
+    if args.design not in ARRANGEMENTS:
+        raise CalibrationError(f"--design {args.design!r}: expected one of {', '.join(ARRANGEMENTS)}")
+    try:
+        edges = [float(e) for e in (args.edges or "60,45,30").split(",") if e.strip()]
+    except ValueError:
+        raise CalibrationError(f"--edges {args.edges!r}: expected 2 to 5 cube edges in mm, e.g. 60,45,30") from None
+    outputs = [("design", Path(args.out))] + ([("figure", Path(args.figure))] if args.figure else [])
+    for what, path in outputs:
+        check_output(path, args.force, what)
+    doc = design_target(args.design, edges, name=args.name)
+    rows = design_checks(doc)
+    print(f"{doc['name']}: {len(doc['cubes'])} cubes, {len(doc['faces'])} faces, {len(doc['vertices'])} vertices (target frame, mm)")
+    print(f"{'vertex':>6} {'x':>8} {'y':>8} {'z':>8}  {'cond':>5} {'approach':>8} {'nearest (mm)':>13}  faces")
+    for r in rows:
+        p = np.round(np.asarray(r["vertex_mm"], float), 2) + 0.0
+        print(f"{r['id']:>6} {p[0]:>8.2f} {p[1]:>8.2f} {p[2]:>8.2f}  {r['condition_number']:>5.2f} {'clear' if r['approach_clear'] else 'BLOCKED':>8} "
+              f"{r['nearest_distance_mm']:>9.1f}{' (!)' if r['too_close'] else '    '}  {', '.join(r['faces'])}")
+    problems = [f"vertex {r['id']}: its approach is blocked" for r in rows if not r["approach_clear"]]
+    problems += [f"vertex {r['id']} lies {r['nearest_distance_mm']:.1f} mm from vertex {r['nearest_id']} (touches are told apart within 4 mm)" for r in rows if r["too_close"]]
+    turns = symmetries(doc)
+    if turns:
+        problems.append(f"the piece looks the same turned ({len(turns)} rotation{'s' if len(turns) > 1 else ''}, e.g. {turns[0].tolist()}): "
+                        "its faces and touches cannot be matched to the model unambiguously")
+    missing = missing_twin_dependencies()
+    cells = []
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "design.json"
+        path.write_text(json.dumps(doc, indent=1))
+        if missing:
+            print(f"cell checks skipped: they need the twin ({', '.join(missing)} missing; pip install 'cubecal[twin]')")
+        else:
+            from ..twin.design import check_design_in_cell
+
+            for camera in args.camera or ["zivid-one-plus-m", "kinect360"]:
+                _progress(f"checking the design in the {args.robot} cell with the {camera}")
+                c = check_design_in_cell(path, robot=args.robot, camera=camera)
+                cells.append(c.as_dict())
+                print(f"{camera} on {args.robot}: {'ok' if c.ok else 'NOT USABLE'}; in view: {'yes' if c.in_view else 'no (' + str(c.view_problem) + ')'}; "
+                      f"faces measured {len(c.faces_measured)}, vertices located {c.vertices_located}/{c.vertices}"
+                      + (f" (lost {', '.join(map(str, c.vertices_lost))})" if c.vertices_lost else "")
+                      + f"; touched: {'all' if c.touchable else c.touch_problem}")
+                if not c.ok:
+                    problems.append(f"{camera} on {args.robot}: not usable")
+    doc["validation"] = {"vertex_checks": rows, "symmetries": [r.tolist() for r in turns], "cells": cells, "problems": problems}
+    calib.write_json(args.out, doc)
+    print(f"design written to {args.out}" + (f"; problems: {'; '.join(problems)}" if problems else "; every check passed"))
+    if args.figure:
+        plot_target(calib.load_target(args.out), args.figure)
         print(f"figure written to {args.figure}")
     return 0
 
@@ -291,6 +365,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--robot", default="lrmate200id", help="the arm: lrmate200id (default) or a zoo arm; 'cubecal robots' lists them")
     demo.add_argument("--captures", type=int, default=1, help="captures of the unmoved target from different J1-J3 poses, fitted as one mount_from_camera (default 1)")
     demo.add_argument("--unseen-poses", type=int, default=5, help="poses the fit never saw, where the mapping error is measured too (default 5)")
+    demo.add_argument("--target", help="target description JSON (default: the three-cube target); another target is placed for the robot's default view (`cubecal target --design` writes one)")
     _add_robot_error_options(demo)
     demo.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the recording")
     demo.add_argument("--force", action="store_true", help="replace files in --out that a demo did not write")
@@ -306,6 +381,7 @@ def build_parser() -> argparse.ArgumentParser:
     cap.add_argument("--voxel-mm", type=float, default=2.0, help="TSDF voxel size of the KinectFusion scan (default 2 mm)")
     cap.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
     cap.add_argument("--robot", default="lrmate200id", help="the arm, at its default cell: lrmate200id (default) or a zoo arm ('cubecal robots')")
+    cap.add_argument("--target", help="target description JSON (default: the three-cube target); another target is placed for the robot's default view (`cubecal target --design` writes one)")
     cap.add_argument("--truth-out", help="JSON with the ground truth: base_from_camera (mm), vertices_camera_m, intrinsics, baseline_m")
     cap.add_argument("--force", action="store_true", help="replace existing output files")
     cap.set_defaults(func=_run_capture)
@@ -334,6 +410,13 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Print the target's vertices (touch order) and faces; with --figure, write a PNG of the piece with numbered vertices.")
     tgt.add_argument("--target", help="target description JSON (default: the three-cube target, calib/targets/three_cubes.json)")
     tgt.add_argument("--figure", help="PNG to write")
+    tgt.add_argument("--design", help="generate a target: podium, staircase, l, pyramid, tower or offset-stack (with --edges and --out)")
+    tgt.add_argument("--edges", help="the design's cube edges in mm, 2 to 5 of them (default 60,45,30)")
+    tgt.add_argument("--name", help="the design's name (default the arrangement and its edges)")
+    tgt.add_argument("--out", help="the design's JSON to write (with --design)")
+    tgt.add_argument("--robot", default="lrmate200id", help="the arm of the cell checks (default lrmate200id)")
+    tgt.add_argument("--camera", action="append", choices=sorted(PROFILES), help="a camera of the cell checks (repeat for several; default both)")
+    tgt.add_argument("--force", action="store_true", help="replace existing output files")
     tgt.set_defaults(func=_run_target)
     return parser
 
@@ -341,11 +424,13 @@ def build_parser() -> argparse.ArgumentParser:
 def _is_refusal(exc: BaseException) -> bool:
     """Whether ``exc`` is bad input or a capture that cannot be made: a one-line error and exit 2, not a traceback.
 
+    A bare ``ValueError`` is not: numpy raises it for a shape mismatch, which is a programming error and must crash.
+
     A scan KinectFusion cannot fuse (``sim.sensors.fusion.FusionError``) is one, and so is a target the tool cannot touch
     everywhere (``sim.cell.touch.TouchError``); those modules are only looked up if they were imported, since nothing
     else can have raised their errors.
     """
-    if isinstance(exc, (CalibrationError, ValueError, OSError)):
+    if isinstance(exc, (CalibrationError, OSError)):  # calib.InputError, which the twin raises for bad settings too, is one
         return True
     fusion, touch = sys.modules.get("sim.sensors.fusion"), sys.modules.get("sim.cell.touch")
     return (fusion is not None and isinstance(exc, fusion.FusionError)) or (touch is not None and isinstance(exc, touch.TouchError))

@@ -6,11 +6,12 @@ Each writes its raw data (CSV) and a figure into ``--out`` and prints its headli
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
 
-from calib import CalibrationError
+from calib import ESTIMATORS, CalibrationError
 
 #: Trial counts of ``cubecal study all`` by default and with --quick (the wall times are in the README).
 ALL_DEFAULTS = {"captures": 7, "repetitions": 10, "budget_trials": 5, "frames": 24}
@@ -89,6 +90,37 @@ def print_compare(res: dict, out: Path | None) -> None:
         print(f"wrote {out / 'compare_cameras.md'} and {out / 'compare_cameras.png'} (each study's CSV and figure in {out}/<camera>/)")
 
 
+def _floats(text: str | None, flag: str, default: tuple[float, ...]) -> tuple[float, ...]:
+    """A comma list of positive numbers (``None``: the default)."""
+    if text is None:
+        return tuple(default)
+    try:
+        values = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        values = ()
+    if not values or any(not math.isfinite(v) or v <= 0 for v in values):
+        raise CalibrationError(f"{flag} {text!r}: expected a comma list of positive numbers, e.g. 0.5,1,2")
+    return values
+
+
+def _efficiency_trials(text: str, cameras: tuple[str, ...]) -> dict[str, int]:
+    """``--trials`` of the efficiency study: ``N`` for every camera, or ``CAMERA=N,...`` naming each camera once."""
+    expected = f"--trials {text!r}: expected a count of at least 2, or {','.join(c + '=N' for c in cameras)}"
+    try:
+        if "=" not in text:
+            counts = {c: int(text) for c in cameras}
+        else:
+            pairs = [item.split("=") for item in text.split(",") if item.strip()]
+            counts = {name.strip(): int(n) for name, n in pairs}
+            if len(counts) != len(pairs):
+                raise CalibrationError(expected)
+    except ValueError:
+        raise CalibrationError(expected) from None
+    if set(counts) != set(cameras) or min(counts.values()) < 2:
+        raise CalibrationError(expected)
+    return counts
+
+
 def run_study(args: argparse.Namespace) -> int:
     from ..studies.budget import error_budget
     from ..studies.compare import compare_cameras
@@ -131,17 +163,39 @@ def run_study(args: argparse.Namespace) -> int:
         if bad or not cameras:
             raise CalibrationError(f"--cameras {args.cameras!r}: expected a comma list of {', '.join(TRUST_CAMERAS)}")
         try:
-            summary = run_trust(out, trials=args.trials, seed=args.seed, workers=args.workers, executor=args.executor, scheduler=args.scheduler, cameras=cameras)
+            summary = run_trust(out, trials=args.trials, seed=args.seed, workers=args.workers, executor=args.executor, scheduler=args.scheduler,
+                                cameras=cameras, estimator=args.estimator)
         except ValueError as exc:  # a folder holding another study, or a bad count: the user's input
             raise CalibrationError(str(exc)) from None
         print_trust(summary, out)
     elif args.study == "efficiency":
         from ..studies.efficiency import print_efficiency, run_efficiency
 
-        if args.trials < 2 or args.workers < 1:
-            raise CalibrationError(f"--trials must be at least 2 and --workers at least 1, got {args.trials} and {args.workers}")
-        table = run_efficiency(out, trials=args.trials, seed=args.seed, workers=args.workers)
+        from ..studies.efficiency import CAMERAS
+
+        trials = _efficiency_trials(args.trials, CAMERAS)
+        if args.workers < 1:
+            raise CalibrationError(f"--workers must be at least 1, got {args.workers}")
+        table = run_efficiency(out, trials=trials, seed=args.seed, workers=args.workers)
         print_efficiency(table, out)
+    elif args.study == "plane-detection":
+        from ..studies.planes import PLANE_NOISE_SCALES, QUICK, print_plane_detection, run_plane_detection
+
+        if args.workers < 1:
+            raise CalibrationError(f"--workers must be at least 1, got {args.workers}")
+        scales = QUICK["noise_scales"] if args.quick and args.noise_scales is None else _floats(args.noise_scales, "--noise-scales", PLANE_NOISE_SCALES)
+        trials = args.trials if args.trials is not None else (QUICK["trials"] if args.quick else 10)
+        res = run_plane_detection(out, trials=trials, noise_scales=scales, seed=args.seed, workers=args.workers)
+        print_plane_detection(res, out)
+    elif args.study == "target-design":
+        from ..studies.designs import QUICK, print_target_design, run_target_design
+
+        if args.workers < 1:
+            raise CalibrationError(f"--workers must be at least 1, got {args.workers}")
+        trials = args.trials if args.trials is not None else (QUICK["trials"] if args.quick else 5)
+        kwargs = {"families": QUICK["families"], "cubes": QUICK["cubes"]} if args.quick else {}
+        res = run_target_design(out, trials=trials, seed=args.seed, workers=args.workers, robot=args.robot, **kwargs)
+        print_target_design(res, out)
     elif args.study == "all":
         counts = ALL_QUICK if args.quick else ALL_DEFAULTS
         from ..twin.capture import ScanOptions
@@ -163,6 +217,8 @@ def run_study(args: argparse.Namespace) -> int:
 
 def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> None:
     from ..studies.common import BUDGET_TCP_ERROR_MM
+    from ..studies.designs import QUICK as QUICK_DESIGNS
+    from ..studies.planes import QUICK as QUICK_PLANES
     from ..cell.robot_errors import DEFAULT_JOINT_ZERO_SIGMA_DEG, DEFAULT_LINK_SIGMA_MM, DEFAULT_REPEATABILITY_SIGMA_MM, DEFAULT_TOUCH_SIGMA_MM
 
     study = sub.add_parser("study", help="the paper's error studies and the error budget, on the twin",
@@ -227,6 +283,7 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
     tr.add_argument("--executor", choices=("process", "dask"), default="process", help="process pool (default) or an existing Dask cluster")
     tr.add_argument("--scheduler", help="Dask scheduler address, with --executor dask")
     tr.add_argument("--cameras", default="zivid-one-plus-m,kinect360", help="cameras drawn from (default both)")
+    tr.add_argument("--estimator", choices=ESTIMATORS, default="intersect", help="the calibrator's vertex estimator in every trial (default intersect)")
     tr.add_argument("--seed", type=int, default=0, help="seed of every draw (default 0)")
     tr.add_argument("--out", default="cubecal-trust", help="output folder (default ./cubecal-trust)")
     tr.set_defaults(func=run_study)
@@ -235,11 +292,37 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
                          description="Per camera and noise setting (camera random; random with touch error; all sources), N twin cells captured once and "
                                      "calibrated by both estimators (intersect, model); their RMS error at the working point over the bound computed for "
                                      "the configured noise. Writes efficiency.csv, efficiency_trials.csv and efficiency.png.")
-    ef.add_argument("--trials", type=int, default=80, help="cells per camera and noise setting (default 80: the ratio to about +-5 %%)")
+    ef.add_argument("--trials", default="80", help="cells per camera and noise setting, N or per camera as CAMERA=N,CAMERA=N "
+                                                   "(default 80; the printed ratio_se tells whether they were enough)")
     ef.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
     ef.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     ef.add_argument("--out", default="cubecal-efficiency", help="output folder (default ./cubecal-efficiency)")
     ef.set_defaults(func=run_study)
+
+    pd = ssub.add_parser("plane-detection", help="RANSAC, the 3-D Hough transform and planar patches on the same captures, both cameras, several noise scales",
+                         description="Per camera and noise scale, N twin cells captured once with every error source on; each plane detector "
+                                     "(ransac, hough, patches) feeds the same labelling, refits and Kabsch. Writes plane_detection.csv (detector, camera, "
+                                     "noise scale, trial, faces found, vertex detection error, work-volume mapping error, time, status), summary.json "
+                                     "and plane_detection.png.")
+    pd.add_argument("--quick", action="store_true", help=f"{QUICK_PLANES['trials']} trials at noise scales {QUICK_PLANES['noise_scales']}")
+    pd.add_argument("--trials", type=int, help="cells per camera and noise scale (default 10)")
+    pd.add_argument("--noise-scales", help="the cameras' true noise, times their datasheets (default 0.5,1,2,3)")
+    pd.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
+    pd.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    pd.add_argument("--out", default="cubecal-plane-detection", help="output folder (default ./cubecal-plane-detection)")
+    pd.set_defaults(func=run_study)
+
+    td = ssub.add_parser("target-design", help="generated targets (podium, staircase, L, pyramid, tower, offset stack; 2-5 cubes) for both cameras",
+                         description="Each design is checked in the cell (in view, every vertex located by a noise-free capture and touched) and "
+                                     "calibrated in N twin trials per camera with every error source on. Writes target_design.csv, "
+                                     "target_design_trials.csv, target_design.png and each design's JSON and picture in designs/.")
+    td.add_argument("--quick", action="store_true", help=f"families {QUICK_DESIGNS['families']} with {QUICK_DESIGNS['cubes']} cubes, {QUICK_DESIGNS['trials']} trials")
+    td.add_argument("--trials", type=int, help="trials per design and camera (default 5)")
+    td.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
+    td.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    add_robot(td)
+    td.add_argument("--out", default="cubecal-target-design", help="output folder (default ./cubecal-target-design)")
+    td.set_defaults(func=run_study)
 
     every = ssub.add_parser("all", help="every study for both cameras (compare-cameras, then the error budget per camera)",
                             description=f"Default counts {ALL_DEFAULTS}; --quick uses {ALL_QUICK}.")

@@ -6,6 +6,8 @@ import argparse
 import time
 from pathlib import Path
 
+from calib import CalibrationError
+
 __all__ = ["add_sweep_command"]
 
 _FLAGS = {  # CLI flag -> factor
@@ -13,7 +15,7 @@ _FLAGS = {  # CLI flag -> factor
     "touch_sigma_mm": "touch_sigma_mm", "repeatability_sigma_mm": "repeatability_sigma_mm", "tcp_error_mm": "tcp_error_mm",
     "vertices": "vertices", "target_x_mm": "target_x_mm", "target_y_mm": "target_y_mm", "target_yaw_deg": "target_yaw_deg",
     "detect_voxel_mm": "detect_voxel_mm", "captures": "captures", "absolute_accuracy": "absolute_accuracy",
-    "frames": "frames", "estimator": "estimator",
+    "frames": "frames", "estimator": "estimator", "target": "target",
 }
 
 
@@ -35,13 +37,13 @@ def _run_sweep(args: argparse.Namespace) -> int:
     seed = args.seed if args.seed is not None else int(config.get("seed", 0))
     workers = args.workers if args.workers is not None else int(config.get("workers", 1))
     if trials < 1 or workers < 1:
-        raise ValueError(f"--trials and --workers must be at least 1, got {trials} and {workers}")
+        raise CalibrationError(f"--trials and --workers must be at least 1, got {trials} and {workers}")
     if args.executor == "dask" and not args.scheduler:
-        raise ValueError("--executor dask needs --scheduler ADDRESS (an existing Dask scheduler, e.g. tcp://10.0.0.5:8786)")
+        raise CalibrationError("--executor dask needs --scheduler ADDRESS (an existing Dask scheduler, e.g. tcp://10.0.0.5:8786)")
     spec = SweepSpec(levels=levels, trials=trials, seed=seed)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out} exists and is not a folder")
+        raise CalibrationError(f"--out {out} exists and is not a folder")
     t0 = time.perf_counter()
     rows = run_sweep(spec, out, workers=workers, executor=args.executor, scheduler=args.scheduler, csv=args.csv, force=args.force)
     from ..sweeps.sweep import summarise
@@ -75,6 +77,8 @@ def add_sweep_command(sub: "argparse._SubParsersAction") -> None:
     p.add_argument("--captures", help="numbers of captures from different J1-J3 poses, fitted as one mount_from_camera (e.g. 1,2,4,8)")
     p.add_argument("--frames", help="frames of a KinectFusion scan (fused cameras only; default 24), e.g. 6,12,24,48")
     p.add_argument("--estimator", help="the calibrator's vertex estimators: intersect (default, the paper's), model (the joint model fit), or both")
+    p.add_argument("--target", help="target description files, e.g. a.json,b.json (`cubecal target --design` writes them; default the three-cube target), "
+                                    "each placed for the robot's default view; a level is the path as given")
     p.add_argument("--absolute-accuracy", help="the arm's absolute-accuracy errors: 0 off (default), 1 on (sigma 0.1 mm per joint origin, 0.01 deg per joint zero)")
     p.add_argument("--trials", type=int, help="seeded trials per cell (default 5)")
     p.add_argument("--workers", type=int, help="worker processes (default 1: in this process)")

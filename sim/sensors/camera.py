@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from calib import InputError
+
 from .structured_light import StructuredLightModel
 
 __all__ = [
@@ -190,7 +192,7 @@ def get_profile(name: str) -> CameraProfile:
     try:
         return PROFILES[name]
     except KeyError:
-        raise ValueError(f"unknown camera {name!r}; available: {', '.join(PROFILES)}") from None
+        raise InputError(f"unknown camera {name!r}; available: {', '.join(PROFILES)}") from None
 
 
 def pixel_rays(intrinsics: CameraIntrinsics) -> np.ndarray:

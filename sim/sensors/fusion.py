@@ -136,7 +136,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calib import rotation_angle_rad
+from calib import InputError, rotation_angle_rad
 from calib import o3d
 
 from ._fusion_kernels import (clear_blocks, despeckle, icp_pass, integrate, normal_map, refine_from_seeds, sigma_eff, smooth_cells, target_noise,
@@ -225,7 +225,7 @@ class DepthNoise:
     def __post_init__(self) -> None:
         values = (self.sigma_a_m, self.sigma_b_per_m, self.sigma_grazing_m, self.quantum_per_m)
         if not all(np.isfinite(v) and v >= 0 for v in values) or not (self.sigma_a_m > 0 or self.sigma_b_per_m > 0 or self.quantum_per_m > 0):
-            raise ValueError(f"DepthNoise needs finite terms >= 0 and a non-zero noise at some depth, got {self}")
+            raise InputError(f"DepthNoise needs finite terms >= 0 and a non-zero noise at some depth, got {self}")
 
     @classmethod
     def from_sensor(cls, sensor, focal_px: float) -> "DepthNoise":
@@ -300,21 +300,21 @@ class FusionOptions:
 
     def __post_init__(self) -> None:
         if not self.voxel_m > 0:
-            raise ValueError(f"voxel_m must be > 0, got {self.voxel_m}")
+            raise InputError(f"voxel_m must be > 0, got {self.voxel_m}")
         if not self.trunc_voxels >= 1:
-            raise ValueError(f"trunc_voxels must be >= 1, got {self.trunc_voxels}")
+            raise InputError(f"trunc_voxels must be >= 1, got {self.trunc_voxels}")
         if self.block_resolution < 1 or self.block_resolution & (self.block_resolution - 1) or self.block_count < 1:
-            raise ValueError(f"block_resolution must be a power of two and block_count >= 1, got {self.block_resolution} and {self.block_count}")
+            raise InputError(f"block_resolution must be a power of two and block_count >= 1, got {self.block_resolution} and {self.block_count}")
         if not self.depth_max_m > _DEPTH_MIN_M:
-            raise ValueError(f"depth_max_m must be > {_DEPTH_MIN_M} m, got {self.depth_max_m}")
+            raise InputError(f"depth_max_m must be > {_DEPTH_MIN_M} m, got {self.depth_max_m}")
         if len(self.icp_iterations) < 1 or any(int(n) < 1 for n in self.icp_iterations):
-            raise ValueError(f"icp_iterations must be one or more positive counts, got {self.icp_iterations}")
+            raise InputError(f"icp_iterations must be one or more positive counts, got {self.icp_iterations}")
         if not (self.depth_outlier_trunc_m > 0 and self.huber_k > 0):
-            raise ValueError(f"depth_outlier_trunc_m and huber_k must be > 0, got {self.depth_outlier_trunc_m} and {self.huber_k}")
+            raise InputError(f"depth_outlier_trunc_m and huber_k must be > 0, got {self.depth_outlier_trunc_m} and {self.huber_k}")
         if not 0 <= self.max_dropped_share < 1:
-            raise ValueError(f"max_dropped_share must be in [0, 1), got {self.max_dropped_share}")
+            raise InputError(f"max_dropped_share must be in [0, 1), got {self.max_dropped_share}")
         if not (self.max_step_rad > 0 and self.max_step_m > 0 and self.max_residual_sigmas > 1):
-            raise ValueError(f"max_step_rad and max_step_m must be > 0 and max_residual_sigmas > 1, got {self.max_step_rad}, "
+            raise InputError(f"max_step_rad and max_step_m must be > 0 and max_residual_sigmas > 1, got {self.max_step_rad}, "
                              f"{self.max_step_m} and {self.max_residual_sigmas}")
 
 

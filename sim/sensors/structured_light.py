@@ -47,7 +47,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from calib import matmul_rows
+from calib import InputError, matmul_rows
 
 __all__ = ["StructuredLightModel", "CaptureDraw", "SensedFrame", "sense_frame", "draw_capture"]
 
@@ -154,7 +154,7 @@ class StructuredLightModel:
     def scaled(self, factor: float) -> "StructuredLightModel":
         """Every random and correlated error sigma multiplied by ``factor`` (geometry, quantisation and edges unchanged)."""
         if not (np.isfinite(factor) and factor >= 0):
-            raise ValueError(f"noise scale must be a finite number >= 0, got {factor}")
+            raise InputError(f"noise scale must be a finite number >= 0, got {factor}")
         return replace(
             self, sigma_a_m=self.sigma_a_m * factor, sigma_b_per_m=self.sigma_b_per_m * factor, sigma_grazing_m=self.sigma_grazing_m * factor,
             lateral_sigma_px=self.lateral_sigma_px * factor, distortion_sigma_px=tuple(v * factor for v in self.distortion_sigma_px),

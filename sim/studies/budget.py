@@ -42,6 +42,8 @@ import numpy as np
 
 import calib
 
+from calib import InputError
+
 from ..sensors.camera import get_profile
 from ..twin.capture import ScanOptions, capture
 from ..sensors.fusion import FusionError
@@ -126,7 +128,7 @@ def error_budget(
     from ..twin.views import check_view_range, default_cell
 
     if trials < 1:
-        raise ValueError(f"--trials must be at least 1, got {trials}")
+        raise InputError(f"--trials must be at least 1, got {trials}")
     profile = get_profile(camera)
     fused = profile.fusion
     sources = budget_sources(fused)

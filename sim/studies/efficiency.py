@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from calib import InputError
+
 __all__ = ["NOISE_SETTINGS", "efficiency_trial", "run_efficiency", "print_efficiency"]
 
 #: Noise setting -> (correlated camera errors, touch error and repeatability on).
@@ -75,7 +77,7 @@ def efficiency_trial(spec: dict) -> dict:
     return row
 
 
-def run_efficiency(out: Path, *, trials: int = 80, seed: int = 0, workers: int = 1, cameras: tuple[str, ...] = CAMERAS,
+def run_efficiency(out: Path, *, trials: int | dict[str, int] = 80, seed: int = 0, workers: int = 1, cameras: tuple[str, ...] = CAMERAS,
                    noises: tuple[str, ...] = tuple(NOISE_SETTINGS), progress: bool = True) -> list[dict]:
     """Run the efficiency study into ``out``: ``efficiency.csv``, ``efficiency_trials.csv`` and ``efficiency.png``.
 
@@ -83,9 +85,10 @@ def run_efficiency(out: Path, *, trials: int = 80, seed: int = 0, workers: int =
     ----------
     out : Path
         Output folder.
-    trials : int
-        Cells per camera and noise setting (80 give the ratio to about +-5 %: the RMS of a 3-D Gaussian error from N
-        draws has a relative standard error of about 0.41 / sqrt(N)).
+    trials : int or dict
+        Cells per camera and noise setting, or per camera (``{camera: N}``). The RMS of a 3-D Gaussian error from N
+        draws has a relative standard error of about 0.41 / sqrt(N), so 80 would give the ratio to about +-5 %; heavier
+        tails need more (the printed ``ratio_se`` is measured, not assumed).
     seed : int
         Trial t of every setting runs with seed ``SeedSequence((seed, t))``'s (common random numbers).
     workers : int
@@ -108,10 +111,11 @@ def run_efficiency(out: Path, *, trials: int = 80, seed: int = 0, workers: int =
 
     from ..sweeps.sweep import executor_map, trial_seed
 
-    if trials < 2:
-        raise ValueError(f"--trials must be at least 2, got {trials}")
+    per_camera = dict(trials) if isinstance(trials, dict) else {c: int(trials) for c in cameras}
+    if set(per_camera) != set(cameras) or min(per_camera.values()) < 2:
+        raise InputError(f"--trials: expected at least 2 trials for each of {', '.join(cameras)}, got {per_camera}")
     out.mkdir(parents=True, exist_ok=True)
-    specs = [{"camera": c, "noise": n, "trial": t, "seed": trial_seed(seed, t)} for c in cameras for n in noises for t in range(trials)]
+    specs = [{"camera": c, "noise": n, "trial": t, "seed": trial_seed(seed, t)} for c in cameras for n in noises for t in range(per_camera[c])]
     rows = []
     with tqdm(total=len(specs), unit="trial", disable=not progress, file=sys.stderr) as bar:
         for row in executor_map(specs, workers=workers, executor="process", scheduler=None, fn=efficiency_trial):
@@ -130,7 +134,7 @@ def run_efficiency(out: Path, *, trials: int = 80, seed: int = 0, workers: int =
                 rms, crlb = float(np.sqrt(e2.mean())) if len(e2) else float("nan"), float(np.sqrt(b2.mean())) if len(b2) else float("nan")
                 # The ratio's standard error: the delta method on the mean of |e|^2 (the bound's mean is nearly exact).
                 se = float(0.5 * e2.std(ddof=1) / e2.mean() / np.sqrt(len(e2)) * rms / crlb) if len(e2) > 1 else float("nan")
-                table.append({"estimator": est, "camera": c, "noise": n, "trials": len(mine), "refused": trials - len(mine),
+                table.append({"estimator": est, "camera": c, "noise": n, "trials": len(mine), "refused": per_camera[c] - len(mine),
                               "rms_mm": rms * 1e3, "crlb_mm": crlb * 1e3, "ratio": rms / crlb, "ratio_se": se})
 
     def write(path: Path, data: list[dict], columns: list[str]) -> None:

@@ -22,6 +22,8 @@ import numpy as np
 
 import calib
 
+from calib import InputError
+
 from ..sensors.camera import get_profile
 from ..sensors.fusion import FusionError
 from ..twin.capture import ScanOptions, capture
@@ -91,7 +93,7 @@ def camera_repeatability(
     from ..twin.views import check_view_range, default_cell
 
     if captures < 2:
-        raise ValueError(f"--captures must be at least 2, got {captures}")
+        raise InputError(f"--captures must be at least 2, got {captures}")
     profile = get_profile(camera)
     target = calib.load_target()
     arm, placement, q = default_cell(robot)
@@ -253,7 +255,7 @@ def robot_repeatability(*, repetitions: int = 10, seed: int = 0, out_dir: str | 
     from ..cell.touch import teach_program
 
     if repetitions < 2:
-        raise ValueError(f"--repetitions must be at least 2, got {repetitions}")
+        raise InputError(f"--repetitions must be at least 2, got {repetitions}")
     model = robot_errors or RobotErrorModel()
     teach_ss, replay_ss = np.random.SeedSequence(seed).spawn(2)
     from ..twin.views import default_cell

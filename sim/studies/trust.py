@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from calib import InputError
+
 from ..sweeps.trial import ARM_ACCURACY_WHAT_IF_MM
 
 __all__ = ["TRUST_CAMERAS", "TRUST_LEVELS", "draw_trial", "run_trust", "summarise_trust", "print_trust"]
@@ -41,7 +43,7 @@ BINS = {"noise_scale": (0.5, 1.0, 1.5, 2.0, 2.5), "touch_sigma_mm": (0.0, 0.1, 0
 TRUE_CLASSES = ((0.5, "<= 0.5 mm"), (2.0, "0.5-2 mm"), (float("inf"), "> 2 mm"))
 
 
-def draw_trial(seed: int, trial: int, *, cameras: tuple[str, ...] = tuple(TRUST_CAMERAS)) -> dict:
+def draw_trial(seed: int, trial: int, *, cameras: tuple[str, ...] = tuple(TRUST_CAMERAS), estimator: str = "intersect") -> dict:
     """The JSON-ready spec of trial ``trial``: its factors drawn from ``SeedSequence((seed, trial))``, as :func:`sim.sweeps.run_trial` takes it.
 
     Parameters
@@ -52,6 +54,9 @@ def draw_trial(seed: int, trial: int, *, cameras: tuple[str, ...] = tuple(TRUST_
         The trial's number (0-based); the draws of trial t do not depend on how many trials run.
     cameras : tuple of str
         The cameras drawn from (keys of :data:`TRUST_CAMERAS`).
+    estimator : str
+        The calibrator's vertex estimator (``calib.ESTIMATORS``); not drawn, so that two studies of one seed and two
+        estimators run the same trials.
 
     Returns
     -------
@@ -76,7 +81,7 @@ def draw_trial(seed: int, trial: int, *, cameras: tuple[str, ...] = tuple(TRUST_
     trial_seed = int(rng.integers(2**31))
     ids = sorted(int(i) for i in rng.choice(np.arange(1, 16), size=n_vertices, replace=False)) if n_vertices < 15 else None
     cell = {name: default for name, (_, default) in FACTORS.items()}
-    cell.update(camera=camera, robot=robot, noise_scale=noise_scale, touch_sigma_mm=touch, vertices=n_vertices, absolute_accuracy=absolute, captures=captures)
+    cell.update(estimator=estimator, camera=camera, robot=robot, noise_scale=noise_scale, touch_sigma_mm=touch, vertices=n_vertices, absolute_accuracy=absolute, captures=captures)
     if varied_view:
         view = robot_defaults(robot).view
         cell.update(distance_mm=float(np.round(view.distance_m * distance_factor * 1e3, 1)), elevation_deg=float(np.round(view.elevation_deg + elevation_shift, 2)))
@@ -88,7 +93,7 @@ def _key(trial: int, seed: int) -> str:
 
 
 def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, executor: str = "process", scheduler: str | None = None,
-              cameras: tuple[str, ...] = tuple(TRUST_CAMERAS), progress: bool = True) -> dict:
+              cameras: tuple[str, ...] = tuple(TRUST_CAMERAS), estimator: str = "intersect", progress: bool = True) -> dict:
     """Run (or resume) ``trials`` trust trials into ``out`` and summarise them.
 
     Parameters
@@ -104,6 +109,8 @@ def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, execut
         As for :func:`sim.sweeps.run_sweep`.
     cameras : tuple of str
         The cameras drawn from.
+    estimator : str
+        The calibrator's vertex estimator, the same in every trial.
     progress : bool
         Show a progress bar.
 
@@ -115,23 +122,29 @@ def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, execut
     Raises
     ------
     ValueError
-        ``out`` holds a study with another seed or other cameras, or a bad trial count.
+        ``out`` holds a study with another seed, other cameras or another estimator, or a bad trial count.
     """
     from calib import write_json
 
     from ..sweeps.sweep import executor_map
 
     if trials < 1:
-        raise ValueError(f"--trials must be at least 1, got {trials}")
+        raise InputError(f"--trials must be at least 1, got {trials}")
     out.mkdir(parents=True, exist_ok=True)
     meta_path, rows_path = out / "trust.json", out / "trust.jsonl"
-    meta = {"seed": seed, "cameras": list(cameras), "format": 1}
+    import calib
+
+    if estimator not in calib.ESTIMATORS:
+        raise InputError(f"estimator {estimator!r}: expected one of {', '.join(calib.ESTIMATORS)}")
+    meta = {"seed": seed, "cameras": list(cameras), "estimator": estimator, "format": 1}
     if meta_path.exists():
         old = json.loads(meta_path.read_text())
+        old.setdefault("estimator", "intersect")  # studies written before the estimator was an option
         if old != meta:
-            raise ValueError(f"{out} holds a trust study with seed {old.get('seed')} and cameras {old.get('cameras')}; use another --out")
+            raise InputError(f"{out} holds a trust study with seed {old.get('seed')}, cameras {old.get('cameras')} and estimator "
+                             f"{old.get('estimator')}; use another --out")
     write_json(meta_path, meta)
-    specs = [draw_trial(seed, t, cameras=cameras) for t in range(trials)]
+    specs = [draw_trial(seed, t, cameras=cameras, estimator=estimator) for t in range(trials)]
     done: dict[str, dict] = {}
     if rows_path.exists():
         for line in rows_path.read_text().splitlines():
@@ -160,7 +173,7 @@ def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, execut
     rows = [{k: v for k, v in done[_key(s["trial"], s["seed"])].items() if k != "_key"} for s in specs]
     _write_csv(out / "trust.csv", rows)
     summary = summarise_trust(rows)
-    summary.update(seed=seed, cameras=list(cameras))
+    summary.update(seed=seed, cameras=list(cameras), estimator=estimator)
     write_json(out / "summary.json", summary)
     _plot(out, rows, summary)
     return summary

@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from calib import InputError
+
 from .trial import LATER_FACTORS, init_worker, run_trial, trial_key
 
 __all__ = ["SweepSpec", "FACTORS", "build_trials", "executor_map", "run_sweep", "summarise", "load_config", "trial_seed"]
@@ -49,6 +51,7 @@ FACTORS: dict[str, tuple[type, object]] = {
     "absolute_accuracy": (int, 0),
     "frames": (int, 24),
     "estimator": (str, "intersect"),
+    "target": (str, None),
 }
 METRICS = ("work_volume_rms_mm", "unseen_pose_rms_mm", "rotation_error_deg", "translation_error_mm", "error_at_working_point_mm", "residual_rms_mm",
            "predicted_sigma_mm", "capture_s")
@@ -111,35 +114,40 @@ def check_levels(levels: dict) -> dict:
     out = {}
     for name, values in levels.items():
         if name not in FACTORS:
-            raise ValueError(f"unknown sweep factor {name!r}; expected one of {', '.join(FACTORS)}")
+            raise InputError(f"unknown sweep factor {name!r}; expected one of {', '.join(FACTORS)}")
         typ = FACTORS[name][0]
         if not isinstance(values, (list, tuple)) or not values:
-            raise ValueError(f"factor {name}: expected a non-empty list of levels, got {values!r}")
+            raise InputError(f"factor {name}: expected a non-empty list of levels, got {values!r}")
         try:
             vals = [typ(v) for v in values]
         except (TypeError, ValueError):
-            raise ValueError(f"factor {name}: levels {values!r} are not all {typ.__name__}s") from None
+            raise InputError(f"factor {name}: levels {values!r} are not all {typ.__name__}s") from None
         if len(set(vals)) != len(vals):
-            raise ValueError(f"factor {name}: a level is given twice in {values!r}")
+            raise InputError(f"factor {name}: a level is given twice in {values!r}")
         if name == "camera":
             bad = [v for v in vals if v not in PROFILES]
             if bad:
-                raise ValueError(f"factor camera: unknown camera {bad[0]!r}; expected one of {', '.join(sorted(PROFILES))}")
+                raise InputError(f"factor camera: unknown camera {bad[0]!r}; expected one of {', '.join(sorted(PROFILES))}")
         if name == "estimator" and any(v not in ESTIMATORS for v in vals):
-            raise ValueError(f"factor estimator: levels are {', '.join(ESTIMATORS)}, got {vals}")
+            raise InputError(f"factor estimator: levels are {', '.join(ESTIMATORS)}, got {vals}")
         if name == "captures" and any(not 1 <= v <= 64 for v in vals):
-            raise ValueError(f"factor captures: levels must lie in 1..64, got {vals}")
+            raise InputError(f"factor captures: levels must lie in 1..64, got {vals}")
         if name == "frames" and any(not 2 <= v <= 96 for v in vals):
-            raise ValueError(f"factor frames: levels must lie in 2..96 (frames of a KinectFusion scan), got {vals}")
+            raise InputError(f"factor frames: levels must lie in 2..96 (frames of a KinectFusion scan), got {vals}")
         if name == "absolute_accuracy" and any(v not in (0, 1) for v in vals):
-            raise ValueError(f"factor absolute_accuracy: levels are 0 (off) and 1 (on: the arm's kinematic errors), got {vals}")
+            raise InputError(f"factor absolute_accuracy: levels are 0 (off) and 1 (on: the arm's kinematic errors), got {vals}")
+        if name == "target":
+            from calib import load_target
+
+            for v in vals:
+                load_target(v)  # a missing or malformed file: its InputError names the file and what is wrong
         if name == "vertices" and any(not 9 <= v <= 15 for v in vals):
-            raise ValueError(f"factor vertices: levels must lie in 9..15 (the paper recommends at least 9), got {vals}")
+            raise InputError(f"factor vertices: levels must lie in 9..15 (the paper recommends at least 9), got {vals}")
         if typ is float and any(not np.isfinite(v) or (v < 0 and name not in ("target_x_mm", "target_y_mm", "target_yaw_deg", "elevation_deg")) for v in vals):
-            raise ValueError(f"factor {name}: levels must be finite and >= 0, got {vals}")
+            raise InputError(f"factor {name}: levels must be finite and >= 0, got {vals}")
         out[name] = vals
     if ("distance_mm" in out) != ("elevation_deg" in out):
-        raise ValueError("a camera view needs both --distance-mm and --elevation-deg")
+        raise InputError("a camera view needs both --distance-mm and --elevation-deg")
     return out
 
 
@@ -151,15 +159,15 @@ def load_config(path: str | Path) -> dict:
     try:
         doc = tomllib.loads(path.read_text())
     except FileNotFoundError:
-        raise ValueError(f"sweep config {path}: file not found") from None
+        raise InputError(f"sweep config {path}: file not found") from None
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ValueError(f"sweep config {path}: not valid TOML ({str(exc).splitlines()[0]})") from None
+        raise InputError(f"sweep config {path}: not valid TOML ({str(exc).splitlines()[0]})") from None
     unknown = set(doc) - {"factors", "trials", "seed", "workers"}
     if unknown:
-        raise ValueError(f"sweep config {path}: unknown key {sorted(unknown)[0]!r}; expected [factors], trials, seed, workers")
+        raise InputError(f"sweep config {path}: unknown key {sorted(unknown)[0]!r}; expected [factors], trials, seed, workers")
     factors = doc.get("factors", {})
     if not isinstance(factors, dict):
-        raise ValueError(f"sweep config {path}: [factors] must be a table of lists")
+        raise InputError(f"sweep config {path}: [factors] must be a table of lists")
     return {"levels": {k: (v if isinstance(v, list) else [v]) for k, v in factors.items()}, **{k: doc[k] for k in ("trials", "seed", "workers") if k in doc}}
 
 
@@ -169,13 +177,21 @@ def trial_seed(seed: int, trial: int) -> int:
 
 def build_trials(spec: SweepSpec) -> list[dict]:
     """Every trial's JSON-ready spec, cell by cell."""
+    from calib import load_target
+
+    counts: dict = {}
     out = []
     for cell in spec.cells():
+        if cell.get("target") not in counts:
+            counts[cell.get("target")] = load_target(cell.get("target")).n_vertices
+        n_target = counts[cell.get("target")]
+        if "vertices" not in spec.levels:  # not swept: every vertex of the cell's target (15 for the three cubes, as before)
+            cell = {**cell, "vertices": n_target}
         for t in range(spec.trials):
             s = trial_seed(spec.seed, t)
             ids = None
-            if cell["vertices"] < 15:
-                ids = sorted(int(i) for i in np.random.default_rng(s).choice(np.arange(1, 16), size=cell["vertices"], replace=False))
+            if cell["vertices"] < n_target:  # a subset of the target's vertices (a target with fewer: all of them)
+                ids = sorted(int(i) for i in np.random.default_rng(s).choice(np.arange(1, n_target + 1), size=cell["vertices"], replace=False))
             out.append({"cell": cell, "trial": t, "seed": s, "vertex_ids": ids})
     return out
 
@@ -283,7 +299,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int = 1, executor: str = "
         old = json.loads(meta_path.read_text())
         if old.get("spec") != meta["spec"]:
             if not force:
-                raise ValueError(f"{out} holds a different sweep ({meta_path}); use another --out, or --force to start this one afresh")
+                raise InputError(f"{out} holds a different sweep ({meta_path}); use another --out, or --force to start this one afresh")
             rows_path.unlink(missing_ok=True)
     from calib import write_json
 
@@ -389,7 +405,8 @@ def summarise(spec: SweepSpec, rows: list[dict]) -> dict:
     """
     cells = []
     for cell in spec.cells():
-        mine = [r for r in rows if all(r[k] == v for k, v in cell.items())]
+        # (an unswept vertices factor is each target's own count: build_trials)
+        mine = [r for r in rows if all(r[k] == v for k, v in cell.items() if k != "vertices" or "vertices" in spec.levels)]
         ok = [r for r in mine if r["status"] == "ok"]
         entry = {"cell": {k: cell[k] for k in spec.varied()} or {"all": "defaults"}, "trials": len(mine), "refused": len(mine) - len(ok),
                  "within_bound95_share": float(np.mean([r["within_bound95"] for r in ok])) if ok else None,

@@ -42,7 +42,7 @@ def init_worker(counter, threads: int = 1) -> None:
 
 #: Factors added after sweep folders were first written, with their defaults: at the default they are left out of a trial's
 #: key, so that a folder written before them resumes instead of running every trial again.
-LATER_FACTORS = {"frames": 24, "estimator": "intersect"}
+LATER_FACTORS = {"frames": 24, "estimator": "intersect", "target": None}
 
 
 def trial_key(cell: dict, trial: int) -> str:
@@ -89,7 +89,7 @@ def run_trial(spec: dict) -> dict:
         kwargs: dict = {}
         if cell.get("distance_mm") is not None or cell.get("elevation_deg") is not None:
             if cell.get("distance_mm") is None or cell.get("elevation_deg") is None:
-                raise ValueError("a camera view needs both distance_mm and elevation_deg")
+                raise calib.InputError("a camera view needs both distance_mm and elevation_deg")
             kwargs["camera_view"] = (cell["distance_mm"] * 1e-3, cell["elevation_deg"])
         if cell.get("target_x_mm") is not None or cell.get("target_y_mm") is not None or cell.get("target_yaw_deg") is not None:
             from ..twin.views import robot_defaults
@@ -109,7 +109,7 @@ def run_trial(spec: dict) -> dict:
             kwargs["scan"] = replace(ScanOptions(), frames=int(cell["frames"]), static_frames=min(ScanOptions().static_frames, int(cell["frames"]) - 1))
         config = TwinConfig(camera=cell["camera"], robot=cell["robot"], seed=spec["seed"], robot_errors=errors_model, noise_scale=cell["noise_scale"],
                             vertex_ids=tuple(spec["vertex_ids"]) if spec["vertex_ids"] else None, detection_voxel_mm=cell.get("detect_voxel_mm"),
-                            captures=int(cell.get("captures", 1)), estimator=cell.get("estimator", "intersect"), **kwargs)
+                            captures=int(cell.get("captures", 1)), estimator=cell.get("estimator", "intersect"), target_path=cell.get("target"), **kwargs)
         result = run_twin(config, capture_cache=spec.get("capture_cache"))
         cal, mounted = result.calibration, result.mounted
         u = cal.uncertainty if mounted is None else mounted.uncertainty
@@ -140,7 +140,7 @@ def run_trial(spec: dict) -> dict:
                    **{f"predicted_bound{int(round(q * 100))}_mm": u.bound_m(q) * 1e3 for q in BOUND_LEVELS},
                    predicted_bound95_arm_mm=u.bound_m(0.95, extra_cov_m2=(ARM_ACCURACY_WHAT_IF_MM * 1e-3) ** 2 * np.eye(3)) * 1e3)
         row["within_bound95_arm"] = bool(true_at_work_mm <= row["predicted_bound95_arm_mm"])
-    except (calib.CalibrationError, FusionError, TouchError, ValueError) as exc:  # a scan that cannot be fused, a target the tool cannot touch: results too
+    except (calib.CalibrationError, FusionError, TouchError) as exc:  # a scan that cannot be fused, a target the tool cannot touch: results too
         row.update(status="refused: " + (str(exc).splitlines()[0] if str(exc) else type(exc).__name__), rotation_error_deg=_nan(), translation_error_mm=_nan(),
                    work_volume_rms_mm=_nan(), work_volume_max_mm=_nan(), target_max_mm=_nan(), error_at_working_point_mm=_nan(),
                    residual_rms_mm=_nan(), residual_max_mm=_nan(), predicted_sigma_mm=_nan(), predicted_bound95_mm=_nan(),

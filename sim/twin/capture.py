@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from calib import invert_transform
+from calib import InputError, invert_transform
 
 from ..sensors.camera import CameraProfile, cloud_from_depth
 from .render import raycast_world
@@ -232,7 +232,7 @@ def capture(
         A scan's frames cannot be fused (a frame without depth, ICP tracking lost, no surface).
     """
     if tracking not in ("icp", "true", "both"):
-        raise ValueError(f"tracking must be 'icp', 'true' or 'both', got {tracking!r}")
+        raise InputError(f"tracking must be 'icp', 'true' or 'both', got {tracking!r}")
     model = model or profile.sensor
     use_fusion = profile.fusion if fusion is None else fusion
     draw = draw_capture(model, rng)

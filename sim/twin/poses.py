@@ -66,7 +66,7 @@ import math
 
 import numpy as np
 
-from calib import apply_transform, invert_transform
+from calib import InputError, apply_transform, invert_transform
 
 from ..cell.scene import Scene
 from ..sensors.camera import CameraProfile, get_profile
@@ -113,7 +113,7 @@ def _check_rows(rows_rad, name: str) -> np.ndarray:
 
 def _check_count(count) -> int:
     if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
-        raise ValueError(f"count must be a positive whole number of poses; got {count!r}")
+        raise InputError(f"count must be a positive whole number of poses; got {count!r}")
     return int(count)
 
 
@@ -123,7 +123,7 @@ def _check_offset(max_offset_deg) -> float:
     except (TypeError, ValueError):
         value = math.nan
     if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"max_offset_deg must be a positive number of degrees; got {max_offset_deg!r}")
+        raise InputError(f"max_offset_deg must be a positive number of degrees; got {max_offset_deg!r}")
     return value
 
 
@@ -132,7 +132,7 @@ def _grid_offsets_rad(n_joints: int, max_offset_deg: float) -> np.ndarray:
     k = int(math.floor(max_offset_deg / GRID_STEP_DEG + 1e-9))
     steps = np.arange(-k, k + 1) * GRID_STEP_DEG
     if len(steps) ** n_joints > MAX_CANDIDATES:
-        raise ValueError(f"a grid of {len(steps)} offsets on each of {n_joints} camera joints is {len(steps) ** n_joints} candidates, "
+        raise InputError(f"a grid of {len(steps)} offsets on each of {n_joints} camera joints is {len(steps) ** n_joints} candidates, "
                          f"more than {MAX_CANDIDATES}; ask for a smaller max_offset_deg")
     return np.radians(np.array(list(itertools.product(steps, repeat=n_joints)), float).reshape(-1, n_joints))
 
@@ -145,7 +145,7 @@ class _Selector:
         self.scene, self.camera, self.robot = scene, camera, robot
         moving = robot.joints_moving("camera_optical")
         if not moving:
-            raise ValueError(f"robot {robot.name!r}: camera_optical does not move with any joint, so there is only one view")
+            raise InputError(f"robot {robot.name!r}: camera_optical does not move with any joint, so there is only one view")
         self.moving = moving
         offsets = _grid_offsets_rad(len(moving), max_offset_deg)
         q = np.repeat(q_default[None], len(offsets), axis=0)
@@ -298,13 +298,13 @@ def capture_pose_set(scene: Scene, q_default_rad, count: int, *, camera: str | C
     exclude = _check_rows(exclude_rad, "exclude_rad")
     name = _camera_name(camera)
     if len(exclude) and np.any(np.all(np.abs(exclude - q_default) <= SAME_POSE_ATOL_RAD, axis=1)):
-        raise ValueError("the default capture pose q_default_rad is in exclude_rad, but it is the first capture pose; "
+        raise InputError("the default capture pose q_default_rad is in exclude_rad, but it is the first capture pose; "
                          "exclude only other poses")
     q_before = scene.joints()
     try:
         problem = _default_problem(scene, q_default, name)
         if problem:
-            raise ValueError(f"robot {scene.robot.name!r} with camera {name!r}: the default capture pose "
+            raise InputError(f"robot {scene.robot.name!r} with camera {name!r}: the default capture pose "
                              f"{np.degrees(q_default).round(3).tolist()} deg {problem}; start from a pose that shows the target")
         if count == 1:
             return q_default[None].copy()
@@ -354,7 +354,7 @@ def unseen_pose_set(scene: Scene, q_default_rad, count: int, *, camera: str | Ca
     max_offset_deg = _check_offset(max_offset_deg)
     captures = _check_rows(capture_poses_rad, "capture_poses_rad")
     if len(captures) == 0:
-        raise ValueError("capture_poses_rad is empty; give the poses the fit saw (capture_pose_set)")
+        raise InputError("capture_poses_rad is empty; give the poses the fit saw (capture_pose_set)")
     name = _camera_name(camera)
     q_before = scene.joints()
     try:

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 import calib
-from calib import apply_transform, invert_transform
+from calib import InputError, apply_transform, invert_transform
 from robots import available_robots, controller_joint_convention
 
 from ..sensors.camera import CameraProfile, get_profile
@@ -101,17 +101,17 @@ class TwinConfig:
         if self.camera_view is not None:
             check_camera_view(self.camera_view)
             if self.capture_joints_deg is not None:
-                raise ValueError("give camera_view or capture_joints_deg, not both: the view determines the capture joints")
+                raise InputError("give camera_view or capture_joints_deg, not both: the view determines the capture joints")
         elif self.capture_joints_deg is not None and len(self.capture_joints_deg) != 6:
-            raise ValueError(f"capture_joints_deg must hold 6 URDF joint angles in degrees; got {self.capture_joints_deg!r}")
+            raise InputError(f"capture_joints_deg must hold 6 URDF joint angles in degrees; got {self.capture_joints_deg!r}")
         if self.robot not in available_robots():
-            raise ValueError(f"unknown robot {self.robot!r}; available robots: {', '.join(available_robots())}")
+            raise InputError(f"unknown robot {self.robot!r}; available robots: {', '.join(available_robots())}")
         if not (isinstance(self.captures, int) and 1 <= self.captures <= MAX_CAPTURES):
-            raise ValueError(f"captures must be a whole number of captures 1..{MAX_CAPTURES}, got {self.captures!r}")
+            raise InputError(f"captures must be a whole number of captures 1..{MAX_CAPTURES}, got {self.captures!r}")
         if self.estimator not in calib.ESTIMATORS:
-            raise ValueError(f"unknown estimator {self.estimator!r}; expected one of {', '.join(calib.ESTIMATORS)}")
+            raise InputError(f"unknown estimator {self.estimator!r}; expected one of {', '.join(calib.ESTIMATORS)}")
         if not (isinstance(self.unseen_poses, int) and 0 <= self.unseen_poses <= MAX_CAPTURES):
-            raise ValueError(f"unseen_poses must be a whole number 0..{MAX_CAPTURES}, got {self.unseen_poses!r}")
+            raise InputError(f"unseen_poses must be a whole number 0..{MAX_CAPTURES}, got {self.unseen_poses!r}")
 
     camera: str = "zivid-one-plus-m"
     seed: int = 0

@@ -59,13 +59,13 @@ import json
 import math
 import os
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 import calib
-from calib import apply_transform, invert_transform
+from calib import InputError, apply_transform, invert_transform
 from robots import Robot, load_robot
 
 from ..sensors.camera import CameraProfile, get_profile
@@ -159,11 +159,11 @@ class View:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.distance_m) and self.distance_m > 0):
-            raise ValueError(f"a view's distance must be a positive number of metres; got {self.distance_m!r}")
+            raise InputError(f"a view's distance must be a positive number of metres; got {self.distance_m!r}")
         if not (math.isfinite(self.elevation_deg) and 0.0 < self.elevation_deg < 90.0):
-            raise ValueError(f"a view's elevation must be between 0 and 90 degrees above the table; got {self.elevation_deg!r}")
+            raise InputError(f"a view's elevation must be between 0 and 90 degrees above the table; got {self.elevation_deg!r}")
         if not math.isfinite(self.azimuth_deg):
-            raise ValueError(f"a view's azimuth must be a finite number of degrees; got {self.azimuth_deg!r}")
+            raise InputError(f"a view's azimuth must be a finite number of degrees; got {self.azimuth_deg!r}")
 
     def __str__(self) -> str:
         return f"view (distance {self.distance_m:.4g} m, elevation {self.elevation_deg:.4g} deg, azimuth {self.azimuth_deg:.4g} deg)"
@@ -371,7 +371,7 @@ def target_visibility(scene: Scene, q_rad: np.ndarray, *, camera: str = SEARCH_C
 def _check_camera_joints(robot: Robot) -> tuple[int, ...]:
     moving = robot.joints_moving("camera_optical")
     if not moving:
-        raise ValueError(f"robot {robot.name!r}: camera_optical does not move with any joint")
+        raise InputError(f"robot {robot.name!r}: camera_optical does not move with any joint")
     return moving
 
 
@@ -387,7 +387,7 @@ def _solve_view(robot: Robot, scene: Scene, view: View, *, bearing_from_target_d
             hint = (f"; camera_optical moves with {len(moving)} joints ({names}) and a view fixes 5 numbers, so with the target "
                     "where the scene has it only the views along one curve are reachable: let the target be placed for the "
                     "view (sim.twin.views.placement_for_view, or TwinConfig(camera_view=...) without a placement)")
-        raise ValueError(
+        raise InputError(
             f"{view} is unreachable for robot {robot.name!r} with the target at {tuple(round(c, 4) for c in scene.placement.center_xy_m)} m, "
             f"yaw {scene.placement.yaw_deg:.4g} deg: the closest camera pose found misses it by {result.position_error_m * 1e3:.3g} mm "
             f"and {math.degrees(result.rotation_error_rad):.3g} deg{hint}"
@@ -396,7 +396,7 @@ def _solve_view(robot: Robot, scene: Scene, view: View, *, bearing_from_target_d
     q[list(moving)] = result.q_rad[list(moving)]  # the wrist keeps its starting angles
     problems = capture_problems(scene, q)
     if problems:
-        raise ValueError(f"{view} of robot {robot.name!r} collides at joints {np.degrees(q).round(2).tolist()} deg: {'; '.join(problems)}")
+        raise InputError(f"{view} of robot {robot.name!r} collides at joints {np.degrees(q).round(2).tolist()} deg: {'; '.join(problems)}")
     return q
 
 
@@ -448,7 +448,7 @@ def _check_first_joint_vertical(robot: Robot) -> None:
     jac = robot.jacobian(q, "camera_optical", reference=robot.root_frame)
     position = robot.fk(q, "camera_optical", reference=robot.root_frame)[:3, 3]
     if not (np.allclose(jac[3:, 0], [0, 0, 1], atol=1e-12) and np.allclose(jac[:3, 0], np.cross([0, 0, 1], position), atol=1e-12)):
-        raise ValueError(f"robot {robot.name!r}: placing the target for a view needs the first joint to turn about the world's z axis")
+        raise InputError(f"robot {robot.name!r}: placing the target for a view needs the first joint to turn about the world's z axis")
 
 
 def _placements_for_view(robot: Robot, target: calib.Target, view: View, *, bearing_deg: float, bearing_from_target_deg: float,
@@ -462,7 +462,7 @@ def _placements_for_view(robot: Robot, target: calib.Target, view: View, *, bear
 
     moving = _check_camera_joints(robot)
     if moving != (0, 1, 2):
-        raise ValueError(f"robot {robot.name!r}: placing the target for a view needs the camera on the third link; it moves with joints {moving}")
+        raise InputError(f"robot {robot.name!r}: placing the target for a view needs the camera on the third link; it moves with joints {moving}")
     _check_first_joint_vertical(robot)
     lo, _ = target.bounds_m()
     centre_height = float(_target_centre_target(target)[2] - lo[2]) + Scene.TABLE_CENTER_M[2] + Scene.TABLE_HALF_EXTENTS_M[2]
@@ -553,7 +553,7 @@ def placement_for_view(robot: Robot, target: calib.Target, *, distance_m: float,
     found = _placements_for_view(robot, target, view, bearing_deg=float(bearing_deg), bearing_from_target_deg=defaults.bearing_from_target_deg,
                                  q0_rad=q0, preferred_radius_m=math.hypot(*defaults.placement.center_xy_m))
     if not found:
-        raise ValueError(f"{view} is out of reach for robot {robot.name!r}: no joint angles within the limits hold the camera at that "
+        raise InputError(f"{view} is out of reach for robot {robot.name!r}: no joint angles within the limits hold the camera at that "
                          "elevation with the target's centre on the table at that distance")
     return found[0]
 
@@ -739,7 +739,7 @@ def derive_defaults(robot: Robot, target: calib.Target | None = None, *, cameras
             f"search: view {tried} of {len(SEARCH_DISTANCES_M) * len(SEARCH_ELEVATIONS_DEG)} in order passed ({view}); "
             f"turned down before it: {', '.join(f'{k} {v}' for k, v in reasons.items()) or 'none'}",
         )
-    raise ValueError(f"no default capture pose for robot {robot.name!r}: none of the {tried} views passed "
+    raise InputError(f"no default capture pose for robot {robot.name!r}: none of the {tried} views passed "
                      f"({', '.join(f'{k}: {v}' for k, v in reasons.items())})")
 
 
@@ -757,7 +757,7 @@ def check_camera_view(camera_view) -> View:
     try:
         distance_m, elevation_deg = (float(v) for v in camera_view)
     except (TypeError, ValueError):
-        raise ValueError(f"camera_view must be (distance_m, elevation_deg); got {camera_view!r}") from None
+        raise InputError(f"camera_view must be (distance_m, elevation_deg); got {camera_view!r}") from None
     return View(distance_m, elevation_deg)
 
 
@@ -801,8 +801,9 @@ def resolve_cell(config) -> ResolvedCell:
     ``capture_joints_deg`` and ``placement`` left at None become the robot's defaults (:func:`robot_defaults`).
     With ``camera_view`` = (distance_m, elevation_deg), the capture joints are solved for the view
     (:func:`capture_joints_for_view`, in a scene of their own) and, without a placement, the target is placed
-    for the view first (:func:`placement_for_view`). The config is not changed: ``dataclasses.replace(config,
-    robot="ur5")`` resolves to the UR5's defaults.
+    for the view first (:func:`placement_for_view`). A ``target_path`` with none of the three given is placed for the
+    robot's default view, since the default placement and joints were found for the default target. The config is not
+    changed: ``dataclasses.replace(config, robot="ur5")`` resolves to the UR5's defaults.
 
     Parameters
     ----------
@@ -824,6 +825,10 @@ def resolve_cell(config) -> ResolvedCell:
     robot = load_robot(config.robot)
     target = calib.load_target(config.target_path)
     camera = get_profile(config.camera)
+    if config.target_path is not None and config.camera_view is None and config.capture_joints_deg is None and config.placement is None:
+        # The default cell places the default target; another target is placed for the robot's default view.
+        d = robot_defaults(config.robot).view
+        config = replace(config, camera_view=(d.distance_m, d.elevation_deg))
     if config.camera_view is None:
         defaults = robot_defaults(config.robot)
         joints_deg = defaults.capture_joints_deg if config.capture_joints_deg is None else config.capture_joints_deg
@@ -852,7 +857,7 @@ def check_view_range(scene: Scene, q_rad: np.ndarray, camera: str) -> None:
     seen = target_visibility(scene, q_rad, camera=camera)
     if not seen["in_range"]:
         profile = get_profile(camera)
-        raise ValueError(
+        raise InputError(
             f"robot {scene.robot.name!r}: its capture pose sees the target at {seen['depth_min_m']:.3f}-{seen['depth_max_m']:.3f} m, "
             f"outside the {profile.name} working range {profile.min_range_m:.2f}-{profile.max_range_m:.2f} m "
             f"(less a {RANGE_MARGIN_M * 1e3:.0f} mm margin at each end); give a camera view the arm can reach in that range, if any")
@@ -913,4 +918,4 @@ def choose_tool(name: str, *, progress=None):
             reasons.append(f"torch x{scale:g}: {exc}")
             if progress:
                 progress(reasons[-1])
-    raise ValueError(f"no tool gives robot {name!r} a default cell: {'; '.join(reasons)}")
+    raise InputError(f"no tool gives robot {name!r} a default cell: {'; '.join(reasons)}")
