@@ -12,6 +12,7 @@ forward kinematics from its URDF (numpy only) and :func:`camera_pose` the camera
 """
 
 from ._calibrate import (
+    DEFAULT_ESTIMATOR,
     ESTIMATORS,
     Calibration,
     Exclusion,
@@ -66,7 +67,7 @@ from ._design import ARRANGEMENTS as TARGET_ARRANGEMENTS, arrangement_cubes, des
 from ._design import symmetries as target_symmetries
 
 __all__ = [
-    "ESTIMATORS", "Calibration", "Exclusion", "FacePlane", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "check_touched",
+    "DEFAULT_ESTIMATOR", "ESTIMATORS", "Calibration", "Exclusion", "FacePlane", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "check_touched",
     "locate_vertices", "report_dict", "verdict_of", "VertexAssignment", "assign_vertices", "parse_vertex_ids", "CapturePrior", "Uncertainty", "estimate_uncertainty", "TargetPoseFit", "compose_base_from_camera_covariance", "crlb_camera_from_target", "crlb_touch", "face_fisher",
     "fit_target_pose", "point_covariance", "transform_from_twist", "twist_from_transform",
     "CAMERA_MODELS", "CameraModel", "NoiseCheck", "camera_model", "cloud_noise_check", "PriorDecision", "capture_prior_for",

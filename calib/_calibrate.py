@@ -17,11 +17,14 @@ from ._target import Target, load_target
 from ._cameras import CameraModel, NoiseCheck, cloud_noise_check
 from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
 
-__all__ = ["FacePlane", "Calibration", "Exclusion", "PriorDecision", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "capture_prior_for",
+__all__ = ["DEFAULT_ESTIMATOR", "FacePlane", "Calibration", "Exclusion", "PriorDecision", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "capture_prior_for",
            "check_touched", "locate_vertices", "report_dict", "verdict_of"]
 
 #: The vertex estimators of :func:`locate_vertices`.
 ESTIMATORS = ("intersect", "model")
+#: The default: on the twin it is never worse than plane intersection and reaches the Cramer-Rao bound where
+#: intersection does not (README, "Two estimators and the physical limit").
+DEFAULT_ESTIMATOR = "model"
 #: At most this many target-sized clusters are tried, largest first.
 MAX_CLUSTERS_TRIED = 4
 #: A measured face must have this share of its inliers on the target's face patch (under the fitted pose).
@@ -103,7 +106,7 @@ class SolveOptions:
     working_distance_m: float | None = None
     capture_prior: CapturePrior | None = None
     camera_model: CameraModel | None = None
-    estimator: str = "intersect"
+    estimator: str = DEFAULT_ESTIMATOR
     robot_accuracy_sigma_m: float = 0.0
 
 
@@ -302,7 +305,7 @@ def locate_vertices(
     target: Target,
     rng: np.random.Generator,
     detection: PlaneDetectionOptions = PlaneDetectionOptions(),
-    estimator: str = "intersect",
+    estimator: str = DEFAULT_ESTIMATOR,
 ) -> dict:
     """Steps 1-3 of the method: the target's vertices in the camera frame.
 

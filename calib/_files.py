@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._calibrate import Calibration, SolveOptions, VerdictThresholds, calibrate_located, check_touched, locate_vertices, report_dict
+from ._calibrate import DEFAULT_ESTIMATOR, Calibration, SolveOptions, VerdictThresholds, calibrate_located, check_touched, locate_vertices, report_dict
 from ._correspondence import check_vertex_ids
 from ._errors import CalibrationError, InputError, PlaneDetectionError
 from ._io import _UNITS, depth_scale_hint, detect_cloud_units
@@ -229,7 +229,7 @@ def load_touched(path: str | Path, *, target: Target | None = None, vertex_ids: 
 
 
 def _locate_in_cloud(loaded: LoadedCloud, *, target: Target, seed: int, detection: PlaneDetectionOptions,
-                     intrinsics: str | Path | None = None, estimator: str = "intersect") -> dict:
+                     intrinsics: str | Path | None = None, estimator: str = DEFAULT_ESTIMATOR) -> dict:
     """Steps 1-3 on a loaded cloud (:func:`calib.locate_vertices`), with errors that name the file and any unit or depth-scale doubt."""
     note = f"; note: {loaded.units_note}" if loaded.units_note else ""
     if loaded.format == "depth-png":

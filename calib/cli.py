@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._calibrate import ESTIMATORS, SolveOptions, VerdictThresholds, check_touched, verdict_of
+from ._calibrate import DEFAULT_ESTIMATOR, ESTIMATORS, SolveOptions, VerdictThresholds, check_touched, verdict_of
 from ._correspondence import ASSIGN_TOL_M, assign_vertices, parse_vertex_ids
 from ._errors import CalibrationError, InputError
 from ._geometry import apply_transform, invert_transform
@@ -98,7 +98,7 @@ def _solve_options(args: argparse.Namespace, vertex_ids) -> SolveOptions:
     return SolveOptions(vertex_ids=vertex_ids, strict_order=getattr(args, "strict_order", False), min_vertices=args.min_vertices,
                         max_excluded=getattr(args, "max_excluded", 2), outlier_floor_m=getattr(args, "outlier_mm", 0.5) * 1e-3,
                         working_distance_m=None if args.working_distance_mm is None else args.working_distance_mm * 1e-3, capture_prior=prior,
-                        camera_model=model, estimator=getattr(args, "estimator", "intersect"), robot_accuracy_sigma_m=getattr(args, "robot_accuracy_mm", 0.0) * 1e-3)
+                        camera_model=model, estimator=getattr(args, "estimator", DEFAULT_ESTIMATOR), robot_accuracy_sigma_m=getattr(args, "robot_accuracy_mm", 0.0) * 1e-3)
 
 
 def _thresholds(args: argparse.Namespace) -> VerdictThresholds:
@@ -492,9 +492,9 @@ def _add_common(p: argparse.ArgumentParser, *, uncertainty: bool = True, cloud_r
                    help="plane detector: ransac (default, the paper's), hough (randomized 3-D Hough transform, ball accumulator) or "
                         "patches (Open3D's robust planar patches); all feed the same labelling and refits")
     p.add_argument("--target", help="target description JSON (default: the three-cube target, calib/targets/three_cubes.json)")
-    p.add_argument("--estimator", choices=ESTIMATORS, default="intersect",
-                   help="how the vertices are found: intersect (the paper's: each face's plane alone, vertices by intersection) or model "
-                        "(the target's pose fitted jointly to every face's points; README 'Estimators'); default intersect")
+    p.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR,
+                   help="how the vertices are found: model (default: the target's pose fitted jointly to every face's points) or intersect "
+                        "(the paper's: each face's plane alone, vertices by intersection); README 'Two estimators and the physical limit'")
     p.add_argument("--report", help="JSON report to write")
     p.add_argument("--min-vertices", type=int, default=9, help="fewest vertices the result may rest on (default 9, the paper's recommendation)")
     if uncertainty:  # the predicted error: calibrate only (verify does not estimate a transform)

@@ -8,11 +8,12 @@ the README shows them. A change that moves the numbers on purpose runs
 README in the same commit; anything else that moves them fails here the day it happens.
 
 Same seed, same locked versions (``requirements.lock``) and the same CPU kernels give the same bits.
-The kernels matter: OpenBLAS and numpy pick SIMD code for the processor they run on, and their last
-bits differ between kernels (``OPENBLAS_CORETYPE=Sandybridge`` instead of this machine's Haswell
-kernels moves the example's vertices by 1e-16 m). One flipped depth count then changes which RANSAC
-hypotheses win, and a figure moves by 0.1-10 %. So the golden file records the kernels it was made
-with, and a machine with other kernels is told so instead of being compared.
+The kernels matter: OpenBLAS, numpy, Open3D's ray caster and numba pick SIMD code for the processor they
+run on, and their last bits differ between kernels (``OPENBLAS_CORETYPE=Sandybridge`` instead of this
+machine's Haswell kernels moves the example's vertices by 1e-16 m). One flipped depth count can then change
+which RANSAC hypotheses win, and a figure moves by 0.1-10 %. So the golden file records, per case, the
+kernels it was made with: on the same kernels a figure must repeat to 1e-6, on others to the four
+significant figures the README shows (``OTHER_KERNELS_REL_TOL``), and the test says which.
 """
 
 from __future__ import annotations
@@ -36,6 +37,10 @@ EXAMPLES = ROOT / "assets" / "examples"
 #: only for printing and parsing, while any change of a random draw, a RANSAC hypothesis or a kernel moves these
 #: figures by 1e-4 or more (a seed's neighbour, or other kernels, move them by 0.1 % to 10 %).
 REL_TOL = 1e-6
+#: On a processor whose kernels differ from those a case was made with (``kernels_by_case``), a figure is held to the
+#: four significant figures the README shows, not to its bits: a flipped RANSAC hypothesis (0.1-10 %) still fails.
+#: (On an AMD EPYC with numpy's X86_V4 the demo with the paper's estimator repeated the X86_V3 machine's figures bit for bit.)
+OTHER_KERNELS_REL_TOL = 2e-4
 #: Noise-free figures are round-off (1e-5 deg, 1e-4 mm); their bits follow the order of floating-point operations,
 #: not the method, so they are pinned to an absolute tolerance: half the last digit the README shows.
 NOISE_FREE_ABS_TOL = {"rotation_error_deg": 5e-6, "translation_error_mm": 5e-5}
@@ -67,20 +72,15 @@ class Golden:
         self.update = update
         self.data = json.loads(GOLDEN_PATH.read_text()) if GOLDEN_PATH.exists() else {}
 
-    def check_machine(self) -> None:
-        here = machine_kernels()
-        if self.update:
-            self.data["machine_kernels"] = here
-            return
-        made = self.data.get("machine_kernels")
-        if made != here:
-            pytest.fail(f"tests/golden.json was made with kernels {made}, this machine has {here}: the README's numbers are bit-exact "
-                        "only with the same kernels. Run pytest tests/test_golden.py --update-golden (and -m slow) and update the README.")
+    def kernels_of(self, case: str) -> dict | None:
+        """The kernels ``case`` was made with: its own entry, else the file's (cases made before they were recorded per case)."""
+        return self.data.get("kernels_by_case", {}).get(case, self.data.get("machine_kernels"))
 
     def compare(self, case: str, values: dict, *, abs_tol: dict | None = None) -> None:
-        self.check_machine()
+        here = machine_kernels()
         if self.update:
             self.data[case] = values
+            self.data.setdefault("kernels_by_case", {})[case] = here
             tmp = GOLDEN_PATH.with_suffix(".json.tmp")
             tmp.write_text(json.dumps(self.data, indent=2, sort_keys=True) + "\n")
             tmp.replace(GOLDEN_PATH)
@@ -88,12 +88,18 @@ class Golden:
         assert case in self.data, f"no golden values for {case!r}: run pytest tests/test_golden.py --update-golden"
         expected = self.data[case]
         assert set(values) == set(expected), (case, sorted(values), sorted(expected))
+        made = self.kernels_of(case)
+        rel_tol = REL_TOL if made == here else OTHER_KERNELS_REL_TOL
+        if made != here:
+            print(f"\n[golden] {case}: made with kernels {made}, this machine has {here}; compared to {OTHER_KERNELS_REL_TOL:g} relative "
+                  "(the README's four significant figures) instead of bit for bit")
         for key, value in values.items():
             tol = (abs_tol or {}).get(key)
             if tol is not None:
                 assert abs(value - expected[key]) <= tol, f"{case}.{key}: {value!r} against the golden {expected[key]!r} (abs {tol})"
             else:
-                assert math.isclose(value, expected[key], rel_tol=REL_TOL, abs_tol=0.0), f"{case}.{key}: {value!r} against the golden {expected[key]!r}"
+                assert math.isclose(value, expected[key], rel_tol=rel_tol, abs_tol=0.0), (
+                    f"{case}.{key}: {value!r} against the golden {expected[key]!r} (relative {rel_tol:g}; kernels made {made}, here {here})")
 
 
 @pytest.fixture(scope="module")
@@ -117,6 +123,12 @@ def _demo_figures(report: dict) -> dict:
 @pytest.mark.parametrize("camera", ["zivid-one-plus-m", "kinect360"])
 def test_demo_prints_the_golden_numbers(tmp_path: Path, golden: Golden, camera: str) -> None:
     golden.compare(f"demo {camera}", _demo_figures(_demo(tmp_path, "--camera", camera)))
+
+
+@pytest.mark.parametrize("camera", ["zivid-one-plus-m", "kinect360"])
+def test_the_papers_estimator_demo_is_golden(tmp_path: Path, golden: Golden, camera: str) -> None:
+    """``cubecal demo --estimator intersect``: the run the paper's studies make (``cubecal study calibration-error``)."""
+    golden.compare(f"demo --estimator intersect {camera}", _demo_figures(_demo(tmp_path, "--camera", camera, "--estimator", "intersect")))
 
 
 @pytest.mark.parametrize("camera", ["zivid-one-plus-m", "kinect360"])
@@ -325,8 +337,8 @@ def test_readme_study_and_zoo_figures_are_the_golden_numbers(golden: Golden) -> 
             assert _agrees(shown, g[f"{camera} {key}"]), (label, camera, shown, g[f"{camera} {key}"])
     for label, key in (("true error: rotation", "rotation_error_deg"), ("true error: camera origin", "translation_error_mm"),
                        ("true error: work-volume mapping RMS", "work_volume_mapping_error_rms_mm")):
-        for shown, camera in zip(rows3[label], PAPER_BANDS_MM):  # the calibration-error study is the demo's run (seed 0)
-            assert _agrees(shown, golden.data[f"demo {camera}"][key]), (label, camera, shown)
+        for shown, camera in zip(rows3[label], PAPER_BANDS_MM):  # the calibration-error study is the demo's run with the paper's estimator
+            assert _agrees(shown, golden.data[f"demo --estimator intersect {camera}"][key]), (label, camera, shown)
     for label, source in BUDGET_ROWS.items():
         for shown, camera in zip(rows3[label], PAPER_BANDS_MM):
             key = f"{camera} budget {source}_mm"

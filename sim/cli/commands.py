@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from calib import CalibrationError
+from calib import DEFAULT_ESTIMATOR, ESTIMATORS, CalibrationError
 from calib.cli import add_calibrator_commands
 
 #: What the calibrator-only install (``pip install cubecal``) runs; every other command needs ``cubecal[twin]``.
@@ -106,7 +106,7 @@ def _run_demo(args: argparse.Namespace) -> int:
             raise CalibrationError(f"{out} holds {', '.join(existing)} not written by a cubecal demo; pass --force to replace them")
         print(f"[cubecal] replacing the previous demo's files in {out}", file=sys.stderr)
     config = TwinConfig(camera=args.camera, seed=args.seed, noise=not args.no_noise, robot_errors=_robot_errors_from_args(args), robot=args.robot,
-                        captures=args.captures, unseen_poses=args.unseen_poses, target_path=args.target)
+                        captures=args.captures, unseen_poses=args.unseen_poses, target_path=args.target, estimator=args.estimator)
     t0 = time.perf_counter()
     result = run_twin(config, out_dir=out, record=True, progress=_progress)
     wall = time.perf_counter() - t0
@@ -365,6 +365,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--robot", default="lrmate200id", help="the arm: lrmate200id (default) or a zoo arm; 'cubecal robots' lists them")
     demo.add_argument("--captures", type=int, default=1, help="captures of the unmoved target from different J1-J3 poses, fitted as one mount_from_camera (default 1)")
     demo.add_argument("--unseen-poses", type=int, default=5, help="poses the fit never saw, where the mapping error is measured too (default 5)")
+    demo.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR,
+                      help="the calibrator's vertex estimator: model (default) or intersect (the paper's plane intersection)")
     demo.add_argument("--target", help="target description JSON (default: the three-cube target); another target is placed for the robot's default view (`cubecal target --design` writes one)")
     _add_robot_error_options(demo)
     demo.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the recording")

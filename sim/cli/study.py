@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from calib import ESTIMATORS, CalibrationError
+from calib import DEFAULT_ESTIMATOR, ESTIMATORS, CalibrationError
 
 #: Trial counts of ``cubecal study all`` by default and with --quick (the wall times are in the README).
 ALL_DEFAULTS = {"captures": 7, "repetitions": 10, "budget_trials": 5, "frames": 24}
@@ -168,6 +168,11 @@ def run_study(args: argparse.Namespace) -> int:
         except ValueError as exc:  # a folder holding another study, or a bad count: the user's input
             raise CalibrationError(str(exc)) from None
         print_trust(summary, out)
+    elif args.study == "trust-compare":
+        from ..studies.trust import compare_trust, print_trust_comparison
+
+        print_trust_comparison(compare_trust(Path(args.a), Path(args.b)), Path(args.a), Path(args.b))
+        return 0
     elif args.study == "efficiency":
         from ..studies.efficiency import print_efficiency, run_efficiency
 
@@ -283,10 +288,17 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
     tr.add_argument("--executor", choices=("process", "dask"), default="process", help="process pool (default) or an existing Dask cluster")
     tr.add_argument("--scheduler", help="Dask scheduler address, with --executor dask")
     tr.add_argument("--cameras", default="zivid-one-plus-m,kinect360", help="cameras drawn from (default both)")
-    tr.add_argument("--estimator", choices=ESTIMATORS, default="intersect", help="the calibrator's vertex estimator in every trial (default intersect)")
+    tr.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR, help=f"the calibrator's vertex estimator in every trial (default {DEFAULT_ESTIMATOR})")
     tr.add_argument("--seed", type=int, default=0, help="seed of every draw (default 0)")
     tr.add_argument("--out", default="cubecal-trust", help="output folder (default ./cubecal-trust)")
     tr.set_defaults(func=run_study)
+
+    tc = ssub.add_parser("trust-compare", help="two trust studies of the same seed (two estimators, say) compared trial by trial",
+                         description="Reads both folders' trust.csv; prints, per camera and over the trials both calibrated, the true error's RMS, "
+                                     "the work-volume error's median, the 95 % bound's coverage and how often B's error is the smaller.")
+    tc.add_argument("a", help="a trust study's folder")
+    tc.add_argument("b", help="another trust study's folder, of the same --seed")
+    tc.set_defaults(func=run_study, out=".")
 
     ef = ssub.add_parser("efficiency", help="the estimators' error against the Cramer-Rao bound, per camera and noise setting",
                          description="Per camera and noise setting (camera random; random with touch error; all sources), N twin cells captured once and "

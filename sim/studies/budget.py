@@ -50,7 +50,7 @@ from ..sensors.fusion import FusionError
 from ..cell.robot_errors import ROBOT_SOURCES, RobotErrorModel, absolute_error_rms_mm, make_arm, robot_streams, touch_with_errors
 from ..cell.scene import Scene
 from ..twin.metrics import mapping_errors, pose_errors, work_volume_base
-from .common import BUDGET_TCP_ERROR_MM, plt as _plt, progress_bar as _progress_bar, write_csv as _write_csv
+from .common import BUDGET_TCP_ERROR_MM, PAPER_ESTIMATOR, plt as _plt, progress_bar as _progress_bar, write_csv as _write_csv
 
 __all__ = ["BUDGET_ROBOT_ERRORS", "BUDGET_TCP_ERROR_MM", "error_budget", "budget_sources", "plot_budget"]
 
@@ -151,7 +151,7 @@ def error_budget(
         work = work_volume_base(scene)
         exact = capture(scene, profile, q_capture, rng=np.random.default_rng(seed), model=profile.sensor.without_noise(), fusion=False)
         base_from_camera_true = calib.invert_transform(scene.world_from_base) @ exact.world_from_camera
-        located0 = calib.locate_vertices(exact.cloud_camera, target=target, rng=np.random.default_rng(seed))
+        located0 = calib.locate_vertices(exact.cloud_camera, target=target, rng=np.random.default_rng(seed), estimator=PAPER_ESTIMATOR)
         tick()
         abs_rms = []
         failed: list[dict] = []
@@ -178,7 +178,7 @@ def error_budget(
                 def located(model, tracking="true"):
                     cap = capture(scene, profile, q_capture, rng=np.random.default_rng(sensor_ss), model=model, scan=scan, tracking=tracking if fused else "icp")
                     tick()
-                    loc = calib.locate_vertices(cap.cloud_camera, target=target, rng=np.random.default_rng(seed))
+                    loc = calib.locate_vertices(cap.cloud_camera, target=target, rng=np.random.default_rng(seed), estimator=PAPER_ESTIMATOR)
                     return cap, loc
 
                 _, loc = located(profile.sensor.random_only())
@@ -187,7 +187,7 @@ def error_budget(
                 record("camera_correlated", calib.calibrate_located(corners, loc, target=target).base_from_camera)
                 cap, loc = located(profile.sensor, tracking="both")
                 if fused:
-                    oracle = calib.locate_vertices(cap.oracle_cloud_camera, target=target, rng=np.random.default_rng(seed))
+                    oracle = calib.locate_vertices(cap.oracle_cloud_camera, target=target, rng=np.random.default_rng(seed), estimator=PAPER_ESTIMATOR)
                     tracked = calib.calibrate_located(corners, loc, target=target).base_from_camera
                     record("fusion_drift", tracked, calib.calibrate_located(corners, oracle, target=target).base_from_camera)
                 record("all", calib.calibrate_located(touches(robot_errors)[1], loc, target=target).base_from_camera)

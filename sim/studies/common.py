@@ -7,10 +7,13 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["progress_bar", "write_csv", "plt", "BUDGET_TCP_ERROR_MM"]
+__all__ = ["progress_bar", "write_csv", "plt", "BUDGET_TCP_ERROR_MM", "PAPER_ESTIMATOR"]
 
 #: The error budget's TCP offset when that source is on (mm; light here, so that the CLI's parser needs none of the twin).
 BUDGET_TCP_ERROR_MM = 0.2
+#: The studies of the paper's figures (7, 8, 9), its camera comparison and the error budget run the paper's method,
+#: plane intersection, whatever the calibrator's default (``calib.DEFAULT_ESTIMATOR``).
+PAPER_ESTIMATOR = "intersect"
 
 
 def progress_bar(total: int, desc: str, unit: str = "capture"):

@@ -28,7 +28,7 @@ from ..sensors.camera import get_profile
 from ..sensors.fusion import FusionError
 from ..twin.capture import ScanOptions, capture
 from ..cell.scene import Scene
-from .common import plt as _plt, progress_bar as _progress_bar, write_csv as _write_csv
+from .common import PAPER_ESTIMATOR, plt as _plt, progress_bar as _progress_bar, write_csv as _write_csv
 
 __all__ = ["PAPER_REPEATABILITY_BANDS_MM", "camera_repeatability", "max_chi_share", "plot_repeatability", "robot_repeatability",
            "calibration_error", "pairwise_distance_rows"]
@@ -109,7 +109,7 @@ def camera_repeatability(
         for k in range(captures):
             try:
                 cap = capture(scene, profile, q, rng=np.random.default_rng(streams[k]), scan=scan)
-                loc = calib.locate_vertices(cap.cloud_camera, target=target, rng=np.random.default_rng([seed, k]))
+                loc = calib.locate_vertices(cap.cloud_camera, target=target, rng=np.random.default_rng([seed, k]), estimator=PAPER_ESTIMATOR)
                 vertices.append(loc["vertices_camera"])
             except (FusionError, calib.CalibrationError) as exc:  # a failed capture is a result: its vertices are undetermined
                 vertices.append(np.full((target.n_vertices, 3), np.nan))
@@ -359,7 +359,8 @@ def calibration_error(camera: str, *, seed: int = 0, out_dir: str | Path | None 
     from ..cell.robot_errors import RobotErrorModel
     from ..twin.run import TwinConfig, run_twin
 
-    result = run_twin(TwinConfig(camera=camera, seed=seed, robot_errors=robot_errors or RobotErrorModel(), scan=scan, robot=robot), progress=progress)
+    result = run_twin(TwinConfig(camera=camera, seed=seed, robot_errors=robot_errors or RobotErrorModel(), scan=scan, robot=robot, estimator=PAPER_ESTIMATOR),
+                      progress=progress)
     cal = result.calibration
     res_mm = cal.residuals_m * 1e3
     norms = np.linalg.norm(res_mm, axis=1)

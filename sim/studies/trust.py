@@ -43,7 +43,7 @@ BINS = {"noise_scale": (0.5, 1.0, 1.5, 2.0, 2.5), "touch_sigma_mm": (0.0, 0.1, 0
 TRUE_CLASSES = ((0.5, "<= 0.5 mm"), (2.0, "0.5-2 mm"), (float("inf"), "> 2 mm"))
 
 
-def draw_trial(seed: int, trial: int, *, cameras: tuple[str, ...] = tuple(TRUST_CAMERAS), estimator: str = "intersect") -> dict:
+def draw_trial(seed: int, trial: int, *, cameras: tuple[str, ...] = tuple(TRUST_CAMERAS), estimator: str = "model") -> dict:
     """The JSON-ready spec of trial ``trial``: its factors drawn from ``SeedSequence((seed, trial))``, as :func:`sim.sweeps.run_trial` takes it.
 
     Parameters
@@ -93,7 +93,7 @@ def _key(trial: int, seed: int) -> str:
 
 
 def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, executor: str = "process", scheduler: str | None = None,
-              cameras: tuple[str, ...] = tuple(TRUST_CAMERAS), estimator: str = "intersect", progress: bool = True) -> dict:
+              cameras: tuple[str, ...] = tuple(TRUST_CAMERAS), estimator: str = "model", progress: bool = True) -> dict:
     """Run (or resume) ``trials`` trust trials into ``out`` and summarise them.
 
     Parameters
@@ -296,6 +296,9 @@ def summarise_trust(rows: list[dict]) -> dict:
         "noise_seen_over_true_scale": {c: _quantiles([r["cloud_noise_over_datasheet"] / r["noise_scale"] for r in ok if r["camera"] == c
                                                       and r.get("cloud_noise_over_datasheet") is not None]) for c in sorted({r["camera"] for r in ok})},
         "ratio_median": float(np.median([r["error_at_working_point_mm"] / r["predicted_sigma_mm"] for r in ok])) if ok else None,
+        "errors_by_camera": {c: {"n": len(mine), "error_at_working_point_rms_mm": float(np.sqrt(np.mean([r["error_at_working_point_mm"] ** 2 for r in mine]))),
+                                 "work_volume_rms_median_mm": float(np.median([r["work_volume_rms_mm"] for r in mine]))}
+                             for c in sorted({r["camera"] for r in ok}) for mine in [[r for r in ok if r["camera"] == c]]},
         "goals": {"coverage_95": [0.93, 0.97], "coverage_95_every_level_at_least": 0.90, "ok_beyond_3sigma": 0},
     }
 
@@ -311,6 +314,9 @@ def print_trust(s: dict, out: Path | None = None) -> None:
         for c, q in s["noise_seen_over_true_scale"].items():
             if q["n"]:
                 print(f"  {c}: the cloud's noise over the datasheet's, divided by the true noise scale: median {q['median']:.3f} [10-90 % {q['p10']:.3f}-{q['p90']:.3f}] (n={q['n']})")
+        for c, e in s["errors_by_camera"].items():
+            print(f"  {c}: true error at the working point RMS {e['error_at_working_point_rms_mm']:.4f} mm, work-volume RMS median "
+                  f"{e['work_volume_rms_median_mm']:.4f} mm (n={e['n']})")
         print("  reliability (nominal -> observed): " + ", ".join(f"{k} -> {v:.3f}" for k, v in s["reliability"].items()))
         print(f"  coverage per factor level (goal >= 90 % each):")
         for name, levels in s["coverage_by_factor"].items():
@@ -390,3 +396,64 @@ def _plot(out: Path, rows: list[dict], summary: dict) -> None:
     fig.tight_layout()
     atomic_write(out / "coverage_noise.png", lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     plt.close(fig)
+
+
+def compare_trust(a: Path, b: Path) -> dict:
+    """Two trust studies of the same seed (two estimators, say) compared trial by trial, from their ``trust.csv``.
+
+    Parameters
+    ----------
+    a, b : Path
+        The studies' folders.
+
+    Returns
+    -------
+    dict
+        ``common`` (trials in both), ``both_calibrated``, ``only_a`` / ``only_b`` (calibrated by one of them), and per
+        camera the paired figures over the trials both calibrated: the RMS of the true error at the working point,
+        the median work-volume RMS, the coverage of the 95 % bound, the median predicted sigma, and the share of trials
+        where ``b``'s true error is the smaller.
+    """
+    import csv
+
+    def rows(folder: Path) -> dict[int, dict]:
+        path = folder / "trust.csv"
+        if not path.exists():
+            raise InputError(f"{path}: not found; expected a folder written by cubecal study trust")
+        with open(path, newline="") as fh:
+            return {int(r["trial"]): r for r in csv.DictReader(fh)}
+
+    ra, rb = rows(a), rows(b)
+    common = sorted(set(ra) & set(rb))
+    if any(ra[t]["seed"] != rb[t]["seed"] for t in common):
+        raise InputError(f"{a} and {b} hold different trials (their seeds differ): compare studies of the same --seed")
+    both = [t for t in common if ra[t]["status"] == "ok" and rb[t]["status"] == "ok"]
+    out: dict = {"common": len(common), "both_calibrated": len(both), "only_a": sum(1 for t in common if ra[t]["status"] == "ok" and rb[t]["status"] != "ok"),
+                 "only_b": sum(1 for t in common if rb[t]["status"] == "ok" and ra[t]["status"] != "ok"), "cameras": {}}
+    for camera in sorted({ra[t]["camera"] for t in both}):
+        mine = [t for t in both if ra[t]["camera"] == camera]
+
+        def col(r: dict, key: str) -> np.ndarray:
+            return np.array([float(r[t][key]) for t in mine])
+
+        ea, eb = col(ra, "error_at_working_point_mm"), col(rb, "error_at_working_point_mm")
+        out["cameras"][camera] = {"n": len(mine),
+                                  "a": {"error_rms_mm": float(np.sqrt(np.mean(ea**2))), "work_volume_median_mm": float(np.median(col(ra, "work_volume_rms_mm"))),
+                                        "coverage_95": float(np.mean([ra[t]["within_bound95"] == "True" for t in mine])),
+                                        "predicted_sigma_median_mm": float(np.median(col(ra, "predicted_sigma_mm")))},
+                                  "b": {"error_rms_mm": float(np.sqrt(np.mean(eb**2))), "work_volume_median_mm": float(np.median(col(rb, "work_volume_rms_mm"))),
+                                        "coverage_95": float(np.mean([rb[t]["within_bound95"] == "True" for t in mine])),
+                                        "predicted_sigma_median_mm": float(np.median(col(rb, "predicted_sigma_mm")))},
+                                  "b_smaller_share": float(np.mean(eb < ea))}
+    return out
+
+
+def print_trust_comparison(c: dict, a: Path, b: Path) -> None:
+    """The comparison on stdout."""
+    print(f"trust studies compared trial by trial: A = {a}, B = {b}")
+    print(f"  {c['common']} trials in both, {c['both_calibrated']} calibrated by both, {c['only_a']} by A alone, {c['only_b']} by B alone")
+    for camera, d in c["cameras"].items():
+        print(f"  {camera} ({d['n']} trials): true error at the working point RMS A {d['a']['error_rms_mm']:.4f} mm, B {d['b']['error_rms_mm']:.4f} mm; "
+              f"work-volume RMS median A {d['a']['work_volume_median_mm']:.4f} mm, B {d['b']['work_volume_median_mm']:.4f} mm; "
+              f"within the 95 % bound A {100 * d['a']['coverage_95']:.1f} %, B {100 * d['b']['coverage_95']:.1f} %; "
+              f"B's error the smaller in {100 * d['b_smaller_share']:.0f} %")

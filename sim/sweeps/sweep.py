@@ -50,7 +50,7 @@ FACTORS: dict[str, tuple[type, object]] = {
     "captures": (int, 1),
     "absolute_accuracy": (int, 0),
     "frames": (int, 24),
-    "estimator": (str, "intersect"),
+    "estimator": (str, "model"),  # calib.DEFAULT_ESTIMATOR (a test checks they agree); rows written before issue 13 ran "intersect"
     "target": (str, None),
 }
 METRICS = ("work_volume_rms_mm", "unseen_pose_rms_mm", "rotation_error_deg", "translation_error_mm", "error_at_working_point_mm", "residual_rms_mm",

@@ -109,7 +109,7 @@ def run_trial(spec: dict) -> dict:
             kwargs["scan"] = replace(ScanOptions(), frames=int(cell["frames"]), static_frames=min(ScanOptions().static_frames, int(cell["frames"]) - 1))
         config = TwinConfig(camera=cell["camera"], robot=cell["robot"], seed=spec["seed"], robot_errors=errors_model, noise_scale=cell["noise_scale"],
                             vertex_ids=tuple(spec["vertex_ids"]) if spec["vertex_ids"] else None, detection_voxel_mm=cell.get("detect_voxel_mm"),
-                            captures=int(cell.get("captures", 1)), estimator=cell.get("estimator", "intersect"), target_path=cell.get("target"), **kwargs)
+                            captures=int(cell.get("captures", 1)), estimator=cell.get("estimator", LATER_FACTORS["estimator"]), target_path=cell.get("target"), **kwargs)
         result = run_twin(config, capture_cache=spec.get("capture_cache"))
         cal, mounted = result.calibration, result.mounted
         u = cal.uncertainty if mounted is None else mounted.uncertainty

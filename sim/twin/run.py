@@ -130,7 +130,7 @@ class TwinConfig:
     detection_voxel_mm: float | None = None  # the calibrator's detection voxel (None: its default, the target's diagonal / 160)
     captures: int = 1  # captures of the unmoved target from different J1-J3 poses (sim.twin.poses), fitted as one mount_from_camera
     unseen_poses: int = DEFAULT_UNSEEN_POSES  # poses the fit never saw, where the mapping error is measured too
-    estimator: str = "intersect"  # the calibrator's vertex estimator (calib.ESTIMATORS): the paper's plane intersection, or the model fit
+    estimator: str = calib.DEFAULT_ESTIMATOR  # the calibrator's vertex estimator (calib.ESTIMATORS): the model fit, or the paper's plane intersection
 
 
 @dataclass(frozen=True, eq=False)
