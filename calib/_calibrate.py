@@ -342,7 +342,9 @@ def locate_vertices(
         ``detection_info``: dict (lengths in metres). V and F are the target's vertex and face counts;
         rows run in ``target.vertex_ids`` order (with ``"model"``: every vertex, posed by the fit); ``estimator``;
         ``camera_from_target`` (4, 4) and ``camera_from_target_covariance`` (6, 6, left twist [omega; v] in the camera
-        optical frame) with ``"model"``, else None; ``face_points``: dict of face index -> (n, 3) float array, metres,
+        optical frame) with ``"model"``, else None; ``vertices_camera_intersected`` with ``"model"``: the vertices
+        the faces' planes give (NaN where undetermined), against which :func:`calibrate_located` checks the result;
+        ``face_points``: dict of face index -> (n, 3) float array, metres,
         camera optical frame, each measured face's inliers.
 
     Raises
@@ -397,6 +399,13 @@ def locate_vertices(
         vertices[k], conditions[k] = intersect_planes(np.array([p.normal for p in fp]), np.array([p.offset_m for p in fp]))
         derived.append(tuple(p.name for p in fp if p.derived_from))
     n_measured = sum(p is not None and not p.derived_from for p in faces)
+    if n_measured <= 3 and any(target.parallel_faces(f) for f in range(target.n_faces)):
+        # Three measured faces, one per direction, fit every corner of the piece where three such faces meet, and every
+        # other vertex follows from them consistently, so the touches cannot tell the corners apart: on a Kinect scan at
+        # three times its noise, planar patches kept three faces of a cluster whose labelling put the piece 173 mm off
+        # (residual RMS 0.08 mm, verdict ok). Refuse rather than guess.
+        raise PlaneDetectionError(f"only {n_measured} of the target's faces were measured in the cloud ({', '.join(p.name for p in faces if p is not None and not p.derived_from)}); "
+                                  "three faces, one per direction, fit several corners of the piece equally well", found=n_measured, needed=4)
     info = dict(info, faces_measured=n_measured, vertices_missing=missing, vertex_missing_faces=missing_faces)
     # The vertices must form the target's shape: compare with the target posed by its faces.
     ok = np.isfinite(vertices[:, 0])
@@ -413,12 +422,16 @@ def locate_vertices(
     face_points = {f: cloud[face.inliers] for f, face in enumerate(faces) if face is not None and not face.derived_from}
     model_fit = None
     if estimator == "model":
+        if ok.sum() < 3:  # the fit starts from the target posed on the intersected vertices
+            raise CalibrationError(f"the model fit starts from the vertices the faces' planes give, and only {int(ok.sum())} of them were found "
+                                   f"({n_measured} faces measured); it needs 3")
         camera_from_target0 = rigid_transform_kabsch(target.vertices_target[ok], vertices[ok])
         model_fit = fit_target_pose(cloud, [(f, face.inliers) for f, face in enumerate(faces) if face is not None and not face.derived_from],
                                     target, camera_from_target0)
+        intersected = vertices
         vertices = apply_transform(model_fit.camera_from_target, target.vertices_target)
         info = dict(info, vertices_missing=[], vertex_missing_faces={}, model_fit_rms_m=model_fit.rms_m, model_fit_iterations=model_fit.iterations)
-    return {"vertices_camera": vertices, "estimator": estimator,
+    return {"vertices_camera": vertices, "estimator": estimator, "vertices_camera_intersected": intersected if model_fit is not None else None,
             "camera_from_target": None if model_fit is None else model_fit.camera_from_target,
             "camera_from_target_covariance": None if model_fit is None else model_fit.covariance_twist, "conditions": conditions, "derived": tuple(derived), "faces": tuple(faces),
             "planes": tuple(planes), "labelling": labelling, "detection_info": info, "face_points": face_points}
@@ -636,6 +649,7 @@ def calibrate_located(touched_base: np.ndarray, located: dict, *, target: Target
         refuse_if_too_few(len(rows_arr))
     base_from_camera = rigid_transform_kabsch(v_cam, t_base)
     residuals = t_base - apply_transform(base_from_camera, v_cam)
+    _check_model_against_faces(located, base_from_camera, t_base, ids)
     prior = capture_prior_for([located], options, depth_m=float(np.mean(v_cam[:, 2])))
     uncertainty = estimate_uncertainty(base_from_camera, v_cam, residuals, working_distance_m=options.working_distance_m, prior=prior.prior,
                                        cov_fit_twist_camera=located.get("camera_from_target_covariance"), prior_stated=prior.stated, inflation=prior.inflation, inflation_reasons=prior.reasons,
@@ -679,6 +693,33 @@ class PriorDecision:
     assumptions: tuple[str, ...]
     noise_ratio: float
     noise_checks: tuple[NoiseCheck, ...] = ()
+
+
+def _check_model_against_faces(located: dict, base_from_camera: np.ndarray, touched_base: np.ndarray, vertex_ids: np.ndarray) -> None:
+    """Refuse a model-estimator calibration that the faces' own vertices contradict.
+
+    With ``estimator="model"`` every vertex is the posed model's, so the touches' residuals show only the touches'
+    errors: they fit a wrongly posed model as well as a rightly posed one. A fit that left the faces' own evidence (the
+    robust Gauss-Newton converging elsewhere than its start from the faces' plane intersections) would then pass
+    unseen. Those intersections (``vertices_camera_intersected``), mapped by the result, must land on their touches
+    within the shape check's limit (2 mm, or twice the detection threshold), as a correct fit's do (0.1-4 mm for the
+    Kinect at 1-3 times its noise). A labelling wrong but self-consistent moves both alike and is refused earlier, in
+    :func:`locate_vertices` (three measured faces, one per direction).
+    """
+    intersected = located.get("vertices_camera_intersected")
+    if intersected is None:
+        return
+    v = intersected[vertex_ids - 1]
+    ok = np.isfinite(v[:, 0])
+    if not ok.any():
+        return
+    gap = np.linalg.norm(touched_base[ok] - apply_transform(base_from_camera, v[ok]), axis=1)
+    limit = max(2e-3, 2.0 * located["detection_info"]["threshold_m"])
+    if np.sqrt(np.mean(gap**2)) > limit:
+        worst = vertex_ids[ok][int(gap.argmax())]
+        raise CalibrationError(f"the faces found disagree with the touches: their plane intersections land {np.sqrt(np.mean(gap**2)) * 1e3:.1f} mm RMS from the touched "
+                               f"points (vertex {worst}: {gap.max() * 1e3:.1f} mm; limit {limit * 1e3:.1f} mm), so the faces are likely mislabelled; "
+                               "try --estimator intersect or another --seed")
 
 
 def capture_prior_for(located: list[dict], options: SolveOptions, *, depth_m: float) -> PriorDecision:

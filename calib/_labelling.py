@@ -229,6 +229,12 @@ def label_planes(planes: list[DetectedPlane], target: Target, *, max_seed_triple
             break
     if best is None or best[0][0] < 3:
         raise PlaneDetectionError("the planes found do not match the target's geometry", found=0 if best is None else best[0][0], needed=3)
+    if len(set(int(x) for x in best[1] if x >= 0)) == 3 and any(target.parallel_faces(f) for f in range(target.n_faces)):
+        # Three planes, one per direction, fit every corner of the piece where three such faces meet equally well: on a
+        # Kinect scan at three times its noise, planar patches matched three and the labelling took a corner 173 mm
+        # from the true one, which the touches cannot see (the piece then looks whole and exact).
+        raise PlaneDetectionError("only three of the planes found match the target's faces, one per direction, and those fit several of its corners "
+                                  "equally well, so which faces they are would be a guess", found=3, needed=4)
     face = best[1]
     for _ in range(3):  # refine on all matches, then re-match with the refined pose
         r, t = _fit_pose(m, e, face, w, target)

@@ -120,3 +120,55 @@ def test_an_unknown_detector_is_refused_in_one_line(tmp_path: Path, capfd) -> No
     assert "--planes" in capfd.readouterr().err
     with pytest.raises(ValueError, match="detector must be one of ransac, hough, patches"):
         calib.PlaneDetectionOptions(detector="lsd")
+
+
+@pytest.fixture(scope="module", params=["zivid-one-plus-m", "kinect360"])
+def demo_files(request, tmp_path_factory) -> tuple[str, Path]:
+    out = tmp_path_factory.mktemp(f"demo-{request.param}")
+    assert main(["demo", "--camera", request.param, "--out", str(out)]) == 0
+    return request.param, out
+
+
+@pytest.mark.parametrize("detector", ["hough", "patches"])
+def test_calibrate_planes_on_the_demo_files(demo_files, tmp_path: Path, capfd, detector: str) -> None:
+    """``cubecal calibrate --planes`` on the demo's files: every vertex, and within a quarter of the predicted error of
+    the demo's own (RANSAC) matrix at the working point, for the Zivid shot and the fused Kinect scan."""
+    camera, folder = demo_files
+    out, report = tmp_path / "m.txt", tmp_path / "r.json"
+    code = main(["calibrate", "--points", str(folder / "points.txt"), "--cloud", str(folder / "cloud.ply"), "--out", str(out), "--report", str(report),
+                 "--camera-model", camera, "--planes", detector])
+    assert code in (0, 1), capfd.readouterr().err
+    doc = json.loads(report.read_text())
+    assert len(doc["vertices"]) == 15
+    work = np.array([[0.0, 0.0, doc["uncertainty"]["working_distance_mm"] * 1e-3]])
+    reference = calib.read_matrix(folder / "base_from_camera.txt")
+    gap_mm = np.linalg.norm(calib.apply_transform(calib.read_matrix(out), work) - calib.apply_transform(reference, work)) * 1e3
+    assert gap_mm <= 0.25 * doc["uncertainty"]["predicted_error_at_working_distance_mm"], (camera, detector, gap_mm)
+
+
+def test_three_planes_one_per_direction_are_refused_as_ambiguous() -> None:
+    """A Kinect scan at three times its noise where planar patches leave only three faces measured, one per direction:
+    they fit several corners of the piece equally, and the labelling took one 173 mm from the true one; every vertex
+    then follows consistently, so the touches fit (residual RMS 0.08 mm, verdict ok) and nothing downstream can see
+    it. The calibrator refuses; RANSAC on the same cloud measures more faces and calibrates."""
+    from sim.twin.run import TwinConfig, simulate_cell
+
+    cell, sim_cell = simulate_cell(TwinConfig(camera="kinect360", seed=3964924996, noise_scale=3.0, unseen_poses=0))
+    cloud = sim_cell.capture.cloud_camera
+    with pytest.raises(calib.PlaneDetectionError, match="fit several corners of the piece equally well"):
+        calib.locate_vertices(cloud, target=cell.target, rng=np.random.default_rng(3964924996), detection=_detect("patches"))
+    located = calib.locate_vertices(cloud, target=cell.target, rng=np.random.default_rng(3964924996), detection=_detect("ransac"))
+    error = np.linalg.norm(located["vertices_camera"] - sim_cell.vertices_camera_true, axis=1)
+    assert error.max() < 20e-3  # within the noise of a scan at three times the Kinect's datasheet, not a corner away
+
+
+def test_a_model_fit_that_left_the_faces_is_refused() -> None:
+    """The model estimator's vertices moved 10 mm away from the faces' own intersections (as a fit converged elsewhere
+    would be): the touches fit the moved model as well as ever, and only the check against the intersections sees it."""
+    target = calib.load_target()
+    touched, cloud, _ = synthetic_capture(target, np.random.default_rng(SEED))
+    located = calib.locate_vertices(cloud, target=target, rng=np.random.default_rng(0), detection=_detect("ransac"), estimator="model")
+    calib.calibrate_located(touched, located, target=target)  # as found: accepted
+    moved = dict(located, vertices_camera=located["vertices_camera"] + np.array([0.010, 0.0, 0.0]))
+    with pytest.raises(calib.CalibrationError, match="the faces found disagree with the touches"):
+        calib.calibrate_located(touched, moved, target=target)

@@ -80,7 +80,9 @@ def test_an_interrupted_sweep_resumes_and_skips_what_it_has(inline_sweep, tmp_pa
 
 
 def test_a_sweep_written_before_the_frames_factor_resumes_without_running_again(inline_sweep, tmp_path: Path, monkeypatch) -> None:
-    """Rows written before ``frames`` and ``estimator`` existed have no such columns and were keyed without them: they still count as done."""
+    """Rows written before ``frames``, ``estimator`` and ``target`` existed have no such columns and were keyed without them:
+    they still count as done for the sweep that names their levels then (24 frames, ``--estimator intersect``, the default
+    target), in the folder whose ``sweep.json`` does not name them."""
     out, rows = inline_sweep
     old = tmp_path / "old"
     old.mkdir()
@@ -96,7 +98,7 @@ def test_a_sweep_written_before_the_frames_factor_resumes_without_running_again(
     (old / "trials.jsonl").write_text("\n".join(lines) + "\n")
     calls = []
     monkeypatch.setattr(sweep, "run_trial", lambda s: calls.append(s) or {})
-    run_sweep(SPEC, old, workers=1, progress=False)
+    run_sweep(SweepSpec(levels={**SPEC.levels, "estimator": ["intersect"]}, trials=SPEC.trials, seed=SPEC.seed), old, workers=1, progress=False)
     assert calls == []
 
 
@@ -161,3 +163,12 @@ def test_the_predicted_95_bound_covers_95_percent_of_trials(tmp_path: Path) -> N
           f"{len(rows) - n} refused; true error / predicted sigma: median {np.median(ratios):.3f}, max {ratios.max():.3f}")
     assert n >= 0.9 * COVERAGE_TRIALS
     assert abs(k - 0.95 * n) <= K_BINOMIAL * np.sqrt(n * 0.05 * 0.95)
+
+
+def test_the_sweeps_default_estimator_is_the_calibrators() -> None:
+    import calib
+    from sim.studies.trust import draw_trial
+    from sim.twin.run import TwinConfig
+
+    assert sweep.FACTORS["estimator"][1] == calib.DEFAULT_ESTIMATOR == TwinConfig().estimator == draw_trial(0, 0)["cell"]["estimator"]
+    assert LATER_FACTORS["estimator"] == "intersect"  # what every row written before the factor existed ran

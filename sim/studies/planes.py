@@ -12,7 +12,8 @@ planes of the same cloud, which then go through the same labelling, refits, inte
 
 Each row: the detector, camera, noise scale, trial, the faces measured (not derived), the located vertices' error
 against the truth in the camera frame (RMS), the calibration's mapping error over the work volume (RMS), the
-detector's wall time (``locate_vertices``: detection, labelling, refits and intersections) and the status.
+detector's wall time (``locate_vertices``: detection, labelling, refits and intersections), the verdict and the status
+(a ``fail`` verdict is a refusal, as ``cubecal calibrate`` writes no matrix then).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ PLANE_CAMERAS = ("zivid-one-plus-m", "kinect360")
 PLANE_NOISE_SCALES = (0.5, 1.0, 2.0, 3.0)
 QUICK = {"trials": 3, "noise_scales": (1.0, 2.0)}
 CSV_COLUMNS = ("detector", "camera", "noise_scale", "trial", "seed", "faces_found", "planes_detected", "vertices_used", "vertex_detection_error_rms_mm",
-               "work_volume_mapping_error_rms_mm", "time_s", "status")
+               "work_volume_mapping_error_rms_mm", "time_s", "verdict", "status")
 
 
 def plane_detection_trial(spec: dict) -> list[dict]:
@@ -65,8 +66,12 @@ def plane_detection_trial(spec: dict) -> list[dict]:
         except calib.CalibrationError as exc:  # the detector's planes gave no calibration: a result of this study
             rows.append({**row, "time_s": row.get("time_s", time.perf_counter() - t0), "status": f"refused: {str(exc).splitlines()[0]}"})
             continue
+        verdict, _ = calib.verdict_of(cal.rms_m, float(cal.residual_norms_m.max()))
+        if verdict == "fail":  # cubecal calibrate writes no matrix then: the user gets a refusal
+            rows.append({**row, "status": f"refused: verdict fail (residual RMS {cal.rms_m * 1e3:.2f} mm)"})
+            continue
         errors = calibration_errors(cal, sim_cell.base_from_camera_true, sim_cell.vertices_camera_true, work)
-        row.update(status="ok", faces_found=sum(1 for f in located["faces"] if f is not None and not f.derived_from),
+        row.update(status="ok", verdict=verdict, faces_found=sum(1 for f in located["faces"] if f is not None and not f.derived_from),
                    planes_detected=len(located["planes"]), vertices_used=len(cal.vertex_ids),
                    vertex_detection_error_rms_mm=errors["vertex_detection_error_rms_mm"],
                    work_volume_mapping_error_rms_mm=errors["work_volume_mapping_error_rms_mm"])

@@ -196,6 +196,16 @@ def build_trials(spec: SweepSpec) -> list[dict]:
     return out
 
 
+def _same_sweep_key(spec: dict | None) -> dict | None:
+    """A sweep spec as stored, for "is this the same sweep": a factor added later (``LATER_FACTORS``) given at the one
+    level its old rows ran at is the spec of a folder written before it existed (``--estimator intersect`` resumes a
+    sweep made before the estimator was a factor, when intersection was the only one)."""
+    if not spec:
+        return spec
+    levels = {k: v for k, v in spec.get("levels", {}).items() if not (k in LATER_FACTORS and v == [LATER_FACTORS[k]])}
+    return {**spec, "levels": levels}
+
+
 def _read_done(path: Path) -> dict[str, dict]:
     done: dict[str, dict] = {}
     if not path.exists():
@@ -297,7 +307,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int = 1, executor: str = "
     meta = {"spec": spec.as_dict(), "format": 1}
     if meta_path.exists():
         old = json.loads(meta_path.read_text())
-        if old.get("spec") != meta["spec"]:
+        if _same_sweep_key(old.get("spec")) != _same_sweep_key(meta["spec"]):
             if not force:
                 raise InputError(f"{out} holds a different sweep ({meta_path}); use another --out, or --force to start this one afresh")
             rows_path.unlink(missing_ok=True)
