@@ -174,9 +174,7 @@ def run_study(args: argparse.Namespace) -> int:
         print_trust_comparison(compare_trust(Path(args.a), Path(args.b)), Path(args.a), Path(args.b))
         return 0
     elif args.study == "efficiency":
-        from ..studies.efficiency import print_efficiency, run_efficiency
-
-        from ..studies.efficiency import CAMERAS
+        from ..studies.efficiency import CAMERAS, print_efficiency, run_efficiency
 
         trials = _efficiency_trials(args.trials, CAMERAS)
         if args.workers < 1:

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from calib import InputError
+from calib import DEFAULT_ESTIMATOR, InputError
 
 from ..sweeps.trial import ARM_ACCURACY_WHAT_IF_MM
 
@@ -43,7 +43,7 @@ BINS = {"noise_scale": (0.5, 1.0, 1.5, 2.0, 2.5), "touch_sigma_mm": (0.0, 0.1, 0
 TRUE_CLASSES = ((0.5, "<= 0.5 mm"), (2.0, "0.5-2 mm"), (float("inf"), "> 2 mm"))
 
 
-def draw_trial(seed: int, trial: int, *, cameras: tuple[str, ...] = tuple(TRUST_CAMERAS), estimator: str = "model") -> dict:
+def draw_trial(seed: int, trial: int, *, cameras: tuple[str, ...] = tuple(TRUST_CAMERAS), estimator: str = DEFAULT_ESTIMATOR) -> dict:
     """The JSON-ready spec of trial ``trial``: its factors drawn from ``SeedSequence((seed, trial))``, as :func:`sim.sweeps.run_trial` takes it.
 
     Parameters
@@ -93,7 +93,7 @@ def _key(trial: int, seed: int) -> str:
 
 
 def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, executor: str = "process", scheduler: str | None = None,
-              cameras: tuple[str, ...] = tuple(TRUST_CAMERAS), estimator: str = "model", progress: bool = True) -> dict:
+              cameras: tuple[str, ...] = tuple(TRUST_CAMERAS), estimator: str = DEFAULT_ESTIMATOR, progress: bool = True) -> dict:
     """Run (or resume) ``trials`` trust trials into ``out`` and summarise them.
 
     Parameters
