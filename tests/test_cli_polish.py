@@ -170,14 +170,7 @@ def test_fourteen_unnamed_rows_say_the_range_before_the_fifteen(tmp_path: Path, 
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the display check is Linux's (DISPLAY / WAYLAND_DISPLAY)")
-def test_demo_spawn_without_a_display_says_how_to_view_the_recording(tmp_path: Path, monkeypatch, capfd) -> None:
-    monkeypatch.delenv("DISPLAY", raising=False)
-    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-
-    def no_viewer(*args, **kwargs):
-        raise AssertionError(f"a viewer was started without a display: {args}")
-
-    monkeypatch.setattr(subprocess, "Popen", no_viewer)
+def test_demo_spawn_without_a_display_says_how_to_view_the_recording(tmp_path: Path, no_display, capfd) -> None:
     out_dir = tmp_path / "demo"
     assert main(["demo", "--no-noise", "--spawn", "--out", str(out_dir)]) == 0
     out, err = capfd.readouterr()

@@ -10,7 +10,7 @@ from calib import Target
 
 from .mesh import target_mesh
 
-__all__ = ["plot_target"]
+__all__ = ["plot_target", "draw_target"]
 
 
 def plot_target(target: Target, path: str | Path, *, view_azim_deg: float = 27.0, view_elev_deg: float = 24.0) -> None:
@@ -23,12 +23,27 @@ def plot_target(target: Target, path: str | Path, *, view_azim_deg: float = 27.0
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    fig = plt.figure(figsize=(7.5, 7.0), dpi=130)
+    ax = fig.add_subplot(projection="3d", computed_zorder=False)
+    edges = ", ".join(f"{cu.edge_m * 1e3:.0f}" for cu in target.cubes)
+    draw_target(fig, ax, target, view_azim_deg=view_azim_deg, view_elev_deg=view_elev_deg,
+                title=f"{target.name}: vertices in touch order\nfilled: three faces seen by the camera; hollow: one face derived from a parallel face\n"
+                      f"cube edges {edges} mm; target frame at the back-bottom corner")
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def draw_target(fig, ax, target: Target, *, title: str, view_azim_deg: float = 27.0, view_elev_deg: float = 24.0, fontsize: float = 12.0) -> None:
+    """Draw the target, shaded, with its numbered vertices, into the 3-D axes ``ax`` of ``fig`` (target frame, mm).
+
+    The figure's layout is fixed here (``tight_layout``) before the labels are placed, so add every axes first.
+    """
+    import matplotlib.pyplot as plt  # noqa: F401  (the caller chose the backend)
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
     v, t = target_mesh(target)
     mm = 1e3
-    fig = plt.figure(figsize=(7.5, 7.0), dpi=130)
-    ax = fig.add_subplot(projection="3d", computed_zorder=False)
     tris = v[t] * mm
     normals = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
@@ -37,8 +52,6 @@ def plot_target(target: Target, path: str | Path, *, view_azim_deg: float = 27.0
     colors = np.column_stack([shade * 0.80, shade * 0.84, shade * 0.95, np.full(len(shade), 0.92)])
     ax.add_collection3d(Poly3DCollection(tris, facecolors=colors, edgecolors="none", zorder=1))
     # The piece's edges: mesh edges between triangles that are not coplanar.
-    from mpl_toolkits.mplot3d.art3d import Line3DCollection
-
     edge_normals: dict[tuple, list] = {}
     for tri, n in zip(tris, normals):
         for a, b in ((0, 1), (1, 2), (2, 0)):
@@ -60,12 +73,9 @@ def plot_target(target: Target, path: str | Path, *, view_azim_deg: float = 27.0
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     ax.set_zlabel("z (mm)")
-    edges = ", ".join(f"{cu.edge_m * mm:.0f}" for cu in target.cubes)
-    ax.set_title(f"{target.name}: vertices in touch order\nfilled: three faces seen by the camera; hollow: one face derived from a parallel face\ncube edges {edges} mm; target frame at the back-bottom corner", fontsize=9)
+    ax.set_title(title, fontsize=9)
     fig.tight_layout()
-    _place_vertex_labels(fig, ax, target)
-    fig.savefig(path)
-    plt.close(fig)
+    _place_vertex_labels(fig, ax, target, fontsize=fontsize)
 
 
 #: Label placement, in points: the first distance from the vertex tried, the step outward, the gap kept
@@ -73,7 +83,7 @@ def plot_target(target: Target, path: str | Path, *, view_azim_deg: float = 27.0
 _LABEL_OFFSET_PT, _LABEL_STEP_PT, _LABEL_GAP_PT, _MARKER_RADIUS_PT = 9.0, 3.0, 1.0, 4.5
 
 
-def _place_vertex_labels(fig, ax, target: Target) -> None:
+def _place_vertex_labels(fig, ax, target: Target, *, fontsize: float = 12.0) -> None:
     """Number the vertices so that no two labels overlap and each label sits nearest its own vertex.
 
     Each label starts on its vertex's outward approach direction as seen on screen; if it would overlap a label
@@ -99,7 +109,7 @@ def _place_vertex_labels(fig, ax, target: Target) -> None:
     for k in range(len(vertices)):
         d = ahead[k] / (np.linalg.norm(ahead[k]) or 1.0)
         ann = ax.annotate(str(target.vertex_ids[k]), xy=tuple(ax.transData.inverted().transform(at[k])), xycoords="data", xytext=(0, 0),
-                          textcoords="offset points", ha="center", va="center", fontsize=12, fontweight="bold", color="black", zorder=6)
+                          textcoords="offset points", ha="center", va="center", fontsize=fontsize, fontweight="bold", color="black", zorder=6)
         choice = None
         for radius in _LABEL_OFFSET_PT + _LABEL_STEP_PT * np.arange(8):
             for turn in (0, 25, -25, 50, -50, 75, -75, 100, -100, 130, -130, 160, -160, 180):

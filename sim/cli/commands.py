@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from calib import DEFAULT_ESTIMATOR, ESTIMATORS, CalibrationError
+from calib import DEFAULT_ESTIMATOR, ESTIMATORS, STACKED_FITS, CalibrationError, InputError
 from calib.cli import add_calibrator_commands
 
 #: What the calibrator-only install (``pip install cubecal``) runs; every other command needs ``cubecal[twin]``.
@@ -99,16 +99,21 @@ def _run_demo(args: argparse.Namespace) -> int:
     if not 0 <= args.unseen_poses <= 64:
         raise CalibrationError(f"--unseen-poses must lie in 0..64, got {args.unseen_poses}")
     mine = ["points.txt", "cloud.ply", *(f"cloud_{k}.ply" for k in range(2, args.captures + 1)), "captures.csv", "base_from_camera.txt", "mount_from_camera.txt",
-            "report.json", "recording.rrd"]
+            "report.json", "recording.rrd", "summary.png"]
     existing = [n for n in mine if (out / n).exists()]
     if existing:
         if not (out / "report.json").exists() and not args.force:
             raise CalibrationError(f"{out} holds {', '.join(existing)} not written by a cubecal demo; pass --force to replace them")
         print(f"[cubecal] replacing the previous demo's files in {out}", file=sys.stderr)
+    if args.serve and args.spawn:
+        raise InputError("--serve and --spawn both open a viewer; expected one of them")
+    if args.recording_points is not None and args.recording_points < 100:
+        raise InputError(f"--recording-points must be at least 100, got {args.recording_points}")
     config = TwinConfig(camera=args.camera, seed=args.seed, noise=not args.no_noise, robot_errors=_robot_errors_from_args(args), robot=args.robot,
-                        captures=args.captures, unseen_poses=args.unseen_poses, target_path=args.target, estimator=args.estimator)
+                        captures=args.captures, unseen_poses=args.unseen_poses, target_path=args.target, estimator=args.estimator,
+                        stacked_fit=args.stacked_fit, table_candidates=args.table_candidates)
     t0 = time.perf_counter()
-    result = run_twin(config, out_dir=out, record=True, progress=_progress)
+    result = run_twin(config, out_dir=out, record=True, progress=_progress, recording_points=args.recording_points)
     wall = time.perf_counter() - t0
     e = result.errors
     print(f"cubecal demo: {'' if config.robot == 'lrmate200id' else f'robot {config.robot}, '}camera {config.camera}, seed {config.seed}, "
@@ -129,6 +134,10 @@ def _run_demo(args: argparse.Namespace) -> int:
         print(f"  {f'mapping error, {config.unseen_poses} unseen poses RMS (mm)':<38} {e['unseen_pose_mapping_error_rms_mm']:>12.6f}")
     print(f"  wall time {wall:.2f} s (touch {result.timings_s['touch_s']:.2f}, capture {result.timings_s['capture_s']:.2f}, calibrate {result.timings_s['calibrate_s']:.2f})")
     print(f"  wrote {', '.join(n for n in mine if (out / n).exists())} to {out}")
+    if args.serve:
+        from .view import serve_recording
+
+        return serve_recording(out / "recording.rrd", web_port=args.port, grpc_port=args.grpc_port)
     if args.spawn:
         import os
         import subprocess
@@ -136,7 +145,7 @@ def _run_demo(args: argparse.Namespace) -> int:
         if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
             # The demo itself succeeded (exit 0); only the viewer cannot open here.
             print(f"cubecal demo: warning: --spawn: no display (neither DISPLAY nor WAYLAND_DISPLAY is set), so the viewer was not opened; "
-                  f"open the recording on a machine with a display: rerun {out / 'recording.rrd'}", file=sys.stderr)
+                  f"open the recording on a machine with a display: rerun {out / 'recording.rrd'}, or in a browser: cubecal view {out / 'recording.rrd'} --web", file=sys.stderr)
             return 0
         # The rerun-sdk wheel ships the viewer; `python -m rerun FILE` opens it on the recording.
         subprocess.Popen([sys.executable, "-m", "rerun", str(out / "recording.rrd")])
@@ -367,9 +376,21 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--unseen-poses", type=int, default=5, help="poses the fit never saw, where the mapping error is measured too (default 5)")
     demo.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR,
                       help="the calibrator's vertex estimator: model (default) or intersect (the paper's plane intersection)")
+    demo.add_argument("--stacked-fit", choices=STACKED_FITS, default="kabsch",
+                      help="with --captures K > 1: kabsch (default) or gls (each capture's own camera error estimated too, under the datasheet's prior)")
+    demo.add_argument("--table-candidates", type=int, default=1,
+                      help="planes, largest first, that the calibrator may take for the table (default 1; 3 passes over a wall larger than the table in "
+                           "the view, as the Kinect's second capture pose sees; README 'A camera on the forearm')")
     demo.add_argument("--target", help="target description JSON (default: the three-cube target); another target is placed for the robot's default view (`cubecal target --design` writes one)")
     _add_robot_error_options(demo)
     demo.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the recording")
+    demo.add_argument("--serve", action="store_true",
+                      help="then serve the recording to web browsers (Rerun's web viewer, shipped in rerun-sdk) and print the URL; Ctrl-C stops it")
+    from .view import MAX_POINTS_HELP, add_port_options
+
+    add_port_options(demo)
+    demo.add_argument("--recording-points", type=int, default=None,
+                      help=MAX_POINTS_HELP)
     demo.add_argument("--force", action="store_true", help="replace files in --out that a demo did not write")
     demo.set_defaults(func=_run_demo)
     add_calibrator_commands(sub, robot_resolver=resolve_robot_urdf)
@@ -387,6 +408,9 @@ def build_parser() -> argparse.ArgumentParser:
     cap.add_argument("--truth-out", help="JSON with the ground truth: base_from_camera (mm), vertices_camera_m, intrinsics, baseline_m")
     cap.add_argument("--force", action="store_true", help="replace existing output files")
     cap.set_defaults(func=_run_capture)
+    from .view import add_view_command
+
+    add_view_command(sub)
     from .study import add_study_commands
 
     add_study_commands(sub, cameras=sorted(PROFILES), add_robot_error_options=_add_robot_error_options)
