@@ -55,7 +55,7 @@ from ._geometry import (
     rotation_angle_rad,
     transform_from_rt,
 )
-from ._mounted import CaptureResult, MountCalibration, calibrate_mounted, mount_from_single, mount_report_dict, read_mount_matrix, write_mount_matrix
+from ._mounted import STACKED_FITS, CaptureResult, MountCalibration, calibrate_mounted, fit_with_capture_errors, mount_from_single, mount_report_dict, read_mount_matrix, write_mount_matrix
 from ._captures import CapturesTable, MountedFileCalibration, calibrate_mounted_files, read_captures_csv, write_captures_csv
 from ._files import FileCalibration, LoadedCloud, TouchedPoints, calibrate_files, load_cloud, load_touched
 from ._io import CloudData, detect_cloud_units, atomic_write, read_cloud, read_matrix, read_points, write_cloud, write_json, write_matrix, write_points, write_text
@@ -74,7 +74,7 @@ __all__ = [
     "CalibrationError", "DegenerateGeometryError", "InputError", "PlaneDetectionError",
     "apply_transform", "fit_plane", "matmul_rows", "intersect_planes", "invert_transform", "rigid_transform_kabsch",
     "rotation_angle_rad", "transform_from_rt",
-    "CaptureResult", "MountCalibration", "calibrate_mounted", "mount_from_single", "mount_report_dict", "read_mount_matrix", "write_mount_matrix",
+    "STACKED_FITS", "CaptureResult", "MountCalibration", "calibrate_mounted", "fit_with_capture_errors", "mount_from_single", "mount_report_dict", "read_mount_matrix", "write_mount_matrix",
     "CapturesTable", "MountedFileCalibration", "calibrate_mounted_files", "read_captures_csv", "write_captures_csv",
     "calibrate_files", "load_cloud", "load_touched", "FileCalibration", "LoadedCloud", "TouchedPoints", "CloudData", "detect_cloud_units",
     "read_cloud", "read_matrix", "read_points", "write_cloud", "write_json", "write_matrix", "write_points", "atomic_write", "write_text",

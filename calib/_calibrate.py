@@ -95,6 +95,11 @@ class SolveOptions:
     robot_accuracy_sigma_m : float, metres
         The arm's absolute accuracy at the touches, per axis: an error common to every touch, which no residual shows
         (0: a calibrated arm, stated as an assumption in the report).
+    stacked_fit : {"kabsch", "gls"}
+        Several captures only (:func:`calib.calibrate_mounted`): ``"kabsch"`` fits the stacked pairs as exact up to
+        point noise; ``"gls"`` also estimates each capture's own camera error under the per-capture prior
+        (:func:`calib.fit_with_capture_errors`), the prior widened as the uncertainty's is: by the cloud's noise, and to
+        the captures' own estimates' spread when that is larger (so without a camera model the spread alone sets it).
     """
 
     vertex_ids: tuple[int, ...] | None = None
@@ -108,6 +113,7 @@ class SolveOptions:
     camera_model: CameraModel | None = None
     estimator: str = DEFAULT_ESTIMATOR
     robot_accuracy_sigma_m: float = 0.0
+    stacked_fit: str = "kabsch"
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,10 @@ frame) and the touched vertices ``p_i`` (base frame) give the pairs
 
     mount_from_base_k p_i  =  mount_from_camera v_ki,
 
-so the fit stays one rigid registration (Kabsch) of the stacked pairs. Touches, shared by every capture, are
+so the fit stays one rigid registration (Kabsch) of the stacked pairs. Kabsch takes each capture as exact up to point
+noise; a camera's per-capture error (a disparity offset, a drifted internal calibration) then tilts the fit, the
+captures' disagreement read as a rotation. ``SolveOptions(stacked_fit="gls")`` estimates each capture's error with the
+fit under the per-capture prior (:func:`fit_with_capture_errors`). Touches, shared by every capture, are
 judged by the stacked pairs' leave-one-touch-out residuals (the single capture's rule); captures by their
 leave-one-capture-out residuals. Each capture's own estimate, ``inv(base_from_mount_k) @ base_from_camera_k``,
 is kept: their spread is an empirical measure of the camera's per-capture error, which one capture's residuals
@@ -41,11 +44,17 @@ from ._correspondence import ASSIGN_TOL_M, VertexAssignment, assign_vertices
 from ._errors import CalibrationError, InputError
 from ._geometry import apply_transform, invert_transform, rigid_transform_kabsch, rotation_angle_rad
 from ._kinematics import _check_rigid
+from ._rotations import matrix_from_rotvec
 from ._target import Target
 from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
 
-__all__ = ["CaptureResult", "MountCalibration", "calibrate_mounted", "mount_from_single", "mount_report_dict",
-           "write_mount_matrix", "read_mount_matrix"]
+__all__ = ["STACKED_FITS", "CaptureResult", "MountCalibration", "calibrate_mounted", "fit_with_capture_errors", "mount_from_single",
+           "mount_report_dict", "write_mount_matrix", "read_mount_matrix"]
+
+#: How several captures' pairs give one ``mount_from_camera`` (``SolveOptions.stacked_fit``, ``--stacked-fit``).
+STACKED_FITS = ("kabsch", "gls")
+#: The least point noise the GLS fit assumes (metres): noise-free pairs fit exactly under any noise.
+_SIGMA_FLOOR_M = 1e-9
 
 def mount_from_single(base_from_camera: np.ndarray, base_from_mount: np.ndarray) -> np.ndarray:
     """``mount_from_camera`` of one capture: ``inv(base_from_mount) @ base_from_camera`` (4, 4), metres.
@@ -238,6 +247,32 @@ def _prior_deviation_m(prior: CapturePrior, points_camera: np.ndarray) -> float:
     return float(np.sqrt(2.0 * np.mean(variance)))
 
 
+def _widened_prior(decision, spread_sd_m: float, k_used: int, work_camera: np.ndarray, centroid_camera: np.ndarray) -> tuple[CapturePrior, float, list[str]]:
+    """The per-capture prior widened by the clouds' noise (``decision``) and, with two or more captures, by their spread.
+
+    The captures' own estimates scatter at the working point by the per-capture error itself (the touches are common
+    to all), so a spread (sd, metres) larger than the prior predicts there widens it. Returns the prior, its total
+    inflation and the reasons.
+    """
+    per_capture, inflation, why = decision.prior, decision.inflation, list(decision.reasons)
+    if k_used >= 2 and np.isfinite(spread_sd_m):
+        predicted = float(np.sqrt(np.trace(per_capture.covariance_camera_m2(work_camera, centroid_camera))))
+        if spread_sd_m > predicted:
+            if predicted > 0:
+                per_capture, inflation = per_capture.scaled(spread_sd_m / predicted), inflation * spread_sd_m / predicted
+            else:
+                per_capture = CapturePrior(translation_sigma_m=spread_sd_m / np.sqrt(3.0))
+            why.append(f"the {k_used} captures' own estimates spread {spread_sd_m * 1e3:.4f} mm (sd) at the working point, more than the {predicted * 1e3:.4f} mm "
+                       "the per-capture prior predicts: the prior is widened to the spread")
+    return per_capture, inflation, why
+
+
+def _spread_sd_m(mounts: list[np.ndarray], work_camera: np.ndarray) -> float:
+    """Sample standard deviation (3-D, metres) of where the captures' own ``mount_from_camera`` put the working point."""
+    points = np.array([apply_transform(m, work_camera[None])[0] for m in mounts])
+    return float(np.sqrt(np.sum((points - points.mean(axis=0)) ** 2) / (len(points) - 1)))
+
+
 def _leave_one_out(pairs: _Pairs, groups: np.ndarray, labels: np.ndarray) -> np.ndarray:
     """For each label, the RMS residual norm of its pairs under the fit of the pairs of every other label."""
     out = np.empty(len(labels))
@@ -245,6 +280,117 @@ def _leave_one_out(pairs: _Pairs, groups: np.ndarray, labels: np.ndarray) -> np.
         mine = groups == label
         out[k] = _rms(pairs.take(mine).residual_norms(pairs.take(~mine).fit()))
     return out
+
+
+def _skew_rows(v: np.ndarray) -> np.ndarray:
+    """(N, 3) -> (N, 3, 3) cross-product matrices, ``_skew_rows(v)[i] @ w == v[i] x w``."""
+    out = np.zeros((len(v), 3, 3))
+    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+    return out
+
+
+def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray, capture: np.ndarray, prior: CapturePrior, sigma_m: float,
+                            *, start: np.ndarray | None = None, max_iterations: int = 50, tolerance: float = 1e-13) -> tuple[np.ndarray, np.ndarray]:
+    """``mount_from_camera`` from stacked captures, each with its own unknown per-capture camera error (generalised least squares).
+
+    A capture's cloud is wrong as a whole by the camera's per-capture error (a drifted internal calibration, a
+    disparity offset, a scale): every vertex of capture k moves by ``omega_k x v + tau_k + s_k c_k`` (camera frame;
+    ``c_k`` the capture's vertex centroid), the error model of :class:`calib.CapturePrior`. Kabsch on the stacked
+    pairs takes every capture as exact up to independent point noise, and then reads the captures' disagreements,
+    which are per-capture errors, as the camera's pose: with captures from poses far apart in the mount frame
+    they tilt the fit (measured on the Kinect: 0.78 deg where each capture alone gave 0.1-0.2 deg; README).
+
+    This fit estimates each capture's error ``eta_k = (omega_k, tau_k, s_k)`` with ``mount_from_camera``, minimising
+
+        sum_ki |m_ki - X (v_ki + [v_ki]x omega_k - tau_k - s_k c_k)|^2 / sigma^2
+          + sum_k (|omega_k|^2 / sigma_r^2 + |tau_k|^2 / sigma_t^2 + s_k^2 / sigma_s^2),
+
+    the maximum a posteriori estimate under the prior's Gaussian errors (zero-mean, independent between captures)
+    and isotropic point noise ``sigma``. Minimised by Gauss-Newton from ``start`` (default Kabsch), each step an
+    exact linear least-squares solve (``numpy.linalg.lstsq``); a prior component of zero sigma is held at zero.
+    Limits: with a zero prior it is Kabsch; with an infinite one, each capture's error is free and ``X`` is set by
+    the prior alone, the captures' own estimates averaged. One capture's rigid error is the same as a move of ``X``,
+    so one capture gives its own Kabsch estimate.
+
+    Parameters
+    ----------
+    vertex_camera : (N, 3) float array, metres, camera optical frame (x right, y down, z forward)
+        Each pair's vertex, located in its capture's cloud.
+    touched_mount : (N, 3) float array, metres, mount frame
+        Each pair's touched vertex, ``mount_from_base_k @ touched_base``.
+    capture : (N,) int array
+        Each pair's capture (any labels).
+    prior : CapturePrior
+        The camera's per-capture error sigmas (per axis; camera frame).
+    sigma_m : float, metres
+        The pairs' point noise per axis, not counting the per-capture error (each capture's own fit's residuals).
+    start : (4, 4) float array, optional
+        Where Gauss-Newton starts (default: Kabsch on the pairs).
+    max_iterations, tolerance : int, float
+        Gauss-Newton stops when a step moves the rotation (rad) plus the translation (m) by less than ``tolerance``.
+
+    Returns
+    -------
+    mount_from_camera : (4, 4) float array, metres
+    capture_errors : (K, 7) float array
+        Each capture's estimated error, in the order of ``numpy.unique(capture)``: rotation vector (rad),
+        translation (m), scale (dimensionless); components with zero prior sigma are 0.
+
+    Raises
+    ------
+    InputError
+        Mismatched or non-finite inputs, or a ``sigma_m`` that is not a positive number.
+    RuntimeError
+        Gauss-Newton did not converge (not seen; a numerical fault, not a property of the data).
+    """
+    v = np.asarray(vertex_camera, float)
+    m = np.asarray(touched_mount, float)
+    labels, group = np.unique(np.asarray(capture), return_inverse=True)
+    if v.ndim != 2 or v.shape[1] != 3 or m.shape != v.shape or len(group) != len(v):
+        raise InputError(f"vertex_camera {v.shape}, touched_mount {m.shape} and capture ({len(group)},): expected (N, 3), (N, 3) and (N,)")
+    if not (np.all(np.isfinite(v)) and np.all(np.isfinite(m))):
+        raise InputError("vertex_camera and touched_mount must be finite")
+    if not (np.isfinite(sigma_m) and sigma_m > 0):
+        raise InputError(f"sigma_m must be a positive number of metres, got {sigma_m}")
+    n, n_cap = len(v), len(labels)
+    sigmas = np.array([prior.rotation_sigma_rad] * 3 + [prior.translation_sigma_m] * 3 + [prior.scale_sigma], float)
+    free = np.flatnonzero(sigmas > 0)  # the error components estimated; the others are held at zero
+    d = len(free)
+    centroids = np.array([v[group == g].mean(axis=0) for g in range(n_cap)])
+    x = rigid_transform_kabsch(v, m) if start is None else np.array(start, float)
+    rotation, translation = x[:3, :3].copy(), x[:3, 3].copy()
+    eta = np.zeros((n_cap, 7))
+    rows = np.arange(n)
+    for _ in range(max_iterations):
+        e = eta[group]
+        corrected = v - np.cross(e[:, :3], v) - e[:, 3:6] - e[:, 6:7] * centroids[group]  # v + [v]x omega - tau - s c
+        predicted = corrected @ rotation.T + translation
+        r = m - predicted
+        jac = np.zeros((n, 3, 6 + d * n_cap))
+        jac[:, :, :3] = _skew_rows(predicted - translation)  # d r / d(rotation step): [R p]x
+        jac[:, :, 3:6] = -np.eye(3)
+        # d r / d eta = -R d(corrected)/d eta, with d(corrected)/d(omega, tau, s) = ([v]x, -I, -c)
+        d_corrected = np.concatenate([_skew_rows(v), np.broadcast_to(-np.eye(3), (n, 3, 3)), -centroids[group][:, :, None]], axis=2)
+        d_eta = -np.einsum("ab,nbc->nac", rotation, d_corrected)[:, :, free]
+        for j in range(d):
+            jac[rows, :, 6 + group * d + j] = d_eta[:, :, j]
+        # The linearised objective |(r + J step) / sigma|^2 + |(eta + step_eta) / sigma_eta|^2, as one least-squares solve.
+        a = np.zeros((3 * n + d * n_cap, 6 + d * n_cap))
+        a[:3 * n] = jac.reshape(3 * n, -1) / sigma_m
+        a[3 * n + np.arange(d * n_cap), 6 + np.arange(d * n_cap)] = 1.0 / np.tile(sigmas[free], n_cap)
+        b = -np.concatenate([r.reshape(-1) / sigma_m, (eta[:, free] / sigmas[free]).reshape(-1)])
+        step = np.linalg.lstsq(a, b, rcond=None)[0]
+        rotation = matrix_from_rotvec(step[:3]) @ rotation
+        translation = translation + step[3:6]
+        eta[:, free] += step[6:].reshape(n_cap, d)
+        if float(np.linalg.norm(step[:3]) + np.linalg.norm(step[3:6])) < tolerance:
+            break
+    else:
+        raise RuntimeError(f"fit_with_capture_errors: Gauss-Newton did not converge in {max_iterations} iterations")
+    out = np.eye(4)
+    out[:3, :3], out[:3, 3] = rotation, translation
+    return out, eta
 
 
 def calibrate_mounted(
@@ -305,6 +451,8 @@ def calibrate_mounted(
     if len(names) != n_cap:
         raise InputError(f"{n_cap} captures but {len(names)} names")
     max_excluded_captures = max(n_cap - 2, 0) if max_excluded_captures is None else max_excluded_captures
+    if options.stacked_fit not in STACKED_FITS:
+        raise InputError(f"stacked fit {options.stacked_fit!r}: expected one of {', '.join(STACKED_FITS)}")
     solve = replace(options, vertex_ids=tuple(int(i) for i in declared))
 
     # Each capture's own calibration: its own estimate, and the judge of whether its cloud holds the target at all.
@@ -420,11 +568,21 @@ def calibrate_mounted(
 
     mount_from_camera = pairs.fit()
     reference = used[0]
-    base_from_camera = poses[reference] @ mount_from_camera
     working_distance = (float(np.mean(pairs.take(pairs.capture == reference).vertex_camera[:, 2])) if options.working_distance_m is None
                         else float(options.working_distance_m))
     work_camera = np.array([0.0, 0.0, working_distance])
     final_rows = np.unique(pairs.row)
+    if options.stacked_fit == "gls" and len(used) >= 2:
+        # Each capture's own camera error, estimated under the per-capture prior (widened as the uncertainty's is), with the point
+        # noise of the captures' own fits, whose residuals hold no per-capture error (a capture's rigid error is a move of its fit).
+        touches_camera = apply_transform(invert_transform(poses[reference] @ mount_from_camera), touched[final_rows - 1])
+        prior_fit, _, _ = _widened_prior(decision, _spread_sd_m([own_fit[k] for k in used], work_camera), len(used), work_camera, touches_camera.mean(axis=0))
+        if not prior_fit.is_zero:
+            rss = sum(float(np.sum(pairs.take(pairs.capture == k).residual_norms(own_fit[k]) ** 2)) for k in used)
+            dof = sum(3 * int(np.sum(pairs.capture == k)) - 6 for k in used)
+            sigma_within = max(float(np.sqrt(rss / dof)) if dof > 0 else 0.0, _SIGMA_FLOOR_M)
+            mount_from_camera, _ = fit_with_capture_errors(pairs.vertex_camera, pairs.touched_mount, pairs.capture, prior_fit, sigma_within, start=mount_from_camera)
+    base_from_camera = poses[reference] @ mount_from_camera
 
     results = []
     for k in range(n_cap):
@@ -446,8 +604,7 @@ def calibrate_mounted(
     spread = {"captures": len(used), "rotation_rms_rad": float("nan"), "working_point_rms_m": float("nan"), "working_point_sd_m": float("nan"),
               "working_point_se_m": float("nan")}
     if len(used) >= 2:
-        work_points = np.array([apply_transform(r.mount_from_camera_own, work_camera[None])[0] for r in used_results])
-        sd = float(np.sqrt(np.sum((work_points - work_points.mean(axis=0)) ** 2) / (len(used) - 1)))
+        sd = _spread_sd_m([r.mount_from_camera_own for r in used_results], work_camera)
         spread.update(rotation_rms_rad=_rms(np.array([r.deviation_rotation_rad for r in used_results])),
                       working_point_rms_m=_rms(np.array([r.deviation_working_point_m for r in used_results])),
                       working_point_sd_m=sd, working_point_se_m=sd / np.sqrt(len(used)))
@@ -464,17 +621,7 @@ def calibrate_mounted(
     k_used = len(used)
     # The per-capture prior, widened by the clouds' noise (capture_prior_for) and, with two or more captures, by their spread:
     # the captures' own estimates scatter at the working point by the per-capture error itself (the touches are common to all).
-    per_capture, inflation, why = decision.prior, decision.inflation, list(decision.reasons)
-    sd = spread["working_point_sd_m"]
-    if k_used >= 2 and np.isfinite(sd):
-        predicted = float(np.sqrt(np.trace(per_capture.covariance_camera_m2(work_camera, distinct_camera.mean(axis=0)))))
-        if sd > predicted:
-            if predicted > 0:
-                per_capture, inflation = per_capture.scaled(sd / predicted), inflation * sd / predicted
-            else:
-                per_capture = CapturePrior(translation_sigma_m=sd / np.sqrt(3.0))
-            why.append(f"the {k_used} captures' own estimates spread {sd * 1e3:.4f} mm (sd) at the working point, more than the {predicted * 1e3:.4f} mm "
-                       "the per-capture prior predicts: the prior is widened to the spread")
+    per_capture, inflation, why = _widened_prior(decision, spread["working_point_sd_m"], k_used, work_camera, distinct_camera.mean(axis=0))
     prior = per_capture.scaled(1.0 / np.sqrt(k_used))
     assumptions = decision.assumptions + (f"the camera's per-capture errors are independent between captures: averaged over the {k_used} used, "
                                           "their variance divided by it (an error common to every capture, a slow drift, is not averaged)",)

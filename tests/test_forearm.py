@@ -117,6 +117,20 @@ def test_several_captures_reproduce_the_demo_and_verify_at_a_new_pose(tmp_path: 
     assert verify["distance_rms_mm"] < 1.0 and verify["mount_link"] == "link_3"
 
 
+def test_the_gls_fit_reproduces_from_the_files_with_the_camera_model(tmp_path: Path) -> None:
+    """``demo --stacked-fit gls``'s mount_from_camera from ``calibrate --captures --stacked-fit gls --camera-model``: the fit needs the
+    datasheet's per-capture prior, which the demo takes from its camera's datasheet."""
+    out = tmp_path / "demo"
+    result = run_twin(TwinConfig(captures=3, seed=3, stacked_fit="gls"), out_dir=out)
+    assert result.mounted is not None and result.mounted.n_used == 3
+    common = ["calibrate", "--points", str(out / "points.txt"), "--captures", str(out / "captures.csv"), "--robot", "lrmate200id", "--seed", "3",
+              "--stacked-fit", "gls"]
+    assert main(common + ["--camera-model", "zivid-one-plus-m", "--out", str(tmp_path / "m.txt"), "--mount-out", str(tmp_path / "mount.txt")]) in (0, 1)
+    np.testing.assert_allclose(np.loadtxt(tmp_path / "mount.txt"), np.loadtxt(out / "mount_from_camera.txt"), rtol=0, atol=1e-9)
+    kabsch = run_twin(TwinConfig(captures=3, seed=3)).mount_from_camera_estimate
+    assert not np.allclose(result.mount_from_camera_estimate, kabsch, rtol=0, atol=1e-9)  # the prior moved the fit
+
+
 def test_the_unseen_truth_rides_the_physical_arm(tmp_path: Path) -> None:
     """With absolute-accuracy errors the camera's true pose at unseen joints is the perturbed arm's, not the nominal model's."""
     robot = load_robot("lrmate200id")

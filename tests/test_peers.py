@@ -99,6 +99,7 @@ def test_the_true_board_poses_give_the_true_mount_through_every_solver(camera: s
         assert np.linalg.norm(estimate[:3, 3] - truth[:3, 3]) < 1e-8, name
 
 
+@pytest.mark.slow  # a whole peers trial (60-140 s): the default run must stay near 15 minutes
 def test_noise_free_every_method_recovers_the_mount_to_what_its_data_allow() -> None:
     """Every error source off, the Zivid, 5 and 10 poses. cubecal and the touch-free cubes see exact clouds: their error is
     the fits' round-off and the clouds' float32 and depth quantisation (0.0003 mm and under 0.002 mm when this test was
@@ -112,7 +113,7 @@ def test_noise_free_every_method_recovers_the_mount_to_what_its_data_allow() -> 
 
     rows = peers_trial({"camera": "zivid-one-plus-m", "trial": 0, "seed": 1, "poses": [5, 10], "noise": False, "frames": 12})
     by = {(r["method"], r["poses"]): r for r in rows}
-    assert set(by) == {("cubecal", 1), ("cubecal", 4)} | {(f"{f}-{m}", n) for f in ("board", "cubes") for m in METHODS for n in (5, 10)}
+    assert set(by) == {("cubecal", 1), ("cubecal", 4), ("cubecal-gls", 4)} | {(f"{f}-{m}", n) for f in ("board", "cubes") for m in METHODS for n in (5, 10)}
     assert by[("board-tsai", 10)]["status"] == "ok" and by[("cubes-tsai", 10)]["status"] == "ok"
     for (method, _), r in by.items():
         if r["status"] != "ok":
@@ -120,13 +121,13 @@ def test_noise_free_every_method_recovers_the_mount_to_what_its_data_allow() -> 
             # not have them (sim.peers.handeye.TSAI_MIN_PAIR_ROTATION_RAD). Every other method must solve.
             assert method.endswith("-tsai") and "informative motions" in r["status"], r
             continue
-        if method == "cubecal":
+        if method.startswith("cubecal"):  # Kabsch and the GLS fit alike
             assert r["work_volume_error_rms_mm"] < 1e-3 and r["unseen_pose_error_rms_mm"] < 1e-3, r
         elif method.startswith("cubes-"):
             assert r["work_volume_error_rms_mm"] < 0.01 and r["unseen_pose_error_rms_mm"] < 0.01, r
         else:
             assert r["rotation_error_deg"] < 0.1 and r["work_volume_error_rms_mm"] < 1.5 and r["unseen_pose_error_rms_mm"] < 1.5, r
-        assert r["touches"] == (15 if method == "cubecal" else 0)
+        assert r["touches"] == (15 if method.startswith("cubecal") else 0)
 
 
 @pytest.mark.parametrize("argv, expected", [

@@ -8,6 +8,8 @@ Methods (``method`` in ``peers.csv``; the operator's cost in ``touches``, ``pose
 - ``cubecal``: the paper's method as cubecal runs it: the tool touches the piece's 15 vertices, one capture
   (``poses`` 1), or ``CUBECAL_CAPTURES`` captures from J1-J3 poses fitted as one ``mount_from_camera`` (the
   forearm-aware fit, ``poses`` K). ``cubecal demo --captures K``'s run.
+- ``cubecal-gls``: the same K captures, fitted with each capture's own camera error estimated under the datasheet's
+  per-capture prior (``calib.fit_with_capture_errors``; ``cubecal demo --captures K --stacked-fit gls``).
 - ``board-<solver>``: a ChArUco board (``sim.cell.board.BoardSpec()``) lies on the table beside the piece
   (``sim.twin.board_view.board_placement_in_view``). The arm takes N poses that see it (``sim.twin.poses.board_pose_set``:
   the capture poses' J1-J3 grid and farthest-point rule, with the board in the 2D camera's view); at each the
@@ -41,6 +43,7 @@ capturing.
 from __future__ import annotations
 
 import sys
+import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -145,8 +148,11 @@ def peers_trial(spec: dict) -> list[dict]:
     nominal = calib.UrdfArm.from_urdf(cell.robot.urdf_path)  # the calibrator's view of the arm
     mount_link = nominal.default_mount_link("camera_optical")
 
-    # cubecal: the touches and one capture; then K captures fitted together. Their truth serves every method.
-    runs = [run_twin(replace(config, captures=k)) for k in (1, CUBECAL_CAPTURES)]
+    # cubecal: the touches and one capture; then K captures fitted together, by Kabsch and by GLS (the same captures, kept in a
+    # scratch cache between the two runs). Their truth serves every method.
+    with tempfile.TemporaryDirectory(prefix="cubecal-peers-") as cache:
+        runs = [run_twin(replace(config, captures=k, stacked_fit=fit), capture_cache=cache)
+                for k, fit in ((1, "kabsch"), (CUBECAL_CAPTURES, "kabsch"), (CUBECAL_CAPTURES, "gls"))]
     truth = runs[0].simulated
     q0, unseen_q, unseen_true = truth.captures_joints_rad[0], truth.unseen_joints_rad, truth.unseen_base_from_camera_true
     base_from_camera_true0 = truth.captures_base_from_camera_true[0]
@@ -154,9 +160,11 @@ def peers_trial(spec: dict) -> list[dict]:
     def errors_of(mount_from_camera: np.ndarray) -> dict:
         return _errors(nominal, mount_link, mount_from_camera, q0, base_from_camera_true0, work, unseen_q, unseen_true)
 
-    for k, r in zip((1, CUBECAL_CAPTURES), runs):
-        rows.append({**base, "method": "cubecal", "family": "cubecal", "solver": "kabsch" if k == 1 else "forearm fit", "poses": k,
-                     "touches": len(r.calibration.vertex_ids), "captures": k, "images": 0, "used": k, "status": "ok",
+    for r in runs:
+        k, gls = r.config.captures, r.config.stacked_fit == "gls"
+        rows.append({**base, "method": "cubecal-gls" if gls else "cubecal", "family": "cubecal",
+                     "solver": "forearm fit, gls" if gls else ("kabsch" if k == 1 else "forearm fit"), "poses": k,
+                     "touches": len(r.calibration.vertex_ids), "captures": k, "images": 0, "used": k if r.mounted is None else r.mounted.n_used, "status": "ok",
                      **errors_of(r.mount_from_camera_estimate), "time_s": r.timings_s["calibrate_s"]})
 
     # The same physical arm as the twin's runs (its kinematic errors come first from the seed's robot streams).
@@ -305,6 +313,8 @@ def plot_peers(rows: list[dict], cameras: tuple[str, ...], path: Path) -> None:
             med = [np.median([r["unseen_pose_error_rms_mm"] for r in ok if r["poses"] == n]) for n in ns]
             style = {"cubecal": dict(color="k", lw=2.5, marker="s"), "board": dict(ls="-", marker="o", alpha=0.8),
                      "cubes": dict(ls="--", marker="^", alpha=0.8)}[ok[0]["family"]]
+            if m == "cubecal-gls":
+                style = dict(color="tab:red", lw=0, marker="*", markersize=14)
             ax.plot(ns, med, label=m, **style)
         ax.set_xscale("log")
         ax.set_yscale("log")
