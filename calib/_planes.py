@@ -9,7 +9,10 @@ Pipeline (all in the camera optical frame, x right, y down, z forward, metres):
    to Open3D's KD-tree); distances and covariances are computed as Open3D computes them, so the
    numbers are the ones its ``estimate_covariances`` and ``compute_nearest_neighbor_distance`` give.
 3. Remove the table: the dominant plane, if it is wider in its own plane than any face of the target, with
-   everything behind it and everything farther above it than the target is tall.
+   everything behind it and everything farther above it than the target is tall. If nothing of the target's size
+   stands on it (a camera tilted up sees more of a wall than of the table), the dominant plane of the rest is
+   tried, up to ``PlaneDetectionOptions.table_candidates`` planes (default 1: the dominant plane only); a plane tried
+   and passed over is removed with the table.
 4. Keep the cluster (DBSCAN) whose size matches the target's.
 5. Sequential RANSAC with the paper's adaptive iteration count N = log(1 - p) / log(1 - u^3),
    within groups of points whose normals agree, with a connectivity check on each plane.
@@ -87,6 +90,11 @@ class PlaneDetectionOptions:
         Points less than this above the table are the table (warped or fused tables).
     cluster_rank : int
         Which of the target-sized clusters to use, largest first (0: the largest).
+    table_candidates : int
+        How many planes, largest first, may be the table (module docstring, step 3). The default, 1, takes the
+        dominant plane; more try the next plane of the rest of the cloud when nothing of the target's size stands on
+        the one before, as when a camera tilted up sees more of a wall behind the table than of the table.
+        (1 stays the default until the committed studies that it changes are rerun; README "A camera on the forearm".)
     ransac : {"numpy", "open3d"}
         The RANSAC backend (module docstring, step 5).
     detector : {"ransac", "hough", "patches"}
@@ -101,7 +109,7 @@ class PlaneDetectionOptions:
     Raises
     ------
     ValueError
-        An unknown ``ransac`` backend or ``detector``.
+        An unknown ``ransac`` backend or ``detector``, or ``table_candidates`` not a whole number of at least 1.
     """
 
     threshold_m: float | None = None
@@ -115,6 +123,7 @@ class PlaneDetectionOptions:
     normal_group_deg: float = 20.0
     table_clearance_m: float = 3e-3  # points less than this above the table are the table (warped or fused tables)
     cluster_rank: int = 0  # which of the target-sized clusters, largest first
+    table_candidates: int = 1  # planes that may be the table, largest first (step 3)
     ransac: str = "numpy"  # the RANSAC backend, "numpy" or "open3d" (module docstring, step 5)
     detector: str = "ransac"  # step 5's detector: "ransac", "hough" or "patches"
     patch_normal_variance_deg: float = 30.0
@@ -127,6 +136,8 @@ class PlaneDetectionOptions:
             raise ValueError(f"PlaneDetectionOptions.ransac must be one of {', '.join(RANSAC_BACKENDS)}; got {self.ransac!r}")
         if self.detector not in DETECTORS:
             raise ValueError(f"PlaneDetectionOptions.detector must be one of {', '.join(DETECTORS)}; got {self.detector!r}")
+        if isinstance(self.table_candidates, bool) or not isinstance(self.table_candidates, (int, np.integer)) or self.table_candidates < 1:
+            raise ValueError(f"PlaneDetectionOptions.table_candidates must be a whole number of at least 1; got {self.table_candidates!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -653,7 +664,6 @@ class _Background:
 
 def _find_background(pts: np.ndarray, *, target_size_m: float, rng: np.random.Generator, options: PlaneDetectionOptions) -> _Background:
     """Steps 1-4 of the pipeline (module docstring), for every cluster rank at once."""
-    from ._o3d import o3d
     voxel = options.voxel_m or max(target_size_m / 160.0, 0.5e-3)
     ds, voxel_of, keys, dims = _voxelize(pts, voxel)
     neighbours = _Neighbours(ds, keys=keys, dims=dims, voxel_m=voxel)
@@ -663,23 +673,65 @@ def _find_background(pts: np.ndarray, *, target_size_m: float, rng: np.random.Ge
     thr = options.threshold_m or float(np.clip(4.0 * sigma, 0.25e-3, 10e-3))
     info: dict = {"voxel_m": voxel, "noise_sigma_m": sigma, "threshold_m": thr, "point_spacing_m": spacing, "table": None}
 
-    keep = np.arange(len(ds))
-    if options.remove_table and len(ds) > 100:
-        n, d, inl, _ = ransac_plane(ds, max(thr, 0.75 * spacing), rng=rng, probability=options.probability, max_iterations=options.max_iterations, backend=options.ransac)
+    if not (options.remove_table and len(ds) > 100):
+        keep = np.arange(len(ds))
+        labels, sized, eps = _sized_clusters(ds, keep, spacing=spacing, voxel=voxel, target_size_m=target_size_m, options=options)
+        return _Background(pts, ds, voxel_of, keep, labels, sized, eps, info, rng.bit_generator.state)
+    # The table is the dominant plane when the camera looks down at it. A camera tilted up can see more of a wall
+    # behind the table than of the table: then nothing of the target's size stands in front of the dominant plane,
+    # and the next plane of the rest of the cloud is tried, up to options.table_candidates planes.
+    rest = np.arange(len(ds))
+    tried: list[dict] = []
+    first = None
+    for _ in range(options.table_candidates):
+        if len(rest) <= 100:
+            break
+        n, d, inl, _ = ransac_plane(ds[rest], max(thr, 0.75 * spacing), rng=rng, probability=options.probability, max_iterations=options.max_iterations, backend=options.ransac)
+        inl = rest[inl]
         n, d = _orient_to_camera(n, d)
         # A table is wider, in its own plane, than any face of the piece can be: the piece's faces are at
         # most as wide (in their narrow direction) as half its diagonal. Measured in the plane, this holds
         # for a cloud cropped close around the piece too, where the table shows only a little beyond it.
         minor = _minor_extent(ds[inl]) if len(inl) >= 3 else 0.0
-        info["dominant_plane_minor_extent_m"] = minor
-        if minor > TABLE_MIN_EXTENT_OF_TARGET * target_size_m:
-            height = matmul_rows(ds, n) - d  # > 0 on the camera side of the table
-            keep = np.nonzero((height > max(2.0 * thr, options.table_clearance_m)) & (height < 1.2 * target_size_m))[0]
-            info["table"] = {"normal": n.tolist(), "offset_m": d, "inliers": int(len(inl))}
-    if len(keep) < 3 * options.min_inliers:
-        raise PlaneDetectionError("nothing of the target's size stands on the table in the cloud", found=0, needed=3)
+        if not tried:
+            info["dominant_plane_minor_extent_m"] = minor
+        if minor <= TABLE_MIN_EXTENT_OF_TARGET * target_size_m:
+            if not tried:  # no table at all: a cloud cropped to the piece
+                keep = np.arange(len(ds))
+                labels, sized, eps = _sized_clusters(ds, keep, spacing=spacing, voxel=voxel, target_size_m=target_size_m, options=options)
+                return _Background(pts, ds, voxel_of, keep, labels, sized, eps, info, rng.bit_generator.state)
+            break
+        height = matmul_rows(ds[rest], n) - d  # > 0 on the camera side of the plane
+        keep = rest[(height > max(2.0 * thr, options.table_clearance_m)) & (height < 1.2 * target_size_m)]
+        table = {"normal": n.tolist(), "offset_m": d, "inliers": int(len(inl))}
+        tried.append(table)
+        if len(keep) >= 3 * options.min_inliers:
+            labels, sized, eps = _sized_clusters(ds, keep, spacing=spacing, voxel=voxel, target_size_m=target_size_m, options=options)
+            if first is None:
+                first = (keep, labels, sized, eps, table)
+            if sized:
+                info["table"] = table
+                if len(tried) > 1:
+                    info["planes_not_the_table"] = tried[:-1]
+                return _Background(pts, ds, voxel_of, keep, labels, sized, eps, info, rng.bit_generator.state)
+        rest = np.setdiff1d(rest, inl, assume_unique=True)
+    if first is None:
+        raise PlaneDetectionError(f"nothing of the target's size stands on the table in the cloud{_wall_hint(options)}", found=0, needed=3)
+    keep, labels, sized, eps, info["table"] = first  # no plane tried has the target on it: as the dominant plane leaves it
+    return _Background(pts, ds, voxel_of, keep, labels, sized, eps, info, rng.bit_generator.state)
 
-    # The clusters whose size matches the target.
+
+def _wall_hint(options: PlaneDetectionOptions) -> str:
+    """What a refusal on the table's side of step 3 suggests when only the dominant plane was tried."""
+    if options.table_candidates > 1:
+        return ""
+    return ("; if a wall or another plane fills more of the view than the table, let the next planes be the table "
+            "(--table-candidates 3, PlaneDetectionOptions.table_candidates)")
+
+
+def _sized_clusters(ds: np.ndarray, keep: np.ndarray, *, spacing: float, voxel: float, target_size_m: float, options: PlaneDetectionOptions):
+    """DBSCAN labels of ``ds[keep]``, the (size, label) of its clusters of the target's size (largest first) and eps."""
+    from ._o3d import o3d
     eps = max(3.0 * spacing, 2.0 * voxel)
     kept = ds[keep]
     labels = np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(kept)).cluster_dbscan(eps=eps, min_points=5, print_progress=False))
@@ -697,7 +749,7 @@ def _find_background(pts: np.ndarray, *, target_size_m: float, rng: np.random.Ge
             if 0.25 * target_size_m <= diag <= 1.5 * target_size_m:
                 sized.append((int(sizes[lab]), lab))
     sized.sort(reverse=True)
-    return _Background(pts, ds, voxel_of, keep, labels, sized, eps, info, rng.bit_generator.state)
+    return labels, sized, eps
 
 
 def _planes_of_cluster(bg: _Background, *, target_size_m: float, rng: np.random.Generator, options: PlaneDetectionOptions) -> tuple[list[DetectedPlane], dict]:
@@ -707,7 +759,8 @@ def _planes_of_cluster(bg: _Background, *, target_size_m: float, rng: np.random.
     info = dict(bg.info)
     sized = bg.sized
     if len(sized) <= options.cluster_rank:
-        raise PlaneDetectionError(f"no {'' if not options.cluster_rank else 'other '}cluster in the cloud has the target's size ({target_size_m * 1e3:.0f} mm)", found=0, needed=3)
+        hint = _wall_hint(options) if bg.info["table"] is not None else ""
+        raise PlaneDetectionError(f"no {'' if not options.cluster_rank else 'other '}cluster in the cloud has the target's size ({target_size_m * 1e3:.0f} mm){hint}", found=0, needed=3)
     best = sized[options.cluster_rank][1]
     info["clusters_of_target_size"] = len(sized)
     cluster = bg.keep[bg.labels == best]

@@ -24,6 +24,7 @@ from ._planes import DETECTORS, RANSAC_BACKENDS, PlaneDetectionOptions
 from ._target import load_target
 from ._cameras import CAMERA_MODELS, camera_model
 from ._uncertainty import CapturePrior
+from ._mounted import STACKED_FITS
 
 __all__ = ["add_calibrator_commands", "add_calibrate_command", "refuse_overwrite", "check_output"]
 
@@ -98,7 +99,14 @@ def _solve_options(args: argparse.Namespace, vertex_ids) -> SolveOptions:
     return SolveOptions(vertex_ids=vertex_ids, strict_order=getattr(args, "strict_order", False), min_vertices=args.min_vertices,
                         max_excluded=getattr(args, "max_excluded", 2), outlier_floor_m=getattr(args, "outlier_mm", 0.5) * 1e-3,
                         working_distance_m=None if args.working_distance_mm is None else args.working_distance_mm * 1e-3, capture_prior=prior,
-                        camera_model=model, estimator=getattr(args, "estimator", DEFAULT_ESTIMATOR), robot_accuracy_sigma_m=getattr(args, "robot_accuracy_mm", 0.0) * 1e-3)
+                        camera_model=model, estimator=getattr(args, "estimator", DEFAULT_ESTIMATOR), robot_accuracy_sigma_m=getattr(args, "robot_accuracy_mm", 0.0) * 1e-3,
+                        stacked_fit=getattr(args, "stacked_fit", "kabsch"))
+
+
+def _detection_options(args: argparse.Namespace) -> PlaneDetectionOptions:
+    if args.table_candidates < 1:
+        raise InputError(f"--table-candidates must be at least 1 (the planes that may be the table, largest first), got {args.table_candidates}")
+    return PlaneDetectionOptions(ransac=args.ransac, detector=args.planes, table_candidates=args.table_candidates)
 
 
 def _thresholds(args: argparse.Namespace) -> VerdictThresholds:
@@ -245,7 +253,7 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     thresholds = _thresholds(args)
     target = load_target(args.target)
     vertex_ids = parse_vertex_ids(args.vertex_ids, target) if args.vertex_ids else None
-    detection = PlaneDetectionOptions(ransac=args.ransac, detector=args.planes)
+    detection = _detection_options(args)
     mount = None
     if forearm:
         arm = arm_from_args(args)
@@ -355,7 +363,7 @@ def _run_verify(args: argparse.Namespace) -> int:
         base_from_camera, pose_info = base_from_camera_at(args)
     target, _, _, touched, declared, cloud = _read_inputs(args)
     cloud_info = cloud.info()
-    located = _locate_in_cloud(cloud, target=target, seed=args.seed, detection=PlaneDetectionOptions(ransac=args.ransac, detector=args.planes), intrinsics=args.intrinsics,
+    located = _locate_in_cloud(cloud, target=target, seed=args.seed, detection=_detection_options(args), intrinsics=args.intrinsics,
                                estimator=args.estimator)
     assignment = assign_vertices(touched, declared, target)
     vertices = located["vertices_camera"]
@@ -491,10 +499,17 @@ def _add_common(p: argparse.ArgumentParser, *, uncertainty: bool = True, cloud_r
     p.add_argument("--planes", choices=DETECTORS, default="ransac",
                    help="plane detector: ransac (default, the paper's), hough (randomized 3-D Hough transform, ball accumulator) or "
                         "patches (Open3D's robust planar patches); all feed the same labelling and refits")
+    p.add_argument("--table-candidates", type=int, default=1,
+                   help="planes, largest first, that may be the table: 1 (default) takes the cloud's dominant plane; 3 passes over a wall "
+                        "(or another plane) larger than the table in the view when nothing of the target's size stands on it "
+                        "(README 'Calibrating a real cell')")
     p.add_argument("--target", help="target description JSON (default: the three-cube target, calib/targets/three_cubes.json)")
     p.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR,
                    help="how the vertices are found: model (default: the target's pose fitted jointly to every face's points) or intersect "
                         "(the paper's: each face's plane alone, vertices by intersection); README 'Two estimators and the physical limit'")
+    p.add_argument("--stacked-fit", choices=STACKED_FITS, default="kabsch",
+                   help="with --captures: kabsch (default: the stacked pairs as one rigid registration) or gls (each capture's own camera error "
+                        "estimated too, under the camera's per-capture prior; README 'A camera on the forearm')")
     p.add_argument("--report", help="JSON report to write")
     p.add_argument("--min-vertices", type=int, default=9, help="fewest vertices the result may rest on (default 9, the paper's recommendation)")
     if uncertainty:  # the predicted error: calibrate only (verify does not estimate a transform)

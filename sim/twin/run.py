@@ -89,6 +89,10 @@ class TwinConfig:
         work volume is measured as well (0: none).
     estimator : str
         The calibrator's vertex estimator, ``"intersect"`` or ``"model"`` (``calib.locate_vertices``).
+    stacked_fit : str
+        Several captures' fit, ``"kabsch"`` or ``"gls"`` (``calib.SolveOptions.stacked_fit``).
+    table_candidates : int
+        The planes, largest first, that the calibrator may take for the table (``calib.PlaneDetectionOptions.table_candidates``).
 
     Raises
     ------
@@ -110,6 +114,10 @@ class TwinConfig:
             raise InputError(f"captures must be a whole number of captures 1..{MAX_CAPTURES}, got {self.captures!r}")
         if self.estimator not in calib.ESTIMATORS:
             raise InputError(f"unknown estimator {self.estimator!r}; expected one of {', '.join(calib.ESTIMATORS)}")
+        if isinstance(self.table_candidates, bool) or not isinstance(self.table_candidates, int) or self.table_candidates < 1:
+            raise InputError(f"table_candidates must be a whole number of at least 1, got {self.table_candidates!r}")
+        if self.stacked_fit not in calib.STACKED_FITS:
+            raise InputError(f"unknown stacked fit {self.stacked_fit!r}; expected one of {', '.join(calib.STACKED_FITS)}")
         if not (isinstance(self.unseen_poses, int) and 0 <= self.unseen_poses <= MAX_CAPTURES):
             raise InputError(f"unseen_poses must be a whole number 0..{MAX_CAPTURES}, got {self.unseen_poses!r}")
 
@@ -131,6 +139,8 @@ class TwinConfig:
     captures: int = 1  # captures of the unmoved target from different J1-J3 poses (sim.twin.poses), fitted as one mount_from_camera
     unseen_poses: int = DEFAULT_UNSEEN_POSES  # poses the fit never saw, where the mapping error is measured too
     estimator: str = calib.DEFAULT_ESTIMATOR  # the calibrator's vertex estimator (calib.ESTIMATORS): the model fit, or the paper's plane intersection
+    stacked_fit: str = "kabsch"  # several captures' fit (calib.STACKED_FITS): Kabsch on the stacked pairs, or GLS with each capture's own camera error
+    table_candidates: int = 1  # planes the calibrator may take for the table, largest first (calib.PlaneDetectionOptions.table_candidates)
 
 
 @dataclass(frozen=True, eq=False)
@@ -306,7 +316,7 @@ def _cached_capture(cache: Path | None, config: TwinConfig, k: int, q_rad: np.nd
     """Capture k of ``config``'s run from ``cache`` (a folder), or made by ``make()`` and stored there.
 
     Only fused scans are kept (a scan takes tens of seconds; a single shot is made again). The key holds everything a
-    capture depends on: the config without its capture and unseen-pose counts (the first K
+    capture depends on: the config without its capture and unseen-pose counts and its calibrator's settings (the first K
     captures of a run are the same for every larger K: the same poses and per-capture streams), the capture's index and
     joints, and ``CAPTURE_CACHE_VERSION``. What is stored is the capture without the fusion's working objects.
     """
@@ -316,7 +326,7 @@ def _cached_capture(cache: Path | None, config: TwinConfig, k: int, q_rad: np.nd
     import json
     import pickle
 
-    fields = {k2: v for k2, v in asdict(config).items() if k2 not in ("captures", "unseen_poses")}
+    fields = {k2: v for k2, v in asdict(config).items() if k2 not in ("captures", "unseen_poses", "stacked_fit", "table_candidates")}  # nor does the calibration
     key = hashlib.sha256(json.dumps({"config": fields, "k": k, "q": [float(v) for v in q_rad], "version": CAPTURE_CACHE_VERSION},
                                     sort_keys=True, default=str).encode()).hexdigest()[:32]
     path = Path(cache) / f"capture-{key}.pkl"
@@ -408,11 +418,12 @@ def simulate_cell(config: TwinConfig, *, progress=None) -> tuple[ResolvedCell, S
         scene.close()
 
 
-def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: bool = False, progress=None, capture_cache: str | Path | None = None) -> TwinResult:
+def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: bool = False, progress=None, capture_cache: str | Path | None = None,
+             recording_points: int | None = None) -> TwinResult:
     """Run the whole twin once.
 
     With ``out_dir``, writes ``points.txt``, ``cloud.ply``, ``base_from_camera.txt``,
-    ``report.json`` (and ``recording.rrd`` if ``record``) there. They are written
+    ``report.json`` (and ``recording.rrd`` and ``summary.png`` if ``record``) there. They are written
     into a hidden staging folder first and moved in only when the whole run has
     succeeded, so a failed run leaves no partial output.
 
@@ -428,12 +439,15 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
     out_dir : str or Path, optional
         Where to write the files (created if missing); None writes nothing and calibrates the arrays directly.
     record : bool
-        Also write a Rerun recording (``recording.rrd``), with ``out_dir``.
+        Also write a Rerun recording (``recording.rrd``, laid out to teach the method: ``sim.twin.recording``) and the
+        run's summary picture (``summary.png``: ``sim.twin.summary``), with ``out_dir``.
     progress : callable(str), optional
         Called with a line per step.
     capture_cache : str or Path, optional
         A folder where captures are kept and found again (a sweep of the number of captures takes capture k of a
         seed once for every level; see ``_cached_capture``). A cached capture has no fusion object or first frame.
+    recording_points : int, optional
+        At most this many cloud points in the recording (default ``sim.twin.recording.MAX_LOGGED_POINTS``).
 
     Returns
     -------
@@ -503,8 +517,9 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
         ids = None if config.vertex_ids is None else tuple(int(i) for i in config.vertex_ids)
         if ids is not None:
             touched = touched[np.array(ids) - 1]
-        detection = calib.PlaneDetectionOptions() if config.detection_voxel_mm is None else calib.PlaneDetectionOptions(voxel_m=config.detection_voxel_mm * 1e-3)
-        options = calib.SolveOptions(camera_model=profile.datasheet, vertex_ids=ids, estimator=config.estimator)
+        detection = calib.PlaneDetectionOptions(voxel_m=None if config.detection_voxel_mm is None else config.detection_voxel_mm * 1e-3,
+                                                table_candidates=config.table_candidates)
+        options = calib.SolveOptions(camera_model=profile.datasheet, vertex_ids=ids, estimator=config.estimator, stacked_fit=config.stacked_fit)
         mounted = None
         if n_captures == 1:
             cal = calib.calibrate(touched, clouds[0], target=target, rng=np.random.default_rng(config.seed), detection=detection, options=options)
@@ -545,10 +560,12 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
                                      comment=f"cubecal twin estimate from {n_captures} capture{'s' if n_captures > 1 else ''}, camera {profile.name}, seed {config.seed}")
             calib.write_json(staging / "report.json", twin_report(result))
             if record:
-                step("writing the Rerun recording")
+                step("writing the Rerun recording and the summary picture")
                 from .recording import record_twin
+                from .summary import plot_run_summary
 
-                record_twin(staging / "recording.rrd", scene=scene, result=result)
+                record_twin(staging / "recording.rrd", scene=scene, result=result, **({} if recording_points is None else {"max_points": recording_points}))
+                plot_run_summary(staging / "summary.png", scene=scene, result=result)
             for f in sorted(staging.iterdir()):
                 os.replace(f, out / f.name)
         done = True
