@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from calib import DEFAULT_ESTIMATOR, ESTIMATORS, CalibrationError
+from calib import DEFAULT_ESTIMATOR, ESTIMATORS, STACKED_FITS, CalibrationError
 
 #: Trial counts of ``cubecal study all`` by default and with --quick (the wall times are in the README).
 ALL_DEFAULTS = {"captures": 7, "repetitions": 10, "budget_trials": 5, "frames": 24}
@@ -180,11 +180,9 @@ def run_study(args: argparse.Namespace) -> int:
         bad = [c for c in cameras if c not in TRUST_CAMERAS]
         if bad or not cameras:
             raise CalibrationError(f"--cameras {args.cameras!r}: expected a comma list of {', '.join(TRUST_CAMERAS)}")
-        try:
-            summary = run_trust(out, trials=args.trials, seed=args.seed, workers=args.workers, executor=args.executor, scheduler=args.scheduler,
-                                cameras=cameras, estimator=args.estimator, target_path=args.target)
-        except ValueError as exc:  # a folder holding another study, or a bad count: the user's input
-            raise CalibrationError(str(exc)) from None
+        # A folder holding another study, or a bad count, is an InputError (exit 2, one line); nothing else is caught.
+        summary = run_trust(out, trials=args.trials, seed=args.seed, workers=args.workers, executor=args.executor, scheduler=args.scheduler,
+                            cameras=cameras, estimator=args.estimator, target_path=args.target, stacked_fit=args.stacked_fit)
         print_trust(summary, out)
     elif args.study == "trust-compare":
         from ..studies.trust import compare_trust, print_trust_comparison
@@ -326,6 +324,8 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
     tr.add_argument("--scheduler", help="Dask scheduler address, with --executor dask")
     tr.add_argument("--cameras", default="zivid-one-plus-m,kinect360", help="cameras drawn from (default both)")
     tr.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR, help=f"the calibrator's vertex estimator in every trial (default {DEFAULT_ESTIMATOR})")
+    tr.add_argument("--stacked-fit", choices=STACKED_FITS, default="kabsch",
+                    help="the fit of a trial's several captures: kabsch (default) or gls (each capture's own camera error estimated too)")
     add_target(tr)
     tr.add_argument("--seed", type=int, default=0, help="seed of every draw (default 0)")
     tr.add_argument("--out", default="cubecal-trust", help="output folder (default ./cubecal-trust)")

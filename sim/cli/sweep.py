@@ -15,7 +15,7 @@ _FLAGS = {  # CLI flag -> factor
     "touch_sigma_mm": "touch_sigma_mm", "repeatability_sigma_mm": "repeatability_sigma_mm", "tcp_error_mm": "tcp_error_mm",
     "vertices": "vertices", "target_x_mm": "target_x_mm", "target_y_mm": "target_y_mm", "target_yaw_deg": "target_yaw_deg",
     "detect_voxel_mm": "detect_voxel_mm", "captures": "captures", "absolute_accuracy": "absolute_accuracy",
-    "frames": "frames", "estimator": "estimator", "target": "target",
+    "frames": "frames", "estimator": "estimator", "target": "target", "stacked_fit": "stacked_fit", "table_candidates": "table_candidates",
 }
 
 
@@ -76,7 +76,9 @@ def add_sweep_command(sub: "argparse._SubParsersAction") -> None:
     p.add_argument("--detect-voxel-mm", help="the calibrator's detection voxels (its refits always use every point; default the target's diagonal / 160)")
     p.add_argument("--captures", help="numbers of captures from different J1-J3 poses, fitted as one mount_from_camera (e.g. 1,2,4,8)")
     p.add_argument("--frames", help="frames of a KinectFusion scan (fused cameras only; default 24), e.g. 6,12,24,48")
-    p.add_argument("--estimator", help="the calibrator's vertex estimators: intersect (default, the paper's), model (the joint model fit), or both")
+    p.add_argument("--estimator", help="the calibrator's vertex estimators: model (default: the joint model fit), intersect (the paper's), or both")
+    p.add_argument("--stacked-fit", help="several captures' fits: kabsch (default), gls (each capture's own camera error estimated too), or both")
+    p.add_argument("--table-candidates", help="planes the calibrator may take for the table, largest first: 1 (default), or e.g. 1,3 (README 'Past the wall')")
     p.add_argument("--target", help="target description files, e.g. a.json,b.json (`cubecal target --design` writes them; default the three-cube target), "
                                     "each placed for the robot's default view; a level is the path as given")
     p.add_argument("--absolute-accuracy", help="the arm's absolute-accuracy errors: 0 off (default), 1 on (sigma 0.1 mm per joint origin, 0.01 deg per joint zero)")

@@ -44,7 +44,7 @@ TRUE_CLASSES = ((0.5, "<= 0.5 mm"), (2.0, "0.5-2 mm"), (float("inf"), "> 2 mm"))
 
 
 def draw_trial(seed: int, trial: int, *, cameras: tuple[str, ...] = tuple(TRUST_CAMERAS), estimator: str = DEFAULT_ESTIMATOR,
-               target: str | None = None, target_vertices: int = 15) -> dict:
+               target: str | None = None, target_vertices: int = 15, stacked_fit: str = "kabsch") -> dict:
     """The JSON-ready spec of trial ``trial``: its factors drawn from ``SeedSequence((seed, trial))``, as :func:`sim.sweeps.run_trial` takes it.
 
     Parameters
@@ -63,6 +63,9 @@ def draw_trial(seed: int, trial: int, *, cameras: tuple[str, ...] = tuple(TRUST_
     target_vertices : int
         The target's vertex count (15 on the three cubes): each trial uses between min(9, count) and all of them,
         numbered 1 to count. With 15, the draws are those of a study without ``target``.
+    stacked_fit : str
+        Several captures' fit (``calib.STACKED_FITS``); not drawn either, so that two studies of one seed and two fits
+        run the same trials (a one-capture trial is the same trial under both).
 
     Returns
     -------
@@ -88,7 +91,7 @@ def draw_trial(seed: int, trial: int, *, cameras: tuple[str, ...] = tuple(TRUST_
     ids = (sorted(int(i) for i in rng.choice(np.arange(1, target_vertices + 1), size=n_vertices, replace=False))
            if n_vertices < target_vertices else None)
     cell = {name: default for name, (_, default) in FACTORS.items()}
-    cell.update(estimator=estimator, camera=camera, robot=robot, noise_scale=noise_scale, touch_sigma_mm=touch, vertices=n_vertices, absolute_accuracy=absolute, captures=captures)
+    cell.update(estimator=estimator, stacked_fit=stacked_fit, camera=camera, robot=robot, noise_scale=noise_scale, touch_sigma_mm=touch, vertices=n_vertices, absolute_accuracy=absolute, captures=captures)
     if target is not None:
         cell["target"] = target
     if varied_view:
@@ -103,7 +106,7 @@ def _key(trial: int, seed: int) -> str:
 
 def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, executor: str = "process", scheduler: str | None = None,
               cameras: tuple[str, ...] = tuple(TRUST_CAMERAS), estimator: str = DEFAULT_ESTIMATOR, target_path: str | Path | None = None,
-              progress: bool = True) -> dict:
+              stacked_fit: str = "kabsch", progress: bool = True) -> dict:
     """Run (or resume) ``trials`` trust trials into ``out`` and summarise them.
 
     Parameters
@@ -121,6 +124,8 @@ def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, execut
         The cameras drawn from.
     estimator : str
         The calibrator's vertex estimator, the same in every trial.
+    stacked_fit : str
+        The fit of a trial's several captures (``calib.STACKED_FITS``), the same in every trial.
     target_path : str or Path, optional
         A target description file (default: the three-cube target); a folder's trials keep the target they began with.
     progress : bool
@@ -134,7 +139,7 @@ def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, execut
     Raises
     ------
     ValueError
-        ``out`` holds a study with another seed, other cameras, another estimator or another target, or a bad trial count.
+        ``out`` holds a study with another seed, other cameras, another estimator, fit or target, or a bad trial count.
     """
     from calib import write_json
 
@@ -146,6 +151,8 @@ def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, execut
         raise InputError(f"--trials must be at least 1, got {trials}")
     if estimator not in calib.ESTIMATORS:
         raise InputError(f"estimator {estimator!r}: expected one of {', '.join(calib.ESTIMATORS)}")
+    if stacked_fit not in calib.STACKED_FITS:
+        raise InputError(f"stacked fit {stacked_fit!r}: expected one of {', '.join(calib.STACKED_FITS)}")
     target = None if target_path is None else str(target_path)
     n_target = calib.load_target(target).n_vertices  # a missing or malformed file: its InputError, before anything is written
     out.mkdir(parents=True, exist_ok=True)
@@ -153,14 +160,18 @@ def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, execut
     meta = {"seed": seed, "cameras": list(cameras), "estimator": estimator, "format": 1}
     if target is not None:  # (no key for the three cubes, so that the folders of earlier studies resume)
         meta["target"] = target
+    if stacked_fit != "kabsch":  # (likewise: no key for the Kabsch fit)
+        meta["stacked_fit"] = stacked_fit
     if meta_path.exists():
         old = json.loads(meta_path.read_text())
         old.setdefault("estimator", "intersect")  # studies written before the estimator was an option
         if old != meta:
             raise InputError(f"{out} holds a trust study with seed {old.get('seed')}, cameras {old.get('cameras')}, estimator "
-                             f"{old.get('estimator')} and target {old.get('target', 'the three cubes')}; use another --out")
+                             f"{old.get('estimator')}, stacked fit {old.get('stacked_fit', 'kabsch')} and target {old.get('target', 'the three cubes')}; "
+                             "use another --out")
     write_json(meta_path, meta)
-    specs = [draw_trial(seed, t, cameras=cameras, estimator=estimator, target=target, target_vertices=n_target) for t in range(trials)]
+    specs = [draw_trial(seed, t, cameras=cameras, estimator=estimator, target=target, target_vertices=n_target, stacked_fit=stacked_fit)
+             for t in range(trials)]
     done: dict[str, dict] = {}
     if rows_path.exists():
         for line in rows_path.read_text().splitlines():
@@ -190,6 +201,8 @@ def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, execut
     _write_csv(out / "trust.csv", rows)
     summary = summarise_trust(rows)
     summary.update(seed=seed, cameras=list(cameras), estimator=estimator)
+    if stacked_fit != "kabsch":  # (a Kabsch study's summary is the one written before the fit was an option)
+        summary["stacked_fit"] = stacked_fit
     write_json(out / "summary.json", summary)
     _plot(out, rows, summary)
     return summary
@@ -426,9 +439,8 @@ def compare_trust(a: Path, b: Path) -> dict:
     -------
     dict
         ``common`` (trials in both), ``both_calibrated``, ``only_a`` / ``only_b`` (calibrated by one of them), and per
-        camera the paired figures over the trials both calibrated: the RMS of the true error at the working point,
-        the median work-volume RMS, the coverage of the 95 % bound, the median predicted sigma, and the share of trials
-        where ``b``'s true error is the smaller.
+        camera the paired figures over the trials both calibrated (:func:`_paired`), also per number of captures ``a``
+        used (``by_captures_used``: ``"1"`` and ``"2+"``).
     """
     import csv
 
@@ -448,20 +460,33 @@ def compare_trust(a: Path, b: Path) -> dict:
                  "only_b": sum(1 for t in common if rb[t]["status"] == "ok" and ra[t]["status"] != "ok"), "cameras": {}}
     for camera in sorted({ra[t]["camera"] for t in both}):
         mine = [t for t in both if ra[t]["camera"] == camera]
-
-        def col(r: dict, key: str) -> np.ndarray:
-            return np.array([float(r[t][key]) for t in mine])
-
-        ea, eb = col(ra, "error_at_working_point_mm"), col(rb, "error_at_working_point_mm")
-        out["cameras"][camera] = {"n": len(mine),
-                                  "a": {"error_rms_mm": float(np.sqrt(np.mean(ea**2))), "work_volume_median_mm": float(np.median(col(ra, "work_volume_rms_mm"))),
-                                        "coverage_95": float(np.mean([ra[t]["within_bound95"] == "True" for t in mine])),
-                                        "predicted_sigma_median_mm": float(np.median(col(ra, "predicted_sigma_mm")))},
-                                  "b": {"error_rms_mm": float(np.sqrt(np.mean(eb**2))), "work_volume_median_mm": float(np.median(col(rb, "work_volume_rms_mm"))),
-                                        "coverage_95": float(np.mean([rb[t]["within_bound95"] == "True" for t in mine])),
-                                        "predicted_sigma_median_mm": float(np.median(col(rb, "predicted_sigma_mm")))},
-                                  "b_smaller_share": float(np.mean(eb < ea))}
+        out["cameras"][camera] = _paired(ra, rb, mine)
+        # By the captures A's calibration used: a one-capture trial is the same for two stacked fits, so their
+        # difference is all in the others.
+        groups = {"1": [t for t in mine if int(ra[t]["captures_used"]) == 1], "2+": [t for t in mine if int(ra[t]["captures_used"]) >= 2]}
+        out["cameras"][camera]["by_captures_used"] = {g: _paired(ra, rb, ts) for g, ts in groups.items() if ts}
     return out
+
+
+def _paired(ra: dict[int, dict], rb: dict[int, dict], trials: list[int]) -> dict:
+    """The paired figures of ``trials`` (calibrated in both studies): each study's error RMS at the working point, median
+    work-volume RMS, 95 % bound's coverage (over all and over the trials whose arm was accurate, as the calibrator
+    assumes) and median predicted sigma, and the shares of trials where B's true error is the smaller and the same."""
+    def col(r: dict, key: str) -> np.ndarray:
+        return np.array([float(r[t][key]) for t in trials])
+
+    accurate = [t for t in trials if int(ra[t]["absolute_accuracy"]) == 0]
+
+    def figures(r: dict) -> dict:
+        e = col(r, "error_at_working_point_mm")
+        return {"error_rms_mm": float(np.sqrt(np.mean(e**2))), "work_volume_median_mm": float(np.median(col(r, "work_volume_rms_mm"))),
+                "coverage_95": float(np.mean([r[t]["within_bound95"] == "True" for t in trials])),
+                "coverage_95_accurate_arm": float(np.mean([r[t]["within_bound95"] == "True" for t in accurate])) if accurate else float("nan"),
+                "predicted_sigma_median_mm": float(np.median(col(r, "predicted_sigma_mm")))}
+
+    ea, eb = col(ra, "error_at_working_point_mm"), col(rb, "error_at_working_point_mm")
+    return {"n": len(trials), "n_accurate_arm": len(accurate), "a": figures(ra), "b": figures(rb),
+            "b_smaller_share": float(np.mean(eb < ea)), "b_same_share": float(np.mean(eb == ea))}
 
 
 def print_trust_comparison(c: dict, a: Path, b: Path) -> None:
@@ -469,7 +494,17 @@ def print_trust_comparison(c: dict, a: Path, b: Path) -> None:
     print(f"trust studies compared trial by trial: A = {a}, B = {b}")
     print(f"  {c['common']} trials in both, {c['both_calibrated']} calibrated by both, {c['only_a']} by A alone, {c['only_b']} by B alone")
     for camera, d in c["cameras"].items():
-        print(f"  {camera} ({d['n']} trials): true error at the working point RMS A {d['a']['error_rms_mm']:.4f} mm, B {d['b']['error_rms_mm']:.4f} mm; "
-              f"work-volume RMS median A {d['a']['work_volume_median_mm']:.4f} mm, B {d['b']['work_volume_median_mm']:.4f} mm; "
-              f"within the 95 % bound A {100 * d['a']['coverage_95']:.1f} %, B {100 * d['b']['coverage_95']:.1f} %; "
-              f"B's error the smaller in {100 * d['b_smaller_share']:.0f} %")
+        print(f"  {camera} ({d['n']} trials): {_paired_line(d)}")
+        for group, g in d.get("by_captures_used", {}).items():
+            print(f"    {group} capture{'' if group == '1' else 's'} used ({g['n']} trials): {_paired_line(g)}")
+
+
+def _paired_line(d: dict) -> str:
+    def accurate(x: dict) -> str:
+        return "-" if not d["n_accurate_arm"] else f"{100 * x['coverage_95_accurate_arm']:.1f} %"
+
+    return (f"true error at the working point RMS A {d['a']['error_rms_mm']:.4f} mm, B {d['b']['error_rms_mm']:.4f} mm; "
+            f"work-volume RMS median A {d['a']['work_volume_median_mm']:.4f} mm, B {d['b']['work_volume_median_mm']:.4f} mm; "
+            f"within the 95 % bound A {100 * d['a']['coverage_95']:.1f} %, B {100 * d['b']['coverage_95']:.1f} % "
+            f"(the {d['n_accurate_arm']} with an accurate arm: A {accurate(d['a'])}, B {accurate(d['b'])}); "
+            f"B's error the smaller in {100 * d['b_smaller_share']:.0f} %, the same in {100 * d['b_same_share']:.0f} %")

@@ -52,6 +52,8 @@ FACTORS: dict[str, tuple[type, object]] = {
     "frames": (int, 24),
     "estimator": (str, "model"),  # calib.DEFAULT_ESTIMATOR (a test checks they agree); rows written before issue 13 ran "intersect"
     "target": (str, None),
+    "stacked_fit": (str, "kabsch"),  # several captures' fit (calib.STACKED_FITS)
+    "table_candidates": (int, 1),  # planes the calibrator may take for the table (calib.PlaneDetectionOptions.table_candidates)
 }
 METRICS = ("work_volume_rms_mm", "unseen_pose_rms_mm", "rotation_error_deg", "translation_error_mm", "error_at_working_point_mm", "residual_rms_mm",
            "predicted_sigma_mm", "capture_s")
@@ -107,7 +109,7 @@ def check_levels(levels: dict) -> dict:
         An unknown factor, an empty list, a level of the wrong type or given twice, an unknown camera, a level out of range,
         or a camera distance without an elevation.
     """
-    from calib import ESTIMATORS
+    from calib import ESTIMATORS, STACKED_FITS
 
     from ..sensors.camera import PROFILES
 
@@ -130,6 +132,10 @@ def check_levels(levels: dict) -> dict:
                 raise InputError(f"factor camera: unknown camera {bad[0]!r}; expected one of {', '.join(sorted(PROFILES))}")
         if name == "estimator" and any(v not in ESTIMATORS for v in vals):
             raise InputError(f"factor estimator: levels are {', '.join(ESTIMATORS)}, got {vals}")
+        if name == "stacked_fit" and any(v not in STACKED_FITS for v in vals):
+            raise InputError(f"factor stacked_fit: levels are {', '.join(STACKED_FITS)}, got {vals}")
+        if name == "table_candidates" and any(v < 1 for v in vals):
+            raise InputError(f"factor table_candidates: levels must be at least 1, got {vals}")
         if name == "captures" and any(not 1 <= v <= 64 for v in vals):
             raise InputError(f"factor captures: levels must lie in 1..64, got {vals}")
         if name == "frames" and any(not 2 <= v <= 96 for v in vals):

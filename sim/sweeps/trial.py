@@ -42,7 +42,7 @@ def init_worker(counter, threads: int = 1) -> None:
 
 #: Factors added after sweep folders were first written, with their defaults: at the default they are left out of a trial's
 #: key, so that a folder written before them resumes instead of running every trial again.
-LATER_FACTORS = {"frames": 24, "estimator": "intersect", "target": None}
+LATER_FACTORS = {"frames": 24, "estimator": "intersect", "target": None, "stacked_fit": "kabsch", "table_candidates": 1}
 
 
 def trial_key(cell: dict, trial: int) -> str:
@@ -109,7 +109,9 @@ def run_trial(spec: dict) -> dict:
             kwargs["scan"] = replace(ScanOptions(), frames=int(cell["frames"]), static_frames=min(ScanOptions().static_frames, int(cell["frames"]) - 1))
         config = TwinConfig(camera=cell["camera"], robot=cell["robot"], seed=spec["seed"], robot_errors=errors_model, noise_scale=cell["noise_scale"],
                             vertex_ids=tuple(spec["vertex_ids"]) if spec["vertex_ids"] else None, detection_voxel_mm=cell.get("detect_voxel_mm"),
-                            captures=int(cell.get("captures", 1)), estimator=cell.get("estimator", LATER_FACTORS["estimator"]), target_path=cell.get("target"), **kwargs)
+                            captures=int(cell.get("captures", 1)), estimator=cell.get("estimator", LATER_FACTORS["estimator"]), target_path=cell.get("target"),
+                            stacked_fit=cell.get("stacked_fit", LATER_FACTORS["stacked_fit"]), table_candidates=int(cell.get("table_candidates", LATER_FACTORS["table_candidates"])),
+                            **kwargs)
         result = run_twin(config, capture_cache=spec.get("capture_cache"))
         cal, mounted = result.calibration, result.mounted
         u = cal.uncertainty if mounted is None else mounted.uncertainty
