@@ -28,8 +28,9 @@ def zivid_runs() -> list:
 
 
 @pytest.fixture(scope="module")
-def zivid_run(zivid_runs):
-    return zivid_runs[0]
+def zivid_run():
+    """The first of those trials, made alone (the same seed, so the same run)."""
+    return run_twin(TwinConfig(camera="zivid-one-plus-m", seed=100))
 
 
 @pytest.mark.parametrize("draw", range(3))
@@ -54,6 +55,7 @@ def test_random_rigid_transforms_of_a_twin_capture_are_recovered(zivid_run, draw
     assert _mapping_difference_m(cal.base_from_camera, truth, work) < cal0.uncertainty.working_point_bound95_m
 
 
+@pytest.mark.slow  # 8 twin runs
 def test_predicted_uncertainty_matches_the_twins_scatter(zivid_runs) -> None:
     """Issue 5: the predicted sigma at the working distance is within a factor 1.5 of the scatter of repeated trials.
 

@@ -46,7 +46,9 @@ def _expected_scale(noise_scale: float, depth_m: np.ndarray) -> float:
     return true_sigma / float(datasheet.sigma_m(z))
 
 
-@pytest.mark.parametrize("noise_scale,seed", [(0.5, 1), (0.5, 2), (1.0, 1), (1.0, 2), (2.0, 9), (2.0, 10), (3.0, 9), (3.0, 10)])
+# One seed per noise level in the default run; the second seed of each (slow) doubles the draws.
+@pytest.mark.parametrize("noise_scale,seed", [(0.5, 1), pytest.param(0.5, 2, marks=pytest.mark.slow), (1.0, 1), pytest.param(1.0, 2, marks=pytest.mark.slow),
+                                              (2.0, 9), pytest.param(2.0, 10, marks=pytest.mark.slow), (3.0, 9), pytest.param(3.0, 10, marks=pytest.mark.slow)])
 def test_scans_keep_track_at_any_noise_the_sensor_can_have(noise_scale: float, seed: int) -> None:
     cap = _scan(TwinConfig(camera="kinect360", noise_scale=noise_scale), seed)
     s = cap.stats

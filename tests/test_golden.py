@@ -281,9 +281,52 @@ def _captures_figures(report: dict) -> dict:
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("fit", ["kabsch", "gls"])
 @pytest.mark.parametrize("camera", ["zivid-one-plus-m", "kinect360"])
-def test_captures_demo_is_golden(tmp_path: Path, golden: Golden, camera: str) -> None:
-    golden.compare(f"demo --captures {CAPTURES_DEMO} {camera}", _captures_figures(_demo(tmp_path, "--camera", camera, "--captures", str(CAPTURES_DEMO))))
+def test_captures_demo_is_golden(tmp_path: Path, golden: Golden, camera: str, fit: str) -> None:
+    extra = [] if fit == "kabsch" else ["--stacked-fit", fit]
+    case = f"demo --captures {CAPTURES_DEMO} {' '.join(extra) + ' ' if extra else ''}{camera}"
+    golden.compare(case, _captures_figures(_demo(tmp_path, "--camera", camera, "--captures", str(CAPTURES_DEMO), *extra)))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fit", ["kabsch", "gls"])
+def test_captures_demo_past_the_wall_is_golden(tmp_path: Path, golden: Golden, fit: str) -> None:
+    """``--table-candidates 3``: the Kinect's second capture pose, where the wall outgrows the table, is used too."""
+    extra = ["--table-candidates", "3"] + ([] if fit == "kabsch" else ["--stacked-fit", fit])
+    figures = _captures_figures(_demo(tmp_path, "--camera", "kinect360", "--captures", str(CAPTURES_DEMO), *extra))
+    assert figures["captures_used"] == CAPTURES_DEMO
+    golden.compare(f"demo --captures {CAPTURES_DEMO} {' '.join(extra)} kinect360", figures)
+
+
+#: The README's table of the Kinect's 4-capture fits past the wall (``--table-candidates 3``): row label -> figure.
+README_WALL_ROWS = {"captures used": "captures_used", "unseen-pose mapping error (5 poses), RMS, past the wall": "unseen_pose_mapping_error_rms_mm",
+                    "work-volume mapping error at the first pose, RMS, past the wall": "work_volume_mapping_error_rms_mm",
+                    "`mount_from_camera` rotation error, past the wall": "mount_rotation_deg"}
+
+
+def test_readme_wall_table_is_the_golden_numbers(golden: Golden) -> None:
+    _check_readme_table(golden, README_WALL_ROWS, (f"demo --captures {CAPTURES_DEMO} kinect360", f"demo --captures {CAPTURES_DEMO} --table-candidates 3 kinect360",
+                                                   f"demo --captures {CAPTURES_DEMO} --stacked-fit gls kinect360",
+                                                   f"demo --captures {CAPTURES_DEMO} --table-candidates 3 --stacked-fit gls kinect360"))
+
+
+def _check_readme_table(golden: Golden, row_keys: dict[str, str], entries: tuple[str, ...]) -> None:
+    """Each README table row named in ``row_keys`` shows, column by column, the golden figure of ``entries``' cases ("-"
+    where a case has no such figure)."""
+    if golden.update:
+        pytest.skip("updating the golden file")
+    rows = _readme_rows((ROOT / "README.md").read_text(), len(entries) + 1)
+    for label, key in row_keys.items():
+        assert label in rows, label
+        for shown, entry in zip(rows[label], entries, strict=True):
+            value = golden.data[entry].get(key)
+            if value is None:
+                assert shown == "-", (label, entry, shown)
+            elif key == "captures_used":
+                assert shown == str(int(value)), (label, entry, shown)
+            else:
+                assert _agrees(shown, value), (label, entry, shown, value)
 
 
 #: The README's forearm table (under "A camera on the forearm"): row label -> figure.
@@ -294,18 +337,19 @@ README_CAPTURES_ROWS = {"mapping error over the work volume at the first capture
 
 
 def test_readme_captures_table_is_the_golden_numbers(golden: Golden) -> None:
-    if golden.update:
-        pytest.skip("updating the golden file")
-    rows = _readme_rows((ROOT / "README.md").read_text(), 5)
-    for label, key in README_CAPTURES_ROWS.items():
-        assert label in rows, label
-        z1, k1, z4, k4 = rows[label]
-        for shown, entry in ((z1, "demo zivid-one-plus-m"), (k1, "demo kinect360"), (z4, f"demo --captures {CAPTURES_DEMO} zivid-one-plus-m"),
-                             (k4, f"demo --captures {CAPTURES_DEMO} kinect360")):
-            if key not in golden.data[entry]:
-                assert shown == "-", (label, entry, shown)
-                continue
-            assert _agrees(shown, golden.data[entry][key]), (label, entry, shown, golden.data[entry][key])
+    _check_readme_table(golden, README_CAPTURES_ROWS, ("demo zivid-one-plus-m", "demo kinect360", f"demo --captures {CAPTURES_DEMO} zivid-one-plus-m",
+                                                       f"demo --captures {CAPTURES_DEMO} kinect360"))
+
+
+#: The README's table of the two stacked fits ("Per-capture errors and the stacked fit"): row label -> figure.
+README_GLS_ROWS = {"work-volume mapping error at the first pose, RMS": "work_volume_mapping_error_rms_mm",
+                   "unseen-pose mapping error (5 poses), RMS": "unseen_pose_mapping_error_rms_mm",
+                   "`mount_from_camera` rotation error": "mount_rotation_deg"}
+
+
+def test_readme_gls_table_is_the_golden_numbers(golden: Golden) -> None:
+    _check_readme_table(golden, README_GLS_ROWS, tuple(f"demo --captures {CAPTURES_DEMO} {c}" for c in ("zivid-one-plus-m", "--stacked-fit gls zivid-one-plus-m",
+                                                                                                     "kinect360", "--stacked-fit gls kinect360")))
 
 
 def _readme_rows(text: str, ncells: int) -> dict[str, list[str]]:
@@ -381,8 +425,8 @@ def test_study_peers_quick_is_golden(tmp_path: Path, golden: Golden, capfd) -> N
     assert main(["study", "peers", "--quick", "--workers", "2", "--out", str(out)]) == 0
     rows = _csv_rows(out / "peers.csv")
     assert tuple(rows[0]) == CSV_COLUMNS
-    assert {r["method"] for r in rows} == {"cubecal"} | {f"{f}-{m}" for f in ("board", "cubes") for m in METHODS}
-    assert len(rows) == 2 * (2 + 2 * 7 * len(QUICK["poses"]))  # per camera: cubecal twice, 14 solver methods per pose count
+    assert {r["method"] for r in rows} == {"cubecal", "cubecal-gls"} | {f"{f}-{m}" for f in ("board", "cubes") for m in METHODS}
+    assert len(rows) == 2 * (3 + 2 * 7 * len(QUICK["poses"]))  # per camera: cubecal 3 times (1 capture, 4 by Kabsch, 4 by GLS), 14 solver methods per pose count
     assert (out / "peers.png").stat().st_size > 10_000
     assert "board-daniilidis" in capfd.readouterr().out
     golden.compare("study peers --quick", peers_figures(out))
@@ -399,7 +443,8 @@ def test_readme_peers_table_is_the_golden_numbers(golden: Golden) -> None:
     rows = _readme_rows(table, 5)
     from sim.peers.handeye import METHODS
 
-    labels = {"cubecal (15 touches)": ("cubecal", (1, 4))} | {f"{f}-{m}": (f"{f}-{m}", (5, 10)) for f in ("board", "cubes") for m in METHODS}
+    labels = ({"cubecal (15 touches)": ("cubecal", (1, 4)), "cubecal, GLS fit (15 touches)": ("cubecal-gls", (1, 4))}
+              | {f"{f}-{m}": (f"{f}-{m}", (5, 10)) for f in ("board", "cubes") for m in METHODS})
     assert set(labels) <= set(rows), sorted(set(labels) - set(rows))
     for label, (method, poses) in labels.items():
         cells = rows[label]

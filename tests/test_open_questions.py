@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import calib
 from sim.cli import main
@@ -27,6 +28,7 @@ def test_a_plane_detection_trial_runs_every_detector_on_the_same_cloud() -> None
         assert r["time_s"] > 0
 
 
+@pytest.mark.slow  # three detectors on twin scans
 def test_plane_detection_study_writes_its_table(tmp_path: Path, capfd) -> None:
     out = tmp_path / "pd"
     assert main(["study", "plane-detection", "--trials", "1", "--noise-scales", "1", "--out", str(out)]) == 0

@@ -405,6 +405,7 @@ def test_capture_and_studies_take_a_robot(tmp_path, capsys) -> None:
     assert main(["study", "camera-repeatability", "--camera", "kinect360", "--robot", "ur3", "--captures", "2", "--out", str(tmp_path / "k")]) == 2
 
 
+@pytest.mark.slow  # a search of every view (88 s): the default run must stay near 15 minutes
 def test_the_ur3_has_no_cell_for_the_kinect() -> None:
     """Why the UR3 is refused with the Kinect: the search, asked for a view the Kinect sees the whole piece from, passes none."""
     with pytest.raises(ValueError, match="no default capture pose for robot 'ur3'") as info:

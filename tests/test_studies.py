@@ -154,6 +154,7 @@ def test_error_budget_trials_are_reproducible_and_independent_of_the_count(zivid
     assert one["rows"] == first
 
 
+@pytest.mark.slow  # two cameras' studies; `cubecal study all --quick` (slow) runs it too
 def test_compare_cameras(tmp_path):
     res = compare_cameras(seed=0, captures=2, out_dir=tmp_path, show_progress=False)
     assert res["same_touches"]

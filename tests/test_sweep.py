@@ -108,6 +108,7 @@ def test_a_different_sweep_in_the_same_folder_is_refused(inline_sweep) -> None:
         run_sweep(SweepSpec(levels={"touch_sigma_mm": [0.0, 0.3]}, trials=1, seed=4), out, progress=False)
 
 
+@pytest.mark.slow  # a Dask LocalCluster and a process pool
 def test_the_rows_do_not_depend_on_the_executor(inline_sweep, tmp_path: Path) -> None:
     """Two worker processes and a Dask LocalCluster give the in-process rows, bit for bit (wall time aside)."""
     from dask.distributed import LocalCluster
