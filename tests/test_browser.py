@@ -17,9 +17,11 @@ import io
 import os
 import shutil
 import signal
+import queue
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -31,6 +33,8 @@ from _rerun_web import GET_BLUEPRINT_REQUEST, blueprint_json, viewer_state
 ROOT = Path(__file__).resolve().parents[1]
 CANDIDATES = ("/usr/lib/chromium/chromium-headless-shell", "/usr/lib/chromium/chromium", "chromium-headless-shell", "chromium")
 READY_TIMEOUT_S = 300.0
+URL_TIMEOUT_S = 120.0
+ANSWER_TIMEOUT_MS = 60_000  # page.evaluate has no timeout of its own: a promise the viewer never settles is raced against this
 
 pytestmark = pytest.mark.slow
 
@@ -80,13 +84,29 @@ def test_the_served_demo_opens_in_headless_chromium(tmp_path: Path) -> None:
     web, grpc = _free_port(), _free_port()
     server = subprocess.Popen([sys.executable, "-m", "sim.cli", "view", str(rrd), "--web", "--port", str(web), "--grpc-port", str(grpc)],
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
+    # The server's output is read by a thread, so that a server which neither prints its URL nor exits fails the test in time.
+    lines: queue.Queue = queue.Queue()
+
+    def pump() -> None:
+        for x in iter(server.stdout.readline, ""):
+            lines.put(x)
+        lines.put(None)
+
+    pumped = threading.Thread(target=pump, daemon=True)
+    pumped.start()
     try:
-        url = None
-        for line in server.stdout:
+        url, said, deadline = None, [], time.monotonic() + URL_TIMEOUT_S
+        while url is None and time.monotonic() < deadline:
+            try:
+                line = lines.get(timeout=max(0.1, deadline - time.monotonic()))
+            except queue.Empty:
+                break
+            if line is None:  # the server exited
+                break
+            said.append(line)
             if line.strip().startswith("http://127.0.0.1:"):
                 url = line.strip()
-                break
-        assert url is not None, "cubecal view --web printed no URL"
+        assert url is not None, f"cubecal view --web printed no URL within {URL_TIMEOUT_S:.0f} s; it said {''.join(said)[-500:]!r}"
         assert "renderer=webgl" in url
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=exe, headless=True, args=["--use-angle=swiftshader", "--enable-unsafe-swiftshader"])
@@ -120,7 +140,10 @@ def test_the_served_demo_opens_in_headless_chromium(tmp_path: Path) -> None:
                 assert views[name] == (kind, origin), (name, views[name])
             assert not [r for v in state["views"] for r in v["reports"] if "rror" in str(r)], state["views"]
             # The next frame's answer: the active blueprint, whose time panel is on the method's timeline.
-            active = blueprint_json(page.evaluate(f"async () => Array.from(await window._handle.viewer_control(new Uint8Array({GET_BLUEPRINT_REQUEST})))"))
+            answer = page.evaluate(f"""async () => Array.from(await Promise.race([
+                window._handle.viewer_control(new Uint8Array({GET_BLUEPRINT_REQUEST})),
+                new Promise((_, no) => setTimeout(() => no(new Error("no get_blueprint answer within {ANSWER_TIMEOUT_MS} ms")), {ANSWER_TIMEOUT_MS}))]))""")
+            active = blueprint_json(answer)
             assert any(v.get("TimePanelBlueprint", {}).get("timeline") == "step" for v in active.values()), sorted(active)
 
             png = page.screenshot(timeout=180_000)
@@ -141,8 +164,10 @@ def test_the_served_demo_opens_in_headless_chromium(tmp_path: Path) -> None:
     finally:
         server.send_signal(signal.SIGTERM)
         try:
-            tail = server.communicate(timeout=20)[0]
+            server.wait(timeout=20)
         except subprocess.TimeoutExpired:
             server.kill()
             raise
+        pumped.join(timeout=10)
+        tail = "".join(x for x in list(lines.queue) if x is not None)
         assert server.returncode == 0 and "stopped (SIGTERM)" in tail, tail
