@@ -44,7 +44,7 @@ from functools import partial
 
 import numpy as np
 
-from ._errors import PlaneDetectionError
+from ._errors import InputError, PlaneDetectionError
 from ._geometry import fit_plane, matmul_rows
 
 __all__ = ["DetectedPlane", "PlaneDetectionOptions", "detect_planes", "ransac_plane", "refit_planes", "estimate_noise_sigma", "voxel_downsample"]
@@ -108,8 +108,9 @@ class PlaneDetectionOptions:
 
     Raises
     ------
-    ValueError
-        An unknown ``ransac`` backend or ``detector``, or ``table_candidates`` not a whole number of at least 1.
+    InputError
+        An unknown ``ransac`` backend or ``detector``, or ``table_candidates`` not a whole number of at least 1 (a
+        ``ValueError`` too, so callers that caught that still do).
     """
 
     threshold_m: float | None = None
@@ -133,11 +134,11 @@ class PlaneDetectionOptions:
 
     def __post_init__(self) -> None:
         if self.ransac not in RANSAC_BACKENDS:
-            raise ValueError(f"PlaneDetectionOptions.ransac must be one of {', '.join(RANSAC_BACKENDS)}; got {self.ransac!r}")
+            raise InputError(f"PlaneDetectionOptions.ransac must be one of {', '.join(RANSAC_BACKENDS)}; got {self.ransac!r}")
         if self.detector not in DETECTORS:
-            raise ValueError(f"PlaneDetectionOptions.detector must be one of {', '.join(DETECTORS)}; got {self.detector!r}")
+            raise InputError(f"PlaneDetectionOptions.detector must be one of {', '.join(DETECTORS)}; got {self.detector!r}")
         if isinstance(self.table_candidates, bool) or not isinstance(self.table_candidates, (int, np.integer)) or self.table_candidates < 1:
-            raise ValueError(f"PlaneDetectionOptions.table_candidates must be a whole number of at least 1; got {self.table_candidates!r}")
+            raise InputError(f"PlaneDetectionOptions.table_candidates must be a whole number of at least 1; got {self.table_candidates!r}")
 
 
 @dataclass(frozen=True, eq=False)

@@ -99,7 +99,7 @@ def test_without_a_wall_more_candidates_change_nothing(target: calib.Target) -> 
 
 @pytest.mark.parametrize("bad", [0, -1, 1.5, True])
 def test_table_candidates_must_be_a_whole_number_of_at_least_one(bad) -> None:
-    with pytest.raises(ValueError, match="table_candidates must be a whole number of at least 1"):
+    with pytest.raises(calib.InputError, match="table_candidates must be a whole number of at least 1"):
         calib.PlaneDetectionOptions(table_candidates=bad)
 
 
