@@ -60,3 +60,41 @@ def test_one_table_candidate_gives_the_captures_sweeps_kinect_cells() -> None:
     gls = _summary_cells("wall_kinect_gls_summary.md")
     for cell in ("captures=2, absolute_accuracy=0", "captures=2, absolute_accuracy=1"):
         assert gls[f"{cell}, table_candidates=1"] == wall[f"{cell}, table_candidates=1"], cell
+
+
+def _trials(name: str) -> list[dict]:
+    import pyarrow.parquet as pq
+
+    return pq.read_table(SWEEPS / name).to_pylist()
+
+
+def test_the_readme_counts_are_the_committed_trials() -> None:
+    """The README's counts under the table, and under "Does the bound hold?", recounted from the two sweeps' committed
+    trials (``wall_kinect_trials.parquet`` and ``wall_kinect_gls_trials.parquet``, the sweeps' ``trials.parquet``)."""
+    text = " ".join((ROOT / "README.md").read_text().split())
+    kabsch, gls = _trials("wall_kinect_trials.parquet"), _trials("wall_kinect_gls_trials.parquet")
+    assert len(kabsch) == len(gls) == 80 and all(r["status"] == "ok" for r in kabsch + gls)
+
+    def rows(trials, **where):
+        return [r for r in trials if all(r[k] == v for k, v in where.items())]
+
+    # One candidate: the second pose's scan is refused in every trial; three: it is let in in some.
+    assert all(r["captures_used"] == r["captures"] - (1 if r["captures"] > 1 else 0) for r in rows(kabsch, table_candidates=1))
+    let_in = [sum(r["captures_used"] == 2 for r in rows(kabsch, captures=2, table_candidates=3, absolute_accuracy=a)) for a in (0, 1)]
+    assert f"in {let_in[0]} of 10 trials with the arm accurate and {let_in[1]} of 10 with its absolute accuracy on" in text
+    # Every miss of the bound in the 2-capture cells is a trial that used the second capture.
+    covered = []
+    for trials in (kabsch, gls):
+        two = rows(trials, captures=2, table_candidates=3)
+        assert all(r["within_bound95"] for r in two if r["captures_used"] == 1)
+        for a in (0, 1):
+            used = [r for r in two if r["captures_used"] == 2 and r["absolute_accuracy"] == a]
+            covered.append(f"{sum(r['within_bound95'] for r in used)} of {len(used)}")
+    assert f"the bound covered {covered[0]} and {covered[1]} under Kabsch, and {covered[2]} and {covered[3]} under GLS" in text
+    # Under GLS, the trials that used more than one capture.
+    multi = [r for r in gls if r["captures_used"] > 1]
+    acc = [[r for r in multi if r["absolute_accuracy"] == a] for a in (0, 1)]
+    assert f"add {len(multi)} Kinect trials under GLS that used more than one capture" in text
+    assert f"the bound covered {sum(r['within_bound95'] for r in acc[0])} of {len(acc[0])}" in text
+    assert (f"it covered {sum(r['within_bound95'] for r in acc[1])} of {len(acc[1])}, and "
+            f"{sum(r['within_bound95_arm'] for r in acc[1])} of {len(acc[1])} had the arm's accuracy been stated") in text
