@@ -94,7 +94,8 @@ class PlaneDetectionOptions:
         How many planes, largest first, may be the table (module docstring, step 3). The default, 1, takes the
         dominant plane; more try the next plane of the rest of the cloud when nothing of the target's size stands on
         the one before, as when a camera tilted up sees more of a wall behind the table than of the table.
-        (1 stays the default until the committed studies that it changes are rerun; README "A camera on the forearm".)
+        (1 stays the default: over 10 Kinect sweep trials, 3 let a poor second view in and made the fits no better;
+        README "Past the wall, over 10 trials".)
     ransac : {"numpy", "open3d"}
         The RANSAC backend (module docstring, step 5).
     detector : {"ransac", "hough", "patches"}
