@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import io
 import os
+import queue
 import shutil
 import signal
-import queue
 import socket
 import subprocess
 import sys
