@@ -16,7 +16,7 @@ import pytest
 
 import calib
 import sim
-from robots import load_robot, urdf_from_fanuc_joints
+from robots import load_robot
 from sim.cli import main
 from sim.twin.run import TwinConfig, run_twin, simulate_cell
 
