@@ -530,8 +530,9 @@ def check_touched(touched_base: np.ndarray, target: Target, options: SolveOption
                 raise InputError(f"{what} has {n} rows; {accepted} (--min-vertices {options.min_vertices}), named by --vertex-ids or an index column when fewer than {target.n_vertices}")
             if n > target.n_vertices:
                 raise InputError(f"{what} has {n} rows; {accepted}, one row each: all of them in touch order needs {target.n_vertices} rows")
-            raise InputError(f"{what} has {n} rows; {accepted}, but fewer than {target.n_vertices} must be named by --vertex-ids or an index column "
-                             f"(unnamed rows are vertices 1..{target.n_vertices} in touch order, which needs {target.n_vertices})")
+            raise InputError(f"{what} has {n} rows; a calibration takes {floor} to {target.n_vertices} vertices, and fewer than {target.n_vertices} "
+                             f"must be named by --vertex-ids or an index column\n"
+                             f"unnamed rows are vertices 1..{target.n_vertices} of the target {target.name!r} in touch order, which needs {target.n_vertices} rows")
         declared = target.vertex_ids.copy()
     else:
         declared = check_vertex_ids(np.array(options.vertex_ids, int), target, what=f"vertex ids of the {what}")
@@ -602,7 +603,8 @@ def calibrate_located(touched_base: np.ndarray, located: dict, *, target: Target
     assignment = assign_vertices(touched, declared, target)
     if options.strict_order and assignment.relabelled:
         rows = "; ".join(f"row {r} is vertex {f}, not {d}" for r, d, f in assignment.relabelled)
-        raise InputError(f"points file: touched out of order ({rows}); --strict-order refuses to reorder")
+        raise InputError(f"points file: touched out of order, and --strict-order refuses to reorder; drop --strict-order to take the order from geometry\n"
+                         f"{rows}")
     excluded: list[Exclusion] = [Exclusion(r, int(declared[r - 1]), f"no vertex of the target within {ASSIGN_TOL_M * 1e3:.0f} mm of it under the pose that fits the other touches", float("nan"))
                                  for r in assignment.unexplained]
     if len(excluded) > options.max_excluded:

@@ -20,11 +20,14 @@ from ._kinematics import JOINT_CONVENTIONS, UrdfArm, camera_pose, default_joint_
 __all__ = ["add_arm_options", "arm_from_args", "joints_from_args", "add_camera_pose_command", "base_from_camera_at"]
 
 
-def add_arm_options(p: argparse.ArgumentParser, *, joints_help: str, resolver=None) -> None:
-    """``--robot``, ``--joints``, ``--joint-convention``, ``--joint-units``, ``--mount-link``, ``--camera-link`` on parser ``p``."""
+def add_arm_options(p: argparse.ArgumentParser, *, joints_help: str, resolver=None, required: bool = False) -> None:
+    """``--robot``, ``--joints``, ``--joint-convention``, ``--joint-units``, ``--mount-link``, ``--camera-link`` on parser ``p``.
+
+    ``required``: ``--robot`` and ``--joints`` are required (a command that means nothing without them).
+    """
     g = p.add_argument_group("the arm (a camera on the forearm)")
-    g.add_argument("--robot", help="the arm: a URDF file, or a robot name (lrmate200id; ur3, ur5, ur10 with cubecal[twin])")
-    g.add_argument("--joints", help=joints_help)
+    g.add_argument("--robot", required=required, help="the arm: a URDF file, or a robot name (lrmate200id; ur3, ur5, ur10 with cubecal[twin])")
+    g.add_argument("--joints", required=required, help=joints_help)
     g.add_argument("--joint-convention", choices=JOINT_CONVENTIONS,
                    help="how the joints are given: fanuc (the FANUC controller's J1-J6, J3 against the horizontal) or urdf (the URDF's angles); "
                         "default: the robot's controller (fanuc for the LR Mate, urdf for the URs and other URDFs)")
@@ -124,7 +127,7 @@ def add_camera_pose_command(sub: "argparse._SubParsersAction", *, resolver=None)
                        description="base_from_camera(q) = base_from_mount(q) @ mount_from_camera, with the arm's forward kinematics from its URDF. "
                                    "Prints the 4x4 (translation in mm); --out writes it as a matrix file.")
     p.add_argument("--mount", required=True, help="the mount_from_camera matrix file (cubecal calibrate --mount-out; translation in mm)")
-    add_arm_options(p, joints_help="the joint angles: J1,...,J6 (or a file of them), in --joint-convention and --joint-units", resolver=resolver)
+    add_arm_options(p, joints_help="the joint angles: J1,...,J6 (or a file of them), in --joint-convention and --joint-units", resolver=resolver, required=True)
     p.add_argument("--out", help="matrix file to write (base_from_camera at those joints, translation in mm)")
     p.add_argument("--report", help="JSON file to write (the matrix and what it came from)")
     p.add_argument("--force", action="store_true", help="replace existing output files")

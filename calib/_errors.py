@@ -18,9 +18,15 @@ class DegenerateGeometryError(CalibrationError, ValueError):
 
 
 class PlaneDetectionError(CalibrationError):
-    """Too few target faces were found in the cloud."""
+    """Too few target faces were found in the cloud.
 
-    def __init__(self, message: str, *, found: int, needed: int):
-        super().__init__(f"{message} (found {found} faces, needed {needed})")
+    ``cause`` is the message's first line, ``hint`` (possibly empty) what may help when that cause is the
+    whole story; a caller that knows a likelier cause (a unit or depth scale in doubt) replaces the hint.
+    """
+
+    def __init__(self, message: str, *, found: int, needed: int, hint: str = ""):
+        super().__init__(f"{message} (found {found} faces, needed {needed})" + (f"\n{hint}" if hint else ""))
+        self.cause = message
+        self.hint = hint
         self.found = found
         self.needed = needed

@@ -231,16 +231,26 @@ def load_touched(path: str | Path, *, target: Target | None = None, vertex_ids: 
 def _locate_in_cloud(loaded: LoadedCloud, *, target: Target, seed: int, detection: PlaneDetectionOptions,
                      intrinsics: str | Path | None = None, estimator: str = DEFAULT_ESTIMATOR) -> dict:
     """Steps 1-3 on a loaded cloud (:func:`calib.locate_vertices`), with errors that name the file and any unit or depth-scale doubt."""
-    note = f"; note: {loaded.units_note}" if loaded.units_note else ""
-    if loaded.format == "depth-png":
-        hint = depth_scale_hint(loaded.points_m[:, 2], loaded.source, intrinsics)
-        note += f"; {hint}" if hint else ""
+    # A unit or depth scale in doubt is the likelier cause of a target not found than anything detection could
+    # tune: it leads the message, and detection's own hints (a wall, say) are dropped.
+    cause, doubt = "", ""
+    if loaded.units_note:
+        detected = loaded.units_note.split(" (", 1)[0].removeprefix("the cloud looks like ")
+        cause = f"--cloud-units {loaded.units} was given, but the cloud looks like {detected}"
+        doubt = f"{loaded.units_note}; drop --cloud-units (auto) or pass --cloud-units {detected}"
+    elif loaded.format == "depth-png":
+        doubt = depth_scale_hint(loaded.points_m[:, 2], loaded.source, intrinsics)
+        cause = "its depth_scale looks wrong" if doubt else ""
     try:
         return locate_vertices(loaded.points_m, target=target, rng=np.random.default_rng(seed), detection=detection, estimator=estimator)
     except PlaneDetectionError as exc:
-        raise PlaneDetectionError(f"cloud {loaded.source}: {str(exc).rsplit(' (found', 1)[0]}{note}", found=exc.found, needed=exc.needed) from None
+        if cause:
+            raise PlaneDetectionError(f"cloud {loaded.source}: {cause}; {exc.cause}", found=exc.found, needed=exc.needed, hint=doubt) from None
+        raise PlaneDetectionError(f"cloud {loaded.source}: {exc.cause}", found=exc.found, needed=exc.needed, hint=exc.hint) from None
     except CalibrationError as exc:
-        raise type(exc)(f"cloud {loaded.source}: {exc}{note}") from None
+        if cause:
+            raise type(exc)(f"cloud {loaded.source}: {cause}; {str(exc).splitlines()[0]}\n{doubt}") from None
+        raise type(exc)(f"cloud {loaded.source}: {exc}") from None
 
 
 def calibrate_files(points: str | Path | TouchedPoints, cloud: str | Path | LoadedCloud, *, target: Target | None = None, seed: int = 0,

@@ -66,7 +66,7 @@ As ``Hough::RHT``, in batches of ``HoughOptions.batch`` triples drawn from the c
    an edge and fell in the cell by chance does not pull the fit. The candidate's inliers are the points
    within ``threshold_m`` of that plane, and the plane returned is their total-least-squares fit, in the
    camera frame. There is no further iteration: on a staircase each
-   refit takes in more of the next step's edge and tilts further (on the three-cube tower at 1 mm of
+   refit takes in more of the next step's edge and tilts further (on the three-cube target at 1 mm of
    noise, the faces tilted by up to 5 deg after ten refits, by up to 3 deg after one).
 4. With ``min_inliers`` or more inliers the plane is kept, its inliers leave the cloud, the accumulator is
    reset and the rest of the batch is dropped. Otherwise the cell is closed until the next plane.
@@ -82,7 +82,7 @@ Limitations
 - Unlike 3DTK's ``deletePoints`` this module does not split a plane into its connected parts (two coplanar
   faces are one plane); the caller does that where it matters.
 - A plane's inliers are the points within ``threshold_m`` of it, so it takes a strip of that width from
-  each face it meets at an edge, and the strip tilts its fit (on the three-cube tower at 1 mm of noise,
+  each face it meets at an edge, and the strip tilts its fit (on the three-cube target at 1 mm of noise,
   5 000-20 000 points: about 1 deg in the median, up to 2.5 deg; 0.02-0.05 deg at 0.1 mm). Refits that
   leave out the edges belong to the caller.
 - Only the points' distances to a plane decide which points are its own. With a threshold of 6 mm or more

@@ -718,7 +718,7 @@ def _find_background(pts: np.ndarray, *, target_size_m: float, rng: np.random.Ge
                 return _Background(pts, ds, voxel_of, keep, labels, sized, eps, info, rng.bit_generator.state)
         rest = np.setdiff1d(rest, inl, assume_unique=True)
     if first is None:
-        raise PlaneDetectionError(f"nothing of the target's size stands on the table in the cloud{_wall_hint(options)}", found=0, needed=3)
+        raise PlaneDetectionError("nothing of the target's size stands on the table in the cloud", found=0, needed=3, hint=_wall_hint(options))
     keep, labels, sized, eps, info["table"] = first  # no plane tried has the target on it: as the dominant plane leaves it
     return _Background(pts, ds, voxel_of, keep, labels, sized, eps, info, rng.bit_generator.state)
 
@@ -727,7 +727,7 @@ def _wall_hint(options: PlaneDetectionOptions) -> str:
     """What a refusal on the table's side of step 3 suggests when only the dominant plane was tried."""
     if options.table_candidates > 1:
         return ""
-    return ("; if a wall or another plane fills more of the view than the table, let the next planes be the table "
+    return ("if a wall or another plane fills more of the view than the table, let the next planes be the table "
             "(--table-candidates 3, PlaneDetectionOptions.table_candidates)")
 
 
@@ -762,7 +762,8 @@ def _planes_of_cluster(bg: _Background, *, target_size_m: float, rng: np.random.
     sized = bg.sized
     if len(sized) <= options.cluster_rank:
         hint = _wall_hint(options) if bg.info["table"] is not None else ""
-        raise PlaneDetectionError(f"no {'' if not options.cluster_rank else 'other '}cluster in the cloud has the target's size ({target_size_m * 1e3:.0f} mm){hint}", found=0, needed=3)
+        raise PlaneDetectionError(f"no {'' if not options.cluster_rank else 'other '}cluster in the cloud has the target's size ({target_size_m * 1e3:.0f} mm)",
+                                  found=0, needed=3, hint=hint)
     best = sized[options.cluster_rank][1]
     info["clusters_of_target_size"] = len(sized)
     cluster = bg.keep[bg.labels == best]

@@ -1,6 +1,6 @@
 """The calibration target as data: cubes, planar faces and numbered vertices.
 
-The target frame is the piece's own frame (for the default three-cube tower:
+The target frame is the piece's own frame (for the default three-cube target:
 origin at the back-bottom corner, x and y along the back edges, z up). Inside
 the code everything is in metres; the JSON file states its unit (``"units"``).
 """

@@ -8,6 +8,7 @@ Every output is checked before any work and written atomically.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -26,7 +27,7 @@ from ._cameras import CAMERA_MODELS, camera_model
 from ._uncertainty import CapturePrior
 from ._mounted import STACKED_FITS
 
-__all__ = ["add_calibrator_commands", "add_calibrate_command", "refuse_overwrite", "check_output"]
+__all__ = ["CommandParser", "refusal_text", "add_calibrator_commands", "add_calibrate_command", "refuse_overwrite", "check_output"]
 
 EXIT_OK, EXIT_POOR, EXIT_FAIL = 0, 1, 2
 FORMATS = ("json", "yaml", "urdf")
@@ -34,6 +35,19 @@ FORMATS = ("json", "yaml", "urdf")
 
 class VerdictFailed(CalibrationError):
     """The calibration ran but its verdict is ``fail``: nothing is written."""
+
+
+MAX_CAUSE_CHARS = 200  # the first line of a refusal: its cause, short enough to read at a glance
+
+
+def refusal_text(prog: str, exc: BaseException) -> str:
+    """What the command line prints for a refusal: ``prog: error: <cause>``, then the message's hint lines.
+
+    A domain error's message leads with its cause on its first line (at most ``MAX_CAUSE_CHARS``
+    characters); the lines after it, if any, are hints that fit that cause, printed indented below it.
+    """
+    lines = [line for line in str(exc).splitlines() if line.strip()] or [exc.__class__.__name__]
+    return "\n".join([f"{prog}: error: {lines[0]}", *(f"  {line.strip()}" for line in lines[1:])])
 
 
 def refuse_overwrite(path: Path, force: bool, what: str) -> None:
@@ -52,6 +66,27 @@ def check_output(path: Path, force: bool, what: str) -> None:
 
 def _warn(command: str, msg: str) -> None:
     print(f"cubecal {command}: warning: {msg}", file=sys.stderr)
+
+
+# ----------------------------------------------------------------- the parser
+
+# A value that is a list of numbers, the first of them negative: "-9,-32,0,0,10,0" or "-0.1 0.2 0.3". argparse
+# takes a token that starts with "-" for an option unless it looks like one negative number; this lets
+# ``--joints -9,-32,...`` (and ``--roi -0.2,0.2,...``) work without "=", as a user types them.
+_NEGATIVE_NUMBERS = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?([,; ]\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?)*[,;]?$")
+
+
+class CommandParser(argparse.ArgumentParser):
+    """cubecal's argument parser: no abbreviated options, and negative number lists taken as values.
+
+    ``allow_abbrev=False``: ``--cloud`` is never read as ``--cloud-units`` on a command that has only the
+    latter. Sub-parsers made by :meth:`add_subparsers` are of this class too.
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs["allow_abbrev"] = False
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBERS
 
 
 # ----------------------------------------------------------------- shared input handling
@@ -486,9 +521,13 @@ class _DeprecatedAlias(argparse.Action):
         setattr(namespace, self.dest, values)
 
 
-def _add_common(p: argparse.ArgumentParser, *, uncertainty: bool = True, cloud_required: bool = True) -> None:
+def _add_common(p: argparse.ArgumentParser, *, uncertainty: bool = True, captures_help: str | None = None) -> None:
+    """The options calibrate and verify share. ``captures_help``: ``--captures`` too, one of it and ``--cloud`` required (calibrate)."""
     p.add_argument("--points", required=True, help="touched vertices in the robot base frame: 'x y z' or 'id x y z' per line, spaces or commas (mm unless '# units: m')")
-    p.add_argument("--cloud", required=cloud_required, help="point cloud in the camera optical frame: PLY, PCD, XYZ/PTS/CSV text, NPY, or a 16-bit depth PNG with --intrinsics")
+    capture = p.add_mutually_exclusive_group(required=True) if captures_help else p
+    if captures_help:
+        capture.add_argument("--captures", help=captures_help)
+    capture.add_argument("--cloud", required=not captures_help, help="point cloud in the camera optical frame: PLY, PCD, XYZ/PTS/CSV text, NPY, or a 16-bit depth PNG with --intrinsics")
     p.add_argument("--intrinsics", help="intrinsics JSON of a depth PNG (fx, fy, cx, cy, width, height, depth_scale); default: the PNG's name with .json")
     p.add_argument("--cloud-units", choices=("auto", "m", "mm"), default="auto", help="unit of the cloud's coordinates (default auto: detected from the target's size and the camera's range)")
     p.add_argument("--roi", help="keep only the cloud inside x0,x1,y0,y1,z0,z1 (camera optical frame, metres); optional")
@@ -507,9 +546,6 @@ def _add_common(p: argparse.ArgumentParser, *, uncertainty: bool = True, cloud_r
     p.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR,
                    help="how the vertices are found: model (default: the target's pose fitted jointly to every face's points) or intersect "
                         "(the paper's: each face's plane alone, vertices by intersection); README 'Two estimators and the physical limit'")
-    p.add_argument("--stacked-fit", choices=STACKED_FITS, default="kabsch",
-                   help="with --captures: kabsch (default: the stacked pairs as one rigid registration) or gls (each capture's own camera error "
-                        "estimated too, under the camera's per-capture prior; README 'A camera on the forearm')")
     p.add_argument("--report", help="JSON report to write")
     p.add_argument("--min-vertices", type=int, default=9, help="fewest vertices the result may rest on (default 9, the paper's recommendation)")
     if uncertainty:  # the predicted error: calibrate only (verify does not estimate a transform)
@@ -544,9 +580,11 @@ def add_calibrate_command(sub: "argparse._SubParsersAction", *, robot_resolver=N
         "also mount_from_camera, the camera on its forearm link, which holds at every pose (--mount-out). "
         "Exit 0 ok, 1 poor (written, with a warning), 2 fail or bad input (nothing written).",
     )
-    _add_common(p, cloud_required=False)
-    p.add_argument("--captures", help="several captures of the unmoved target instead of --cloud: a CSV with a header cloud,j1,...,j6 and one row per capture "
-                                      "(the cloud's path relative to the CSV, then the joints); needs --robot")
+    _add_common(p, captures_help="several captures of the unmoved target instead of --cloud: a CSV with a header cloud,j1,...,j6 and one row per capture "
+                                 "(the cloud's path relative to the CSV, then the joints); needs --robot")
+    p.add_argument("--stacked-fit", choices=STACKED_FITS, default="kabsch",
+                   help="with --captures: kabsch (default: the stacked pairs as one rigid registration) or gls (each capture's own camera error "
+                        "estimated too, under the camera's per-capture prior; README 'A camera on the forearm')")
     add_arm_options(p, joints_help="the capture pose's joint angles, J1,...,J6 (or a file of them), in --joint-convention and --joint-units; with --robot, "
                                    "the calibration also gives mount_from_camera", resolver=robot_resolver)
     p.add_argument("--out", required=True, help="matrix file to write (base_from_camera at the (first) capture pose, translation in mm)")
@@ -574,8 +612,9 @@ def add_calibrator_commands(sub: "argparse._SubParsersAction", *, robot_resolver
                        description="Locate the target's vertices in the cloud, map them to the base frame with --matrix (base_from_camera at the capture pose), "
                        "or with --mount and the capture's --joints (a forearm calibration at a new pose), and report the distance to each "
                        "touched vertex, without recalibrating. Exit 0 ok, 1 poor, 2 fail or bad input.")
-    p.add_argument("--matrix", help="matrix file base_from_camera (translation in mm), valid at this capture's pose")
-    p.add_argument("--mount", help="matrix file mount_from_camera (cubecal calibrate --mount-out), with --robot and --joints of this capture")
+    calibration = p.add_mutually_exclusive_group(required=True)
+    calibration.add_argument("--matrix", help="matrix file base_from_camera (translation in mm), valid at this capture's pose")
+    calibration.add_argument("--mount", help="matrix file mount_from_camera (cubecal calibrate --mount-out), with --robot and --joints of this capture")
     _add_common(p, uncertainty=False)
     add_arm_options(p, joints_help="this capture's joint angles, J1,...,J6 (or a file of them), with --mount", resolver=robot_resolver)
     p.set_defaults(func=_run_verify)

@@ -28,3 +28,33 @@ def no_display(monkeypatch):
         raise AssertionError(f"a viewer was started without a display: {args}")
 
     monkeypatch.setattr(subprocess, "Popen", no_viewer)
+
+
+@pytest.fixture(autouse=True)
+def every_refusal_leads_with_a_short_cause(monkeypatch):
+    """Every refusal that ``cubecal`` prints in-process during any test: its cause line is at most 200 characters.
+
+    It wraps the one function that formats a refusal (``calib.cli.refusal_text``, as ``sim.cli.commands`` calls it),
+    so the rule is checked on every refusal the suite provokes, not only in the tests written for messages.
+    """
+    import sys
+
+    commands = sys.modules.get("sim.cli.commands")
+    if commands is None:  # imported only by tests that run the command line; they import it before running it
+        import sim.cli.commands as commands
+    from _refusal import assert_refusal
+
+    original = commands.refusal_text
+    long_causes: list[str] = []
+
+    def checked(prog: str, exc: BaseException) -> str:
+        text = original(prog, exc)
+        try:
+            assert_refusal(text, prog=prog)
+        except AssertionError as failure:
+            long_causes.append(str(failure))
+        return text
+
+    monkeypatch.setattr(commands, "refusal_text", checked)
+    yield
+    assert not long_causes, "a refusal's first line broke the rule (tests/_refusal.py):\n" + "\n".join(long_causes)

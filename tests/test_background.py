@@ -16,6 +16,7 @@ import calib
 from calib import apply_transform, invert_transform, rotation_angle_rad
 from sim.cli import main
 
+from _refusal import assert_refusal  # noqa: E402
 from _synthetic import SEED, synthetic_capture, synthetic_target_from_camera  # noqa: E402
 
 GRID_M = 4e-3  # the table's and the wall's point spacing
@@ -83,7 +84,7 @@ def test_the_wall_scene_calibrates_to_the_truth(target: calib.Target) -> None:
 def test_by_default_the_wall_is_taken_for_the_table(target: calib.Target) -> None:
     """The default keeps the dominant plane, so the wall scene is refused, with the option that helps named."""
     _, cloud, _ = _scene(target, wall=True)
-    with pytest.raises(calib.PlaneDetectionError, match=r"nothing of the target's size stands on the table.*--table-candidates 3"):
+    with pytest.raises(calib.PlaneDetectionError, match=r"nothing of the target's size stands on the table(.|\n)*--table-candidates 3"):
         calib.detect_planes(cloud, target_size_m=target.size_m(), rng=np.random.default_rng(0))
 
 
@@ -110,8 +111,8 @@ def test_calibrate_cli_takes_table_candidates(target: calib.Target, tmp_path, ca
     calib.write_cloud(tmp_path / "cloud.ply", cloud)
     common = ["calibrate", "--points", str(tmp_path / "points.txt"), "--cloud", str(tmp_path / "cloud.ply")]
     assert main(common + ["--out", str(tmp_path / "refused.txt")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--table-candidates 3" in err[0] and not (tmp_path / "refused.txt").exists()
+    err = assert_refusal(capsys.readouterr().err)
+    assert "--table-candidates 3" in err and not (tmp_path / "refused.txt").exists()
     assert main(common + ["--out", str(tmp_path / "m.txt"), "--table-candidates", "0"]) == 2
     assert "--table-candidates must be at least 1" in capsys.readouterr().err
     assert main(common + ["--out", str(tmp_path / "m.txt"), "--table-candidates", "3"]) in (0, 1)

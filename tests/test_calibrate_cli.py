@@ -15,6 +15,7 @@ import pytest
 from _synthetic import SEED, synthetic_capture
 
 import calib
+from _refusal import assert_refusal
 from sim.cli import main
 
 ATOL_M = 1e-6
@@ -96,7 +97,7 @@ def test_fail_verdict_writes_nothing_and_exits_2(cell, capfd) -> None:
                             "--report", folder / "r.json", "--ok-rms-mm", "0.2", "--poor-rms-mm", "0.3")
     assert code == 2
     assert "verdict: fail" in stdout
-    assert len(err.strip().splitlines()) == 1 and "verdict fail" in err
+    assert assert_refusal(err) and "verdict fail" in err
     assert set(os.listdir(folder)) == before
 
 
@@ -150,7 +151,7 @@ def test_cloud_in_mm_is_detected_and_the_override_is_obeyed(cell, capfd) -> None
     _assert_matrix(folder / "m.txt", truth)
     code, _, err = run(capfd, "calibrate", "--points", folder / "points.txt", "--cloud", folder / "cloud_mm.npy", "--out", folder / "m2.txt", "--cloud-units", "m")
     assert code == 2 and not (folder / "m2.txt").exists()
-    assert "the cloud looks like mm" in err and "--cloud-units m was given" in err and len(err.strip().splitlines()) == 1
+    assert "the cloud looks like mm" in err and "--cloud-units m was given" in err and assert_refusal(err)
 
 
 def test_points_file_in_metres_without_header_is_named(cell, capfd) -> None:
@@ -158,7 +159,7 @@ def test_points_file_in_metres_without_header_is_named(cell, capfd) -> None:
     write_points_lines(folder / "metres.txt", [f"{x:.9f} {y:.9f} {z:.9f}" for x, y, z in touched], header="")
     code, stdout, err = run(capfd, "calibrate", "--points", folder / "metres.txt", "--cloud", folder / "cloud.npy", "--out", folder / "m.txt")
     assert code == 2 and stdout == ""
-    assert "metres.txt" in err and "# units: m" in err and len(err.strip().splitlines()) == 1
+    assert "metres.txt" in err and "# units: m" in err and assert_refusal(err)
 
 
 def test_roi_crops_and_an_empty_roi_is_refused(cell, capfd) -> None:
@@ -243,7 +244,7 @@ def test_bad_points_files_through_calibrate(cell, capfd, content, match) -> None
     before = set(os.listdir(folder))
     code, stdout, err = run(capfd, "calibrate", "--points", folder / "bad.txt", "--cloud", folder / "cloud.npy", "--out", folder / "m.txt")
     assert code == 2 and stdout == ""
-    assert len(err.strip().splitlines()) == 1 and "bad.txt" in err and re.search(match, err)
+    assert assert_refusal(err) and "bad.txt" in err and re.search(match, err)
     assert set(os.listdir(folder)) == before
 
 
@@ -278,7 +279,7 @@ def test_coplanar_touched_points_are_refused(cell, capfd) -> None:
     flat[:, 0] += np.arange(15) * 2e-3  # vertices above one another would be duplicates once flattened
     calib.write_points(folder / "flat.txt", flat)
     code, stdout, err = run(capfd, "calibrate", "--points", folder / "flat.txt", "--cloud", folder / "cloud.npy", "--out", folder / "m.txt")
-    assert code == 2 and stdout == "" and "flat.txt" in err and "lie in one plane" in err and len(err.strip().splitlines()) == 1
+    assert code == 2 and stdout == "" and "flat.txt" in err and "lie in one plane" in err and assert_refusal(err)
 
 
 def test_cloud_with_too_few_faces_is_refused(cell, capfd) -> None:

@@ -66,7 +66,7 @@ def test_strict_order_refuses_a_shuffled_file(target, capture) -> None:
     touched, _, _, located = capture
     order = np.arange(15)
     order[[3, 7]] = order[[7, 3]]
-    with pytest.raises(InputError, match=r"out of order \(row 4 is vertex 8, not 4; row 8 is vertex 4, not 8\).*--strict-order"):
+    with pytest.raises(InputError, match=r"out of order, and --strict-order refuses to reorder(.|\n)*row 4 is vertex 8, not 4; row 8 is vertex 4, not 8"):
         calib.calibrate_located(touched[order], located, target=target, options=SolveOptions(strict_order=True))
 
 

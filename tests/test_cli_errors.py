@@ -28,6 +28,7 @@ import calib
 from calib import PlaneDetectionError, transform_from_rt
 from sim.cli import main
 
+from _refusal import assert_refusal  # noqa: E402
 from _synthetic import SEED, synthetic_capture  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -99,14 +100,11 @@ def run_calibrate(capfd: pytest.CaptureFixture, *args: str | Path) -> tuple[int,
 
 
 def assert_one_line_error(err: str, *, names: str | Path | None) -> str:
-    """stderr is exactly one line ``cubecal calibrate: error: ...`` naming ``names``; returns the message."""
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert len(lines) == 1, f"expected one line on stderr, got {len(lines)}:\n{err}"
-    assert "Traceback" not in err
-    assert lines[0].startswith(ERROR_PREFIX), lines[0]
+    """stderr is one refusal ``cubecal calibrate: error: <cause>`` (tests/_refusal.py) naming ``names`` in its cause; returns the message."""
+    text = assert_refusal(err, prog=ERROR_PREFIX.removesuffix(": error:"))
     if names is not None:
-        assert Path(names).name in lines[0], f"the message does not name {Path(names).name}: {lines[0]}"
-    return lines[0]
+        assert Path(names).name in text.splitlines()[0], f"the cause does not name {Path(names).name}: {text}"
+    return text
 
 
 def assert_nothing_written(folder: Path, before: set[str]) -> None:
@@ -133,7 +131,7 @@ def _missing_cloud(f: Files):
 
 def _points_14_rows(f: Files):
     path = f.text("points_14.txt", "\n".join(f.good_lines()[:14]) + "\n")
-    return path, f.cloud, path, r"14 rows.*needs 15"
+    return path, f.cloud, path, r"14 rows, not 15: name the vertices"
 
 
 def _points_16_rows(f: Files):

@@ -22,6 +22,7 @@ import calib
 from sim.cli import main
 from sim.cli.commands import build_parser
 
+from _refusal import assert_refusal  # noqa: E402
 from _synthetic import SEED, synthetic_capture  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -55,10 +56,8 @@ def _options(parser: argparse.ArgumentParser) -> set[str]:
 
 
 def _one_error_line(err: str, command: str) -> str:
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert len(lines) == 1 and "Traceback" not in err, err
-    assert lines[0].startswith(f"cubecal {command}: error:"), lines[0]
-    return lines[0]
+    """The refusal on ``err`` (tests/_refusal.py): its cause line, then its hint lines."""
+    return assert_refusal(err, prog=f"cubecal {command}")
 
 
 # ----------------------------------------------------------------- 1-3: help and option names

@@ -2,7 +2,7 @@
 
 The accumulator's cells are checked against their analytic areas and against a brute-force search over every
 cell; the detector against planes built here with numpy, in a camera optical frame (x right, y down, z forward)
-0.6 m in front of the camera: noise-free faces of the three-cube tower recovered to numerical precision, and a
+0.6 m in front of the camera: noise-free faces of the three-cube target recovered to numerical precision, and a
 step (two parallel planes 15 mm apart and a perpendicular one) with noise recovered within the bound of a
 total-least-squares fit. Lengths are metres throughout. Timings are printed by a benchmark, not asserted here.
 """

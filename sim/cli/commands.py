@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from calib import DEFAULT_ESTIMATOR, ESTIMATORS, STACKED_FITS, CalibrationError, InputError
-from calib.cli import add_calibrator_commands
+from calib.cli import CommandParser, add_calibrator_commands, refusal_text
 
 #: What the calibrator-only install (``pip install cubecal``) runs; every other command needs ``cubecal[twin]``.
 CALIBRATOR_COMMANDS = ("calibrate", "verify", "transform", "camera-pose", "target")
@@ -363,7 +363,7 @@ def _run_make_examples(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from ..sensors.camera import PROFILES
-    parser = argparse.ArgumentParser(prog="cubecal", description="Eye-to-hand calibration of a robot arm with a forearm 3D camera and a three-cube target, with its digital twin.")
+    parser = CommandParser(prog="cubecal", description="Eye-to-hand calibration of a robot arm with a forearm 3D camera and a three-cube target, with its digital twin.")
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help="run the digital twin end to end and check the calibration against ground truth",
                           description="Touch the 15 vertices with the simulated arm, capture the target with the forearm camera, calibrate, and compare with the ground truth.")
@@ -478,8 +478,7 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:
         if not _is_refusal(exc):
             raise  # a programming error crashes loudly
-        msg = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
-        print(f"cubecal {args.command}: error: {msg}", file=sys.stderr)
+        print(refusal_text(f"cubecal {args.command}", exc), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("cubecal: interrupted", file=sys.stderr)
