@@ -1,7 +1,7 @@
 """Tests of ``calib``'s numpy URDF kinematics (``calib._kinematics``).
 
 One engine against another: :class:`calib.UrdfArm` against pinocchio (``robots.Robot``) on the LR Mate and a
-zoo arm, and against the FANUC controller cases in ``../shared/reference/``. The URDF conventions (fixed-axis
+zoo arm, and against the FANUC controller cases in ``tests/data/``. The URDF conventions (fixed-axis
 rpy, axis normalisation, default axis, prismatic joints) are checked on small inline URDFs against matrices
 written out here, and every refusal with its message.
 """
@@ -30,7 +30,7 @@ from calib import (
 )
 from robots import fanuc_from_urdf_joints, load_robot, urdf_from_fanuc_joints
 
-REFERENCE_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "reference"
+REFERENCE_DIR = Path(__file__).resolve().parent / "data"  # a copy of the controller cases, with their source (tests/data/README.md)
 CONTROLLER_CASES_PATH = REFERENCE_DIR / "fanuc_lrmate200id_r30ib_fk.json"
 
 ATOL_M = 1e-12  # numpy against pinocchio, metres
@@ -190,9 +190,6 @@ def test_parent_joint_of_the_lrmate_camera(lrmate) -> None:
 
 @pytest.fixture(scope="module")
 def controller_cases() -> list[dict]:
-    if not CONTROLLER_CASES_PATH.is_file():
-        pytest.fail(f"FANUC controller cases not found at {CONTROLLER_CASES_PATH}: the tests expect a copy of shared/ beside the repository",
-                    pytrace=False)
     cases = json.loads(CONTROLLER_CASES_PATH.read_text())
     assert len(cases) == 30
     return cases

@@ -2,7 +2,7 @@
 
 One engine is checked against another (pinocchio against pybullet's link
 states), both against the FANUC controller cases in
-``../shared/reference/``, and analytic results against numeric ones
+``tests/data/``, and analytic results against numeric ones
 (Jacobian against finite differences, IK against FK).
 """
 
@@ -33,8 +33,7 @@ from robots import (
     urdf_from_fanuc_joints,
 )
 
-# Repo root is parents[1]; shared/ sits beside the repo, here and in CI.
-REFERENCE_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "reference"
+REFERENCE_DIR = Path(__file__).resolve().parent / "data"  # a copy of the controller cases, with their source (tests/data/README.md)
 CONTROLLER_CASES_PATH = REFERENCE_DIR / "fanuc_lrmate200id_r30ib_fk.json"
 
 ATOL_M = 1e-9  # engine against engine, IK against FK
@@ -254,13 +253,6 @@ def test_pybullet_reported_link_frame_is_the_link_frame_in_float32(
 
 @pytest.fixture(scope="module")
 def controller_cases() -> list[dict]:
-    if not CONTROLLER_CASES_PATH.is_file():
-        pytest.fail(
-            f"FANUC controller cases not found at {CONTROLLER_CASES_PATH}: the tests expect "
-            "a copy of shared/ beside the repository (shared/reference/"
-            "fanuc_lrmate200id_r30ib_fk.json)",
-            pytrace=False,
-        )
     cases = json.loads(CONTROLLER_CASES_PATH.read_text())
     assert len(cases) == 30
     return cases
