@@ -58,7 +58,8 @@ from ._geometry import (
 from ._mounted import STACKED_FITS, CaptureResult, MountCalibration, calibrate_mounted, fit_with_capture_errors, mount_from_single, mount_report_dict, read_mount_matrix, write_mount_matrix
 from ._captures import CapturesTable, MountedFileCalibration, calibrate_mounted_files, read_captures_csv, write_captures_csv
 from ._files import FileCalibration, LoadedCloud, TouchedPoints, calibrate_files, load_cloud, load_touched
-from ._io import CloudData, detect_cloud_units, atomic_write, read_cloud, read_matrix, read_points, write_cloud, write_json, write_matrix, write_points, write_text
+from ._io import CloudData, detect_cloud_units, atomic_write, read_cloud, read_points, write_cloud, write_json, write_points, write_text
+from ._matrices import MATRIX_KINDS, MatrixFile, MatrixKind, check_matrix_kind, load_matrix, read_matrix, write_matrix
 from ._kinematics import JOINT_CONVENTIONS, UrdfArm, camera_pose, default_joint_convention, joints_in_convention, urdf_joints_rad
 from ._labelling import FaceLabelling, label_planes
 from ._planes import DETECTORS, DetectedPlane, PlaneDetectionOptions, detect_planes
@@ -78,6 +79,7 @@ __all__ = [
     "CapturesTable", "MountedFileCalibration", "calibrate_mounted_files", "read_captures_csv", "write_captures_csv",
     "calibrate_files", "load_cloud", "load_touched", "FileCalibration", "LoadedCloud", "TouchedPoints", "CloudData", "detect_cloud_units",
     "read_cloud", "read_matrix", "read_points", "write_cloud", "write_json", "write_matrix", "write_points", "atomic_write", "write_text",
+    "MATRIX_KINDS", "MatrixFile", "MatrixKind", "check_matrix_kind", "load_matrix",
     "JOINT_CONVENTIONS", "UrdfArm", "camera_pose", "default_joint_convention", "joints_in_convention", "urdf_joints_rad",
     "FaceLabelling", "label_planes",
     "DETECTORS", "DetectedPlane", "PlaneDetectionOptions", "detect_planes",

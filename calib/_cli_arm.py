@@ -13,8 +13,8 @@ import numpy as np
 
 from ._captures import JOINT_UNITS, check_joint_limits, parse_joints
 from ._errors import InputError
-from ._io import write_json, write_matrix
-from ._mounted import read_mount_matrix
+from ._io import write_json
+from ._matrices import write_matrix
 from ._kinematics import JOINT_CONVENTIONS, UrdfArm, camera_pose, default_joint_convention, urdf_joints_rad
 
 __all__ = ["add_arm_options", "arm_from_args", "joints_from_args", "add_camera_pose_command", "base_from_camera_at"]
@@ -83,16 +83,23 @@ def _mount_link(args: argparse.Namespace, arm: UrdfArm, file_mount: str | None, 
     return link
 
 
-def base_from_camera_at(args: argparse.Namespace) -> tuple[np.ndarray, dict]:
-    """``base_from_camera`` (4, 4), metres, at ``--joints`` from ``--mount``, and what it was computed from (for reports)."""
+def base_from_camera_at(args: argparse.Namespace, *, command: str = "camera-pose") -> tuple[np.ndarray, dict]:
+    """``base_from_camera`` (4, 4), metres, at ``--joints`` from ``--mount``, and what it was computed from (for reports).
+
+    A ``--mount`` file of another kind (``base_from_camera``) is refused; one that does not say its kind is read as
+    ``mount_from_camera`` with a warning (``command`` names the command in it), and ``mount_kind`` in the result says so.
+    """
+    from .cli import read_matrix_option
+
     if not args.robot or not args.joints:
         raise InputError("--mount needs --robot (the arm) and --joints (where it is)")
+    mount_file = read_matrix_option(args.mount, kind="mount_from_camera", option="--mount", command=command)
     arm = arm_from_args(args)
-    mount_from_camera, file_mount = read_mount_matrix(args.mount)
+    mount_from_camera, file_mount = mount_file.matrix, mount_file.entry("mount_link")
     mount_link = _mount_link(args, arm, file_mount, f"mount file {args.mount}")
     given, q, convention, unit = joints_from_args(args, arm, args.joints)
     base_from_camera = camera_pose(arm, mount_from_camera, q, mount_link=mount_link)
-    info = {"mount_file": str(args.mount), "robot": arm.name, "urdf": str(arm.source), "mount_link": mount_link,
+    info = {"mount_file": str(args.mount), "mount_kind": mount_file.kind_report("mount_from_camera", "--mount"), "robot": arm.name, "urdf": str(arm.source), "mount_link": mount_link,
             "joints": {"convention": convention, "unit": unit, "as_given": given.tolist(), "urdf_deg": np.degrees(q).tolist()}}
     return base_from_camera, info
 
@@ -110,8 +117,10 @@ def _run_camera_pose(args: argparse.Namespace) -> int:
     for row in m:
         print(" ".join(f"{v: .9f}" for v in row))
     if args.out:
-        write_matrix(args.out, base_from_camera, comment=f"camera pose at joints {info['joints']['as_given']} ({info['joints']['convention']}, {info['joints']['unit']}) "
-                                                         f"of {info['robot']}, from {args.mount}")
+        q = info["joints"]
+        write_matrix(args.out, base_from_camera, program="cubecal camera-pose",
+                     entries=[("valid at", f"the joints {', '.join(f'{v:g}' for v in q['as_given'])} ({q['convention']}, {q['unit']}) of {info['robot']} only")],
+                     comment=f"camera pose from {args.mount} (camera on {info['mount_link']})")
         print(f"written to {args.out}")
     if args.report:
         write_json(args.report, info | {"base_from_camera": m.tolist(), "units": {"translation": "mm"}})

@@ -44,6 +44,7 @@ import numpy as np
 
 from ._errors import InputError
 from ._io import atomic_write
+from ._matrices import PYTHON_PROGRAM, frames_line, kind_refusal, written_by
 from ._rotations import matrix_from_quat_xyzw, quat_xyzw_from_matrix, rpy_from_matrix
 
 __all__ = [
@@ -71,6 +72,7 @@ _ROTATION_DECIMALS = 15  # quaternion components and radians: 1e-15
 _QUAT_NORM_TOL = 1e-3  # a file's quaternion is normalised if its norm is this close to 1
 _NAME_RE = re.compile(r"^[A-Za-z0-9_/][A-Za-z0-9_./-]*$")
 _EASY_HANDEYE_TRANSFORM_KEYS = ("x", "y", "z", "qx", "qy", "qz", "qw")
+_KIND_COMMENT_RE = re.compile(r"^#\s*kind\s*:\s*(\S+)\s*$")
 
 #: What every capture-pose-only (base-parented) file says, as lines to wrap into its comments.
 #: XML comments may not contain "--", so the URDF text spells the command's options out (see _CAPTURE_POSE_URDF).
@@ -142,6 +144,18 @@ def _check_mount_names(mount_link: str, child_frame: str, replaces_joint: str | 
         _check_name(replaces_joint, "replaces_joint")
     if mount_link == child_frame:
         raise InputError(f"mount_link {mount_link!r} is the child_frame too; expected the arm link that carries the camera")
+
+
+def _kind_lines(kind: str, parent_frame: str, child_frame: str, program: str) -> list[str]:
+    """What every exported file says of itself, as ``key: value`` lines: its kind, frames (child -> parent) and writer."""
+    return [f"kind: {kind}", f"frames: {frames_line(kind, child_frame, parent_frame)}", f"written by: {written_by(program)}"]
+
+
+def _refuse_kind(where: str, got: str | None, kind: str | None) -> None:
+    if kind is not None:
+        message = kind_refusal(where, got, kind, commands=False)
+        if message:
+            raise InputError(message)
 
 
 def _fmt(value: float, decimals: int) -> str:
@@ -229,12 +243,16 @@ def _static_command(parent_from_child: np.ndarray, parent_frame: str, child_fram
     return "ros2 run tf2_ros static_transform_publisher " + " ".join(args)
 
 
-def _json_core(parent_from_child: np.ndarray, parent_frame: str, child_frame: str, what: str) -> dict:
-    """The TransformStamped-shaped entries shared by the base- and mount-parented JSON."""
+def _json_core(parent_from_child: np.ndarray, parent_frame: str, child_frame: str, what: str, program: str) -> dict:
+    """The TransformStamped-shaped entries shared by the base- and mount-parented JSON; ``what`` is the kind."""
     translation, quat, rpy = _pose_parts(parent_from_child, what)
     command = _static_command(parent_from_child, parent_frame, child_frame, what)
     t, q = [float(v) for v in translation], [float(v) for v in quat]
+    facts = dict(line.split(": ", 1) for line in _kind_lines(what, parent_frame, child_frame, program))
     return {
+        "kind": facts["kind"],
+        "frames": facts["frames"],
+        "written_by": facts["written by"],
         "description": (
             f"{parent_frame}_from_{child_frame}: pose of {child_frame} in {parent_frame}, mapping {child_frame} "
             f"coordinates to {parent_frame} coordinates ({child_frame} is the {_OPTICAL_FRAME_NOTE})"
@@ -263,6 +281,7 @@ def transform_json_dict(
     parent_frame: str = "base",
     child_frame: str = "camera_optical",
     capture_pose_only: bool = True,
+    program: str = PYTHON_PROGRAM,
 ) -> dict:
     """The calibration as a ``geometry_msgs/TransformStamped``-shaped dictionary.
 
@@ -281,11 +300,14 @@ def transform_json_dict(
         (``valid_at_capture_pose_only: true`` and a ``warning`` that names the
         command giving the mount-parented calibration). False: a camera fixed in
         the cell; ``valid_at_capture_pose_only: false`` and no warning.
+    program : str
+        What writes it, for ``written_by`` (``cubecal calibrate``; the version is added).
 
     Returns
     -------
     dict
-        ``header.frame_id``, ``child_frame_id``, ``transform.translation.{x,y,z}``
+        ``kind`` (``base_from_camera``), ``frames`` (``camera_optical (x right, y down, z forward) -> base``),
+        ``written_by``, ``header.frame_id``, ``child_frame_id``, ``transform.translation.{x,y,z}``
         (metres) and ``transform.rotation.{x,y,z,w}`` as tf2 takes them, plus the
         same numbers as lists (``translation_m``, ``quaternion_xyzw``, ``rpy_rad``:
         URDF fixed-axis roll, pitch, yaw in radians), ``units``, the
@@ -297,7 +319,7 @@ def transform_json_dict(
     InputError
         If the transform is not a finite rigid 4x4 or a frame name is not a plain ROS name.
     """
-    obj = _json_core(base_from_camera, parent_frame, child_frame, "base_from_camera")
+    obj = _json_core(base_from_camera, parent_frame, child_frame, "base_from_camera", program)
     obj["valid_at_capture_pose_only"] = bool(capture_pose_only)
     if capture_pose_only:
         obj["warning"] = _CAPTURE_POSE_WARNING
@@ -325,6 +347,7 @@ def write_transform_json(
     child_frame: str = "camera_optical",
     extra: dict | None = None,
     capture_pose_only: bool = True,
+    program: str = PYTHON_PROGRAM,
 ) -> None:
     """Write :func:`transform_json_dict` as JSON, atomically.
 
@@ -342,6 +365,8 @@ def write_transform_json(
     capture_pose_only : bool
         As in :func:`transform_json_dict` (default True: the file warns that the
         transform holds at the capture pose only).
+    program : str
+        What writes it, for ``written_by``.
 
     Raises
     ------
@@ -350,7 +375,7 @@ def write_transform_json(
         serialisable, or a missing output folder. Nothing is written then.
     """
     obj = transform_json_dict(
-        base_from_camera, parent_frame=parent_frame, child_frame=child_frame, capture_pose_only=capture_pose_only
+        base_from_camera, parent_frame=parent_frame, child_frame=child_frame, capture_pose_only=capture_pose_only, program=program
     )
     _write_json_obj(path, obj, extra)
 
@@ -361,6 +386,7 @@ def mount_transform_json_dict(
     mount_link: str,
     child_frame: str = "camera_optical",
     replaces_joint: str | None = None,
+    program: str = PYTHON_PROGRAM,
 ) -> dict:
     """The mount-parented calibration as a ``geometry_msgs/TransformStamped``-shaped dictionary.
 
@@ -382,11 +408,13 @@ def mount_transform_json_dict(
         The robot URDF's nominal joint whose child is ``child_frame``
         (``camera_mount-camera_optical``); stated so that the user removes it, since
         tf would otherwise see two parents of ``child_frame``.
+    program : str
+        What writes it, for ``written_by``.
 
     Returns
     -------
     dict
-        The entries of :func:`transform_json_dict` (``header.frame_id`` = ``mount_link``,
+        The entries of :func:`transform_json_dict` (``kind`` = ``mount_from_camera``, ``header.frame_id`` = ``mount_link``,
         the ``static_transform_publisher`` command from ``mount_link``), plus
         ``moves_with_joints: true``, ``mount_link``, ``valid_at_capture_pose_only:
         false``, ``replaces_urdf_joint`` (``None`` if not given) and ``usage``.
@@ -398,7 +426,7 @@ def mount_transform_json_dict(
         or ``mount_link`` equals ``child_frame``.
     """
     _check_mount_names(mount_link, child_frame, replaces_joint)
-    obj = _json_core(mount_from_camera, mount_link, child_frame, "mount_from_camera")
+    obj = _json_core(mount_from_camera, mount_link, child_frame, "mount_from_camera", program)
     nominal = (
         f"the robot description's joint {replaces_joint!r}, which also gives {child_frame} a parent "
         "(cubecal's URDF joint of that name takes its place)"
@@ -427,6 +455,7 @@ def write_mount_transform_json(
     child_frame: str = "camera_optical",
     replaces_joint: str | None = None,
     extra: dict | None = None,
+    program: str = PYTHON_PROGRAM,
 ) -> None:
     """Write :func:`mount_transform_json_dict` as JSON, atomically.
 
@@ -442,6 +471,8 @@ def write_mount_transform_json(
     extra : dict, optional
         More JSON-serialisable top-level entries; they may not replace the
         transform's own keys.
+    program : str
+        What writes it, for ``written_by``.
 
     Raises
     ------
@@ -450,13 +481,13 @@ def write_mount_transform_json(
         serialisable, or a missing output folder. Nothing is written then.
     """
     obj = mount_transform_json_dict(
-        mount_from_camera, mount_link=mount_link, child_frame=child_frame, replaces_joint=replaces_joint
+        mount_from_camera, mount_link=mount_link, child_frame=child_frame, replaces_joint=replaces_joint, program=program
     )
     _write_json_obj(path, obj, extra)
 
 
 def read_transform_json(
-    path: str | Path, *, parent_frame: str | None = None, child_frame: str | None = None
+    path: str | Path, *, parent_frame: str | None = None, child_frame: str | None = None, kind: str | None = None
 ) -> np.ndarray:
     """Read back :func:`write_transform_json`'s or :func:`write_mount_transform_json`'s file.
 
@@ -471,6 +502,9 @@ def read_transform_json(
         If given, the file's ``header.frame_id`` (``child_frame_id``) must be this
         name: ``parent_frame="link_3"`` refuses a base-parented file where a
         mount-parented one is expected.
+    kind : str, optional
+        If given (``base_from_camera``, ``mount_from_camera``), a file whose ``kind``
+        entry names another kind is refused; a file without one is not checked.
 
     Returns
     -------
@@ -482,7 +516,8 @@ def read_transform_json(
     ------
     InputError
         Missing file, invalid JSON, missing or non-numeric entries, a quaternion
-        whose norm is not 1 within 1e-3, or frames other than those expected.
+        whose norm is not 1 within 1e-3, frames other than those expected, or a
+        file of another kind than ``kind``.
     """
     text = _read_text(path, "transform JSON")
     try:
@@ -492,6 +527,7 @@ def read_transform_json(
     if not isinstance(obj, dict):
         raise InputError(f"transform JSON {path}: expected a JSON object at the top level")
     where = f"transform JSON {path}"
+    _refuse_kind(where, obj["kind"] if isinstance(obj.get("kind"), str) else None, kind)
     tf = obj.get("transform")
     if isinstance(tf, dict) and isinstance(tf.get("translation"), dict) and isinstance(tf.get("rotation"), dict):
         try:
@@ -569,6 +605,7 @@ def easy_handeye_yaml(
     eye_on_hand: bool = False,
     namespace: str = "cubecal_eye_on_base",
     capture_pose_only: bool = True,
+    program: str = PYTHON_PROGRAM,
 ) -> str:
     """The calibration as the text of an easy_handeye (ROS 1) calibration file.
 
@@ -591,11 +628,14 @@ def easy_handeye_yaml(
         the capture pose only; a ``#`` comment block says so and names the command
         that gives the mount-parented calibration (see
         :func:`mount_easy_handeye_yaml`). False: no such comment.
+    program : str
+        What writes it, for the ``# written by:`` comment (``cubecal calibrate``).
 
     Returns
     -------
     str
-        ``#`` header naming frames and units (and the capture-pose warning), then
+        ``#`` header naming the kind (``# kind: base_from_camera``), frames, units and writer (and the
+        capture-pose warning), then
         ``parameters:`` (keys as easy_handeye writes them, sorted; the robot frame
         not used and ``tracking_marker_frame`` are ``''``) and ``transformation:``
         with ``qw qx qy qz`` (unit quaternion) and ``x y z`` (metres).
@@ -614,6 +654,7 @@ def easy_handeye_yaml(
     )
     comments = [
         f"easy_handeye calibration written by cubecal ({mode})",
+        *_kind_lines("base_from_camera", parent_frame, child_frame, program),
         f"transformation: pose of {child_frame} (tracking_base_frame) in {parent_frame}, "
         f"i.e. {parent_frame}_from_{child_frame}",
         f"{child_frame} is the {_OPTICAL_FRAME_NOTE}",
@@ -633,6 +674,7 @@ def write_easy_handeye_yaml(
     eye_on_hand: bool = False,
     namespace: str | None = None,
     capture_pose_only: bool = True,
+    program: str = PYTHON_PROGRAM,
 ) -> None:
     """Write :func:`easy_handeye_yaml` to ``path``, atomically.
 
@@ -643,7 +685,7 @@ def write_easy_handeye_yaml(
         ``~/.ros/easy_handeye/<namespace>.yaml`` (or pass it as ``calibration_file``).
     base_from_camera : (4, 4) float array
         Pose of ``child_frame`` in ``parent_frame``; translation in metres.
-    parent_frame, child_frame, eye_on_hand, capture_pose_only
+    parent_frame, child_frame, eye_on_hand, capture_pose_only, program
         As in :func:`easy_handeye_yaml`.
     namespace : str, optional
         Defaults to the file name without its suffix.
@@ -660,6 +702,7 @@ def write_easy_handeye_yaml(
         eye_on_hand=eye_on_hand,
         namespace=Path(path).stem if namespace is None else namespace,
         capture_pose_only=capture_pose_only,
+        program=program,
     )
     _write_text(path, text)
 
@@ -671,6 +714,7 @@ def mount_easy_handeye_yaml(
     child_frame: str = "camera_optical",
     replaces_joint: str | None = None,
     namespace: str = "cubecal_eye_on_mount",
+    program: str = PYTHON_PROGRAM,
 ) -> str:
     """The mount-parented calibration as the text of an easy_handeye (ROS 1) calibration file.
 
@@ -696,6 +740,8 @@ def mount_easy_handeye_yaml(
         says to remove it.
     namespace : str
         easy_handeye's calibration name (``~/.ros/easy_handeye/<namespace>.yaml``).
+    program : str
+        What writes it, for the ``# written by:`` comment.
 
     Returns
     -------
@@ -725,6 +771,7 @@ def mount_easy_handeye_yaml(
     comments = [
         f"easy_handeye calibration written by cubecal (camera on the arm link {mount_link}: eye on hand, "
         f"effector {mount_link})",
+        *_kind_lines("mount_from_camera", mount_link, child_frame, program),
         f"transformation: pose of {child_frame} (tracking_base_frame) in {mount_link},",
         f"  i.e. {mount_link}_from_{child_frame} (mount_from_camera), constant for all joint angles:",
         f"  the camera rides {mount_link} and moves with the arm's joints.",
@@ -749,6 +796,7 @@ def write_mount_easy_handeye_yaml(
     child_frame: str = "camera_optical",
     replaces_joint: str | None = None,
     namespace: str | None = None,
+    program: str = PYTHON_PROGRAM,
 ) -> None:
     """Write :func:`mount_easy_handeye_yaml` to ``path``, atomically.
 
@@ -760,7 +808,7 @@ def write_mount_easy_handeye_yaml(
     mount_from_camera : (4, 4) float array
         Pose of ``child_frame`` (camera optical frame: x right, y down, z forward)
         in ``mount_link``; translation in metres.
-    mount_link, child_frame, replaces_joint
+    mount_link, child_frame, replaces_joint, program
         As in :func:`mount_easy_handeye_yaml`.
     namespace : str, optional
         Defaults to the file name without its suffix.
@@ -776,6 +824,7 @@ def write_mount_easy_handeye_yaml(
         child_frame=child_frame,
         replaces_joint=replaces_joint,
         namespace=Path(path).stem if namespace is None else namespace,
+        program=program,
     )
     _write_text(path, text)
 
@@ -793,7 +842,7 @@ def _yaml_value(raw: str) -> str:
 
 
 def read_easy_handeye_yaml(
-    path: str | Path, *, parent_frame: str | None = None, child_frame: str | None = None
+    path: str | Path, *, parent_frame: str | None = None, child_frame: str | None = None, kind: str | None = None
 ) -> np.ndarray:
     """Read the transformation of an easy_handeye (or easy_handeye2) calibration file.
 
@@ -813,6 +862,10 @@ def read_easy_handeye_yaml(
         ``calibration_type`` is ``eye_in_hand``, else its ``robot_base_frame``)
         and this ``tracking_base_frame``: ``parent_frame="link_3"`` refuses a
         base-parented file where a mount-parented one is expected.
+    kind : str, optional
+        If given (``base_from_camera``, ``mount_from_camera``), a file whose
+        ``# kind:`` comment names another kind is refused; a file without one is
+        not checked.
 
     Returns
     -------
@@ -825,11 +878,13 @@ def read_easy_handeye_yaml(
     ------
     InputError
         Missing file, no ``transformation:`` block, a missing, repeated or
-        non-numeric entry, a quaternion whose norm is not 1 within 1e-3, or
-        frames other than those expected.
+        non-numeric entry, a quaternion whose norm is not 1 within 1e-3,
+        frames other than those expected, or a file of another kind than ``kind``.
     """
     text = _read_text(path, "easy_handeye YAML")
     where = f"easy_handeye YAML {path}"
+    stated = [m.group(1) for line in text.splitlines() if (m := _KIND_COMMENT_RE.match(line.strip()))]
+    _refuse_kind(where, stated[0] if stated else None, kind)
     entries: dict[str, tuple[str, int]] = {}
     in_block = False
     found_block = False
@@ -973,6 +1028,7 @@ def urdf_origin_snippet(
     child_frame: str = "camera_optical",
     joint_name: str = "base_to_camera_optical",
     capture_pose_only: bool = True,
+    program: str = PYTHON_PROGRAM,
 ) -> str:
     """A fixed URDF joint placing ``child_frame`` in ``parent_frame``.
 
@@ -991,11 +1047,13 @@ def urdf_origin_snippet(
         that already has ``child_frame`` gives that link two parents, and how to
         get the mount-parented joint (:func:`mount_urdf_joint_snippet`). False: a
         camera fixed in the cell; no such warning.
+    program : str
+        What writes it, for the comment's ``written by:`` line (``cubecal calibrate``).
 
     Returns
     -------
     str
-        An XML comment naming the frames and units (and the warning), then
+        An XML comment naming the kind (``kind: base_from_camera``), frames, units and writer (and the warning), then
         ``<joint name=.. type="fixed">`` with ``<parent link/>``, ``<child link/>``
         and ``<origin xyz="x y z" rpy="roll pitch yaw"/>``: metres, and radians about
         the fixed x, y, z axes, ``R = Rz(yaw) Ry(pitch) Rx(roll)`` as URDF defines.
@@ -1006,6 +1064,7 @@ def urdf_origin_snippet(
     _check_name(joint_name, "joint_name")
     lines = [
         f"cubecal calibration: pose of {child_frame} in {parent_frame} ({parent_frame}_from_{child_frame}).",
+        *_kind_lines("base_from_camera", parent_frame, child_frame, program),
         f"{child_frame} is the {_OPTICAL_FRAME_NOTE}.",
         *_URDF_ORIGIN_NOTE,
     ]
@@ -1022,6 +1081,7 @@ def write_urdf_snippet(
     child_frame: str = "camera_optical",
     joint_name: str = "base_to_camera_optical",
     capture_pose_only: bool = True,
+    program: str = PYTHON_PROGRAM,
 ) -> None:
     """Write :func:`urdf_origin_snippet` to ``path``, atomically.
 
@@ -1039,6 +1099,8 @@ def write_urdf_snippet(
     capture_pose_only : bool
         As in :func:`urdf_origin_snippet` (default True: the comment warns that
         the joint holds at the capture pose only).
+    program : str
+        What writes it, for the comment's ``written by:`` line.
 
     Raises
     ------
@@ -1047,7 +1109,7 @@ def write_urdf_snippet(
     """
     text = urdf_origin_snippet(
         base_from_camera, parent_frame=parent_frame, child_frame=child_frame, joint_name=joint_name,
-        capture_pose_only=capture_pose_only,
+        capture_pose_only=capture_pose_only, program=program,
     )
     _write_text(path, text)
 
@@ -1058,6 +1120,7 @@ def mount_urdf_joint_snippet(
     mount_link: str,
     child_frame: str = "camera_optical",
     replaces_joint: str,
+    program: str = PYTHON_PROGRAM,
 ) -> str:
     """The fixed URDF joint that hangs ``child_frame`` off ``mount_link``, replacing the robot's nominal one.
 
@@ -1078,6 +1141,8 @@ def mount_urdf_joint_snippet(
     replaces_joint : str
         The name of the robot URDF's nominal joint whose child is ``child_frame``
         (``camera_mount-camera_optical`` in cubecal's robots); the new joint's name.
+    program : str
+        What writes it, for the comment's ``written by:`` line.
 
     Returns
     -------
@@ -1099,6 +1164,7 @@ def mount_urdf_joint_snippet(
     lines = [
         f"cubecal calibration, mount-parented: pose of {child_frame} in {mount_link}",
         f"({mount_link}_from_{child_frame}, mount_from_camera), constant for all joint angles.",
+        *_kind_lines("mount_from_camera", mount_link, child_frame, program),
         f"{child_frame} rides {mount_link}: it moves with the arm's joints, and robot_state_publisher",
         "places it from the joint states.",
         f'This joint REPLACES the joint named "{replaces_joint}" of the robot\'s URDF: delete that',
@@ -1117,6 +1183,7 @@ def write_mount_urdf_snippet(
     mount_link: str,
     child_frame: str = "camera_optical",
     replaces_joint: str,
+    program: str = PYTHON_PROGRAM,
 ) -> None:
     """Write :func:`mount_urdf_joint_snippet` to ``path``, atomically.
 
@@ -1127,7 +1194,7 @@ def write_mount_urdf_snippet(
     mount_from_camera : (4, 4) float array
         Pose of ``child_frame`` (camera optical frame: x right, y down, z forward)
         in ``mount_link``; translation in metres.
-    mount_link, child_frame, replaces_joint
+    mount_link, child_frame, replaces_joint, program
         As in :func:`mount_urdf_joint_snippet`.
 
     Raises
@@ -1136,7 +1203,7 @@ def write_mount_urdf_snippet(
         Bad transform or name, or a missing output folder. Nothing is written then.
     """
     text = mount_urdf_joint_snippet(
-        mount_from_camera, mount_link=mount_link, child_frame=child_frame, replaces_joint=replaces_joint
+        mount_from_camera, mount_link=mount_link, child_frame=child_frame, replaces_joint=replaces_joint, program=program
     )
     _write_text(path, text)
 

@@ -3,7 +3,8 @@
 Points file: one touched vertex per line, ``x y z`` or ``index x y z`` (whitespace,
 commas or semicolons), robot ``base`` frame, millimetres unless a header line
 ``# units: m`` (or a column header such as ``x_m``) says otherwise.
-Matrix file: 4 lines of 4 numbers, ``base_from_camera`` with its translation in mm.
+Matrix files (4 lines of 4 numbers, translation in mm, under a header naming their kind) are
+:mod:`calib._matrices`'s.
 Cloud: PLY or PCD (ascii or binary), a text point file (``.xyz``, ``.xyzn``,
 ``.xyzrgb``, ``.pts``, ``.csv``), an ``.npy`` array, or a 16-bit depth PNG with an
 intrinsics JSON; points in the camera optical frame (x right, y down, z forward).
@@ -36,8 +37,6 @@ from ._errors import InputError
 __all__ = [
     "read_points",
     "write_points",
-    "read_matrix",
-    "write_matrix",
     "read_cloud",
     "write_cloud",
     "write_json",
@@ -430,74 +429,6 @@ def write_points(path: str | Path, points_m: np.ndarray, *, frame: str = "base",
         head += "".join(f"# {c}\n" for c in comment.splitlines())
     body = "".join(f"{x:.{decimals}f} {y:.{decimals}f} {z:.{decimals}f}\n" for x, y, z in np.asarray(points_m) * scale)
     write_text(path, head + body)
-
-
-def write_matrix(path: str | Path, base_from_camera: np.ndarray, *, comment: str = "", name: str = "base_from_camera",
-                 maps: str = "camera optical-frame coordinates (x right, y down, z forward) to robot base coordinates") -> None:
-    """Write a 4x4 transform (metres) with its translation in mm, loadable by numpy.loadtxt.
-
-    Parameters
-    ----------
-    path : str or Path
-        The file to write, atomically; its folder must exist.
-    base_from_camera : (4, 4) float array, translation in metres
-        The transform; by default ``base_from_camera``, which maps camera optical-frame coordinates (x right,
-        y down, z forward) to robot ``base`` coordinates.
-    comment : str
-        More header lines, each written after ``# ``.
-    name : str
-        The transform's name in the header (``mount_from_camera`` for a forearm calibration).
-    maps : str
-        What it maps, for the header.
-
-    Raises
-    ------
-    InputError
-        If the folder does not exist or ``path`` is a folder.
-    """
-    m = np.array(base_from_camera, float)
-    m[:3, 3] *= 1e3
-    head = (
-        f"# {name}: maps {maps}\n"
-        "# 4x4 homogeneous matrix, rotation unitless, translation in mm\n"
-    )
-    if comment:
-        head += "".join(f"# {c}\n" for c in comment.splitlines())
-    body = "".join(" ".join(f"{v: .12g}" for v in row) + "\n" for row in m)
-    write_text(path, head + body)
-
-
-def read_matrix(path: str | Path) -> np.ndarray:
-    """Read a matrix file. Returns ``base_from_camera`` (4x4) with its translation in metres.
-
-    Parameters
-    ----------
-    path : str or Path
-        4 rows of 4 numbers, translation in mm unless a ``# units: m`` line says otherwise.
-
-    Returns
-    -------
-    (4, 4) float array
-        ``base_from_camera``: camera optical frame (x right, y down, z forward) -> robot ``base``,
-        translation in metres.
-
-    Raises
-    ------
-    InputError
-        A missing or unreadable file, not 4 rows of 4 numbers, a last row other than ``0 0 0 1``, or an
-        upper-left 3x3 that is not a rotation.
-    """
-    path = Path(path)
-    table, units = _parse_table(path, _read_lines(path, "matrix file"), "matrix file", 4, "mm")
-    if table.shape != (4, 4):
-        raise InputError(f"matrix file {path}: {len(table)} rows, expected 4 rows of 4 numbers")
-    if not np.allclose(table[3], [0, 0, 0, 1], atol=1e-9):
-        raise InputError(f"matrix file {path}: last row is {table[3].tolist()}, expected 0 0 0 1")
-    r = table[:3, :3]
-    if not np.allclose(r.T @ r, np.eye(3), atol=1e-6) or np.linalg.det(r) < 0:
-        raise InputError(f"matrix file {path}: the upper-left 3x3 is not a rotation")
-    table[:3, 3] *= _UNITS[units]
-    return table
 
 
 # ----------------------------------------------------------------- clouds

@@ -44,6 +44,7 @@ from ._correspondence import ASSIGN_TOL_M, VertexAssignment, assign_vertices
 from ._errors import CalibrationError, InputError
 from ._geometry import apply_transform, invert_transform, rigid_transform_kabsch, rotation_angle_rad
 from ._kinematics import _check_rigid
+from ._matrices import PYTHON_PROGRAM, load_matrix, write_matrix
 from ._rotations import matrix_from_rotvec
 from ._target import Target
 from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
@@ -709,11 +710,11 @@ def mount_report_dict(mc: MountCalibration, thresholds: VerdictThresholds = Verd
     }
 
 
-_MOUNT_MAPS = "camera optical-frame coordinates (x right, y down, z forward) to the mount link's coordinates (see mount_link below)"
+def write_mount_matrix(path, mount_from_camera: np.ndarray, *, mount_link: str, camera_link: str = "camera_optical", robot: str = "", comment: str = "",
+                       program: str = PYTHON_PROGRAM) -> None:
+    """Write ``mount_from_camera`` as a matrix file (translation in mm) of kind ``mount_from_camera``, whose header names the mount link, the camera link and the robot.
 
-
-def write_mount_matrix(path, mount_from_camera: np.ndarray, *, mount_link: str, camera_link: str = "camera_optical", robot: str = "", comment: str = "") -> None:
-    """Write ``mount_from_camera`` as a matrix file (translation in mm) whose header names the mount link, the camera link and the robot.
+    :func:`calib.write_matrix` with ``kind="mount_from_camera"``.
 
     Parameters
     ----------
@@ -727,22 +728,25 @@ def write_mount_matrix(path, mount_from_camera: np.ndarray, *, mount_link: str, 
         The robot (name and URDF), for the header.
     comment : str
         More header lines.
+    program : str
+        What writes it, for the ``# written by:`` line (``cubecal calibrate``).
 
     Raises
     ------
     InputError
         Not a rigid transform, or the folder does not exist.
     """
-    from ._io import write_matrix
-
-    m = _check_rigid(mount_from_camera, "mount_from_camera")
-    lines = [f"mount_link: {mount_link}", f"camera_link: {camera_link}"] + ([f"robot: {robot}"] if robot else [])
-    lines.append("base_from_camera(q) = base_from_mount(q) @ this matrix, at every joint vector q")
-    write_matrix(path, m, name="mount_from_camera", maps=_MOUNT_MAPS, comment="\n".join(lines + ([comment] if comment else [])))
+    entries = [("mount_link", mount_link), ("camera_link", camera_link)] + ([("robot", robot)] if robot else [])
+    lines = ["base_from_camera(q) = base_from_mount(q) @ this matrix, at every joint vector q"] + ([comment] if comment else [])
+    write_matrix(path, _check_rigid(mount_from_camera, "mount_from_camera"), kind="mount_from_camera", source_frame=camera_link, target_frame=mount_link,
+                 program=program, entries=entries, comment="\n".join(lines))
 
 
 def read_mount_matrix(path) -> tuple[np.ndarray, str | None]:
     """Read a ``mount_from_camera`` matrix file: ``(matrix (4, 4), translation in metres; the mount link its header names, or None)``.
+
+    A file of another kind (``base_from_camera``) is refused; one that does not say its kind is read as
+    ``mount_from_camera`` (:func:`calib.load_matrix` tells the two apart).
 
     Parameters
     ----------
@@ -757,16 +761,7 @@ def read_mount_matrix(path) -> tuple[np.ndarray, str | None]:
     Raises
     ------
     InputError
-        Unreadable, or not a 4x4 matrix file.
+        Unreadable, not a 4x4 matrix file, or a file of another kind.
     """
-    from pathlib import Path
-
-    from ._io import read_matrix
-
-    matrix = read_matrix(path)
-    mount = None
-    for line in Path(path).read_text(encoding="utf-8", errors="replace").splitlines():
-        text = line.strip()
-        if text.startswith("#") and text.lstrip("#").strip().lower().startswith("mount_link:"):
-            mount = text.lstrip("#").split(":", 1)[1].strip()
-    return matrix, mount
+    mf = load_matrix(path, kind="mount_from_camera")
+    return mf.matrix, mf.entry("mount_link")

@@ -19,17 +19,19 @@ from ._correspondence import ASSIGN_TOL_M, assign_vertices, parse_vertex_ids
 from ._errors import CalibrationError, InputError
 from ._geometry import apply_transform, invert_transform
 from ._files import _locate_in_cloud, calibrate_files, load_cloud, load_touched
-from ._io import _UNITS, detect_cloud_units, load_cloud as load_cloud_raw, load_points_table, write_json, write_matrix
+from ._io import _UNITS, detect_cloud_units, load_cloud as load_cloud_raw, load_points_table, write_json
+from ._matrices import MatrixFile, load_matrix, plausibility_warnings, write_matrix
 from ._planes import DETECTORS, RANSAC_BACKENDS, PlaneDetectionOptions
 from ._target import load_target
 from ._cameras import CAMERA_MODELS, camera_model
 from ._uncertainty import CapturePrior
 from ._mounted import STACKED_FITS
 
-__all__ = ["add_calibrator_commands", "add_calibrate_command", "refuse_overwrite", "check_output"]
+__all__ = ["add_calibrator_commands", "add_calibrate_command", "refuse_overwrite", "check_output", "read_matrix_option"]
 
 EXIT_OK, EXIT_POOR, EXIT_FAIL = 0, 1, 2
 FORMATS = ("json", "yaml", "urdf")
+PROGRAM_CALIBRATE = "cubecal calibrate"  # the "written by" of calibrate's files
 
 
 class VerdictFailed(CalibrationError):
@@ -55,6 +57,30 @@ def _warn(command: str, msg: str) -> None:
 
 
 # ----------------------------------------------------------------- shared input handling
+
+
+def read_matrix_option(path: str | Path, *, kind: str, option: str, command: str) -> MatrixFile:
+    """The matrix file an option names, refused if its header says another kind; a warning if it does not say its kind.
+
+    Raises
+    ------
+    InputError
+        Unreadable, not a rigid 4x4, or of another kind (naming the kind it holds and the option that takes it).
+    """
+    mf = load_matrix(path, kind=kind, option=option)
+    if not mf.kind_checked:
+        _warn(command, f"matrix file {mf.path} does not say its kind (no '# kind:' line); read as the {kind} that {option} takes, not checked")
+    for w in plausibility_warnings(mf):
+        _warn(command, w)
+    return mf
+
+
+def _unchecked_hint(kind_report: dict, option: str) -> str:
+    """For a failed verification of a file that does not say its kind (``kind_report`` of :meth:`MatrixFile.kind_report`): what it may be instead."""
+    if kind_report["checked"]:
+        return ""
+    other = "if it holds mount_from_camera, give it to --mount with --robot and --joints" if option == "--matrix" else "if it holds base_from_camera, give it to --matrix"
+    return f"; {kind_report['file']} does not say its kind: {other}"
 
 
 def _parse_roi(text: str | None) -> np.ndarray | None:
@@ -130,13 +156,29 @@ def _read_inputs(args: argparse.Namespace):
 # ----------------------------------------------------------------- calibrate
 
 
-def _format_paths(out: Path, formats: list[str]) -> dict[str, Path]:
+def _format_paths(out: Path, formats: list[str], *, mount_out: Path | None = None, forearm: bool = False) -> dict[str, Path]:
+    """The --format files, named for what they hold.
+
+    Without joints they hold base_from_camera: beside --out, with its stem. With joints they hold mount_from_camera:
+    beside --mount-out with its stem, or without it ``mount_from_camera.<ext>`` beside --out; never after --out.
+    """
     suffix = {"json": ".json", "yaml": ".yaml", "urdf": ".urdf"}
-    paths = {f: out.with_suffix(suffix[f]) for f in formats}
+    named_after = (mount_out or out.parent / "mount_from_camera.txt") if forearm else out
+    paths = {f: named_after.with_suffix(suffix[f]) for f in formats}
     for f, p in paths.items():
         if p == out:
             raise InputError(f"--out {out}: its suffix is that of the --format {f} file; name the matrix file .txt")
+        if p == mount_out:
+            raise InputError(f"--mount-out {mount_out}: its suffix is that of the --format {f} file; name the mount matrix file .txt")
     return paths
+
+
+def _check_output_names(out: Path, mount_out: Path | None) -> None:
+    """A matrix file named for the other kind would be taken for it: refuse --out mount_from_camera.txt and --mount-out base_from_camera.txt."""
+    if out.stem == "mount_from_camera":
+        raise InputError(f"--out {out}: --out holds base_from_camera, so a file named mount_from_camera would be taken for the mount; name it base_from_camera.txt")
+    if mount_out is not None and mount_out.stem == "base_from_camera":
+        raise InputError(f"--mount-out {mount_out}: it holds mount_from_camera, so a file named base_from_camera would be taken for the camera pose; name it mount_from_camera.txt")
 
 
 def _parse_formats(text: str | None) -> list[str]:
@@ -240,9 +282,11 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     if args.mount_out and not forearm:
         raise InputError("--mount-out needs the capture joints: give --robot and --joints (or --captures)")
     out = Path(args.out)
+    mount_out = Path(args.mount_out) if args.mount_out else None
+    _check_output_names(out, mount_out)
     check_output(out, args.force, "matrix file")
     formats = _parse_formats(args.format)
-    format_paths = _format_paths(out, formats)
+    format_paths = _format_paths(out, formats, mount_out=mount_out, forearm=forearm)
     outputs = [(Path(args.report), "report file")] if args.report else []
     outputs += [(Path(args.mount_out), "mount matrix file")] if args.mount_out else []
     outputs += [(p, f"{f} file") for f, p in format_paths.items()]
@@ -314,18 +358,23 @@ def _run_calibrate(args: argparse.Namespace) -> int:
         _write_mount_formats(format_paths, mount, arm=arm, mount_link=mount_link, camera_link=args.camera_link)
         if args.mount_out:
             write_mount_matrix(args.mount_out, mount, mount_link=mount_link, camera_link=args.camera_link, robot=f"{arm.name} ({arm.source})",
-                               comment=f"from {args.points} and {args.cloud or args.captures}, seed {args.seed}, verdict {report['verdict']}")
+                               comment=f"from {args.points} and {args.cloud or args.captures}, seed {args.seed}, verdict {report['verdict']}", program=PROGRAM_CALIBRATE)
     else:
         frames = {"parent_frame": args.parent_frame, "child_frame": args.child_frame}
         writers = {"json": write_transform_json, "yaml": write_easy_handeye_yaml, "urdf": write_urdf_snippet}
         for f, p in format_paths.items():
-            writers[f](p, base_from_camera, **frames, capture_pose_only=True)
+            writers[f](p, base_from_camera, **frames, capture_pose_only=True, program=PROGRAM_CALIBRATE)
     source = f"{args.points} and {args.cloud or args.captures}"
-    write_matrix(out, base_from_camera, comment=f"from {source}, seed {args.seed}, verdict {report['verdict']}" + (
-        f"\nat the capture joints {report['capture_joints']['as_given'][0]} ({report['capture_joints']['convention']}, {report['capture_joints']['unit']}) only" if forearm else
-        "\nat the capture pose only (the camera rides the forearm)"))
+    if forearm:
+        q = report["capture_joints"]
+        valid_at = f"the capture joints {', '.join(f'{v:g}' for v in q['as_given'][0])} ({q['convention']}, {q['unit']}) of {arm.name} only"
+    else:
+        valid_at = "the capture pose only (the camera rides the forearm; its joints were not given)"
+    write_matrix(out, base_from_camera, program=PROGRAM_CALIBRATE, entries=[("valid at", valid_at)],
+                 comment=f"from {source}, seed {args.seed}, verdict {report['verdict']}")
+    held = "mount_from_camera" if forearm else "base_from_camera"
     print(f"base_from_camera written to {out} (translation in mm)" + (f", mount_from_camera ({mount_link} -> {args.camera_link}) to {args.mount_out}" if args.mount_out else "")
-          + "".join(f", {p}" for p in format_paths.values()))
+          + (f"; {held} exported to {', '.join(str(p) for p in format_paths.values())}" if format_paths else ""))
     if report["verdict"] == "poor":
         _warn("calibrate", f"verdict poor ({'; '.join(report['verdict_reasons'])}); the matrix was written, check the setup before relying on it")
         return EXIT_POOR
@@ -339,15 +388,13 @@ def _write_mount_formats(format_paths: dict, mount_from_camera, *, arm, mount_li
     writers = {"json": write_mount_transform_json, "yaml": write_mount_easy_handeye_yaml, "urdf": write_mount_urdf_snippet}
     replaces, _ = arm.parent_joint(camera_link)
     for f, p in format_paths.items():
-        writers[f](p, mount_from_camera, mount_link=mount_link, child_frame=camera_link, replaces_joint=replaces)
+        writers[f](p, mount_from_camera, mount_link=mount_link, child_frame=camera_link, replaces_joint=replaces, program=PROGRAM_CALIBRATE)
 
 
 # ----------------------------------------------------------------- verify
 
 
 def _run_verify(args: argparse.Namespace) -> int:
-    from ._io import read_matrix
-
     if args.report:
         check_output(Path(args.report), args.force, "report file")
     thresholds = _thresholds(args)
@@ -356,11 +403,13 @@ def _run_verify(args: argparse.Namespace) -> int:
     if args.matrix:
         if args.robot or args.joints:
             raise InputError("--robot and --joints go with --mount; a --matrix holds at its own capture pose only")
-        base_from_camera, pose_info = read_matrix(args.matrix), {"matrix_file": str(args.matrix)}
+        matrix_file = read_matrix_option(args.matrix, kind="base_from_camera", option="--matrix", command="verify")
+        base_from_camera = matrix_file.matrix
+        pose_info = {"matrix_file": str(args.matrix), "matrix_kind": matrix_file.kind_report("base_from_camera", "--matrix")}
     else:
         from ._cli_arm import base_from_camera_at
 
-        base_from_camera, pose_info = base_from_camera_at(args)
+        base_from_camera, pose_info = base_from_camera_at(args, command="verify")
     target, _, _, touched, declared, cloud = _read_inputs(args)
     cloud_info = cloud.info()
     located = _locate_in_cloud(cloud, target=target, seed=args.seed, detection=_detection_options(args), intrinsics=args.intrinsics,
@@ -396,7 +445,8 @@ def _run_verify(args: argparse.Namespace) -> int:
     if args.report:
         write_json(args.report, report)
     if verdict == "fail":
-        print(f"cubecal verify: error: the touches disagree with {what} ({'; '.join(reasons)})", file=sys.stderr)
+        hint = _unchecked_hint(pose_info["matrix_kind"], "--matrix") if args.matrix else _unchecked_hint(pose_info["mount_kind"], "--mount")
+        print(f"cubecal verify: error: the touches disagree with {what} ({'; '.join(reasons)}){hint}", file=sys.stderr)
         return EXIT_FAIL
     if verdict == "poor":
         _warn("verify", f"verdict poor ({'; '.join(reasons)})")
@@ -411,14 +461,14 @@ _CLOUD_OUT_SUFFIXES = (".ply", ".pcd", ".npy", ".xyz")
 
 
 def _run_transform(args: argparse.Namespace) -> int:
-    from ._io import read_matrix, write_points
+    from ._io import write_points
     from ._o3d import o3d
 
     src, dst = Path(args.input), Path(args.output)
     check_output(dst, args.force, "output")
     if src.resolve() == dst.resolve():
         raise InputError(f"output {dst}: the same file as the input; write to a new file")
-    base_from_camera = read_matrix(args.matrix)
+    base_from_camera = read_matrix_option(args.matrix, kind="base_from_camera", option="--matrix", command="transform").matrix
     out_from_in = invert_transform(base_from_camera) if args.inverse else base_from_camera
     frames = ("base", "camera optical") if args.inverse else ("camera optical", "base")
     if src.suffix.lower() in _POINT_SUFFIXES:

@@ -554,9 +554,12 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
                             mount_from_camera_true=sim_cell.mount_from_camera_true, mount_link=mount_link, simulated=sim_cell, unseen=unseen,
                             joint_convention=convention)
         if out is not None:
-            calib.write_matrix(staging / "base_from_camera.txt", base_from_camera_estimate, comment=f"cubecal twin estimate, camera {profile.name}, seed {config.seed}"
+            valid_at = (f"the joints of capture {reference + 1} of captures.csv ({', '.join(f'{v:g}' for v in joints_given[reference])} ({convention}, deg)) "
+                        f"of {cell.robot.name} only")
+            calib.write_matrix(staging / "base_from_camera.txt", base_from_camera_estimate, program="sim.run_twin", entries=[("valid at", valid_at)],
+                               comment=f"cubecal twin estimate, camera {profile.name}, seed {config.seed}"
                                + ("" if n_captures == 1 else f", at the joints of capture {reference + 1} of captures.csv"))
-            calib.write_mount_matrix(staging / "mount_from_camera.txt", mount_from_camera_estimate, mount_link=mount_link, robot=cell.robot.name,
+            calib.write_mount_matrix(staging / "mount_from_camera.txt", mount_from_camera_estimate, mount_link=mount_link, robot=cell.robot.name, program="sim.run_twin",
                                      comment=f"cubecal twin estimate from {n_captures} capture{'s' if n_captures > 1 else ''}, camera {profile.name}, seed {config.seed}")
             calib.write_json(staging / "report.json", twin_report(result))
             if record:
