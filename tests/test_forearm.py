@@ -65,7 +65,7 @@ def test_noise_free_mount_gives_the_true_camera_pose_at_other_joints(robot_name:
     # The exports: the URDF joint replaces the nominal camera joint, pinocchio loads the result, and its camera sits where camera-pose says.
     import pinocchio as pin
 
-    urdf = calib.replace_urdf_joint(Path(robot.urdf_path).read_text(), (tmp_path / "m.urdf").read_text())
+    urdf = calib.replace_urdf_joint(Path(robot.urdf_path).read_text(), (tmp_path / "mount.urdf").read_text())
     model = pin.buildModelFromXML(urdf)
     data = model.createData()
     q = _other_poses(robot_name, q0)[0]
@@ -73,7 +73,7 @@ def test_noise_free_mount_gives_the_true_camera_pose_at_other_joints(robot_name:
     root_from_camera = data.oMf[model.getFrameId("camera_optical")].homogeneous
     expected = robot.fk(q, "base", reference=robot.root_frame) @ calib.camera_pose(arm, mount, q, mount_link=mount_link)
     np.testing.assert_allclose(root_from_camera, expected, atol=1e-9)
-    np.testing.assert_allclose(calib.read_transform_json(tmp_path / "m.json", parent_frame=mount_link, child_frame="camera_optical"), mount, atol=1e-9)
+    np.testing.assert_allclose(calib.read_transform_json(tmp_path / "mount.json", parent_frame=mount_link, child_frame="camera_optical", kind="mount_from_camera"), mount, atol=1e-9)
 
 
 def test_fanuc_angles_are_the_default_for_the_lrmate(tmp_path: Path) -> None:
