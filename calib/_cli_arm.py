@@ -132,7 +132,7 @@ def add_camera_pose_command(sub: "argparse._SubParsersAction", *, resolver=None)
     p = sub.add_parser("camera-pose", help="the camera's pose base_from_camera at any joints, from a forearm calibration (mount_from_camera)",
                        description="base_from_camera(q) = base_from_mount(q) @ mount_from_camera, with the arm's forward kinematics from its URDF. "
                                    "Prints the 4x4 (translation in mm); --out writes it as a matrix file.")
-    p.add_argument("--mount", required=True, help="the mount_from_camera matrix file (cubecal calibrate --mount-out; translation in mm)")
+    p.add_argument("--mount", required=True, help="the mount_from_camera matrix file (cubecal calibrate --mount-out; translation in mm); a file of another kind is refused")
     add_arm_options(p, joints_help="the joint angles: J1,...,J6 (or a file of them), in --joint-convention and --joint-units", resolver=resolver)
     p.add_argument("--out", help="matrix file to write (base_from_camera at those joints, translation in mm)")
     p.add_argument("--report", help="JSON file to write (the matrix and what it came from)")

@@ -27,6 +27,12 @@ it where it belongs, parented to the mount link:
 - ``write_mount_urdf_snippet``: the ``<joint>`` that *replaces* the robot's nominal
   joint of the camera frame; :func:`replace_urdf_joint` splices it into a URDF.
 
+Every file says what it holds, as the matrix files do (:mod:`calib._matrices`): its kind
+(``base_from_camera`` or ``mount_from_camera``), its frames (child -> parent), its units and
+what wrote it (JSON keys ``kind``, ``frames``, ``units``, ``written_by``; ``# kind:`` ... comment
+lines in the YAML, lines of the URDF's comment). ``read_transform_json`` and
+``read_easy_handeye_yaml`` take ``kind=`` and refuse a file that states another.
+
 Every writer writes a temporary file beside the target and renames it, so a
 failed write leaves no partial file and never truncates an existing one.
 """

@@ -601,8 +601,9 @@ def add_calibrate_command(sub: "argparse._SubParsersAction", *, robot_resolver=N
                                    "the calibration also gives mount_from_camera", resolver=robot_resolver)
     p.add_argument("--out", required=True, help="matrix file to write (base_from_camera at the (first) capture pose, translation in mm)")
     p.add_argument("--mount-out", help="matrix file to write mount_from_camera to (camera optical frame -> the mount link, translation in mm); needs --joints or --captures")
-    p.add_argument("--format", help="also write: comma list of json (ROS tf2 / static_transform_publisher), yaml (easy_handeye), urdf (<joint> snippet), beside --out; "
-                                    "with joints they hold mount_from_camera with the mount link as parent")
+    p.add_argument("--format", help="also write: comma list of json (ROS tf2 / static_transform_publisher), yaml (easy_handeye), urdf (<joint> snippet), named for what they hold: "
+                                    "without joints base_from_camera, beside --out with its name; with joints mount_from_camera with the mount link as parent, "
+                                    "beside --mount-out with its name (or mount_from_camera.json ... beside --out)")
     p.add_argument("--parent-frame", default="base", help="parent frame name in the json/yaml/urdf files without joints (default base)")
     p.add_argument("--child-frame", default="camera_optical", help="child frame name in the json/yaml/urdf files without joints (default camera_optical)")
     p.add_argument("--strict-order", action="store_true", help="refuse, rather than reorder, points touched out of the declared order")
@@ -624,8 +625,8 @@ def add_calibrator_commands(sub: "argparse._SubParsersAction", *, robot_resolver
                        description="Locate the target's vertices in the cloud, map them to the base frame with --matrix (base_from_camera at the capture pose), "
                        "or with --mount and the capture's --joints (a forearm calibration at a new pose), and report the distance to each "
                        "touched vertex, without recalibrating. Exit 0 ok, 1 poor, 2 fail or bad input.")
-    p.add_argument("--matrix", help="matrix file base_from_camera (translation in mm), valid at this capture's pose")
-    p.add_argument("--mount", help="matrix file mount_from_camera (cubecal calibrate --mount-out), with --robot and --joints of this capture")
+    p.add_argument("--matrix", help="matrix file base_from_camera (translation in mm), valid at this capture's pose; a file of another kind is refused")
+    p.add_argument("--mount", help="matrix file mount_from_camera (cubecal calibrate --mount-out), with --robot and --joints of this capture; a file of another kind is refused")
     _add_common(p, uncertainty=False)
     add_arm_options(p, joints_help="this capture's joint angles, J1,...,J6 (or a file of them), with --mount", resolver=robot_resolver)
     p.set_defaults(func=_run_verify)
@@ -633,7 +634,7 @@ def add_calibrator_commands(sub: "argparse._SubParsersAction", *, robot_resolver
     t = sub.add_parser("transform", help="apply a calibration to points or a cloud (camera -> base, or --inverse)",
                        description="Map a points file (.txt/.csv, its unit kept) or a cloud (PLY/PCD keep colours and normals; XYZ, NPY, depth PNG) "
                        "from the camera optical frame to the robot base frame with base_from_camera, or back with --inverse.")
-    t.add_argument("--matrix", required=True, help="matrix file base_from_camera (translation in mm)")
+    t.add_argument("--matrix", required=True, help="matrix file base_from_camera (translation in mm); a file of another kind is refused")
     t.add_argument("input", help="points file (.txt, .csv) or cloud (.ply, .pcd, .xyz, .pts, .npy, .png)")
     t.add_argument("output", help="file to write: .txt/.csv for points; .ply, .pcd, .npy or .xyz for clouds")
     t.add_argument("--inverse", action="store_true", help="map base -> camera optical instead")
