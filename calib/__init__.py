@@ -26,6 +26,7 @@ from ._calibrate import (
     check_touched,
     locate_vertices,
     report_dict,
+    same_frame_reason,
     verdict_of,
 )
 from ._correspondence import VertexAssignment, assign_vertices, parse_vertex_ids
@@ -69,7 +70,7 @@ from ._design import symmetries as target_symmetries
 
 __all__ = [
     "DEFAULT_ESTIMATOR", "ESTIMATORS", "Calibration", "Exclusion", "FacePlane", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "check_touched",
-    "locate_vertices", "report_dict", "verdict_of", "VertexAssignment", "assign_vertices", "parse_vertex_ids", "CapturePrior", "Uncertainty", "estimate_uncertainty", "TargetPoseFit", "compose_base_from_camera_covariance", "crlb_camera_from_target", "crlb_touch", "face_fisher",
+    "locate_vertices", "report_dict", "same_frame_reason", "verdict_of", "VertexAssignment", "assign_vertices", "parse_vertex_ids", "CapturePrior", "Uncertainty", "estimate_uncertainty", "TargetPoseFit", "compose_base_from_camera_covariance", "crlb_camera_from_target", "crlb_touch", "face_fisher",
     "fit_target_pose", "point_covariance", "transform_from_twist", "twist_from_transform",
     "CAMERA_MODELS", "CameraModel", "NoiseCheck", "camera_model", "cloud_noise_check", "PriorDecision", "capture_prior_for",
     "CalibrationError", "DegenerateGeometryError", "InputError", "PlaneDetectionError",

@@ -9,7 +9,7 @@ import numpy as np
 
 from ._correspondence import ASSIGN_TOL_M, VertexAssignment, assign_vertices, check_touched_geometry, check_vertex_ids
 from ._errors import CalibrationError, InputError, PlaneDetectionError
-from ._geometry import apply_transform, intersect_planes, invert_transform, matmul_rows, rigid_transform_kabsch
+from ._geometry import apply_transform, intersect_planes, invert_transform, matmul_rows, rigid_transform_kabsch, rotation_angle_rad
 from ._labelling import FaceLabelling, label_planes, pose_from_faces
 from ._model_fit import fit_target_pose
 from ._planes import DetectedPlane, PlaneDetectionOptions, _find_background, _planes_of_cluster, refit_planes
@@ -811,6 +811,26 @@ def verdict_of(rms_m: float, max_m: float, thresholds: VerdictThresholds = Verdi
     return ("poor" if reasons else "ok"), reasons
 
 
+# A camera's optical frame cannot sit within a centimetre of the robot's base frame, turned less than a degree
+# from it: the camera would be inside the robot's base. A base_from_camera that close to the identity says that
+# the cloud and the touched points were in one frame (a cloud already mapped to the base, or points in the camera frame).
+SAME_FRAME_TRANSLATION_M = 0.010
+SAME_FRAME_ROTATION_RAD = np.radians(1.0)
+
+
+def same_frame_reason(base_from_camera: np.ndarray) -> str | None:
+    """Why ``base_from_camera`` (4, 4), metres, cannot be a camera's pose because it is the identity; ``None`` if it is not.
+
+    The touched points and the cloud in one frame calibrate to the identity with small residuals, which the
+    residual verdict alone would call ``ok``.
+    """
+    t = float(np.linalg.norm(base_from_camera[:3, 3]))
+    angle = rotation_angle_rad(base_from_camera[:3, :3])
+    if t < SAME_FRAME_TRANSLATION_M and angle < SAME_FRAME_ROTATION_RAD:
+        return f"base_from_camera is the identity to {t * 1e3:.2f} mm, {np.degrees(angle):.3f} deg: the cloud and the touched points are in one frame"
+    return None
+
+
 def _mm(v):
     return None if v is None or not np.isfinite(v) else float(v) * 1e3
 
@@ -838,6 +858,9 @@ def report_dict(cal: Calibration, thresholds: VerdictThresholds = VerdictThresho
     m = cal.base_from_camera.copy()
     m[:3, 3] *= 1e3
     verdict, reasons = verdict_of(cal.rms_m, float(cal.residual_norms_m.max()), thresholds)
+    same_frame = same_frame_reason(cal.base_from_camera)
+    if same_frame:
+        verdict, reasons = "fail", [same_frame, *reasons]
     a = cal.assignment
     return {
         "verdict": verdict,

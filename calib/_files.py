@@ -179,6 +179,7 @@ def load_cloud(path: str | Path, *, target: Target | None = None, units: str = "
             raise InputError(f"cloud {path}: {exc}") from None
         how = f"detected: {reason}"
     cloud = data.points * _UNITS[units]
+    _check_in_front_of_the_camera(cloud, path)
     roi = None
     if roi_m is not None:
         roi = np.asarray(roi_m, float)
@@ -189,6 +190,21 @@ def load_cloud(path: str | Path, *, target: Target | None = None, units: str = "
         if len(cloud) == 0:
             raise InputError(f"roi {roi.ravel().tolist()}: no point of cloud {path} lies inside it (camera optical frame, metres)")
     return LoadedCloud(np.ascontiguousarray(cloud), units, how, note, data.n_read, data.n_dropped, data.format, str(path), roi)
+
+
+# A depth camera measures only what lies in front of it: in the camera optical frame (z forward) every point has
+# z > 0. A few stray points may not; a cloud with more than this share behind the camera is in another frame.
+MAX_SHARE_BEHIND_CAMERA = 0.05
+
+
+def _check_in_front_of_the_camera(cloud_m: np.ndarray, path: str | Path) -> None:
+    """Refuse a cloud that is not in a camera optical frame: too many points at z <= 0 (behind the camera)."""
+    behind = float(np.mean(cloud_m[:, 2] <= 0.0))
+    if behind > MAX_SHARE_BEHIND_CAMERA:
+        guess = ("is it already in the robot's base frame (cubecal transform's output), or in a z-backward camera frame (OpenGL's)? "
+                 "give the camera's own cloud")
+        raise InputError(f"cloud {path}: {behind:.0%} of its points have z <= 0, behind the camera; a cloud in the camera optical frame "
+                         f"(x right, y down, z forward) has none\n{guess}")
 
 
 def load_touched(path: str | Path, *, target: Target | None = None, vertex_ids: tuple[int, ...] | list[int] | None = None) -> TouchedPoints:
