@@ -20,7 +20,7 @@ from ._correspondence import check_vertex_ids
 from ._errors import CalibrationError, InputError, PlaneDetectionError
 from ._io import _UNITS, depth_scale_hint, detect_cloud_units
 from ._io import load_cloud as _load_cloud_raw
-from ._io import load_points_table
+from ._io import PointsLayout, load_points_table
 from ._planes import PlaneDetectionOptions
 from ._target import Target, load_target
 
@@ -82,18 +82,41 @@ class TouchedPoints:
     ----------
     points_m : (K, 3) float64 array, metres, robot ``base`` frame, in the file's row order
     vertex_ids : tuple of int or None
-        The vertex number (1-based) of each row, from ``vertex_ids=`` or the file's index column;
-        None: the rows are the vertices in touch order.
+        The vertex number (1-based) of each row, from ``vertex_ids=`` or the file's id column (the rows may
+        then come in any order); None: the rows are the vertices in touch order.
     units : {"m", "mm"}
         The unit of the file's numbers.
     source : str
         The path read.
+    layout : PointsLayout
+        How the file was read: separator, decimal comma, id column, the orientation and other columns read
+        past (``layout.notes``: one line each), and where the unit came from.
+    ids_from : {"column", "given", "order"}
+        Where ``vertex_ids`` came from: the file's id column, ``vertex_ids=`` (``--vertex-ids``), or neither.
     """
 
     points_m: np.ndarray
     vertex_ids: tuple[int, ...] | None
     units: str
     source: str
+    layout: PointsLayout = PointsLayout()
+    ids_from: str = "order"
+
+    def ids_how(self) -> str:
+        """Where each row's vertex number comes from, in words (as the ``points:`` line prints it)."""
+        if self.ids_from == "given":
+            return "vertex ids given (--vertex-ids)"
+        if self.ids_from == "column":
+            return f'vertex ids from column "{self.layout.id_column}"' if self.layout.id_column else "vertex ids from the first column"
+        return "rows in touch order (vertex 1 first)"
+
+    def info(self) -> dict:
+        """The report's fields about the points file (as ``cubecal calibrate --report`` writes them)."""
+        return {"points_units": self.units, "points_units_how": self.layout.units_how, "points_rows": int(len(self.points_m)),
+                "points_separator": self.layout.separator, "points_decimal_comma": self.layout.decimal_comma, "points_encoding": self.layout.encoding,
+                "points_ids": self.ids_how(),
+                "points_orientation_columns": list(self.layout.orientation_columns), "points_ignored_columns": list(self.layout.ignored_columns),
+                "points_notes": list(self.layout.notes)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -197,35 +220,40 @@ def load_touched(path: str | Path, *, target: Target | None = None, vertex_ids: 
     Parameters
     ----------
     path : str or Path
-        ``x y z`` or ``id x y z`` per line (spaces, commas or semicolons), robot ``base`` frame, mm unless
-        the file says ``# units: m`` or its header names the unit.
+        ``x y z`` or ``id x y z`` per line, or a controller's or spreadsheet's export with a header line
+        (FANUC ``No,Comment,X,Y,Z,W,P,R``; ABB ``Name;X;Y;Z;q1;q2;q3;q4`` with a decimal comma; KUKA
+        ``Point;X;Y;Z;A;B;C``; UR ``id,x[m],y[m],z[m],rx,ry,rz``; ``Vertex<tab>X (mm)...``): see
+        :func:`calib._io.load_points_table`. Robot ``base`` frame, mm unless the header or ``# units: m`` says m.
     target : Target, optional
         Checks the vertex numbers (default: the three-cube target).
     vertex_ids : sequence of int, optional
-        The vertex number of each row (as ``--vertex-ids``); must agree with an index column if the file has one.
+        The vertex number of each row (as ``--vertex-ids``); must agree with an id column if the file has one.
 
     Returns
     -------
     TouchedPoints
         ``points_m``: (K, 3) float64 array, metres, robot ``base`` frame, in the file's row order;
-        ``vertex_ids``: the index column's or the given ones, None if neither.
+        ``vertex_ids``: the id column's or the given ones, None if neither; ``layout``: how the file was read.
 
     Raises
     ------
     InputError
-        Unreadable file, bad rows, vertex numbers out of range or disagreeing with the index column.
+        Unreadable file, bad rows (naming the line and column), vertex numbers out of range or
+        disagreeing with the id column.
     """
     target = _target(target)
     table = load_points_table(path)
     given = None if vertex_ids is None else check_vertex_ids(np.array(vertex_ids, int), target, what="vertex ids")
+    ids_from = "order" if given is None else "given"
     if table.ids is not None:
-        file_ids = check_vertex_ids(table.ids, target, what=f"points file {path}, index column")
+        column = f'column "{table.layout.id_column}"' if table.layout.id_column else "index column"
+        file_ids = check_vertex_ids(table.ids, target, what=f"points file {path}, {column}")
         if given is not None and not np.array_equal(given, file_ids):
-            raise InputError(f"--vertex-ids {','.join(map(str, given))} disagrees with the index column of points file {path} ({','.join(map(str, file_ids))}); give one or the other")
-        given = file_ids
+            raise InputError(f"--vertex-ids {','.join(map(str, given))} disagrees with the {column} of points file {path} ({','.join(map(str, file_ids))}); give one or the other")
+        given, ids_from = file_ids, "column"
     if given is not None and len(given) != len(table.points_m):
         raise InputError(f"points file {path} has {len(table.points_m)} rows but {len(given)} vertex ids were given; expected one id per row")
-    return TouchedPoints(table.points_m, None if given is None else tuple(int(i) for i in given), table.units, str(path))
+    return TouchedPoints(table.points_m, None if given is None else tuple(int(i) for i in given), table.units, str(path), layout=table.layout, ids_from=ids_from)
 
 
 def _locate_in_cloud(loaded: LoadedCloud, *, target: Target, seed: int, detection: PlaneDetectionOptions,
@@ -286,5 +314,5 @@ def calibrate_files(points: str | Path | TouchedPoints, cloud: str | Path | Load
     located = _locate_in_cloud(loaded, target=target, seed=seed, detection=detection, intrinsics=intrinsics, estimator=options.estimator)
     cal = calibrate_located(touched_m, located, target=target, options=replace(solve, vertex_ids=tuple(int(i) for i in declared)))
     report = report_dict(cal, thresholds) | {"points_file": touched.source, "cloud_file": loaded.source, "seed": seed, "ransac": detection.ransac,
-                                             "target": target.source, "points_units": touched.units, **loaded.info()}
+                                             "target": target.source, **touched.info(), **loaded.info()}
     return FileCalibration(cal, report, loaded, touched)

@@ -16,6 +16,7 @@ problem and what was expected; no C reader is allowed to print to stderr.
 from __future__ import annotations
 
 import contextlib
+import csv
 import io
 import json
 import math
@@ -48,6 +49,7 @@ __all__ = [
     "load_cloud",
     "detect_cloud_units",
     "PointsTable",
+    "PointsLayout",
     "load_points_table",
 ]
 
@@ -182,8 +184,24 @@ DUPLICATE_POINT_TOL_M = 1e-6  # two touched rows closer than this are the same v
 
 _NUMBER_RE = re.compile(r"^[+-]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|nan|inf|infinity)$", re.IGNORECASE)
 _SPLIT_RE = re.compile(r"[,\s;]+")
-_INDEX_NAMES = frozenset({"id", "index", "idx", "vertex", "point", "no", "n", "vertex_id", "point_id"})
-_COORD_NAME_RE = re.compile(r"^([xyz])(?:_(mm|m)|\[(mm|m)\]|\((mm|m)\))?$", re.IGNORECASE)
+
+# A points file's header: each column's name, lower-cased, with its unit split off ("X (mm)", "x[m]", "x_mm", "X/mm").
+_COLUMN_UNIT_RE = re.compile(r"^(.*?)\s*(?:[(\[]\s*([^)\]]*?)\s*[)\]]|[_/]\s*(mm|m|cm|dm|um|µm|nm|km|in|inch|inches|ft|deg|degrees?|rad|°))$")
+_COORD_COLUMN_RE = re.compile(r"^(?:(?:pos|position|tcp|point)[ _]?)?([xyz])$")
+_ID_COLUMNS = frozenset({"id", "index", "idx", "vertex", "vertex_id", "vertex id", "vertex no", "vertex_no", "vertex nr", "vertex number", "v",
+                         "point", "point_id", "point id", "point no", "point_no", "point nr", "pt", "no", "no.", "nr", "nr.", "n", "num", "number",
+                         "name", "label", "punkt"})
+_USER_FRAME_COLUMNS = frozenset({"uf", "uframe", "user frame", "user_frame", "userframe"})
+# FANUC W P R, KUKA A B C, UR Rx Ry Rz (a rotation vector), ABB q1-q4 (a quaternion), roll pitch yaw.
+_ORIENTATION_COLUMN_RE = re.compile(r"^(?:[wprabc]|r[xyz]|rot[ _]?[xyz]|q[0-4]|q[wxyz]|roll|pitch|yaw)$")
+# Comments, arm configuration (FANUC Conf, ABB cf1 cf4 cf6 cfx, KUKA S T), external axes (KUKA E1-E6, ABB eax_a-f), tool, time.
+_OTHER_COLUMN_RE = re.compile(r"^(?:comments?|notes?|description|desc|remarks?|conf|config|configuration|cfg|cf[146x]|s|t|status|turn|e[1-6]|"
+                              r"eax[ _]?[a-f]|ut|utool|tool|time|timestamp|date|group|grp)$")
+# A vertex id: a number, or one number after a vertex word: 3, V3, P3, P[3], PR[3], Vertex_3, vertex 3, XP3 (a KUKA point).
+_VERTEX_NAME_RE = re.compile(r"^(?:p|pt|pnt|point|punkt|v|vtx|vert|vertex|xp|pr|id|no|nr)?\s*[_\-.#:]?\s*\[?\s*(\d+)\s*\]?$", re.IGNORECASE)
+_ID_EXAMPLES = "3, V3, P3, P[3], Vertex_3"
+_SEPARATOR_NAMES = {";": "semicolon", "\t": "tab", ",": "comma", " ": "whitespace"}
+_UNIT_IN_BRACKETS_RE = re.compile(r"^[(\[][^()\[\]]*[)\]]$")
 
 
 def _is_number(field: str) -> bool:
@@ -192,6 +210,54 @@ def _is_number(field: str) -> bool:
 
 def _split_fields(line: str) -> list[str]:
     return [f for f in _SPLIT_RE.split(line.strip()) if f]
+
+
+@dataclass(frozen=True)
+class PointsLayout:
+    """How a points file was read: its separator, decimal mark, columns, and where its unit came from.
+
+    Attributes
+    ----------
+    separator : {"whitespace", "comma", "semicolon", "tab"}
+        What separates the columns (a file's lines written with spaces in a file of another separator are read too).
+    decimal_comma : bool
+        True when the numbers are written with a decimal comma (``499,98``); only with ``;`` or tab separators.
+    columns : tuple of str
+        The header's column names as written (``"X (mm)"``); empty when the file has no header line.
+    id_column : str or None
+        The header name of the column that gives each row's vertex number; None without a header (a headerless
+        file's ids, if any, are its first column) or without ids.
+    orientation_columns : tuple of str
+        Header names of the orientation columns read past (FANUC W P R, KUKA A B C, UR Rx Ry Rz, ABB q1-q4):
+        a touch gives a position only.
+    ignored_columns : tuple of str
+        Header names of the other columns read past: comments, arm configuration, external axes, user frame 0.
+    units_how : str
+        Where the unit came from: the header, a ``# units:`` line, or the default (mm).
+    encoding : str
+        ``"UTF-8"`` (ASCII included), ``"UTF-8 with a byte-order mark"``, ``"UTF-16"`` (with a byte-order mark, as
+        Excel's "Unicode Text") or ``"Windows-1252"`` (a file that is not UTF-8, as Excel's "Text").
+    """
+
+    separator: str = "whitespace"
+    decimal_comma: bool = False
+    columns: tuple[str, ...] = ()
+    id_column: str | None = None
+    orientation_columns: tuple[str, ...] = ()
+    ignored_columns: tuple[str, ...] = ()
+    units_how: str = "not stated; mm assumed"
+    encoding: str = "UTF-8"
+
+    @property
+    def notes(self) -> tuple[str, ...]:
+        """One line per group of columns read past (what ``cubecal calibrate`` prints after ``points:``)."""
+        notes = []
+        if self.orientation_columns:
+            notes.append(f"orientation columns {', '.join(self.orientation_columns)} ignored: a touch gives a position only")
+        if self.ignored_columns:
+            names = ", ".join(f'"{c}"' for c in self.ignored_columns)
+            notes.append(f"column{'s' if len(self.ignored_columns) > 1 else ''} {names} ignored: not a position")
+        return tuple(notes)
 
 
 @dataclass(frozen=True, eq=False)
@@ -203,17 +269,20 @@ class PointsTable:
     points_m : (N, 3) float64 array, metres, robot base frame
         The touched vertices in file order.
     ids : (N,) int64 array or None
-        The index column (integers >= 1, unique), or None when the file has none.
+        Each row's vertex number from the id column (integers >= 1, unique), or None when the file has none.
     units : str
         The unit the file's numbers are in: ``"mm"`` (the default) or ``"m"``.
     source : str
         The path the table was read from.
+    layout : PointsLayout
+        Its separator, decimal mark, id column, the columns read past, and where the unit came from.
     """
 
     points_m: np.ndarray
     ids: np.ndarray | None
     units: str
     source: str
+    layout: PointsLayout = PointsLayout()
 
 
 def _check_input_file(path: Path, what: str) -> None:
@@ -223,24 +292,133 @@ def _check_input_file(path: Path, what: str) -> None:
         raise InputError(f"{what} {path}: is a folder, expected a file")
 
 
-def _points_header(path: Path, lineno: int, fields: list[str]) -> tuple[bool, str | None] | None:
-    """``(has_index, units or None)`` if ``fields`` is a column header, None if it is not one."""
-    names = [f.lower() for f in fields]
-    coords: list[str] = []
-    units: set[str] = set()
-    for name in names:
-        m = _COORD_NAME_RE.match(name)
-        if m:
-            coords.append(m.group(1))
-            units.update(u for u in m.groups()[1:] if u)
-        elif name.rstrip(".") not in _INDEX_NAMES:
-            return None
+def _read_points_lines(path: Path, what: str) -> tuple[list[str], str]:
+    """The lines of a points file and its encoding: UTF-8 (a byte-order mark dropped), UTF-16 with a byte-order mark
+    (Excel's "Unicode Text"), or Windows-1252 (Excel's "Text", with a degree or micro sign) when it is not UTF-8."""
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise InputError(f"{what} {path}: cannot be read as text ({exc.__class__.__name__})") from None
+    for bom, codec, name in ((b"\xef\xbb\xbf", "utf-8", "UTF-8 with a byte-order mark"), (b"\xff\xfe", "utf-16-le", "UTF-16"), (b"\xfe\xff", "utf-16-be", "UTF-16")):
+        if data.startswith(bom):
+            try:
+                return data[len(bom):].decode(codec).splitlines(), name
+            except UnicodeDecodeError as exc:
+                raise InputError(f"{what} {path}: cannot be read as {name} text ({exc.__class__.__name__})") from None
+    try:
+        return data.decode("utf-8").splitlines(), "UTF-8"
+    except UnicodeDecodeError as exc:
+        if b"\0" not in data:
+            with contextlib.suppress(UnicodeDecodeError):
+                return data.decode("cp1252").splitlines(), "Windows-1252"
+        raise InputError(f"{what} {path}: cannot be read as text ({exc.__class__.__name__})") from None
+
+
+def _column_role(name: str) -> tuple[str | None, str | None]:
+    """``(role, unit)`` of a header name: role x, y, z, id, uframe, orientation or other (None: unknown); unit as written, or None."""
+    text = name.strip().lower()
+    m = _COLUMN_UNIT_RE.match(text)
+    base, unit = text, None
+    if m and m.group(1).strip():
+        base, unit = m.group(1).strip(), (m.group(2) if m.group(2) is not None else m.group(3))
+    if c := _COORD_COLUMN_RE.match(base):
+        return c.group(1), unit
+    if base in _ID_COLUMNS:
+        return "id", None
+    if base in _USER_FRAME_COLUMNS:
+        return "uframe", None
+    if _ORIENTATION_COLUMN_RE.match(base):
+        return "orientation", None
+    if _OTHER_COLUMN_RE.match(base):
+        return "other", None
+    return None, None
+
+
+def _split_points_line(text: str, sep: str, where: str) -> list[str]:
+    """The fields of one line; ``sep`` is ``" "`` (any whitespace) or one character, with double quotes honoured."""
+    if sep == " ":
+        fields: list[str] = []
+        for f in text.split():
+            if fields and _UNIT_IN_BRACKETS_RE.match(f):  # "X (mm)" in a whitespace-separated header: the unit joins its name
+                fields[-1] += " " + f
+            else:
+                fields.append(f)
+        return [f.strip('"') for f in fields]
+    try:
+        fields = next(csv.reader([text], delimiter=sep, skipinitialspace=True))
+    except csv.Error as exc:
+        raise InputError(f"{where}: cannot be split into columns ({exc})") from None
+    out = []
+    for f in fields:
+        f = f.strip()
+        parts = f.split()
+        out.extend(parts if len(parts) > 1 and all(_is_number(p) for p in parts) else [f])  # a line written with spaces
+    return out
+
+
+@dataclass(frozen=True)
+class _Columns:
+    """Where a points file's values are: column indices, names, and the unit the header states."""
+
+    xyz: tuple[int, int, int]
+    id: int | None
+    uframe: int | None
+    names: tuple[str, ...]
+    unit: tuple[str, str] | None  # (unit, the column that states it)
+    orientation: tuple[str, ...] = ()
+    other: tuple[str, ...] = ()
+
+
+def _points_header(path: Path, lineno: int, fields: list[str]) -> _Columns:
+    """The columns a header line names; refuses unknown names, units and layouts."""
+    where = f"points file {path}, line {lineno}"
+    while fields and not fields[-1]:  # a trailing separator
+        fields = fields[:-1]
     layout = " ".join(fields)
-    if coords != ["x", "y", "z"] or len(names) not in (3, 4) or (len(names) == 4 and _COORD_NAME_RE.match(names[0])):
-        raise InputError(f"points file {path}, line {lineno}: column header {layout!r}; expected 'x y z' or 'index x y z'")
+    roles: dict[str, list[int]] = {}
+    units: dict[str, str] = {}
+    for k, name in enumerate(fields):
+        if not name:
+            raise InputError(f"{where}, column {k + 1}: no name; expected every column of the header named")
+        role, unit = _column_role(name)
+        if role is None:
+            raise InputError(f'{where}, column "{name}": not a column this reader knows; expected x, y, z (unit in brackets), an id (id, no, name, vertex, '
+                             "point), orientation (w p r, rx ry rz, a b c, q1-q4) or a comment")
+        roles.setdefault(role, []).append(k)
+        if role in ("x", "y", "z") and unit is not None:
+            if unit.lower() not in _UNITS:
+                raise InputError(f"{where}, column \"{name}\": unknown unit {unit!r}; expected 'mm' or 'm'")
+            units.setdefault(unit.lower(), name)
+    xyz = [roles.get(c, []) for c in "xyz"]
+    if any(len(k) != 1 for k in xyz) or not xyz[0][0] < xyz[1][0] < xyz[2][0]:
+        raise InputError(f"{where}: column header {layout!r}; expected 'x y z' or 'index x y z' (one of each, in that order; "
+                         "other columns may be an id, orientation or comments)")
     if len(units) > 1:
-        raise InputError(f"points file {path}, line {lineno}: column header {layout!r} mixes units {sorted(units)}; expected one unit")
-    return len(names) == 4, (units.pop() if units else None)
+        raise InputError(f"{where}: column header {layout!r} mixes units {sorted(units)}; expected one unit")
+    for role, what in (("id", "the vertex id"), ("uframe", "the user frame")):
+        if len(roles.get(role, [])) > 1:
+            a, b = (fields[k] for k in roles[role][:2])
+            raise InputError(f'{where}: columns "{a}" and "{b}" both look like {what}; expected one such column (rename or delete the other)')
+    return _Columns(xyz=(xyz[0][0], xyz[1][0], xyz[2][0]), id=roles.get("id", [None])[0], uframe=roles.get("uframe", [None])[0], names=tuple(fields),
+                    unit=next(iter(units.items()), None), orientation=tuple(fields[k] for k in roles.get("orientation", [])),
+                    other=tuple(fields[k] for k in roles.get("other", [])))
+
+
+def _vertex_number(field: str, decimal_comma: bool) -> int | str:
+    """The vertex number an id field names, or why it names none (a phrase after the quoted field)."""
+    number = field.replace(",", ".") if decimal_comma else field
+    if _is_number(number):
+        v = float(number)
+        return int(v) if math.isfinite(v) and v == int(v) and v >= 1 else "is not a whole number >= 1"
+    m = _VERTEX_NAME_RE.match(field.strip())
+    if m:
+        return int(m.group(1)) if int(m.group(1)) >= 1 else "is not a whole number >= 1"
+    k = len(re.findall(r"\d+", field))
+    if k > 1:
+        return f"holds {k} numbers; expected one vertex number ({_ID_EXAMPLES})"
+    if k == 0:
+        return f"names no vertex number; expected a number alone or after P, V, Point or Vertex ({_ID_EXAMPLES})"
+    return f"is not a vertex name; expected a number alone or after P, V, Point or Vertex ({_ID_EXAMPLES})"
 
 
 def _first_duplicate_pair(points: np.ndarray, tol: float) -> tuple[int, int, float] | None:
@@ -271,15 +449,28 @@ def _first_duplicate_pair(points: np.ndarray, tol: float) -> tuple[int, int, flo
 
 
 def load_points_table(path: str | Path) -> PointsTable:
-    """Read a points file of touched vertices.
+    """Read a points file of touched vertices, as robot controllers and spreadsheets export them.
 
-    Format: one vertex per line, ``x y z`` or ``index x y z`` (whitespace, commas or
-    semicolons); ``#`` starts a comment; a comment ``# units: mm`` or ``# units: m``
-    sets the unit (default mm). The first non-comment line may be a header of column
-    names (``x y z`` or ``id x y z``; the index may be named id, index, idx, vertex,
-    point, no or n), where a unit suffix (``x_mm``, ``x[mm]``, ``x(m)``) also sets the
-    unit. Every data row has the column count of the first; an index column holds
-    unique whole numbers >= 1.
+    Format: one vertex per line; ``#`` starts a comment; a comment ``# units: mm`` or
+    ``# units: m`` sets the unit (default mm).
+
+    - Without a header: ``x y z`` or ``id x y z`` per line.
+    - With a header (the first non-comment line, names in any case): one column each named
+      x, y and z, in that order, whose unit may follow in brackets or after ``_``
+      (``X (mm)``, ``x[m]``, ``x_mm``) and sets the file's unit (mm or m; another unit,
+      two units, or a ``# units:`` line that says otherwise is refused); at most one id
+      column (id, index, no, nr, name, label, vertex, point, ...); other columns are read
+      past and named in :attr:`PointsLayout.notes`: orientation (FANUC W P R, KUKA A B C,
+      UR Rx Ry Rz, ABB q1-q4), comments, arm configuration and external axes (Conf, cf1,
+      S, T, E1, eax_a, ...). A user-frame column (UF) must hold 0. Any other name is refused.
+    - Separators: whitespace, ``,``, ``;`` or tab (the first of ``;``, tab, ``,`` that the
+      first line holds), with double-quoted fields; a decimal comma (``499,98``) is read
+      when the separator is ``;`` or a tab, and refused with ``,`` or whitespace
+      (ambiguous). One decimal mark per file.
+    - Ids: a whole number >= 1, or one number after P, V, Point, Vertex, PR or XP
+      (``3``, ``V3``, ``P[3]``, ``Vertex_3``, ``vertex 3``); the rows may come in any order.
+      A name without a number, with two numbers, or after another word (``Target_10``)
+      is refused, as is an id given twice.
 
     Parameters
     ----------
@@ -289,15 +480,17 @@ def load_points_table(path: str | Path) -> PointsTable:
     Returns
     -------
     PointsTable
-        ``points_m`` (N, 3) float64, metres, robot base frame; ``ids`` (N,) or None.
+        ``points_m`` (N, 3) float64, metres, robot base frame; ``ids`` (N,) or None;
+        ``layout``: separator, decimal mark, columns read past, where the unit came from.
 
     Raises
     ------
     InputError
-        Missing file, folder, file over 1 MiB, binary content, unknown or
-        contradicting units, a non-numeric line, a row with the wrong column count,
-        NaN or infinite values, a bad or repeated index, two rows closer than
-        :data:`DUPLICATE_POINT_TOL_M` (1e-6 m), or no data rows.
+        One line naming the line, the column (by its header name) and what was expected:
+        a missing file, folder, file over 1 MiB, binary content, unknown or contradicting
+        units, an unknown column, a non-numeric value, a row with the wrong column count,
+        NaN or infinite values, a bad or repeated id, a user frame other than 0, two rows
+        closer than :data:`DUPLICATE_POINT_TOL_M` (1e-6 m), or no data rows.
     """
     path = Path(path)
     what = "points file"
@@ -305,16 +498,9 @@ def load_points_table(path: str | Path) -> PointsTable:
     size = path.stat().st_size
     if size > POINTS_FILE_MAX_BYTES:
         raise InputError(f"{what} {path}: {size / 1e6:.3g} MB; a points file holds at most a few hundred rows (limit 1 MiB)")
-    lines = _read_lines(path, what)
-    if lines:
-        lines[0] = lines[0].removeprefix("\ufeff")  # a UTF-8 byte-order mark
+    lines, encoding = _read_points_lines(path, what)
     comment_units: tuple[str, int] | None = None  # (unit, line)
-    header: tuple[bool, str | None, int] | None = None  # (has_index, unit, line)
-    ncols: int | None = None
-    first_row_line = 0
-    rows: list[list[float]] = []
-    row_lines: list[int] = []
-    seen_content = False
+    content: list[tuple[int, str]] = []
     for lineno, raw in enumerate(lines, start=1):
         line = raw.strip()
         if not line:
@@ -327,56 +513,139 @@ def load_points_table(path: str | Path) -> PointsTable:
                 comment_units = (unit, lineno)
             continue
         line = line.split("#", 1)[0].strip()
-        fields = _split_fields(line)
-        first_content, seen_content = not seen_content, True
-        if not all(_is_number(f) for f in fields):
-            parsed = _points_header(path, lineno, fields) if first_content else None
-            if parsed is None:
-                raise InputError(f"{what} {path}, line {lineno}: not a number in {raw.strip()[:60]!r}")
-            header = (parsed[0], parsed[1], lineno)
-            continue
-        if ncols is None:
-            if header is not None:
-                ncols = 4 if header[0] else 3
-                if len(fields) != ncols:
-                    raise InputError(f"{what} {path}, line {lineno}: {len(fields)} values, expected {ncols} as the header on line {header[2]} names")
-            elif len(fields) not in (3, 4):
-                raise InputError(f"{what} {path}, line {lineno}: {len(fields)} values, expected 3 (x y z) or 4 (index x y z) ({raw.strip()[:60]!r})")
-            ncols, first_row_line = len(fields), lineno
-        elif len(fields) != ncols:
-            raise InputError(f"{what} {path}, line {lineno}: {len(fields)} values, expected {ncols} like line {first_row_line} ({raw.strip()[:60]!r})")
-        values = [float(f) for f in fields]
-        if ncols == 4 and not (math.isfinite(values[0]) and values[0] == int(values[0]) and values[0] >= 1):
-            raise InputError(f"{what} {path}, line {lineno}: index {fields[0]!r} is not a whole number >= 1")
-        if not all(math.isfinite(v) for v in values):
-            raise InputError(f"{what} {path}, line {lineno}: NaN or infinite value")
-        rows.append(values)
-        row_lines.append(lineno)
-    if not rows:
+        if line:
+            content.append((lineno, line))
+    if not content:
         raise InputError(f"{what} {path}: no data rows (empty file?)")
-    units = "mm"
-    if header is not None and header[1] is not None:
-        if comment_units is not None and comment_units[0] != header[1]:
-            raise InputError(f"{what} {path}, line {header[2]}: column header says {header[1]!r} but line {comment_units[1]} says units {comment_units[0]!r}; expected one unit")
-        units = header[1]
+    sep = next((s for s in (";", "\t", ",") if s in content[0][1]), None) or next((s for s in (";", "\t", ",") if any(s in t for _, t in content)), " ")
+    split = [(lineno, text, _split_points_line(text, sep, f"{what} {path}, line {lineno}")) for lineno, text in content]
+
+    # The header, if the first line names columns.
+    header_line, first_fields = split[0][0], split[0][2]
+    roles = [_column_role(f)[0] for f in first_fields]
+    cols: _Columns | None = None
+    if any(r in ("x", "y", "z") for r in roles) or (all(r is not None for r in roles) and not any(_is_number(f) for f in first_fields)):
+        cols = _points_header(path, header_line, first_fields)
+        split = split[1:]
+    if not split:
+        raise InputError(f"{what} {path}: no data rows (empty file?)")
+
+    # Every row's fields, checked against the header or the first row.
+    rows: list[tuple[int, str, list[str]]] = []
+    for lineno, text, fields in split:
+        where = f"{what} {path}, line {lineno}"
+        if cols is not None:
+            ncols = len(cols.names)
+            while len(fields) > ncols and not fields[-1]:  # a trailing separator
+                fields = fields[:-1]
+            if len(fields) != ncols:
+                hint = "; a decimal comma needs ';' or tabs between the columns" if sep == "," and len(fields) > ncols else ""
+                raise InputError(f"{where}: {len(fields)} values, expected {ncols} as the header on line {header_line} names{hint}")
+        else:
+            while fields and not fields[-1]:
+                fields = fields[:-1]
+            if not rows:
+                if len(fields) not in (3, 4):
+                    hint = "; other columns need a header line naming them (e.g. 'id x y z w p r')" if len(fields) > 4 else ""
+                    raise InputError(f"{where}: {len(fields)} values, expected 3 (x y z) or 4 (index x y z) ({text[:60]!r}){hint}")
+                cols = None
+            elif len(fields) != len(rows[0][2]):
+                raise InputError(f"{where}: {len(fields)} values, expected {len(rows[0][2])} like line {rows[0][0]} ({text[:60]!r})")
+        rows.append((lineno, text, fields))
+    if cols is None:
+        n = len(rows[0][2])
+        cols_used = _Columns(xyz=(n - 3, n - 2, n - 1), id=0 if n == 4 else None, uframe=None, names=(), unit=None)
+    else:
+        cols_used = cols
+    headed = cols is not None
+
+    def where(lineno: int, k: int) -> str:
+        return f"{what} {path}, line {lineno}" + (f', column "{cols_used.names[k]}"' if headed else "")
+
+    # One decimal mark per file; a decimal comma only where a comma cannot separate the columns.
+    mark: tuple[str, int, int] | None = None  # (mark, line, column)
+    for lineno, _, fields in rows:
+        for k in cols_used.xyz:
+            f = fields[k]
+            has_comma, has_point = "," in f, "." in f
+            if has_comma and has_point:
+                raise InputError(f'{where(lineno, k)}: "{f}" has both "," and "."; expected one decimal mark and no thousands separator')
+            m = "," if has_comma else "." if has_point else None
+            if m is None:
+                continue
+            if mark is None:
+                mark = (m, lineno, k)
+            elif m != mark[0]:
+                name = {",": "comma", ".": "point"}
+                raise InputError(f'{where(lineno, k)}: "{f}" has a decimal {name[m]}, but line {mark[1]} has a decimal {name[mark[0]]}; expected one decimal mark')
+    decimal_comma = mark is not None and mark[0] == ","
+    if decimal_comma and sep not in (";", "\t"):
+        f = next(fields[mark[2]] for lineno, _, fields in rows if lineno == mark[1])
+        raise InputError(f'{where(mark[1], mark[2])}: "{f}" has a decimal comma, ambiguous in a {_SEPARATOR_NAMES[sep]}-separated file; '
+                         "separate the columns with ';' or tabs, or use a decimal point")
+
+    # The unit.
+    units, units_how = "mm", "not stated; mm assumed"
+    if cols_used.unit is not None:
+        if comment_units is not None and comment_units[0] != cols_used.unit[0]:
+            raise InputError(f"{what} {path}, line {header_line}: column header says {cols_used.unit[0]!r} but line {comment_units[1]} says units "
+                             f"{comment_units[0]!r}; expected one unit")
+        units, units_how = cols_used.unit[0], f'stated by the header, "{cols_used.unit[1]}"'
     elif comment_units is not None:
-        units = comment_units[0]
-    table = np.array(rows, float)
-    ids = None
-    if ncols == 4:
-        ids = table[:, 0].astype(np.int64)
-        first_line: dict[int, int] = {}
-        for vid, lineno in zip(ids.tolist(), row_lines):
+        units, units_how = comment_units[0], f'stated on line {comment_units[1]}, "# units: {comment_units[0]}"'
+
+    # The values.
+    values: list[list[float]] = []
+    ids: list[int] = []
+    for lineno, text, fields in rows:
+        row = []
+        for k in cols_used.xyz:
+            f = fields[k].replace(",", ".") if decimal_comma else fields[k]
+            if not _is_number(f):
+                if not headed:
+                    raise InputError(f"{what} {path}, line {lineno}: not a number in {text[:60]!r} (column {k + 1}: {fields[k]!r}; expected x y z or index x y z)")
+                got = "empty" if not f else f'"{fields[k]}" is not a number'
+                raise InputError(f"{where(lineno, k)}: {got}; expected a coordinate in {units}" + (" with a decimal comma" if decimal_comma else ""))
+            v = float(f)
+            if not math.isfinite(v):
+                raise InputError(f"{where(lineno, k)}: NaN or infinite value")
+            row.append(v)
+        values.append(row)
+        if cols_used.id is not None:
+            k = cols_used.id
+            vid = _vertex_number(fields[k], decimal_comma) if fields[k] else f"empty; expected a vertex id ({_ID_EXAMPLES})"
+            if isinstance(vid, str):
+                if headed:
+                    raise InputError(f'{where(lineno, k)}: ' + (vid if not fields[k] else f'"{fields[k]}" {vid}'))
+                raise InputError(f"{what} {path}, line {lineno}: index {fields[k]!r} {vid}")
+            ids.append(vid)
+        if cols_used.uframe is not None:
+            k = cols_used.uframe
+            f = fields[k].replace(",", ".") if decimal_comma else fields[k]
+            if not (_is_number(f) and float(f) == 0):
+                raise InputError(f'{where(lineno, k)}: user frame "{fields[k]}"; expected 0, the robot base frame (record the points in user frame 0)')
+    table_ids = None
+    if cols_used.id is not None:
+        first_line: dict[int, tuple[int, str]] = {}
+        for vid, (lineno, _, fields) in zip(ids, rows):
+            text = fields[cols_used.id]
             if vid in first_line:
-                raise InputError(f"{what} {path}: id {vid} on lines {first_line[vid]} and {lineno}; each vertex id may appear once")
-            first_line[vid] = lineno
-        table = table[:, 1:]
-    points_m = np.ascontiguousarray(table * _UNITS[units])
+                other = first_line[vid]
+                named = f' (column "{cols_used.names[cols_used.id]}": "{other[1]}" and "{text}")' if headed else ""
+                raise InputError(f"{what} {path}: id {vid} on lines {other[0]} and {lineno}; each vertex id may appear once{named}")
+            first_line[vid] = (lineno, text)
+        table_ids = np.array(ids, np.int64)
+    points_m = np.ascontiguousarray(np.array(values, float) * _UNITS[units])
     dup = _first_duplicate_pair(points_m, DUPLICATE_POINT_TOL_M)
     if dup is not None:
         i, j, dist = dup
-        raise InputError(f"{what} {path}: lines {row_lines[i]} and {row_lines[j]} hold the same point ({dist * 1e3:.3f} mm apart); each vertex is touched once")
-    return PointsTable(points_m=points_m, ids=ids, units=units, source=str(path))
+        raise InputError(f"{what} {path}: lines {rows[i][0]} and {rows[j][0]} hold the same point ({dist * 1e3:.3f} mm apart); each vertex is touched once")
+    ignored = cols_used.other + ((cols_used.names[cols_used.uframe],) if cols_used.uframe is not None else ())
+    layout = PointsLayout(separator=_SEPARATOR_NAMES[sep], decimal_comma=decimal_comma, columns=cols_used.names,
+                          id_column=cols_used.names[cols_used.id] if headed and cols_used.id is not None else None,
+                          orientation_columns=cols_used.orientation, ignored_columns=ignored, units_how=units_how,
+                          encoding=encoding)
+    return PointsTable(points_m=points_m, ids=table_ids, units=units, source=str(path), layout=layout)
 
 
 def read_points(path: str | Path) -> np.ndarray:

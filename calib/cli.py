@@ -149,8 +149,18 @@ def _parse_formats(text: str | None) -> list[str]:
     return list(dict.fromkeys(formats))
 
 
+def _print_points(info: dict) -> None:
+    """The ``points:`` line of a report's points fields (:meth:`calib.TouchedPoints.info`), and one line per group of columns read past."""
+    print(f"points: {info['points_rows']} rows read, units {info['points_units']} ({info['points_units_how']}), {info['points_separator']}-separated"
+          + (", decimal comma" if info["points_decimal_comma"] else "") + f", {info['points_ids']}")
+    for note in info["points_notes"]:
+        print(f"points: {note}")
+
+
 def _print_calibration(report: dict, cloud_info: dict) -> None:
     print(f"verdict: {report['verdict']}" + (f" ({'; '.join(report['verdict_reasons'])})" if report["verdict_reasons"] else ""))
+    if "points_rows" in report:
+        _print_points(report)
     print(f"cloud: {cloud_info['cloud_points_read']} points read, {cloud_info['cloud_points_dropped']} NaN/zero dropped, units {cloud_info['cloud_units']} ({cloud_info['cloud_units_how']})"
           + (f", {cloud_info['roi_points']} inside the ROI" if "roi_points" in cloud_info else ""))
     corr = report["correspondence"]
@@ -198,6 +208,8 @@ def _print_prior(u: dict) -> None:
 def _print_mounted(report: dict) -> None:
     """The several-captures part of a forearm calibration's printout."""
     print(f"verdict: {report['verdict']}" + (f" ({'; '.join(report['verdict_reasons'])})" if report["verdict_reasons"] else ""))
+    if "points_rows" in report:
+        _print_points(report)
     print(f"captures: {report['captures_used']} of {report['captures_given']} used" +
           (f", bad-capture limit {report['capture_threshold_mm']:.3f} mm" if report.get("capture_threshold_mm") is not None else ""))
     print(f"{'capture':>7} {'used':>4} {'vertices':>8} {'residual_mm':>11} {'loco_mm':>8} {'own_dev_mm':>10} {'own_dev_deg':>11}  cloud")
@@ -265,10 +277,11 @@ def _run_calibrate(args: argparse.Namespace) -> int:
             captures, convention, unit = args.captures, args.joint_convention, args.joint_units
         if args.roi and args.captures:
             raise InputError("--roi crops one --cloud; crop each capture's cloud before listing it in --captures")
-        mounted = calibrate_mounted_files(args.points, captures, arm=arm, mount_link=mount_link, camera_link=args.camera_link, convention=convention, unit=unit,
+        touched = load_touched(args.points, target=target, vertex_ids=vertex_ids)
+        mounted = calibrate_mounted_files(touched, captures, arm=arm, mount_link=mount_link, camera_link=args.camera_link, convention=convention, unit=unit,
                                           target=target, seed=args.seed, cloud_units=args.cloud_units, intrinsics=args.intrinsics, vertex_ids=vertex_ids,
                                           options=_solve_options(args, None), detection=detection, thresholds=thresholds, roi_m=_parse_roi(args.roi))
-        report, base_from_camera, mount = mounted.report, mounted.base_from_camera, mounted.mount_from_camera
+        report, base_from_camera, mount = touched.info() | mounted.report, mounted.base_from_camera, mounted.mount_from_camera
         if mounted.single is not None:
             cal = mounted.single.calibration
             _print_calibration(report, mounted.single.cloud.info())
@@ -361,7 +374,7 @@ def _run_verify(args: argparse.Namespace) -> int:
         from ._cli_arm import base_from_camera_at
 
         base_from_camera, pose_info = base_from_camera_at(args)
-    target, _, _, touched, declared, cloud = _read_inputs(args)
+    target, points, _, touched, declared, cloud = _read_inputs(args)
     cloud_info = cloud.info()
     located = _locate_in_cloud(cloud, target=target, seed=args.seed, detection=_detection_options(args), intrinsics=args.intrinsics,
                                estimator=args.estimator)
@@ -384,10 +397,11 @@ def _run_verify(args: argparse.Namespace) -> int:
     rms, mx = float(np.sqrt(np.mean(measured**2))), float(measured.max())
     verdict, reasons = verdict_of(rms, mx, thresholds)
     report = {"verdict": verdict, "verdict_reasons": reasons, **pose_info, "points_file": str(args.points), "cloud_file": str(args.cloud),
-              "distance_rms_mm": rms * 1e3, "distance_max_mm": mx * 1e3, "points": rows, "units": {"distances": "mm"}, **cloud_info,
+              "distance_rms_mm": rms * 1e3, "distance_max_mm": mx * 1e3, "points": rows, "units": {"distances": "mm"}, **points.info(), **cloud_info,
               "thresholds_mm": {k[:-2]: v * 1e3 for k, v in vars(thresholds).items()}}
     what = args.matrix or f"{args.mount} at joints {args.joints}"
     print(f"verify {what}: verdict {verdict}" + (f" ({'; '.join(reasons)})" if reasons else ""))
+    _print_points(points.info())
     print(f"cloud: units {cloud_info['cloud_units']} ({cloud_info['cloud_units_how']})")
     print(f"{len(measured)} touched vertices compared: distance RMS {rms * 1e3:.4f} mm, max {mx * 1e3:.4f} mm")
     print(f"{'vertex':>6} {'row':>4} {'distance_mm':>12}  note")
