@@ -199,7 +199,7 @@ _OTHER_COLUMN_RE = re.compile(r"^(?:comments?|notes?|description|desc|remarks?|c
                               r"eax[ _]?[a-f]|ut|utool|tool|time|timestamp|date|group|grp)$")
 # A vertex id: a number, or one number after a vertex word: 3, V3, P3, P[3], PR[3], Vertex_3, vertex 3, XP3 (a KUKA point).
 _VERTEX_NAME_RE = re.compile(r"^(?:p|pt|pnt|point|punkt|v|vtx|vert|vertex|xp|pr|id|no|nr)?\s*[_\-.#:]?\s*\[?\s*(\d+)\s*\]?$", re.IGNORECASE)
-_ID_EXAMPLES = "3, V3, P3, P[3], Vertex_3"
+_ID_EXAMPLES = "3, V3, P[3], Vertex_3"
 _SEPARATOR_NAMES = {";": "semicolon", "\t": "tab", ",": "comma", " ": "whitespace"}
 _UNIT_IN_BRACKETS_RE = re.compile(r"^[(\[][^()\[\]]*[)\]]$")
 
@@ -382,8 +382,8 @@ def _points_header(path: Path, lineno: int, fields: list[str]) -> _Columns:
             raise InputError(f"{where}, column {k + 1}: no name; expected every column of the header named")
         role, unit = _column_role(name)
         if role is None:
-            raise InputError(f'{where}, column "{name}": not a column this reader knows; expected x, y, z (unit in brackets), an id (id, no, name, vertex, '
-                             "point), orientation (w p r, rx ry rz, a b c, q1-q4) or a comment")
+            raise InputError(f'{where}, column "{name}": unknown column; expected x y z (unit in brackets), an id (no, name, vertex), '
+                             "orientation (w p r, a b c, rx ry rz, q1-q4) or a comment")
         roles.setdefault(role, []).append(k)
         if role in ("x", "y", "z") and unit is not None:
             if unit.lower() not in _UNITS:
@@ -417,8 +417,8 @@ def _vertex_number(field: str, decimal_comma: bool) -> int | str:
     if k > 1:
         return f"holds {k} numbers; expected one vertex number ({_ID_EXAMPLES})"
     if k == 0:
-        return f"names no vertex number; expected a number alone or after P, V, Point or Vertex ({_ID_EXAMPLES})"
-    return f"is not a vertex name; expected a number alone or after P, V, Point or Vertex ({_ID_EXAMPLES})"
+        return f"names no vertex number; expected a number, alone or after P, V, Point or Vertex ({_ID_EXAMPLES})"
+    return f"is not a vertex name; expected a number, alone or after P, V, Point or Vertex ({_ID_EXAMPLES})"
 
 
 def _first_duplicate_pair(points: np.ndarray, tol: float) -> tuple[int, int, float] | None:
@@ -539,18 +539,26 @@ def load_points_table(path: str | Path) -> PointsTable:
             while len(fields) > ncols and not fields[-1]:  # a trailing separator
                 fields = fields[:-1]
             if len(fields) != ncols:
-                hint = "; a decimal comma needs ';' or tabs between the columns" if sep == "," and len(fields) > ncols else ""
+                hint = ""
+                if sep == "," and len(fields) > ncols:
+                    hint = "; a decimal comma needs ';' or tab separators"
+                elif sep == " " and cols.id is not None and len(fields) > ncols:
+                    hint = "; an id with a space in it ('vertex 3') needs ';', ',' or tabs between the columns"
                 raise InputError(f"{where}: {len(fields)} values, expected {ncols} as the header on line {header_line} names{hint}")
         else:
             while fields and not fields[-1]:
                 fields = fields[:-1]
             if not rows:
                 if len(fields) not in (3, 4):
-                    hint = "; other columns need a header line naming them (e.g. 'id x y z w p r')" if len(fields) > 4 else ""
+                    hint = ""
+                    if len(fields) > 4:
+                        hint = ("; a decimal comma needs ';' or tab separators; more columns, a header line" if sep == ","
+                                else "; more columns need a header line naming them (e.g. 'id x y z w p r')")
                     raise InputError(f"{where}: {len(fields)} values, expected 3 (x y z) or 4 (index x y z) ({text[:60]!r}){hint}")
                 cols = None
             elif len(fields) != len(rows[0][2]):
-                raise InputError(f"{where}: {len(fields)} values, expected {len(rows[0][2])} like line {rows[0][0]} ({text[:60]!r})")
+                hint = "; a decimal comma needs ';' or tab separators" if sep == "," and len(fields) > len(rows[0][2]) else ""
+                raise InputError(f"{where}: {len(fields)} values, expected {len(rows[0][2])} like line {rows[0][0]} ({text[:60]!r}){hint}")
         rows.append((lineno, text, fields))
     if cols is None:
         n = len(rows[0][2])
@@ -563,7 +571,7 @@ def load_points_table(path: str | Path) -> PointsTable:
         return f"{what} {path}, line {lineno}" + (f', column "{cols_used.names[k]}"' if headed else "")
 
     # One decimal mark per file; a decimal comma only where a comma cannot separate the columns.
-    mark: tuple[str, int, int] | None = None  # (mark, line, column)
+    mark: tuple[str, int, int, str] | None = None  # (mark, line, column, field)
     for lineno, _, fields in rows:
         for k in cols_used.xyz:
             f = fields[k]
@@ -574,14 +582,14 @@ def load_points_table(path: str | Path) -> PointsTable:
             if m is None:
                 continue
             if mark is None:
-                mark = (m, lineno, k)
+                mark = (m, lineno, k, f)
             elif m != mark[0]:
                 name = {",": "comma", ".": "point"}
-                raise InputError(f'{where(lineno, k)}: "{f}" has a decimal {name[m]}, but line {mark[1]} has a decimal {name[mark[0]]}; expected one decimal mark')
+                raise InputError(f'{where(lineno, k)}: "{f}" has a decimal {name[m]}, but "{mark[3]}" on line {mark[1]} has a decimal {name[mark[0]]}; '
+                                 "expected one decimal mark")
     decimal_comma = mark is not None and mark[0] == ","
     if decimal_comma and sep not in (";", "\t"):
-        f = next(fields[mark[2]] for lineno, _, fields in rows if lineno == mark[1])
-        raise InputError(f'{where(mark[1], mark[2])}: "{f}" has a decimal comma, ambiguous in a {_SEPARATOR_NAMES[sep]}-separated file; '
+        raise InputError(f'{where(mark[1], mark[2])}: "{mark[3]}" has a decimal comma, ambiguous in a {_SEPARATOR_NAMES[sep]}-separated file; '
                          "separate the columns with ';' or tabs, or use a decimal point")
 
     # The unit.
