@@ -336,6 +336,8 @@ def _column_role(name: str) -> tuple[str | None, str | None]:
 
 def _split_points_line(text: str, sep: str, where: str) -> list[str]:
     """The fields of one line; ``sep`` is ``" "`` (any whitespace) or one character, with double quotes honoured."""
+    if sep != "\t":
+        text = text.strip()
     if sep == " ":
         fields: list[str] = []
         for f in text.split():
@@ -512,9 +514,8 @@ def load_points_table(path: str | Path) -> PointsTable:
                     raise InputError(f"{what} {path}, line {lineno}: units {unit!r} contradict {comment_units[0]!r} on line {comment_units[1]}; expected one unit")
                 comment_units = (unit, lineno)
             continue
-        line = line.split("#", 1)[0].strip()
-        if line:
-            content.append((lineno, line))
+        if line.split("#", 1)[0].strip():
+            content.append((lineno, raw.split("#", 1)[0].strip(" \r\n")))  # tabs kept: a tab file's first or last field may be empty
     if not content:
         raise InputError(f"{what} {path}: no data rows (empty file?)")
     sep = next((s for s in (";", "\t", ",") if s in content[0][1]), None) or next((s for s in (";", "\t", ",") if any(s in t for _, t in content)), " ")
