@@ -1,8 +1,11 @@
 """File formats: points files, matrix files, clouds. Units are converted here, at the edge.
 
 Points file: one touched vertex per line, ``x y z`` or ``index x y z`` (whitespace,
-commas or semicolons), robot ``base`` frame, millimetres unless a header line
-``# units: m`` (or a column header such as ``x_m``) says otherwise.
+commas, semicolons or tabs), robot ``base`` frame, millimetres unless a comment line
+``# units: m`` (or a column header such as ``X (m)``) says otherwise; or a robot
+controller's or spreadsheet's export, with a header naming its columns (an id column,
+orientation columns read past, a decimal comma with ``;`` or tabs): see
+:func:`load_points_table`.
 Matrix file: 4 lines of 4 numbers, ``base_from_camera`` with its translation in mm.
 Cloud: PLY or PCD (ascii or binary), a text point file (``.xyz``, ``.xyzn``,
 ``.xyzrgb``, ``.pts``, ``.csv``), an ``.npy`` array, or a 16-bit depth PNG with an
@@ -397,6 +400,10 @@ def _points_header(path: Path, lineno: int, fields: list[str]) -> _Columns:
                          "other columns may be an id, orientation or comments)")
     if len(units) > 1:
         raise InputError(f"{where}: column header {layout!r} mixes units {sorted(units)}; expected one unit")
+    early = [fields[k] for k in roles.get("orientation", []) if k < xyz[0][0]]
+    if early:  # every controller writes its angles after x y z; a "P" or "A" before them may be a point's name, which must not be skipped
+        raise InputError(f'{where}, column "{early[0]}": an orientation name before x y z; expected orientation after them, and an id column '
+                         "named id, no, name or vertex")
     for role, what in (("id", "the vertex id"), ("uframe", "the user frame")):
         if len(roles.get(role, [])) > 1:
             a, b = (fields[k] for k in roles[role][:2])
@@ -663,13 +670,15 @@ def read_points(path: str | Path) -> np.ndarray:
     Parameters
     ----------
     path : str or Path
-        A points file: ``x y z`` or ``index x y z`` per line, robot ``base`` frame, mm unless it says
-        ``# units: m`` (or a column header names the unit).
+        A points file: ``x y z`` or ``index x y z`` per line, or a controller's export with a header
+        line (see :func:`load_points_table`), robot ``base`` frame, mm unless it says ``# units: m``
+        (or a column header names the unit).
 
     Returns
     -------
     (N, 3) float64 array, metres, robot ``base`` frame
-        The touched vertices in file order (an index column is read but not returned).
+        The touched vertices in file order (an id column is read but not returned: use
+        :func:`load_points_table` or :func:`calib.load_touched` to match rows by id).
 
     Raises
     ------

@@ -243,6 +243,7 @@ def test_a_bad_export_is_refused_by_calibrate_on_one_line(tmp_path: Path, capfd)
         pytest.param("No;X;Y;Z\n1;2;3\n", r"line 2: 3 values, expected 4 as the header on line 1 names$", id="too-few-columns"),
         pytest.param("No,X,Y\n1,2,3\n", r"line 1: column header 'No X Y'; expected 'x y z' or 'index x y z'", id="no-z-column"),
         pytest.param("Foo;X;Y;Z\n1;2;3;4\n", r'line 1, column "Foo": unknown column; expected x y z \(unit in brackets\), an id', id="unknown-column"),
+        pytest.param("P;X;Y;Z;W\n1;1;2;3;180\n", r'line 1, column "P": an orientation name before x y z; expected orientation after them', id="orientation-before-xyz"),
         pytest.param("No;Name;X;Y;Z\n1;V1;1;2;3\n", r'line 1: columns "No" and "Name" both look like the vertex id; expected one such column', id="two-id-columns"),
         pytest.param("No,UF,X,Y,Z\n1,0,1,2,3\n2,3,4,5,6\n", r'line 3, column "UF": user frame "3"; expected 0, the robot base frame', id="user-frame"),
         pytest.param("vertex x y z\nvertex 3 1 2 3\n", r"line 2: 5 values, expected 4 as the header on line 1 names; an id with a space in it \('vertex 3'\) needs",
