@@ -131,7 +131,7 @@ def _missing_cloud(f: Files):
 
 def _points_14_rows(f: Files):
     path = f.text("points_14.txt", "\n".join(f.good_lines()[:14]) + "\n")
-    return path, f.cloud, path, r"14 rows, not 15: name the vertices"
+    return path, f.cloud, path, r"14 rows; a calibration takes 9 to 15 vertices, and fewer than 15 must be named by --vertex-ids"
 
 
 def _points_16_rows(f: Files):
