@@ -15,9 +15,11 @@ from ._captures import JOINT_UNITS, check_joint_limits, parse_joints
 from ._errors import InputError
 from ._io import write_json, write_matrix
 from ._mounted import read_mount_matrix
+from ._joint_readings import DEFAULT_MOUNT_TOLERANCE_DEG, DEFAULT_MOUNT_TOLERANCE_MM, MountTolerance, NominalMount, read_nominal_mount
 from ._kinematics import JOINT_CONVENTIONS, UrdfArm, camera_pose, default_joint_convention, urdf_joints_rad
 
-__all__ = ["add_arm_options", "arm_from_args", "joints_from_args", "add_camera_pose_command", "base_from_camera_at"]
+__all__ = ["add_arm_options", "arm_from_args", "joints_from_args", "add_camera_pose_command", "base_from_camera_at", "add_mount_check_options",
+           "mount_check_from_args"]
 
 
 def add_arm_options(p: argparse.ArgumentParser, *, joints_help: str, resolver=None) -> None:
@@ -54,8 +56,11 @@ def arm_from_args(args: argparse.Namespace) -> UrdfArm:
     return UrdfArm.from_urdf(resolver(text))
 
 
-def joints_from_args(args: argparse.Namespace, arm: UrdfArm, text: str) -> tuple[np.ndarray, np.ndarray, str, str]:
+def joints_from_args(args: argparse.Namespace, arm: UrdfArm, text: str, *, check_limits: bool = True) -> tuple[np.ndarray, np.ndarray, str, str]:
     """``(as given (n,), URDF radians (n,), convention, unit)`` of a ``--joints`` value on ``arm``.
+
+    ``check_limits=False`` leaves the joint limits to the caller (``calibrate`` checks them with the other readings
+    of the numbers, against the nominal mount).
 
     Raises
     ------
@@ -71,8 +76,43 @@ def joints_from_args(args: argparse.Namespace, arm: UrdfArm, text: str) -> tuple
     if len(given) != len(arm.joint_names):
         raise InputError(f"--joints {text!r}: {len(given)} angles, but robot {arm.name!r} has {len(arm.joint_names)} joints ({', '.join(arm.joint_names)})")
     q = urdf_joints_rad(given, convention=convention, unit=unit)
-    check_joint_limits(arm, q, where=f"--joints {text!r}", convention=convention, unit=unit)
+    if check_limits:
+        check_joint_limits(arm, q, where=f"--joints {text!r}", convention=convention, unit=unit)
     return given, q, convention, unit
+
+
+def add_mount_check_options(p: argparse.ArgumentParser) -> None:
+    """``--nominal-mount``, ``--mount-tolerance-mm``, ``--mount-tolerance-deg`` on ``calibrate``'s parser ``p``."""
+    g = p.add_argument_group("the mount check (a camera on the forearm)")
+    g.add_argument("--nominal-mount", help="the bracket's nominal mount_from_camera to check the solved one against: a 4x4 matrix file (translation in mm), "
+                                           "or a file with one line x y z roll pitch yaw (mm, degrees; URDF fixed-axis rpy, R = Rz(yaw) Ry(pitch) Rx(roll)); "
+                                           "'none' skips the check. Default: the URDF's fixed joints from the mount link to --camera-link, when it has them")
+    g.add_argument("--mount-tolerance-mm", type=float, default=DEFAULT_MOUNT_TOLERANCE_MM,
+                   help=f"the solved mount's camera origin may lie this far from the nominal one (default {DEFAULT_MOUNT_TOLERANCE_MM:g}: a bracket from CAD, "
+                        "printed or machined, bolted through holes with play, and a camera origin known from its datasheet, with margin; a wrong joint reading "
+                        "is tens of mm to metres off)")
+    g.add_argument("--mount-tolerance-deg", type=float, default=DEFAULT_MOUNT_TOLERANCE_DEG,
+                   help=f"and its rotation this far (default {DEFAULT_MOUNT_TOLERANCE_DEG:g}; a FANUC/URDF mix-up turns the mount by J2). Beyond either the "
+                        "verdict is poor, or, when another reading of the joints (deg/rad, fanuc/urdf) lands within them, the calibration is refused naming it")
+
+
+def mount_check_from_args(args: argparse.Namespace) -> tuple[NominalMount | str | None, MountTolerance]:
+    """``(nominal_mount, tolerance)`` for :func:`calib.calibrate_mounted_files` from ``--nominal-mount`` and the tolerances.
+
+    Raises
+    ------
+    InputError
+        An unreadable nominal-mount file, or a tolerance that is not a positive number.
+    """
+    for flag, value in (("--mount-tolerance-mm", args.mount_tolerance_mm), ("--mount-tolerance-deg", args.mount_tolerance_deg)):
+        if not (np.isfinite(value) and value > 0):
+            raise InputError(f"{flag} {value:g}: expected a positive number")
+    tolerance = MountTolerance(translation_m=args.mount_tolerance_mm * 1e-3, rotation_rad=float(np.radians(args.mount_tolerance_deg)))
+    if args.nominal_mount is None:
+        return "urdf", tolerance
+    if args.nominal_mount.lower() == "none":
+        return None, tolerance
+    return read_nominal_mount(args.nominal_mount), tolerance
 
 
 def _mount_link(args: argparse.Namespace, arm: UrdfArm, file_mount: str | None, source: str) -> str:

@@ -671,6 +671,7 @@ def mount_easy_handeye_yaml(
     child_frame: str = "camera_optical",
     replaces_joint: str | None = None,
     namespace: str = "cubecal_eye_on_mount",
+    note: str = "",
 ) -> str:
     """The mount-parented calibration as the text of an easy_handeye (ROS 1) calibration file.
 
@@ -696,11 +697,13 @@ def mount_easy_handeye_yaml(
         says to remove it.
     namespace : str
         easy_handeye's calibration name (``~/.ros/easy_handeye/<namespace>.yaml``).
+    note : str
+        More comment lines (the calibration's provenance: how the capture joints were read).
 
     Returns
     -------
     str
-        ``#`` comments (frames, units, why eye on hand with the mount link), then
+        ``#`` comments (frames, units, why eye on hand with the mount link, ``note``), then
         ``parameters:`` (``eye_on_hand: true``, ``robot_base_frame: ''``,
         ``robot_effector_frame: <mount_link>``, ``tracking_base_frame:
         <child_frame>``, ...) and ``transformation:`` with ``qw qx qy qz`` (unit
@@ -737,6 +740,7 @@ def mount_easy_handeye_yaml(
         *nominal,
         f"{child_frame} is the {_OPTICAL_FRAME_NOTE}",
         "units: x y z in metres (m); qx qy qz qw a unit quaternion",
+        *note.splitlines(),
     ]
     return _easy_handeye_text(translation, quat, comments, params)
 
@@ -749,6 +753,7 @@ def write_mount_easy_handeye_yaml(
     child_frame: str = "camera_optical",
     replaces_joint: str | None = None,
     namespace: str | None = None,
+    note: str = "",
 ) -> None:
     """Write :func:`mount_easy_handeye_yaml` to ``path``, atomically.
 
@@ -764,6 +769,8 @@ def write_mount_easy_handeye_yaml(
         As in :func:`mount_easy_handeye_yaml`.
     namespace : str, optional
         Defaults to the file name without its suffix.
+    note : str
+        More comment lines, as in :func:`mount_easy_handeye_yaml`.
 
     Raises
     ------
@@ -776,6 +783,7 @@ def write_mount_easy_handeye_yaml(
         child_frame=child_frame,
         replaces_joint=replaces_joint,
         namespace=Path(path).stem if namespace is None else namespace,
+        note=note,
     )
     _write_text(path, text)
 
@@ -1058,6 +1066,7 @@ def mount_urdf_joint_snippet(
     mount_link: str,
     child_frame: str = "camera_optical",
     replaces_joint: str,
+    note: str = "",
 ) -> str:
     """The fixed URDF joint that hangs ``child_frame`` off ``mount_link``, replacing the robot's nominal one.
 
@@ -1078,6 +1087,8 @@ def mount_urdf_joint_snippet(
     replaces_joint : str
         The name of the robot URDF's nominal joint whose child is ``child_frame``
         (``camera_mount-camera_optical`` in cubecal's robots); the new joint's name.
+    note : str
+        More comment lines (the calibration's provenance: how the capture joints were read); no ``--``.
 
     Returns
     -------
@@ -1106,6 +1117,7 @@ def mount_urdf_joint_snippet(
         "calib.replace_urdf_joint(urdf_text, this_snippet) do it.",
         f"{child_frame} is the {_OPTICAL_FRAME_NOTE}.",
         *_URDF_ORIGIN_NOTE,
+        *note.splitlines(),
     ]
     return _xml_comment(lines) + _urdf_joint(replaces_joint, mount_link, child_frame, translation, rpy)
 
@@ -1117,6 +1129,7 @@ def write_mount_urdf_snippet(
     mount_link: str,
     child_frame: str = "camera_optical",
     replaces_joint: str,
+    note: str = "",
 ) -> None:
     """Write :func:`mount_urdf_joint_snippet` to ``path``, atomically.
 
@@ -1127,7 +1140,7 @@ def write_mount_urdf_snippet(
     mount_from_camera : (4, 4) float array
         Pose of ``child_frame`` (camera optical frame: x right, y down, z forward)
         in ``mount_link``; translation in metres.
-    mount_link, child_frame, replaces_joint
+    mount_link, child_frame, replaces_joint, note
         As in :func:`mount_urdf_joint_snippet`.
 
     Raises
@@ -1136,7 +1149,7 @@ def write_mount_urdf_snippet(
         Bad transform or name, or a missing output folder. Nothing is written then.
     """
     text = mount_urdf_joint_snippet(
-        mount_from_camera, mount_link=mount_link, child_frame=child_frame, replaces_joint=replaces_joint
+        mount_from_camera, mount_link=mount_link, child_frame=child_frame, replaces_joint=replaces_joint, note=note
     )
     _write_text(path, text)
 

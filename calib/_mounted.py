@@ -55,6 +55,8 @@ __all__ = ["STACKED_FITS", "CaptureResult", "MountCalibration", "calibrate_mount
 STACKED_FITS = ("kabsch", "gls")
 #: The least point noise the GLS fit assumes (metres): noise-free pairs fit exactly under any noise.
 _SIGMA_FLOOR_M = 1e-9
+#: How a capture's ``reason`` starts when it was left out because its own estimate disagrees with the others'.
+POSE_DISAGREES = "its pose disagrees with the other captures"
 
 def mount_from_single(base_from_camera: np.ndarray, base_from_mount: np.ndarray) -> np.ndarray:
     """``mount_from_camera`` of one capture: ``inv(base_from_mount) @ base_from_camera`` (4, 4), metres.
@@ -553,12 +555,12 @@ def calibrate_mounted(
         worst = int(np.argmax(nearest))
         if nearest[worst] <= capture_threshold:
             break
-        n_bad = sum(1 for r in reasons if r.startswith("its pose"))
+        n_bad = sum(1 for r in reasons if r.startswith(POSE_DISAGREES))
         if n_bad >= max_excluded_captures:
             raise CalibrationError(f"too many captures disagree with the others: {names[used[worst]]}'s own estimate maps the target {nearest[worst] * 1e3:.2f} mm from "
                                    f"the nearest other capture's (limit {capture_threshold * 1e3:.2f} mm) after {n_bad} exclusion(s); check the joints recorded with each cloud and the mount link")
         k_bad = used[worst]
-        reasons[k_bad] = (f"its pose disagrees with the other captures: its own estimate maps the target {nearest[worst] * 1e3:.3f} mm from the nearest other "
+        reasons[k_bad] = (f"{POSE_DISAGREES}: its own estimate maps the target {nearest[worst] * 1e3:.3f} mm from the nearest other "
                           f"capture's, > {capture_threshold * 1e3:.3f} mm (wrong joints recorded, or the target moved?)")
         pairs = pairs.take(pairs.capture != k_bad)
         used.remove(k_bad)

@@ -222,7 +222,8 @@ def _print_mounted(report: dict) -> None:
 
 def _run_calibrate(args: argparse.Namespace) -> int:
     from ._captures import calibrate_mounted_files
-    from ._cli_arm import arm_from_args, joints_from_args
+    from ._captures import parse_joints
+    from ._cli_arm import arm_from_args, joints_from_args, mount_check_from_args
     from ._mounted import write_mount_matrix
     from ._formats import write_easy_handeye_yaml, write_transform_json, write_urdf_snippet
 
@@ -258,16 +259,22 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     if forearm:
         arm = arm_from_args(args)
         mount_link = args.mount_link or arm.default_mount_link(args.camera_link)
+        nominal_mount, mount_tolerance = mount_check_from_args(args)
+        joints_line_in = None
         if args.joints:
-            given, _, convention, unit = joints_from_args(args, arm, args.joints)
+            # The joint limits are checked with the other readings of the numbers, against the nominal mount.
+            given, _, convention, unit = joints_from_args(args, arm, args.joints, check_limits=False)
             captures = [(args.cloud, given)]
+            if any(parse_joints(args.joints)[1:]):
+                joints_line_in = f"joints file {args.joints}"
         else:
             captures, convention, unit = args.captures, args.joint_convention, args.joint_units
         if args.roi and args.captures:
             raise InputError("--roi crops one --cloud; crop each capture's cloud before listing it in --captures")
         mounted = calibrate_mounted_files(args.points, captures, arm=arm, mount_link=mount_link, camera_link=args.camera_link, convention=convention, unit=unit,
                                           target=target, seed=args.seed, cloud_units=args.cloud_units, intrinsics=args.intrinsics, vertex_ids=vertex_ids,
-                                          options=_solve_options(args, None), detection=detection, thresholds=thresholds, roi_m=_parse_roi(args.roi))
+                                          options=_solve_options(args, None), detection=detection, thresholds=thresholds, roi_m=_parse_roi(args.roi),
+                                          nominal_mount=nominal_mount, mount_tolerance=mount_tolerance, joints_line_in=joints_line_in)
         report, base_from_camera, mount = mounted.report, mounted.base_from_camera, mounted.mount_from_camera
         if mounted.single is not None:
             cal = mounted.single.calibration
@@ -287,6 +294,12 @@ def _run_calibrate(args: argparse.Namespace) -> int:
                     _warn("calibrate", f"capture {c['capture']} ({c['name']}) excluded: {c['reason']}")
         q = report["capture_joints"]
         print(f"capture joints ({q['convention']}, {q['unit']}): " + "; ".join(", ".join(f"{v:g}" for v in row) for row in q["as_given"]))
+        nominal = report["nominal_mount_check"]
+        if nominal["done"]:
+            print(f"mount_from_camera vs the nominal mount ({nominal['nominal']}): {nominal['distance_mm']:.2f} mm / {nominal['angle_deg']:.3f} deg, "
+                  f"{'within' if nominal['within'] else 'beyond'} the tolerance {nominal['tolerance_mm']:g} mm / {nominal['tolerance_deg']:g} deg")
+        else:
+            _warn("calibrate", f"mount not checked against a nominal one: {nominal['reason']}")
     else:
         # The touches are read and checked before the cloud, so that a bad points file fails before the long read.
         result = calibrate_files(args.points, args.cloud, target=target, seed=args.seed, cloud_units=args.cloud_units, intrinsics=args.intrinsics,
@@ -311,10 +324,12 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     if args.report:
         write_json(args.report, report)
     if forearm:
-        _write_mount_formats(format_paths, mount, arm=arm, mount_link=mount_link, camera_link=args.camera_link)
+        q = report["capture_joints"]
+        joints_note = f"capture joints read as {q['convention']} angles in {q['unit']}"
+        _write_mount_formats(format_paths, mount, arm=arm, mount_link=mount_link, camera_link=args.camera_link, joints={"convention": q["convention"], "unit": q["unit"]})
         if args.mount_out:
             write_mount_matrix(args.mount_out, mount, mount_link=mount_link, camera_link=args.camera_link, robot=f"{arm.name} ({arm.source})",
-                               comment=f"from {args.points} and {args.cloud or args.captures}, seed {args.seed}, verdict {report['verdict']}")
+                               comment=f"from {args.points} and {args.cloud or args.captures}, seed {args.seed}, verdict {report['verdict']}\n{joints_note}")
     else:
         frames = {"parent_frame": args.parent_frame, "child_frame": args.child_frame}
         writers = {"json": write_transform_json, "yaml": write_easy_handeye_yaml, "urdf": write_urdf_snippet}
@@ -332,14 +347,19 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _write_mount_formats(format_paths: dict, mount_from_camera, *, arm, mount_link: str, camera_link: str) -> None:
-    """The --format files of a forearm calibration: mount_from_camera with the mount link as parent."""
+def _write_mount_formats(format_paths: dict, mount_from_camera, *, arm, mount_link: str, camera_link: str, joints: dict | None = None) -> None:
+    """The --format files of a forearm calibration: mount_from_camera with the mount link as parent, and how the capture joints were read
+    (``joints``: convention and unit; a ``capture_joints`` entry of the JSON, a comment line of the YAML and URDF)."""
     from ._formats import write_mount_easy_handeye_yaml, write_mount_transform_json, write_mount_urdf_snippet
 
     writers = {"json": write_mount_transform_json, "yaml": write_mount_easy_handeye_yaml, "urdf": write_mount_urdf_snippet}
     replaces, _ = arm.parent_joint(camera_link)
     for f, p in format_paths.items():
-        writers[f](p, mount_from_camera, mount_link=mount_link, child_frame=camera_link, replaces_joint=replaces)
+        extra = {}
+        if joints:
+            extra = ({"extra": {"capture_joints": dict(joints)}} if f == "json" else
+                     {"note": f"calibrated from capture joints read as {joints['convention']} angles in {joints['unit']}"})
+        writers[f](p, mount_from_camera, mount_link=mount_link, child_frame=camera_link, replaces_joint=replaces, **extra)
 
 
 # ----------------------------------------------------------------- verify
@@ -533,7 +553,7 @@ def _add_common(p: argparse.ArgumentParser, *, uncertainty: bool = True, cloud_r
 
 
 def add_calibrate_command(sub: "argparse._SubParsersAction", *, robot_resolver=None) -> None:
-    from ._cli_arm import add_arm_options
+    from ._cli_arm import add_arm_options, add_mount_check_options
 
     p = sub.add_parser(
         "calibrate",
@@ -549,6 +569,7 @@ def add_calibrate_command(sub: "argparse._SubParsersAction", *, robot_resolver=N
                                       "(the cloud's path relative to the CSV, then the joints); needs --robot")
     add_arm_options(p, joints_help="the capture pose's joint angles, J1,...,J6 (or a file of them), in --joint-convention and --joint-units; with --robot, "
                                    "the calibration also gives mount_from_camera", resolver=robot_resolver)
+    add_mount_check_options(p)
     p.add_argument("--out", required=True, help="matrix file to write (base_from_camera at the (first) capture pose, translation in mm)")
     p.add_argument("--mount-out", help="matrix file to write mount_from_camera to (camera optical frame -> the mount link, translation in mm); needs --joints or --captures")
     p.add_argument("--format", help="also write: comma list of json (ROS tf2 / static_transform_publisher), yaml (easy_handeye), urdf (<joint> snippet), beside --out; "
