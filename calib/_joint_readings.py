@@ -275,13 +275,17 @@ class NominalMountCheck:
         return max(r.distance_m / self.tolerance.translation_m, r.angle_rad / self.tolerance.rotation_rad)
 
     def refusal(self, *, joints_line_in: str | None = None) -> str:
-        """The one-line refusal when another reading explains the mount: the cause, the numbers, the fix."""
+        """The one-line refusal when another reading explains the mount: the cause, the numbers, the fix.
+
+        ``joints_line_in``: the file whose ``# joints:`` line stated the reading (the fix then names the line to
+        write, by the file's name, rather than flags, which would contradict the file).
+        """
         best, given = self.explained_by, self.given
         assert best is not None and given is not None
         so_given = (f"outside the joint limits when read as {given.words()}" if given.outside_limits else
                     f"{given.distance_m * 1e3:.0f} mm / {math.degrees(given.angle_rad):.1f} deg when read as {given.words()}")
         if joints_line_in:
-            fix = f"correct the '# joints:' line of {joints_line_in} to '# joints: {best.convention}, {best.unit}'"
+            fix = f"make {Path(joints_line_in).name}'s joints line '# joints: {best.convention}, {best.unit}'"
         else:
             fix = "pass " + " ".join(reading_flags(best.convention, best.unit, given_convention=given.convention, given_unit=given.unit))
         return (f"joints look like {best.words()} (a mount {best.distance_m * 1e3:.1f} mm / {math.degrees(best.angle_rad):.2f} deg from nominal "

@@ -266,7 +266,7 @@ def _run_calibrate(args: argparse.Namespace) -> int:
             given, _, convention, unit = joints_from_args(args, arm, args.joints, check_limits=False)
             captures = [(args.cloud, given)]
             if any(parse_joints(args.joints)[1:]):
-                joints_line_in = f"joints file {args.joints}"
+                joints_line_in = args.joints
         else:
             captures, convention, unit = args.captures, args.joint_convention, args.joint_units
         if args.roi and args.captures:
