@@ -240,6 +240,8 @@ def _run_calibrate(args: argparse.Namespace) -> int:
         raise InputError("--joints is for one --cloud; a --captures file carries each capture's joints")
     if args.mount_out and not forearm:
         raise InputError("--mount-out needs the capture joints: give --robot and --joints (or --captures)")
+    if args.nominal_mount and not forearm:
+        raise InputError("--nominal-mount checks mount_from_camera, which needs the capture joints: give --robot and --joints (or --captures)")
     out = Path(args.out)
     check_output(out, args.force, "matrix file")
     formats = _parse_formats(args.format)

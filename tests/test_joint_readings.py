@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import calib
-from calib._joint_readings import NominalMount, check_nominal_mount, nominal_mount_from_urdf, read_nominal_mount
+from calib import NominalMount, check_nominal_mount, nominal_mount_from_urdf, read_nominal_mount
 from robots import load_robot
 from sim.cli import main
 
