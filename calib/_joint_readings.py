@@ -44,7 +44,7 @@ from ._kinematics import JOINT_CONVENTIONS, UrdfArm, _check_rigid, _invert_rigid
 from ._rotations import matrix_from_rpy
 
 __all__ = ["DEFAULT_MOUNT_TOLERANCE_DEG", "DEFAULT_MOUNT_TOLERANCE_MM", "JointReading", "MountTolerance", "NominalMount", "NominalMountCheck",
-           "check_nominal_mount", "nominal_mount_from_urdf", "read_nominal_mount", "reading_flags"]
+           "any_other_reading_within_limits", "check_nominal_mount", "nominal_mount_from_urdf", "read_nominal_mount", "reading_flags", "readings_of"]
 
 #: A bracket's plausible error: the camera origin this far from the nominal mount is still ``ok`` (module docstring).
 DEFAULT_MOUNT_TOLERANCE_MM = 20.0
