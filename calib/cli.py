@@ -39,6 +39,12 @@ class VerdictFailed(CalibrationError):
     """The calibration ran but its verdict is ``fail``: nothing is written."""
 
 
+def _verdict_failed_text(reasons: list[str]) -> str:
+    """A failed verdict's refusal: its likeliest cause first (a named capture, a frame, a mount, before the residuals it causes), the rest as hints."""
+    ordered = sorted(reasons, key=lambda r: r.startswith("residual"))
+    return "\n".join([f"verdict fail, nothing written: {ordered[0]}", *ordered[1:]])
+
+
 MAX_CAUSE_CHARS = 200  # the first line of a refusal: its cause, short enough to read at a glance
 
 
@@ -410,7 +416,7 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     for v, why in lost:
         _warn("calibrate", f"vertex {v} left out: {why}")
     if report["verdict"] == "fail":
-        raise VerdictFailed(f"verdict fail ({'; '.join(report['verdict_reasons'])}); nothing written")
+        raise VerdictFailed(_verdict_failed_text(report["verdict_reasons"]))
     if not forearm:
         print("note: the camera rides on the forearm, so this base_from_camera holds at the capture pose only; "
               "give --robot and --joints (the capture pose) for mount_from_camera, which holds at every pose")

@@ -22,6 +22,8 @@ from calib import NominalMount, check_nominal_mount, nominal_mount_from_urdf, re
 from robots import load_robot
 from sim.cli import main
 
+from _refusal import assert_refusal  # noqa: E402
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "assets" / "examples"
 FANUC_DEG = np.array([-9.0, -32.0, 0.0, 0.0, 10.0, 0.0])  # assets/examples/joints.txt
 #: numpy (calib.UrdfArm) against pinocchio, metres and rotation-matrix entries.
@@ -136,9 +138,10 @@ def test_the_joints_reading_is_in_every_report_and_export(ok_run) -> None:
     assert report["nominal_mount_check"]["joints"] == {"convention": "fanuc", "unit": "deg"}
     assert "# capture joints read as fanuc angles in deg" in (out / "m.txt").read_text().splitlines()
     assert "(fanuc, deg)" in (out / "x.txt").read_text()
-    assert json.loads((out / "x.json").read_text())["capture_joints"] == {"convention": "fanuc", "unit": "deg"}
+    # The exports hold mount_from_camera, so they are named for --mount-out (m.txt), not for --out (tests/test_matrix_kinds.py).
+    assert json.loads((out / "m.json").read_text())["capture_joints"] == {"convention": "fanuc", "unit": "deg"}
     for suffix in (".yaml", ".urdf"):
-        assert "calibrated from capture joints read as fanuc angles in deg" in (out / f"x{suffix}").read_text()
+        assert "calibrated from capture joints read as fanuc angles in deg" in (out / f"m{suffix}").read_text()
 
 
 # ---------------------------------------------------------------- wrong readings are refused
@@ -170,7 +173,7 @@ def test_a_wrong_reading_is_refused_naming_the_right_one(joints: str, flags: lis
     before = _listing(out)
     code = main(_calibrate(out, f"--joints={joints}", *flags, "--mount-out", str(out / "m.txt"), "--report", str(out / "r.json"), "--format", "json"))
     err = capsys.readouterr().err.strip()
-    assert code == 2 and len(err.splitlines()) == 1, err
+    assert code == 2 and assert_refusal(err), err
     message = err.removeprefix("cubecal calibrate: error: ")
     assert message.startswith(cause) and fix in message and len(message) <= 200, message
     # The right reading's distance, as the ok run measured it.
