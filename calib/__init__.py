@@ -58,6 +58,7 @@ from ._geometry import (
 from ._mounted import STACKED_FITS, CaptureResult, MountCalibration, calibrate_mounted, fit_with_capture_errors, mount_from_single, mount_report_dict, read_mount_matrix, write_mount_matrix
 from ._captures import CapturesTable, MountedFileCalibration, calibrate_mounted_files, read_captures_csv, write_captures_csv
 from ._files import FileCalibration, LoadedCloud, TouchedPoints, calibrate_files, load_cloud, load_touched
+from ._outputs import MANIFEST_NAME, append_output, check_output_file, check_output_folder, file_owner, manifest_entries, output_folder, output_scope, recording_into, replace_output
 from ._io import CloudData, detect_cloud_units, atomic_write, read_cloud, read_matrix, read_points, write_cloud, write_json, write_matrix, write_points, write_text
 from ._kinematics import JOINT_CONVENTIONS, UrdfArm, camera_pose, default_joint_convention, joints_in_convention, urdf_joints_rad
 from ._labelling import FaceLabelling, label_planes
@@ -78,6 +79,8 @@ __all__ = [
     "CapturesTable", "MountedFileCalibration", "calibrate_mounted_files", "read_captures_csv", "write_captures_csv",
     "calibrate_files", "load_cloud", "load_touched", "FileCalibration", "LoadedCloud", "TouchedPoints", "CloudData", "detect_cloud_units",
     "read_cloud", "read_matrix", "read_points", "write_cloud", "write_json", "write_matrix", "write_points", "atomic_write", "write_text",
+    "MANIFEST_NAME", "append_output", "check_output_file", "check_output_folder", "file_owner", "manifest_entries", "output_folder", "output_scope",
+    "recording_into", "replace_output",
     "JOINT_CONVENTIONS", "UrdfArm", "camera_pose", "default_joint_convention", "joints_in_convention", "urdf_joints_rad",
     "FaceLabelling", "label_planes",
     "DETECTORS", "DetectedPlane", "PlaneDetectionOptions", "detect_planes",

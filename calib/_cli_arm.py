@@ -100,8 +100,12 @@ def base_from_camera_at(args: argparse.Namespace) -> tuple[np.ndarray, dict]:
 def _run_camera_pose(args: argparse.Namespace) -> int:
     from .cli import check_output
 
+    if args.out and args.report and Path(args.out).resolve() == Path(args.report).resolve():
+        raise InputError(f"report file {args.report}: the same file as --out")
     if args.out:
         check_output(Path(args.out), args.force, "matrix file")
+    if args.report:
+        check_output(Path(args.report), args.force, "report file")
     base_from_camera, info = base_from_camera_at(args)
     m = base_from_camera.copy()
     m[:3, 3] *= 1e3
@@ -120,6 +124,8 @@ def _run_camera_pose(args: argparse.Namespace) -> int:
 
 def add_camera_pose_command(sub: "argparse._SubParsersAction", *, resolver=None) -> None:
     """``cubecal camera-pose --mount FILE --robot NAME|URDF --joints ...``: the camera's pose at any joints."""
+    from .cli import FORCE_FILES_HELP
+
     p = sub.add_parser("camera-pose", help="the camera's pose base_from_camera at any joints, from a forearm calibration (mount_from_camera)",
                        description="base_from_camera(q) = base_from_mount(q) @ mount_from_camera, with the arm's forward kinematics from its URDF. "
                                    "Prints the 4x4 (translation in mm); --out writes it as a matrix file.")
@@ -127,5 +133,5 @@ def add_camera_pose_command(sub: "argparse._SubParsersAction", *, resolver=None)
     add_arm_options(p, joints_help="the joint angles: J1,...,J6 (or a file of them), in --joint-convention and --joint-units", resolver=resolver)
     p.add_argument("--out", help="matrix file to write (base_from_camera at those joints, translation in mm)")
     p.add_argument("--report", help="JSON file to write (the matrix and what it came from)")
-    p.add_argument("--force", action="store_true", help="replace existing output files")
+    p.add_argument("--force", action="store_true", help=FORCE_FILES_HELP)
     p.set_defaults(func=_run_camera_pose)

@@ -58,7 +58,9 @@ _UNITS_RE = re.compile(r"^#\s*units\s*:\s*(\S+)\s*$", re.IGNORECASE)
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> None:
     """Call ``write(tmp_path)`` and rename the result onto ``path`` (same folder, same suffix).
 
-    A reader never sees a half-written file, and a failed ``write`` leaves ``path`` as it was.
+    A reader never sees a half-written file, and a failed ``write`` leaves ``path`` as it was. Inside an output folder
+    (:func:`calib.output_folder`), or for an output checked by :func:`calib.check_output_file`, the file is recorded in
+    its folder's ``cubecal-manifest.json`` (before the rename, so that a crash leaves it cubecal's).
 
     Parameters
     ----------
@@ -85,10 +87,14 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> None:
     os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual permissions
     try:
         write(tmp_path)
+        from ._outputs import _after_replace, _before_replace  # record it in its folder's manifest, if cubecal is writing that folder
+
+        token = _before_replace(path, tmp_path)
         os.replace(tmp_path, path)
     except BaseException:
         tmp_path.unlink(missing_ok=True)
         raise
+    _after_replace(token)
 
 
 def write_text(path: str | Path, text: str) -> None:

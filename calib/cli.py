@@ -21,14 +21,18 @@ from ._geometry import apply_transform, invert_transform
 from ._files import _locate_in_cloud, calibrate_files, load_cloud, load_touched
 from ._io import _UNITS, detect_cloud_units, load_cloud as load_cloud_raw, load_points_table, write_json, write_matrix
 from ._planes import DETECTORS, RANSAC_BACKENDS, PlaneDetectionOptions
+from ._outputs import check_output_file
 from ._target import load_target
 from ._cameras import CAMERA_MODELS, camera_model
 from ._uncertainty import CapturePrior
 from ._mounted import STACKED_FITS
 
-__all__ = ["add_calibrator_commands", "add_calibrate_command", "refuse_overwrite", "check_output"]
+__all__ = ["add_calibrator_commands", "add_calibrate_command", "refuse_overwrite", "check_output", "FORCE_FILES_HELP"]
 
 EXIT_OK, EXIT_POOR, EXIT_FAIL = 0, 1, 2
+#: --force of a command that writes named output files.
+FORCE_FILES_HELP = ("replace output files that exist (without it, an existing file is refused, saying whether cubecal wrote it); "
+                    "each file written is recorded in its folder's cubecal-manifest.json")
 FORMATS = ("json", "yaml", "urdf")
 
 
@@ -37,8 +41,8 @@ class VerdictFailed(CalibrationError):
 
 
 def refuse_overwrite(path: Path, force: bool, what: str) -> None:
-    if path.exists() and not force:
-        raise InputError(f"{what} {path} already exists; pass --force to replace it")
+    """Refuse an existing ``path`` without --force (naming whether cubecal wrote it); its write is then recorded in its folder's manifest."""
+    check_output_file(path, force=force, what=what)
 
 
 def check_output(path: Path, force: bool, what: str) -> None:
@@ -529,7 +533,7 @@ def _add_common(p: argparse.ArgumentParser, *, uncertainty: bool = True, cloud_r
     p.add_argument("--ok-max-mm", type=float, default=v.ok_max_m * 1e3, help=f"verdict ok up to this largest residual (default {v.ok_max_m * 1e3:g})")
     p.add_argument("--poor-rms-mm", type=float, default=v.poor_rms_m * 1e3, help=f"verdict poor up to this residual RMS, fail beyond (default {v.poor_rms_m * 1e3:g})")
     p.add_argument("--poor-max-mm", type=float, default=v.poor_max_m * 1e3, help=f"verdict poor up to this largest residual, fail beyond (default {v.poor_max_m * 1e3:g})")
-    p.add_argument("--force", action="store_true", help="replace existing output files")
+    p.add_argument("--force", action="store_true", help=FORCE_FILES_HELP)
 
 
 def add_calibrate_command(sub: "argparse._SubParsersAction", *, robot_resolver=None) -> None:
@@ -590,5 +594,5 @@ def add_calibrator_commands(sub: "argparse._SubParsersAction", *, robot_resolver
     t.add_argument("--cloud-units", choices=("auto", "m", "mm"), default="auto", help="unit of a cloud's coordinates (default auto); points files state theirs")
     t.add_argument("--units", dest="cloud_units", choices=("auto", "m", "mm"), default=argparse.SUPPRESS, action=_DeprecatedAlias, help=argparse.SUPPRESS)  # the old name
     t.add_argument("--intrinsics", help="intrinsics JSON of a depth PNG input")
-    t.add_argument("--force", action="store_true", help="replace an existing output file")
+    t.add_argument("--force", action="store_true", help=FORCE_FILES_HELP)
     t.set_defaults(func=_run_transform)

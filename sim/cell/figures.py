@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from calib import Target
+from calib import Target, atomic_write
 
 from .mesh import target_mesh
 
@@ -30,7 +30,7 @@ def plot_target(target: Target, path: str | Path, *, view_azim_deg: float = 27.0
     draw_target(fig, ax, target, view_azim_deg=view_azim_deg, view_elev_deg=view_elev_deg,
                 title=f"{target.name}: vertices in touch order\nfilled: three faces seen by the camera; hollow: one face derived from a parallel face\n"
                       f"cube edges {edges} mm; target frame at the back-bottom corner")
-    fig.savefig(path)
+    atomic_write(Path(path), fig.savefig)
     plt.close(fig)
 
 

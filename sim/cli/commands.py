@@ -10,9 +10,13 @@ import sys
 import time
 from pathlib import Path
 
+import calib
 from calib import DEFAULT_ESTIMATOR, ESTIMATORS, STACKED_FITS, CalibrationError, InputError
-from calib.cli import add_calibrator_commands
+from calib.cli import FORCE_FILES_HELP, add_calibrator_commands
 
+#: --force of a command that writes a folder; ``what``: whose files it replaces.
+FORCE_FOLDER_HELP = ("replace the files in --out that {what} wrote there, as its cubecal-manifest.json lists them; a file cubecal did not "
+                     "write (or one changed since) is never replaced: with one there, the command refuses, --force or not")
 #: What the calibrator-only install (``pip install cubecal``) runs; every other command needs ``cubecal[twin]``.
 CALIBRATOR_COMMANDS = ("calibrate", "verify", "transform", "camera-pose", "target")
 #: The twin's dependencies (pyproject.toml, extra ``twin``): distribution -> the module it must make importable
@@ -100,11 +104,6 @@ def _run_demo(args: argparse.Namespace) -> int:
         raise CalibrationError(f"--unseen-poses must lie in 0..64, got {args.unseen_poses}")
     mine = ["points.txt", "cloud.ply", *(f"cloud_{k}.ply" for k in range(2, args.captures + 1)), "captures.csv", "base_from_camera.txt", "mount_from_camera.txt",
             "report.json", "recording.rrd", "summary.png"]
-    existing = [n for n in mine if (out / n).exists()]
-    if existing:
-        if not (out / "report.json").exists() and not args.force:
-            raise CalibrationError(f"{out} holds {', '.join(existing)} not written by a cubecal demo; pass --force to replace them")
-        print(f"[cubecal] replacing the previous demo's files in {out}", file=sys.stderr)
     if args.serve and args.spawn:
         raise InputError("--serve and --spawn both open a viewer; expected one of them")
     if args.recording_points is not None and args.recording_points < 100:
@@ -112,8 +111,12 @@ def _run_demo(args: argparse.Namespace) -> int:
     config = TwinConfig(camera=args.camera, seed=args.seed, noise=not args.no_noise, robot_errors=_robot_errors_from_args(args), robot=args.robot,
                         captures=args.captures, unseen_poses=args.unseen_poses, target_path=args.target, estimator=args.estimator,
                         stacked_fit=args.stacked_fit, table_candidates=args.table_candidates)
-    t0 = time.perf_counter()
-    result = run_twin(config, out_dir=out, record=True, progress=_progress, recording_points=args.recording_points)
+    # A folder holding any file cubecal did not write (listed, hash matching, in its cubecal-manifest.json) is refused here, before any work.
+    with calib.output_folder(out, command="cubecal demo", force=args.force, writes=tuple(mine)):
+        if any((out / n).exists() for n in mine):
+            print(f"[cubecal] replacing the previous demo's files in {out}", file=sys.stderr)
+        t0 = time.perf_counter()
+        result = run_twin(config, out_dir=out, record=True, progress=_progress, recording_points=args.recording_points)
     wall = time.perf_counter() - t0
     e = result.errors
     print(f"cubecal demo: {'' if config.robot == 'lrmate200id' else f'robot {config.robot}, '}camera {config.camera}, seed {config.seed}, "
@@ -351,10 +354,8 @@ def _run_make_examples(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     names = ["points.txt", "cloud_mm.ply", "depth.png", "depth.json", "joints.txt", "truth.json"]
-    existing = [n for n in names if (out / n).exists()]
-    if existing and not args.force:
-        raise CalibrationError(f"{out} already holds {', '.join(existing)}; pass --force to replace them")
-    truth = write_examples(out, seed=args.seed, target_path=args.target, progress=_progress)
+    with calib.output_folder(out, command="cubecal make-examples", force=args.force, writes=tuple(names), own_need_force=True):
+        truth = write_examples(out, seed=args.seed, target_path=args.target, progress=_progress)
     print(f"example set written to {out}: {', '.join(names)}")
     for name, what in truth["files"].items():
         print(f"  {name}: {what}")
@@ -391,7 +392,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_port_options(demo)
     demo.add_argument("--recording-points", type=int, default=None,
                       help=MAX_POINTS_HELP)
-    demo.add_argument("--force", action="store_true", help="replace files in --out that a demo did not write")
+    demo.add_argument("--force", action="store_true", help=FORCE_FOLDER_HELP.format(what="another cubecal command (calibrate, say)"))
     demo.set_defaults(func=_run_demo)
     add_calibrator_commands(sub, robot_resolver=resolve_robot_urdf)
     cap = sub.add_parser("capture", help="one synthetic capture of the target at the capture pose, with its ground truth",
@@ -406,7 +407,7 @@ def build_parser() -> argparse.ArgumentParser:
     cap.add_argument("--robot", default="lrmate200id", help="the arm, at its default cell: lrmate200id (default) or a zoo arm ('cubecal robots')")
     cap.add_argument("--target", help="target description JSON (default: the three-cube target); another target is placed for the robot's default view (`cubecal target --design` writes one)")
     cap.add_argument("--truth-out", help="JSON with the ground truth: base_from_camera (mm), vertices_camera_m, intrinsics, baseline_m")
-    cap.add_argument("--force", action="store_true", help="replace existing output files")
+    cap.add_argument("--force", action="store_true", help=FORCE_FILES_HELP)
     cap.set_defaults(func=_run_capture)
     from .view import add_view_command
 
@@ -430,7 +431,7 @@ def build_parser() -> argparse.ArgumentParser:
                         description="A Zivid cell's files as a user would have them: points.txt (mm), cloud_mm.ply (float32, mm), depth.png + depth.json, and truth.json.")
     ex.add_argument("--out", default="assets/examples", help="folder to write (default assets/examples)")
     ex.add_argument("--seed", type=int, default=7, help="seed of the twin run (default 7, the committed set)")
-    ex.add_argument("--force", action="store_true", help="replace the files already there")
+    ex.add_argument("--force", action="store_true", help=FORCE_FOLDER_HELP.format(what="cubecal (an earlier make-examples, say)"))
     ex.add_argument("--target", help="target description JSON (default: the three-cube target); another target is placed for the robot's "
                                      "default view, and cubecal calibrate needs the same --target")
     ex.set_defaults(func=_run_make_examples)
@@ -444,7 +445,7 @@ def build_parser() -> argparse.ArgumentParser:
     tgt.add_argument("--out", help="the design's JSON to write (with --design)")
     tgt.add_argument("--robot", default="lrmate200id", help="the arm of the cell checks (default lrmate200id)")
     tgt.add_argument("--camera", action="append", choices=sorted(PROFILES), help="a camera of the cell checks (repeat for several; default both)")
-    tgt.add_argument("--force", action="store_true", help="replace existing output files")
+    tgt.add_argument("--force", action="store_true", help=FORCE_FILES_HELP)
     tgt.set_defaults(func=_run_target)
     return parser
 
@@ -474,7 +475,8 @@ def main(argv: list[str] | None = None) -> int:
                   "install them with: pip install 'cubecal[twin]'", file=sys.stderr)
             return 2
     try:
-        return int(args.func(args) or 0)
+        with calib.output_scope(f"cubecal {args.command}"):  # names the command in the manifests of the folders it writes
+            return int(args.func(args) or 0)
     except Exception as exc:
         if not _is_refusal(exc):
             raise  # a programming error crashes loudly

@@ -135,6 +135,16 @@ def _efficiency_trials(text: str, cameras: tuple[str, ...]) -> dict[str, int]:
 
 
 def run_study(args: argparse.Namespace) -> int:
+    """Run ``args.study`` into ``--out``: refused, before any work, if the folder holds a file cubecal did not write."""
+    import calib
+
+    if args.study == "trust-compare":  # reads two folders, writes nothing
+        return _run_study(args)
+    with calib.output_folder(_check_out(Path(args.out)), command=f"cubecal study {args.study}", force_option=False):
+        return _run_study(args)
+
+
+def _run_study(args: argparse.Namespace) -> int:
     from ..studies.budget import error_budget
     from ..studies.compare import compare_cameras
     from ..cell.robot_errors import RobotErrorModel

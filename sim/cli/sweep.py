@@ -44,8 +44,12 @@ def _run_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CalibrationError(f"--out {out} exists and is not a folder")
+    import calib
+
     t0 = time.perf_counter()
-    rows = run_sweep(spec, out, workers=workers, executor=args.executor, scheduler=args.scheduler, csv=args.csv, force=args.force)
+    # A folder holding a file cubecal did not write (as its cubecal-manifest.json lists them) is refused here, --force or not.
+    with calib.output_folder(out, command="cubecal sweep", force=args.force):
+        rows = run_sweep(spec, out, workers=workers, executor=args.executor, scheduler=args.scheduler, csv=args.csv, force=args.force)
     from ..sweeps.sweep import summarise
 
     print_summary(summarise(spec, rows))
@@ -89,5 +93,7 @@ def add_sweep_command(sub: "argparse._SubParsersAction") -> None:
     p.add_argument("--seed", type=int, help="sweep seed (default 0)")
     p.add_argument("--out", default="cubecal-sweep", help="output folder (default ./cubecal-sweep)")
     p.add_argument("--csv", action="store_true", help="write trials.csv instead of trials.parquet")
-    p.add_argument("--force", action="store_true", help="replace a different sweep's files in --out")
+    p.add_argument("--force", action="store_true", help="start afresh in an --out holding a different sweep, replacing its files (those its "
+                                                       "cubecal-manifest.json lists); a file cubecal did not write is never replaced: with one there, "
+                                                       "the sweep refuses, --force or not")
     p.set_defaults(func=_run_sweep)

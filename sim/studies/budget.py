@@ -268,5 +268,5 @@ def plot_budget(budget: dict, path: str | Path, ax=None) -> None:
     ax.set_xlim(0, right * 1.6)
     if own:
         fig.tight_layout()
-        fig.savefig(path)
+        calib.atomic_write(Path(path), fig.savefig)  # (the temporary file keeps the suffix, which names the format)
         plt.close(fig)

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import csv
-import os
-import tempfile
 from pathlib import Path
 
 __all__ = ["progress_bar", "write_csv", "plt", "study_cell", "BUDGET_TCP_ERROR_MM", "PAPER_ESTIMATOR"]
@@ -52,17 +50,15 @@ def progress_bar(total: int, desc: str, unit: str = "capture"):
 
 def write_csv(path: Path, header: list[str], rows: list[tuple]) -> None:
     """Write ``rows`` under a ``header`` row to ``path`` as CSV, atomically (units are in the column names)."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".csv", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
+    from calib import atomic_write
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(header)
             w.writerows(rows)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+
+    atomic_write(path, write)
 
 
 def plt():

@@ -10,11 +10,11 @@ camera; states the paper's qualitative conclusions and whether the twin agrees.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from calib import atomic_write, write_text
 
 from ..twin.capture import ScanOptions
 from .common import plt as _plt
@@ -115,11 +115,7 @@ def compare_cameras(*, seed: int = 0, captures: int = 7, repetitions: int = 10, 
     table = markdown_table(cs, es, robot["summary"], claims)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".compare_cameras.", suffix=".md", dir=out)
-        with os.fdopen(fd, "w") as fh:
-            fh.write(f"# Camera comparison (seed {seed}, {captures} captures, same touches: {'yes' if same_touches else 'no'})\n\n" + table)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, out / "compare_cameras.md")
+        write_text(out / "compare_cameras.md", f"# Camera comparison (seed {seed}, {captures} captures, same touches: {'yes' if same_touches else 'no'})\n\n" + table)
         plot_comparison(camera_results, calibration_results, robot, out / "compare_cameras.png")
     return {"camera_repeatability": cs, "calibration_error": es, "robot_repeatability": robot["summary"], "conclusions": claims,
             "same_touches": same_touches, "table_markdown": table}
@@ -144,5 +140,5 @@ def plot_comparison(camera_results: dict, calibration_results: dict, robot: dict
     a.legend(fontsize=8)
     plot_calibration_error({c: calibration_results[c]["rows"] for c in CAMERAS}, path, ax=b)
     fig.tight_layout()
-    fig.savefig(path)
+    atomic_write(Path(path), fig.savefig)
     plt.close(fig)

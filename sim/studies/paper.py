@@ -206,7 +206,7 @@ def plot_repeatability(distances_mm: dict[str, np.ndarray], path: str | Path) ->
         ax.set_title(f"{camera}: camera repeatability, {len(d)} distances")
         ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path)
+    calib.atomic_write(Path(path), fig.savefig)  # (the temporary file keeps the suffix, which names the format)
     plt.close(fig)
 
 
@@ -311,7 +311,7 @@ def plot_robot_repeatability(rows: list[tuple], summary: dict, path: str | Path)
     ax.set_title(f"robot repeatability: {summary['repetitions']} replays, {summary['distances']} distances")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path)
+    calib.atomic_write(Path(path), fig.savefig)  # (the temporary file keeps the suffix, which names the format)
     plt.close(fig)
 
 
@@ -419,5 +419,5 @@ def plot_calibration_error(rows_by_camera: dict[str, list[tuple]], path: str | P
     ax.legend(fontsize=8)
     if own:
         fig.tight_layout()
-        fig.savefig(path)
+        calib.atomic_write(Path(path), fig.savefig)  # (the temporary file keeps the suffix, which names the format)
         plt.close(fig)

@@ -50,7 +50,7 @@ from pathlib import Path
 
 import numpy as np
 
-from calib import InputError
+from calib import InputError, atomic_write
 
 __all__ = ["PEER_CAMERAS", "POSE_COUNTS", "CUBECAL_CAPTURES", "UNSEEN_POSES", "QUICK", "CSV_COLUMNS", "peer_robot_errors", "peers_trial",
            "run_peers", "print_peers"]
@@ -324,7 +324,7 @@ def plot_peers(rows: list[dict], cameras: tuple[str, ...], path: Path) -> None:
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    fig.savefig(path)
+    atomic_write(Path(path), fig.savefig)
     plt.close(fig)
 
 

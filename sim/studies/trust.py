@@ -21,7 +21,6 @@ against the true error), a reliability diagram and the coverage against the nois
 from __future__ import annotations
 
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -187,15 +186,12 @@ def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, execut
 
     views = {s["trial"]: s["view"] for s in specs}
     bar = tqdm(total=trials, initial=trials - len(todo), unit="trial", disable=not progress, file=sys.stderr, smoothing=0.1)
-    with open(rows_path, "a") as fh:
-        for row in executor_map(todo, workers=workers, executor=executor, scheduler=scheduler):
-            row["_key"] = _key(row["trial"], row["seed"])
-            row["view"] = views[row["trial"]]
-            fh.write(json.dumps(row) + "\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-            done[row["_key"]] = row
-            bar.update(1)
+    for row in executor_map(todo, workers=workers, executor=executor, scheduler=scheduler):
+        row["_key"] = _key(row["trial"], row["seed"])
+        row["view"] = views[row["trial"]]
+        calib.append_output(rows_path, json.dumps(row) + "\n")  # flushed to disk, and recorded in the folder's manifest
+        done[row["_key"]] = row
+        bar.update(1)
     bar.close()
     rows = [{k: v for k, v in done[_key(s["trial"], s["seed"])].items() if k != "_key"} for s in specs]
     _write_csv(out / "trust.csv", rows)

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import os
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -334,15 +333,14 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int = 1, executor: str = "
     from tqdm import tqdm
 
     bar = tqdm(total=len(specs), initial=len(specs) - len(todo), unit="trial", disable=not progress, file=sys.stderr, smoothing=0.1)
-    with open(rows_path, "a") as fh:
-        for row in executor_map(todo, workers=workers, executor=executor, scheduler=scheduler, pool_of_one=pool_of_one):
-            key = trial_key({k: row[k] for k in FACTORS}, row["trial"])
-            row["_key"] = key
-            fh.write(json.dumps(row) + "\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-            done[key] = row
-            bar.update(1)
+    from calib import append_output
+
+    for row in executor_map(todo, workers=workers, executor=executor, scheduler=scheduler, pool_of_one=pool_of_one):
+        key = trial_key({k: row[k] for k in FACTORS}, row["trial"])
+        row["_key"] = key
+        append_output(rows_path, json.dumps(row) + "\n")  # flushed to disk, and recorded in the folder's manifest under cubecal sweep
+        done[key] = row
+        bar.update(1)
     bar.close()
     rows = [done[trial_key(s["cell"], s["trial"])] for s in specs]
     clean = [{k: v for k, v in r.items() if k != "_key"} for r in rows]

@@ -16,7 +16,6 @@ when all are written; files already in the folder are never replaced.
 
 from __future__ import annotations
 
-import os
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -125,7 +124,7 @@ def write_cell_files(config: TwinConfig, folder: str | Path, *, progress=None) -
         calib.write_text(staging / "joints.txt", _joints_text(cell, sim_cell.capture_joints_rad))
         calib.write_json(staging / "truth.json", _truth(config, cell, sim_cell))
         for name in CELL_FILE_NAMES:
-            os.replace(staging / name, folder / name)
+            calib.replace_output(staging / name, folder / name)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return CellFiles(folder, folder / "points.txt", folder / "cloud.ply", folder / "joints.txt", folder / "truth.json",

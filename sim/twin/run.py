@@ -7,7 +7,6 @@ then is its answer compared with the twin's ground truth.
 
 from __future__ import annotations
 
-import os
 import shutil
 import tempfile
 import time
@@ -336,7 +335,8 @@ def _cached_capture(cache: Path | None, config: TwinConfig, k: int, q_rad: np.nd
     cap = make()
     kept = replace(cap, fusion=None, frame=None, oracle_cloud_camera=None)
     Path(cache).mkdir(parents=True, exist_ok=True)
-    calib.atomic_write(path, lambda tmp: tmp.write_bytes(pickle.dumps(kept, protocol=5)))
+    with calib.recording_into(cache, command="cubecal capture cache"):  # the cache's own manifest (from worker processes too, under a lock)
+        calib.atomic_write(path, lambda tmp: tmp.write_bytes(pickle.dumps(kept, protocol=5)))
     return kept
 
 
@@ -567,7 +567,7 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
                 record_twin(staging / "recording.rrd", scene=scene, result=result, **({} if recording_points is None else {"max_points": recording_points}))
                 plot_run_summary(staging / "summary.png", scene=scene, result=result)
             for f in sorted(staging.iterdir()):
-                os.replace(f, out / f.name)
+                calib.replace_output(f, out / f.name)  # recorded in out's manifest when cubecal demo writes it
         done = True
         return result
     finally:
