@@ -148,7 +148,18 @@ def _is_own(path: Path, entry: dict) -> bool:
 
 
 def manifest_entries(folder: str | Path) -> dict[str, dict]:
-    """The manifest of ``folder``: relative file name -> ``{"sha256", "size", "command", "written_utc", ...}`` (empty if none).
+    """The manifest of ``folder``: what cubecal wrote there.
+
+    Parameters
+    ----------
+    folder : str or Path
+        A folder (one without a manifest has an empty one).
+
+    Returns
+    -------
+    dict
+        Relative file name (``/``-separated) -> ``{"sha256", "size" (bytes), "command", "written_utc", ...}``; a log
+        appended to has ``"log": True`` (its first ``size`` bytes are what cubecal wrote).
 
     Raises
     ------
@@ -159,7 +170,18 @@ def manifest_entries(folder: str | Path) -> dict[str, dict]:
 
 
 def file_owner(path: str | Path) -> str | None:
-    """The cubecal command that wrote ``path``, as its folder's manifest lists it with a matching hash, or None (not cubecal's)."""
+    """The cubecal command that wrote ``path``, as its folder's manifest lists it with a matching hash.
+
+    Parameters
+    ----------
+    path : str or Path
+        A file.
+
+    Returns
+    -------
+    str or None
+        ``"cubecal calibrate"``, say; None if cubecal did not write it, or it changed since (or the folder's manifest is not cubecal's).
+    """
     path = Path(path)
     try:
         entry = _load(path.parent.resolve()).get("files", {}).get(path.name)
@@ -267,9 +289,10 @@ def check_output_folder(folder: str | Path, *, command: str, force: bool = False
         count = f"{'at least ' if scan.foreign_count_capped else ''}{len(bad)} file{'s' if len(bad) != 1 else ''}"
         hint = "move them away or choose another --out"
         if not (root / MANIFEST_NAME).is_file() and (root / "report.json").is_file():
-            hint += " (a cubecal output from before it kept manifests counts as yours)"
-        raise InputError(f"--out {root} holds {count} cubecal did not write: {_names(bad, capped=scan.foreign_count_capped)}; nothing was written"
-                         f"{' (--force never replaces them)' if force_option else ''}; {hint}")
+            hint += " (outputs of cubecal before it kept manifests count as yours)"
+        elif force_option:
+            hint += " (--force replaces only files cubecal wrote)"
+        raise InputError(f"--out {root} holds {count} cubecal did not write: {_names(bad, capped=scan.foreign_count_capped)}; {hint}")
     if force:
         return
     clash = []
@@ -291,10 +314,22 @@ def output_folder(folder: str | Path, *, command: str | None = None, force: bool
     The folder is not created here. On a normal exit, a new file under ``folder`` that was written around the
     recording (a writer that bypassed :func:`calib.atomic_write`) is a programming error: ``RuntimeError``.
 
-    Yields
+    Parameters
+    ----------
+    folder : str or Path
+        The output folder (created by the writers, if missing).
+    command, force, force_option, writes, own_need_force
+        As for :func:`check_output_folder`; ``command`` defaults to the :func:`output_scope`'s.
+
+    Returns
+    -------
+    context manager
+        Yields ``folder`` as a Path.
+
+    Raises
     ------
-    Path
-        ``folder``.
+    InputError
+        On entry, as :func:`check_output_folder` refuses.
     """
     command = command or _scope().command
     root = Path(folder)
@@ -314,6 +349,18 @@ def recording_into(folder: str | Path, *, command: str) -> Iterator[Path]:
     """Record every atomic write under ``folder`` in its own manifest, without checking the folder first.
 
     For a cache folder that cubecal alone fills (from worker processes too): the manifest is updated under a lock.
+
+    Parameters
+    ----------
+    folder : str or Path
+        The folder whose ``cubecal-manifest.json`` records the writes (the innermost active folder records a file).
+    command : str
+        What the entries name as their writer.
+
+    Returns
+    -------
+    context manager
+        Yields ``folder`` as a Path.
     """
     root = Path(folder)
     token = _FOLDERS.set(_FOLDERS.get() + (_Folder(root.resolve() if root.exists() else root.absolute(), command),))
@@ -351,7 +398,18 @@ def _scope() -> _Scope:
 
 @contextlib.contextmanager
 def output_scope(command: str) -> Iterator[None]:
-    """One command's run: the manifest entries it writes name ``command``; the single outputs it checked are recorded."""
+    """One command's run: the manifest entries it writes name ``command``; the single outputs it checks are recorded.
+
+    Parameters
+    ----------
+    command : str
+        ``"cubecal calibrate"``, say.
+
+    Returns
+    -------
+    context manager
+        Yields None.
+    """
     token = _SCOPE.set(_Scope(command))
     try:
         yield
@@ -361,6 +419,15 @@ def output_scope(command: str) -> Iterator[None]:
 
 def check_output_file(path: str | Path, *, force: bool, what: str) -> None:
     """Refuse an output file that exists, unless ``force``; then its write is recorded in its folder's manifest.
+
+    Parameters
+    ----------
+    path : str or Path
+        The output file.
+    force : bool
+        ``--force``: replace it if it exists, whoever wrote it (the user named it).
+    what : str
+        What it is, for the message (``"matrix file"``).
 
     Raises
     ------
@@ -446,6 +513,13 @@ def replace_output(src: str | Path, dst: str | Path) -> None:
     """Move the finished file ``src`` onto ``dst`` (``os.replace``, same file system), recorded like an atomic write.
 
     For staged outputs: files written in a hidden folder beside ``dst`` and moved into place once all are done.
+
+    Parameters
+    ----------
+    src : str or Path
+        The finished file.
+    dst : str or Path
+        Where it goes (replaced if it exists).
     """
     src, dst = Path(src), Path(dst)
     token = _before_replace(dst, src)
@@ -458,6 +532,13 @@ def append_output(path: str | Path, text: str) -> None:
 
     The manifest lists a log with the bytes cubecal had written; the file stays cubecal's while it starts with them,
     so an append cut by an interruption (or not yet recorded) does not make it the user's.
+
+    Parameters
+    ----------
+    path : str or Path
+        The log (a ``.jsonl``, say).
+    text : str
+        What to append (its lines with their newlines), UTF-8.
     """
     path = Path(path)
     data = text.encode("utf-8")
