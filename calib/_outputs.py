@@ -335,7 +335,7 @@ def output_folder(folder: str | Path, *, command: str | None = None, force: bool
     root = Path(folder)
     check_output_folder(root, command=command, force=force, force_option=force_option, writes=writes, own_need_force=own_need_force)
     present = frozenset(_all_files(root)) if root.is_dir() else frozenset()
-    token = _FOLDERS.set(_FOLDERS.get() + (_Folder(root.resolve() if root.exists() else root.absolute(), command, present),))
+    token = _FOLDERS.set(_FOLDERS.get() + (_Folder(root.resolve(), command, present),))
     try:
         yield root
         if root.is_dir():
@@ -363,7 +363,7 @@ def recording_into(folder: str | Path, *, command: str) -> Iterator[Path]:
         Yields ``folder`` as a Path.
     """
     root = Path(folder)
-    token = _FOLDERS.set(_FOLDERS.get() + (_Folder(root.resolve() if root.exists() else root.absolute(), command),))
+    token = _FOLDERS.set(_FOLDERS.get() + (_Folder(root.resolve(), command),))
     try:
         yield root
     finally:
@@ -436,6 +436,8 @@ def check_output_file(path: str | Path, *, force: bool, what: str) -> None:
         ``cubecal-manifest.json`` that is not cubecal's.
     """
     path = Path(path)
+    if path.name == MANIFEST_NAME:
+        raise InputError(f"{what} {path}: {MANIFEST_NAME} is the name of cubecal's list of the files it wrote; choose another name")
     if path.exists() and not force:
         owner = file_owner(path) if path.is_file() else None
         listed = path.is_file() and _listed(path)

@@ -23,6 +23,7 @@ from sim.cli import main
 from sim.cli.commands import build_parser
 
 from _synthetic import SEED, synthetic_capture  # noqa: E402
+from _manifest import assert_manifest_lists_every_file  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "assets" / "examples"
@@ -178,6 +179,9 @@ def test_demo_spawn_without_a_display_says_how_to_view_the_recording(tmp_path: P
     assert len(warnings) == 1, err
     assert "no display" in warnings[0] and f"rerun {out_dir / 'recording.rrd'}" in warnings[0]
     assert (out_dir / "recording.rrd").exists()
+    # Every file the demo wrote is in its folder's manifest with its sha256 (tests/test_no_user_file_touched.py: the refusals).
+    entries = assert_manifest_lists_every_file(out_dir, command="cubecal demo")
+    assert set(entries) == {"points.txt", "cloud.ply", "captures.csv", "base_from_camera.txt", "mount_from_camera.txt", "report.json", "recording.rrd", "summary.png"}
 
 
 # ----------------------------------------------------------------- 7: progress as the work happens

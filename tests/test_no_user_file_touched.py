@@ -176,6 +176,7 @@ def _single_output_cases(folder: Path) -> dict[str, tuple[list, Path, str]]:
         "capture --out": (["capture", "--camera", "kinect360", "--no-fusion", "--out", folder / "c.ply"], folder / "c.ply", "capture"),
         "capture --truth-out": (["capture", "--camera", "kinect360", "--no-fusion", "--out", folder / "new.ply", "--truth-out", folder / "truth.json"],
                                 folder / "truth.json", "capture"),
+        "target --figure": (["target", "--figure", folder / "target.png"], folder / "target.png", "target"),
         "target --design": (["target", "--design", "podium", "--out", folder / "design.json"], folder / "design.json", "target"),
     }
 

@@ -13,6 +13,8 @@ from sim.studies.compare import compare_cameras
 from sim.studies.paper import calibration_error, camera_repeatability, max_chi_share, robot_repeatability
 from sim.cli import main
 
+from _manifest import assert_manifest_lists_every_file
+
 
 def test_max_chi_share_is_the_best_over_scales():
     scales = np.geomspace(0.01, 1.0, 4000)
@@ -172,6 +174,8 @@ def test_study_cli(tmp_path, capsys):
     assert main(["study", "robot-repeatability", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "robot repeatability: 675 distances" in out and "mean 0.00" in out
+    entries = assert_manifest_lists_every_file(tmp_path, command="cubecal study robot-repeatability")  # what it wrote, with its sha256
+    assert set(entries) == {"robot_repeatability.csv", "robot_repeatability.png"}
     assert main(["study", "robot-repeatability", "--repetitions", "1", "--out", str(tmp_path / "x")]) == 2
     assert "at least 2" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()

@@ -269,6 +269,10 @@ def _run_target(args: argparse.Namespace) -> int:
         return _run_target_design(args)
     if args.out or args.edges:
         raise CalibrationError("--out and --edges go with --design (cubecal target --design podium --edges 60,45,30 --out design.json)")
+    if args.figure:
+        from calib.cli import check_output
+
+        check_output(Path(args.figure), args.force, "figure")
     target = calib.load_target(args.target)
     print(f"{target.name}: {target.n_faces} faces, {target.n_vertices} vertices (target frame, mm)")
     print(f"{'vertex':>6} {'x':>8} {'y':>8} {'z':>8}  faces")
