@@ -62,6 +62,7 @@ from ._joint_readings import JointReading, MountTolerance, NominalMount, Nominal
 from ._files import FileCalibration, LoadedCloud, TouchedPoints, calibrate_files, load_cloud, load_touched
 from ._io import CloudData, detect_cloud_units, atomic_write, read_cloud, read_points, write_cloud, write_json, write_points, write_text
 from ._matrices import MATRIX_KINDS, MatrixFile, MatrixKind, check_matrix_kind, load_matrix, read_matrix, write_matrix
+from ._outputs import MANIFEST_NAME, append_output, check_output_file, check_output_folder, file_owner, manifest_entries, output_folder, output_scope, recording_into, replace_output
 from ._kinematics import JOINT_CONVENTIONS, UrdfArm, camera_pose, default_joint_convention, joints_in_convention, urdf_joints_rad
 from ._labelling import FaceLabelling, label_planes
 from ._planes import DETECTORS, DetectedPlane, PlaneDetectionOptions, detect_planes
@@ -83,6 +84,8 @@ __all__ = [
     "calibrate_files", "load_cloud", "load_touched", "FileCalibration", "LoadedCloud", "TouchedPoints", "CloudData", "detect_cloud_units",
     "read_cloud", "read_matrix", "read_points", "write_cloud", "write_json", "write_matrix", "write_points", "atomic_write", "write_text",
     "MATRIX_KINDS", "MatrixFile", "MatrixKind", "check_matrix_kind", "load_matrix",
+    "MANIFEST_NAME", "append_output", "check_output_file", "check_output_folder", "file_owner", "manifest_entries", "output_folder", "output_scope",
+    "recording_into", "replace_output",
     "JOINT_CONVENTIONS", "UrdfArm", "camera_pose", "default_joint_convention", "joints_in_convention", "urdf_joints_rad",
     "FaceLabelling", "label_planes",
     "DETECTORS", "DetectedPlane", "PlaneDetectionOptions", "detect_planes",
