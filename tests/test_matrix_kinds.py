@@ -141,7 +141,7 @@ def test_a_file_without_a_kind_line_is_read_as_the_kind_asked_for(tmp_path: Path
 
 def test_a_forearm_calibration_writes_no_base_from_camera_file_holding_the_mount(cells) -> None:
     arm = cells["arm"]
-    assert sorted(p.name for p in arm.iterdir()) == ["base_from_camera.txt", "mount_from_camera.json", "mount_from_camera.txt",
+    assert sorted(p.name for p in arm.iterdir() if p.name != calib.MANIFEST_NAME) == ["base_from_camera.txt", "mount_from_camera.json", "mount_from_camera.txt",
                                                       "mount_from_camera.urdf", "mount_from_camera.yaml"]
     mount_file = calib.load_matrix(arm / "mount_from_camera.txt", kind="mount_from_camera")
     base_file = calib.load_matrix(arm / "base_from_camera.txt", kind="base_from_camera")
@@ -194,7 +194,7 @@ def test_without_mount_out_the_exports_are_named_mount_from_camera_beside_out(ce
     code, out, err = run(capfd, "calibrate", "--points", POINTS, "--cloud", CLOUD, "--robot", "lrmate200id", "--joints", JOINTS,
                          "--out", folder / "cell.txt", "--format", "json")
     assert code == 0, err
-    assert sorted(p.name for p in folder.iterdir()) == ["cell.txt", "mount_from_camera.json"]
+    assert sorted(p.name for p in folder.iterdir() if p.name != calib.MANIFEST_NAME) == ["cell.txt", "mount_from_camera.json"]
     assert f"mount_from_camera exported to {folder / 'mount_from_camera.json'}" in out
     np.testing.assert_array_equal(calib.read_transform_json(folder / "mount_from_camera.json", kind="mount_from_camera"),
                                   calib.read_transform_json(cells["arm"] / "mount_from_camera.json"))  # the same run: bit for bit
