@@ -55,6 +55,10 @@ __all__ = ["STACKED_FITS", "CaptureResult", "MountCalibration", "calibrate_mount
 STACKED_FITS = ("kabsch", "gls")
 #: The least point noise the GLS fit assumes (metres): noise-free pairs fit exactly under any noise.
 _SIGMA_FLOOR_M = 1e-9
+_EPS = float(np.finfo(float).eps)
+_TINY = float(np.finfo(float).tiny)
+#: The relative tolerances (``xtol``, ``ftol``, ``gtol``) of :func:`fit_with_capture_errors`' Levenberg-Marquardt finish.
+_LM_TOLERANCE = 1e-15
 
 def mount_from_single(base_from_camera: np.ndarray, base_from_mount: np.ndarray) -> np.ndarray:
     """``mount_from_camera`` of one capture: ``inv(base_from_mount) @ base_from_camera`` (4, 4), metres.
@@ -290,6 +294,18 @@ def _skew_rows(v: np.ndarray) -> np.ndarray:
     return out
 
 
+def _left_jacobian(rotvec: np.ndarray) -> np.ndarray:
+    """The left Jacobian of SO(3), ``d exp(rotvec + d) = exp(J d) exp(rotvec)`` (3, 3)."""
+    theta = float(np.linalg.norm(rotvec))
+    k = _skew_rows(np.asarray(rotvec, float)[None])[0]
+    t2 = theta * theta
+    if theta < 1e-2:  # the series (the closed forms cancel); truncation below 3e-17
+        c1, c2 = 0.5 - t2 / 24.0 + t2 * t2 / 720.0, 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0
+    else:
+        c1, c2 = (1.0 - np.cos(theta)) / t2, (theta - np.sin(theta)) / (t2 * theta)
+    return np.eye(3) + c1 * k + c2 * (k @ k)
+
+
 def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray, capture: np.ndarray, prior: CapturePrior, sigma_m: float,
                             *, start: np.ndarray | None = None, max_iterations: int = 50, tolerance: float = 1e-13) -> tuple[np.ndarray, np.ndarray]:
     """``mount_from_camera`` from stacked captures, each with its own unknown per-capture camera error (generalised least squares).
@@ -358,15 +374,26 @@ def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray
     free = np.flatnonzero(sigmas > 0)  # the error components estimated; the others are held at zero
     d = len(free)
     centroids = np.array([v[group == g].mean(axis=0) for g in range(n_cap)])
+    scale_m = max(float(np.max(np.abs(v))), float(np.max(np.abs(m))), _TINY)
+    prior_shift_m = max(prior.rotation_sigma_rad * float(np.max(np.linalg.norm(v, axis=1))), prior.translation_sigma_m,
+                        prior.scale_sigma * float(np.max(np.linalg.norm(centroids, axis=1))))
+    sigma_m = max(float(sigma_m), np.sqrt(_EPS) * prior_shift_m, 64.0 * _EPS * scale_m)  # the floor (docstring's sigma_m)
     x = rigid_transform_kabsch(v, m) if start is None else np.array(start, float)
     rotation, translation = x[:3, :3].copy(), x[:3, 3].copy()
     eta = np.zeros((n_cap, 7))
     rows = np.arange(n)
-    for _ in range(max_iterations):
+
+    def whitened(rotation: np.ndarray, translation: np.ndarray, eta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The predicted mount-frame points (n, 3) and ``b``, minus the whitened residuals (data, then prior)."""
         e = eta[group]
         corrected = v - np.cross(e[:, :3], v) - e[:, 3:6] - e[:, 6:7] * centroids[group]  # v + [v]x omega - tau - s c
         predicted = corrected @ rotation.T + translation
         r = m - predicted
+        return predicted, -np.concatenate([r.reshape(-1) / sigma_m, (eta[:, free] / sigmas[free]).reshape(-1)])
+
+    def linearised(rotation: np.ndarray, translation: np.ndarray, eta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(a, b)``: the linearised objective |(r + J step) / sigma|^2 + |(eta + step_eta) / sigma_eta|^2 is |a step - b|^2."""
+        predicted, b = whitened(rotation, translation, eta)
         jac = np.zeros((n, 3, 6 + d * n_cap))
         jac[:, :, :3] = _skew_rows(predicted - translation)  # d r / d(rotation step): [R p]x
         jac[:, :, 3:6] = -np.eye(3)
@@ -375,19 +402,45 @@ def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray
         d_eta = -np.einsum("ab,nbc->nac", rotation, d_corrected)[:, :, free]
         for j in range(d):
             jac[rows, :, 6 + group * d + j] = d_eta[:, :, j]
-        # The linearised objective |(r + J step) / sigma|^2 + |(eta + step_eta) / sigma_eta|^2, as one least-squares solve.
         a = np.zeros((3 * n + d * n_cap, 6 + d * n_cap))
         a[:3 * n] = jac.reshape(3 * n, -1) / sigma_m
         a[3 * n + np.arange(d * n_cap), 6 + np.arange(d * n_cap)] = 1.0 / np.tile(sigmas[free], n_cap)
-        b = -np.concatenate([r.reshape(-1) / sigma_m, (eta[:, free] / sigmas[free]).reshape(-1)])
-        step = np.linalg.lstsq(a, b, rcond=None)[0]
-        rotation = matrix_from_rotvec(step[:3]) @ rotation
-        translation = translation + step[3:6]
+        return a, b
+
+    def moved(rotation: np.ndarray, translation: np.ndarray, eta: np.ndarray, step: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        eta = eta.copy()
         eta[:, free] += step[6:].reshape(n_cap, d)
+        return matrix_from_rotvec(step[:3]) @ rotation, translation + step[3:6], eta
+
+    for _ in range(max_iterations):
+        a, b = linearised(rotation, translation, eta)
+        step = np.linalg.lstsq(a, b, rcond=None)[0]
+        rotation, translation, eta = moved(rotation, translation, eta, step)
         if float(np.linalg.norm(step[:3]) + np.linalg.norm(step[3:6])) < tolerance:
             break
     else:
-        raise RuntimeError(f"fit_with_capture_errors: Gauss-Newton did not converge in {max_iterations} iterations")
+        # No step below the absolute tolerance: noise-free data under a wide prior, where along the moves of X that every
+        # capture's error undoes only the prior and the second-order terms Gauss-Newton drops hold the fit, so it creeps or
+        # bounces. Levenberg-Marquardt (MINPACK) from the start finishes it, with its relative stopping tests.
+        rotation0, translation0 = x[:3, :3].copy(), x[:3, 3].copy()
+
+        def state(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            eta = np.zeros((n_cap, 7))
+            eta[:, free] = p[6:].reshape(n_cap, d)
+            return matrix_from_rotvec(p[:3]) @ rotation0, translation0 + p[3:6], eta
+
+        def jacobian(p: np.ndarray) -> np.ndarray:  # of the whitened residuals -b: the linearised system's a
+            a = linearised(*state(p))[0]
+            a[:, :3] = a[:, :3] @ _left_jacobian(p[:3])  # d/dp of exp(p) R0 from the left-step columns
+            return a
+
+        from scipy.optimize import least_squares  # only this fallback needs scipy.optimize; ``import calib`` stays light
+
+        solution = least_squares(lambda p: -whitened(*state(p))[1], np.zeros(6 + d * n_cap), jac=jacobian, method="lm", x_scale="jac",
+                                 xtol=_LM_TOLERANCE, ftol=_LM_TOLERANCE, gtol=_LM_TOLERANCE)
+        if solution.status <= 0:
+            raise RuntimeError(f"fit_with_capture_errors: neither Gauss-Newton ({max_iterations} steps) nor Levenberg-Marquardt converged: {solution.message}")
+        rotation, translation, eta = state(solution.x)
     out = np.eye(4)
     out[:3, :3], out[:3, 3] = rotation, translation
     return out, eta
