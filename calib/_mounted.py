@@ -324,7 +324,13 @@ def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray
 
     the maximum a posteriori estimate under the prior's Gaussian errors (zero-mean, independent between captures)
     and isotropic point noise ``sigma``. Minimised by Gauss-Newton from ``start`` (default Kabsch), each step an
-    exact linear least-squares solve (``numpy.linalg.lstsq``); a prior component of zero sigma is held at zero.
+    exact linear least-squares solve (``numpy.linalg.lstsq``); a prior component of zero sigma is held at zero. When
+    Gauss-Newton does not meet ``tolerance`` within ``max_iterations`` steps, Levenberg-Marquardt (scipy's MINPACK,
+    relative tolerances ``xtol = ftol = gtol = 1e-15``) finishes the fit from ``start``. That happens on noise-free
+    data, whose captures agree to 1e-11 m but not to the last bit, under a wide prior (the Kinect's): with the point
+    sigma at its floor, along the moves of ``X`` that every capture's error undoes only the prior and the second-order
+    terms Gauss-Newton drops hold the fit, so Gauss-Newton creeps (steps shrinking by 0.85 each) or bounces, and the
+    objective there is flat to its rounding (the fit may sit anywhere within about 1e-5 rad of its neighbours).
     Limits: with a zero prior it is Kabsch; with an infinite one, each capture's error is free and ``X`` is set by
     the prior alone, the captures' own estimates averaged. One capture's rigid error is the same as a move of ``X``,
     so one capture gives its own Kabsch estimate.
@@ -341,10 +347,15 @@ def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray
         The camera's per-capture error sigmas (per axis; camera frame).
     sigma_m : float, metres
         The pairs' point noise per axis, not counting the per-capture error (each capture's own fit's residuals).
+        Raised to ``sqrt(eps)`` times the prior's largest point shift (the rotation sigma times the farthest vertex,
+        the translation sigma, the scale sigma times the farthest centroid) and to ``64 eps`` times the largest
+        coordinate, ``eps`` float64's 2.2e-16: below it the whitened system's rounding swamps its steps (and a
+        zero-ish sigma overflows). For a 1 mrad, 1 mm prior at 1 m the floor is 1.5e-11 m, far below any noise.
     start : (4, 4) float array, optional
         Where Gauss-Newton starts (default: Kabsch on the pairs).
     max_iterations, tolerance : int, float
-        Gauss-Newton stops when a step moves the rotation (rad) plus the translation (m) by less than ``tolerance``.
+        Gauss-Newton stops when a step moves the rotation (rad) plus the translation (m) by less than ``tolerance``;
+        after ``max_iterations`` steps without one, Levenberg-Marquardt finishes (above).
 
     Returns
     -------
@@ -358,7 +369,7 @@ def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray
     InputError
         Mismatched or non-finite inputs, or a ``sigma_m`` that is not a positive number.
     RuntimeError
-        Gauss-Newton did not converge (not seen; a numerical fault, not a property of the data).
+        Neither Gauss-Newton nor Levenberg-Marquardt converged (not seen; a numerical fault, not a property of the data).
     """
     v = np.asarray(vertex_camera, float)
     m = np.asarray(touched_mount, float)
