@@ -58,6 +58,10 @@ STACKED_FITS = ("kabsch", "gls")
 _SIGMA_FLOOR_M = 1e-9
 #: How a capture's ``reason`` starts when it was left out because its own estimate disagrees with the others'.
 POSE_DISAGREES = "its pose disagrees with the other captures"
+_EPS = float(np.finfo(float).eps)
+_TINY = float(np.finfo(float).tiny)
+#: The relative tolerances (``xtol``, ``ftol``, ``gtol``) of :func:`fit_with_capture_errors`' Levenberg-Marquardt finish.
+_LM_TOLERANCE = 1e-15
 
 def mount_from_single(base_from_camera: np.ndarray, base_from_mount: np.ndarray) -> np.ndarray:
     """``mount_from_camera`` of one capture: ``inv(base_from_mount) @ base_from_camera`` (4, 4), metres.
@@ -293,6 +297,18 @@ def _skew_rows(v: np.ndarray) -> np.ndarray:
     return out
 
 
+def _left_jacobian(rotvec: np.ndarray) -> np.ndarray:
+    """The left Jacobian of SO(3), ``d exp(rotvec + d) = exp(J d) exp(rotvec)`` (3, 3)."""
+    theta = float(np.linalg.norm(rotvec))
+    k = _skew_rows(np.asarray(rotvec, float)[None])[0]
+    t2 = theta * theta
+    if theta < 1e-2:  # the series (the closed forms cancel); truncation below 3e-17
+        c1, c2 = 0.5 - t2 / 24.0 + t2 * t2 / 720.0, 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0
+    else:
+        c1, c2 = (1.0 - np.cos(theta)) / t2, (theta - np.sin(theta)) / (t2 * theta)
+    return np.eye(3) + c1 * k + c2 * (k @ k)
+
+
 def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray, capture: np.ndarray, prior: CapturePrior, sigma_m: float,
                             *, start: np.ndarray | None = None, max_iterations: int = 50, tolerance: float = 1e-13) -> tuple[np.ndarray, np.ndarray]:
     """``mount_from_camera`` from stacked captures, each with its own unknown per-capture camera error (generalised least squares).
@@ -311,7 +327,13 @@ def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray
 
     the maximum a posteriori estimate under the prior's Gaussian errors (zero-mean, independent between captures)
     and isotropic point noise ``sigma``. Minimised by Gauss-Newton from ``start`` (default Kabsch), each step an
-    exact linear least-squares solve (``numpy.linalg.lstsq``); a prior component of zero sigma is held at zero.
+    exact linear least-squares solve (``numpy.linalg.lstsq``); a prior component of zero sigma is held at zero. When
+    Gauss-Newton does not meet ``tolerance`` within ``max_iterations`` steps, Levenberg-Marquardt (scipy's MINPACK,
+    relative tolerances ``xtol = ftol = gtol = 1e-15``) finishes the fit from ``start``. That happens on noise-free
+    data, whose captures agree to 1e-11 m but not to the last bit, under a wide prior (the Kinect's): with the point
+    sigma at its floor, along the moves of ``X`` that every capture's error undoes only the prior and the second-order
+    terms Gauss-Newton drops hold the fit, so Gauss-Newton creeps (steps shrinking by 0.85 each) or bounces, and the
+    objective there is flat to its rounding (the fit may sit anywhere within about 1e-5 rad of its neighbours).
     Limits: with a zero prior it is Kabsch; with an infinite one, each capture's error is free and ``X`` is set by
     the prior alone, the captures' own estimates averaged. One capture's rigid error is the same as a move of ``X``,
     so one capture gives its own Kabsch estimate.
@@ -328,10 +350,15 @@ def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray
         The camera's per-capture error sigmas (per axis; camera frame).
     sigma_m : float, metres
         The pairs' point noise per axis, not counting the per-capture error (each capture's own fit's residuals).
+        Raised to ``sqrt(eps)`` times the prior's largest point shift (the rotation sigma times the farthest vertex,
+        the translation sigma, the scale sigma times the farthest centroid) and to ``64 eps`` times the largest
+        coordinate, ``eps`` float64's 2.2e-16: below it the whitened system's rounding swamps its steps (and a
+        zero-ish sigma overflows). For a 1 mrad, 1 mm prior at 1 m the floor is 1.5e-11 m, far below any noise.
     start : (4, 4) float array, optional
         Where Gauss-Newton starts (default: Kabsch on the pairs).
     max_iterations, tolerance : int, float
-        Gauss-Newton stops when a step moves the rotation (rad) plus the translation (m) by less than ``tolerance``.
+        Gauss-Newton stops when a step moves the rotation (rad) plus the translation (m) by less than ``tolerance``;
+        after ``max_iterations`` steps without one, Levenberg-Marquardt finishes (above).
 
     Returns
     -------
@@ -345,7 +372,7 @@ def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray
     InputError
         Mismatched or non-finite inputs, or a ``sigma_m`` that is not a positive number.
     RuntimeError
-        Gauss-Newton did not converge (not seen; a numerical fault, not a property of the data).
+        Neither Gauss-Newton nor Levenberg-Marquardt converged (not seen; a numerical fault, not a property of the data).
     """
     v = np.asarray(vertex_camera, float)
     m = np.asarray(touched_mount, float)
@@ -361,15 +388,26 @@ def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray
     free = np.flatnonzero(sigmas > 0)  # the error components estimated; the others are held at zero
     d = len(free)
     centroids = np.array([v[group == g].mean(axis=0) for g in range(n_cap)])
+    scale_m = max(float(np.max(np.abs(v))), float(np.max(np.abs(m))), _TINY)
+    prior_shift_m = max(prior.rotation_sigma_rad * float(np.max(np.linalg.norm(v, axis=1))), prior.translation_sigma_m,
+                        prior.scale_sigma * float(np.max(np.linalg.norm(centroids, axis=1))))
+    sigma_m = max(float(sigma_m), np.sqrt(_EPS) * prior_shift_m, 64.0 * _EPS * scale_m)  # the floor (docstring's sigma_m)
     x = rigid_transform_kabsch(v, m) if start is None else np.array(start, float)
     rotation, translation = x[:3, :3].copy(), x[:3, 3].copy()
     eta = np.zeros((n_cap, 7))
     rows = np.arange(n)
-    for _ in range(max_iterations):
+
+    def whitened(rotation: np.ndarray, translation: np.ndarray, eta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The predicted mount-frame points (n, 3) and ``b``, minus the whitened residuals (data, then prior)."""
         e = eta[group]
         corrected = v - np.cross(e[:, :3], v) - e[:, 3:6] - e[:, 6:7] * centroids[group]  # v + [v]x omega - tau - s c
         predicted = corrected @ rotation.T + translation
         r = m - predicted
+        return predicted, -np.concatenate([r.reshape(-1) / sigma_m, (eta[:, free] / sigmas[free]).reshape(-1)])
+
+    def linearised(rotation: np.ndarray, translation: np.ndarray, eta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(a, b)``: the linearised objective |(r + J step) / sigma|^2 + |(eta + step_eta) / sigma_eta|^2 is |a step - b|^2."""
+        predicted, b = whitened(rotation, translation, eta)
         jac = np.zeros((n, 3, 6 + d * n_cap))
         jac[:, :, :3] = _skew_rows(predicted - translation)  # d r / d(rotation step): [R p]x
         jac[:, :, 3:6] = -np.eye(3)
@@ -378,19 +416,45 @@ def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray
         d_eta = -np.einsum("ab,nbc->nac", rotation, d_corrected)[:, :, free]
         for j in range(d):
             jac[rows, :, 6 + group * d + j] = d_eta[:, :, j]
-        # The linearised objective |(r + J step) / sigma|^2 + |(eta + step_eta) / sigma_eta|^2, as one least-squares solve.
         a = np.zeros((3 * n + d * n_cap, 6 + d * n_cap))
         a[:3 * n] = jac.reshape(3 * n, -1) / sigma_m
         a[3 * n + np.arange(d * n_cap), 6 + np.arange(d * n_cap)] = 1.0 / np.tile(sigmas[free], n_cap)
-        b = -np.concatenate([r.reshape(-1) / sigma_m, (eta[:, free] / sigmas[free]).reshape(-1)])
-        step = np.linalg.lstsq(a, b, rcond=None)[0]
-        rotation = matrix_from_rotvec(step[:3]) @ rotation
-        translation = translation + step[3:6]
+        return a, b
+
+    def moved(rotation: np.ndarray, translation: np.ndarray, eta: np.ndarray, step: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        eta = eta.copy()
         eta[:, free] += step[6:].reshape(n_cap, d)
+        return matrix_from_rotvec(step[:3]) @ rotation, translation + step[3:6], eta
+
+    for _ in range(max_iterations):
+        a, b = linearised(rotation, translation, eta)
+        step = np.linalg.lstsq(a, b, rcond=None)[0]
+        rotation, translation, eta = moved(rotation, translation, eta, step)
         if float(np.linalg.norm(step[:3]) + np.linalg.norm(step[3:6])) < tolerance:
             break
     else:
-        raise RuntimeError(f"fit_with_capture_errors: Gauss-Newton did not converge in {max_iterations} iterations")
+        # No step below the absolute tolerance: noise-free data under a wide prior, where along the moves of X that every
+        # capture's error undoes only the prior and the second-order terms Gauss-Newton drops hold the fit, so it creeps or
+        # bounces. Levenberg-Marquardt (MINPACK) from the start finishes it, with its relative stopping tests.
+        rotation0, translation0 = x[:3, :3].copy(), x[:3, 3].copy()
+
+        def state(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            eta = np.zeros((n_cap, 7))
+            eta[:, free] = p[6:].reshape(n_cap, d)
+            return matrix_from_rotvec(p[:3]) @ rotation0, translation0 + p[3:6], eta
+
+        def jacobian(p: np.ndarray) -> np.ndarray:  # of the whitened residuals -b: the linearised system's a
+            a = linearised(*state(p))[0]
+            a[:, :3] = a[:, :3] @ _left_jacobian(p[:3])  # d/dp of exp(p) R0 from the left-step columns
+            return a
+
+        from scipy.optimize import least_squares  # only this fallback needs scipy.optimize; ``import calib`` stays light
+
+        solution = least_squares(lambda p: -whitened(*state(p))[1], np.zeros(6 + d * n_cap), jac=jacobian, method="lm", x_scale="jac",
+                                 xtol=_LM_TOLERANCE, ftol=_LM_TOLERANCE, gtol=_LM_TOLERANCE)
+        if solution.status <= 0:
+            raise RuntimeError(f"fit_with_capture_errors: neither Gauss-Newton ({max_iterations} steps) nor Levenberg-Marquardt converged: {solution.message}")
+        rotation, translation, eta = state(solution.x)
     out = np.eye(4)
     out[:3, :3], out[:3, 3] = rotation, translation
     return out, eta
