@@ -58,7 +58,7 @@ from ._geometry import (
 )
 from ._mounted import STACKED_FITS, CaptureResult, MountCalibration, calibrate_mounted, fit_with_capture_errors, mount_from_single, mount_report_dict, read_mount_matrix, write_mount_matrix
 from ._captures import CapturesTable, MountedFileCalibration, calibrate_mounted_files, read_captures_csv, write_captures_csv
-from ._joint_readings import JointReading, MountTolerance, NominalMount, NominalMountCheck, check_nominal_mount, nominal_mount_from_urdf, read_nominal_mount
+from ._joint_readings import JointReading, MountTolerance, NominalMount, NominalMountCheck, check_nominal_mount, mount_file_doubt, nominal_mount_from_urdf, read_nominal_mount
 from ._files import FileCalibration, LoadedCloud, TouchedPoints, calibrate_files, load_cloud, load_touched
 from ._io import CloudData, detect_cloud_units, atomic_write, read_cloud, read_points, write_cloud, write_json, write_points, write_text
 from ._matrices import MATRIX_KINDS, MatrixFile, MatrixKind, check_matrix_kind, load_matrix, read_matrix, write_matrix
@@ -80,7 +80,7 @@ __all__ = [
     "rotation_angle_rad", "transform_from_rt",
     "STACKED_FITS", "CaptureResult", "MountCalibration", "calibrate_mounted", "fit_with_capture_errors", "mount_from_single", "mount_report_dict", "read_mount_matrix", "write_mount_matrix",
     "CapturesTable", "MountedFileCalibration", "calibrate_mounted_files", "read_captures_csv", "write_captures_csv",
-    "JointReading", "MountTolerance", "NominalMount", "NominalMountCheck", "check_nominal_mount", "nominal_mount_from_urdf", "read_nominal_mount",
+    "JointReading", "MountTolerance", "NominalMount", "NominalMountCheck", "check_nominal_mount", "mount_file_doubt", "nominal_mount_from_urdf", "read_nominal_mount",
     "calibrate_files", "load_cloud", "load_touched", "FileCalibration", "LoadedCloud", "TouchedPoints", "CloudData", "detect_cloud_units",
     "read_cloud", "read_matrix", "read_points", "write_cloud", "write_json", "write_matrix", "write_points", "atomic_write", "write_text",
     "MATRIX_KINDS", "MatrixFile", "MatrixKind", "check_matrix_kind", "load_matrix",

@@ -7,6 +7,7 @@ resolves the project's robots: the LR Mate without the twin, a zoo arm with it).
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,7 @@ from ._captures import JOINT_UNITS, check_joint_limits, parse_joints
 from ._errors import InputError
 from ._io import write_json
 from ._matrices import write_matrix
-from ._joint_readings import DEFAULT_MOUNT_TOLERANCE_DEG, DEFAULT_MOUNT_TOLERANCE_MM, MountTolerance, NominalMount, read_nominal_mount
+from ._joint_readings import DEFAULT_MOUNT_TOLERANCE_DEG, DEFAULT_MOUNT_TOLERANCE_MM, MountTolerance, NominalMount, mount_file_doubt, nominal_mount_from_urdf, read_nominal_mount
 from ._kinematics import JOINT_CONVENTIONS, UrdfArm, camera_pose, default_joint_convention, urdf_joints_rad
 
 __all__ = ["add_arm_options", "arm_from_args", "joints_from_args", "add_camera_pose_command", "base_from_camera_at", "add_mount_check_options",
@@ -140,6 +141,13 @@ def base_from_camera_at(args: argparse.Namespace, *, command: str = "camera-pose
     arm = arm_from_args(args)
     mount_from_camera, file_mount = mount_file.matrix, mount_file.entry("mount_link")
     mount_link = _mount_link(args, arm, file_mount, f"mount file {args.mount}")
+    # A mount far from the arm's nominal one, whose inverse is the nominal one, is an inverted matrix: refused.
+    refusal, doubt = mount_file_doubt(mount_from_camera, nominal_mount_from_urdf(arm, mount_link=mount_link, camera_link=args.camera_link),
+                                      what=f"mount file {args.mount}")
+    if refusal:
+        raise InputError(refusal)
+    if doubt:
+        print(f"cubecal {command}: warning: {doubt}", file=sys.stderr)
     given, q, convention, unit = joints_from_args(args, arm, args.joints)
     base_from_camera = camera_pose(arm, mount_from_camera, q, mount_link=mount_link)
     info = {"mount_file": str(args.mount), "mount_kind": mount_file.kind_report("mount_from_camera", "--mount"), "robot": arm.name, "urdf": str(arm.source), "mount_link": mount_link,

@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import InputError
-from ._geometry import rotation_angle_rad
+from ._geometry import invert_transform, rotation_angle_rad
 from ._kinematics import JOINT_CONVENTIONS, UrdfArm, _check_rigid, _invert_rigid, urdf_joints_rad
 from ._rotations import matrix_from_rpy
 
@@ -182,6 +182,37 @@ def _deviation(mount_from_camera: np.ndarray, nominal: np.ndarray) -> tuple[floa
     distance = float(np.linalg.norm(mount_from_camera[:3, 3] - nominal[:3, 3]))
     angle = rotation_angle_rad(nominal[:3, :3].T @ mount_from_camera[:3, :3])
     return distance, angle
+
+
+def mount_file_doubt(mount_from_camera: np.ndarray, nominal: NominalMount | None, tolerance: MountTolerance = MountTolerance(), *,
+                     what: str) -> tuple[str | None, str | None]:
+    """What a mount file given to ``verify`` or ``camera-pose`` says against the arm's nominal mount: ``(refusal, warning)``.
+
+    A ``mount_from_camera`` far from the nominal mount whose inverse lies within the tolerance is a ``camera_from_mount``
+    (an inverted matrix, say one exported by another tool): that is refused, since every camera pose made from it would
+    be wrong. Far from the nominal mount otherwise, the file may be another arm's or another bracket's: a warning.
+
+    Parameters
+    ----------
+    mount_from_camera : (4, 4) float array, metres
+        The file's matrix, camera optical frame (x right, y down, z forward) -> the mount link.
+    nominal : NominalMount or None
+        The arm's nominal mount (:func:`nominal_mount_from_urdf`); None: nothing to compare with.
+    tolerance : MountTolerance
+    what : str
+        The file, for the messages.
+    """
+    if nominal is None:
+        return None, None
+    distance, angle = _deviation(mount_from_camera, nominal.mount_from_camera)
+    if distance <= tolerance.translation_m and angle <= tolerance.rotation_rad:
+        return None, None
+    inverse_distance, inverse_angle = _deviation(invert_transform(mount_from_camera), nominal.mount_from_camera)
+    far = f"{distance * 1e3:.0f} mm / {math.degrees(angle):.1f} deg from the nominal mount ({nominal.description})"
+    if inverse_distance <= tolerance.translation_m and inverse_angle <= tolerance.rotation_rad:
+        return (f"{what} looks inverted: its inverse is {inverse_distance * 1e3:.1f} mm / {math.degrees(inverse_angle):.2f} deg from the nominal mount, "
+                f"the matrix itself {distance * 1e3:.0f} mm\ngive mount_from_camera (camera -> mount link): invert the matrix (calib.invert_transform)"), None
+    return None, f"{what} is {far}; check that it is this arm's mount_from_camera"
 
 
 @dataclass(frozen=True)
