@@ -33,7 +33,7 @@ from ._correspondence import VertexAssignment, assign_vertices, parse_vertex_ids
 from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
 from ._model_fit import (TargetPoseFit, compose_base_from_camera_covariance, crlb_camera_from_target, crlb_touch, face_fisher, fit_target_pose,
                          point_covariance, transform_from_twist, twist_from_transform)
-from ._cameras import CAMERA_MODELS, CameraModel, NoiseCheck, camera_model, cloud_noise_check
+from ._cameras import CAMERA_MODELS, CameraModel, NoiseCheck, camera_model, camera_model_doubt, cloud_noise_check
 from ._formats import read_easy_handeye_yaml, read_transform_json, urdf_origin_snippet, write_easy_handeye_yaml, write_transform_json, write_urdf_snippet
 from ._formats import (
     mount_easy_handeye_yaml,
@@ -74,7 +74,7 @@ __all__ = [
     "DEFAULT_ESTIMATOR", "ESTIMATORS", "Calibration", "Exclusion", "FacePlane", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "check_touched",
     "locate_vertices", "report_dict", "same_frame_reason", "verdict_of", "VertexAssignment", "assign_vertices", "parse_vertex_ids", "CapturePrior", "Uncertainty", "estimate_uncertainty", "TargetPoseFit", "compose_base_from_camera_covariance", "crlb_camera_from_target", "crlb_touch", "face_fisher",
     "fit_target_pose", "point_covariance", "transform_from_twist", "twist_from_transform",
-    "CAMERA_MODELS", "CameraModel", "NoiseCheck", "camera_model", "cloud_noise_check", "PriorDecision", "capture_prior_for",
+    "CAMERA_MODELS", "CameraModel", "NoiseCheck", "camera_model", "camera_model_doubt", "cloud_noise_check", "PriorDecision", "capture_prior_for",
     "CalibrationError", "DegenerateGeometryError", "InputError", "PlaneDetectionError",
     "apply_transform", "fit_plane", "matmul_rows", "intersect_planes", "invert_transform", "rigid_transform_kabsch",
     "rotation_angle_rad", "transform_from_rt",

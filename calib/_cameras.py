@@ -160,6 +160,11 @@ def camera_model(name: str) -> CameraModel:
         raise InputError(f"unknown camera model {name!r}; expected one of {', '.join(CAMERA_MODELS)}") from None
 
 
+#: A cloud whose faces fit this many times better than the datasheet's point noise is not that camera's cloud, or
+#: the datasheet is another camera's: its per-capture errors, scaled to that camera, make the bound too wide.
+QUIETER_THAN_DATASHEET = 1.0 / 3.0
+
+
 @dataclass(frozen=True)
 class NoiseCheck:
     """The cloud's noise against the datasheet's: each measured face's fit residual over the point noise predicted there.
@@ -181,6 +186,18 @@ class NoiseCheck:
     def as_dict(self) -> dict:
         return {"camera_model": self.camera, "ratio": self.ratio,
                 "faces": [{"face": f, "inliers": n, "rms_mm": r * 1e3, "datasheet_mm": e * 1e3} for f, n, r, e in self.faces]}
+
+
+def camera_model_doubt(noise_ratio: float | None, camera: str) -> str | None:
+    """Why ``camera``'s datasheet may not be the camera that took the cloud (its faces far quieter than it says), or None.
+
+    ``noise_ratio``: the faces' fit RMS over the datasheet's point noise (:attr:`NoiseCheck.ratio`); None or NaN: not compared.
+    A noisier cloud widens the bound by itself; a much quieter one leaves it scaled to a worse camera than this one.
+    """
+    if noise_ratio is None or not noise_ratio < QUIETER_THAN_DATASHEET:
+        return None
+    return (f"the cloud's faces fit {noise_ratio:.2f} x the {camera} datasheet's point noise: is --camera-model the camera that took "
+            "this cloud? the bound, scaled to that camera, may be too wide")
 
 
 def cloud_noise_check(faces, face_points: dict, model: CameraModel) -> NoiseCheck | None:

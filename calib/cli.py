@@ -25,7 +25,7 @@ from ._matrices import MatrixFile, load_matrix, plausibility_warnings, write_mat
 from ._planes import DETECTORS, RANSAC_BACKENDS, PlaneDetectionOptions
 from ._outputs import check_output_file
 from ._target import load_target
-from ._cameras import CAMERA_MODELS, camera_model
+from ._cameras import CAMERA_MODELS, camera_model, camera_model_doubt
 from ._uncertainty import CapturePrior
 from ._mounted import STACKED_FITS
 
@@ -420,6 +420,10 @@ def _run_calibrate(args: argparse.Namespace) -> int:
         _warn("calibrate", f"points file {args.points} is not in the declared order; the correspondence was recovered from geometry (see 'touch order')")
     for v, why in lost:
         _warn("calibrate", f"vertex {v} left out: {why}")
+    u = report.get("uncertainty") or {}
+    doubt = camera_model_doubt(u.get("cloud_noise_over_datasheet"), args.camera_model) if args.camera_model else None
+    if doubt:
+        _warn("calibrate", doubt)
     if report["verdict"] == "fail":
         raise VerdictFailed(_verdict_failed_text(report["verdict_reasons"]))
     if not forearm:
