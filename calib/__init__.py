@@ -11,7 +11,7 @@ everything is in metres; files state their units. For a camera on the arm, :clas
 forward kinematics from its URDF (numpy only) and :func:`camera_pose` the camera's pose at any joints.
 """
 
-from ._calibrate import (
+from .solve._calibrate import (
     DEFAULT_ESTIMATOR,
     ESTIMATORS,
     Calibration,
@@ -29,13 +29,13 @@ from ._calibrate import (
     same_frame_reason,
     verdict_of,
 )
-from ._correspondence import VertexAssignment, assign_vertices, parse_vertex_ids
-from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
-from ._model_fit import (TargetPoseFit, compose_base_from_camera_covariance, crlb_camera_from_target, crlb_touch, face_fisher, fit_target_pose,
+from .solve._correspondence import VertexAssignment, assign_vertices, parse_vertex_ids
+from .solve._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
+from .solve._model_fit import (TargetPoseFit, compose_base_from_camera_covariance, crlb_camera_from_target, crlb_touch, face_fisher, fit_target_pose,
                          point_covariance, transform_from_twist, twist_from_transform)
-from ._cameras import CAMERA_MODELS, CameraModel, NoiseCheck, camera_model, cloud_noise_check
-from ._formats import read_easy_handeye_yaml, read_transform_json, urdf_origin_snippet, write_easy_handeye_yaml, write_transform_json, write_urdf_snippet
-from ._formats import (
+from .cameras._datasheets import CAMERA_MODELS, CameraModel, NoiseCheck, camera_model, cloud_noise_check
+from .exports._formats import read_easy_handeye_yaml, read_transform_json, urdf_origin_snippet, write_easy_handeye_yaml, write_transform_json, write_urdf_snippet
+from .exports._formats import (
     mount_easy_handeye_yaml,
     mount_transform_json_dict,
     mount_urdf_joint_snippet,
@@ -44,9 +44,9 @@ from ._formats import (
     write_mount_transform_json,
     write_mount_urdf_snippet,
 )
-from ._rotations import matrix_from_quat_xyzw, matrix_from_rotvec, matrix_from_rpy, quat_xyzw_from_matrix, rotvec_from_matrix, rpy_from_matrix
-from ._errors import CalibrationError, DegenerateGeometryError, InputError, PlaneDetectionError
-from ._geometry import (
+from .geometry._rotations import matrix_from_quat_xyzw, matrix_from_rotvec, matrix_from_rpy, quat_xyzw_from_matrix, rotvec_from_matrix, rpy_from_matrix
+from .errors import CalibrationError, DegenerateGeometryError, InputError, PlaneDetectionError
+from .geometry._transforms import (
     apply_transform,
     fit_plane,
     matmul_rows,
@@ -56,19 +56,19 @@ from ._geometry import (
     rotation_angle_rad,
     transform_from_rt,
 )
-from ._mounted import STACKED_FITS, CaptureResult, MountCalibration, calibrate_mounted, fit_with_capture_errors, mount_from_single, mount_report_dict, read_mount_matrix, write_mount_matrix
-from ._captures import CapturesTable, MountedFileCalibration, calibrate_mounted_files, read_captures_csv, write_captures_csv
-from ._joint_readings import JointReading, MountTolerance, NominalMount, NominalMountCheck, check_nominal_mount, nominal_mount_from_urdf, read_nominal_mount
-from ._files import FileCalibration, LoadedCloud, TouchedPoints, calibrate_files, load_cloud, load_touched
-from ._io import CloudData, detect_cloud_units, atomic_write, read_cloud, read_points, write_cloud, write_json, write_points, write_text
-from ._matrices import MATRIX_KINDS, MatrixFile, MatrixKind, check_matrix_kind, load_matrix, read_matrix, write_matrix
-from ._outputs import MANIFEST_NAME, append_output, check_output_file, check_output_folder, file_owner, manifest_entries, output_folder, output_scope, recording_into, replace_output
-from ._kinematics import JOINT_CONVENTIONS, UrdfArm, camera_pose, default_joint_convention, joints_in_convention, urdf_joints_rad
-from ._labelling import FaceLabelling, label_planes
-from ._planes import DETECTORS, DetectedPlane, PlaneDetectionOptions, detect_planes
-from ._target import Cube, Target, default_target_path, load_target
-from ._design import ARRANGEMENTS as TARGET_ARRANGEMENTS, arrangement_cubes, design_checks, design_from_cubes, design_summary, design_target, faces_visible
-from ._design import symmetries as target_symmetries
+from .arm._mounted import STACKED_FITS, CaptureResult, MountCalibration, calibrate_mounted, fit_with_capture_errors, mount_from_single, mount_report_dict, read_mount_matrix, write_mount_matrix
+from .arm._captures import CapturesTable, MountedFileCalibration, calibrate_mounted_files, read_captures_csv, write_captures_csv
+from .arm._joint_readings import JointReading, MountTolerance, NominalMount, NominalMountCheck, check_nominal_mount, nominal_mount_from_urdf, read_nominal_mount
+from .pipeline._files import FileCalibration, LoadedCloud, TouchedPoints, calibrate_files, load_cloud, load_touched
+from .io._clouds import CloudData, detect_cloud_units, atomic_write, read_cloud, read_points, write_cloud, write_json, write_points, write_text
+from .io._matrices import MATRIX_KINDS, MatrixFile, MatrixKind, check_matrix_kind, load_matrix, read_matrix, write_matrix
+from .io._manifest import MANIFEST_NAME, append_output, check_output_file, check_output_folder, file_owner, manifest_entries, output_folder, output_scope, recording_into, replace_output
+from .arm._kinematics import JOINT_CONVENTIONS, UrdfArm, camera_pose, default_joint_convention, joints_in_convention, urdf_joints_rad
+from .detect._labelling import FaceLabelling, label_planes
+from .detect._planes import DETECTORS, DetectedPlane, PlaneDetectionOptions, detect_planes
+from .target._target import Cube, Target, default_target_path, load_target
+from .target._design import ARRANGEMENTS as TARGET_ARRANGEMENTS, arrangement_cubes, design_checks, design_from_cubes, design_summary, design_target, faces_visible
+from .target._design import symmetries as target_symmetries
 
 __all__ = [
     "DEFAULT_ESTIMATOR", "ESTIMATORS", "Calibration", "Exclusion", "FacePlane", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "check_touched",
@@ -106,7 +106,7 @@ def __getattr__(name: str):
     Its verbosity is set to errors only.
     """
     if name == "o3d":
-        from ._o3d import o3d
+        from .o3d_loader import o3d
 
         return o3d
     raise AttributeError(f"module 'calib' has no attribute {name!r}")

@@ -2,7 +2,7 @@
 
 1. No import cycle between sim's modules, nor between its subpackages.
 2. ``sim.sensors`` imports nothing of ``sim.cell``, and ``sim.cell`` nothing of ``sim.sensors``.
-3. No package imports another package's private module (``calib._io``, ``robots._zoo``), nor a private name of
+3. No package imports another package's private module (``calib.io._clouds``, ``robots._zoo``), nor a private name of
    another module of sim.
 4. ``import sim.cli`` loads none of the twin's heavy dependencies.
 """

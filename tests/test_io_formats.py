@@ -1,4 +1,4 @@
-"""Cloud, depth-image and points-file readers of ``calib._io``: round trips, limits and refusals.
+"""Cloud, depth-image and points-file readers of ``calib.io._clouds``: round trips, limits and refusals.
 
 The files are written here by small independent writers (PLY, PCD, PNG encoders of a
 few lines each), so a reader is never checked only against its own writer; a few are
@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import calib._io as io_mod
+import calib.io._clouds as io_mod
 from calib import InputError
-from calib._io import (
+from calib.io._clouds import (
     MAX_CLOUD_POINTS,
     CloudData,
     PointsTable,

@@ -39,15 +39,15 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ._calibrate import _CHI3_MEDIAN, _mm, Calibration, SolveOptions, VerdictThresholds, calibrate_located, capture_prior_for, check_touched, verdict_of
-from ._correspondence import ASSIGN_TOL_M, VertexAssignment, assign_vertices
-from ._errors import CalibrationError, InputError
-from ._geometry import apply_transform, invert_transform, rigid_transform_kabsch, rotation_angle_rad
+from ..solve._calibrate import _CHI3_MEDIAN, _mm, Calibration, SolveOptions, VerdictThresholds, calibrate_located, capture_prior_for, check_touched, verdict_of
+from ..solve._correspondence import ASSIGN_TOL_M, VertexAssignment, assign_vertices
+from ..errors import CalibrationError, InputError
+from ..geometry._transforms import apply_transform, invert_transform, rigid_transform_kabsch, rotation_angle_rad
 from ._kinematics import _check_rigid
-from ._matrices import PYTHON_PROGRAM, load_matrix, write_matrix
-from ._rotations import matrix_from_rotvec
-from ._target import Target
-from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
+from ..io._matrices import PYTHON_PROGRAM, load_matrix, write_matrix
+from ..geometry._rotations import matrix_from_rotvec
+from ..target._target import Target
+from ..solve._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
 
 __all__ = ["STACKED_FITS", "CaptureResult", "MountCalibration", "calibrate_mounted", "fit_with_capture_errors", "mount_from_single",
            "mount_report_dict", "write_mount_matrix", "read_mount_matrix"]

@@ -101,8 +101,8 @@ from numbers import Integral, Real
 
 import numpy as np
 
-from ._errors import DegenerateGeometryError
-from ._geometry import fit_plane, matmul_rows
+from ..errors import DegenerateGeometryError
+from ..geometry._transforms import fit_plane, matmul_rows
 
 __all__ = ["BallAccumulator", "HoughOptions", "hough_planes", "ball_from_camera_rotation"]
 

@@ -8,13 +8,13 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ._correspondence import ASSIGN_TOL_M, VertexAssignment, assign_vertices, check_touched_geometry, check_vertex_ids
-from ._errors import CalibrationError, InputError, PlaneDetectionError
-from ._geometry import apply_transform, intersect_planes, invert_transform, matmul_rows, rigid_transform_kabsch, rotation_angle_rad
-from ._labelling import FaceLabelling, label_planes, pose_from_faces
+from ..errors import CalibrationError, InputError, PlaneDetectionError
+from ..geometry._transforms import apply_transform, intersect_planes, invert_transform, matmul_rows, rigid_transform_kabsch, rotation_angle_rad
+from ..detect._labelling import FaceLabelling, label_planes, pose_from_faces
 from ._model_fit import fit_target_pose
-from ._planes import DetectedPlane, PlaneDetectionOptions, _find_background, _planes_of_cluster, refit_planes
-from ._target import Target, load_target
-from ._cameras import CameraModel, NoiseCheck, cloud_noise_check
+from ..detect._planes import DetectedPlane, PlaneDetectionOptions, _find_background, _planes_of_cluster, refit_planes
+from ..target._target import Target, load_target
+from ..cameras._datasheets import CameraModel, NoiseCheck, cloud_noise_check
 from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
 
 __all__ = ["DEFAULT_ESTIMATOR", "FacePlane", "Calibration", "Exclusion", "PriorDecision", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "capture_prior_for",
@@ -823,6 +823,16 @@ def same_frame_reason(base_from_camera: np.ndarray) -> str | None:
 
     The touched points and the cloud in one frame calibrate to the identity with small residuals, which the
     residual verdict alone would call ``ok``.
+
+    Parameters
+    ----------
+    base_from_camera : (4, 4) float array
+        The calibration; translation in metres.
+
+    Returns
+    -------
+    str or None
+        The reason (within ``SAME_FRAME_TRANSLATION_M`` and ``SAME_FRAME_ROTATION_RAD`` of the identity), or ``None``.
     """
     t = float(np.linalg.norm(base_from_camera[:3, 3]))
     angle = rotation_angle_rad(base_from_camera[:3, :3])

@@ -18,15 +18,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ._calibrate import SolveOptions, VerdictThresholds, calibrate_located, check_touched
-from ._errors import CalibrationError, InputError
-from ._files import FileCalibration, LoadedCloud, TouchedPoints, _locate_in_cloud, calibrate_files, load_cloud, load_touched
-from ._geometry import apply_transform, rotation_angle_rad
+from ..solve._calibrate import SolveOptions, VerdictThresholds, calibrate_located, check_touched
+from ..errors import CalibrationError, InputError
+from ..pipeline._files import FileCalibration, LoadedCloud, TouchedPoints, _locate_in_cloud, calibrate_files, load_cloud, load_touched
+from ..geometry._transforms import apply_transform, rotation_angle_rad
 from ._joint_readings import MountTolerance, NominalMount, NominalMountCheck, any_other_reading_within_limits, check_nominal_mount, nominal_mount_from_urdf
 from ._kinematics import JOINT_CONVENTIONS, UrdfArm, default_joint_convention, urdf_joints_rad
 from ._mounted import POSE_DISAGREES, MountCalibration, calibrate_mounted, mount_from_single, mount_report_dict
-from ._planes import PlaneDetectionOptions
-from ._target import Target, load_target
+from ..detect._planes import PlaneDetectionOptions
+from ..target._target import Target, load_target
 
 __all__ = ["CapturesTable", "MountedFileCalibration", "read_captures_csv", "write_captures_csv", "calibrate_mounted_files", "parse_joints", "check_joint_limits", "JOINT_UNITS"]
 
@@ -165,7 +165,7 @@ def write_captures_csv(path: str | Path, clouds: list[str], joints: np.ndarray, 
     InputError
         A path with a comma, mismatched lengths, a bad convention or unit.
     """
-    from ._io import write_text
+    from ..io._clouds import write_text
 
     _check_convention(convention, unit, "write_captures_csv")
     q = np.asarray(joints, float)

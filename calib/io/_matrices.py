@@ -29,8 +29,8 @@ from typing import Sequence
 
 import numpy as np
 
-from ._errors import InputError
-from ._io import _UNITS, _parse_table, _read_lines, write_text
+from ..errors import InputError
+from ._clouds import _UNITS, _parse_table, _read_lines, write_text
 
 __all__ = [
     "MATRIX_KINDS",

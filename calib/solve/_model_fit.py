@@ -49,11 +49,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._errors import DegenerateGeometryError, InputError
-from ._geometry import transform_from_rt
-from ._kinematics import _check_rigid
-from ._rotations import matrix_from_rotvec, rotvec_from_matrix
-from ._target import Target
+from ..errors import DegenerateGeometryError, InputError
+from ..geometry._transforms import transform_from_rt
+from ..arm._kinematics import _check_rigid
+from ..geometry._rotations import matrix_from_rotvec, rotvec_from_matrix
+from ..target._target import Target
 
 __all__ = [
     "TargetPoseFit",

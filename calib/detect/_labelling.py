@@ -16,10 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._errors import PlaneDetectionError
-from ._geometry import transform_from_rt
+from ..errors import PlaneDetectionError
+from ..geometry._transforms import transform_from_rt
 from ._planes import DetectedPlane
-from ._target import Target
+from ..target._target import Target
 
 __all__ = ["FaceLabelling", "label_planes", "pose_from_faces"]
 

@@ -15,19 +15,19 @@ from pathlib import Path
 
 import numpy as np
 
-from ._calibrate import DEFAULT_ESTIMATOR, ESTIMATORS, SolveOptions, VerdictThresholds, check_touched, verdict_of
-from ._correspondence import ASSIGN_TOL_M, assign_vertices, parse_vertex_ids
-from ._errors import CalibrationError, InputError
-from ._geometry import apply_transform, invert_transform
-from ._files import _locate_in_cloud, calibrate_files, load_cloud, load_touched
-from ._io import _UNITS, detect_cloud_units, load_cloud as load_cloud_raw, load_points_table, write_json
-from ._matrices import MatrixFile, load_matrix, plausibility_warnings, write_matrix
-from ._planes import DETECTORS, RANSAC_BACKENDS, PlaneDetectionOptions
-from ._outputs import check_output_file
-from ._target import load_target
-from ._cameras import CAMERA_MODELS, camera_model
-from ._uncertainty import CapturePrior
-from ._mounted import STACKED_FITS
+from ..solve._calibrate import DEFAULT_ESTIMATOR, ESTIMATORS, SolveOptions, VerdictThresholds, check_touched, verdict_of
+from ..solve._correspondence import ASSIGN_TOL_M, assign_vertices, parse_vertex_ids
+from ..errors import CalibrationError, InputError
+from ..geometry._transforms import apply_transform, invert_transform
+from ..pipeline._files import _locate_in_cloud, calibrate_files, load_cloud, load_touched
+from ..io._clouds import _UNITS, detect_cloud_units, load_cloud as load_cloud_raw, load_points_table, write_json
+from ..io._matrices import MatrixFile, load_matrix, plausibility_warnings, write_matrix
+from ..detect._planes import DETECTORS, RANSAC_BACKENDS, PlaneDetectionOptions
+from ..io._manifest import check_output_file
+from ..target._target import load_target
+from ..cameras._datasheets import CAMERA_MODELS, camera_model
+from ..solve._uncertainty import CapturePrior
+from ..arm._mounted import STACKED_FITS
 
 __all__ = ["CommandParser", "refusal_text", "add_calibrator_commands", "add_calibrate_command", "refuse_overwrite", "check_output", "read_matrix_option",
            "FORCE_FILES_HELP"]
@@ -321,11 +321,11 @@ def _print_mounted(report: dict) -> None:
 
 
 def _run_calibrate(args: argparse.Namespace) -> int:
-    from ._captures import calibrate_mounted_files
-    from ._captures import parse_joints
-    from ._cli_arm import arm_from_args, joints_from_args, mount_check_from_args
-    from ._mounted import write_mount_matrix
-    from ._formats import write_easy_handeye_yaml, write_transform_json, write_urdf_snippet
+    from ..arm._captures import calibrate_mounted_files
+    from ..arm._captures import parse_joints
+    from ._arm import arm_from_args, joints_from_args, mount_check_from_args
+    from ..arm._mounted import write_mount_matrix
+    from ..exports._formats import write_easy_handeye_yaml, write_transform_json, write_urdf_snippet
 
     forearm = bool(args.joints or args.captures)
     if args.cloud and args.captures:
@@ -460,7 +460,7 @@ def _run_calibrate(args: argparse.Namespace) -> int:
 def _write_mount_formats(format_paths: dict, mount_from_camera, *, arm, mount_link: str, camera_link: str, joints: dict | None = None) -> None:
     """The --format files of a forearm calibration: mount_from_camera with the mount link as parent, and how the capture joints were read
     (``joints``: convention and unit; a ``capture_joints`` entry of the JSON, a comment line of the YAML and URDF)."""
-    from ._formats import write_mount_easy_handeye_yaml, write_mount_transform_json, write_mount_urdf_snippet
+    from ..exports._formats import write_mount_easy_handeye_yaml, write_mount_transform_json, write_mount_urdf_snippet
 
     writers = {"json": write_mount_transform_json, "yaml": write_mount_easy_handeye_yaml, "urdf": write_mount_urdf_snippet}
     replaces, _ = arm.parent_joint(camera_link)
@@ -488,7 +488,7 @@ def _run_verify(args: argparse.Namespace) -> int:
         base_from_camera = matrix_file.matrix
         pose_info = {"matrix_file": str(args.matrix), "matrix_kind": matrix_file.kind_report("base_from_camera", "--matrix")}
     else:
-        from ._cli_arm import base_from_camera_at
+        from ._arm import base_from_camera_at
 
         base_from_camera, pose_info = base_from_camera_at(args, command="verify")
     target, points, _, touched, declared, cloud = _read_inputs(args)
@@ -543,8 +543,8 @@ _CLOUD_OUT_SUFFIXES = (".ply", ".pcd", ".npy", ".xyz")
 
 
 def _run_transform(args: argparse.Namespace) -> int:
-    from ._io import write_points
-    from ._o3d import o3d
+    from ..io._clouds import write_points
+    from ..o3d_loader import o3d
 
     src, dst = Path(args.input), Path(args.output)
     check_output(dst, args.force, "output")
@@ -576,7 +576,7 @@ def _run_transform(args: argparse.Namespace) -> int:
     in_to_out = out_from_in.copy()
     in_to_out[:3, 3] /= scale  # the cloud stays in its own unit
     keep_attributes = data.format in ("ply", "pcd") and dst.suffix.lower() in (".ply", ".pcd")
-    from ._io import atomic_write
+    from ..io._clouds import atomic_write
 
     if keep_attributes:
         pcd = o3d.io.read_point_cloud(str(src), remove_nan_points=True, remove_infinite_points=True)
@@ -666,7 +666,7 @@ def _add_common(p: argparse.ArgumentParser, *, uncertainty: bool = True, capture
 
 
 def add_calibrate_command(sub: "argparse._SubParsersAction", *, robot_resolver=None) -> None:
-    from ._cli_arm import add_arm_options, add_mount_check_options
+    from ._arm import add_arm_options, add_mount_check_options
 
     p = sub.add_parser(
         "calibrate",
@@ -704,7 +704,7 @@ def add_calibrator_commands(sub: "argparse._SubParsersAction", *, robot_resolver
     ``robot_resolver``: a callable from a robot name to its URDF path, for ``--robot NAME`` (without it, ``--robot``
     takes URDF paths only).
     """
-    from ._cli_arm import add_arm_options, add_camera_pose_command
+    from ._arm import add_arm_options, add_camera_pose_command
 
     add_calibrate_command(sub, robot_resolver=robot_resolver)
     p = sub.add_parser("verify", help="touch test: compare touched vertices with a capture mapped by an existing calibration",

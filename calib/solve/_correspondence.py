@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._errors import DegenerateGeometryError, InputError
-from ._geometry import apply_transform, rigid_transform_kabsch
-from ._target import Target
+from ..errors import DegenerateGeometryError, InputError
+from ..geometry._transforms import apply_transform, rigid_transform_kabsch
+from ..target._target import Target
 
 __all__ = ["VertexAssignment", "assign_vertices", "check_touched_geometry", "parse_vertex_ids"]
 

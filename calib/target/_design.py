@@ -66,7 +66,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ._errors import InputError
+from ..errors import InputError
 from ._target import Target, load_target
 
 __all__ = [

@@ -38,10 +38,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ._errors import InputError
-from ._geometry import rotation_angle_rad
+from ..errors import InputError
+from ..geometry._transforms import rotation_angle_rad
 from ._kinematics import JOINT_CONVENTIONS, UrdfArm, _check_rigid, _invert_rigid, urdf_joints_rad
-from ._rotations import matrix_from_rpy
+from ..geometry._rotations import matrix_from_rpy
 
 __all__ = ["DEFAULT_MOUNT_TOLERANCE_DEG", "DEFAULT_MOUNT_TOLERANCE_MM", "JointReading", "MountTolerance", "NominalMount", "NominalMountCheck",
            "any_other_reading_within_limits", "check_nominal_mount", "nominal_mount_from_urdf", "read_nominal_mount", "reading_flags", "readings_of"]

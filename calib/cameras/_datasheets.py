@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._errors import InputError
-from ._uncertainty import CapturePrior
+from ..errors import InputError
+from ..solve._uncertainty import CapturePrior
 
 __all__ = ["CameraModel", "CAMERA_MODELS", "NoiseCheck", "camera_model", "cloud_noise_check"]
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._errors import InputError
+from ..errors import InputError
 
 __all__ = ["Cube", "Target", "load_target", "default_target_path"]
 
@@ -30,7 +30,7 @@ def default_target_path() -> Path:
     Path
         Absolute path of the JSON file (lengths in mm, as its ``"units"`` says).
     """
-    return Path(__file__).resolve().parent / "targets" / "three_cubes.json"
+    return Path(__file__).resolve().parents[1] / "targets" / "three_cubes.json"
 
 
 @dataclass(frozen=True)

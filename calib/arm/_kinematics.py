@@ -50,8 +50,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ._errors import InputError
-from ._rotations import matrix_from_rpy
+from ..errors import InputError
+from ..geometry._rotations import matrix_from_rpy
 
 __all__ = [
     "JOINT_CONVENTIONS",

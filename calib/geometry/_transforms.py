@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._errors import DegenerateGeometryError
+from ..errors import DegenerateGeometryError
 
 __all__ = [
     "rigid_transform_kabsch",

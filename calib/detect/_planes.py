@@ -44,8 +44,8 @@ from functools import partial
 
 import numpy as np
 
-from ._errors import InputError, PlaneDetectionError
-from ._geometry import fit_plane, matmul_rows
+from ..errors import InputError, PlaneDetectionError
+from ..geometry._transforms import fit_plane, matmul_rows
 
 __all__ = ["DetectedPlane", "PlaneDetectionOptions", "detect_planes", "ransac_plane", "refit_planes", "estimate_noise_sigma", "voxel_downsample"]
 
@@ -323,7 +323,7 @@ class _Neighbours:
 
     # -- KD-tree and brute force --------------------------------------------------------------
     def _kd_knn(self, rows: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-        from ._o3d import o3d
+        from ..o3d_loader import o3d
         if self._index is None:
             self._index = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(self.points))
             self._index.knn_index()
@@ -503,7 +503,7 @@ def _minor_extent(points: np.ndarray) -> float:
 
 def _connected_largest(points: np.ndarray, eps: float) -> np.ndarray:
     """Indices of the largest DBSCAN cluster of ``points``."""
-    from ._o3d import o3d
+    from ..o3d_loader import o3d
     if len(points) == 0:
         return np.zeros(0, int)
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
@@ -591,7 +591,7 @@ def _score_batch_open3d(cloud, threshold_m: float, rng: np.random.Generator, k: 
 
     Open3D returns the best hypothesis' inliers and the least-squares plane through them: (count, normal, offset, inliers).
     """
-    from ._o3d import o3d
+    from ..o3d_loader import o3d
     seed = int(rng.integers(0, 2**31 - 1))
     with _OPEN3D_RANDOM_LOCK:
         o3d.utility.random.seed(seed)
@@ -617,7 +617,7 @@ def ransac_plane(
     -------
     normal (3,), offset, inlier indices (K,), iterations run
     """
-    from ._o3d import o3d
+    from ..o3d_loader import o3d
     m = len(points)
     if m < 3:
         return np.array([0.0, 0.0, 1.0]), 0.0, np.zeros(0, int), 0
@@ -733,7 +733,7 @@ def _wall_hint(options: PlaneDetectionOptions) -> str:
 
 def _sized_clusters(ds: np.ndarray, keep: np.ndarray, *, spacing: float, voxel: float, target_size_m: float, options: PlaneDetectionOptions):
     """DBSCAN labels of ``ds[keep]``, the (size, label) of its clusters of the target's size (largest first) and eps."""
-    from ._o3d import o3d
+    from ..o3d_loader import o3d
     eps = max(3.0 * spacing, 2.0 * voxel)
     kept = ds[keep]
     labels = np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(kept)).cluster_dbscan(eps=eps, min_points=5, print_progress=False))
@@ -756,7 +756,7 @@ def _sized_clusters(ds: np.ndarray, keep: np.ndarray, *, spacing: float, voxel: 
 
 def _planes_of_cluster(bg: _Background, *, target_size_m: float, rng: np.random.Generator, options: PlaneDetectionOptions) -> tuple[list[DetectedPlane], dict]:
     """Steps 5-6 in the cluster of rank ``options.cluster_rank``; ``rng`` continues from ``bg.rng_state``."""
-    from ._o3d import o3d
+    from ..o3d_loader import o3d
     pts, ds, eps, thr = bg.points, bg.ds, bg.eps, bg.info["threshold_m"]
     info = dict(bg.info)
     sized = bg.sized
@@ -825,7 +825,7 @@ def _connected_planes(ds: np.ndarray, members: np.ndarray, eps: float, min_inlie
     Two coplanar faces that do not touch (the podium's flush back faces, seen from behind) are one plane to a detector that
     sees only the plane's parameters; the labelling needs them as two.
     """
-    from ._o3d import o3d
+    from ..o3d_loader import o3d
     if len(members) < min_inliers:
         return []
     labels = np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(ds[members])).cluster_dbscan(eps=eps, min_points=3, print_progress=False))
@@ -851,7 +851,7 @@ def _patch_planes(ds: np.ndarray, cluster: np.ndarray, cpcd, thr: float, eps: fl
     A cluster point then belongs to the patch whose plane is nearest among those whose box (grown in its plane by the
     threshold) holds it, if that plane is within the threshold.
     """
-    from ._o3d import o3d
+    from ..o3d_loader import o3d
     boxes = cpcd.detect_planar_patches(normal_variance_threshold_deg=options.patch_normal_variance_deg, coplanarity_deg=options.patch_coplanarity_deg,
                                        outlier_ratio=options.patch_outlier_ratio, min_plane_edge_length=0.0, min_num_points=options.min_inliers,
                                        search_param=o3d.geometry.KDTreeSearchParamKNN(options.patch_knn))

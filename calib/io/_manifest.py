@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
 
-from ._errors import InputError
+from ..errors import InputError
 
 __all__ = ["MANIFEST_NAME", "output_folder", "check_output_folder", "check_output_file", "output_scope", "append_output", "replace_output",
            "recording_into", "manifest_entries", "file_owner"]
@@ -108,7 +108,7 @@ def _load(root: Path) -> dict:
 
 
 def _save(root: Path, doc: dict) -> None:
-    from ._io import atomic_write  # (atomic_write does not record the manifest itself)
+    from ._clouds import atomic_write  # (atomic_write does not record the manifest itself)
 
     doc = {"format": _FORMAT, "version": _VERSION,
            "about": "the files cubecal wrote in this folder, with their sha256; cubecal replaces only these, and only while their hash matches",

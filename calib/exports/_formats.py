@@ -48,10 +48,10 @@ from xml.sax.saxutils import unescape
 
 import numpy as np
 
-from ._errors import InputError
-from ._io import atomic_write
-from ._matrices import PYTHON_PROGRAM, frames_line, kind_refusal, written_by
-from ._rotations import matrix_from_quat_xyzw, quat_xyzw_from_matrix, rpy_from_matrix
+from ..errors import InputError
+from ..io._clouds import atomic_write
+from ..io._matrices import PYTHON_PROGRAM, frames_line, kind_refusal, written_by
+from ..geometry._rotations import matrix_from_quat_xyzw, quat_xyzw_from_matrix, rpy_from_matrix
 
 __all__ = [
     "transform_json_dict",

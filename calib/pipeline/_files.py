@@ -15,14 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ._calibrate import DEFAULT_ESTIMATOR, Calibration, SolveOptions, VerdictThresholds, calibrate_located, check_touched, locate_vertices, report_dict
-from ._correspondence import check_vertex_ids
-from ._errors import CalibrationError, InputError, PlaneDetectionError
-from ._io import _UNITS, depth_scale_hint, detect_cloud_units
-from ._io import load_cloud as _load_cloud_raw
-from ._io import PointsLayout, load_points_table
-from ._planes import PlaneDetectionOptions
-from ._target import Target, load_target
+from ..solve._calibrate import DEFAULT_ESTIMATOR, Calibration, SolveOptions, VerdictThresholds, calibrate_located, check_touched, locate_vertices, report_dict
+from ..solve._correspondence import check_vertex_ids
+from ..errors import CalibrationError, InputError, PlaneDetectionError
+from ..io._clouds import _UNITS, depth_scale_hint, detect_cloud_units
+from ..io._clouds import load_cloud as _load_cloud_raw
+from ..io._clouds import PointsLayout, load_points_table
+from ..detect._planes import PlaneDetectionOptions
+from ..target._target import Target, load_target
 
 __all__ = ["LoadedCloud", "TouchedPoints", "FileCalibration", "load_cloud", "load_touched", "calibrate_files", "MIN_CLOUD_POINTS"]
 

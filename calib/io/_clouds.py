@@ -36,7 +36,7 @@ from typing import Callable
 
 import numpy as np
 
-from ._errors import InputError
+from ..errors import InputError
 
 __all__ = [
     "read_points",
@@ -91,7 +91,7 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> None:
     os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual permissions
     try:
         write(tmp_path)
-        from ._outputs import _after_replace, _before_replace  # record it in its folder's manifest, if cubecal is writing that folder
+        from ._manifest import _after_replace, _before_replace  # record it in its folder's manifest, if cubecal is writing that folder
 
         token = _before_replace(path, tmp_path)
         os.replace(tmp_path, path)
@@ -845,7 +845,7 @@ def _call_quietly(fn: Callable[[], object]) -> tuple[object, str]:
 
 
 def _read_with_open3d(path: Path, n_expected: int, kind: str) -> np.ndarray:
-    from ._o3d import o3d
+    from ..o3d_loader import o3d
 
     def read():
         return o3d.io.read_point_cloud(str(path), remove_nan_points=False, remove_infinite_points=False)
@@ -1279,7 +1279,7 @@ def _load_intrinsics(json_path: Path, png_path: Path) -> dict[str, float]:
 
 
 def _load_depth_png(path: Path, intrinsics: Path | None, max_points: int) -> _Raw:
-    from ._o3d import o3d
+    from ..o3d_loader import o3d
 
     with open(path, "rb") as fh:
         head = fh.read(33)
@@ -1569,7 +1569,7 @@ def write_cloud(path: str | Path, points_m: np.ndarray, *, colors: np.ndarray | 
     InputError
         Open3D could not write the file, the folder does not exist or ``path`` is a folder.
     """
-    from ._o3d import o3d
+    from ..o3d_loader import o3d
 
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points_m, float) / _UNITS[units]))
     if colors is not None:

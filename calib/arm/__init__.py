@@ -1,0 +1,1 @@
+"""The arm room (its public face comes with the next commit)."""

@@ -1,0 +1,1 @@
+"""The cameras room (its public face comes with the next commit)."""

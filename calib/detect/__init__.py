@@ -1,0 +1,1 @@
+"""The detect room (its public face comes with the next commit)."""

@@ -1,0 +1,1 @@
+"""The exports room (its public face comes with the next commit)."""

@@ -1,0 +1,1 @@
+"""The geometry room (its public face comes with the next commit)."""

@@ -1,0 +1,1 @@
+"""The io room (its public face comes with the next commit)."""

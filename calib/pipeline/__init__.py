@@ -1,0 +1,1 @@
+"""The pipeline room (its public face comes with the next commit)."""

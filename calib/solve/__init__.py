@@ -1,0 +1,1 @@
+"""The solve room (its public face comes with the next commit)."""

@@ -1,0 +1,1 @@
+"""The target room (its public face comes with the next commit)."""
