@@ -11,16 +11,43 @@ everything is in metres; files state their units. For a camera on the arm, :clas
 forward kinematics from its URDF (numpy only) and :func:`camera_pose` the camera's pose at any joints.
 """
 
-from .solve._calibrate import (
+from .errors import CalibrationError, DegenerateGeometryError, InputError, PlaneDetectionError
+from .geometry import (
+    apply_transform,
+    fit_plane,
+    intersect_planes,
+    invert_transform,
+    matmul_rows,
+    matrix_from_quat_xyzw,
+    matrix_from_rotvec,
+    matrix_from_rpy,
+    quat_xyzw_from_matrix,
+    rigid_transform_kabsch,
+    rotation_angle_rad,
+    rotvec_from_matrix,
+    rpy_from_matrix,
+    transform_from_rt,
+)
+from .target import ARRANGEMENTS as TARGET_ARRANGEMENTS
+from .target import Cube, Target, arrangement_cubes, default_target_path, design_checks, design_from_cubes, design_summary, design_target
+from .target import faces_visible, load_target
+from .target import symmetries as target_symmetries
+from .cameras import CAMERA_MODELS, CameraModel, CapturePrior, NoiseCheck, camera_model, cloud_noise_check
+from .io import CloudData, atomic_write, detect_cloud_units, read_cloud, read_points, write_cloud, write_json, write_points, write_text
+from .io import MATRIX_KINDS, MatrixFile, MatrixKind, check_matrix_kind, load_matrix, read_matrix, write_matrix
+from .io import (MANIFEST_NAME, append_output, check_output_file, check_output_folder, file_owner, manifest_entries, output_folder, output_scope,
+                 recording_into, replace_output)
+from .detect import DETECTORS, DetectedPlane, FaceLabelling, PlaneDetectionOptions, detect_planes, label_planes
+from .solve import (
     DEFAULT_ESTIMATOR,
     ESTIMATORS,
     Calibration,
     Exclusion,
     FacePlane,
+    PriorDecision,
     SolveOptions,
     VerdictThresholds,
     calibrate,
-    PriorDecision,
     calibrate_located,
     capture_prior_for,
     check_touched,
@@ -29,13 +56,20 @@ from .solve._calibrate import (
     same_frame_reason,
     verdict_of,
 )
-from .solve._correspondence import VertexAssignment, assign_vertices, parse_vertex_ids
-from .solve._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
-from .solve._model_fit import (TargetPoseFit, compose_base_from_camera_covariance, crlb_camera_from_target, crlb_touch, face_fisher, fit_target_pose,
-                         point_covariance, transform_from_twist, twist_from_transform)
-from .cameras._datasheets import CAMERA_MODELS, CameraModel, NoiseCheck, camera_model, cloud_noise_check
-from .exports._formats import read_easy_handeye_yaml, read_transform_json, urdf_origin_snippet, write_easy_handeye_yaml, write_transform_json, write_urdf_snippet
-from .exports._formats import (
+from .solve import VertexAssignment, assign_vertices, parse_vertex_ids
+from .solve import Uncertainty, estimate_uncertainty
+from .solve import (TargetPoseFit, compose_base_from_camera_covariance, crlb_camera_from_target, crlb_touch, face_fisher, fit_target_pose,
+                    point_covariance, transform_from_twist, twist_from_transform)
+from .arm import JOINT_CONVENTIONS, UrdfArm, camera_pose, default_joint_convention, joints_in_convention, urdf_joints_rad
+from .arm import (STACKED_FITS, CaptureResult, MountCalibration, calibrate_mounted, fit_with_capture_errors, mount_from_single, mount_report_dict,
+                  read_mount_matrix, write_mount_matrix)
+from .arm import JointReading, MountTolerance, NominalMount, NominalMountCheck, check_nominal_mount, nominal_mount_from_urdf, read_nominal_mount
+from .arm import CapturesTable, read_captures_csv, write_captures_csv
+from .io import LoadedCloud, TouchedPoints, load_cloud, load_touched
+from .pipeline import FileCalibration, calibrate_files
+from .pipeline import MountedFileCalibration, calibrate_mounted_files
+from .exports import read_easy_handeye_yaml, read_transform_json, urdf_origin_snippet, write_easy_handeye_yaml, write_transform_json, write_urdf_snippet
+from .exports import (
     mount_easy_handeye_yaml,
     mount_transform_json_dict,
     mount_urdf_joint_snippet,
@@ -44,31 +78,6 @@ from .exports._formats import (
     write_mount_transform_json,
     write_mount_urdf_snippet,
 )
-from .geometry._rotations import matrix_from_quat_xyzw, matrix_from_rotvec, matrix_from_rpy, quat_xyzw_from_matrix, rotvec_from_matrix, rpy_from_matrix
-from .errors import CalibrationError, DegenerateGeometryError, InputError, PlaneDetectionError
-from .geometry._transforms import (
-    apply_transform,
-    fit_plane,
-    matmul_rows,
-    intersect_planes,
-    invert_transform,
-    rigid_transform_kabsch,
-    rotation_angle_rad,
-    transform_from_rt,
-)
-from .arm._mounted import STACKED_FITS, CaptureResult, MountCalibration, calibrate_mounted, fit_with_capture_errors, mount_from_single, mount_report_dict, read_mount_matrix, write_mount_matrix
-from .arm._captures import CapturesTable, MountedFileCalibration, calibrate_mounted_files, read_captures_csv, write_captures_csv
-from .arm._joint_readings import JointReading, MountTolerance, NominalMount, NominalMountCheck, check_nominal_mount, nominal_mount_from_urdf, read_nominal_mount
-from .pipeline._files import FileCalibration, LoadedCloud, TouchedPoints, calibrate_files, load_cloud, load_touched
-from .io._clouds import CloudData, detect_cloud_units, atomic_write, read_cloud, read_points, write_cloud, write_json, write_points, write_text
-from .io._matrices import MATRIX_KINDS, MatrixFile, MatrixKind, check_matrix_kind, load_matrix, read_matrix, write_matrix
-from .io._manifest import MANIFEST_NAME, append_output, check_output_file, check_output_folder, file_owner, manifest_entries, output_folder, output_scope, recording_into, replace_output
-from .arm._kinematics import JOINT_CONVENTIONS, UrdfArm, camera_pose, default_joint_convention, joints_in_convention, urdf_joints_rad
-from .detect._labelling import FaceLabelling, label_planes
-from .detect._planes import DETECTORS, DetectedPlane, PlaneDetectionOptions, detect_planes
-from .target._target import Cube, Target, default_target_path, load_target
-from .target._design import ARRANGEMENTS as TARGET_ARRANGEMENTS, arrangement_cubes, design_checks, design_from_cubes, design_summary, design_target, faces_visible
-from .target._design import symmetries as target_symmetries
 
 __all__ = [
     "DEFAULT_ESTIMATOR", "ESTIMATORS", "Calibration", "Exclusion", "FacePlane", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "check_touched",

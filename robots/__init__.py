@@ -41,7 +41,8 @@ Examples
 True
 """
 
-from robots._descriptions import controller_joint_convention, robot_urdf_path
+from robots._descriptions import controller_joint_convention
+from robots._urdf_paths import robot_urdf_path
 
 # The names below need pinocchio; they are imported on first use, so that ``robots.robot_urdf_path`` and
 # ``robots.controller_joint_convention`` work on a calibrator-only install (no pinocchio).

@@ -1,4 +1,4 @@
-"""Finding the table when a wall fills more of the view than the table does (``calib.detect._planes._find_background``).
+"""Finding the table when a wall fills more of the view than the table does (``calib.detect.find_background``).
 
 A camera tilted up sees the wall behind the table as the cloud's dominant plane. Taking the dominant plane for the
 table (the default, ``table_candidates=1``) keeps only what stands in front of the wall, which leaves nothing of the

@@ -20,7 +20,7 @@ import pytest
 
 import calib
 from calib import InputError
-from calib.io._clouds import PointsLayout, load_points_table
+from calib.io import PointsLayout, load_points_table
 from sim.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,4 +1,4 @@
-"""Generated target designs (``calib.target._design``): against the three-cube file, hand-counted corners and a brute-force enumeration.
+"""Generated target designs (``calib.target``): against the three-cube file, hand-counted corners and a brute-force enumeration.
 
 The brute-force corner finder here is independent of the module's grid: it probes the closed union of the
 cubes a micrometre off each candidate point, in the 8 diagonal directions, and calls the point a corner when
@@ -16,9 +16,9 @@ import pytest
 
 import calib
 from calib import InputError, load_target
-from calib.target._design import (ARRANGEMENTS, arrangement_cubes, design_checks, design_from_cubes, design_summary,
+from calib.target import (ARRANGEMENTS, arrangement_cubes, design_checks, design_from_cubes, design_summary,
                            design_target, faces_visible)
-from calib.target._target import default_target_path
+from calib.target import default_target_path
 
 ATOL_M = 1e-9  # vertex positions, metres
 ATOL_MM = 1e-9  # vertex on its faces, mm

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import calib
-from calib.target._design import design_target
+from calib.target import design_target
 from sim.cli import main
 
 #: Five designs of different families (and the podium with a fourth cube); edges in mm.
@@ -47,7 +47,7 @@ def test_a_generated_design_passes_the_cell_checks_and_the_noise_free_twin_recov
 def test_a_centred_tower_is_refused_as_symmetric(tmp_path: Path, capfd) -> None:
     """The centred tower looks the same turned by 90 degrees about z: the noise-free twin calibrated it 90 degrees off
     with residuals of 0.03 um (a run made while writing this check), so the design is refused before any trial."""
-    from calib.target._design import symmetries
+    from calib.target import symmetries
 
     doc = design_target("tower", (60, 45, 30))
     turns = symmetries(doc)

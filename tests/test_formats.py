@@ -1,10 +1,10 @@
 """Rotation conversions and the ROS-facing calibration file formats.
 
-The conversions of ``calib.geometry._rotations`` are checked against scipy's
+The conversions of ``calib.geometry`` are checked against scipy's
 ``Rotation`` (``as_quat`` is xyzw; ``as_euler("xyz")``, lowercase, is extrinsic,
 which is URDF's roll-pitch-yaw), on Hypothesis draws (``derandomize=True``) and
 at the hard places: angles near 0, near pi and gimbal lock. The writers of
-``calib.exports._formats`` are checked by round trips (JSON, easy_handeye YAML, URDF
+``calib.exports`` are checked by round trips (JSON, easy_handeye YAML, URDF
 parsed with ``xml.etree``) on seeded ``numpy.random.Generator`` draws, and for
 atomicity. Lengths are metres, angles radians.
 """
@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from calib.errors import InputError
-from calib.exports._formats import (
+from calib.exports import (
     easy_handeye_yaml,
     read_easy_handeye_yaml,
     read_transform_json,
@@ -34,7 +34,7 @@ from calib.exports._formats import (
     write_transform_json,
     write_urdf_snippet,
 )
-from calib.geometry._rotations import (
+from calib.geometry import (
     matrix_from_quat_xyzw,
     matrix_from_rotvec,
     matrix_from_rpy,

@@ -37,7 +37,7 @@ from calib import (
     write_transform_json,
     write_urdf_snippet,
 )
-from calib.exports._formats import easy_handeye_yaml
+from calib.exports import easy_handeye_yaml
 
 ATOL_FK_M = 1e-9  # camera position (metres) and rotation entries (unitless) from pinocchio vs. the expected chain
 ATOL_FILE = 1e-12  # 4x4 entries recovered from a written file (translations printed to 1e-12 m)

@@ -1,4 +1,4 @@
-"""The randomized Hough transform plane detector (``calib.detect._hough``): its ball accumulator and the planes it finds.
+"""The randomized Hough transform plane detector (``calib.detect``): its ball accumulator and the planes it finds.
 
 The accumulator's cells are checked against their analytic areas and against a brute-force search over every
 cell; the detector against planes built here with numpy, in a camera optical frame (x right, y down, z forward)
@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from calib.detect._hough import MAX_CELLS, BallAccumulator, HoughOptions, ball_from_camera_rotation, hough_planes
+from calib.detect import MAX_CELLS, BallAccumulator, HoughOptions, ball_from_camera_rotation, hough_planes
 
 #: Noise-free recovery: float64 rounding on 0.6 m coordinates is ~1e-16 m; the brief's bound.
 ATOL_NOISE_FREE = 1e-9

@@ -1,4 +1,4 @@
-"""Cloud, depth-image and points-file readers of ``calib.io._clouds``: round trips, limits and refusals.
+"""Cloud, depth-image and points-file readers of ``calib.io`` (``read_cloud_file``, the first step of ``calib.load_cloud``): round trips, limits and refusals.
 
 The files are written here by small independent writers (PLY, PCD, PNG encoders of a
 few lines each), so a reader is never checked only against its own writer; a few are
@@ -18,14 +18,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import calib.io._clouds as io_mod
+# Two internals are reached in their own modules: the text parser's block size (made small to test block edges) and the
+# duplicate search (checked against a brute force); neither has a public name.
+import calib.io._cloud_formats as cloud_formats_mod
+import calib.io._points as points_mod
 from calib import InputError
-from calib.io._clouds import (
+from calib.io import (
     MAX_CLOUD_POINTS,
     CloudData,
     PointsTable,
     detect_cloud_units,
-    load_cloud,
+    read_cloud_file,
     load_points_table,
     read_cloud,
     read_points,
@@ -134,7 +137,7 @@ def test_ply_round_trip(tmp_path: Path, rng, binary: bool, extras: str) -> None:
     normals = rng.normal(size=(len(points), 3)) if "normals" in extras else None
     path = write_ply(tmp_path / "scan.ply", points, colors=colors, normals=normals, binary=binary)
 
-    data = load_cloud(path)
+    data = read_cloud_file(path)
 
     assert isinstance(data, CloudData)
     np.testing.assert_allclose(data.points, points, atol=ATOL_M, rtol=0)
@@ -150,7 +153,7 @@ def test_ply_float32_with_units_comment_and_nan(tmp_path: Path, rng) -> None:
     points[7] = 0.0
     path = write_ply(tmp_path / "scan_mm.ply", points, binary=True, coord_type="float", comments=["units: mm"])
 
-    data = load_cloud(path)
+    data = read_cloud_file(path)
 
     assert data.units == "mm"
     assert (data.n_read, data.n_dropped) == (len(points), 3)
@@ -164,7 +167,7 @@ def test_ply_and_pcd_written_by_open3d(tmp_path: Path, rng) -> None:
     colors = rng.uniform(size=points.shape)
     for name in ("o3d.ply", "o3d.pcd"):
         write_cloud(tmp_path / name, points, colors=colors)
-        data = load_cloud(tmp_path / name)
+        data = read_cloud_file(tmp_path / name)
         atol = ATOL_M if name.endswith(".ply") else 1e-7  # Open3D writes PCD coordinates as float32
         np.testing.assert_allclose(data.points, points, atol=atol, rtol=0)
         assert data.has_colors and not data.has_normals
@@ -184,22 +187,22 @@ def test_ply_mesh_with_elements_around_the_vertices(tmp_path: Path, rng, binary:
         body = ("1.5 1\n2.5 2\n" + "".join(" ".join(repr(float(v)) for v in p) + "\n" for p in points) + "3 0 1 2\n3 3 4 5\n").encode()
     path = tmp_path / "mesh.ply"
     path.write_bytes(header + body)
-    np.testing.assert_array_equal(load_cloud(path).points, points)
+    np.testing.assert_array_equal(read_cloud_file(path).points, points)
 
 
 def test_ply_header_over_the_limit_is_refused_before_reading(tmp_path: Path) -> None:
     path = tmp_path / "big.ply"
     path.write_text("ply\nformat binary_little_endian 1.0\nelement vertex 45000000\nproperty float x\nproperty float y\nproperty float z\nend_header\n")
     with pytest.raises(InputError, match=r"cloud .*big\.ply: 45000000 points, more than the limit of 30000000 points; crop or downsample it first"):
-        load_cloud(path)
+        read_cloud_file(path)
     assert MAX_CLOUD_POINTS == 30_000_000
 
 
 def test_ply_small_limit(tmp_path: Path, rng) -> None:
     path = write_ply(tmp_path / "scan.ply", scene(rng, 20))
-    assert load_cloud(path, max_points=20).n_read == 20
+    assert read_cloud_file(path, max_points=20).n_read == 20
     with pytest.raises(InputError, match="20 points, more than the limit of 19 points"):
-        load_cloud(path, max_points=19)
+        read_cloud_file(path, max_points=19)
 
 
 # ----------------------------------------------------------------- PCD
@@ -210,7 +213,7 @@ def test_pcd_round_trip(tmp_path: Path, rng, binary: bool) -> None:
     points = scene(rng).astype(np.float32).astype(np.float64)
     path = write_pcd(tmp_path / "scan.pcd", points, binary=binary, comments=["units: m"], extra_rgb=True)
 
-    data = load_cloud(path)
+    data = read_cloud_file(path)
 
     np.testing.assert_array_equal(data.points, points)
     assert (data.format, data.units, data.organised_shape, data.has_colors, data.has_normals) == ("pcd", "m", None, True, False)
@@ -224,7 +227,7 @@ def test_organised_pcd_with_nan(tmp_path: Path, rng, binary: bool) -> None:
     grid[3, 4, 2] = np.inf
     path = write_pcd(tmp_path / "organised.pcd", grid, binary=binary)
 
-    data = load_cloud(path)
+    data = read_cloud_file(path)
 
     flat = grid.reshape(-1, 3)
     keep = np.all(np.isfinite(flat), axis=1)
@@ -240,14 +243,14 @@ def test_pcd_written_compressed_by_open3d(tmp_path: Path, rng) -> None:
     path = tmp_path / "compressed.pcd"
     o3d.io.write_point_cloud(str(path), o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points)), compressed=True)
     assert b"binary_compressed" in path.read_bytes()[:400]
-    np.testing.assert_array_equal(load_cloud(path).points, points)
+    np.testing.assert_array_equal(read_cloud_file(path).points, points)
 
 
 def test_pcd_header_over_the_limit_is_refused_before_reading(tmp_path: Path) -> None:
     path = tmp_path / "big.pcd"
     path.write_text("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2448\nHEIGHT 2048\nPOINTS 5013504\nDATA binary\n")
     with pytest.raises(InputError, match=r"big\.pcd: 5013504 points, more than the limit of 1000000 points"):
-        load_cloud(path, max_points=1_000_000)
+        read_cloud_file(path, max_points=1_000_000)
 
 
 # ----------------------------------------------------------------- text clouds
@@ -258,7 +261,7 @@ def test_xyz_with_commas_comments_and_units(tmp_path: Path, rng) -> None:
     path = tmp_path / "scan.xyz"
     path.write_text("# scanner export\n# units: mm\n\n" + "".join(f"{float(x)!r}, {float(y)!r},{float(z)!r}\n" for x, y, z in points) + "   # the end\n")
 
-    data = load_cloud(path)
+    data = read_cloud_file(path)
 
     np.testing.assert_array_equal(data.points, points)
     assert (data.format, data.units, data.n_read) == ("xyz", "mm", 50)
@@ -270,7 +273,7 @@ def test_xyzrgb_extra_columns_are_ignored(tmp_path: Path, rng) -> None:
     path = tmp_path / "scan.xyzrgb"
     path.write_text("".join(f"{float(p[0])!r} {float(p[1])!r} {float(p[2])!r} {c[0]} {c[1]} {c[2]}\n" for p, c in zip(points, rgb)))
 
-    data = load_cloud(path)
+    data = read_cloud_file(path)
 
     np.testing.assert_array_equal(data.points, points)
     assert data.has_colors and not data.has_normals and data.format == "xyzrgb"
@@ -281,7 +284,7 @@ def test_pts_with_count_line_and_intensity(tmp_path: Path, rng) -> None:
     path = tmp_path / "scan.pts"
     path.write_text("40\n" + "".join(f"{float(x)!r} {float(y)!r} {float(z)!r} -1024 200 100 50\n" for x, y, z in points))
 
-    data = load_cloud(path)
+    data = read_cloud_file(path)
 
     np.testing.assert_array_equal(data.points, points)
     assert (data.n_read, data.format) == (40, "pts")
@@ -292,40 +295,40 @@ def test_csv_with_header_of_column_names(tmp_path: Path, rng) -> None:
     path = tmp_path / "scan.csv"
     path.write_text("//X_mm,Y_mm,Z_mm,R,G,B,Nx,Ny,Nz\n" + "".join(f"{float(x)!r},{float(y)!r},{float(z)!r},1,2,3,0,0,1\n" for x, y, z in points))
 
-    data = load_cloud(path)
+    data = read_cloud_file(path)
 
     np.testing.assert_array_equal(data.points, points)
     assert (data.units, data.has_colors, data.has_normals) == ("mm", True, True)
 
 
 def test_text_parsed_in_blocks_keeps_line_numbers(tmp_path: Path, rng, monkeypatch) -> None:
-    monkeypatch.setattr(io_mod, "_TEXT_BLOCK_BYTES", 200)  # a few lines a block
+    monkeypatch.setattr(cloud_formats_mod, "_TEXT_BLOCK_BYTES", 200)  # a few lines a block
     points = scene(rng, 300)
     lines = [f"{float(x)!r} {float(y)!r} {float(z)!r}" for x, y, z in points]
     good = tmp_path / "blocks.xyz"
     good.write_text("# comment\n" + "\n".join(lines) + "\n")
-    np.testing.assert_array_equal(load_cloud(good).points, points)
+    np.testing.assert_array_equal(read_cloud_file(good).points, points)
 
     lines[250] = "0.1 0.2"
     bad = tmp_path / "blocks_bad.xyz"
     bad.write_text("# comment\n" + "\n".join(lines) + "\n")
     with pytest.raises(InputError, match=r"blocks_bad\.xyz, line 252: 2 values, expected 3 like the rows before it"):
-        load_cloud(bad)
+        read_cloud_file(bad)
 
 
 def test_text_row_limit_stops_reading(tmp_path: Path) -> None:
     path = tmp_path / "scan.xyz"
     path.write_text("0 0 1\n" * 11)
-    assert load_cloud(path, max_points=11).n_read == 11
+    assert read_cloud_file(path, max_points=11).n_read == 11
     with pytest.raises(InputError, match=r"scan\.xyz: more than the limit of 10 points .*; crop or downsample it first"):
-        load_cloud(path, max_points=10)
+        read_cloud_file(path, max_points=10)
 
 
 def test_text_size_limit_refuses_before_reading(tmp_path: Path) -> None:
     path = tmp_path / "huge.xyz"
     path.write_text("0 0 1\n" + "not numbers at all\n" * 20)  # 386 bytes > 2 points x 128 bytes
     with pytest.raises(InputError, match=r"huge\.xyz: 0 MB of text holds more than the limit of 2 points even at 128 bytes a line"):
-        load_cloud(path, max_points=2)
+        read_cloud_file(path, max_points=2)
 
 
 @pytest.mark.parametrize(
@@ -347,14 +350,14 @@ def test_bad_text_cloud(tmp_path: Path, name: str, text: str, match: str) -> Non
     path = tmp_path / name
     path.write_text(text)
     with pytest.raises(InputError, match=match):
-        load_cloud(path)
+        read_cloud_file(path)
 
 
 def test_binary_content_in_a_text_cloud(tmp_path: Path) -> None:
     path = tmp_path / "bin.xyz"
     path.write_bytes(b"0 0 1\n0 0 2\n\xff\xfe\x00\x01\n")
     with pytest.raises(InputError, match=r"bin\.xyz, line 3: binary content; expected a text file"):
-        load_cloud(path)
+        read_cloud_file(path)
 
 
 # ----------------------------------------------------------------- npy
@@ -363,7 +366,7 @@ def test_binary_content_in_a_text_cloud(tmp_path: Path) -> None:
 def test_npy_round_trip(tmp_path: Path, rng) -> None:
     points = scene(rng)
     np.save(tmp_path / "scan.npy", points.astype(np.float32))
-    data = load_cloud(tmp_path / "scan.npy")
+    data = read_cloud_file(tmp_path / "scan.npy")
     np.testing.assert_array_equal(data.points, points.astype(np.float32).astype(np.float64))
     assert (data.format, data.organised_shape, data.units) == ("npy", None, None)
 
@@ -374,7 +377,7 @@ def test_organised_npy_with_nan(tmp_path: Path, rng) -> None:
     grid[5, 6] = 0.0
     np.save(tmp_path / "organised.npy", grid)
 
-    data = load_cloud(tmp_path / "organised.npy")
+    data = read_cloud_file(tmp_path / "organised.npy")
 
     flat = grid.reshape(-1, 3)
     assert (data.organised_shape, data.n_read, data.n_dropped) == ((6, 7), 42, 2)
@@ -396,13 +399,13 @@ def test_organised_npy_with_nan(tmp_path: Path, rng) -> None:
 def test_bad_npy(tmp_path: Path, array: np.ndarray, match: str) -> None:
     np.save(tmp_path / "bad.npy", array)
     with pytest.raises(InputError, match=match):
-        load_cloud(tmp_path / "bad.npy")
+        read_cloud_file(tmp_path / "bad.npy")
 
 
 def test_npy_limit_is_checked_from_the_shape(tmp_path: Path) -> None:
     np.save(tmp_path / "grid.npy", np.ones((4, 5, 3)))
     with pytest.raises(InputError, match=r"grid\.npy: 20 points, more than the limit of 19 points"):
-        load_cloud(tmp_path / "grid.npy", max_points=19)
+        read_cloud_file(tmp_path / "grid.npy", max_points=19)
 
 
 def test_truncated_npy(tmp_path: Path) -> None:
@@ -410,7 +413,7 @@ def test_truncated_npy(tmp_path: Path) -> None:
     np.save(path, np.ones((100, 3)))
     path.write_bytes(path.read_bytes()[:-100])
     with pytest.raises(InputError, match=r"cut\.npy: not a numeric numpy array file"):
-        load_cloud(path)
+        read_cloud_file(path)
 
 
 # ----------------------------------------------------------------- depth PNG
@@ -436,7 +439,7 @@ def test_depth_png_as_capture_writes_it(tmp_path: Path, rng) -> None:
     (tmp_path / "depth.json").write_text(json.dumps({**INTRINSICS, "depth_scale": metres_per_count, "depth_scale_unit": "metres per count",
                                                       "frame": "camera optical (x right, y down, z forward)"}))
 
-    data = load_cloud(png)
+    data = read_cloud_file(png)
 
     expected = back_project(counts, metres_per_count, *(INTRINSICS[k] for k in ("fx", "fy", "cx", "cy")))
     np.testing.assert_allclose(data.points, expected, atol=ATOL_DEPTH_M, rtol=0)
@@ -451,7 +454,7 @@ def test_depth_png_open3d_convention_and_aliases(tmp_path: Path, rng) -> None:
     intrinsics = tmp_path / "camera.json"
     intrinsics.write_text(json.dumps({f"{k}_px": v for k, v in INTRINSICS.items()} | {"depth_scale": 1000}))
 
-    data = load_cloud(png, intrinsics=intrinsics)
+    data = read_cloud_file(png, intrinsics=intrinsics)
 
     expected = back_project(counts, 1e-3, *(INTRINSICS[k] for k in ("fx", "fy", "cx", "cy")))
     np.testing.assert_allclose(data.points, expected, atol=ATOL_DEPTH_M, rtol=0)
@@ -462,7 +465,7 @@ def test_depth_scale_unit_overrides_the_value_rule(tmp_path: Path, rng) -> None:
     png = write_png(tmp_path / "depth.png", counts)
     (tmp_path / "depth.json").write_text(json.dumps({**INTRINSICS, "depth_scale": 0.5, "depth_scale_unit": "counts per meter"}))
     expected = back_project(counts, 2.0, *(INTRINSICS[k] for k in ("fx", "fy", "cx", "cy")))
-    np.testing.assert_allclose(load_cloud(png).points, expected, atol=ATOL_DEPTH_M * 1e3, rtol=0)
+    np.testing.assert_allclose(read_cloud_file(png).points, expected, atol=ATOL_DEPTH_M * 1e3, rtol=0)
 
 
 @pytest.mark.parametrize(
@@ -480,7 +483,7 @@ def test_bad_depth_png(tmp_path: Path, make, match: str) -> None:
     (tmp_path / "depth.json").write_text(json.dumps({**INTRINSICS, "depth_scale": 1000}))
     make(tmp_path / "depth.png")
     with pytest.raises(InputError, match=match):
-        load_cloud(tmp_path / "depth.png")
+        read_cloud_file(tmp_path / "depth.png")
 
 
 @pytest.mark.parametrize(
@@ -499,20 +502,20 @@ def test_bad_intrinsics(tmp_path: Path, intrinsics, match: str) -> None:
     write_png(tmp_path / "depth.png", np.ones((6, 8)))
     (tmp_path / "depth.json").write_text(intrinsics if isinstance(intrinsics, str) else json.dumps(intrinsics))
     with pytest.raises(InputError, match=match):
-        load_cloud(tmp_path / "depth.png")
+        read_cloud_file(tmp_path / "depth.png")
 
 
 def test_missing_intrinsics_names_both_files(tmp_path: Path) -> None:
     write_png(tmp_path / "depth.png", np.ones((6, 8)))
     with pytest.raises(InputError, match=r"cloud .*depth\.png: its intrinsics file .*depth\.json is not found"):
-        load_cloud(tmp_path / "depth.png")
+        read_cloud_file(tmp_path / "depth.png")
 
 
 def test_depth_png_limit(tmp_path: Path) -> None:
     write_png(tmp_path / "depth.png", np.ones((6, 8)))
     (tmp_path / "depth.json").write_text(json.dumps({**INTRINSICS, "depth_scale": 1000}))
     with pytest.raises(InputError, match="48 points, more than the limit of 47 points"):
-        load_cloud(tmp_path / "depth.png", max_points=47)
+        read_cloud_file(tmp_path / "depth.png", max_points=47)
 
 
 # ----------------------------------------------------------------- refusals common to every format
@@ -542,7 +545,7 @@ def test_bad_cloud_file(tmp_path: Path, name: str, content: bytes | None, match:
     if content is not None:
         path.write_bytes(content)
     with pytest.raises(InputError, match=match) as exc_info:
-        load_cloud(path)
+        read_cloud_file(path)
     assert name in str(exc_info.value) and "\n" not in str(exc_info.value)
     assert capfd.readouterr().err == ""
 
@@ -550,13 +553,13 @@ def test_bad_cloud_file(tmp_path: Path, name: str, content: bytes | None, match:
 def test_folder_is_refused(tmp_path: Path) -> None:
     (tmp_path / "scan.ply").mkdir()
     with pytest.raises(InputError, match=r"scan\.ply: is a folder, expected a cloud file"):
-        load_cloud(tmp_path / "scan.ply")
+        read_cloud_file(tmp_path / "scan.ply")
 
 
 def test_intrinsics_only_for_png(tmp_path: Path, rng) -> None:
     np.save(tmp_path / "scan.npy", scene(rng))
     with pytest.raises(InputError, match=r"only a depth image \(\.png\) takes intrinsics"):
-        load_cloud(tmp_path / "scan.npy", intrinsics=tmp_path / "k.json")
+        read_cloud_file(tmp_path / "scan.npy", intrinsics=tmp_path / "k.json")
 
 
 @pytest.mark.parametrize("kind", ["ply-binary-truncated", "ply-ascii-truncated", "ply-ascii-cut-line", "ply-ascii-garbage", "pcd-binary-truncated", "pcd-ascii-truncated"])
@@ -583,7 +586,7 @@ def test_damaged_ply_pcd_body_is_refused_silently(tmp_path: Path, rng, kind: str
         path.write_text("".join(lines))
         match = r"damaged\.ply, line 13: not a number in '0\.1 zero 0\.3 1 2 3'; expected 6 numbers per point as the PLY header declares"
     with pytest.raises(InputError, match=match):
-        load_cloud(path)
+        read_cloud_file(path)
     assert capfd.readouterr().err == ""
 
 
@@ -734,7 +737,7 @@ def test_duplicate_search_matches_brute_force(rng) -> None:
         points = rng.uniform(-0.5, 0.5, size=(int(rng.integers(2, 60)), 3))
         points[rng.integers(0, len(points), size=3)] = points[int(rng.integers(0, len(points)))] + rng.uniform(-3e-7, 3e-7, size=3)
         dist = np.linalg.norm(points[:, None] - points[None], axis=-1)
-        pairs = [(i, j) for i in range(len(points)) for j in range(i + 1, len(points)) if dist[i, j] < io_mod.DUPLICATE_POINT_TOL_M]
-        found = io_mod._first_duplicate_pair(points, io_mod.DUPLICATE_POINT_TOL_M)
+        pairs = [(i, j) for i in range(len(points)) for j in range(i + 1, len(points)) if dist[i, j] < points_mod.DUPLICATE_POINT_TOL_M]
+        found = points_mod._first_duplicate_pair(points, points_mod.DUPLICATE_POINT_TOL_M)
         assert (found[:2] if found else None) == (min(pairs) if pairs else None), trial
 

@@ -1,4 +1,4 @@
-"""Tests of ``calib``'s numpy URDF kinematics (``calib.arm._kinematics``).
+"""Tests of ``calib``'s numpy URDF kinematics (``calib.arm``).
 
 One engine against another: :class:`calib.UrdfArm` against pinocchio (``robots.Robot``) on the LR Mate and a
 zoo arm, and against the FANUC controller cases in ``tests/data/``. The URDF conventions (fixed-axis

@@ -30,7 +30,7 @@ from scipy import stats
 
 import calib
 from calib import DegenerateGeometryError, InputError, apply_transform, invert_transform, rigid_transform_kabsch, transform_from_rt
-from calib.solve._model_fit import (
+from calib.solve import (
     compose_base_from_camera_covariance,
     crlb_camera_from_target,
     crlb_touch,

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import calib
-from calib.target._design import design_target
+from calib.target import design_target
 from sim.cli import main
 
 

@@ -39,9 +39,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..geometry._transforms import rotation_angle_rad
-from ._kinematics import JOINT_CONVENTIONS, UrdfArm, _check_rigid, _invert_rigid, urdf_joints_rad
-from ..geometry._rotations import matrix_from_rpy
+from ..geometry import check_rigid, invert_transform, matrix_from_rpy, rotation_angle_rad
+from ._kinematics import JOINT_CONVENTIONS, UrdfArm, urdf_joints_rad
 
 __all__ = ["DEFAULT_MOUNT_TOLERANCE_DEG", "DEFAULT_MOUNT_TOLERANCE_MM", "JointReading", "MountTolerance", "NominalMount", "NominalMountCheck",
            "any_other_reading_within_limits", "check_nominal_mount", "nominal_mount_from_urdf", "read_nominal_mount", "reading_flags", "readings_of"]
@@ -150,7 +149,7 @@ def read_nominal_mount(path: str | Path) -> NominalMount:
     InputError
         Missing or unreadable, or neither 6 numbers nor a 4x4 matrix file.
     """
-    from ._mounted import read_mount_matrix
+    from ._mount_report import read_mount_matrix
 
     path = Path(path)
     if not path.is_file():
@@ -396,7 +395,7 @@ def check_nominal_mount(
     def own_mounts(c: str, u: str) -> tuple[np.ndarray, str]:
         q = urdf_joints_rad(given, convention=c, unit=u)
         base_from_mount = arm.fk(q, mount_link)
-        return _invert_rigid(base_from_mount[have]) @ poses[have], _limits_text(arm, q)
+        return invert_transform(base_from_mount[have]) @ poses[have], _limits_text(arm, q)
 
     def reading(c: str, u: str, solved: np.ndarray | None) -> tuple[JointReading, np.ndarray]:
         mounts, outside = own_mounts(c, u)
@@ -405,7 +404,7 @@ def check_nominal_mount(
         within = not outside and d <= tolerance.translation_m and a <= tolerance.rotation_rad
         return JointReading(c, u, d, a, outside, bool(within)), mounts
 
-    solved = None if mount_from_camera is None else _check_rigid(mount_from_camera, "mount_from_camera")
+    solved = None if mount_from_camera is None else check_rigid(mount_from_camera, "mount_from_camera")
     given_reading, mounts = reading(convention, unit, solved)
     captures = ()
     if len(given) > 1:

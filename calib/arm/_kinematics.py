@@ -51,7 +51,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..geometry._rotations import matrix_from_rpy
+from ..geometry import check_rigid, invert_transform, matrix_from_rpy
 
 __all__ = [
     "JOINT_CONVENTIONS",
@@ -74,10 +74,6 @@ _ACTUATED = ("revolute", "continuous", "prismatic")
 _SUPPORTED = ("fixed", *_ACTUATED)
 _REFUSED = ("planar", "floating")
 _XACRO_NAMESPACE = "{http://www.ros.org/wiki/xacro}"
-#: How far the rotation block of ``mount_from_camera`` may be from orthonormal (max abs entry of R^T R - I).
-RIGID_ROTATION_ATOL = 1e-6
-#: How far the last row of ``mount_from_camera`` may be from ``0 0 0 1``.
-RIGID_LAST_ROW_ATOL = 1e-9
 #: Valid names listed in an unknown-name message.
 _NAMES_LISTED = 8
 
@@ -199,16 +195,6 @@ def _motion(kind: str, axis: np.ndarray, q: np.ndarray) -> np.ndarray:
     skew = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
     out[:, :3, :3] = (c[:, None, None] * np.eye(3) + s[:, None, None] * skew
                       + (1.0 - c)[:, None, None] * np.outer(axis, axis))
-    return out
-
-
-def _invert_rigid(target_from_source: np.ndarray) -> np.ndarray:
-    """Inverse of a stack (..., 4, 4) of rigid transforms: ``R^T`` and ``-R^T t``."""
-    out = np.zeros_like(target_from_source)
-    r_t = np.swapaxes(target_from_source[..., :3, :3], -1, -2)
-    out[..., :3, :3] = r_t
-    out[..., :3, 3] = -np.einsum("...ij,...j->...i", r_t, target_from_source[..., :3, 3])
-    out[..., 3, 3] = 1.0
     return out
 
 
@@ -489,7 +475,7 @@ class UrdfArm:
         q, single = self._check_q(q_rad)
         out = self._root_from(link, q)
         if reference != self.root_link:
-            out = _invert_rigid(self._root_from(reference, q)) @ out
+            out = invert_transform(self._root_from(reference, q)) @ out
         return out[0] if single else out
 
     def joints_moving(self, link: str) -> tuple[int, ...]:
@@ -687,28 +673,6 @@ def default_joint_convention(arm: UrdfArm) -> str:
     return "fanuc" if is_fanuc and len(arm.joint_names) == _FANUC_N_JOINTS else "urdf"
 
 
-def _check_rigid(target_from_source: object, what: str) -> np.ndarray:
-    try:
-        m = np.array(target_from_source, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"{what}: expected a 4x4 rigid transform (metres), got {type(target_from_source).__name__}") from None
-    if m.shape != (4, 4):
-        raise InputError(f"{what}: expected a 4x4 rigid transform (metres), got shape {m.shape}")
-    if not np.all(np.isfinite(m)):
-        raise InputError(f"{what}: expected finite numbers, got NaN or infinity")
-    if np.max(np.abs(m[3] - [0.0, 0.0, 0.0, 1.0])) > RIGID_LAST_ROW_ATOL:
-        raise InputError(f"{what}: last row is {m[3].tolist()}, expected [0, 0, 0, 1]")
-    rotation = m[:3, :3]
-    deviation = float(np.max(np.abs(rotation.T @ rotation - np.eye(3))))
-    det = float(np.linalg.det(rotation))
-    if deviation > RIGID_ROTATION_ATOL or det <= 0.0:
-        raise InputError(
-            f"{what}: the upper-left 3x3 is not a rotation (|R^T R - I| = {deviation:.3g}, det = {det:.6g}; "
-            f"expected |R^T R - I| <= {RIGID_ROTATION_ATOL:g} and det +1)"
-        )
-    return m
-
-
 def camera_pose(arm: UrdfArm, mount_from_camera: np.ndarray, q_rad: np.ndarray, *, mount_link: str,
                 reference: str | None = None) -> np.ndarray:
     """The camera's pose at joint angles ``q_rad``: ``reference_from_mount(q) @ mount_from_camera``.
@@ -739,6 +703,6 @@ def camera_pose(arm: UrdfArm, mount_from_camera: np.ndarray, q_rad: np.ndarray, 
     """
     if not isinstance(arm, UrdfArm):
         raise TypeError(f"arm: expected a UrdfArm, got {type(arm).__name__}")
-    mount_from_camera = _check_rigid(mount_from_camera, "mount_from_camera")
+    mount_from_camera = check_rigid(mount_from_camera, "mount_from_camera")
     reference_from_mount = arm.fk(q_rad, mount_link, reference=reference)
     return reference_from_mount @ mount_from_camera

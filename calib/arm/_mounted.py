@@ -39,18 +39,18 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..solve._calibrate import _CHI3_MEDIAN, _mm, Calibration, SolveOptions, VerdictThresholds, calibrate_located, capture_prior_for, check_touched, verdict_of
-from ..solve._correspondence import ASSIGN_TOL_M, VertexAssignment, assign_vertices
+from ..cameras import CapturePrior
 from ..errors import CalibrationError, InputError
-from ..geometry._transforms import apply_transform, invert_transform, rigid_transform_kabsch, rotation_angle_rad
-from ._kinematics import _check_rigid
-from ..io._matrices import PYTHON_PROGRAM, load_matrix, write_matrix
-from ..geometry._rotations import matrix_from_rotvec
-from ..target._target import Target
-from ..solve._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
+from ..geometry import (
+    apply_transform, check_rigid, invert_transform, matrix_from_rotvec, rigid_transform_kabsch, rotation_angle_rad, skew_rows,
+)
+from ..solve import (
+    ASSIGN_TOL_M, CHI3_MEDIAN, Calibration, SolveOptions, Uncertainty, VertexAssignment, assign_vertices, calibrate_located,
+    capture_prior_for, check_touched, estimate_uncertainty,
+)
+from ..target import Target
 
-__all__ = ["STACKED_FITS", "CaptureResult", "MountCalibration", "calibrate_mounted", "fit_with_capture_errors", "mount_from_single",
-           "mount_report_dict", "write_mount_matrix", "read_mount_matrix"]
+__all__ = ["STACKED_FITS", "CaptureResult", "MountCalibration", "calibrate_mounted", "fit_with_capture_errors", "mount_from_single"]
 
 #: How several captures' pairs give one ``mount_from_camera`` (``SolveOptions.stacked_fit``, ``--stacked-fit``).
 STACKED_FITS = ("kabsch", "gls")
@@ -83,8 +83,8 @@ def mount_from_single(base_from_camera: np.ndarray, base_from_mount: np.ndarray)
     InputError
         Either matrix is not a rigid 4x4.
     """
-    b = _check_rigid(base_from_camera, "base_from_camera")
-    m = _check_rigid(base_from_mount, "base_from_mount")
+    b = check_rigid(base_from_camera, "base_from_camera")
+    m = check_rigid(base_from_mount, "base_from_mount")
     return invert_transform(m) @ b
 
 
@@ -289,18 +289,10 @@ def _leave_one_out(pairs: _Pairs, groups: np.ndarray, labels: np.ndarray) -> np.
     return out
 
 
-def _skew_rows(v: np.ndarray) -> np.ndarray:
-    """(N, 3) -> (N, 3, 3) cross-product matrices, ``_skew_rows(v)[i] @ w == v[i] x w``."""
-    out = np.zeros((len(v), 3, 3))
-    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
-    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
-    return out
-
-
 def _left_jacobian(rotvec: np.ndarray) -> np.ndarray:
     """The left Jacobian of SO(3), ``d exp(rotvec + d) = exp(J d) exp(rotvec)`` (3, 3)."""
     theta = float(np.linalg.norm(rotvec))
-    k = _skew_rows(np.asarray(rotvec, float)[None])[0]
+    k = skew_rows(np.asarray(rotvec, float)[None])[0]
     t2 = theta * theta
     if theta < 1e-2:  # the series (the closed forms cancel); truncation below 3e-17
         c1, c2 = 0.5 - t2 / 24.0 + t2 * t2 / 720.0, 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0
@@ -409,10 +401,10 @@ def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray
         """``(a, b)``: the linearised objective |(r + J step) / sigma|^2 + |(eta + step_eta) / sigma_eta|^2 is |a step - b|^2."""
         predicted, b = whitened(rotation, translation, eta)
         jac = np.zeros((n, 3, 6 + d * n_cap))
-        jac[:, :, :3] = _skew_rows(predicted - translation)  # d r / d(rotation step): [R p]x
+        jac[:, :, :3] = skew_rows(predicted - translation)  # d r / d(rotation step): [R p]x
         jac[:, :, 3:6] = -np.eye(3)
         # d r / d eta = -R d(corrected)/d eta, with d(corrected)/d(omega, tau, s) = ([v]x, -I, -c)
-        d_corrected = np.concatenate([_skew_rows(v), np.broadcast_to(-np.eye(3), (n, 3, 3)), -centroids[group][:, :, None]], axis=2)
+        d_corrected = np.concatenate([skew_rows(v), np.broadcast_to(-np.eye(3), (n, 3, 3)), -centroids[group][:, :, None]], axis=2)
         d_eta = -np.einsum("ab,nbc->nac", rotation, d_corrected)[:, :, free]
         for j in range(d):
             jac[rows, :, 6 + group * d + j] = d_eta[:, :, j]
@@ -508,7 +500,7 @@ def calibrate_mounted(
     """
     t0 = time.perf_counter()
     touched, declared = check_touched(touched_base, target, options)
-    poses = [_check_rigid(m, f"base_from_mount of capture {k + 1}") for k, m in enumerate(np.asarray(base_from_mount, float))]
+    poses = [check_rigid(m, f"base_from_mount of capture {k + 1}") for k, m in enumerate(np.asarray(base_from_mount, float))]
     n_cap = len(located)
     if n_cap == 0:
         raise InputError("no captures given; a calibration needs at least one")
@@ -576,7 +568,7 @@ def calibrate_mounted(
     while True:
         labels = np.unique(pairs.row)
         loo = _leave_one_out(pairs, pairs.row, labels)
-        sigma = float(np.median(loo) / _CHI3_MEDIAN)
+        sigma = float(np.median(loo) / CHI3_MEDIAN)
         threshold = max(options.outlier_floor_m, options.outlier_k * sigma)
         worst = int(np.argmax(loo))
         if loo[worst] <= threshold:
@@ -707,127 +699,3 @@ def calibrate_mounted(
     )
 
 
-def _matrix_mm(m: np.ndarray) -> list:
-    m = np.array(m, float)
-    m[:3, 3] *= 1e3
-    return m.tolist()
-
-
-def mount_report_dict(mc: MountCalibration, thresholds: VerdictThresholds = VerdictThresholds()) -> dict:
-    """A JSON-ready report of a forearm-mounted calibration (lengths in mm, angles in degrees), with its verdict.
-
-    Parameters
-    ----------
-    mc : MountCalibration
-        The calibration (SI units).
-    thresholds : VerdictThresholds
-        The verdict's limits (metres), applied to all the used captures' stacked residuals.
-
-    Returns
-    -------
-    dict
-        ``verdict``, ``verdict_reasons``, ``mount_from_camera`` and ``base_from_camera`` (at the reference capture;
-        4 lists of 4, translation in mm), ``captures`` (per capture: used, reason, vertices, residual RMS,
-        leave-one-capture-out RMS, its own estimate's deviation), ``spread`` (mm, degrees), ``touches``,
-        ``excluded``, ``uncertainty`` (:meth:`Uncertainty.as_dict`) and ``frames``.
-    """
-    norms = np.linalg.norm(mc.residuals_m, axis=1)
-    verdict, reasons = verdict_of(mc.rms_m, float(norms.max()) if len(norms) else float("nan"), thresholds)
-    s = mc.spread
-    return {
-        "verdict": verdict,
-        "verdict_reasons": reasons,
-        "mount_from_camera": _matrix_mm(mc.mount_from_camera),
-        "base_from_camera": _matrix_mm(mc.base_from_camera),
-        "base_from_camera_at": f"the joints of capture {mc.reference + 1} ({mc.captures[mc.reference].name})",
-        "frames": "mount_from_camera maps the camera optical frame (x right, y down, z forward) to the mount link's frame, the same at every joint vector; "
-                  "base_from_camera = base_from_mount(joints) @ mount_from_camera",
-        "units": {"translation": "mm", "residuals": "mm", "angles": "deg"},
-        "captures_given": len(mc.captures),
-        "captures_used": mc.n_used,
-        "vertex_rms_mm": mc.rms_m * 1e3,
-        "vertex_max_mm": float(norms.max() * 1e3) if len(norms) else None,
-        "captures": [
-            {"capture": k + 1, "name": c.name, "used": c.used, "reason": c.reason,
-             "vertices": len(c.vertex_ids), "residual_rms_mm": _mm(c.residual_rms_m), "loco_rms_mm": _mm(c.loco_rms_m),
-             "own_residual_rms_mm": None if c.calibration is None else c.calibration.rms_m * 1e3,
-             "own_deviation_rotation_deg": None if not np.isfinite(c.deviation_rotation_rad) else float(np.degrees(c.deviation_rotation_rad)),
-             "own_deviation_working_point_mm": _mm(c.deviation_working_point_m),
-             "own_mount_from_camera": None if c.mount_from_camera_own is None else _matrix_mm(c.mount_from_camera_own),
-             "base_from_mount": _matrix_mm(c.base_from_mount)}
-            for k, c in enumerate(mc.captures)],
-        "capture_threshold_mm": _mm(mc.capture_threshold_m),
-        "spread": {"captures": s["captures"],
-                   "rotation_rms_deg": None if not np.isfinite(s["rotation_rms_rad"]) else float(np.degrees(s["rotation_rms_rad"])),
-                   "working_point_rms_mm": _mm(s["working_point_rms_m"]), "working_point_sd_mm": _mm(s["working_point_sd_m"]),
-                   "working_point_se_mm": _mm(s["working_point_se_m"]),
-                   "meaning": "how far each capture's own mount_from_camera lies from the stacked fit (RMS), their sample standard deviation "
-                              "and its standard error of the mean, at the working point: an empirical measure of the camera's per-capture error"},
-        "working_distance_mm": mc.working_distance_m * 1e3,
-        "touches": [{"row": int(r), "vertex": int(v), "residual_rms_mm": float(x * 1e3), "loo_residual_mm": _mm(lo)}
-                    for r, v, x, lo in zip(mc.touch_rows, mc.touch_vertex_ids, mc.touch_rms_m, mc.touch_loo_m)],
-        "excluded": [{"row": r, "vertex": v, "reason": why, "loo_residual_mm": _mm(lo)} for r, v, why, lo in mc.excluded],
-        "outlier_threshold_mm": _mm(mc.outlier_threshold_m),
-        "uncertainty": mc.uncertainty.as_dict() | {
-            "model_mounted": "sigma from all stacked residuals, geometry of the distinct touches; the camera's per-capture prior averaged over the captures used; "
-                             "at the reference capture's pose, without the arm's absolute accuracy at other poses"},
-        "warnings": list(mc.warnings),
-        "timings_s": mc.timings_s,
-    }
-
-
-def write_mount_matrix(path, mount_from_camera: np.ndarray, *, mount_link: str, camera_link: str = "camera_optical", robot: str = "", comment: str = "",
-                       program: str = PYTHON_PROGRAM) -> None:
-    """Write ``mount_from_camera`` as a matrix file (translation in mm) of kind ``mount_from_camera``, whose header names the mount link, the camera link and the robot.
-
-    :func:`calib.write_matrix` with ``kind="mount_from_camera"``.
-
-    Parameters
-    ----------
-    path : str or Path
-        The file to write, atomically; its folder must exist.
-    mount_from_camera : (4, 4) float array, metres
-        Camera optical frame (x right, y down, z forward) -> the mount link.
-    mount_link, camera_link : str
-        The URDF links it joins (``camera-pose`` and ``verify`` check ``mount_link``).
-    robot : str
-        The robot (name and URDF), for the header.
-    comment : str
-        More header lines.
-    program : str
-        What writes it, for the ``# written by:`` line (``cubecal calibrate``).
-
-    Raises
-    ------
-    InputError
-        Not a rigid transform, or the folder does not exist.
-    """
-    entries = [("mount_link", mount_link), ("camera_link", camera_link)] + ([("robot", robot)] if robot else [])
-    lines = ["base_from_camera(q) = base_from_mount(q) @ this matrix, at every joint vector q"] + ([comment] if comment else [])
-    write_matrix(path, _check_rigid(mount_from_camera, "mount_from_camera"), kind="mount_from_camera", source_frame=camera_link, target_frame=mount_link,
-                 program=program, entries=entries, comment="\n".join(lines))
-
-
-def read_mount_matrix(path) -> tuple[np.ndarray, str | None]:
-    """Read a ``mount_from_camera`` matrix file: ``(matrix (4, 4), translation in metres; the mount link its header names, or None)``.
-
-    A file of another kind (``base_from_camera``) is refused; one that does not say its kind is read as
-    ``mount_from_camera`` (:func:`calib.load_matrix` tells the two apart).
-
-    Parameters
-    ----------
-    path : str or Path
-        A file :func:`write_mount_matrix` wrote (or any matrix file, translation in mm).
-
-    Returns
-    -------
-    matrix : (4, 4) float array, metres
-    mount_link : str or None
-
-    Raises
-    ------
-    InputError
-        Unreadable, not a 4x4 matrix file, or a file of another kind.
-    """
-    mf = load_matrix(path, kind="mount_from_camera")
-    return mf.matrix, mf.entry("mount_link")

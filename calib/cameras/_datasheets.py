@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ..solve._uncertainty import CapturePrior
+from ._prior import CapturePrior
 
 __all__ = ["CameraModel", "CAMERA_MODELS", "NoiseCheck", "camera_model", "cloud_noise_check"]
 

@@ -11,12 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..arm._captures import JOINT_UNITS, check_joint_limits, parse_joints
+from ..arm import (
+    DEFAULT_MOUNT_TOLERANCE_DEG, DEFAULT_MOUNT_TOLERANCE_MM, JOINT_CONVENTIONS, JOINT_UNITS, MountTolerance, NominalMount, UrdfArm,
+    camera_pose, check_joint_limits, default_joint_convention, parse_joints, read_nominal_mount, urdf_joints_rad,
+)
 from ..errors import InputError
-from ..io._clouds import write_json
-from ..io._matrices import write_matrix
-from ..arm._joint_readings import DEFAULT_MOUNT_TOLERANCE_DEG, DEFAULT_MOUNT_TOLERANCE_MM, MountTolerance, NominalMount, read_nominal_mount
-from ..arm._kinematics import JOINT_CONVENTIONS, UrdfArm, camera_pose, default_joint_convention, urdf_joints_rad
+from ..io import write_json, write_matrix
+from ._common import FORCE_FILES_HELP, check_output, read_matrix_option
 
 __all__ = ["add_arm_options", "arm_from_args", "joints_from_args", "add_camera_pose_command", "base_from_camera_at", "add_mount_check_options",
            "mount_check_from_args"]
@@ -132,8 +133,6 @@ def base_from_camera_at(args: argparse.Namespace, *, command: str = "camera-pose
     A ``--mount`` file of another kind (``base_from_camera``) is refused; one that does not say its kind is read as
     ``mount_from_camera`` with a warning (``command`` names the command in it), and ``mount_kind`` in the result says so.
     """
-    from ._main import read_matrix_option
-
     if not args.robot or not args.joints:
         raise InputError("--mount needs --robot (the arm) and --joints (where it is)")
     mount_file = read_matrix_option(args.mount, kind="mount_from_camera", option="--mount", command=command)
@@ -148,8 +147,6 @@ def base_from_camera_at(args: argparse.Namespace, *, command: str = "camera-pose
 
 
 def _run_camera_pose(args: argparse.Namespace) -> int:
-    from ._main import check_output
-
     if args.out and args.report and Path(args.out).resolve() == Path(args.report).resolve():
         raise InputError(f"report file {args.report}: the same file as --out")
     if args.out:
@@ -176,8 +173,6 @@ def _run_camera_pose(args: argparse.Namespace) -> int:
 
 def add_camera_pose_command(sub: "argparse._SubParsersAction", *, resolver=None) -> None:
     """``cubecal camera-pose --mount FILE --robot NAME|URDF --joints ...``: the camera's pose at any joints."""
-    from ._main import FORCE_FILES_HELP
-
     p = sub.add_parser("camera-pose", help="the camera's pose base_from_camera at any joints, from a forearm calibration (mount_from_camera)",
                        description="base_from_camera(q) = base_from_mount(q) @ mount_from_camera, with the arm's forward kinematics from its URDF. "
                                    "Prints the 4x4 (translation in mm); --out writes it as a matrix file.")

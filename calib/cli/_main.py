@@ -8,34 +8,29 @@ Every output is checked before any work and written atomically.
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from ..solve._calibrate import DEFAULT_ESTIMATOR, ESTIMATORS, SolveOptions, VerdictThresholds, check_touched, verdict_of
-from ..solve._correspondence import ASSIGN_TOL_M, assign_vertices, parse_vertex_ids
+from ..arm import STACKED_FITS
+from ..cameras import CAMERA_MODELS, CapturePrior, camera_model
+from ..detect import DETECTORS, RANSAC_BACKENDS, PlaneDetectionOptions
 from ..errors import CalibrationError, InputError
-from ..geometry._transforms import apply_transform, invert_transform
-from ..pipeline._files import _locate_in_cloud, calibrate_files, load_cloud, load_touched
-from ..io._clouds import _UNITS, detect_cloud_units, load_cloud as load_cloud_raw, load_points_table, write_json
-from ..io._matrices import MatrixFile, load_matrix, plausibility_warnings, write_matrix
-from ..detect._planes import DETECTORS, RANSAC_BACKENDS, PlaneDetectionOptions
-from ..io._manifest import check_output_file
-from ..target._target import load_target
-from ..cameras._datasheets import CAMERA_MODELS, camera_model
-from ..solve._uncertainty import CapturePrior
-from ..arm._mounted import STACKED_FITS
+from ..geometry import apply_transform, invert_transform
+from ..io import LENGTH_UNITS, detect_cloud_units, load_cloud, load_points_table, load_touched, read_cloud_file, write_json, write_matrix
+from ..pipeline import calibrate_files, locate_in_cloud
+from ..solve import (
+    ASSIGN_TOL_M, DEFAULT_ESTIMATOR, ESTIMATORS, SolveOptions, VerdictThresholds, assign_vertices, check_touched, parse_vertex_ids,
+    verdict_of,
+)
+from ..target import load_target
+from ._common import FORCE_FILES_HELP, _unchecked_hint, _warn, check_output, read_matrix_option
 
-__all__ = ["CommandParser", "refusal_text", "add_calibrator_commands", "add_calibrate_command", "refuse_overwrite", "check_output", "read_matrix_option",
-           "FORCE_FILES_HELP"]
+__all__ = ["add_calibrator_commands", "add_calibrate_command"]
 
 EXIT_OK, EXIT_POOR, EXIT_FAIL = 0, 1, 2
-#: --force of a command that writes named output files.
-FORCE_FILES_HELP = ("replace output files that exist (without it, an existing file is refused, saying whether cubecal wrote it); "
-                    "each file written is recorded in its folder's cubecal-manifest.json")
 FORMATS = ("json", "yaml", "urdf")
 PROGRAM_CALIBRATE = "cubecal calibrate"  # the "written by" of calibrate's files
 
@@ -50,83 +45,10 @@ def _verdict_failed_text(reasons: list[str]) -> str:
     return "\n".join([f"verdict fail, nothing written: {ordered[0]}", *ordered[1:]])
 
 
-MAX_CAUSE_CHARS = 200  # the first line of a refusal: its cause, short enough to read at a glance
-
-
-def refusal_text(prog: str, exc: BaseException) -> str:
-    """What the command line prints for a refusal: ``prog: error: <cause>``, then the message's hint lines.
-
-    A domain error's message leads with its cause on its first line (at most ``MAX_CAUSE_CHARS``
-    characters); the lines after it, if any, are hints that fit that cause, printed indented below it.
-    """
-    lines = [line for line in str(exc).splitlines() if line.strip()] or [exc.__class__.__name__]
-    return "\n".join([f"{prog}: error: {lines[0]}", *(f"  {line.strip()}" for line in lines[1:])])
-
-
-def refuse_overwrite(path: Path, force: bool, what: str) -> None:
-    """Refuse an existing ``path`` without --force (naming whether cubecal wrote it); its write is then recorded in its folder's manifest."""
-    check_output_file(path, force=force, what=what)
-
-
-def check_output(path: Path, force: bool, what: str) -> None:
-    """Refuse an output that would replace a file without --force, or that cannot be written, before any work."""
-    refuse_overwrite(path, force, what)
-    if path.is_dir():
-        raise InputError(f"{what} {path}: is a folder, expected a file name")
-    if not path.parent.exists():
-        raise InputError(f"{what} {path}: folder {path.parent} does not exist")
-
-
-def _warn(command: str, msg: str) -> None:
-    print(f"cubecal {command}: warning: {msg}", file=sys.stderr)
-
-
 # ----------------------------------------------------------------- the parser
-
-# A value that is a list of numbers, the first of them negative: "-9,-32,0,0,10,0" or "-0.1 0.2 0.3". argparse
-# takes a token that starts with "-" for an option unless it looks like one negative number; this lets
-# ``--joints -9,-32,...`` (and ``--roi -0.2,0.2,...``) work without "=", as a user types them.
-_NEGATIVE_NUMBERS = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?([,; ]\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?)*[,;]?$")
-
-
-class CommandParser(argparse.ArgumentParser):
-    """cubecal's argument parser: no abbreviated options, and negative number lists taken as values.
-
-    ``allow_abbrev=False``: ``--cloud`` is never read as ``--cloud-units`` on a command that has only the
-    latter. Sub-parsers made by :meth:`add_subparsers` are of this class too.
-    """
-
-    def __init__(self, *args, **kwargs) -> None:
-        kwargs["allow_abbrev"] = False
-        super().__init__(*args, **kwargs)
-        self._negative_number_matcher = _NEGATIVE_NUMBERS
 
 
 # ----------------------------------------------------------------- shared input handling
-
-
-def read_matrix_option(path: str | Path, *, kind: str, option: str, command: str) -> MatrixFile:
-    """The matrix file an option names, refused if its header says another kind; a warning if it does not say its kind.
-
-    Raises
-    ------
-    InputError
-        Unreadable, not a rigid 4x4, or of another kind (naming the kind it holds and the option that takes it).
-    """
-    mf = load_matrix(path, kind=kind, option=option)
-    if not mf.kind_checked:
-        _warn(command, f"matrix file {mf.path} does not say its kind (no '# kind:' line); read as the {kind} that {option} takes, not checked")
-    for w in plausibility_warnings(mf):
-        _warn(command, w)
-    return mf
-
-
-def _unchecked_hint(kind_report: dict, option: str) -> str:
-    """For a failed verification of a file that does not say its kind (``kind_report`` of :meth:`MatrixFile.kind_report`): what it may be instead."""
-    if kind_report["checked"]:
-        return ""
-    other = "if it holds mount_from_camera, give it to --mount with --robot and --joints" if option == "--matrix" else "if it holds base_from_camera, give it to --matrix"
-    return f"; {kind_report['file']} does not say its kind: {other}"
 
 
 def _parse_roi(text: str | None) -> np.ndarray | None:
@@ -321,11 +243,11 @@ def _print_mounted(report: dict) -> None:
 
 
 def _run_calibrate(args: argparse.Namespace) -> int:
-    from ..arm._captures import calibrate_mounted_files
-    from ..arm._captures import parse_joints
+    from ..pipeline import calibrate_mounted_files
+    from ..arm import parse_joints
     from ._arm import arm_from_args, joints_from_args, mount_check_from_args
-    from ..arm._mounted import write_mount_matrix
-    from ..exports._formats import write_easy_handeye_yaml, write_transform_json, write_urdf_snippet
+    from ..arm import write_mount_matrix
+    from ..exports import write_easy_handeye_yaml, write_transform_json, write_urdf_snippet
 
     forearm = bool(args.joints or args.captures)
     if args.cloud and args.captures:
@@ -460,7 +382,7 @@ def _run_calibrate(args: argparse.Namespace) -> int:
 def _write_mount_formats(format_paths: dict, mount_from_camera, *, arm, mount_link: str, camera_link: str, joints: dict | None = None) -> None:
     """The --format files of a forearm calibration: mount_from_camera with the mount link as parent, and how the capture joints were read
     (``joints``: convention and unit; a ``capture_joints`` entry of the JSON, a comment line of the YAML and URDF)."""
-    from ..exports._formats import write_mount_easy_handeye_yaml, write_mount_transform_json, write_mount_urdf_snippet
+    from ..exports import write_mount_easy_handeye_yaml, write_mount_transform_json, write_mount_urdf_snippet
 
     writers = {"json": write_mount_transform_json, "yaml": write_mount_easy_handeye_yaml, "urdf": write_mount_urdf_snippet}
     replaces, _ = arm.parent_joint(camera_link)
@@ -493,7 +415,7 @@ def _run_verify(args: argparse.Namespace) -> int:
         base_from_camera, pose_info = base_from_camera_at(args, command="verify")
     target, points, _, touched, declared, cloud = _read_inputs(args)
     cloud_info = cloud.info()
-    located = _locate_in_cloud(cloud, target=target, seed=args.seed, detection=_detection_options(args), intrinsics=args.intrinsics,
+    located = locate_in_cloud(cloud, target=target, seed=args.seed, detection=_detection_options(args), intrinsics=args.intrinsics,
                                estimator=args.estimator)
     assignment = assign_vertices(touched, declared, target)
     vertices = located["vertices_camera"]
@@ -543,7 +465,7 @@ _CLOUD_OUT_SUFFIXES = (".ply", ".pcd", ".npy", ".xyz")
 
 
 def _run_transform(args: argparse.Namespace) -> int:
-    from ..io._clouds import write_points
+    from ..io import write_points
     from ..o3d_loader import o3d
 
     src, dst = Path(args.input), Path(args.output)
@@ -565,18 +487,18 @@ def _run_transform(args: argparse.Namespace) -> int:
         return EXIT_OK
     if dst.suffix.lower() not in _CLOUD_OUT_SUFFIXES:
         raise InputError(f"output {dst}: unknown cloud format {dst.suffix!r}; expected one of {', '.join(_CLOUD_OUT_SUFFIXES)}")
-    data = load_cloud_raw(src, intrinsics=args.intrinsics)
+    data = read_cloud_file(src, intrinsics=args.intrinsics)
     if args.cloud_units != "auto":
         units = args.cloud_units
     elif data.units is not None:
         units = data.units
     else:
         units, _ = detect_cloud_units(data.points, target_size_m=load_target().size_m())
-    scale = _UNITS[units]
+    scale = LENGTH_UNITS[units]
     in_to_out = out_from_in.copy()
     in_to_out[:3, 3] /= scale  # the cloud stays in its own unit
     keep_attributes = data.format in ("ply", "pcd") and dst.suffix.lower() in (".ply", ".pcd")
-    from ..io._clouds import atomic_write
+    from ..io import atomic_write
 
     if keep_attributes:
         pcd = o3d.io.read_point_cloud(str(src), remove_nan_points=True, remove_infinite_points=True)

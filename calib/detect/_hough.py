@@ -102,7 +102,7 @@ from numbers import Integral, Real
 import numpy as np
 
 from ..errors import DegenerateGeometryError
-from ..geometry._transforms import fit_plane, matmul_rows
+from ..geometry import fit_plane, matmul_rows
 
 __all__ = ["BallAccumulator", "HoughOptions", "hough_planes", "ball_from_camera_rotation"]
 

@@ -17,9 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import PlaneDetectionError
-from ..geometry._transforms import transform_from_rt
+from ..geometry import transform_from_rt
+from ..target import Target
 from ._planes import DetectedPlane
-from ..target._target import Target
 
 __all__ = ["FaceLabelling", "label_planes", "pose_from_faces"]
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import DegenerateGeometryError
+from ..errors import DegenerateGeometryError, InputError
 
 __all__ = [
     "rigid_transform_kabsch",
@@ -19,8 +19,17 @@ __all__ = [
     "transform_from_rt",
     "rotation_angle_rad",
     "matmul_rows",
+    "check_rigid",
+    "RIGID_ROTATION_ATOL",
+    "RIGID_LAST_ROW_ATOL",
+    "skew",
+    "skew_rows",
 ]
 
+#: How far the rotation block of ``mount_from_camera`` may be from orthonormal (max abs entry of R^T R - I).
+RIGID_ROTATION_ATOL = 1e-6
+#: How far the last row of ``mount_from_camera`` may be from ``0 0 0 1``.
+RIGID_LAST_ROW_ATOL = 1e-9
 #: Smallest allowed ratio of the second to the first singular value of a centred point set.
 MIN_SPREAD_RATIO = 1e-6
 #: Largest allowed condition number of a 3x3 plane-normal matrix.
@@ -90,20 +99,28 @@ def transform_from_rt(rotation: np.ndarray, translation: np.ndarray) -> np.ndarr
 
 
 def invert_transform(target_from_source: np.ndarray) -> np.ndarray:
-    """Inverse of a rigid 4x4 transform: returns ``source_from_target``.
+    """Inverse of a rigid 4x4 transform, or of a stack of them: returns ``source_from_target``.
 
     Parameters
     ----------
-    target_from_source : (4, 4) float array
-        A rigid transform (its 3x3 block a rotation); translation in any length unit (metres in cubecal).
+    target_from_source : (4, 4) or (..., 4, 4) float array
+        A rigid transform (its 3x3 block a rotation), or a stack of them; translation in any length unit
+        (metres in cubecal).
 
     Returns
     -------
-    (4, 4) float array
+    (4, 4) or (..., 4, 4) float array
         ``source_from_target``, translation in the same unit (``R^T`` and ``-R^T t``; the rotation is not checked).
     """
-    r = target_from_source[:3, :3]
-    return transform_from_rt(r.T, -r.T @ target_from_source[:3, 3])
+    if np.ndim(target_from_source) == 2:
+        r = target_from_source[:3, :3]
+        return transform_from_rt(r.T, -r.T @ target_from_source[:3, 3])
+    out = np.zeros_like(target_from_source)
+    r_t = np.swapaxes(target_from_source[..., :3, :3], -1, -2)
+    out[..., :3, :3] = r_t
+    out[..., :3, 3] = -np.einsum("...ij,...j->...i", r_t, target_from_source[..., :3, 3])
+    out[..., 3, 3] = 1.0
+    return out
 
 
 def apply_transform(target_from_source: np.ndarray, points_source: np.ndarray) -> np.ndarray:
@@ -283,3 +300,77 @@ def fit_plane(points: np.ndarray, weights: np.ndarray | None = None) -> tuple[np
     r = matmul_rows(q, n)
     rms = np.sqrt(np.mean(r**2)) if weights is None else np.sqrt(w @ r**2)
     return n, float(n @ c), float(rms)
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """The cross-product matrix of a 3-vector: ``skew(v) @ w == numpy.cross(v, w)``.
+
+    Parameters
+    ----------
+    v : (3,) float array
+
+    Returns
+    -------
+    (3, 3) float array
+        ``[[0, -v2, v1], [v2, 0, -v0], [-v1, v0, 0]]``.
+    """
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def skew_rows(v: np.ndarray) -> np.ndarray:
+    """The cross-product matrices of a stack of 3-vectors: ``skew_rows(v)[i] @ w == numpy.cross(v[i], w)``.
+
+    Parameters
+    ----------
+    v : (N, 3) float array
+
+    Returns
+    -------
+    (N, 3, 3) float array
+    """
+    out = np.zeros((len(v), 3, 3))
+    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+    return out
+
+
+def check_rigid(target_from_source: object, what: str) -> np.ndarray:
+    """Refuse anything but a finite 4x4 rigid transform: its 3x3 block a rotation, its last row ``0 0 0 1``.
+
+    Parameters
+    ----------
+    target_from_source : array-like
+        The transform to check; translation in any length unit (metres in cubecal).
+    what : str
+        Its name in the message (``"mount_from_camera"``).
+
+    Returns
+    -------
+    (4, 4) float array
+        The transform, as a new float array.
+
+    Raises
+    ------
+    InputError
+        Not 4x4, not finite, a last row other than ``0 0 0 1`` (within ``RIGID_LAST_ROW_ATOL``), or a 3x3 block
+        that is not a rotation (``|R^T R - I|`` above ``RIGID_ROTATION_ATOL``, or det <= 0).
+    """
+    try:
+        m = np.array(target_from_source, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{what}: expected a 4x4 rigid transform (metres), got {type(target_from_source).__name__}") from None
+    if m.shape != (4, 4):
+        raise InputError(f"{what}: expected a 4x4 rigid transform (metres), got shape {m.shape}")
+    if not np.all(np.isfinite(m)):
+        raise InputError(f"{what}: expected finite numbers, got NaN or infinity")
+    if np.max(np.abs(m[3] - [0.0, 0.0, 0.0, 1.0])) > RIGID_LAST_ROW_ATOL:
+        raise InputError(f"{what}: last row is {m[3].tolist()}, expected [0, 0, 0, 1]")
+    rotation = m[:3, :3]
+    deviation = float(np.max(np.abs(rotation.T @ rotation - np.eye(3))))
+    det = float(np.linalg.det(rotation))
+    if deviation > RIGID_ROTATION_ATOL or det <= 0.0:
+        raise InputError(
+            f"{what}: the upper-left 3x3 is not a rotation (|R^T R - I| = {deviation:.3g}, det = {det:.6g}; "
+            f"expected |R^T R - I| <= {RIGID_ROTATION_ATOL:g} and det +1)"
+        )
+    return m

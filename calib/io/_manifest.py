@@ -25,13 +25,14 @@ import datetime
 import hashlib
 import json
 import os
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 from ..errors import InputError
 
-__all__ = ["MANIFEST_NAME", "output_folder", "check_output_folder", "check_output_file", "output_scope", "append_output", "replace_output",
+__all__ = ["MANIFEST_NAME", "atomic_write", "output_folder", "check_output_folder", "check_output_file", "output_scope", "append_output", "replace_output",
            "recording_into", "manifest_entries", "file_owner"]
 
 #: The manifest's file name, in every folder cubecal writes into.
@@ -108,8 +109,7 @@ def _load(root: Path) -> dict:
 
 
 def _save(root: Path, doc: dict) -> None:
-    from ._clouds import atomic_write  # (atomic_write does not record the manifest itself)
-
+    # (atomic_write does not record the manifest itself)
     doc = {"format": _FORMAT, "version": _VERSION,
            "about": "the files cubecal wrote in this folder, with their sha256; cubecal replaces only these, and only while their hash matches",
            "files": dict(sorted(doc["files"].items()))}
@@ -446,6 +446,46 @@ def check_output_file(path: str | Path, *, force: bool, what: str) -> None:
     if path.parent.is_dir():
         _load(path.parent)  # a manifest of that name that is not cubecal's: refused now, before any work
         _scope().planned.add(path.parent.resolve() / path.name)
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], None]) -> None:
+    """Call ``write(tmp_path)`` and rename the result onto ``path`` (same folder, same suffix).
+
+    A reader never sees a half-written file, and a failed ``write`` leaves ``path`` as it was. Inside an output folder
+    (:func:`calib.output_folder`), or for an output checked by :func:`calib.check_output_file`, the file is recorded in
+    its folder's ``cubecal-manifest.json`` (before the rename, so that a crash leaves it cubecal's).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write; its folder must exist.
+    write : callable(Path)
+        Writes the whole file at the temporary path it is given.
+
+    Raises
+    ------
+    InputError
+        If the folder does not exist or ``path`` is a folder.
+    """
+    path = Path(path)
+    if path.parent and not path.parent.exists():
+        raise InputError(f"output {path}: folder {path.parent} does not exist")
+    if path.is_dir():
+        raise InputError(f"output {path}: is a folder, expected a file name")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent or ".")
+    os.close(fd)
+    tmp_path = Path(tmp)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual permissions
+    try:
+        write(tmp_path)
+        token = _before_replace(path, tmp_path)  # record it in its folder's manifest, if cubecal is writing that folder
+        os.replace(tmp_path, path)
+    except BaseException:
+        tmp_path.unlink(missing_ok=True)
+        raise
+    _after_replace(token)
 
 
 # ----------------------------------------------------------------- recording (from calib.atomic_write)

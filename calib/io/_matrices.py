@@ -30,7 +30,7 @@ from typing import Sequence
 import numpy as np
 
 from ..errors import InputError
-from ._clouds import _UNITS, _parse_table, _read_lines, write_text
+from ._text import LENGTH_UNITS, _parse_table, _read_lines, write_text
 
 __all__ = [
     "MATRIX_KINDS",
@@ -310,7 +310,7 @@ def load_matrix(path: str | Path, *, kind: str | None = None, option: str | None
     r = table[:3, :3]
     if not np.allclose(r.T @ r, np.eye(3), atol=_ROTATION_TOL) or np.linalg.det(r) < 0:
         raise InputError(f"matrix file {path}: the upper-left 3x3 is not a rotation")
-    table[:3, 3] *= _UNITS[units]
+    table[:3, 3] *= LENGTH_UNITS[units]
     get = {k.lower(): v for k, v, _ in reversed(entries)}
     out = MatrixFile(path, table, file_kind, kind_how, get.get("frames"), units, get.get("written by"),
                      tuple((k, v) for k, v, _ in entries), tuple(text for _, text in header))

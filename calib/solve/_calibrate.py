@@ -7,59 +7,16 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ._correspondence import ASSIGN_TOL_M, VertexAssignment, assign_vertices, check_touched_geometry, check_vertex_ids
-from ..errors import CalibrationError, InputError, PlaneDetectionError
-from ..geometry._transforms import apply_transform, intersect_planes, invert_transform, matmul_rows, rigid_transform_kabsch, rotation_angle_rad
-from ..detect._labelling import FaceLabelling, label_planes, pose_from_faces
-from ._model_fit import fit_target_pose
-from ..detect._planes import DetectedPlane, PlaneDetectionOptions, _find_background, _planes_of_cluster, refit_planes
-from ..target._target import Target, load_target
-from ..cameras._datasheets import CameraModel, NoiseCheck, cloud_noise_check
+from ..cameras import CameraModel, NoiseCheck, cloud_noise_check
+from ..detect import DetectedPlane, FaceLabelling, PlaneDetectionOptions
+from ..errors import CalibrationError, InputError
+from ..geometry import apply_transform, rigid_transform_kabsch
+from ..target import Target, check_vertex_ids, load_target
+from ._correspondence import ASSIGN_TOL_M, VertexAssignment, assign_vertices, check_touched_geometry
+from ._locate import DEFAULT_ESTIMATOR, FacePlane, locate_vertices
 from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
 
-__all__ = ["DEFAULT_ESTIMATOR", "FacePlane", "Calibration", "Exclusion", "PriorDecision", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "capture_prior_for",
-           "check_touched", "locate_vertices", "report_dict", "verdict_of"]
-
-#: The vertex estimators of :func:`locate_vertices`.
-ESTIMATORS = ("intersect", "model")
-#: The default: on the twin it is never worse than plane intersection and reaches the Cramer-Rao bound where
-#: intersection does not (README, "Two estimators and the physical limit").
-DEFAULT_ESTIMATOR = "model"
-#: At most this many target-sized clusters are tried, largest first.
-MAX_CLUSTERS_TRIED = 4
-#: A measured face must have this share of its inliers on the target's face patch (under the fitted pose).
-MIN_ON_PATCH_FRACTION = 0.7
-
-
-@dataclass(frozen=True)
-class FacePlane:
-    """A target face as measured in the camera frame.
-
-    Attributes
-    ----------
-    name : str
-        The face's name in the target description (``Target.face_names``).
-    normal : (3,) float array, unit outward normal, camera optical frame (x right, y down, z forward)
-    offset_m : float, metres, camera optical frame
-        The plane is ``normal . x = offset_m``.
-    n_inliers : int
-        Points that support it (0 for a derived face).
-    rms_m : float, metres
-        RMS orthogonal residual of its inliers (NaN for a derived face).
-    derived_from : tuple of str
-        Names of the measured parallel faces it was shifted from (by the target's known dimensions);
-        empty if measured.
-    inliers : (n_inliers,) int array
-        Indices into the cloud of the points of the final fit (empty for a derived face).
-    """
-
-    name: str
-    normal: np.ndarray
-    offset_m: float
-    n_inliers: int
-    rms_m: float
-    derived_from: tuple[str, ...] = ()
-    inliers: np.ndarray = field(default_factory=lambda: np.zeros(0, int), repr=False)
+__all__ = ["Calibration", "Exclusion", "PriorDecision", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "capture_prior_for", "check_touched"]
 
 
 @dataclass(frozen=True)
@@ -241,208 +198,6 @@ class Calibration:
         return float(np.sqrt(np.mean(np.sum(self.residuals_m**2, axis=1))))
 
 
-def _face_planes(cloud: np.ndarray, planes: list[DetectedPlane], labelling: FaceLabelling, target: Target, *, edge_guard_m: float) -> list[FacePlane | None]:
-    """Measured plane of every face the cloud shows; parallel-shifted planes for the faces it hides."""
-    seen = [f for f in range(target.n_faces) if labelling.planes_of_face(f)]
-    measured: list[FacePlane | None] = [None] * target.n_faces
-    if seen:
-        candidates, normals, offsets = [], [], []
-        for f in seen:
-            js = labelling.planes_of_face(f)
-            candidates.append(np.unique(np.concatenate([planes[j].inliers for j in js])))
-            main = max(js, key=lambda j: planes[j].n_inliers)
-            normals.append(planes[main].normal)
-            offsets.append(planes[main].offset_m)
-        fits = refit_planes(cloud, candidates, np.array(normals), np.array(offsets), edge_guard_m=edge_guard_m)
-        for f, (n, d, idx, rms) in zip(seen, fits):
-            measured[f] = FacePlane(target.face_names[f], n, d, len(idx), rms, (), idx)
-        _reject_off_patch(cloud, measured, target, margin_m=max(3e-3, 1.5 * edge_guard_m))
-    out = list(measured)
-    for f in range(target.n_faces):
-        if measured[f] is not None:
-            continue
-        # e_f = d_f + s (e_g - d_g) for each measured parallel face g with n_f = s n_g (target dimensions known).
-        sources = [(g, s) for g, s in target.parallel_faces(f) if measured[g] is not None]
-        if not sources:
-            continue
-        w = np.array([measured[g].n_inliers for g, _ in sources], float)
-        normal = np.sum([wi * s * measured[g].normal for wi, (g, s) in zip(w, sources)], axis=0)
-        normal /= np.linalg.norm(normal)
-        offset = np.sum([wi * (target.face_offsets_m[f] + s * (measured[g].offset_m - target.face_offsets_m[g])) for wi, (g, s) in zip(w, sources)]) / w.sum()
-        out[f] = FacePlane(target.face_names[f], normal, float(offset), 0, float("nan"), tuple(target.face_names[g] for g, _ in sources))
-    return out
-
-
-def _on_patch_fraction(points_target: np.ndarray, face: int, target: Target, margin_m: float) -> float:
-    """Share of points whose projection on face ``face`` lies on that face of the solid (within ``margin_m``)."""
-    n, d = target.face_normals[face], target.face_offsets_m[face]
-    proj = points_target - (matmul_rows(points_target, n) - d)[:, None] * n
-    step = 0.5e-3
-    inner = target.contains(proj - step * n, tol_m=margin_m)
-    outer = target.contains(proj + step * n, tol_m=-margin_m)
-    return float(np.mean(inner & ~outer)) if len(points_target) else 0.0
-
-
-def _reject_off_patch(cloud: np.ndarray, measured: list, target: Target, *, margin_m: float) -> None:
-    """Drop measured faces whose points do not lie on the target's face under the pose from all faces.
-
-    Guards against planes that match the faces' normals and offsets by chance
-    (clutter, noise): their points are not where the piece's face is.
-    """
-    for _ in range(target.n_faces):
-        idx = [f for f, m in enumerate(measured) if m is not None]
-        if len(idx) < 3:
-            return
-        normals = np.array([measured[f].normal for f in idx])
-        if np.linalg.matrix_rank(normals, tol=0.3) < 3:
-            return
-        pose = pose_from_faces(normals, np.array([measured[f].offset_m for f in idx]), np.array(idx), np.array([measured[f].n_inliers for f in idx], float), target)
-        target_from_camera = invert_transform(pose)
-        fractions = {f: _on_patch_fraction(apply_transform(target_from_camera, cloud[measured[f].inliers]), f, target, margin_m) for f in idx}
-        worst = min(fractions, key=fractions.get)
-        if fractions[worst] >= MIN_ON_PATCH_FRACTION:
-            return
-        measured[worst] = None
-
-
-def locate_vertices(
-    cloud_camera: np.ndarray,
-    *,
-    target: Target,
-    rng: np.random.Generator,
-    detection: PlaneDetectionOptions = PlaneDetectionOptions(),
-    estimator: str = DEFAULT_ESTIMATOR,
-) -> dict:
-    """Steps 1-3 of the method: the target's vertices in the camera frame.
-
-    Two estimators of the vertices (``estimator``):
-
-    - ``"intersect"``: the paper's. Each face's plane is fitted alone (a hidden face is derived from a measured parallel
-      one), and each vertex is the intersection of its three planes.
-    - ``"model"``: the target's pose in the camera, ``camera_from_target``, is fitted jointly to every measured face's
-      inliers by robust point-to-plane least squares on the rigid model (:func:`calib.fit_target_pose`, started from
-      the intersected vertices), and every vertex, hidden ones included, is the posed model's. The fit's covariance
-      (``camera_from_target_covariance``) carries the cloud's random error into the uncertainty.
-
-    Parameters
-    ----------
-    cloud_camera : (N, 3) float array, metres, camera optical frame (x right, y down, z forward)
-        The capture; N >= 1000.
-    target : Target
-        The target's geometry.
-    rng : numpy.random.Generator
-        Seeds RANSAC and the clustering.
-    detection : PlaneDetectionOptions
-        Plane detection options.
-    estimator : {"intersect", "model"}
-        How the vertices are found from the measured faces (above).
-
-    Returns
-    -------
-    dict
-        ``vertices_camera``: (V, 3) float array, metres, camera optical frame, NaN rows where a vertex is
-        undetermined (one of its faces neither found nor derivable); ``conditions``: (V,) float array,
-        condition number of each vertex's plane intersection (NaN where undetermined); ``derived``: tuple of V
-        tuples of str, the derived faces each vertex used; ``faces``: tuple of F ``FacePlane`` or None (camera
-        optical frame); ``planes``: tuple of ``DetectedPlane``; ``labelling``: ``FaceLabelling``;
-        ``detection_info``: dict (lengths in metres). V and F are the target's vertex and face counts;
-        rows run in ``target.vertex_ids`` order (with ``"model"``: every vertex, posed by the fit); ``estimator``;
-        ``camera_from_target`` (4, 4) and ``camera_from_target_covariance`` (6, 6, left twist [omega; v] in the camera
-        optical frame) with ``"model"``, else None; ``vertices_camera_intersected`` with ``"model"``: the vertices
-        the faces' planes give (NaN where undetermined), against which :func:`calibrate_located` checks the result;
-        ``face_points``: dict of face index -> (n, 3) float array, metres,
-        camera optical frame, each measured face's inliers.
-
-    Raises
-    ------
-    InputError
-        The cloud is not (N, 3) or has fewer than 1000 points.
-    PlaneDetectionError
-        Too few planes, or none of the target-sized clusters tried matches the target's geometry.
-    CalibrationError
-        The vertices found do not form the target's shape (a vertex off by more than
-        ``max(2 mm, 2 * threshold)``).
-    """
-    if estimator not in ESTIMATORS:
-        raise InputError(f"estimator {estimator!r}: expected one of {', '.join(ESTIMATORS)}")
-    cloud = np.asarray(cloud_camera, float)
-    if cloud.ndim != 2 or cloud.shape[1] != 3:
-        raise InputError(f"cloud must have shape (N, 3), got {cloud.shape}")
-    if len(cloud) < 1000:
-        raise InputError(f"cloud has {len(cloud)} points; a capture of the target needs at least 1000")
-    # Clutter of the target's size may stand in the cloud: try the target-sized clusters, largest first,
-    # until one's planes match the target's geometry.
-    # Every attempt starts from the same generator state, so that the clusters (and their ranking by size,
-    # which can be close between the piece and a box of its size) are the same in each attempt.
-    # The voxels, the noise, the table and the clusters do not depend on the rank: they are found once,
-    # and each attempt continues from the generator state that finding them left (as if found again).
-    background = _find_background(cloud, target_size_m=target.size_m(), rng=rng, options=detection)
-    rank = 0
-    while True:
-        rng.bit_generator.state = background.rng_state
-        try:  # a cluster with no planes, or whose planes are not the target's: the next one
-            planes, info = _planes_of_cluster(background, target_size_m=target.size_m(), rng=rng, options=replace(detection, cluster_rank=rank))
-            labelling = label_planes(planes, target)
-            break
-        except PlaneDetectionError:
-            rank += 1
-            if rank >= min(len(background.sized), MAX_CLUSTERS_TRIED):
-                raise
-    faces = _face_planes(cloud, planes, labelling, target, edge_guard_m=2.0 * info["threshold_m"])
-    vertices = np.full((target.n_vertices, 3), np.nan)
-    conditions = np.full(target.n_vertices, np.nan)
-    derived: list[tuple[str, ...]] = []
-    missing: list[str] = []
-    missing_faces: dict[int, list[str]] = {}
-    for k, fidx in enumerate(target.vertex_faces):
-        fp = [faces[f] for f in fidx]
-        if any(p is None for p in fp):
-            lost = [target.face_names[f] for f, p in zip(fidx, fp) if p is None]
-            missing.append(f"{target.vertex_ids[k]} (no {', '.join(lost)})")
-            missing_faces[int(target.vertex_ids[k])] = lost
-            derived.append(())
-            continue
-        vertices[k], conditions[k] = intersect_planes(np.array([p.normal for p in fp]), np.array([p.offset_m for p in fp]))
-        derived.append(tuple(p.name for p in fp if p.derived_from))
-    n_measured = sum(p is not None and not p.derived_from for p in faces)
-    if n_measured <= 3 and any(target.parallel_faces(f) for f in range(target.n_faces)):
-        # Three measured faces, one per direction, fit every corner of the piece where three such faces meet, and every
-        # other vertex follows from them consistently, so the touches cannot tell the corners apart: on a Kinect scan at
-        # three times its noise, planar patches kept three faces of a cluster whose labelling put the piece 173 mm off
-        # (residual RMS 0.08 mm, verdict ok). Refuse rather than guess.
-        raise PlaneDetectionError(f"only {n_measured} of the target's faces were measured in the cloud ({', '.join(p.name for p in faces if p is not None and not p.derived_from)}); "
-                                  "three faces, one per direction, fit several corners of the piece equally well", found=n_measured, needed=4)
-    info = dict(info, faces_measured=n_measured, vertices_missing=missing, vertex_missing_faces=missing_faces)
-    # The vertices must form the target's shape: compare with the target posed by its faces.
-    ok = np.isfinite(vertices[:, 0])
-    if ok.sum() >= 3:
-        fit = rigid_transform_kabsch(target.vertices_target[ok], vertices[ok])
-        deviation = np.linalg.norm(apply_transform(fit, target.vertices_target[ok]) - vertices[ok], axis=1)
-        limit = max(2e-3, 2.0 * info["threshold_m"])
-        info["shape_deviation_max_m"] = float(deviation.max())
-        if deviation.max() > limit:
-            worst = target.vertex_ids[ok][int(deviation.argmax())]
-            raise CalibrationError(
-                f"the vertices found in the cloud do not form the target's shape (vertex {worst} is {deviation.max() * 1e3:.2f} mm off, limit {limit * 1e3:.1f} mm)"
-            )
-    face_points = {f: cloud[face.inliers] for f, face in enumerate(faces) if face is not None and not face.derived_from}
-    model_fit = None
-    if estimator == "model":
-        if ok.sum() < 3:  # the fit starts from the target posed on the intersected vertices
-            raise CalibrationError(f"the model fit starts from the vertices the faces' planes give, and only {int(ok.sum())} of them were found "
-                                   f"({n_measured} faces measured); it needs 3")
-        camera_from_target0 = rigid_transform_kabsch(target.vertices_target[ok], vertices[ok])
-        model_fit = fit_target_pose(cloud, [(f, face.inliers) for f, face in enumerate(faces) if face is not None and not face.derived_from],
-                                    target, camera_from_target0)
-        intersected = vertices
-        vertices = apply_transform(model_fit.camera_from_target, target.vertices_target)
-        info = dict(info, vertices_missing=[], vertex_missing_faces={}, model_fit_rms_m=model_fit.rms_m, model_fit_iterations=model_fit.iterations)
-    return {"vertices_camera": vertices, "estimator": estimator, "vertices_camera_intersected": intersected if model_fit is not None else None,
-            "camera_from_target": None if model_fit is None else model_fit.camera_from_target,
-            "camera_from_target_covariance": None if model_fit is None else model_fit.covariance_twist, "conditions": conditions, "derived": tuple(derived), "faces": tuple(faces),
-            "planes": tuple(planes), "labelling": labelling, "detection_info": info, "face_points": face_points}
-
-
 def calibrate(
     touched_base: np.ndarray,
     cloud_camera: np.ndarray,
@@ -556,7 +311,7 @@ def _loo_residuals(vertices_camera: np.ndarray, touched: np.ndarray) -> np.ndarr
 
 
 #: Median of the chi distribution with 3 degrees of freedom: |e| / sigma for a 3-D isotropic Gaussian.
-_CHI3_MEDIAN = 1.5381722
+CHI3_MEDIAN = 1.5381722
 
 
 def calibrate_located(touched_base: np.ndarray, located: dict, *, target: Target, options: SolveOptions = SolveOptions()) -> Calibration:
@@ -642,7 +397,7 @@ def calibrate_located(touched_base: np.ndarray, located: dict, *, target: Target
     while True:
         v_cam, t_base = vertices_all[ids - 1], touched[rows_arr - 1]
         loo = _loo_residuals(v_cam, t_base)
-        sigma = float(np.median(loo) / _CHI3_MEDIAN)
+        sigma = float(np.median(loo) / CHI3_MEDIAN)
         threshold = max(sigma_floor, options.outlier_k * sigma)
         worst = int(np.argmax(loo))
         if loo[worst] <= threshold:
@@ -778,131 +533,3 @@ def capture_prior_for(located: list[dict], options: SolveOptions, *, depth_m: fl
     return PriorDecision(stated, stated.scaled(inflation), inflation, tuple(reasons), tuple(assumptions), ratio, checks)
 
 
-def verdict_of(rms_m: float, max_m: float, thresholds: VerdictThresholds = VerdictThresholds()) -> tuple[str, list[str]]:
-    """``("ok" | "poor" | "fail", reasons)`` for residuals of RMS ``rms_m`` and maximum ``max_m``.
-
-    Parameters
-    ----------
-    rms_m : float, metres
-        RMS of the residual norms.
-    max_m : float, metres
-        Largest residual norm.
-    thresholds : VerdictThresholds
-        The limits, metres.
-
-    Returns
-    -------
-    verdict : {"ok", "poor", "fail"}
-        ``fail`` beyond a poor limit, ``poor`` beyond an ok limit, else ``ok``.
-    reasons : list of str
-        One line per limit exceeded, values in mm (empty for ``ok``).
-    """
-    reasons = []
-    if rms_m > thresholds.poor_rms_m or max_m > thresholds.poor_max_m:
-        if rms_m > thresholds.poor_rms_m:
-            reasons.append(f"residual RMS {rms_m * 1e3:.3f} mm > {thresholds.poor_rms_m * 1e3:g} mm")
-        if max_m > thresholds.poor_max_m:
-            reasons.append(f"residual max {max_m * 1e3:.3f} mm > {thresholds.poor_max_m * 1e3:g} mm")
-        return "fail", reasons
-    if rms_m > thresholds.ok_rms_m:
-        reasons.append(f"residual RMS {rms_m * 1e3:.3f} mm > {thresholds.ok_rms_m * 1e3:g} mm")
-    if max_m > thresholds.ok_max_m:
-        reasons.append(f"residual max {max_m * 1e3:.3f} mm > {thresholds.ok_max_m * 1e3:g} mm")
-    return ("poor" if reasons else "ok"), reasons
-
-
-# A camera's optical frame cannot sit within a centimetre of the robot's base frame, turned less than a degree
-# from it: the camera would be inside the robot's base. A base_from_camera that close to the identity says that
-# the cloud and the touched points were in one frame (a cloud already mapped to the base, or points in the camera frame).
-SAME_FRAME_TRANSLATION_M = 0.010
-SAME_FRAME_ROTATION_RAD = np.radians(1.0)
-
-
-def same_frame_reason(base_from_camera: np.ndarray) -> str | None:
-    """Why ``base_from_camera`` (4, 4), metres, cannot be a camera's pose because it is the identity; ``None`` if it is not.
-
-    The touched points and the cloud in one frame calibrate to the identity with small residuals, which the
-    residual verdict alone would call ``ok``.
-
-    Parameters
-    ----------
-    base_from_camera : (4, 4) float array
-        The calibration; translation in metres.
-
-    Returns
-    -------
-    str or None
-        The reason (within ``SAME_FRAME_TRANSLATION_M`` and ``SAME_FRAME_ROTATION_RAD`` of the identity), or ``None``.
-    """
-    t = float(np.linalg.norm(base_from_camera[:3, 3]))
-    angle = rotation_angle_rad(base_from_camera[:3, :3])
-    if t < SAME_FRAME_TRANSLATION_M and angle < SAME_FRAME_ROTATION_RAD:
-        return f"base_from_camera is the identity to {t * 1e3:.2f} mm, {np.degrees(angle):.3f} deg: the cloud and the touched points are in one frame"
-    return None
-
-
-def _mm(v):
-    return None if v is None or not np.isfinite(v) else float(v) * 1e3
-
-
-def report_dict(cal: Calibration, thresholds: VerdictThresholds = VerdictThresholds()) -> dict:
-    """A JSON-ready report of a calibration (lengths in mm, angles in degrees), with its verdict.
-
-    Parameters
-    ----------
-    cal : Calibration
-        The calibration (SI units).
-    thresholds : VerdictThresholds
-        The verdict's limits, metres.
-
-    Returns
-    -------
-    dict
-        ``verdict`` and ``verdict_reasons`` (:func:`verdict_of`), ``thresholds_mm``, ``base_from_camera``
-        (4 lists of 4 floats, camera optical frame (x right, y down, z forward) -> robot ``base``, translation
-        in mm), per-vertex residuals and coordinates in mm (``camera_xyz_mm`` camera optical frame,
-        ``touched_base_mm`` and ``residual_xyz_mm`` base frame), the correspondence, exclusions, lost
-        vertices, the uncertainty (:meth:`Uncertainty.as_dict`, mm and degrees), faces, detection
-        information (``_m`` keys converted to ``_mm``) and ``timings_s`` (seconds).
-    """
-    m = cal.base_from_camera.copy()
-    m[:3, 3] *= 1e3
-    verdict, reasons = verdict_of(cal.rms_m, float(cal.residual_norms_m.max()), thresholds)
-    same_frame = same_frame_reason(cal.base_from_camera)
-    if same_frame:
-        verdict, reasons = "fail", [same_frame, *reasons]
-    a = cal.assignment
-    return {
-        "verdict": verdict,
-        "verdict_reasons": reasons,
-        "thresholds_mm": {k[:-2]: v * 1e3 for k, v in vars(thresholds).items()},
-        "base_from_camera": m.tolist(),
-        "units": {"translation": "mm", "residuals": "mm"},
-        "frames": "base_from_camera maps camera optical frame (x right, y down, z forward) to robot base",
-        "vertices_used": len(cal.vertex_ids),
-        "vertex_rms_mm": cal.rms_m * 1e3,
-        "vertex_max_mm": float(cal.residual_norms_m.max() * 1e3),
-        "vertices": [
-            {"id": int(i), "row": int(r), "residual_mm": float(n * 1e3), "residual_xyz_mm": (v * 1e3).tolist(), "loo_residual_mm": float(lo * 1e3),
-             "condition": float(c), "derived_faces": list(d), "camera_xyz_mm": (x * 1e3).tolist(), "touched_base_mm": (t * 1e3).tolist()}
-            for i, r, n, v, lo, c, d, x, t in zip(cal.vertex_ids, cal.rows, cal.residual_norms_m, cal.residuals_m, cal.loo_residuals_m,
-                                                   cal.vertex_conditions, cal.vertex_derived, cal.vertices_camera, cal.touched_base)
-        ],
-        "correspondence": {
-            "declared_vertex_of_row": None if a is None else a.declared.tolist(),
-            "found_vertex_of_row": None if a is None else a.vertex_of_row.tolist(),
-            "in_declared_order": None if a is None else a.in_declared_order,
-            "relabelled": [] if a is None else [{"row": r, "declared": d, "found": f} for r, d, f in a.relabelled],
-        },
-        "excluded": [{"row": e.row, "vertex": e.vertex, "reason": e.reason, "loo_residual_mm": _mm(e.loo_residual_m)} for e in cal.excluded],
-        "outlier_threshold_mm": _mm(cal.outlier_threshold_m),
-        "lost_vertices": [{"vertex": v, "reason": why} for v, why in cal.lost],
-        "uncertainty": None if cal.uncertainty is None else cal.uncertainty.as_dict(),
-        "faces": [
-            {"name": f.name, "inliers": f.n_inliers, "rms_mm": None if np.isnan(f.rms_m) else f.rms_m * 1e3, "derived_from": list(f.derived_from)}
-            for f in cal.faces
-        ],
-        "detection": {(k[:-2] + "_mm" if k.endswith("_m") else k): (v * 1e3 if k.endswith("_m") else v) for k, v in cal.detection_info.items() if k != "table"}
-        | {"table_found": cal.detection_info.get("table") is not None},
-        "timings_s": cal.timings_s,
-    }

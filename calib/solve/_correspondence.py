@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import DegenerateGeometryError, InputError
-from ..geometry._transforms import apply_transform, rigid_transform_kabsch
-from ..target._target import Target
+from ..geometry import apply_transform, rigid_transform_kabsch
+from ..target import Target, check_vertex_ids
 
 __all__ = ["VertexAssignment", "assign_vertices", "check_touched_geometry", "parse_vertex_ids"]
 
@@ -73,22 +73,6 @@ def parse_vertex_ids(text: str, target: Target) -> np.ndarray:
         except ValueError:
             raise InputError(f"--vertex-ids {text!r}: {part!r} is not a vertex number; expected a comma list like 1,2,5 or a range 1-9") from None
     return check_vertex_ids(np.array(ids, int), target, what=f"--vertex-ids {text!r}")
-
-
-def check_vertex_ids(ids: np.ndarray, target: Target, *, what: str) -> np.ndarray:
-    ids = np.asarray(ids, int)
-    bad = [int(i) for i in ids if i < 1 or i > target.n_vertices]
-    if bad:
-        raise InputError(f"{what}: vertex {bad[0]} is out of range; the target {target.name!r} has vertices 1 to {target.n_vertices}")
-    seen, dup = set(), None
-    for i in ids.tolist():
-        if i in seen:
-            dup = i
-            break
-        seen.add(i)
-    if dup is not None:
-        raise InputError(f"{what}: vertex {dup} is named twice; each vertex is touched once")
-    return ids
 
 
 def check_touched_geometry(touched_base: np.ndarray, ids: np.ndarray, target: Target, *, what: str) -> float:

@@ -50,10 +50,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import DegenerateGeometryError, InputError
-from ..geometry._transforms import transform_from_rt
-from ..arm._kinematics import _check_rigid
-from ..geometry._rotations import matrix_from_rotvec, rotvec_from_matrix
-from ..target._target import Target
+from ..geometry import check_rigid, matrix_from_rotvec, rotvec_from_matrix, skew, skew_rows, transform_from_rt
+from ..target import Target
 
 __all__ = [
     "TargetPoseFit",
@@ -85,14 +83,11 @@ _SERIES_ANGLE_RAD = 0.2
 _MAX_HALVINGS = 30
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
 
 def _adjoint_of_shift(centre: np.ndarray) -> np.ndarray:
     """Maps a twist about ``centre`` ([omega; v at centre]) to the same motion about the origin: v = v_c + centre x omega."""
     ad = np.eye(6)
-    ad[3:, :3] = _skew(centre)
+    ad[3:, :3] = skew(centre)
     return ad
 
 
@@ -171,7 +166,7 @@ def transform_from_twist(twist: np.ndarray) -> np.ndarray:
         raise InputError(f"twist: expected 6 finite numbers [omega; v], got shape {xi.shape}")
     omega, v = xi[:3], xi[3:]
     a, b = _left_jacobian_coefficients(float(np.linalg.norm(omega)))
-    k = _skew(omega)
+    k = skew(omega)
     return transform_from_rt(matrix_from_rotvec(omega), (np.eye(3) + a * k + b * (k @ k)) @ v)
 
 
@@ -195,10 +190,10 @@ def twist_from_transform(target_from_source: np.ndarray) -> np.ndarray:
     InputError
         Not a finite 4x4 rigid transform.
     """
-    m = _check_rigid(target_from_source, "target_from_source")
+    m = check_rigid(target_from_source, "target_from_source")
     omega = rotvec_from_matrix(m[:3, :3])
     angle = float(np.linalg.norm(omega))
-    k = _skew(omega)
+    k = skew(omega)
     c = _inverse_left_jacobian_coefficient(angle)
     v_inverse = np.eye(3) - 0.5 * k + c * (k @ k)
     return np.concatenate([omega, v_inverse @ m[:3, 3]])
@@ -207,13 +202,6 @@ def twist_from_transform(target_from_source: np.ndarray) -> np.ndarray:
 # --- Fisher information --------------------------------------------------------------------------------------
 
 
-def _skew_rows(v: np.ndarray) -> np.ndarray:
-    """(F, 3) -> (F, 3, 3) cross-product matrices."""
-    out = np.zeros((len(v), 3, 3))
-    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
-    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
-    return out
-
 
 def _plane_information(sum_w: np.ndarray, sum_wp: np.ndarray, sum_wpp: np.ndarray, normals: np.ndarray) -> np.ndarray:
     """``sum_f sum_i w_i J_i^T J_i`` of plane rows ``J_i = -[(p_i x n_f)^T, n_f^T]`` from each face's weighted moments.
@@ -221,7 +209,7 @@ def _plane_information(sum_w: np.ndarray, sum_wp: np.ndarray, sum_wpp: np.ndarra
     ``sum_w`` (F,), ``sum_wp`` (F, 3), ``sum_wpp`` (F, 3, 3) and ``normals`` (F, 3): with ``p x n = -[n]x p``,
     ``sum w (p x n)(p x n)^T = [n]x (sum w p p^T) [n]x^T`` and ``sum w (p x n) n^T = (sum w p) x n n^T``.
     """
-    nx = _skew_rows(normals)
+    nx = skew_rows(normals)
     out = np.empty((6, 6))
     out[:3, :3] = np.einsum("fij,fjk,flk->il", nx, sum_wpp, nx)
     out[:3, 3:] = np.einsum("fi,fj->ij", np.cross(sum_wp, normals), normals)
@@ -421,12 +409,12 @@ def compose_base_from_camera_covariance(
     """
     c_touch = _check_covariance(cov_touch, "cov_touch")
     c_camera = _check_covariance(cov_camera_from_target, "cov_camera_from_target")
-    m = _check_rigid(base_from_camera, "base_from_camera")
+    m = check_rigid(base_from_camera, "base_from_camera")
     r, t = m[:3, :3], m[:3, 3]
     ad = np.zeros((6, 6))
     ad[:3, :3] = r
     ad[3:, 3:] = r
-    ad[3:, :3] = _skew(t) @ r
+    ad[3:, :3] = skew(t) @ r
     out = c_touch + ad @ c_camera @ ad.T
     return 0.5 * (out + out.T)
 
@@ -456,7 +444,7 @@ def point_covariance(cov_twist: np.ndarray, point: np.ndarray) -> np.ndarray:
     x = np.asarray(point, dtype=float)
     if x.shape != (3,) or not np.all(np.isfinite(x)):
         raise InputError(f"point: expected 3 finite coordinates in metres, got shape {x.shape}")
-    h = np.hstack([-_skew(x), np.eye(3)])
+    h = np.hstack([-skew(x), np.eye(3)])
     out = h @ cov @ h.T
     return 0.5 * (out + out.T)
 
@@ -581,7 +569,7 @@ def fit_target_pose(
         raise InputError(f"cloud_camera: expected an (N, 3) array of numbers, got {type(cloud_camera).__name__}") from None
     if cloud.ndim != 2 or cloud.shape[1] != 3:
         raise InputError(f"cloud_camera: expected shape (N, 3), got {cloud.shape}")
-    pose = _check_rigid(camera_from_target_initial, "camera_from_target_initial")
+    pose = check_rigid(camera_from_target_initial, "camera_from_target_initial")
     if not (isinstance(huber_k, (int, float)) and huber_k > 0):
         raise InputError(f"huber_k: expected a positive number of sigmas (math.inf for least squares), got {huber_k!r}")
     if isinstance(max_iterations, bool) or not (isinstance(max_iterations, (int, np.integer)) and max_iterations >= 1):

@@ -30,16 +30,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..cameras import CapturePrior
+from ..geometry import skew
 from ._model_fit import compose_base_from_camera_covariance, point_covariance
 
-__all__ = ["CapturePrior", "Uncertainty", "estimate_uncertainty", "norm_quantile_m"]
+__all__ = [ "Uncertainty", "estimate_uncertainty", "norm_quantile_m"]
 
 #: z of the one-sided 95 % normal quantile (Wilson-Hilferty approximation of chi-square quantiles).
 _Z95 = 1.6448536269514722
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def norm_quantile_m(cov: np.ndarray, z: float = _Z95) -> float:
@@ -55,57 +53,6 @@ def norm_quantile_m(cov: np.ndarray, z: float = _Z95) -> float:
     g, nu = tr2 / tr, tr * tr / tr2
     q = nu * (1.0 - 2.0 / (9.0 * nu) + z * np.sqrt(2.0 / (9.0 * nu))) ** 3
     return float(np.sqrt(g * q))
-
-
-@dataclass(frozen=True)
-class CapturePrior:
-    """The camera's per-capture errors that residuals cannot show (per-axis sigmas; SI units).
-
-    Attributes
-    ----------
-    rotation_sigma_rad : float, radians
-        Rotation of the camera frame, per axis (camera optical frame: x right, y down, z forward).
-    translation_sigma_m : float, metres
-        Shift of the camera frame, per axis.
-    scale_sigma : float, dimensionless
-        Relative scale error of the capture.
-    is_zero : bool (property)
-        True when all three sigmas are 0.
-
-    Raises
-    ------
-    ValueError
-        A sigma that is negative, NaN or infinite.
-    """
-
-    rotation_sigma_rad: float = 0.0
-    translation_sigma_m: float = 0.0
-    scale_sigma: float = 0.0
-
-    def __post_init__(self) -> None:
-        for name in ("rotation_sigma_rad", "translation_sigma_m", "scale_sigma"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"CapturePrior.{name} must be a finite number >= 0, got {v}")
-
-    @property
-    def is_zero(self) -> bool:
-        return self.rotation_sigma_rad == 0 and self.translation_sigma_m == 0 and self.scale_sigma == 0
-
-    def scaled(self, factor: float) -> "CapturePrior":
-        """Every sigma times ``factor`` (>= 0)."""
-        return CapturePrior(self.rotation_sigma_rad * factor, self.translation_sigma_m * factor, self.scale_sigma * factor)
-
-    def as_dict(self) -> dict:
-        """JSON-ready: degrees, mm and ppm."""
-        return {"rotation_sigma_deg": float(np.degrees(self.rotation_sigma_rad)), "translation_sigma_mm": self.translation_sigma_m * 1e3,
-                "scale_sigma_ppm": self.scale_sigma * 1e6}
-
-    def covariance_camera_m2(self, point_camera: np.ndarray, centroid_camera: np.ndarray) -> np.ndarray:
-        """(3,3) covariance, camera frame, of the error this prior puts on a camera point."""
-        s = _skew(np.asarray(point_camera, float))
-        c = np.asarray(centroid_camera, float)
-        return self.rotation_sigma_rad**2 * s @ s.T + self.translation_sigma_m**2 * np.eye(3) + self.scale_sigma**2 * np.outer(c, c)
 
 
 @dataclass(frozen=True)
@@ -174,7 +121,7 @@ class Uncertainty:
     def point_covariance_parts_m2(self, point_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The (3,3) covariances (metres^2) at a base-frame point: (from the residuals' estimated sigma, from the stated sigmas)."""
         y = np.asarray(point_base, float)
-        a = _skew(y - self.centroid_base)
+        a = skew(y - self.centroid_base)
         residual = a @ self.cov_rotation_rad2 @ a.T + self.cov_centroid_m2
         known = np.zeros((3, 3))
         if not self.prior.is_zero and self.base_from_camera is not None:
@@ -302,7 +249,7 @@ def estimate_uncertainty(base_from_camera: np.ndarray, vertices_camera: np.ndarr
     d = float(np.mean(vertices_camera[:, 2])) if working_distance_m is None else float(working_distance_m)
     work = base_from_camera[:3, :3] @ np.array([0.0, 0.0, d]) + base_from_camera[:3, 3]
 
-    residual_only = _skew(work - c) @ cov_w @ _skew(work - c).T + cov_s
+    residual_only = skew(work - c) @ cov_w @ skew(work - c).T + cov_s
     u = Uncertainty(sigma_m=float(np.sqrt(sigma2)), dof=dof, centroid_base=c, cov_rotation_rad2=cov_w, cov_centroid_m2=cov_s,
                     cov_camera_origin_m2=np.zeros((3, 3)), working_point_base=work, working_distance_m=d, cov_working_point_m2=np.zeros((3, 3)),
                     prior=prior, cov_working_point_residuals_m2=residual_only, base_from_camera=np.array(base_from_camera, float),

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["Cube", "Target", "load_target", "default_target_path"]
+__all__ = ["Cube", "Target", "load_target", "default_target_path", "check_vertex_ids"]
 
 _UNIT_TO_M = {"mm": 1e-3, "m": 1.0}
 #: Faces closer than this to parallel count as parallel (cosine).
@@ -194,3 +194,19 @@ def load_target(path: str | Path | None = None) -> Target:
         bad = ids[~on_surface].tolist()
         raise InputError(f"target file {path}: vertices {bad} are not on the piece's surface, or their approach direction points into it")
     return target
+
+
+def check_vertex_ids(ids: np.ndarray, target: Target, *, what: str) -> np.ndarray:
+    ids = np.asarray(ids, int)
+    bad = [int(i) for i in ids if i < 1 or i > target.n_vertices]
+    if bad:
+        raise InputError(f"{what}: vertex {bad[0]} is out of range; the target {target.name!r} has vertices 1 to {target.n_vertices}")
+    seen, dup = set(), None
+    for i in ids.tolist():
+        if i in seen:
+            dup = i
+            break
+        seen.add(i)
+    if dup is not None:
+        raise InputError(f"{what}: vertex {dup} is named twice; each vertex is touched once")
+    return ids

@@ -56,7 +56,7 @@ def _twin_figures(rows: list[dict], *, repeats: int, only: set[str] | None) -> N
                 calib.calibrate(touched, cloud, target=target, rng=np.random.default_rng(0))
                 times.append(time.perf_counter() - t0)
             rows.append(_emit(figure, _median_s(times), "s", points=len(cloud), repeats=len(times), ransac="numpy"))
-            # The same with Open3D's segment_plane as the RANSAC backend (calib.detect._planes, step 5).
+            # The same with Open3D's segment_plane as the RANSAC backend (calib.detect, step 5).
             detection = calib.PlaneDetectionOptions(ransac="open3d")
             times = []
             for _ in range(max(1, repeats)):

@@ -62,7 +62,7 @@ from typing import Mapping
 import cv2
 import numpy as np
 
-from calib import CalibrationError, InputError
+from calib import CalibrationError, InputError, invert_transform
 
 __all__ = [
     "HAND_EYE_METHODS",
@@ -233,16 +233,6 @@ def _angles_rad(rotations: np.ndarray) -> np.ndarray:
     return np.arctan2(np.linalg.norm(skew, axis=-1) / 2.0, (np.trace(rotations, axis1=1, axis2=2) - 1.0) / 2.0)
 
 
-def _inverse(target_from_source: np.ndarray) -> np.ndarray:
-    """``source_from_target`` of a (K, 4, 4) stack of rigid transforms."""
-    rot_t = np.swapaxes(target_from_source[:, :3, :3], 1, 2)
-    out = np.zeros_like(target_from_source)
-    out[:, :3, :3] = rot_t
-    out[:, :3, 3] = -np.einsum("kij,kj->ki", rot_t, target_from_source[:, :3, 3])
-    out[:, 3, 3] = 1.0
-    return out
-
-
 def _rotation_defect(rotations: np.ndarray) -> np.ndarray:
     """Per rotation of a (K, 3, 3) stack: max(|R^T R - I|, |det R - 1|)."""
     gram = np.swapaxes(rotations, 1, 2) @ rotations
@@ -397,7 +387,7 @@ def _solve_validated(base_from_mount: np.ndarray, camera_from_board: np.ndarray,
         base_from_board[:3, 3] = per_pose[:, :3, 3].mean(axis=0)
     else:
         r_world2cam, t_world2cam = _rt_lists(camera_from_board)
-        r_base2gripper, t_base2gripper = _rt_lists(_inverse(base_from_mount))
+        r_base2gripper, t_base2gripper = _rt_lists(invert_transform(base_from_mount))
         try:
             r_base2world, t_base2world, r_gripper2cam, t_gripper2cam = cv2.calibrateRobotWorldHandEye(
                 r_world2cam, t_world2cam, r_base2gripper, t_base2gripper, method=ROBOT_WORLD_METHODS[method])
@@ -405,8 +395,8 @@ def _solve_validated(base_from_mount: np.ndarray, camera_from_board: np.ndarray,
             raise HandEyeError(f"{method}: cv2.calibrateRobotWorldHandEye failed: {str(exc).strip()}") from exc
         board_from_base = _transform_from_cv(method, "base2world", r_base2world, t_base2world)
         camera_from_mount = _transform_from_cv(method, "gripper2cam", r_gripper2cam, t_gripper2cam)
-        base_from_board = _inverse(board_from_base[None])[0]
-        mount_from_camera = _inverse(camera_from_mount[None])[0]
+        base_from_board = invert_transform(board_from_base[None])[0]
+        mount_from_camera = invert_transform(camera_from_mount[None])[0]
         per_pose = base_from_mount @ mount_from_camera @ camera_from_board
     deviation_rad = _angles_rad(base_from_board[:3, :3].T @ per_pose[:, :3, :3])
     deviation_m = np.linalg.norm(per_pose[:, :3, 3] - base_from_board[:3, 3], axis=1)

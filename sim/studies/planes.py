@@ -7,7 +7,7 @@ source on (:func:`sim.twin.run.simulate_cell`), and each detector (``calib.Plane
 planes of the same cloud, which then go through the same labelling, refits, intersection and Kabsch:
 
 - ``ransac``: the paper's, sequential RANSAC within groups of points whose normals agree;
-- ``hough``: the randomized 3-D Hough transform with Borrmann et al.'s (2011) ball accumulator (``calib.detect._hough``);
+- ``hough``: the randomized 3-D Hough transform with Borrmann et al.'s (2011) ball accumulator (``calib.detect``, ``_hough``);
 - ``patches``: Open3D's robust planar patches (Araujo & Oliveira 2020).
 
 Each row: the detector, camera, noise scale, trial, the faces measured (not derived), the located vertices' error

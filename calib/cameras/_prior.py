@@ -1,0 +1,68 @@
+"""A camera's per-capture errors, which a calibration's residuals cannot show (:class:`CapturePrior`).
+
+An error common to every vertex of one capture, such as a rigid error of the camera's own frame (its internal
+extrinsics drifting with temperature) or of its scale, is absorbed by Kabsch without a trace in the residuals. A
+camera's datasheet states it (trueness, repeatability); :mod:`calib.solve` adds its covariance to the residuals' one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..geometry import skew
+
+__all__ = ["CapturePrior"]
+
+
+
+@dataclass(frozen=True)
+class CapturePrior:
+    """The camera's per-capture errors that residuals cannot show (per-axis sigmas; SI units).
+
+    Attributes
+    ----------
+    rotation_sigma_rad : float, radians
+        Rotation of the camera frame, per axis (camera optical frame: x right, y down, z forward).
+    translation_sigma_m : float, metres
+        Shift of the camera frame, per axis.
+    scale_sigma : float, dimensionless
+        Relative scale error of the capture.
+    is_zero : bool (property)
+        True when all three sigmas are 0.
+
+    Raises
+    ------
+    ValueError
+        A sigma that is negative, NaN or infinite.
+    """
+
+    rotation_sigma_rad: float = 0.0
+    translation_sigma_m: float = 0.0
+    scale_sigma: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("rotation_sigma_rad", "translation_sigma_m", "scale_sigma"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"CapturePrior.{name} must be a finite number >= 0, got {v}")
+
+    @property
+    def is_zero(self) -> bool:
+        return self.rotation_sigma_rad == 0 and self.translation_sigma_m == 0 and self.scale_sigma == 0
+
+    def scaled(self, factor: float) -> "CapturePrior":
+        """Every sigma times ``factor`` (>= 0)."""
+        return CapturePrior(self.rotation_sigma_rad * factor, self.translation_sigma_m * factor, self.scale_sigma * factor)
+
+    def as_dict(self) -> dict:
+        """JSON-ready: degrees, mm and ppm."""
+        return {"rotation_sigma_deg": float(np.degrees(self.rotation_sigma_rad)), "translation_sigma_mm": self.translation_sigma_m * 1e3,
+                "scale_sigma_ppm": self.scale_sigma * 1e6}
+
+    def covariance_camera_m2(self, point_camera: np.ndarray, centroid_camera: np.ndarray) -> np.ndarray:
+        """(3,3) covariance, camera frame, of the error this prior puts on a camera point."""
+        s = skew(np.asarray(point_camera, float))
+        c = np.asarray(centroid_camera, float)
+        return self.rotation_sigma_rad**2 * s @ s.T + self.translation_sigma_m**2 * np.eye(3) + self.scale_sigma**2 * np.outer(c, c)

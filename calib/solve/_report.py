@@ -1,0 +1,144 @@
+"""The calibration's verdict and its JSON report (mm and degrees, as the keys say), as ``cubecal calibrate --report`` writes it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry import rotation_angle_rad
+from ._calibrate import Calibration, VerdictThresholds
+
+__all__ = ["verdict_of", "SAME_FRAME_TRANSLATION_M", "SAME_FRAME_ROTATION_RAD", "same_frame_reason", "mm_or_none", "report_dict"]
+
+
+def verdict_of(rms_m: float, max_m: float, thresholds: VerdictThresholds = VerdictThresholds()) -> tuple[str, list[str]]:
+    """``("ok" | "poor" | "fail", reasons)`` for residuals of RMS ``rms_m`` and maximum ``max_m``.
+
+    Parameters
+    ----------
+    rms_m : float, metres
+        RMS of the residual norms.
+    max_m : float, metres
+        Largest residual norm.
+    thresholds : VerdictThresholds
+        The limits, metres.
+
+    Returns
+    -------
+    verdict : {"ok", "poor", "fail"}
+        ``fail`` beyond a poor limit, ``poor`` beyond an ok limit, else ``ok``.
+    reasons : list of str
+        One line per limit exceeded, values in mm (empty for ``ok``).
+    """
+    reasons = []
+    if rms_m > thresholds.poor_rms_m or max_m > thresholds.poor_max_m:
+        if rms_m > thresholds.poor_rms_m:
+            reasons.append(f"residual RMS {rms_m * 1e3:.3f} mm > {thresholds.poor_rms_m * 1e3:g} mm")
+        if max_m > thresholds.poor_max_m:
+            reasons.append(f"residual max {max_m * 1e3:.3f} mm > {thresholds.poor_max_m * 1e3:g} mm")
+        return "fail", reasons
+    if rms_m > thresholds.ok_rms_m:
+        reasons.append(f"residual RMS {rms_m * 1e3:.3f} mm > {thresholds.ok_rms_m * 1e3:g} mm")
+    if max_m > thresholds.ok_max_m:
+        reasons.append(f"residual max {max_m * 1e3:.3f} mm > {thresholds.ok_max_m * 1e3:g} mm")
+    return ("poor" if reasons else "ok"), reasons
+
+
+# A camera's optical frame cannot sit within a centimetre of the robot's base frame, turned less than a degree
+# from it: the camera would be inside the robot's base. A base_from_camera that close to the identity says that
+# the cloud and the touched points were in one frame (a cloud already mapped to the base, or points in the camera frame).
+SAME_FRAME_TRANSLATION_M = 0.010
+
+
+SAME_FRAME_ROTATION_RAD = np.radians(1.0)
+
+
+def same_frame_reason(base_from_camera: np.ndarray) -> str | None:
+    """Why ``base_from_camera`` (4, 4), metres, cannot be a camera's pose because it is the identity; ``None`` if it is not.
+
+    The touched points and the cloud in one frame calibrate to the identity with small residuals, which the
+    residual verdict alone would call ``ok``.
+
+    Parameters
+    ----------
+    base_from_camera : (4, 4) float array
+        The calibration; translation in metres.
+
+    Returns
+    -------
+    str or None
+        The reason (within ``SAME_FRAME_TRANSLATION_M`` and ``SAME_FRAME_ROTATION_RAD`` of the identity), or ``None``.
+    """
+    t = float(np.linalg.norm(base_from_camera[:3, 3]))
+    angle = rotation_angle_rad(base_from_camera[:3, :3])
+    if t < SAME_FRAME_TRANSLATION_M and angle < SAME_FRAME_ROTATION_RAD:
+        return f"base_from_camera is the identity to {t * 1e3:.2f} mm, {np.degrees(angle):.3f} deg: the cloud and the touched points are in one frame"
+    return None
+
+
+def mm_or_none(v: float | None) -> float | None:
+    """Metres to mm for a report; None (JSON null) for None, NaN or infinity."""
+    return None if v is None or not np.isfinite(v) else float(v) * 1e3
+
+
+def report_dict(cal: Calibration, thresholds: VerdictThresholds = VerdictThresholds()) -> dict:
+    """A JSON-ready report of a calibration (lengths in mm, angles in degrees), with its verdict.
+
+    Parameters
+    ----------
+    cal : Calibration
+        The calibration (SI units).
+    thresholds : VerdictThresholds
+        The verdict's limits, metres.
+
+    Returns
+    -------
+    dict
+        ``verdict`` and ``verdict_reasons`` (:func:`verdict_of`), ``thresholds_mm``, ``base_from_camera``
+        (4 lists of 4 floats, camera optical frame (x right, y down, z forward) -> robot ``base``, translation
+        in mm), per-vertex residuals and coordinates in mm (``camera_xyz_mm`` camera optical frame,
+        ``touched_base_mm`` and ``residual_xyz_mm`` base frame), the correspondence, exclusions, lost
+        vertices, the uncertainty (:meth:`Uncertainty.as_dict`, mm and degrees), faces, detection
+        information (``_m`` keys converted to ``_mm``) and ``timings_s`` (seconds).
+    """
+    m = cal.base_from_camera.copy()
+    m[:3, 3] *= 1e3
+    verdict, reasons = verdict_of(cal.rms_m, float(cal.residual_norms_m.max()), thresholds)
+    same_frame = same_frame_reason(cal.base_from_camera)
+    if same_frame:
+        verdict, reasons = "fail", [same_frame, *reasons]
+    a = cal.assignment
+    return {
+        "verdict": verdict,
+        "verdict_reasons": reasons,
+        "thresholds_mm": {k[:-2]: v * 1e3 for k, v in vars(thresholds).items()},
+        "base_from_camera": m.tolist(),
+        "units": {"translation": "mm", "residuals": "mm"},
+        "frames": "base_from_camera maps camera optical frame (x right, y down, z forward) to robot base",
+        "vertices_used": len(cal.vertex_ids),
+        "vertex_rms_mm": cal.rms_m * 1e3,
+        "vertex_max_mm": float(cal.residual_norms_m.max() * 1e3),
+        "vertices": [
+            {"id": int(i), "row": int(r), "residual_mm": float(n * 1e3), "residual_xyz_mm": (v * 1e3).tolist(), "loo_residual_mm": float(lo * 1e3),
+             "condition": float(c), "derived_faces": list(d), "camera_xyz_mm": (x * 1e3).tolist(), "touched_base_mm": (t * 1e3).tolist()}
+            for i, r, n, v, lo, c, d, x, t in zip(cal.vertex_ids, cal.rows, cal.residual_norms_m, cal.residuals_m, cal.loo_residuals_m,
+                                                   cal.vertex_conditions, cal.vertex_derived, cal.vertices_camera, cal.touched_base)
+        ],
+        "correspondence": {
+            "declared_vertex_of_row": None if a is None else a.declared.tolist(),
+            "found_vertex_of_row": None if a is None else a.vertex_of_row.tolist(),
+            "in_declared_order": None if a is None else a.in_declared_order,
+            "relabelled": [] if a is None else [{"row": r, "declared": d, "found": f} for r, d, f in a.relabelled],
+        },
+        "excluded": [{"row": e.row, "vertex": e.vertex, "reason": e.reason, "loo_residual_mm": mm_or_none(e.loo_residual_m)} for e in cal.excluded],
+        "outlier_threshold_mm": mm_or_none(cal.outlier_threshold_m),
+        "lost_vertices": [{"vertex": v, "reason": why} for v, why in cal.lost],
+        "uncertainty": None if cal.uncertainty is None else cal.uncertainty.as_dict(),
+        "faces": [
+            {"name": f.name, "inliers": f.n_inliers, "rms_mm": None if np.isnan(f.rms_m) else f.rms_m * 1e3, "derived_from": list(f.derived_from)}
+            for f in cal.faces
+        ],
+        "detection": {(k[:-2] + "_mm" if k.endswith("_m") else k): (v * 1e3 if k.endswith("_m") else v) for k, v in cal.detection_info.items() if k != "table"}
+        | {"table_found": cal.detection_info.get("table") is not None},
+        "timings_s": cal.timings_s,
+    }
