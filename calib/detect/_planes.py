@@ -101,7 +101,7 @@ class PlaneDetectionOptions:
         The RANSAC backend (module docstring, step 5).
     detector : {"ransac", "hough", "patches"}
         How step 5 finds the planes (module docstring): sequential RANSAC, the randomized 3-D Hough transform
-        (``calib._hough``), or Open3D's robust planar patches. All feed the same labelling and refits.
+        (``calib.detect``, ``_hough``), or Open3D's robust planar patches. All feed the same labelling and refits.
     patch_normal_variance_deg, patch_coplanarity_deg, patch_outlier_ratio, patch_knn
         ``detect_planar_patches``' parameters (``detector="patches"``): how far a patch's normals may spread, how
         coplanar its points must be, the share of outliers it may hold, and the neighbours of its normal estimates.
@@ -564,7 +564,7 @@ def _patch_planes(ds: np.ndarray, cluster: np.ndarray, cpcd, thr: float, eps: fl
 
 def _hough_planes(ds: np.ndarray, cluster: np.ndarray, thr: float, eps: float, rng: np.random.Generator,
                   options: PlaneDetectionOptions) -> list[tuple[np.ndarray, float, np.ndarray]]:
-    """Step 5 with ``detector="hough"``: the randomized 3-D Hough transform with a ball accumulator (``calib._hough``)."""
+    """Step 5 with ``detector="hough"``: the randomized 3-D Hough transform with a ball accumulator (``_hough``)."""
     from ._hough import hough_planes
     found = []
     for n, d, idx in hough_planes(ds[cluster], threshold_m=thr, rng=rng, min_inliers=options.min_inliers, max_planes=options.max_planes):

@@ -211,7 +211,7 @@ def load_touched(path: str | Path, *, target: Target | None = None, vertex_ids: 
         ``x y z`` or ``id x y z`` per line, or a controller's or spreadsheet's export with a header line
         (FANUC ``No,Comment,X,Y,Z,W,P,R``; ABB ``Name;X;Y;Z;q1;q2;q3;q4`` with a decimal comma; KUKA
         ``Point;X;Y;Z;A;B;C``; UR ``id,x[m],y[m],z[m],rx,ry,rz``; ``Vertex<tab>X (mm)...``): see
-        :func:`calib._io.load_points_table`. Robot ``base`` frame, mm unless the header or ``# units: m`` says m.
+        :func:`calib.io.load_points_table`. Robot ``base`` frame, mm unless the header or ``# units: m`` says m.
     target : Target, optional
         Checks the vertex numbers (default: the three-cube target).
     vertex_ids : sequence of int, optional

@@ -119,7 +119,7 @@ def calibrate_mounted_files(
     roi_m : (3, 2) float array, optional
         Crop box of a single capture (camera optical frame, metres); several captures are cropped before they are listed.
     nominal_mount : NominalMount, "urdf" or None
-        What the solved mount is checked against (:mod:`calib._joint_readings`): ``"urdf"`` (default) the URDF's fixed
+        What the solved mount is checked against (:mod:`calib.arm`, ``_joint_readings``): ``"urdf"`` (default) the URDF's fixed
         joints from ``mount_link`` to ``camera_link`` when it has them (else the check is reported as not done), a
         :class:`NominalMount` (``--nominal-mount``), or None (not checked).
     mount_tolerance : MountTolerance
