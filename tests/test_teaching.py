@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 
 from sim.cli import main
+
+from _refusal import assert_refusal  # noqa: E402
 from sim.twin.recording import METHOD_STEPS, VIEW_NAMES
 
 KINDS = {1: "Tabs", 2: "Horizontal", 3: "Vertical", 4: "Grid"}
@@ -117,8 +119,8 @@ def test_view_refuses_what_it_cannot_open(tmp_path: Path, monkeypatch, capfd) ->
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the display check is Linux's (DISPLAY / WAYLAND_DISPLAY)")
 def test_view_without_a_display_says_what_to_do(demo: Path, no_display, capfd) -> None:
     assert main(["view", str(demo / "recording.rrd")]) == 2
-    err = capfd.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "no display" in err[0] and "--web" in err[0]
+    text = assert_refusal(capfd.readouterr().err, prog="cubecal view")
+    assert "no display" in text.splitlines()[0] and "--web" in text.splitlines()[0] and f"rerun {demo / 'recording.rrd'}" in text
 
 
 def _free_ports(n: int) -> list[int]:

@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import calib
+
 from sim.cli import main
 from sim.studies.trust import draw_trial
 
@@ -39,7 +41,9 @@ def test_the_kabsch_trials_keep_the_keys_they_had_before_the_fit_was_an_option()
 def test_a_kabsch_folder_is_not_resumed_as_a_gls_study(tmp_path: Path, capfd) -> None:
     out = tmp_path / "trust"
     out.mkdir()
-    (out / "trust.json").write_text(json.dumps({"seed": 0, "cameras": list(ZIVID), "estimator": "model", "format": 1}))
+    # A Kabsch study's folder, as cubecal wrote it (so its manifest lists trust.json: the folder is cubecal's to resume).
+    with calib.output_folder(out, command="cubecal study trust"):
+        calib.write_json(out / "trust.json", {"seed": 0, "cameras": list(ZIVID), "estimator": "model", "format": 1})
     code = main(["study", "trust", "--trials", "1", "--cameras", ZIVID[0], "--stacked-fit", "gls", "--out", str(out)])
     err = capfd.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "stacked fit kabsch" in err[0], err

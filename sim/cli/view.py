@@ -110,8 +110,8 @@ def _run_view(args) -> int:
         return serve_recording(path, web_port=args.port, grpc_port=args.grpc_port)
     _recording_ids(path)  # a bad file is refused before any viewer starts
     if not has_display():
-        raise CalibrationError(f"no display here (neither DISPLAY nor WAYLAND_DISPLAY is set), so the native viewer cannot open: run "
-                               f"'cubecal view {path} --web' and open the URL it prints in any browser, or copy {path} to a machine with a display "
+        raise CalibrationError(f"no display here (neither DISPLAY nor WAYLAND_DISPLAY is set), so the native viewer cannot open; use --web\n"
+                               f"run 'cubecal view {path} --web' and open the URL it prints in any browser, or copy {path} to a machine with a display "
                                f"and run 'rerun {path}' there")
     import subprocess
 

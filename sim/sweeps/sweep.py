@@ -115,7 +115,7 @@ def check_levels(levels: dict) -> dict:
     out = {}
     for name, values in levels.items():
         if name not in FACTORS:
-            raise InputError(f"unknown sweep factor {name!r}; expected one of {', '.join(FACTORS)}")
+            raise InputError(f"unknown sweep factor {name!r}; 'cubecal sweep --help' lists the factors\nexpected one of {', '.join(FACTORS)}")
         typ = FACTORS[name][0]
         if not isinstance(values, (list, tuple)) or not values:
             raise InputError(f"factor {name}: expected a non-empty list of levels, got {values!r}")

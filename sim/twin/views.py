@@ -859,8 +859,8 @@ def check_view_range(scene: Scene, q_rad: np.ndarray, camera: str) -> None:
         profile = get_profile(camera)
         raise InputError(
             f"robot {scene.robot.name!r}: its capture pose sees the target at {seen['depth_min_m']:.3f}-{seen['depth_max_m']:.3f} m, "
-            f"outside the {profile.name} working range {profile.min_range_m:.2f}-{profile.max_range_m:.2f} m "
-            f"(less a {RANGE_MARGIN_M * 1e3:.0f} mm margin at each end); give a camera view the arm can reach in that range, if any")
+            f"outside the {profile.name} working range {profile.min_range_m:.2f}-{profile.max_range_m:.2f} m\n"
+            f"the range is less a {RANGE_MARGIN_M * 1e3:.0f} mm margin at each end; give a camera view the arm can reach in that range, if any")
 
 
 def check_default_view(cell: ResolvedCell, scene: Scene) -> None:
