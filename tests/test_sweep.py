@@ -173,3 +173,24 @@ def test_the_sweeps_default_estimator_is_the_calibrators() -> None:
 
     assert sweep.FACTORS["estimator"][1] == calib.DEFAULT_ESTIMATOR == TwinConfig().estimator == draw_trial(0, 0)["cell"]["estimator"]
     assert LATER_FACTORS["estimator"] == "intersect"  # what every row written before the factor existed ran
+
+
+def test_the_capture_cache_key_is_what_determines_a_capture() -> None:
+    """The key changes with what a capture depends on (the seed, the camera, the scan, the joints, the index), and not with
+    the calibrator's settings or the counts of captures and unseen poses, so a sweep of estimators scans each capture once."""
+    from dataclasses import replace
+
+    from sim.twin.capture import ScanOptions
+    from sim.twin.run import TwinConfig, capture_cache_key
+
+    base = TwinConfig(camera="kinect360", seed=4)
+    q = np.radians([0.0, -30.0, -32.0, 0.0, 10.0, 0.0])
+    key = capture_cache_key(base, 1, q)
+    same = [replace(base, estimator="intersect"), replace(base, stacked_fit="gls"), replace(base, table_candidates=3),
+            replace(base, vertex_ids=tuple(range(1, 10))), replace(base, detection_voxel_mm=1.0), replace(base, captures=4),
+            replace(base, unseen_poses=0)]
+    assert [capture_cache_key(c, 1, q) for c in same] == [key] * len(same)
+    other = [replace(base, seed=5), replace(base, camera="zivid-one-plus-m"), replace(base, noise_scale=2.0), replace(base, scan=ScanOptions(frames=3)),
+             replace(base, correlated_errors=False)]
+    keys = {capture_cache_key(c, 1, q) for c in other} | {capture_cache_key(base, 2, q), capture_cache_key(base, 1, q + 1e-6)}
+    assert key not in keys and len(keys) == len(other) + 2

@@ -311,24 +311,35 @@ def _capture_stream(sensor_ss: np.random.SeedSequence, k: int) -> np.random.Seed
 CAPTURE_CACHE_VERSION = 2
 
 
+#: TwinConfig fields a capture does not depend on: the counts of captures and unseen poses (capture k's joints, in the key,
+#: are the same for every larger count) and the calibrator's settings, which act after the capture.
+NOT_IN_CAPTURE_KEY = ("captures", "unseen_poses", "estimator", "stacked_fit", "table_candidates", "vertex_ids", "detection_voxel_mm")
+
+
+def capture_cache_key(config: TwinConfig, k: int, q_rad: np.ndarray) -> str:
+    """The capture cache's key of capture ``k`` of ``config``'s run at joints ``q_rad`` (radians): a hash of every config
+    field but ``NOT_IN_CAPTURE_KEY``, the index, the joints and ``CAPTURE_CACHE_VERSION``."""
+    import hashlib
+    import json
+
+    fields = {name: v for name, v in asdict(config).items() if name not in NOT_IN_CAPTURE_KEY}
+    return hashlib.sha256(json.dumps({"config": fields, "k": k, "q": [float(v) for v in q_rad], "version": CAPTURE_CACHE_VERSION},
+                                     sort_keys=True, default=str).encode()).hexdigest()[:32]
+
+
 def _cached_capture(cache: Path | None, config: TwinConfig, k: int, q_rad: np.ndarray, make) -> Capture:
     """Capture k of ``config``'s run from ``cache`` (a folder), or made by ``make()`` and stored there.
 
     Only fused scans are kept (a scan takes tens of seconds; a single shot is made again). The key holds everything a
-    capture depends on: the config without its capture and unseen-pose counts and its calibrator's settings (the first K
-    captures of a run are the same for every larger K: the same poses and per-capture streams), the capture's index and
-    joints, and ``CAPTURE_CACHE_VERSION``. What is stored is the capture without the fusion's working objects.
+    capture depends on (:func:`capture_cache_key`): the config without its capture and unseen-pose counts and its
+    calibrator's settings (the first K captures of a run are the same for every larger K: the same poses and per-capture
+    streams), the capture's index and joints, and ``CAPTURE_CACHE_VERSION``. What is stored is the capture without the fusion's working objects.
     """
     if cache is None or not (config.fusion if config.fusion is not None else get_profile(config.camera).fusion) or not config.noise:
         return make()  # a single shot takes about a second to make again, less than its 85 MB (Zivid) take to store and read
-    import hashlib
-    import json
     import pickle
 
-    fields = {k2: v for k2, v in asdict(config).items() if k2 not in ("captures", "unseen_poses", "stacked_fit", "table_candidates")}  # nor does the calibration
-    key = hashlib.sha256(json.dumps({"config": fields, "k": k, "q": [float(v) for v in q_rad], "version": CAPTURE_CACHE_VERSION},
-                                    sort_keys=True, default=str).encode()).hexdigest()[:32]
-    path = Path(cache) / f"capture-{key}.pkl"
+    path = Path(cache) / f"capture-{capture_cache_key(config, k, q_rad)}.pkl"
     if path.is_file():
         with open(path, "rb") as f:
             return pickle.load(f)
