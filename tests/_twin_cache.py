@@ -28,10 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["twin_run", "twin_folder", "cell_run", "demo_run", "DemoRun", "RECORDING_FILES"]
+__all__ = ["twin_run", "twin_folder", "cell_run", "demo_run", "DemoRun", "RECORDING_FILES", "NOISE_FREE_KINECT_DEMO"]
 
 #: The files a run writes only with ``record=True``.
 RECORDING_FILES = ("recording.rrd", "summary.png")
+#: The noise-free Kinect demo, with its recording, that the teaching tests read, the golden noise-free figures come from
+#: and the recording's entities are checked on: one run for all of them (the recording's point count does not move a figure).
+NOISE_FREE_KINECT_DEMO = ("--camera", "kinect360", "--no-noise", "--recording-points", "5000")
 
 _RUNS: dict = {}
 _CELLS: dict = {}
@@ -72,17 +75,18 @@ def _freeze(obj, seen: set | None = None):
     return obj
 
 
-def twin_run(config, *, out_dir: str | Path | None = None, record: bool = False):
+def twin_run(config, *, out_dir: str | Path | None = None, record: bool = False, files: bool = False):
     """``sim.run_twin(config)``, made once per session for equal ``(config, files written, record)``.
 
-    With ``out_dir``, the run writes its files once into a session folder and they are copied into ``out_dir``
-    (created; the test owns the copy); without it, nothing is written (a run that writes reads its files back, so
-    its numbers may differ in the last bits from one that does not, and the two are separate cases). ``record``
-    also writes ``recording.rrd`` and ``summary.png``. The result is shared: its arrays are read-only.
+    With ``out_dir`` (or ``files``), the run writes its files once into a session folder (:func:`twin_folder`, to read)
+    and, with ``out_dir``, they are copied there (created; the test owns the copy); without either, nothing is written
+    (a run that writes reads its files back, so its numbers may differ in the last bits from one that does not: the two
+    are separate cases). ``record`` also writes ``recording.rrd`` and ``summary.png``. The result is shared: its arrays
+    are read-only.
     """
     from sim.twin.run import run_twin
 
-    files = out_dir is not None or record
+    files = files or out_dir is not None or record
     key = (config, files, record)
     if not files and key not in _RUNS:
         _RUNS[key] = (_freeze(run_twin(config)), None)

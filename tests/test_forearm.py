@@ -18,11 +18,16 @@ import calib
 import sim
 from robots import load_robot
 from sim.cli import main
-from sim.twin.run import TwinConfig, run_twin, simulate_cell
+from sim.twin.run import TwinConfig, simulate_cell
+
+from _twin_cache import twin_folder, twin_run
 
 #: Noise-free: the camera's pose at other joints to this (the issue's bound), and the angle.
 POSE_TOL_MM = 0.01
 POSE_TOL_DEG = 0.001
+#: One run's estimate is one draw of its correlated errors: its error exceeds 3 of its predicted sigmas (a 3D Gaussian's
+#: norm, at most the probability of one normal axis) with probability below 0.3 % (as tests/test_twin.py).
+K_ONE_DRAW = 3.0
 
 
 def _pose_error(estimate: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
@@ -89,45 +94,67 @@ def test_fanuc_angles_are_the_default_for_the_lrmate(tmp_path: Path) -> None:
 
 
 def test_several_captures_reproduce_the_demo_and_verify_at_a_new_pose(tmp_path: Path) -> None:
-    out = tmp_path / "demo"
-    result = run_twin(TwinConfig(captures=3, seed=3), out_dir=out)
+    result = twin_run(TwinConfig(captures=3, seed=3), files=True)  # one run per session (tests/_twin_cache.py), read only
+    out = twin_folder(TwinConfig(captures=3, seed=3))
     report = json.loads((out / "report.json").read_text())
     for key in ("mount_from_camera_true", "mount_from_camera_estimate", "unseen_pose_mapping_error_rms_mm", "unseen_poses", "captures_joints_deg"):
         assert key in report
     assert report["captures"] == 3 and len(report["unseen_poses"]) == 5
     np.testing.assert_allclose(np.array(report["mount_from_camera_estimate"]), np.loadtxt(out / "mount_from_camera.txt"), atol=1e-6)
-    # cubecal calibrate --captures on the demo's files gives the demo's mount_from_camera.
+    # cubecal calibrate --captures on the demo's files gives the demo's mount_from_camera, verdict ok (exit 0).
     assert main(["calibrate", "--points", str(out / "points.txt"), "--captures", str(out / "captures.csv"), "--robot", "lrmate200id",
-                 "--seed", "3", "--out", str(tmp_path / "m.txt"), "--mount-out", str(tmp_path / "mount.txt"), "--report", str(tmp_path / "r.json")]) in (0, 1)
+                 "--seed", "3", "--out", str(tmp_path / "m.txt"), "--mount-out", str(tmp_path / "mount.txt"), "--report", str(tmp_path / "r.json")]) == 0
+    assert json.loads((tmp_path / "r.json").read_text())["verdict"] == "ok"
     np.testing.assert_allclose(np.loadtxt(tmp_path / "mount.txt"), np.loadtxt(out / "mount_from_camera.txt"), rtol=0, atol=1e-9)
-    # The estimate is near the truth (the Zivid's predicted error at the target is a fraction of a mm).
-    truth = np.array(report["mount_from_camera_true"])
-    assert np.linalg.norm(truth[:3, 3] - np.loadtxt(out / "mount_from_camera.txt")[:3, 3]) < 1.0
-    assert report["unseen_pose_mapping_error_rms_mm"] < 1.0
+    # The estimate against the truth at the working point (the target's depth on the optical axis), at the capture pose and at
+    # the five unseen poses, the truth from pinocchio's kinematics, the estimate through calib's: held to the calibrator's own
+    # predicted error there. The three captures are one draw of the camera's correlated errors, so K_ONE_DRAW of its sigma.
+    u = report["mounted_calibration"]["uncertainty"]
+    sigma_mm = u["predicted_error_at_working_distance_mm"]
+    working_point = np.array([0.0, 0.0, u["working_distance_mm"] * 1e-3])
+    mount, mount_link = calib.read_mount_matrix(out / "mount_from_camera.txt")
+    robot = load_robot("lrmate200id")
+    arm = calib.UrdfArm.from_urdf(robot.urdf_path)
+    poses = np.vstack([result.simulated.captures_joints_rad[:1], result.simulated.unseen_joints_rad])
+    assert len(poses) == 6
+    errors_mm = [np.linalg.norm(calib.apply_transform(calib.camera_pose(arm, mount, q, mount_link=mount_link), working_point[None])
+                                - calib.apply_transform(robot.fk(q, "camera_optical", reference="base"), working_point[None])) * 1e3 for q in poses]
+    assert max(errors_mm) < K_ONE_DRAW * sigma_mm, (errors_mm, sigma_mm)
     assert result.mounted is not None and result.mounted.n_used == 3
-    # The touch test at a new pose: a calibration from capture 1 alone, verified on capture 3's cloud at its joints.
+    # The touch test at a new pose: a calibration from capture 1 alone, verified on capture 3's cloud at its joints. Each distance
+    # verify measures holds the touch's and the vertices' random errors (the stacked fit's residual RMS measures them) and two
+    # captures' own errors, capture 1's in the mount and capture 3's in its vertices, independent, each of the captures'
+    # measured spread (sd at the working point): the RMS stays within their sum in quadrature, K_ONE_DRAW spreads each.
     table = calib.read_captures_csv(out / "captures.csv")
     first = ",".join(f"{v:.12g}" for v in table.joints[0])
     third = ",".join(f"{v:.12g}" for v in table.joints[2])
     assert main(["calibrate", "--points", str(out / "points.txt"), "--cloud", str(out / "cloud.ply"), "--robot", "lrmate200id", f"--joints={first}",
-                 "--out", str(tmp_path / "m1.txt"), "--mount-out", str(tmp_path / "mount1.txt")]) in (0, 1)
+                 "--out", str(tmp_path / "m1.txt"), "--mount-out", str(tmp_path / "mount1.txt"), "--report", str(tmp_path / "r1.json")]) == 0
+    single = json.loads((tmp_path / "r1.json").read_text())
+    assert single["verdict"] == "ok"
     assert main(["verify", "--mount", str(tmp_path / "mount1.txt"), "--robot", "lrmate200id", f"--joints={third}", "--points", str(out / "points.txt"),
-                 "--cloud", str(out / "cloud_3.ply"), "--report", str(tmp_path / "v.json")]) in (0, 1)
+                 "--cloud", str(out / "cloud_3.ply"), "--report", str(tmp_path / "v.json")]) == 0
     verify = json.loads((tmp_path / "v.json").read_text())
-    assert verify["distance_rms_mm"] < 1.0 and verify["mount_link"] == "link_3"
+    assert verify["verdict"] == "ok" and verify["mount_link"] == "link_3"
+    mounted = report["mounted_calibration"]
+    expected_mm = np.hypot(mounted["vertex_rms_mm"], K_ONE_DRAW * np.sqrt(2) * mounted["spread"]["working_point_sd_mm"])
+    print(f"\nworking-point errors {np.round(errors_mm, 4)} mm (sigma {sigma_mm:.4f}); verify RMS {verify['distance_rms_mm']:.4f} mm, bound {expected_mm:.4f} mm")
+    assert verify["distance_rms_mm"] < expected_mm
 
 
 def test_the_gls_fit_reproduces_from_the_files_with_the_camera_model(tmp_path: Path) -> None:
     """``demo --stacked-fit gls``'s mount_from_camera from ``calibrate --captures --stacked-fit gls --camera-model``: the fit needs the
     datasheet's per-capture prior, which the demo takes from its camera's datasheet."""
-    out = tmp_path / "demo"
-    result = run_twin(TwinConfig(captures=3, seed=3, stacked_fit="gls"), out_dir=out)
+    result = twin_run(TwinConfig(captures=3, seed=3, stacked_fit="gls"), files=True)
+    out = twin_folder(TwinConfig(captures=3, seed=3, stacked_fit="gls"))
     assert result.mounted is not None and result.mounted.n_used == 3
     common = ["calibrate", "--points", str(out / "points.txt"), "--captures", str(out / "captures.csv"), "--robot", "lrmate200id", "--seed", "3",
               "--stacked-fit", "gls"]
-    assert main(common + ["--camera-model", "zivid-one-plus-m", "--out", str(tmp_path / "m.txt"), "--mount-out", str(tmp_path / "mount.txt")]) in (0, 1)
+    assert main(common + ["--camera-model", "zivid-one-plus-m", "--out", str(tmp_path / "m.txt"), "--mount-out", str(tmp_path / "mount.txt"),
+                          "--report", str(tmp_path / "r.json")]) == 0
+    assert json.loads((tmp_path / "r.json").read_text())["verdict"] == "ok"
     np.testing.assert_allclose(np.loadtxt(tmp_path / "mount.txt"), np.loadtxt(out / "mount_from_camera.txt"), rtol=0, atol=1e-9)
-    kabsch = run_twin(TwinConfig(captures=3, seed=3)).mount_from_camera_estimate
+    kabsch = twin_run(TwinConfig(captures=3, seed=3), files=True).mount_from_camera_estimate  # the test above's run
     assert not np.allclose(result.mount_from_camera_estimate, kabsch, rtol=0, atol=1e-9)  # the prior moved the fit
 
 

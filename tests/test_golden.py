@@ -30,6 +30,8 @@ import pytest
 
 from sim.cli import main
 
+from _twin_cache import NOISE_FREE_KINECT_DEMO, demo_run
+
 ROOT = Path(__file__).resolve().parents[1]
 GOLDEN_PATH = Path(__file__).with_name("golden.json")
 EXAMPLES = ROOT / "assets" / "examples"
@@ -107,10 +109,12 @@ def golden(request) -> Golden:
     return Golden(request.config.getoption("--update-golden"))
 
 
-def _demo(tmp_path: Path, *args: str) -> dict:
-    out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), *args]) == 0
-    return json.loads((out / "report.json").read_text())
+def _demo(tmp_path: Path, *args: str, record: bool = False) -> dict:
+    """``cubecal demo ARGS``'s report.json: one run per session for the same arguments, shared with the other tests
+    that read the same demo (``tests/_twin_cache.py``); its recording only with ``record`` (no figure depends on it)."""
+    run = demo_run(*args, record=record)
+    assert run.code == 0, run.err
+    return run.report
 
 
 def _demo_figures(report: dict) -> dict:
@@ -133,7 +137,8 @@ def test_the_papers_estimator_demo_is_golden(tmp_path: Path, golden: Golden, cam
 
 @pytest.mark.parametrize("camera", ["zivid-one-plus-m", "kinect360"])
 def test_noise_free_demo_recovers_the_truth_as_golden(tmp_path: Path, golden: Golden, camera: str) -> None:
-    report = _demo(tmp_path, "--camera", camera, "--no-noise")
+    # The Kinect's is the teaching demo's run (the recording's point count moves no figure).
+    report = _demo(tmp_path, *NOISE_FREE_KINECT_DEMO, record=True) if camera == "kinect360" else _demo(tmp_path, "--camera", camera, "--no-noise")
     golden.compare(f"demo --no-noise {camera}", {k: report[k] for k in NOISE_FREE_ABS_TOL}, abs_tol=NOISE_FREE_ABS_TOL)
 
 

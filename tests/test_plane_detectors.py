@@ -14,6 +14,7 @@ from calib import rotation_angle_rad
 from sim.cli import main
 
 from _synthetic import SEED, synthetic_capture  # noqa: E402
+from _twin_cache import demo_run, twin_run  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "assets" / "examples"
@@ -36,10 +37,11 @@ def test_noise_free_synthetic_capture_gives_the_truth(detector: str) -> None:
 
 @pytest.fixture(scope="module")
 def noise_free_twin():
-    from sim.twin.run import TwinConfig, simulate_cell
+    """The noise-free Zivid cell of seed 3 (tests/test_twin.py's run, shared: tests/_twin_cache.py)."""
+    from sim.twin.run import TwinConfig
 
-    cell, sim_cell = simulate_cell(TwinConfig(camera="zivid-one-plus-m", seed=3, noise=False, unseen_poses=0))
-    return cell, sim_cell
+    result = twin_run(TwinConfig(camera="zivid-one-plus-m", seed=3, noise=False))
+    return result.cell, result.simulated
 
 
 @pytest.mark.parametrize("detector", calib.DETECTORS)
@@ -123,10 +125,11 @@ def test_an_unknown_detector_is_refused_in_one_line(tmp_path: Path, capfd) -> No
 
 
 @pytest.fixture(scope="module", params=["zivid-one-plus-m", "kinect360"])
-def demo_files(request, tmp_path_factory) -> tuple[str, Path]:
-    out = tmp_path_factory.mktemp(f"demo-{request.param}")
-    assert main(["demo", "--camera", request.param, "--out", str(out)]) == 0
-    return request.param, out
+def demo_files(request) -> tuple[str, Path]:
+    """The default demo's folder (read only), the run tests/test_golden.py pins (one run per session: tests/_twin_cache.py)."""
+    run = demo_run("--camera", request.param)
+    assert run.code == 0, run.err
+    return request.param, run.folder
 
 
 @pytest.mark.parametrize("detector", ["hough", "patches"])

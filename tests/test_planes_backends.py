@@ -17,7 +17,9 @@ import numpy as np
 import pytest
 
 import calib
-from sim.twin.run import TwinConfig, run_twin
+from sim.twin.run import TwinConfig
+
+from _twin_cache import twin_run
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -25,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module", params=["zivid-one-plus-m", "kinect360"])
 def twin_cloud(request) -> tuple[str, np.ndarray, np.ndarray]:
     """A capture as the twin makes it by default (the Kinect's fused from a scan) and its touches."""
-    result = run_twin(TwinConfig(camera=request.param, seed=4))
+    result = twin_run(TwinConfig(camera=request.param, seed=4))  # the Kinect's is tests/test_twin.py's scan too (tests/_twin_cache.py)
     return request.param, result.capture.cloud_camera, result.touch.touched_base
 
 
@@ -50,7 +52,7 @@ def test_the_backends_find_the_same_vertices(twin_cloud) -> None:
 
 def test_the_open3d_backend_is_reproducible_whatever_the_thread_count(tmp_path: Path) -> None:
     """On a raw Kinect frame, the noisiest cloud the calibrator meets, where the planes depend most on which hypotheses are scored."""
-    result = run_twin(TwinConfig(camera="kinect360", seed=4, fusion=False))
+    result = twin_run(TwinConfig(camera="kinect360", seed=4, fusion=False))
     cloud, touched = result.capture.cloud_camera, result.touch.touched_base
     here = _calibrate(cloud, touched, "open3d").base_from_camera
     again = _calibrate(cloud, touched, "open3d").base_from_camera

@@ -14,14 +14,18 @@ import pytest
 from sim.cli import main
 from sim.twin.recording import METHOD_STEPS, VIEW_NAMES
 
+from _twin_cache import NOISE_FREE_KINECT_DEMO, demo_run
+
 KINDS = {1: "Tabs", 2: "Horizontal", 3: "Vertical", 4: "Grid"}
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("teach") / "demo"
-    assert main(["demo", "--camera", "kinect360", "--no-noise", "--recording-points", "5000", "--out", str(out)]) == 0
-    return out
+def demo() -> Path:
+    """``cubecal demo --camera kinect360 --no-noise --recording-points 5000``'s folder, read only (one run per session,
+    shared with tests/test_golden.py and tests/test_twin.py: tests/_twin_cache.py)."""
+    run = demo_run(*NOISE_FREE_KINECT_DEMO, record=True)
+    assert run.code == 0, run.err
+    return run.folder
 
 
 def _latest(store) -> dict:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -15,6 +16,8 @@ from sim.cell.scene import Scene
 from sim.twin.run import TwinConfig, run_twin
 from sim.twin.views import resolve_cell
 from sim.cli import main
+
+from _twin_cache import NOISE_FREE_KINECT_DEMO, demo_run, twin_run
 
 #: Noise-free acceptance (issue): < 0.01 mm and < 0.001 deg.
 NOISE_FREE_TRANSLATION_MM = 0.01
@@ -37,13 +40,13 @@ ATOL_ERROR_MM = (ATOL_ENGINES_M + 1.5 * ATOL_ENGINES_ROTATION) * 1e3
 
 @pytest.fixture(scope="module", params=CAMERAS)
 def noise_free(request):
-    return run_twin(TwinConfig(camera=request.param, seed=3, noise=False))
+    return twin_run(TwinConfig(camera=request.param, seed=3, noise=False))
 
 
 @pytest.fixture(scope="module", params=["zivid-one-plus-m"])
 def noisy(request):
     """Random sensor errors only (no errors correlated across the capture): the bound below propagates them."""
-    return run_twin(TwinConfig(camera=request.param, seed=11, noise=True, correlated_errors=False))
+    return twin_run(TwinConfig(camera=request.param, seed=11, noise=True, correlated_errors=False))
 
 
 def test_noise_free_run_recovers_truth(noise_free):
@@ -135,20 +138,27 @@ def test_noisy_transform_within_bound_from_noise_model(noisy):
 
 
 def test_same_seed_same_numbers():
-    a = run_twin(TwinConfig(camera="zivid-one-plus-m", seed=5))
-    b = run_twin(TwinConfig(camera="zivid-one-plus-m", seed=5))
-    c = run_twin(TwinConfig(camera="zivid-one-plus-m", seed=6))
+    """The twin is a function of its config (what tests/_twin_cache.py relies on to run each case once), on the smallest
+    case with every random stream: touch and robot errors, sensor noise (a single raw Kinect frame) and the calibrator's
+    RANSAC. Another seed draws other touches and another cloud."""
+    config = TwinConfig(camera="kinect360", seed=5, fusion=False, unseen_poses=0)
+    a, b = run_twin(config), run_twin(config)
+    c = run_twin(replace(config, seed=6))
     np.testing.assert_array_equal(a.calibration.base_from_camera, b.calibration.base_from_camera)
     np.testing.assert_array_equal(a.touch.touched_base, b.touch.touched_base)
+    np.testing.assert_array_equal(a.capture.cloud_camera, b.capture.cloud_camera)
+    assert a.errors == b.errors
     assert not np.array_equal(a.touch.touched_base, c.touch.touched_base)
+    assert a.capture.cloud_camera.shape != c.capture.cloud_camera.shape or not np.array_equal(a.capture.cloud_camera, c.capture.cloud_camera)
 
 
-def test_demo_cli_files_and_calibrate_reproduce_the_matrix(tmp_path, capsys):
-    out = tmp_path / "demo"
-    assert main(["demo", "--camera", "zivid-one-plus-m", "--seed", "2", "--out", str(out)]) == 0
-    printed = capsys.readouterr().out
+def test_demo_cli_files_and_calibrate_reproduce_the_matrix(tmp_path):
+    """(Without its recording, which no check here reads: tests/test_cli_polish.py checks the demo writes it.)"""
+    run = demo_run("--camera", "zivid-one-plus-m", "--seed", "2")
+    assert run.code == 0, run.err
+    out, printed = run.folder, run.out
     assert "rotation of base_from_camera" in printed and "camera origin position" in printed
-    for name in ("points.txt", "cloud.ply", "base_from_camera.txt", "report.json", "recording.rrd"):
+    for name in ("points.txt", "cloud.ply", "base_from_camera.txt", "report.json"):
         assert (out / name).is_file(), name
     assert not [p for p in out.iterdir() if p.name.startswith(".cubecal-partial")]
     report = json.loads((out / "report.json").read_text())
@@ -191,11 +201,13 @@ def test_demo_cli_files_and_calibrate_reproduce_the_matrix(tmp_path, capsys):
     assert report["work_volume_mapping_error_max_mm"] == pytest.approx(d_mm.max(), abs=ATOL_ERROR_MM)
 
 
-def test_recording_holds_every_step(tmp_path):
+def test_recording_holds_every_step():
+    """On the noise-free Kinect demo's recording, the one tests/test_teaching.py reads (tests/_twin_cache.py)."""
     import rerun as rr
 
-    out = tmp_path / "demo"
-    run_twin(TwinConfig(camera="kinect360", seed=1, noise=False), out_dir=out, record=True)
+    run = demo_run(*NOISE_FREE_KINECT_DEMO, record=True)
+    assert run.code == 0, run.err
+    out = run.folder
     store = rr.chunk.RrdReader(out / "recording.rrd").store()
     paths = set(store.schema().entity_paths())
     expected = {
@@ -237,7 +249,7 @@ def test_target_mesh_is_the_union_of_cubes():
 
 def test_kinect_scan_calibrates_within_its_correlated_error_budget():
     """A KinectFusion scan with every error on: the vertex errors stay within what the model's correlated errors allow."""
-    result = run_twin(TwinConfig(camera="kinect360", seed=4))
+    result = twin_run(TwinConfig(camera="kinect360", seed=4))  # shared with tests/test_planes_backends.py
     cap = result.capture
     assert cap.fusion is not None and cap.stats["frames"] == TwinConfig().scan.frames
     s = cap.profile.sensor
