@@ -187,9 +187,12 @@ def test_sim_and_robots_export_their_public_api() -> None:
     assert "LRMATE_TORCH" in robots.__all__
 
 
-def test_importing_the_cli_loads_no_heavy_dependency() -> None:
+def test_importing_the_cli_loads_no_heavy_dependency(capsys) -> None:
     code = f"import sys, sim.cli; print(','.join(m for m in {HEAVY!r} if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT,
                          env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
     assert out.stdout.strip() == ""
-    assert callable(__import__("sim.cli", fromlist=["main"]).main)
+    with pytest.raises(SystemExit) as exit_info:  # and the entry point answers: its help, exit 0
+        __import__("sim.cli", fromlist=["main"]).main(["--help"])
+    assert exit_info.value.code == 0
+    assert "usage: cubecal" in capsys.readouterr().out

@@ -157,10 +157,37 @@ def corner_errors_px(image, spec: BoardSpec):
 def test_opencv_has_the_hand_eye_solvers_and_the_charuco_detector() -> None:
     # requirements.lock pins opencv-python-headless 4.14.0.94: the >= 4.7 aruco API and both hand-eye solvers.
     assert cv2.__version__.startswith("4.14.")
-    assert callable(cv2.calibrateHandEye)
-    assert callable(cv2.calibrateRobotWorldHandEye)
-    assert callable(cv2.aruco.CharucoDetector)
-    assert callable(cv2.aruco.CharucoBoard)
+    # Each used on a problem whose answer is known: exact synthetic poses give the hand-eye transforms back, and a drawn
+    # board gives every one of its inner corners back.
+    rng = np.random.default_rng(0)
+
+    def rigid() -> np.ndarray:
+        m = np.eye(4)
+        m[:3, :3], m[:3, 3] = Rotation.from_rotvec(rng.normal(size=3)).as_matrix(), rng.normal(size=3) * 0.3
+        return m
+
+    gripper_from_camera, base_from_target = rigid(), rigid()
+    base_from_gripper = [rigid() for _ in range(6)]
+    camera_from_target = [invert_transform(b @ gripper_from_camera) @ base_from_target for b in base_from_gripper]
+    r, t = cv2.calibrateHandEye([b[:3, :3] for b in base_from_gripper], [b[:3, 3] for b in base_from_gripper],
+                                [c[:3, :3] for c in camera_from_target], [c[:3, 3] for c in camera_from_target], method=cv2.CALIB_HAND_EYE_TSAI)
+    np.testing.assert_allclose(r, gripper_from_camera[:3, :3], atol=1e-6)
+    np.testing.assert_allclose(t.ravel(), gripper_from_camera[:3, 3], atol=1e-6)
+    world_from_base = rigid()  # the robot-world form: world_from_cam = world_from_base @ base_from_gripper @ gripper_from_camera
+    cam_from_world = [invert_transform(world_from_base @ b @ gripper_from_camera) for b in base_from_gripper]
+    gripper_from_base = [invert_transform(b) for b in base_from_gripper]
+    r_bw, t_bw, r_gc, t_gc = cv2.calibrateRobotWorldHandEye([c[:3, :3] for c in cam_from_world], [c[:3, 3] for c in cam_from_world],
+                                                            [g[:3, :3] for g in gripper_from_base], [g[:3, 3] for g in gripper_from_base])
+    # OpenCV's names read "x2y" as the transform taking x's coordinates to y's: base2world is world_from_base, gripper2cam camera_from_gripper.
+    np.testing.assert_allclose(r_bw, world_from_base[:3, :3], atol=1e-6)
+    np.testing.assert_allclose(t_bw.ravel(), world_from_base[:3, 3], atol=1e-6)
+    camera_from_gripper = invert_transform(gripper_from_camera)
+    np.testing.assert_allclose(r_gc, camera_from_gripper[:3, :3], atol=1e-6)
+    np.testing.assert_allclose(t_gc.ravel(), camera_from_gripper[:3, 3], atol=1e-6)
+    board = cv2.aruco.CharucoBoard((5, 4), 0.04, 0.03, cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50))
+    image = cv2.copyMakeBorder(board.generateImage((500, 400)), 40, 40, 40, 40, cv2.BORDER_CONSTANT, value=255)
+    corners, ids, _, _ = cv2.aruco.CharucoDetector(board).detectBoard(image)
+    assert ids is not None and sorted(ids.ravel().tolist()) == list(range(4 * 3))  # (5 - 1) x (4 - 1) inner corners
 
 
 # ------------------------------------------------------------------ the board

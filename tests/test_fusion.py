@@ -15,6 +15,7 @@ The true poses are used after it has answered, to measure its drift.
 from __future__ import annotations
 
 import inspect
+import time
 
 import numpy as np
 import pytest
@@ -41,6 +42,8 @@ AVERAGING_RATIO = 0.5
 MOVED_M = 5e-3
 #: The model's ray-cast depth against the rendered one, one noise-free frame (Open3D's own ray cast is 1.2 mm off, median).
 RAY_CAST_MEDIAN_M = 1e-4
+#: The fused table's normals against its true one (the median, degrees): a TSDF's gradient at 4 mm voxels turns by a fraction of this.
+TABLE_NORMAL_DEG = 2.0
 #: Frames fed the same depth image must come out within this of the identity (metres, radians).
 STILL_TOLERANCE = 1e-4
 
@@ -164,8 +167,14 @@ def noisy_frames(sweep):
 def fused_clean(sweep):
     _, frames = sweep
     calls = []
+    t0 = time.perf_counter()
     result = fuse_depth_frames(frames, KINECT, progress=lambda i, n: calls.append((i, n)))
+    fused_clean_wall_s[0] = time.perf_counter() - t0
     return result, calls
+
+
+#: The wall time of the fixture's fusion, measured here (the fusion's own timings must fit in it).
+fused_clean_wall_s = [float("nan")]
 
 
 @pytest.fixture(scope="module")
@@ -288,7 +297,8 @@ def test_same_input_gives_identical_output(noisy_frames):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
 
 
-def test_result_shapes_progress_and_benchmark(fused_clean):
+def test_result_shapes_progress_and_benchmark(sweep, fused_clean):
+    first_world_from_camera, _ = sweep
     result, calls = fused_clean
     assert calls == [(i, N_FRAMES) for i in range(N_FRAMES)]
     n = len(result.points_camera)
@@ -298,8 +308,22 @@ def test_result_shapes_progress_and_benchmark(fused_clean):
     assert result.tracking_rmse_m[0] == 0.0 and result.tracking_fitness[0] == 1.0
     np.testing.assert_allclose(np.linalg.norm(result.normals_camera, axis=1), 1.0, atol=1e-5)
     assert np.all(np.diff(result.points_camera[:, 0]) >= 0)  # sorted by x first
+    # The normals are the true surfaces' (the analytic scene's): on the table, away from the cubes and the wall, the
+    # world's z up, turned into the first frame; and every normal points to free space, towards the camera.
+    world_from_first = first_world_from_camera[0]
+    world_points = points_world(result, world_from_first)
+    normals_world = result.normals_camera @ world_from_first[:3, :3].T
+    on_table = (np.abs(world_points[:, 2]) < VOXEL_M / 2) & (np.linalg.norm(world_points[:, :2], axis=1) > 0.2) & (
+        np.abs((world_points - WALL_POINT) @ _wall_normal()) > 0.05)
+    assert on_table.sum() > 10_000
+    assert np.median(normals_world[on_table] @ [0.0, 0.0, 1.0]) > np.cos(np.radians(TABLE_NORMAL_DEG))
+    assert np.mean(np.einsum("ij,ij->i", -result.points_camera, result.normals_camera) > 0) > 0.99
+    # The timings are of this run: the stages (each timed apart) add up to no more than the total, which the wall clock
+    # around the call bounds, and account for most of it (the rest is the loop's bookkeeping).
     t = result.timings_s
     assert t["per_frame_s"] == pytest.approx(t["total_s"] / N_FRAMES)
+    parts = sum(t[name] for name in _fusion.STAGE_NAMES)
+    assert 0.5 * t["total_s"] < parts <= t["total_s"] <= fused_clean_wall_s[0]
     print(
         f"\nbenchmark, {KINECT.width_px}x{KINECT.height_px}, voxel {VOXEL_M * 1e3:.0f} mm, {N_FRAMES} frames: "
         f"{t['per_frame_s'] * 1e3:.0f} ms/frame ({t['total_s']:.2f} s total: allocation {t['allocation_s']:.2f} s, "

@@ -14,6 +14,9 @@ import calib
 from calib import apply_transform, invert_transform, transform_from_rt
 
 ATOL_M = 1e-9
+#: The slipped-touch cell's noise (5e-5 m per axis on touches and camera vertices): the fit's error at the touches' centroid
+#: has sd 5e-5 * sqrt(3 / 14 + 3 / 42) = 2.7e-5 m; 1e-4 m is 3.7 of them (and the slip kept would add 1e-4 m on its own).
+SLIPPED_TOUCH_TOL_M = 1e-4
 TARGET = calib.load_target()
 
 
@@ -150,10 +153,21 @@ def test_a_programming_error_is_not_a_refused_capture() -> None:
 def test_a_slipped_touch_is_excluded_across_the_captures() -> None:
     rng = np.random.default_rng(7)
     touched, located, poses, truth = cell(rng, 3, camera_sigma_m=5e-5, touch_sigma_m=5e-5)
+    clean = touched.copy()
     touched[4] += [0.0, 0.0015, 0.0]
     mc = calib.calibrate_mounted(touched, located, poses, target=TARGET)
     assert [e[0] for e in mc.excluded] == [5]
     assert 5 not in mc.touch_rows.tolist()
+    # The fit is the one of the other 14 touches: the same as fitted from the data without row 5 at all, and at the truth
+    # to what 5e-5 m of noise on 14 touches and 3 x 14 camera vertices allows; the slip, had it stayed, would move
+    # the centroid alone by 1.5 mm / 15 = 0.1 mm.
+    rows = [r for r in range(15) if r != 4]
+    without = calib.calibrate_mounted(clean[rows], located, poses, target=TARGET,
+                                      options=calib.SolveOptions(vertex_ids=tuple(r + 1 for r in rows)))
+    np.testing.assert_allclose(mc.mount_from_camera, without.mount_from_camera, atol=1e-12)
+    centroid_camera = apply_transform(invert_transform(poses[0] @ truth), clean[rows].mean(axis=0)[None])
+    moved_m = np.linalg.norm(apply_transform(poses[0] @ mc.mount_from_camera, centroid_camera) - apply_transform(poses[0] @ truth, centroid_camera))
+    assert moved_m < SLIPPED_TOUCH_TOL_M, moved_m
 
 
 def test_the_prior_is_averaged_over_the_captures_used() -> None:
