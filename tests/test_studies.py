@@ -54,6 +54,12 @@ def _csv(path):
     return list(csv.DictReader(open(path)))
 
 
+#: The report's errors against the same errors from pinocchio's pose: the engines' difference (tests/test_twin.py), with
+#: the rotation's at a lever of 1.5 m.
+ATOL_ENGINES_DEG = float(np.degrees(5e-6))
+ATOL_ENGINES_MM = (1e-6 + 1.5 * 5e-6) * 1e3
+#: One run's error is one draw of its capture's correlated errors: beyond 3 of its predicted sigmas with probability < 0.3 %.
+K_ONE_DRAW = 3.0
 #: A sample mean must lie within this many of its standard errors of its expectation (two-sided normal tail 6e-5).
 K_SE = 4.0
 
@@ -123,9 +129,21 @@ def test_calibration_error_study(tmp_path):
     np.testing.assert_allclose(xyz, cal.residuals_m * 1e3, atol=1e-6)
     s = res["summary"]
     assert s["mean_mm"] == pytest.approx(np.mean(cal.residual_norms_m) * 1e3)
-    assert 0 < s["work_volume_mapping_error_rms_mm"] <= s["work_volume_mapping_error_max_mm"] < 1.0
-    again = calibration_error("zivid-one-plus-m", seed=2)
-    assert again["summary"] == s
+    # The errors against the truth recomputed here: the true camera pose from pinocchio's kinematics at the run's capture
+    # joints (another engine than the twin's pybullet), the rotation and the origin's error from it.
+    from robots import load_robot
+    from scipy.spatial.transform import Rotation
+
+    result = res["result"]
+    truth = load_robot("lrmate200id").fk(result.capture_joints_rad, "camera_optical", reference="base")
+    estimate = cal.base_from_camera
+    assert s["rotation_error_deg"] == pytest.approx(np.degrees(Rotation.from_matrix(truth[:3, :3].T @ estimate[:3, :3]).magnitude()), abs=ATOL_ENGINES_DEG)
+    assert s["translation_error_mm"] == pytest.approx(np.linalg.norm(estimate[:3, 3] - truth[:3, 3]) * 1e3, abs=ATOL_ENGINES_MM)
+    # The mapping error at the target is one draw of the capture's errors: within K_ONE_DRAW of the calibrator's own predicted
+    # sigma at the working point; the work volume's RMS lies between the target's and the volume's largest.
+    assert result.errors["target_mapping_error_max_mm"] < K_ONE_DRAW * cal.uncertainty.working_point_sigma_m * 1e3
+    assert 0 < s["work_volume_mapping_error_rms_mm"] <= s["work_volume_mapping_error_max_mm"]
+    # (The study is a function of its seed: the twin's determinism is checked on its smallest case, tests/test_twin.py.)
 
 
 @pytest.fixture(scope="module")
@@ -141,7 +159,16 @@ def test_error_budget_parts_add_in_quadrature(zivid_budget):
     assert len(rows) == (len(b["sources"]) + 1) * 2
     assert set(b["sources"]) == {"touch", "repeatability", "absolute_accuracy", "tcp", "camera_random", "camera_correlated"}
     assert sum(b["parts"][s]["share"] for s in b["sources"]) == pytest.approx(1.0)
-    # independent sources add in quadrature: the parts' quadrature sum is the total, to sampling noise
+    # Recomputed from the CSV, as the module says the budget is made: a part is the RMS over the trials of its work-volume RMS,
+    # the shares are of the sum of squares, and the quadrature sum of the parts is compared with the total.
+    part = {source: float(np.sqrt(np.mean([float(r["mapped_rms_mm"]) ** 2 for r in rows if r["source"] == source]))) for source in [*b["sources"], "all"]}
+    for source in b["sources"]:
+        assert b["parts"][source]["mapped_rms_mm"] == pytest.approx(part[source], rel=1e-6), source
+        assert b["parts"][source]["share"] == pytest.approx(part[source] ** 2 / sum(part[x] ** 2 for x in b["sources"]), rel=1e-6), source
+    assert b["quadrature_over_total"] == pytest.approx(np.sqrt(sum(part[x] ** 2 for x in b["sources"])) / part["all"], rel=1e-6)
+    # Independent sources add in quadrature, so the ratio is 1 up to sampling: with two trials and common random numbers,
+    # within the 0.8-1.25 that tests/golden.json's five-trial budgets (each camera's "budget quadrature_mm" over "budget all_mm")
+    # also lie in.
     assert 0.8 < b["quadrature_over_total"] < 1.25
     # every source alone gives a nonzero error, and the robot's repeatability is negligible next to the touch error
     assert all(b["parts"][s]["mapped_rms_mm"] > 0 for s in b["sources"])
