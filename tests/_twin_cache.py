@@ -44,7 +44,7 @@ _ROOT: list[Path] = []
 
 def _session_folder(name: str) -> Path:
     if not _ROOT:
-        root = Path(tempfile.mkdtemp(prefix="cubecal-test-twin-"))
+        root = Path(tempfile.mkdtemp(prefix="cct-"))  # short: refusals print these paths, in at most 200 characters
         atexit.register(shutil.rmtree, root, True)
         _ROOT.append(root)
     folder = _ROOT[0] / name
@@ -52,7 +52,7 @@ def _session_folder(name: str) -> Path:
 
 
 def _key_name(key) -> str:
-    return hashlib.sha256(repr(key).encode()).hexdigest()[:16]
+    return hashlib.sha256(repr(key).encode()).hexdigest()[:8]
 
 
 def _freeze(obj, seen: set | None = None):
@@ -106,7 +106,7 @@ def twin_folder(config, *, record: bool = False) -> Path:
     if key not in _RUNS:
         from sim.twin.run import run_twin
 
-        folder = _session_folder(f"run-{_key_name(key)}")
+        folder = _session_folder(f"r{_key_name(key)}")
         _RUNS[key] = (_freeze(run_twin(config, out_dir=folder, record=record)), folder)
     return _RUNS[key][1]
 
@@ -146,7 +146,7 @@ def demo_run(*args: str, record: bool = False) -> DemoRun:
 
     key = (tuple(str(a) for a in args), record)
     if key not in _DEMOS:
-        folder = _session_folder(f"demo-{_key_name(key)}")
+        folder = _session_folder(f"d{_key_name(key)}")
         original = run_module.run_twin
         if not record:
             def no_recording(config, **kwargs):

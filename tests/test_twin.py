@@ -17,7 +17,7 @@ from sim.twin.run import TwinConfig, run_twin
 from sim.twin.views import resolve_cell
 from sim.cli import main
 
-from _twin_cache import NOISE_FREE_KINECT_DEMO, demo_run, twin_run
+from _twin_cache import NOISE_FREE_KINECT_DEMO, cell_run, demo_run, twin_run
 
 #: Noise-free acceptance (issue): < 0.01 mm and < 0.001 deg.
 NOISE_FREE_TRANSLATION_MM = 0.01
@@ -140,14 +140,15 @@ def test_noisy_transform_within_bound_from_noise_model(noisy):
 def test_same_seed_same_numbers():
     """The twin is a function of its config (what tests/_twin_cache.py relies on to run each case once), on the smallest
     case with every random stream: touch and robot errors, sensor noise (a single raw Kinect frame) and the calibrator's
-    RANSAC. Another seed draws other touches and another cloud."""
-    config = TwinConfig(camera="kinect360", seed=5, fusion=False, unseen_poses=0)
-    a, b = run_twin(config), run_twin(config)
-    c = run_twin(replace(config, seed=6))
+    RANSAC. A fresh run repeats the session's shared one (tests/test_planes_backends.py's) bit for bit; another seed
+    draws other touches and another cloud."""
+    config = TwinConfig(camera="kinect360", seed=4, fusion=False)
+    a, b = twin_run(config), run_twin(config)
     np.testing.assert_array_equal(a.calibration.base_from_camera, b.calibration.base_from_camera)
     np.testing.assert_array_equal(a.touch.touched_base, b.touch.touched_base)
     np.testing.assert_array_equal(a.capture.cloud_camera, b.capture.cloud_camera)
     assert a.errors == b.errors
+    _, c = cell_run(replace(config, seed=6, unseen_poses=0))
     assert not np.array_equal(a.touch.touched_base, c.touch.touched_base)
     assert a.capture.cloud_camera.shape != c.capture.cloud_camera.shape or not np.array_equal(a.capture.cloud_camera, c.capture.cloud_camera)
 
