@@ -131,6 +131,28 @@ def _check_mount_names(mount_link: str, child_frame: str, replaces_joint: str | 
         raise InputError(f"mount_link {mount_link!r} is the child_frame too; expected the arm link that carries the camera")
 
 
+#: What an export holds: a ``base_from_camera`` valid at the capture pose, or a ``mount_from_camera`` valid at every pose.
+BASE_FROM_CAMERA = "base_from_camera"
+MOUNT_FROM_CAMERA = "mount_from_camera"
+EXPORT_KINDS = (BASE_FROM_CAMERA, MOUNT_FROM_CAMERA)
+
+
+def _check_kind(kind: str) -> bool:
+    """True for ``mount_from_camera``, False for ``base_from_camera``; InputError for anything else."""
+    if kind not in EXPORT_KINDS:
+        raise InputError(f"kind {kind!r}: expected one of {', '.join(EXPORT_KINDS)}")
+    return kind == MOUNT_FROM_CAMERA
+
+
+def _check_frames(kind: str, parent_frame: str, child_frame: str, replaces_joint: str | None) -> None:
+    """The frame names of an export of ``kind``: a mount-parented one's parent is the mount link (not the camera)."""
+    if _check_kind(kind):
+        _check_mount_names(parent_frame, child_frame, replaces_joint)
+    else:
+        _check_name(parent_frame, "parent_frame")
+        _check_name(child_frame, "child_frame")
+
+
 def _kind_lines(kind: str, parent_frame: str, child_frame: str, program: str) -> list[str]:
     """What every exported file says of itself, as ``key: value`` lines: its kind, frames (child -> parent) and writer."""
     return [f"kind: {kind}", f"frames: {frames_line(kind, child_frame, parent_frame)}", f"written by: {written_by(program)}"]

@@ -12,11 +12,11 @@ import numpy as np
 from ..errors import InputError
 from ..io import PYTHON_PROGRAM
 from ._common import (
-    _CAPTURE_POSE_WARNING, _OPTICAL_FRAME_NOTE, _check_mount_names, _check_name, _fmt_m, _fmt_rad, _kind_lines, _number, _pose_parts,
-    _read_text, _refuse_kind, _transform_from_parts, _write_text,
+    BASE_FROM_CAMERA, MOUNT_FROM_CAMERA, _CAPTURE_POSE_WARNING, _OPTICAL_FRAME_NOTE, _check_frames, _check_kind, _check_name, _fmt_m,
+    _fmt_rad, _kind_lines, _number, _pose_parts, _read_text, _refuse_kind, _transform_from_parts, _write_text,
 )
 
-__all__ = ["static_transform_publisher_command", "transform_json_dict", "write_transform_json", "mount_transform_json_dict",
+__all__ = ["export_json_dict", "write_export_json", "static_transform_publisher_command", "transform_json_dict", "write_transform_json", "mount_transform_json_dict",
            "write_mount_transform_json", "read_transform_json"]
 
 
@@ -53,13 +53,55 @@ def _static_command(parent_from_child: np.ndarray, parent_frame: str, child_fram
     return "ros2 run tf2_ros static_transform_publisher " + " ".join(args)
 
 
-def _json_core(parent_from_child: np.ndarray, parent_frame: str, child_frame: str, what: str, program: str) -> dict:
-    """The TransformStamped-shaped entries shared by the base- and mount-parented JSON; ``what`` is the kind."""
-    translation, quat, rpy = _pose_parts(parent_from_child, what)
-    command = _static_command(parent_from_child, parent_frame, child_frame, what)
+def export_json_dict(
+    parent_from_child: np.ndarray,
+    *,
+    kind: str,
+    parent_frame: str,
+    child_frame: str = "camera_optical",
+    capture_pose_only: bool = True,
+    replaces_joint: str | None = None,
+    program: str = PYTHON_PROGRAM,
+) -> dict:
+    """The one builder of the tf2 JSON: a calibration of either kind as a ``geometry_msgs/TransformStamped``-shaped dictionary.
+
+    Parameters
+    ----------
+    parent_from_child : (4, 4) float array
+        Pose of ``child_frame`` in ``parent_frame`` (maps child coordinates to parent coordinates); translation in metres.
+    kind : str
+        What it holds: ``base_from_camera`` (valid at the capture pose; ``parent_frame`` the robot base) or
+        ``mount_from_camera`` (valid at every pose; ``parent_frame`` the mount link, which must not be ``child_frame``).
+    parent_frame : str
+        ``header.frame_id``.
+    child_frame : str
+        ``child_frame_id``, the camera optical frame (x right, y down, z forward).
+    capture_pose_only : bool
+        ``base_from_camera`` only: True (default) says the transform holds at the capture pose only (a ``warning``).
+    replaces_joint : str, optional
+        ``mount_from_camera`` only: the robot URDF's nominal joint whose child is ``child_frame``.
+    program : str
+        What writes it, for ``written_by``.
+
+    Returns
+    -------
+    dict
+        As :func:`transform_json_dict` (``base_from_camera``) or :func:`mount_transform_json_dict` (``mount_from_camera``).
+
+    Raises
+    ------
+    InputError
+        An unknown kind, a transform that is not a finite rigid 4x4, a name that is not a plain ROS name, or a mount
+        link that is the child frame.
+    """
+    mount = _check_kind(kind)
+    if mount:
+        _check_frames(kind, parent_frame, child_frame, replaces_joint)
+    translation, quat, rpy = _pose_parts(parent_from_child, kind)
+    command = _static_command(parent_from_child, parent_frame, child_frame, kind)
     t, q = [float(v) for v in translation], [float(v) for v in quat]
-    facts = dict(line.split(": ", 1) for line in _kind_lines(what, parent_frame, child_frame, program))
-    return {
+    facts = dict(line.split(": ", 1) for line in _kind_lines(kind, parent_frame, child_frame, program))
+    obj = {
         "kind": facts["kind"],
         "frames": facts["frames"],
         "written_by": facts["written by"],
@@ -83,6 +125,76 @@ def _json_core(parent_from_child: np.ndarray, parent_frame: str, child_frame: st
         },
         "static_transform_publisher": command,
     }
+    if not mount:
+        obj["valid_at_capture_pose_only"] = bool(capture_pose_only)
+        if capture_pose_only:
+            obj["warning"] = _CAPTURE_POSE_WARNING
+        return obj
+    nominal = (
+        f"the robot description's joint {replaces_joint!r}, which also gives {child_frame} a parent "
+        "(cubecal's URDF joint of that name takes its place)"
+        if replaces_joint else f"any other joint or static transform whose child is {child_frame}"
+    )
+    obj.update({
+        "moves_with_joints": True,
+        "mount_link": parent_frame,
+        "valid_at_capture_pose_only": False,
+        "replaces_urdf_joint": replaces_joint,
+        "usage": (
+            f"{child_frame} rides {parent_frame}, so it moves with the arm's joints; this transform is constant for all "
+            f"joint angles. robot_state_publisher publishes {parent_frame} from the joint states, so the static "
+            f"transform {parent_frame} -> {child_frame} (the static_transform_publisher command) is right at every pose. "
+            f"First remove {nominal}: a frame has one parent."
+        ),
+    })
+    return obj
+
+
+def write_export_json(
+    path: str | Path,
+    parent_from_child: np.ndarray,
+    *,
+    kind: str,
+    parent_frame: str,
+    child_frame: str = "camera_optical",
+    capture_pose_only: bool = True,
+    replaces_joint: str | None = None,
+    extra: dict | None = None,
+    program: str = PYTHON_PROGRAM,
+) -> None:
+    """The one writer of the tf2 JSON: :func:`export_json_dict` of either kind, written atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file; its folder must exist.
+    parent_from_child : (4, 4) float array
+        Pose of ``child_frame`` in ``parent_frame``; translation in metres.
+    kind, parent_frame, child_frame, capture_pose_only, replaces_joint, program
+        As in :func:`export_json_dict`.
+    extra : dict, optional
+        More JSON-serialisable top-level entries; they may not replace the transform's own keys.
+
+    Raises
+    ------
+    InputError
+        As :func:`export_json_dict`, an ``extra`` key that clashes or is not serialisable, or a missing output
+        folder. Nothing is written then.
+    """
+    obj = export_json_dict(
+        parent_from_child, kind=kind, parent_frame=parent_frame, child_frame=child_frame,
+        capture_pose_only=capture_pose_only, replaces_joint=replaces_joint, program=program,
+    )
+    if extra:
+        clash = sorted(set(extra) & set(obj))
+        if clash:
+            raise InputError(f"extra: keys {clash} would replace the transform's own entries; rename them")
+        obj = {**obj, **extra}
+    try:
+        text = json.dumps(obj, indent=2, allow_nan=False) + "\n"
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"extra: not serialisable as JSON ({exc})") from None
+    _write_text(path, text)
 
 
 def transform_json_dict(
@@ -129,24 +241,10 @@ def transform_json_dict(
     InputError
         If the transform is not a finite rigid 4x4 or a frame name is not a plain ROS name.
     """
-    obj = _json_core(base_from_camera, parent_frame, child_frame, "base_from_camera", program)
-    obj["valid_at_capture_pose_only"] = bool(capture_pose_only)
-    if capture_pose_only:
-        obj["warning"] = _CAPTURE_POSE_WARNING
-    return obj
-
-
-def _write_json_obj(path: str | Path, obj: dict, extra: dict | None) -> None:
-    if extra:
-        clash = sorted(set(extra) & set(obj))
-        if clash:
-            raise InputError(f"extra: keys {clash} would replace the transform's own entries; rename them")
-        obj = {**obj, **extra}
-    try:
-        text = json.dumps(obj, indent=2, allow_nan=False) + "\n"
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"extra: not serialisable as JSON ({exc})") from None
-    _write_text(path, text)
+    return export_json_dict(
+        base_from_camera, kind=BASE_FROM_CAMERA, parent_frame=parent_frame, child_frame=child_frame,
+        capture_pose_only=capture_pose_only, program=program,
+    )
 
 
 def write_transform_json(
@@ -184,10 +282,10 @@ def write_transform_json(
         Bad transform or frame name, an ``extra`` key that clashes or is not
         serialisable, or a missing output folder. Nothing is written then.
     """
-    obj = transform_json_dict(
-        base_from_camera, parent_frame=parent_frame, child_frame=child_frame, capture_pose_only=capture_pose_only, program=program
+    write_export_json(
+        path, base_from_camera, kind=BASE_FROM_CAMERA, parent_frame=parent_frame, child_frame=child_frame,
+        capture_pose_only=capture_pose_only, extra=extra, program=program,
     )
-    _write_json_obj(path, obj, extra)
 
 
 def mount_transform_json_dict(
@@ -235,26 +333,10 @@ def mount_transform_json_dict(
         If the transform is not a finite rigid 4x4, a name is not a plain ROS name,
         or ``mount_link`` equals ``child_frame``.
     """
-    _check_mount_names(mount_link, child_frame, replaces_joint)
-    obj = _json_core(mount_from_camera, mount_link, child_frame, "mount_from_camera", program)
-    nominal = (
-        f"the robot description's joint {replaces_joint!r}, which also gives {child_frame} a parent "
-        "(cubecal's URDF joint of that name takes its place)"
-        if replaces_joint else f"any other joint or static transform whose child is {child_frame}"
+    return export_json_dict(
+        mount_from_camera, kind=MOUNT_FROM_CAMERA, parent_frame=mount_link, child_frame=child_frame,
+        replaces_joint=replaces_joint, program=program,
     )
-    obj.update({
-        "moves_with_joints": True,
-        "mount_link": mount_link,
-        "valid_at_capture_pose_only": False,
-        "replaces_urdf_joint": replaces_joint,
-        "usage": (
-            f"{child_frame} rides {mount_link}, so it moves with the arm's joints; this transform is constant for all "
-            f"joint angles. robot_state_publisher publishes {mount_link} from the joint states, so the static "
-            f"transform {mount_link} -> {child_frame} (the static_transform_publisher command) is right at every pose. "
-            f"First remove {nominal}: a frame has one parent."
-        ),
-    })
-    return obj
 
 
 def write_mount_transform_json(
@@ -290,10 +372,10 @@ def write_mount_transform_json(
         Bad transform or name, an ``extra`` key that clashes or is not
         serialisable, or a missing output folder. Nothing is written then.
     """
-    obj = mount_transform_json_dict(
-        mount_from_camera, mount_link=mount_link, child_frame=child_frame, replaces_joint=replaces_joint, program=program
+    write_export_json(
+        path, mount_from_camera, kind=MOUNT_FROM_CAMERA, parent_frame=mount_link, child_frame=child_frame,
+        replaces_joint=replaces_joint, extra=extra, program=program,
     )
-    _write_json_obj(path, obj, extra)
 
 
 def read_transform_json(
