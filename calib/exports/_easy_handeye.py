@@ -13,11 +13,11 @@ import numpy as np
 from ..errors import InputError
 from ..io import PYTHON_PROGRAM
 from ._common import (
-    _CAPTURE_POSE_LINES, _KIND_COMMENT_RE, _OPTICAL_FRAME_NOTE, _check_mount_names, _check_name, _fmt_m, _fmt_rad, _kind_lines,
-    _pose_parts, _read_text, _refuse_kind, _transform_from_parts, _write_text,
+    BASE_FROM_CAMERA, MOUNT_FROM_CAMERA, _CAPTURE_POSE_LINES, _KIND_COMMENT_RE, _OPTICAL_FRAME_NOTE, _check_frames, _check_kind,
+    _check_name, _fmt_m, _fmt_rad, _kind_lines, _pose_parts, _read_text, _refuse_kind, _transform_from_parts, _write_text,
 )
 
-__all__ = ["easy_handeye_yaml", "write_easy_handeye_yaml", "mount_easy_handeye_yaml", "write_mount_easy_handeye_yaml",
+__all__ = ["export_yaml_text", "write_export_yaml", "easy_handeye_yaml", "write_easy_handeye_yaml", "mount_easy_handeye_yaml", "write_mount_easy_handeye_yaml",
            "read_easy_handeye_yaml"]
 
 
@@ -60,6 +60,153 @@ def _easy_handeye_text(translation: np.ndarray, quat: np.ndarray, comments: list
         *(f"  {k}: {values[k]}" for k in ("qw", "qx", "qy", "qz", "x", "y", "z")),
     ]
     return "\n".join(lines) + "\n"
+
+
+_DEFAULT_NAMESPACE = {BASE_FROM_CAMERA: "cubecal_eye_on_base", MOUNT_FROM_CAMERA: "cubecal_eye_on_mount"}
+
+
+def export_yaml_text(
+    parent_from_child: np.ndarray,
+    *,
+    kind: str,
+    parent_frame: str,
+    child_frame: str = "camera_optical",
+    eye_on_hand: bool = False,
+    namespace: str | None = None,
+    capture_pose_only: bool = True,
+    replaces_joint: str | None = None,
+    program: str = PYTHON_PROGRAM,
+    note: str = "",
+) -> str:
+    """The one builder of easy_handeye's calibration YAML, for a calibration of either kind.
+
+    Parameters
+    ----------
+    parent_from_child : (4, 4) float array
+        Pose of ``child_frame`` in ``parent_frame``; translation in metres.
+    kind : str
+        What it holds: ``base_from_camera`` (valid at the capture pose) or ``mount_from_camera`` (valid at every
+        pose; ``parent_frame`` the mount link, written as ``robot_effector_frame`` with ``eye_on_hand: true``).
+    parent_frame : str
+        The tf parent: ``robot_base_frame`` (eye on base) or ``robot_effector_frame`` (eye on hand, and always for
+        ``mount_from_camera``).
+    child_frame : str
+        ``tracking_base_frame``, the camera optical frame (x right, y down, z forward).
+    eye_on_hand : bool
+        ``base_from_camera`` only: False (default) for eye on base.
+    namespace : str, optional
+        easy_handeye's calibration name; default ``cubecal_eye_on_base`` or ``cubecal_eye_on_mount`` by kind.
+    capture_pose_only : bool
+        ``base_from_camera`` only: True (default) adds the comment that it holds at the capture pose only.
+    replaces_joint : str, optional
+        ``mount_from_camera`` only: the robot URDF's nominal joint whose child is ``child_frame``.
+    program : str
+        What writes it, for the ``# written by:`` comment.
+    note : str
+        More comment lines, last.
+
+    Returns
+    -------
+    str
+        As :func:`easy_handeye_yaml` (``base_from_camera``) or :func:`mount_easy_handeye_yaml` (``mount_from_camera``).
+
+    Raises
+    ------
+    InputError
+        An unknown kind, a transform that is not a finite rigid 4x4, a name that is not a plain ROS name, or a mount
+        link that is the child frame.
+    """
+    mount = _check_kind(kind)
+    translation, quat, _ = _pose_parts(parent_from_child, kind)
+    _check_frames(kind, parent_frame, child_frame, replaces_joint)
+    namespace = _DEFAULT_NAMESPACE[kind] if namespace is None else namespace
+    _check_name(namespace, "namespace")
+    eye_on_hand = mount or eye_on_hand
+    params = _easy_handeye_params(
+        eye_on_hand=eye_on_hand,
+        base_frame="" if eye_on_hand else parent_frame,
+        effector_frame=parent_frame if eye_on_hand else "",
+        child_frame=child_frame,
+        namespace=namespace,
+    )
+    if mount:
+        nominal = (
+            f"  remove its joint {replaces_joint!r} (cubecal's URDF joint of that name takes its place)."
+            if replaces_joint else f"  remove any other joint whose child is {child_frame}."
+        )
+        title = (
+            f"easy_handeye calibration written by cubecal (camera on the arm link {parent_frame}: eye on hand, "
+            f"effector {parent_frame})"
+        )
+        what = [
+            f"transformation: pose of {child_frame} (tracking_base_frame) in {parent_frame},",
+            f"  i.e. {parent_frame}_from_{child_frame} (mount_from_camera), constant for all joint angles:",
+            f"  the camera rides {parent_frame} and moves with the arm's joints.",
+            "Neither easy_handeye mode fits a camera on the forearm as such: eye on base (eye_on_hand: false)",
+            "  would publish a fixed robot_base_frame -> camera, which holds at one pose only, and eye on hand",
+            "  usually means a camera on the flange. Here eye_on_hand: true with robot_effector_frame:",
+            f"  {parent_frame} makes easy_handeye's publisher publish {parent_frame} -> {child_frame}, which is",
+            f"  exactly this transform; robot_state_publisher moves {parent_frame} with the joint states.",
+            f"The robot description must not give {child_frame} another parent:",
+            nominal,
+        ]
+    else:
+        title = f"easy_handeye calibration written by cubecal ({'eye on hand' if eye_on_hand else 'eye on base'})"
+        what = [
+            f"transformation: pose of {child_frame} (tracking_base_frame) in {parent_frame}, "
+            f"i.e. {parent_frame}_from_{child_frame}",
+        ]
+    comments = [
+        title,
+        *_kind_lines(kind, parent_frame, child_frame, program),
+        *what,
+        f"{child_frame} is the {_OPTICAL_FRAME_NOTE}",
+        "units: x y z in metres (m); qx qy qz qw a unit quaternion",
+    ]
+    if capture_pose_only and not mount:
+        comments += ["", *_CAPTURE_POSE_LINES]
+    comments += note.splitlines()
+    return _easy_handeye_text(translation, quat, comments, params)
+
+
+def write_export_yaml(
+    path: str | Path,
+    parent_from_child: np.ndarray,
+    *,
+    kind: str,
+    parent_frame: str,
+    child_frame: str = "camera_optical",
+    eye_on_hand: bool = False,
+    namespace: str | None = None,
+    capture_pose_only: bool = True,
+    replaces_joint: str | None = None,
+    program: str = PYTHON_PROGRAM,
+    note: str = "",
+) -> None:
+    """The one writer of easy_handeye's calibration YAML: :func:`export_yaml_text` of either kind, written atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file; its folder must exist (easy_handeye looks for ``~/.ros/easy_handeye/<namespace>.yaml``).
+    parent_from_child : (4, 4) float array
+        Pose of ``child_frame`` in ``parent_frame``; translation in metres.
+    kind, parent_frame, child_frame, eye_on_hand, capture_pose_only, replaces_joint, program, note
+        As in :func:`export_yaml_text`.
+    namespace : str, optional
+        Defaults to the file name without its suffix.
+
+    Raises
+    ------
+    InputError
+        As :func:`export_yaml_text`, or a missing output folder. Nothing is written then.
+    """
+    text = export_yaml_text(
+        parent_from_child, kind=kind, parent_frame=parent_frame, child_frame=child_frame, eye_on_hand=eye_on_hand,
+        namespace=Path(path).stem if namespace is None else namespace, capture_pose_only=capture_pose_only,
+        replaces_joint=replaces_joint, program=program, note=note,
+    )
+    _write_text(path, text)
 
 
 def easy_handeye_yaml(
@@ -105,29 +252,10 @@ def easy_handeye_yaml(
         not used and ``tracking_marker_frame`` are ``''``) and ``transformation:``
         with ``qw qx qy qz`` (unit quaternion) and ``x y z`` (metres).
     """
-    translation, quat, _ = _pose_parts(base_from_camera)
-    _check_name(parent_frame, "parent_frame")
-    _check_name(child_frame, "child_frame")
-    _check_name(namespace, "namespace")
-    mode = "eye on hand" if eye_on_hand else "eye on base"
-    params = _easy_handeye_params(
-        eye_on_hand=eye_on_hand,
-        base_frame="" if eye_on_hand else parent_frame,
-        effector_frame=parent_frame if eye_on_hand else "",
-        child_frame=child_frame,
-        namespace=namespace,
+    return export_yaml_text(
+        base_from_camera, kind=BASE_FROM_CAMERA, parent_frame=parent_frame, child_frame=child_frame, eye_on_hand=eye_on_hand,
+        namespace=namespace, capture_pose_only=capture_pose_only, program=program,
     )
-    comments = [
-        f"easy_handeye calibration written by cubecal ({mode})",
-        *_kind_lines("base_from_camera", parent_frame, child_frame, program),
-        f"transformation: pose of {child_frame} (tracking_base_frame) in {parent_frame}, "
-        f"i.e. {parent_frame}_from_{child_frame}",
-        f"{child_frame} is the {_OPTICAL_FRAME_NOTE}",
-        "units: x y z in metres (m); qx qy qz qw a unit quaternion",
-    ]
-    if capture_pose_only:
-        comments += ["", *_CAPTURE_POSE_LINES]
-    return _easy_handeye_text(translation, quat, comments, params)
 
 
 def write_easy_handeye_yaml(
@@ -160,16 +288,10 @@ def write_easy_handeye_yaml(
     InputError
         Bad transform or frame name, or a missing output folder. Nothing is written then.
     """
-    text = easy_handeye_yaml(
-        base_from_camera,
-        parent_frame=parent_frame,
-        child_frame=child_frame,
-        eye_on_hand=eye_on_hand,
-        namespace=Path(path).stem if namespace is None else namespace,
-        capture_pose_only=capture_pose_only,
-        program=program,
+    write_export_yaml(
+        path, base_from_camera, kind=BASE_FROM_CAMERA, parent_frame=parent_frame, child_frame=child_frame,
+        eye_on_hand=eye_on_hand, namespace=namespace, capture_pose_only=capture_pose_only, program=program,
     )
-    _write_text(path, text)
 
 
 def mount_easy_handeye_yaml(
@@ -226,35 +348,10 @@ def mount_easy_handeye_yaml(
         If the transform is not a finite rigid 4x4, a name is not a plain ROS name,
         or ``mount_link`` equals ``child_frame``.
     """
-    translation, quat, _ = _pose_parts(mount_from_camera, "mount_from_camera")
-    _check_mount_names(mount_link, child_frame, replaces_joint)
-    _check_name(namespace, "namespace")
-    params = _easy_handeye_params(
-        eye_on_hand=True, base_frame="", effector_frame=mount_link, child_frame=child_frame, namespace=namespace
+    return export_yaml_text(
+        mount_from_camera, kind=MOUNT_FROM_CAMERA, parent_frame=mount_link, child_frame=child_frame,
+        namespace=namespace, replaces_joint=replaces_joint, program=program, note=note,
     )
-    nominal = (
-        [f"  remove its joint {replaces_joint!r} (cubecal's URDF joint of that name takes its place)."]
-        if replaces_joint else [f"  remove any other joint whose child is {child_frame}."]
-    )
-    comments = [
-        f"easy_handeye calibration written by cubecal (camera on the arm link {mount_link}: eye on hand, "
-        f"effector {mount_link})",
-        *_kind_lines("mount_from_camera", mount_link, child_frame, program),
-        f"transformation: pose of {child_frame} (tracking_base_frame) in {mount_link},",
-        f"  i.e. {mount_link}_from_{child_frame} (mount_from_camera), constant for all joint angles:",
-        f"  the camera rides {mount_link} and moves with the arm's joints.",
-        "Neither easy_handeye mode fits a camera on the forearm as such: eye on base (eye_on_hand: false)",
-        "  would publish a fixed robot_base_frame -> camera, which holds at one pose only, and eye on hand",
-        "  usually means a camera on the flange. Here eye_on_hand: true with robot_effector_frame:",
-        f"  {mount_link} makes easy_handeye's publisher publish {mount_link} -> {child_frame}, which is",
-        f"  exactly this transform; robot_state_publisher moves {mount_link} with the joint states.",
-        f"The robot description must not give {child_frame} another parent:",
-        *nominal,
-        f"{child_frame} is the {_OPTICAL_FRAME_NOTE}",
-        "units: x y z in metres (m); qx qy qz qw a unit quaternion",
-        *note.splitlines(),
-    ]
-    return _easy_handeye_text(translation, quat, comments, params)
 
 
 def write_mount_easy_handeye_yaml(
@@ -290,16 +387,10 @@ def write_mount_easy_handeye_yaml(
     InputError
         Bad transform or name, or a missing output folder. Nothing is written then.
     """
-    text = mount_easy_handeye_yaml(
-        mount_from_camera,
-        mount_link=mount_link,
-        child_frame=child_frame,
-        replaces_joint=replaces_joint,
-        namespace=Path(path).stem if namespace is None else namespace,
-        program=program,
-        note=note,
+    write_export_yaml(
+        path, mount_from_camera, kind=MOUNT_FROM_CAMERA, parent_frame=mount_link, child_frame=child_frame,
+        namespace=namespace, replaces_joint=replaces_joint, program=program, note=note,
     )
-    _write_text(path, text)
 
 
 def _yaml_value(raw: str) -> str:
