@@ -14,10 +14,11 @@ import numpy as np
 from ..errors import InputError
 from ..io import PYTHON_PROGRAM
 from ._common import (
-    _CAPTURE_POSE_URDF, _OPTICAL_FRAME_NOTE, _check_mount_names, _check_name, _fmt_m, _fmt_rad, _kind_lines, _pose_parts, _write_text,
+    BASE_FROM_CAMERA, MOUNT_FROM_CAMERA, _CAPTURE_POSE_URDF, _OPTICAL_FRAME_NOTE, _check_frames, _check_kind, _check_name, _fmt_m,
+    _fmt_rad, _kind_lines, _pose_parts, _write_text,
 )
 
-__all__ = ["urdf_origin_snippet", "write_urdf_snippet", "mount_urdf_joint_snippet", "write_mount_urdf_snippet", "replace_urdf_joint"]
+__all__ = ["export_urdf_text", "write_export_urdf", "urdf_origin_snippet", "write_urdf_snippet", "mount_urdf_joint_snippet", "write_mount_urdf_snippet", "replace_urdf_joint"]
 
 
 _URDF_ORIGIN_NOTE = (
@@ -44,6 +45,121 @@ def _urdf_joint(joint_name: str, parent: str, child: str, translation: np.ndarra
         f'  <origin xyz="{xyz}" rpy="{rpy_text}"/>\n'
         "</joint>\n"
     )
+
+
+def export_urdf_text(
+    parent_from_child: np.ndarray,
+    *,
+    kind: str,
+    parent_frame: str,
+    child_frame: str = "camera_optical",
+    joint_name: str | None = None,
+    capture_pose_only: bool = True,
+    replaces_joint: str | None = None,
+    program: str = PYTHON_PROGRAM,
+    note: str = "",
+) -> str:
+    """The one builder of the URDF ``<joint>`` snippet (with its XML comment), for a calibration of either kind.
+
+    Parameters
+    ----------
+    parent_from_child : (4, 4) float array
+        Pose of ``child_frame`` in ``parent_frame``; translation in metres.
+    kind : str
+        What it holds: ``base_from_camera`` (valid at the capture pose) or ``mount_from_camera`` (valid at every
+        pose; ``parent_frame`` the mount link, and the joint replaces the URDF's joint ``replaces_joint``).
+    parent_frame, child_frame : str
+        The ``<parent link>`` and ``<child link>`` (the camera optical frame: x right, y down, z forward).
+    joint_name : str, optional
+        ``base_from_camera``: the joint's name (default ``base_to_camera_optical``). ``mount_from_camera``: the joint
+        is named ``replaces_joint``; a different ``joint_name`` is refused.
+    capture_pose_only : bool
+        ``base_from_camera`` only: True (default) adds the comment that it holds at the capture pose only.
+    replaces_joint : str
+        ``mount_from_camera`` only (and required there): the robot URDF's nominal joint whose child is ``child_frame``.
+    program : str
+        What writes it, for the comment's ``written by:`` line.
+    note : str
+        More comment lines, last (no ``--``).
+
+    Returns
+    -------
+    str
+        As :func:`urdf_origin_snippet` (``base_from_camera``) or :func:`mount_urdf_joint_snippet` (``mount_from_camera``).
+
+    Raises
+    ------
+    InputError
+        An unknown kind, a transform that is not a finite rigid 4x4, a name that is not a plain ROS name, a mount
+        link that is the child frame, a ``mount_from_camera`` without ``replaces_joint``, or a comment with ``--``.
+    """
+    mount = _check_kind(kind)
+    translation, _, rpy = _pose_parts(parent_from_child, kind)
+    _check_frames(kind, parent_frame, child_frame, replaces_joint)
+    if mount:
+        if replaces_joint is None:
+            raise InputError("mount_from_camera URDF joint: replaces_joint is missing; expected the name of the URDF's joint it replaces")
+        if joint_name not in (None, replaces_joint):
+            raise InputError(f"joint_name {joint_name!r}: a mount_from_camera joint is named as the joint it replaces, {replaces_joint!r}")
+        joint_name = replaces_joint
+        lines = [
+            f"cubecal calibration, mount-parented: pose of {child_frame} in {parent_frame}",
+            f"({parent_frame}_from_{child_frame}, mount_from_camera), constant for all joint angles.",
+            *_kind_lines(kind, parent_frame, child_frame, program),
+            f"{child_frame} rides {parent_frame}: it moves with the arm's joints, and robot_state_publisher",
+            "places it from the joint states.",
+            f'This joint REPLACES the joint named "{replaces_joint}" of the robot\'s URDF: delete that',
+            "joint and put this one in its place (a link has exactly one parent), or let",
+            "calib.replace_urdf_joint(urdf_text, this_snippet) do it.",
+        ]
+    else:
+        joint_name = "base_to_camera_optical" if joint_name is None else joint_name
+        _check_name(joint_name, "joint_name")
+        lines = [
+            f"cubecal calibration: pose of {child_frame} in {parent_frame} ({parent_frame}_from_{child_frame}).",
+            *_kind_lines(kind, parent_frame, child_frame, program),
+        ]
+    lines += [f"{child_frame} is the {_OPTICAL_FRAME_NOTE}.", *_URDF_ORIGIN_NOTE]
+    if capture_pose_only and not mount:
+        lines += ["", *_CAPTURE_POSE_URDF]
+    lines += note.splitlines()
+    return _xml_comment(lines) + _urdf_joint(joint_name, parent_frame, child_frame, translation, rpy)
+
+
+def write_export_urdf(
+    path: str | Path,
+    parent_from_child: np.ndarray,
+    *,
+    kind: str,
+    parent_frame: str,
+    child_frame: str = "camera_optical",
+    joint_name: str | None = None,
+    capture_pose_only: bool = True,
+    replaces_joint: str | None = None,
+    program: str = PYTHON_PROGRAM,
+    note: str = "",
+) -> None:
+    """The one writer of the URDF ``<joint>`` snippet: :func:`export_urdf_text` of either kind, written atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file; its folder must exist.
+    parent_from_child : (4, 4) float array
+        Pose of ``child_frame`` in ``parent_frame``; translation in metres.
+    kind, parent_frame, child_frame, joint_name, capture_pose_only, replaces_joint, program, note
+        As in :func:`export_urdf_text`.
+
+    Raises
+    ------
+    InputError
+        As :func:`export_urdf_text`, or a missing output folder. Nothing is written then.
+    """
+    text = export_urdf_text(
+        parent_from_child, kind=kind, parent_frame=parent_frame, child_frame=child_frame, joint_name=joint_name,
+        capture_pose_only=capture_pose_only, replaces_joint=replaces_joint, program=program, note=note,
+    )
+    _write_text(path, text)
 
 
 def urdf_origin_snippet(
@@ -83,19 +199,10 @@ def urdf_origin_snippet(
         and ``<origin xyz="x y z" rpy="roll pitch yaw"/>``: metres, and radians about
         the fixed x, y, z axes, ``R = Rz(yaw) Ry(pitch) Rx(roll)`` as URDF defines.
     """
-    translation, _, rpy = _pose_parts(base_from_camera)
-    _check_name(parent_frame, "parent_frame")
-    _check_name(child_frame, "child_frame")
-    _check_name(joint_name, "joint_name")
-    lines = [
-        f"cubecal calibration: pose of {child_frame} in {parent_frame} ({parent_frame}_from_{child_frame}).",
-        *_kind_lines("base_from_camera", parent_frame, child_frame, program),
-        f"{child_frame} is the {_OPTICAL_FRAME_NOTE}.",
-        *_URDF_ORIGIN_NOTE,
-    ]
-    if capture_pose_only:
-        lines += ["", *_CAPTURE_POSE_URDF]
-    return _xml_comment(lines) + _urdf_joint(joint_name, parent_frame, child_frame, translation, rpy)
+    return export_urdf_text(
+        base_from_camera, kind=BASE_FROM_CAMERA, parent_frame=parent_frame, child_frame=child_frame, joint_name=joint_name,
+        capture_pose_only=capture_pose_only, program=program,
+    )
 
 
 def write_urdf_snippet(
@@ -132,11 +239,10 @@ def write_urdf_snippet(
     InputError
         Bad transform or name, or a missing output folder. Nothing is written then.
     """
-    text = urdf_origin_snippet(
-        base_from_camera, parent_frame=parent_frame, child_frame=child_frame, joint_name=joint_name,
-        capture_pose_only=capture_pose_only, program=program,
+    write_export_urdf(
+        path, base_from_camera, kind=BASE_FROM_CAMERA, parent_frame=parent_frame, child_frame=child_frame,
+        joint_name=joint_name, capture_pose_only=capture_pose_only, program=program,
     )
-    _write_text(path, text)
 
 
 def mount_urdf_joint_snippet(
@@ -187,22 +293,10 @@ def mount_urdf_joint_snippet(
         If the transform is not a finite rigid 4x4, a name is not a plain ROS name,
         or ``mount_link`` equals ``child_frame``.
     """
-    translation, _, rpy = _pose_parts(mount_from_camera, "mount_from_camera")
-    _check_mount_names(mount_link, child_frame, replaces_joint)
-    lines = [
-        f"cubecal calibration, mount-parented: pose of {child_frame} in {mount_link}",
-        f"({mount_link}_from_{child_frame}, mount_from_camera), constant for all joint angles.",
-        *_kind_lines("mount_from_camera", mount_link, child_frame, program),
-        f"{child_frame} rides {mount_link}: it moves with the arm's joints, and robot_state_publisher",
-        "places it from the joint states.",
-        f'This joint REPLACES the joint named "{replaces_joint}" of the robot\'s URDF: delete that',
-        "joint and put this one in its place (a link has exactly one parent), or let",
-        "calib.replace_urdf_joint(urdf_text, this_snippet) do it.",
-        f"{child_frame} is the {_OPTICAL_FRAME_NOTE}.",
-        *_URDF_ORIGIN_NOTE,
-        *note.splitlines(),
-    ]
-    return _xml_comment(lines) + _urdf_joint(replaces_joint, mount_link, child_frame, translation, rpy)
+    return export_urdf_text(
+        mount_from_camera, kind=MOUNT_FROM_CAMERA, parent_frame=mount_link, child_frame=child_frame,
+        replaces_joint=replaces_joint, program=program, note=note,
+    )
 
 
 def write_mount_urdf_snippet(
@@ -232,10 +326,10 @@ def write_mount_urdf_snippet(
     InputError
         Bad transform or name, or a missing output folder. Nothing is written then.
     """
-    text = mount_urdf_joint_snippet(
-        mount_from_camera, mount_link=mount_link, child_frame=child_frame, replaces_joint=replaces_joint, program=program, note=note
+    write_export_urdf(
+        path, mount_from_camera, kind=MOUNT_FROM_CAMERA, parent_frame=mount_link, child_frame=child_frame,
+        replaces_joint=replaces_joint, program=program, note=note,
     )
-    _write_text(path, text)
 
 
 _XML_MASK_RE = re.compile(r"<!--.*?-->|<!\[CDATA\[.*?\]\]>|<\?.*?\?>|<!DOCTYPE[^>]*>", re.S)
