@@ -10,6 +10,10 @@ and the other five joints map one to one. Every ``Robot`` method takes and
 returns URDF angles in radians; controller angles must pass through
 :func:`urdf_from_fanuc_joints` first (and :func:`fanuc_from_urdf_joints` on
 the way back). Degrees are converted at the edges with ``numpy.deg2rad``.
+
+The coupling itself is written once, in the calibrator (:func:`calib.urdf_joints_rad` and
+:func:`calib.joints_in_convention` with ``convention="fanuc"``); these names check their input as the
+robots package always has (``ValueError``) and call it.
 """
 
 from __future__ import annotations
@@ -17,11 +21,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from calib import joints_in_convention, urdf_joints_rad
+
 __all__ = ["fanuc_from_urdf_joints", "urdf_from_fanuc_joints"]
 
 N_JOINTS = 6
-_J2 = 1  # column of J2 / joint_2
-_J3 = 2  # column of J3 / joint_3
 
 
 def _as_joint_array(angles_rad: ArrayLike, *, name: str) -> NDArray[np.float64]:
@@ -55,9 +59,7 @@ def urdf_from_fanuc_joints(j_rad: ArrayLike) -> NDArray[np.float64]:
     ValueError
         If the shape is not (6,) or (N, 6), or a value is not finite.
     """
-    q_rad = _as_joint_array(j_rad, name="j_rad")
-    q_rad[..., _J3] += q_rad[..., _J2]
-    return q_rad
+    return urdf_joints_rad(_as_joint_array(j_rad, name="j_rad"), convention="fanuc", unit="rad")
 
 
 def fanuc_from_urdf_joints(q_rad: ArrayLike) -> NDArray[np.float64]:
@@ -80,6 +82,4 @@ def fanuc_from_urdf_joints(q_rad: ArrayLike) -> NDArray[np.float64]:
     ValueError
         If the shape is not (6,) or (N, 6), or a value is not finite.
     """
-    j_rad = _as_joint_array(q_rad, name="q_rad")
-    j_rad[..., _J3] -= j_rad[..., _J2]
-    return j_rad
+    return joints_in_convention(_as_joint_array(q_rad, name="q_rad"), convention="fanuc", unit="rad")
