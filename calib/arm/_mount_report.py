@@ -8,16 +8,10 @@ import numpy as np
 
 from ..geometry import check_rigid
 from ..io import PYTHON_PROGRAM, load_matrix, write_matrix
-from ..solve import VerdictThresholds, mm_or_none, verdict_of
+from ..solve import VerdictThresholds, exclusion_entry, matrix_mm as _matrix_mm, mm_or_none, residual_entries, residual_verdict
 from ._mounted import MountCalibration
 
 __all__ = ["mount_report_dict", "write_mount_matrix", "read_mount_matrix"]
-
-
-def _matrix_mm(m: np.ndarray) -> list:
-    m = np.array(m, float)
-    m[:3, 3] *= 1e3
-    return m.tolist()
 
 
 def mount_report_dict(mc: MountCalibration, thresholds: VerdictThresholds = VerdictThresholds()) -> dict:
@@ -39,7 +33,7 @@ def mount_report_dict(mc: MountCalibration, thresholds: VerdictThresholds = Verd
         ``excluded``, ``uncertainty`` (:meth:`Uncertainty.as_dict`) and ``frames``.
     """
     norms = np.linalg.norm(mc.residuals_m, axis=1)
-    verdict, reasons = verdict_of(mc.rms_m, float(norms.max()) if len(norms) else float("nan"), thresholds)
+    verdict, reasons = residual_verdict(mc.rms_m, norms, thresholds)
     s = mc.spread
     return {
         "verdict": verdict,
@@ -52,8 +46,7 @@ def mount_report_dict(mc: MountCalibration, thresholds: VerdictThresholds = Verd
         "units": {"translation": "mm", "residuals": "mm", "angles": "deg"},
         "captures_given": len(mc.captures),
         "captures_used": mc.n_used,
-        "vertex_rms_mm": mc.rms_m * 1e3,
-        "vertex_max_mm": float(norms.max() * 1e3) if len(norms) else None,
+        **residual_entries(mc.rms_m, norms),
         "captures": [
             {"capture": k + 1, "name": c.name, "used": c.used, "reason": c.reason,
              "vertices": len(c.vertex_ids), "residual_rms_mm": mm_or_none(c.residual_rms_m), "loco_rms_mm": mm_or_none(c.loco_rms_m),
@@ -73,7 +66,7 @@ def mount_report_dict(mc: MountCalibration, thresholds: VerdictThresholds = Verd
         "working_distance_mm": mc.working_distance_m * 1e3,
         "touches": [{"row": int(r), "vertex": int(v), "residual_rms_mm": float(x * 1e3), "loo_residual_mm": mm_or_none(lo)}
                     for r, v, x, lo in zip(mc.touch_rows, mc.touch_vertex_ids, mc.touch_rms_m, mc.touch_loo_m)],
-        "excluded": [{"row": r, "vertex": v, "reason": why, "loo_residual_mm": mm_or_none(lo)} for r, v, why, lo in mc.excluded],
+        "excluded": [exclusion_entry(r, v, why, lo) for r, v, why, lo in mc.excluded],
         "outlier_threshold_mm": mm_or_none(mc.outlier_threshold_m),
         "uncertainty": mc.uncertainty.as_dict() | {
             "model_mounted": "sigma from all stacked residuals, geometry of the distinct touches; the camera's per-capture prior averaged over the captures used; "

@@ -8,7 +8,8 @@ import numpy as np
 from ..geometry import rotation_angle_rad
 from ._calibrate import Calibration, VerdictThresholds
 
-__all__ = ["verdict_of", "SAME_FRAME_TRANSLATION_M", "SAME_FRAME_ROTATION_RAD", "same_frame_reason", "mm_or_none", "report_dict"]
+__all__ = ["verdict_of", "SAME_FRAME_TRANSLATION_M", "SAME_FRAME_ROTATION_RAD", "same_frame_reason", "mm_or_none", "matrix_mm",
+           "residual_verdict", "residual_entries", "exclusion_entry", "report_dict"]
 
 
 def verdict_of(rms_m: float, max_m: float, thresholds: VerdictThresholds = VerdictThresholds()) -> tuple[str, list[str]]:
@@ -81,6 +82,28 @@ def mm_or_none(v: float | None) -> float | None:
     return None if v is None or not np.isfinite(v) else float(v) * 1e3
 
 
+def matrix_mm(m: np.ndarray) -> list:
+    """A 4x4 transform (translation in metres) as a report writes it: 4 lists of 4 floats, translation in mm."""
+    m = np.array(m, float)
+    m[:3, 3] *= 1e3
+    return m.tolist()
+
+
+def residual_verdict(rms_m: float, norms_m: np.ndarray, thresholds: VerdictThresholds = VerdictThresholds()) -> tuple[str, list[str]]:
+    """:func:`verdict_of` for residuals of RMS ``rms_m`` and norms ``norms_m`` (metres; none: a maximum of NaN)."""
+    return verdict_of(rms_m, float(norms_m.max()) if len(norms_m) else float("nan"), thresholds)
+
+
+def residual_entries(rms_m: float, norms_m: np.ndarray) -> dict:
+    """A report's ``vertex_rms_mm`` and ``vertex_max_mm`` (``None`` without residuals) from metres."""
+    return {"vertex_rms_mm": rms_m * 1e3, "vertex_max_mm": float(norms_m.max() * 1e3) if len(norms_m) else None}
+
+
+def exclusion_entry(row: int, vertex: int | None, reason: str, loo_residual_m: float | None) -> dict:
+    """A report's entry of an excluded touch: its row, vertex, reason and leave-one-out residual (mm, or ``None``)."""
+    return {"row": row, "vertex": vertex, "reason": reason, "loo_residual_mm": mm_or_none(loo_residual_m)}
+
+
 def report_dict(cal: Calibration, thresholds: VerdictThresholds = VerdictThresholds()) -> dict:
     """A JSON-ready report of a calibration (lengths in mm, angles in degrees), with its verdict.
 
@@ -101,9 +124,7 @@ def report_dict(cal: Calibration, thresholds: VerdictThresholds = VerdictThresho
         vertices, the uncertainty (:meth:`Uncertainty.as_dict`, mm and degrees), faces, detection
         information (``_m`` keys converted to ``_mm``) and ``timings_s`` (seconds).
     """
-    m = cal.base_from_camera.copy()
-    m[:3, 3] *= 1e3
-    verdict, reasons = verdict_of(cal.rms_m, float(cal.residual_norms_m.max()), thresholds)
+    verdict, reasons = residual_verdict(cal.rms_m, cal.residual_norms_m, thresholds)
     same_frame = same_frame_reason(cal.base_from_camera)
     if same_frame:
         verdict, reasons = "fail", [same_frame, *reasons]
@@ -112,12 +133,11 @@ def report_dict(cal: Calibration, thresholds: VerdictThresholds = VerdictThresho
         "verdict": verdict,
         "verdict_reasons": reasons,
         "thresholds_mm": {k[:-2]: v * 1e3 for k, v in vars(thresholds).items()},
-        "base_from_camera": m.tolist(),
+        "base_from_camera": matrix_mm(cal.base_from_camera),
         "units": {"translation": "mm", "residuals": "mm"},
         "frames": "base_from_camera maps camera optical frame (x right, y down, z forward) to robot base",
         "vertices_used": len(cal.vertex_ids),
-        "vertex_rms_mm": cal.rms_m * 1e3,
-        "vertex_max_mm": float(cal.residual_norms_m.max() * 1e3),
+        **residual_entries(cal.rms_m, cal.residual_norms_m),
         "vertices": [
             {"id": int(i), "row": int(r), "residual_mm": float(n * 1e3), "residual_xyz_mm": (v * 1e3).tolist(), "loo_residual_mm": float(lo * 1e3),
              "condition": float(c), "derived_faces": list(d), "camera_xyz_mm": (x * 1e3).tolist(), "touched_base_mm": (t * 1e3).tolist()}
@@ -130,7 +150,7 @@ def report_dict(cal: Calibration, thresholds: VerdictThresholds = VerdictThresho
             "in_declared_order": None if a is None else a.in_declared_order,
             "relabelled": [] if a is None else [{"row": r, "declared": d, "found": f} for r, d, f in a.relabelled],
         },
-        "excluded": [{"row": e.row, "vertex": e.vertex, "reason": e.reason, "loo_residual_mm": mm_or_none(e.loo_residual_m)} for e in cal.excluded],
+        "excluded": [exclusion_entry(e.row, e.vertex, e.reason, e.loo_residual_m) for e in cal.excluded],
         "outlier_threshold_mm": mm_or_none(cal.outlier_threshold_m),
         "lost_vertices": [{"vertex": v, "reason": why} for v, why in cal.lost],
         "uncertainty": None if cal.uncertainty is None else cal.uncertainty.as_dict(),
