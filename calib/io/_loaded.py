@@ -50,6 +50,8 @@ class LoadedCloud:
         The path read.
     roi_m : (3, 2) float array or None
         The crop box ``[[x0, x1], [y0, y1], [z0, z1]]``, metres, camera optical frame.
+    units_detected : {"m", "mm"} or None
+        The unit the cloud looks like when it disagrees with the one given (``units_note`` says why); else None.
     """
 
     points_m: np.ndarray
@@ -61,6 +63,7 @@ class LoadedCloud:
     format: str
     source: str
     roi_m: np.ndarray | None = None
+    units_detected: str | None = None
 
     def info(self) -> dict:
         """The report's fields about the cloud (as ``cubecal calibrate --report`` writes them)."""
@@ -156,13 +159,13 @@ def load_cloud(path: str | Path, *, target: Target | None = None, units: str = "
     data = read_cloud_file(path, intrinsics=intrinsics)
     if len(data.points) < MIN_CLOUD_POINTS:
         raise InputError(f"cloud {path} has {len(data.points)} points; a capture of the target needs at least {MIN_CLOUD_POINTS}")
-    note = ""
+    note, disagrees = "", None
     if units != "auto":
         how = "given by --cloud-units"
         try:
             detected, reason = detect_cloud_units(data.points, target_size_m=target.size_m())
             if detected != units:
-                note = f"the cloud looks like {detected} ({reason}), but --cloud-units {units} was given"
+                note, disagrees = f"the cloud looks like {detected} ({reason}), but --cloud-units {units} was given", detected
         except InputError:
             pass
     elif data.units is not None:
@@ -184,7 +187,7 @@ def load_cloud(path: str | Path, *, target: Target | None = None, units: str = "
         cloud = cloud[inside]
         if len(cloud) == 0:
             raise InputError(f"roi {roi.ravel().tolist()}: no point of cloud {path} lies inside it (camera optical frame, metres)")
-    return LoadedCloud(np.ascontiguousarray(cloud), units, how, note, data.n_read, data.n_dropped, data.format, str(path), roi)
+    return LoadedCloud(np.ascontiguousarray(cloud), units, how, note, data.n_read, data.n_dropped, data.format, str(path), roi, disagrees)
 
 
 # A depth camera measures only what lies in front of it: in the camera optical frame (z forward) every point has

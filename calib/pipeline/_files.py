@@ -57,8 +57,8 @@ def locate_in_cloud(loaded: LoadedCloud, *, target: Target, seed: int, detection
     # A unit or depth scale in doubt is the likelier cause of a target not found than anything detection could
     # tune: it leads the message, and detection's own hints (a wall, say) are dropped.
     cause, doubt = "", ""
-    if loaded.units_note:
-        detected = loaded.units_note.split(" (", 1)[0].removeprefix("the cloud looks like ")
+    if loaded.units_detected:
+        detected = loaded.units_detected
         cause = f"--cloud-units {loaded.units} was given, but the cloud looks like {detected}"
         doubt = f"{loaded.units_note}; drop --cloud-units (auto) or pass --cloud-units {detected}"
     elif loaded.format == "depth-png":
