@@ -213,6 +213,30 @@ class Scene:
         self.world_from_base = robot.fk(np.zeros(len(robot.joint_names)), "base", reference=robot.root_frame)
         self.board = self._add_board(*board) if board is not None else None
 
+    def fingerprint(self) -> str:
+        """A hash of everything in this world that a path planned in it depends on: the robot (its URDF's bytes, its
+        pinocchio model's joint and frame placements, its joint names and ready pose), the target (its vertices,
+        approach directions, ids and mesh), where it stands, the static boxes and the board. Two scenes with the same
+        fingerprint give the same IK solutions and the same clearances (``sim.cell.touch`` caches a program by it)."""
+        import hashlib
+
+        h = hashlib.sha256()
+
+        def add(*parts) -> None:
+            for part in parts:
+                h.update(np.ascontiguousarray(part, float).tobytes() if isinstance(part, np.ndarray) else repr(part).encode())
+                h.update(b"|")
+
+        robot, target = self.robot, self.target
+        h.update(Path(robot.urdf_path).read_bytes())
+        add(robot.joint_names, np.asarray(robot.ready_rad), robot.lower_rad, robot.upper_rad)
+        add(*(np.asarray(m.homogeneous) for m in robot.model.jointPlacements), *(np.asarray(f.placement.homogeneous) for f in robot.model.frames))
+        add(np.asarray(target.vertices_target), np.asarray(target.approach_target), tuple(int(v) for v in target.vertex_ids))
+        add(self.mesh_vertices, np.asarray(self.mesh_triangles, float), self.world_from_target, self.world_from_base)
+        add(tuple((name, tuple(map(float, c)), tuple(map(float, e))) for name, c, e, _ in self.static_boxes))
+        add(None if self.board is None else (self.board.spec, self.board.placement))
+        return h.hexdigest()
+
     def _add_board(self, spec: BoardSpec, placement: BoardPlacement) -> SceneBoard:
         """Add the board's plate (a static box lying on the table top, printed face up) after every other body."""
         cid = self.client

@@ -11,11 +11,17 @@ or the table.
 The program touches the true corners with the nominal arm; the errors of a
 real touch (operator, repeatability, absolute accuracy, TCP) are applied to its
 joints by ``sim.cell.robot_errors.touch_with_errors``.
+
+The program is the same for the same world and start (no random draw enters it), so it is planned once per process
+for each: ``touch_vertices`` keeps the last ``PROGRAM_CACHE_SIZE`` programs, keyed by the scene's fingerprint
+(``Scene.fingerprint``: the robot, the target, its placement and the static bodies), the start and the options, and
+hands out copies. Trials of a study that differ only in their seeds plan it once.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections import OrderedDict
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -29,6 +35,9 @@ __all__ = ["TouchOptions", "TouchResult", "TouchError", "touch_vertices", "teach
 #: Only the tip may come closer than this to the piece or the table.
 CONTACT_CLEARANCE_M = 1.0e-3
 TIP_LINKS = ("torch_tip", "tcp")
+#: Programs kept per process (a program's arrays take a few hundred kB).
+PROGRAM_CACHE_SIZE = 16
+_PROGRAMS: OrderedDict = OrderedDict()
 
 
 class TouchError(RuntimeError):
@@ -75,8 +84,35 @@ def _tcp_orientation(tool_axis_base: np.ndarray, position_base: np.ndarray) -> n
     return np.column_stack([x, np.cross(z, x), z])
 
 
+def _copy(result: TouchResult) -> TouchResult:
+    return replace(result, touched_base=result.touched_base.copy(), true_touch_base=result.true_touch_base.copy(), joints_rad=result.joints_rad.copy(),
+                   trajectory=[(q.copy(), label) for q, label in result.trajectory])
+
+
 def touch_vertices(scene: Scene, *, q_start_rad: np.ndarray, options: TouchOptions = TouchOptions(), progress=None) -> TouchResult:
-    """Touch every vertex of the scene's target in order (see module docstring); ``progress(k, V)`` after the k-th touch."""
+    """Touch every vertex of the scene's target in order (see module docstring); ``progress(k, V)`` after the k-th touch.
+
+    A program already planned in this process for the same scene fingerprint, start and options is handed out again
+    (a copy), with the scene's arm left where the program leaves it, as a planned one would be."""
+    q_start_rad = np.asarray(q_start_rad, float)
+    key = (scene.fingerprint(), q_start_rad.tobytes(), options)
+    if key in _PROGRAMS:
+        _PROGRAMS.move_to_end(key)
+        result = _copy(_PROGRAMS[key])
+        scene.set_joints(result.trajectory[-1][0])
+        for k in range(len(result.joints_rad)):
+            if progress is not None:
+                progress(k + 1, len(result.joints_rad))
+        return result
+    result = _plan_touches(scene, q_start_rad=q_start_rad, options=options, progress=progress)
+    _PROGRAMS[key] = _copy(result)
+    while len(_PROGRAMS) > PROGRAM_CACHE_SIZE:
+        _PROGRAMS.popitem(last=False)
+    return result
+
+
+def _plan_touches(scene: Scene, *, q_start_rad: np.ndarray, options: TouchOptions, progress) -> TouchResult:
+    """The program itself: every waypoint solved and checked (module docstring)."""
     robot = scene.robot
     base_from_world = invert_transform(scene.world_from_base)
     base_from_target = base_from_world @ scene.world_from_target
