@@ -6,7 +6,14 @@ run is made once and its result handed to every test that asks for the same case
 
 - :func:`twin_run` -- ``sim.run_twin(config)``, with its files if ``out_dir`` is given (copied there from the one run);
 - :func:`cell_run` -- ``sim.simulate_cell(config)`` (the touches and captures alone);
-- :func:`demo_run` -- ``cubecal demo ARGS`` into a session folder, which tests read and never write.
+- :func:`demo_run` -- ``cubecal demo ARGS`` into a session folder, which tests read and never write;
+- :func:`study_run` -- ``cubecal study ARGS`` likewise (``study all`` runs once, for its golden figures and its checks).
+
+Under pytest-xdist every worker has its own memory, so what can be shared on disk is shared between the workers of one
+run: :func:`demo_run` and :func:`study_run` folders and the capture cache live in the run's shared folder
+(``SHARED_ENV``, made by ``tests/conftest.py`` before the workers start), and a case is made under a file lock by the
+first worker that asks for it; the others wait and read it. :func:`twin_run` and :func:`cell_run` results are objects in
+memory, made once per worker.
 
 What is shared is read-only: every array of a shared result is marked non-writeable, so a test that would change
 it in place fails there instead of changing what the next test sees. A test that needs to change files copies
@@ -18,17 +25,19 @@ from __future__ import annotations
 
 import atexit
 import dataclasses
+import fcntl
 import hashlib
 import io
 import json
+import os
 import shutil
 import tempfile
-from contextlib import redirect_stderr, redirect_stdout
+from contextlib import contextmanager, redirect_stderr, redirect_stdout
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["twin_run", "twin_folder", "cell_run", "demo_run", "DemoRun", "RECORDING_FILES", "NOISE_FREE_KINECT_DEMO"]
+__all__ = ["twin_run", "twin_folder", "cell_run", "demo_run", "DemoRun", "study_run", "STUDY_ALL_GROUP", "KINECT_CAPTURES_GROUP", "RECORDING_FILES", "NOISE_FREE_KINECT_DEMO"]
 
 #: The files a run writes only with ``record=True``.
 RECORDING_FILES = ("recording.rrd", "summary.png")
@@ -39,7 +48,13 @@ NOISE_FREE_KINECT_DEMO = ("--camera", "kinect360", "--no-noise", "--recording-po
 _RUNS: dict = {}
 _CELLS: dict = {}
 _DEMOS: dict = {}
+_STUDIES: dict = {}
 _ROOT: list[Path] = []
+#: ``xdist_group`` names of tests that read one heavy case: one worker makes it, and its readers follow on that worker.
+STUDY_ALL_GROUP = "study all"
+KINECT_CAPTURES_GROUP = "kinect captures"
+#: The environment variable naming the folder the workers of one pytest run share (set by tests/conftest.py).
+SHARED_ENV = "CUBECAL_TEST_SHARED_DIR"
 
 
 def _session_folder(name: str) -> Path:
@@ -49,6 +64,58 @@ def _session_folder(name: str) -> Path:
         _ROOT.append(root)
     folder = _ROOT[0] / name
     return folder
+
+
+def _shared_folder(name: str) -> Path:
+    """``name`` in the folder every worker of this pytest run shares (a session folder of this process without one)."""
+    root = os.environ.get(SHARED_ENV)
+    return Path(root) / name if root else _session_folder(name)
+
+
+@contextmanager
+def _made_once(name: str):
+    """Hold the run's lock of case ``name`` (a file lock in the shared folder) while it is made or read."""
+    root = os.environ.get(SHARED_ENV)
+    if not root:
+        yield
+        return
+    with open(Path(root) / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def _shared_command(name: str, argv: list[str], key: tuple, *, run_twin_kwargs: dict | None = None) -> DemoRun:
+    """``cubecal ARGV`` (``--out`` the shared folder ``name``) made once per pytest run; ``run_twin_kwargs`` are passed
+    to every ``sim.run_twin`` call the command makes."""
+    import sim.twin.run as run_module
+    from sim.cli import main
+
+    folder = _shared_folder(name)
+    done = folder.with_name(f"{name}.json")
+    with _made_once(name):
+        if done.is_file():
+            saved = json.loads(done.read_text())
+            return DemoRun(folder, saved["code"], saved["out"], saved["err"])
+        original = run_module.run_twin
+        if run_twin_kwargs:
+            def with_kwargs(config, **kwargs):
+                return original(config, **{**kwargs, **run_twin_kwargs})
+
+            run_module.run_twin = with_kwargs
+        out, err = io.StringIO(), io.StringIO()
+        try:
+            with redirect_stdout(out), redirect_stderr(err):
+                code = main([*argv, "--out", str(folder)])
+        finally:
+            run_module.run_twin = original
+        run = DemoRun(folder, code, out.getvalue(), err.getvalue())
+        tmp = done.with_suffix(".tmp")
+        tmp.write_text(json.dumps({"code": run.code, "out": run.out, "err": run.err, "key": repr(key)}))
+        tmp.replace(done)
+        return run
 
 
 def _key_name(key) -> str:
@@ -138,26 +205,23 @@ def demo_run(*args: str, record: bool = False) -> DemoRun:
     """``cubecal demo --out FOLDER ARGS`` in this process, once per session for equal ``(args, record)``.
 
     Without ``record`` the demo writes everything but its Rerun recording and summary picture (``run_twin`` is
-    called with ``record=False``; the report and the matrices do not depend on them); with it, exactly what
-    ``cubecal demo`` writes. Its stdout and stderr are captured and returned.
+    called with ``record=False``; the report and the matrices do not depend on them), and its fused Kinect scans go
+    through one session capture cache (``run_twin(capture_cache=...)``, keyed by exactly what determines a scan), so
+    demos that differ only in the calibrator's settings (``--stacked-fit``, ``--table-candidates``, ``--estimator``)
+    scan once; the golden figures, made without the cache, show that a cached scan gives the same numbers. With
+    ``record``, exactly what ``cubecal demo`` writes. Its stdout and stderr are captured and returned.
     """
-    import sim.twin.run as run_module
-    from sim.cli import main
-
     key = (tuple(str(a) for a in args), record)
     if key not in _DEMOS:
-        folder = _session_folder(f"d{_key_name(key)}")
-        original = run_module.run_twin
-        if not record:
-            def no_recording(config, **kwargs):
-                return original(config, **{**kwargs, "record": False})
-
-            run_module.run_twin = no_recording
-        out, err = io.StringIO(), io.StringIO()
-        try:
-            with redirect_stdout(out), redirect_stderr(err):
-                code = main(["demo", "--out", str(folder), *key[0]])
-        finally:
-            run_module.run_twin = original
-        _DEMOS[key] = DemoRun(folder, code, out.getvalue(), err.getvalue())
+        kwargs = None if record else {"record": False, "capture_cache": _shared_folder("captures")}
+        _DEMOS[key] = _shared_command(f"d{_key_name(key)}", ["demo", *key[0]], key, run_twin_kwargs=kwargs)
     return _DEMOS[key]
+
+
+def study_run(*args: str) -> DemoRun:
+    """``cubecal study ARGS --out FOLDER`` in this process, once per session for equal ``args``: its folder (to read,
+    never to write), exit code and printed text. A heavy study is run once however many tests read it."""
+    key = tuple(str(a) for a in args)
+    if key not in _STUDIES:
+        _STUDIES[key] = _shared_command(f"s{_key_name(key)}", ["study", *key], key)
+    return _STUDIES[key]

@@ -15,6 +15,45 @@ def pytest_addoption(parser) -> None:
     )
 
 
+def pytest_configure(config) -> None:
+    """The folder the workers of this run share (``tests/_twin_cache.py``), made by the controller (or the only process)
+    before any worker starts, so every worker inherits its name; removed when the run ends."""
+    import os
+    import tempfile
+
+    from _twin_cache import SHARED_ENV
+
+    if not hasattr(config, "workerinput"):
+        config._cubecal_shared = tempfile.mkdtemp(prefix="ccs-")  # short: refusals print these paths
+        os.environ[SHARED_ENV] = config._cubecal_shared
+
+
+def pytest_unconfigure(config) -> None:
+    import shutil
+
+    folder = getattr(config, "_cubecal_shared", None)
+    if folder:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """How pytest-xdist (``--dist loadgroup``, pyproject's addopts) spreads the tests over the workers, and in what order.
+
+    - A test with its own ``xdist_group`` mark keeps it (the readers of one heavy case).
+    - Any other slow test is a group of its own, so the heavy studies spread over the workers.
+    - Every other test is grouped with its module, whose module-scoped fixtures are then made once.
+    Slow groups come first: the longest pieces of work start first and the short ones fill in behind them.
+    """
+    slow_first = []
+    for item in items:
+        own = item.get_closest_marker("xdist_group")
+        slow = item.get_closest_marker("slow") is not None
+        if own is None:
+            item.add_marker(pytest.mark.xdist_group(item.nodeid if slow else item.module.__name__))
+        slow_first.append(not (slow or own is not None))
+    order = sorted(range(len(items)), key=lambda i: slow_first[i])  # stable: collection order within each part
+    items[:] = [items[i] for i in order]
+
 
 @pytest.fixture
 def no_display(monkeypatch):

@@ -30,7 +30,7 @@ import pytest
 
 from sim.cli import main
 
-from _twin_cache import NOISE_FREE_KINECT_DEMO, demo_run
+from _twin_cache import KINECT_CAPTURES_GROUP, NOISE_FREE_KINECT_DEMO, STUDY_ALL_GROUP, demo_run, study_run
 
 ROOT = Path(__file__).resolve().parents[1]
 GOLDEN_PATH = Path(__file__).with_name("golden.json")
@@ -265,9 +265,12 @@ def study_figures(out: Path) -> dict:
 
 
 @pytest.mark.slow
-def test_study_all_is_golden(tmp_path: Path, golden: Golden) -> None:
-    assert main(["study", "all", "--out", str(tmp_path / "study")]) == 0
-    golden.compare("study all", study_figures(tmp_path / "study"))
+@pytest.mark.xdist_group(STUDY_ALL_GROUP)
+def test_study_all_is_golden(golden: Golden) -> None:
+    """``cubecal study all`` (default counts), run once for this and ``tests/test_studies.py``'s checks of it."""
+    run = study_run("all")
+    assert run.code == 0, run.err
+    golden.compare("study all", study_figures(run.folder))
 
 
 @pytest.mark.slow
@@ -287,7 +290,7 @@ def _captures_figures(report: dict) -> dict:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("fit", ["kabsch", "gls"])
-@pytest.mark.parametrize("camera", ["zivid-one-plus-m", "kinect360"])
+@pytest.mark.parametrize("camera", ["zivid-one-plus-m", pytest.param("kinect360", marks=pytest.mark.xdist_group(KINECT_CAPTURES_GROUP))])
 def test_captures_demo_is_golden(tmp_path: Path, golden: Golden, camera: str, fit: str) -> None:
     extra = [] if fit == "kabsch" else ["--stacked-fit", fit]
     case = f"demo --captures {CAPTURES_DEMO} {' '.join(extra) + ' ' if extra else ''}{camera}"
@@ -295,6 +298,7 @@ def test_captures_demo_is_golden(tmp_path: Path, golden: Golden, camera: str, fi
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group(KINECT_CAPTURES_GROUP)  # the same four scans as the 4-capture Kinect demo: made once, on one worker
 @pytest.mark.parametrize("fit", ["kabsch", "gls"])
 def test_captures_demo_past_the_wall_is_golden(tmp_path: Path, golden: Golden, fit: str) -> None:
     """``--table-candidates 3``: the Kinect's second capture pose, where the wall outgrows the table, is used too."""

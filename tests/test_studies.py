@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -12,8 +13,10 @@ from sim.studies.budget import error_budget
 from sim.studies.compare import compare_cameras
 from sim.studies.paper import calibration_error, camera_repeatability, max_chi_share, robot_repeatability
 from sim.cli import main
+from sim.cli.study import ALL_DEFAULTS, ALL_QUICK
 
 from _manifest import assert_manifest_lists_every_file
+from _twin_cache import STUDY_ALL_GROUP, study_run
 
 
 def test_max_chi_share_is_the_best_over_scales():
@@ -36,18 +39,25 @@ def test_study_writes_pairwise_distances_and_histogram(tmp_path):
     assert res["summary"]["median_mm"] == pytest.approx(np.median(d))
 
 
-@pytest.mark.slow
+@pytest.mark.slow  # reads `cubecal study all`, run once per session (tests/_twin_cache.py) for this and the golden figures
+@pytest.mark.xdist_group(STUDY_ALL_GROUP)
 def test_paper_figure_7_centres():
-    """7 captures per camera, as in the paper: the Kinect centres near 1.8-2.0 mm, the Zivid in 0.1-0.2 mm, ratio about ten."""
-    z = camera_repeatability("zivid-one-plus-m", captures=7, seed=0, show_progress=False)["summary"]
-    k = camera_repeatability("kinect360", captures=7, seed=0, show_progress=False)["summary"]
-    assert 0.1 <= z["median_mm"] <= 0.2
-    assert 1.5 <= k["median_mm"] <= 2.3
-    assert 7 <= k["median_mm"] / z["median_mm"] <= 20
+    """7 captures per camera, as in the paper (``cubecal study all``'s camera-repeatability studies, seed 0): the Kinect
+    centres near 1.8-2.0 mm, the Zivid in 0.1-0.2 mm, ratio about ten; recomputed from the distances the study wrote."""
+    run = study_run("all")
+    assert run.code == 0, run.err
+    assert ALL_DEFAULTS["captures"] == 7
+    d = {c: np.array([float(r["distance_mm"]) for r in _csv(run.folder / c / "camera_repeatability.csv")]) for c in ("zivid-one-plus-m", "kinect360")}
+    assert {c: len(v) for c, v in d.items()} == {c: 15 * 7 * 6 // 2 for c in d}  # every vertex's pairs of 7 captures
+    z, k = np.median(d["zivid-one-plus-m"]), np.median(d["kinect360"])
+    assert 0.1 <= z <= 0.2
+    assert 1.5 <= k <= 2.3
+    assert 7 <= k / z <= 20
     # centred, not skewed to zero: few Kinect distances below half the median
-    assert k["p10_mm"] > 0.4 * k["median_mm"]
+    assert np.percentile(d["kinect360"], 10) > 0.4 * k
     # at least 90 % of the best share Gaussian per-capture errors allow
-    assert z["share_in_paper_band"] > 0.9 * z["gaussian_max_share_in_band"]
+    share = np.mean((d["zivid-one-plus-m"] >= 0.1) & (d["zivid-one-plus-m"] <= 0.2))
+    assert share > 0.9 * max_chi_share(0.1, 0.2)
 
 
 def _csv(path):
@@ -183,18 +193,24 @@ def test_error_budget_trials_are_reproducible_and_independent_of_the_count(zivid
     assert one["rows"] == first
 
 
-@pytest.mark.slow  # two cameras' studies; `cubecal study all --quick` (slow) runs it too
-def test_compare_cameras(tmp_path):
-    res = compare_cameras(seed=0, captures=2, out_dir=tmp_path, show_progress=False)
-    assert res["same_touches"]
-    assert all(c["agrees"] for c in res["conclusions"]), res["conclusions"]
-    assert res["calibration_error"]["zivid-one-plus-m"]["mean_mm"] < res["calibration_error"]["kinect360"]["mean_mm"]
-    md = (tmp_path / "compare_cameras.md").read_text()
+@pytest.mark.slow  # reads `cubecal study all`, run once per session, whose first part is compare_cameras
+@pytest.mark.xdist_group(STUDY_ALL_GROUP)
+def test_compare_cameras():
+    """``cubecal study all``'s comparison of the two cameras (seed 0, 7 captures, the same touches): its conclusions
+    agree with the paper's, and every study's table and figure is there."""
+    run = study_run("all")
+    assert run.code == 0, run.err
+    md = (run.folder / "compare_cameras.md").read_text()
+    assert "same touches: yes" in md
     assert "| camera repeatability: median (mm) |" in md and md.count("| yes |") == 2
-    assert (tmp_path / "compare_cameras.png").stat().st_size > 20_000
+    assert (run.folder / "compare_cameras.png").stat().st_size > 20_000
+    errors = {}
     for camera in ("zivid-one-plus-m", "kinect360"):
-        assert len(_csv(tmp_path / camera / "camera_repeatability.csv")) == 15
-        assert len(_csv(tmp_path / camera / "calibration_error.csv")) == 15
+        assert len(_csv(run.folder / camera / "camera_repeatability.csv")) == 15 * 7 * 6 // 2
+        rows = _csv(run.folder / camera / "calibration_error.csv")
+        assert len(rows) == 15
+        errors[camera] = np.mean([float(r["error_mm"]) for r in rows])
+    assert errors["zivid-one-plus-m"] < errors["kinect360"]
 
 
 def test_study_cli(tmp_path, capsys):
@@ -208,12 +224,38 @@ def test_study_cli(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
 
 
-@pytest.mark.slow
-def test_study_all_quick(tmp_path, capsys):
-    """`cubecal study all --quick`: every study for both cameras, within CI's budget."""
-    assert main(["study", "all", "--quick", "--out", str(tmp_path)]) == 0
-    out = capsys.readouterr().out
-    assert out.count("error budget,") == 2 and "fusion_drift" in out
+@pytest.mark.slow  # reads `cubecal study all`, run once per session
+@pytest.mark.xdist_group(STUDY_ALL_GROUP)
+def test_study_all_runs_every_study_for_both_cameras():
+    """``cubecal study all``: the comparison, then each camera's error budget at the default counts."""
+    run = study_run("all")
+    assert run.code == 0, run.err
+    assert run.out.count("error budget,") == 2 and "fusion_drift" in run.out
+    assert f"default counts: {ALL_DEFAULTS}" in run.out
     for camera in ("zivid-one-plus-m", "kinect360"):
-        rows = _csv(tmp_path / camera / "error_budget.csv")
-        assert len(rows) == (8 if camera == "kinect360" else 7) * 2
+        rows = _csv(run.folder / camera / "error_budget.csv")
+        assert len(rows) == (8 if camera == "kinect360" else 7) * ALL_DEFAULTS["budget_trials"]
+        assert {int(r["trial"]) for r in rows} == set(range(1, ALL_DEFAULTS["budget_trials"] + 1))
+
+
+def test_study_all_quick_runs_the_same_studies_at_the_quick_counts(tmp_path, monkeypatch):
+    """``--quick`` hands ALL_QUICK's counts to the same studies (what they compute is checked above at the default counts)."""
+    import sim.studies.budget as budget_module
+    import sim.studies.compare as compare_module
+
+    calls = []
+    monkeypatch.setattr(compare_module, "compare_cameras", lambda **kw: calls.append(("compare", kw)) or {"stub": True})
+    monkeypatch.setattr(budget_module, "error_budget", lambda camera, **kw: calls.append((camera, kw)) or {"budget": None})
+    import sim.cli.study as study_cli
+
+    monkeypatch.setattr(study_cli, "print_compare", lambda res, out: None)
+    monkeypatch.setattr(study_cli, "print_budget", lambda b, out: None)
+    for quick, counts in ((True, ALL_QUICK), (False, ALL_DEFAULTS)):
+        calls.clear()
+        assert main(["study", "all", *(["--quick"] if quick else []), "--out", str(tmp_path / str(quick))]) == 0
+        assert [c[0] for c in calls] == ["compare", "zivid-one-plus-m", "kinect360"]
+        compare = calls[0][1]
+        assert (compare["seed"], compare["captures"], compare["repetitions"], compare["scan"].frames) == (0, counts["captures"], counts["repetitions"], counts["frames"])
+        for _, kw in calls[1:]:
+            assert (kw["trials"], kw["seed"], kw["scan"].frames) == (counts["budget_trials"], 0, counts["frames"])
+    assert ALL_QUICK["captures"] < ALL_DEFAULTS["captures"] and ALL_QUICK["frames"] < ALL_DEFAULTS["frames"]
