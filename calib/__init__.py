@@ -44,6 +44,7 @@ from .solve import (
     Calibration,
     Exclusion,
     FacePlane,
+    LocatedVertices,
     PriorDecision,
     SolveOptions,
     VerdictThresholds,
@@ -80,7 +81,7 @@ from .exports import (
 )
 
 __all__ = [
-    "DEFAULT_ESTIMATOR", "ESTIMATORS", "Calibration", "Exclusion", "FacePlane", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "check_touched",
+    "DEFAULT_ESTIMATOR", "ESTIMATORS", "Calibration", "Exclusion", "FacePlane", "LocatedVertices", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "check_touched",
     "locate_vertices", "report_dict", "same_frame_reason", "verdict_of", "VertexAssignment", "assign_vertices", "parse_vertex_ids", "CapturePrior", "Uncertainty", "estimate_uncertainty", "TargetPoseFit", "compose_base_from_camera_covariance", "crlb_camera_from_target", "crlb_touch", "face_fisher",
     "fit_target_pose", "point_covariance", "transform_from_twist", "twist_from_transform",
     "CAMERA_MODELS", "CameraModel", "NoiseCheck", "camera_model", "camera_model_doubt", "cloud_noise_check", "PriorDecision", "capture_prior_for",

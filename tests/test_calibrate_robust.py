@@ -6,6 +6,8 @@ its vertices are located once per module and each test varies the touched points
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from _synthetic import SEED, synthetic_capture
@@ -222,17 +224,17 @@ def test_a_missing_face_direction_loses_vertices_and_says_which(target, capture)
 def test_lost_vertices_are_left_out_with_their_reason(target, capture) -> None:
     touched, _, truth, located = capture
     # A capture in which vertices 1-3 were not determined (their faces gone): mark them as the locator does.
-    vertices = located["vertices_camera"].copy()
+    vertices = located.vertices_camera.copy()
     vertices[:3] = np.nan
-    info = dict(located["detection_info"], vertex_missing_faces={1: ["C_top"], 2: ["C_top"], 3: ["C_top"]})
-    partial = dict(located, vertices_camera=vertices, detection_info=info)
+    info = dict(located.detection_info, vertex_missing_faces={1: ["C_top"], 2: ["C_top"], 3: ["C_top"]})
+    partial = dataclasses.replace(located, vertices_camera=vertices, detection_info=info)
     cal = calib.calibrate_located(touched, partial, target=target)
     assert [v for v, _ in cal.lost] == [1, 2, 3] and all("C_top" in why for _, why in cal.lost)
     assert cal.vertex_ids.tolist() == list(range(4, 16))
     _assert_truth(cal, truth)
     vertices[:7] = np.nan
     with pytest.raises(CalibrationError, match=r"only 8 vertices remain.*lost in the cloud: 1 \(face C_top"):
-        calib.calibrate_located(touched, dict(partial, vertices_camera=vertices), target=target)
+        calib.calibrate_located(touched, dataclasses.replace(partial, vertices_camera=vertices), target=target)
 
 
 def test_predicted_uncertainty_matches_monte_carlo_scatter(target, capture) -> None:

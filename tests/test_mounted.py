@@ -6,6 +6,8 @@ by hand, and the spread computed from the captures' own estimates by brute force
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -25,11 +27,11 @@ def rigid(rng: np.random.Generator, *, angle_deg: float = 30.0, shift_m: float =
     return transform_from_rt(rot, rng.normal(size=3) * shift_m)
 
 
-def located_of(vertices_camera: np.ndarray) -> dict:
+def located_of(vertices_camera: np.ndarray) -> calib.LocatedVertices:
     """What calib.locate_vertices returns, for vertices already known (camera optical frame, metres)."""
     n = len(vertices_camera)
-    return {"vertices_camera": np.asarray(vertices_camera, float), "conditions": np.ones(n), "derived": ((),) * n, "faces": (), "planes": (),
-            "labelling": None, "detection_info": {}}
+    return calib.LocatedVertices(vertices_camera=np.asarray(vertices_camera, float), estimator="intersect", conditions=np.ones(n), derived=((),) * n,
+                                 faces=(), planes=(), labelling=None, detection_info={})
 
 
 def cell(rng: np.random.Generator, k: int, *, camera_sigma_m: float = 0.0, touch_sigma_m: float = 0.0):
@@ -71,7 +73,7 @@ def test_spread_and_deviation_by_brute_force() -> None:
     rng = np.random.default_rng(3)
     touched, located, poses, _ = cell(rng, 5, camera_sigma_m=2e-4)
     mc = calib.calibrate_mounted(touched, located, poses, target=TARGET)
-    own = [invert_transform(p) @ calib.rigid_transform_kabsch(loc["vertices_camera"], touched) for p, loc in zip(poses, located)]
+    own = [invert_transform(p) @ calib.rigid_transform_kabsch(loc.vertices_camera, touched) for p, loc in zip(poses, located)]
     work = np.array([[0.0, 0.0, mc.working_distance_m]])
     points = np.array([apply_transform(m, work)[0] for m in own])
     sd = np.sqrt(np.sum((points - points.mean(axis=0)) ** 2) / (len(points) - 1))
@@ -124,9 +126,9 @@ def test_captures_that_differ_as_much_as_the_prior_says_are_all_kept() -> None:
     """A camera whose per-capture error is large (the Kinect's) is not a bad capture: the prior's expectation is the yardstick."""
     rng = np.random.default_rng(11)
     touched, located, poses, _ = cell(rng, 8, camera_sigma_m=2e-5)
-    for loc in located:  # each capture's camera frame off by a rigid error of 0.6 mm and 0.05 deg
+    for k, loc in enumerate(located):  # each capture's camera frame off by a rigid error of 0.6 mm and 0.05 deg
         shift = calib.transform_from_rt(Rotation.from_rotvec(rng.normal(size=3) * np.radians(0.05)).as_matrix(), rng.normal(size=3) * 6e-4)
-        loc["vertices_camera"] = apply_transform(shift, loc["vertices_camera"])
+        located[k] = dataclasses.replace(loc, vertices_camera=apply_transform(shift, loc.vertices_camera))
     prior = calib.CapturePrior(rotation_sigma_rad=np.radians(0.05), translation_sigma_m=6e-4)
     mc = calib.calibrate_mounted(touched, located, poses, target=TARGET, options=calib.SolveOptions(capture_prior=prior))
     assert mc.n_used == 8, [c.reason for c in mc.captures]
@@ -197,8 +199,8 @@ def test_captures_that_scatter_more_than_the_prior_widen_it_to_their_spread() ->
     stated prior says 0.1 mm: the bound widens to the spread (the reason reported), and stays as stated when they agree."""
     rng = np.random.default_rng(12)
     touched, located, poses, _ = cell(rng, 6, camera_sigma_m=1e-5)
-    for loc in located:
-        loc["vertices_camera"] = loc["vertices_camera"] + rng.normal(size=3) * 6e-4
+    for k, loc in enumerate(located):
+        located[k] = dataclasses.replace(loc, vertices_camera=loc.vertices_camera + rng.normal(size=3) * 6e-4)
     stated = calib.CapturePrior(translation_sigma_m=1e-4)
     mc = calib.calibrate_mounted(touched, located, poses, target=TARGET, options=calib.SolveOptions(capture_prior=stated))
     u = mc.uncertainty

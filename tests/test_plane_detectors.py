@@ -3,6 +3,7 @@ from a noise-free capture, gives the same planes for the same seed, and calibrat
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -50,13 +51,13 @@ def test_noise_free_twin_capture_gives_the_truth(noise_free_twin, detector: str)
     sees is found, and the vertices are the true ones to what the ray caster's float32 depth allows (a few um)."""
     cell, sim_cell = noise_free_twin
     located = calib.locate_vertices(sim_cell.capture.cloud_camera, target=cell.target, rng=np.random.default_rng(0), detection=_detect(detector))
-    found = {cell.target.face_names[f] for f, face in enumerate(located["faces"]) if face is not None and not face.derived_from}
+    found = {cell.target.face_names[f] for f, face in enumerate(located.faces) if face is not None and not face.derived_from}
     reference = calib.locate_vertices(sim_cell.capture.cloud_camera, target=cell.target, rng=np.random.default_rng(0), detection=_detect("ransac"))
     seen = {cell.target.face_names[f] for f, face in enumerate(reference["faces"]) if face is not None and not face.derived_from}
     assert found == seen and len(seen) >= 9
-    ok = np.all(np.isfinite(located["vertices_camera"]), axis=1)
+    ok = np.all(np.isfinite(located.vertices_camera), axis=1)
     assert ok.all()
-    error = np.linalg.norm(located["vertices_camera"] - sim_cell.vertices_camera_true, axis=1)
+    error = np.linalg.norm(located.vertices_camera - sim_cell.vertices_camera_true, axis=1)
     assert error.max() < 20e-6, error.max()
 
 
@@ -67,10 +68,10 @@ def test_the_same_seed_gives_the_same_planes(detector: str) -> None:
     target = calib.load_target()
     a = calib.locate_vertices(cloud, target=target, rng=np.random.default_rng(5), detection=_detect(detector))
     b = calib.locate_vertices(cloud, target=target, rng=np.random.default_rng(5), detection=_detect(detector))
-    assert len(a["planes"]) == len(b["planes"]) >= 3
-    for p, q in zip(a["planes"], b["planes"]):
+    assert len(a.planes) == len(b.planes) >= 3
+    for p, q in zip(a.planes, b.planes):
         assert np.array_equal(p.normal, q.normal) and p.offset_m == q.offset_m and np.array_equal(p.inliers, q.inliers)
-    assert np.array_equal(a["vertices_camera"], b["vertices_camera"], equal_nan=True)
+    assert np.array_equal(a.vertices_camera, b.vertices_camera, equal_nan=True)
 
 
 _KINECT: dict = {}
@@ -161,7 +162,7 @@ def test_three_planes_one_per_direction_are_refused_as_ambiguous() -> None:
     with pytest.raises(calib.PlaneDetectionError, match="fit several corners of the piece equally well"):
         calib.locate_vertices(cloud, target=cell.target, rng=np.random.default_rng(3964924996), detection=_detect("patches"))
     located = calib.locate_vertices(cloud, target=cell.target, rng=np.random.default_rng(3964924996), detection=_detect("ransac"))
-    error = np.linalg.norm(located["vertices_camera"] - sim_cell.vertices_camera_true, axis=1)
+    error = np.linalg.norm(located.vertices_camera - sim_cell.vertices_camera_true, axis=1)
     assert error.max() < 20e-3  # within the noise of a scan at three times the Kinect's datasheet, not a corner away
 
 
@@ -172,6 +173,6 @@ def test_a_model_fit_that_left_the_faces_is_refused() -> None:
     touched, cloud, _ = synthetic_capture(target, np.random.default_rng(SEED))
     located = calib.locate_vertices(cloud, target=target, rng=np.random.default_rng(0), detection=_detect("ransac"), estimator="model")
     calib.calibrate_located(touched, located, target=target)  # as found: accepted
-    moved = dict(located, vertices_camera=located["vertices_camera"] + np.array([0.010, 0.0, 0.0]))
+    moved = dataclasses.replace(located, vertices_camera=located.vertices_camera + np.array([0.010, 0.0, 0.0]))
     with pytest.raises(calib.CalibrationError, match="the faces found disagree with the touches"):
         calib.calibrate_located(touched, moved, target=target)

@@ -391,7 +391,7 @@ def test_capture_and_studies_take_a_robot(tmp_path, capsys) -> None:
     np.testing.assert_allclose(np.array(doc["vertices_camera_m"]), expected, atol=1e-12)
     # The calibrator finds the piece in that capture.
     located = calib.locate_vertices(calib.read_cloud(cloud), target=calib.load_target(), rng=np.random.default_rng(0))
-    assert np.abs(located["vertices_camera"] - expected).max() < 1e-3
+    assert np.abs(located.vertices_camera - expected).max() < 1e-3
 
     assert main(["capture", "--camera", "kinect360", "--robot", "ur3", "--out", str(tmp_path / "k.ply")]) == 2
     assert "outside the kinect360 working range" in capsys.readouterr().err and not (tmp_path / "k.ply").exists()

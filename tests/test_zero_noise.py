@@ -13,6 +13,8 @@ creeping case the minimum scipy's ``least_squares`` finds on the objective writt
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.optimize import least_squares
@@ -130,9 +132,9 @@ def test_calibrate_mounted_gls_on_numerically_noise_free_captures() -> None:
     """The same at the level the crash happened (``calibrate_mounted`` with ``stacked_fit="gls"``, as ``run_twin`` calls it)."""
     rng = np.random.default_rng(5)
     touched, located, poses, truth = cell(rng, 4)
-    for loc in located:  # each capture off as a whole by its own tiny error, and by 3e-11 m noise
+    for k, loc in enumerate(located):  # each capture off as a whole by its own tiny error, and by 3e-11 m noise
         error = transform_from_rt(Rotation.from_rotvec(rng.normal(size=3) * 6e-8).as_matrix(), rng.normal(size=3) * 6e-8)
-        loc["vertices_camera"] = apply_transform(error, loc["vertices_camera"]) + rng.normal(size=loc["vertices_camera"].shape) * TWIN_POINT_M
+        located[k] = dataclasses.replace(loc, vertices_camera=apply_transform(error, loc.vertices_camera) + rng.normal(size=loc.vertices_camera.shape) * TWIN_POINT_M)
     options = calib.SolveOptions(stacked_fit="gls", capture_prior=KINECT_PRIOR)
     mc = calib.calibrate_mounted(touched, located, poses, target=TARGET, options=options)
     rot, tr = _errors(mc.mount_from_camera, truth)

@@ -45,7 +45,7 @@ from ..geometry import (
     apply_transform, check_rigid, invert_transform, matrix_from_rotvec, rigid_transform_kabsch, rotation_angle_rad, skew_rows,
 )
 from ..solve import (
-    ASSIGN_TOL_M, CHI3_MEDIAN, Calibration, SolveOptions, Uncertainty, VertexAssignment, assign_vertices, calibrate_located,
+    ASSIGN_TOL_M, CHI3_MEDIAN, Calibration, LocatedVertices, SolveOptions, Uncertainty, VertexAssignment, assign_vertices, calibrate_located,
     capture_prior_for, check_touched, estimate_uncertainty,
 )
 from ..target import Target
@@ -454,7 +454,7 @@ def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray
 
 def calibrate_mounted(
     touched_base: np.ndarray,
-    located: list[dict | Exception],
+    located: list[LocatedVertices | Exception],
     base_from_mount: list[np.ndarray] | np.ndarray,
     *,
     target: Target,
@@ -468,7 +468,7 @@ def calibrate_mounted(
     ----------
     touched_base : (N, 3) float array, metres, robot ``base`` frame
         The touched vertices; row k is vertex ``options.vertex_ids[k]`` (default: vertices 1..V in touch order).
-    located : list of K dicts or exceptions
+    located : list of K LocatedVertices or exceptions
         Each capture's :func:`calib.locate_vertices` result (``vertices_camera`` in metres, camera optical frame,
         x right, y down, z forward), or the ``CalibrationError`` locating it raised (the capture is then excluded
         with that reason).
@@ -544,7 +544,7 @@ def calibrate_mounted(
     for k, cal in enumerate(own):
         if cal is None:
             continue
-        vertices = located[k]["vertices_camera"]
+        vertices = located[k].vertices_camera
         mount_from_base = invert_transform(poses[k])
         for r, vid in enumerate(assignment.vertex_of_row, start=1):
             if vid == 0 or not np.isfinite(vertices[vid - 1, 0]):
@@ -685,7 +685,7 @@ def calibrate_mounted(
     assumptions = decision.assumptions + (f"the camera's per-capture errors are independent between captures: averaged over the {k_used} used, "
                                           "their variance divided by it (an error common to every capture, a slow drift, is not averaged)",)
     # The model estimator's per-capture fit errors, independent between captures: their mean's covariance (camera frame).
-    fits = [located[k].get("camera_from_target_covariance") for k in used]
+    fits = [located[k].camera_from_target_covariance for k in used]
     cov_fit = None if any(c is None for c in fits) else np.sum(fits, axis=0) / k_used**2
     uncertainty = estimate_uncertainty(base_from_camera, distinct_camera, None, working_distance_m=working_distance, prior=prior, cov_fit_twist_camera=cov_fit,
                                        sigma_m=float(np.sqrt(sigma2)), dof=3 * len(final_rows) - 6, prior_stated=decision.stated, inflation=inflation,

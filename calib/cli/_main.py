@@ -419,10 +419,10 @@ def _run_verify(args: argparse.Namespace) -> int:
         base_from_camera, pose_info = base_from_camera_at(args, command="verify")
     target, points, _, touched, declared, cloud = _read_inputs(args)
     cloud_info = cloud.info()
-    located = locate_in_cloud(cloud, target=target, seed=args.seed, detection=_detection_options(args), intrinsics=args.intrinsics,
+    located = locate_in_cloud(cloud, target=target, rng=np.random.default_rng(args.seed), detection=_detection_options(args), intrinsics=args.intrinsics,
                                estimator=args.estimator)
     assignment = assign_vertices(touched, declared, target)
-    vertices = located["vertices_camera"]
+    vertices = located.vertices_camera
     rows = []
     for r, vid in enumerate(assignment.vertex_of_row, start=1):
         if vid == 0:

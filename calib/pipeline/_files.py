@@ -18,7 +18,7 @@ from ..detect import PlaneDetectionOptions
 from ..errors import CalibrationError, PlaneDetectionError
 from ..io import LoadedCloud, TouchedPoints, depth_scale_hint, load_cloud, load_touched
 from ..solve import (
-    DEFAULT_ESTIMATOR, Calibration, SolveOptions, VerdictThresholds, calibrate_located, check_touched, locate_vertices, report_dict,
+    DEFAULT_ESTIMATOR, Calibration, LocatedVertices, SolveOptions, VerdictThresholds, calibrate_located, check_touched, locate_vertices, report_dict,
 )
 from ..target import Target, load_target
 
@@ -51,9 +51,27 @@ class FileCalibration:
         return self.report["verdict"]
 
 
-def locate_in_cloud(loaded: LoadedCloud, *, target: Target, seed: int, detection: PlaneDetectionOptions,
-                     intrinsics: str | Path | None = None, estimator: str = DEFAULT_ESTIMATOR) -> dict:
-    """Steps 1-3 on a loaded cloud (:func:`calib.locate_vertices`), with errors that name the file and any unit or depth-scale doubt."""
+def locate_in_cloud(loaded: LoadedCloud, *, target: Target, rng: np.random.Generator, detection: PlaneDetectionOptions,
+                    intrinsics: str | Path | None = None, estimator: str = DEFAULT_ESTIMATOR) -> LocatedVertices:
+    """Steps 1-3 on a loaded cloud (:func:`calib.locate_vertices`), with errors that name the file and any unit or depth-scale doubt.
+
+    Parameters
+    ----------
+    loaded : LoadedCloud
+        The cloud (``points_m``: (N, 3), metres, camera optical frame, x right, y down, z forward).
+    target : Target
+    rng : numpy.random.Generator
+        Seeds RANSAC and the clustering (``cubecal calibrate --seed S`` uses ``numpy.random.default_rng(S)``).
+    detection : PlaneDetectionOptions
+    intrinsics : path, optional
+        The depth PNG's intrinsics file, named in a depth-scale hint.
+    estimator : {"intersect", "model"}
+        As for :func:`calib.locate_vertices`.
+
+    Returns
+    -------
+    LocatedVertices
+    """
     # A unit or depth scale in doubt is the likelier cause of a target not found than anything detection could
     # tune: it leads the message, and detection's own hints (a wall, say) are dropped.
     cause, doubt = "", ""
@@ -65,7 +83,7 @@ def locate_in_cloud(loaded: LoadedCloud, *, target: Target, seed: int, detection
         doubt = depth_scale_hint(loaded.points_m[:, 2], loaded.source, intrinsics)
         cause = "its depth_scale looks wrong" if doubt else ""
     try:
-        return locate_vertices(loaded.points_m, target=target, rng=np.random.default_rng(seed), detection=detection, estimator=estimator)
+        return locate_vertices(loaded.points_m, target=target, rng=rng, detection=detection, estimator=estimator)
     except PlaneDetectionError as exc:
         if cause:
             raise PlaneDetectionError(f"cloud {loaded.source}: {cause}; {exc.cause}", found=exc.found, needed=exc.needed, hint=doubt) from None
@@ -91,7 +109,8 @@ def calibrate_files(points: str | Path | TouchedPoints, cloud: str | Path | Load
     target : Target, optional
         Default: the three-cube target.
     seed : int
-        Seeds RANSAC (``numpy.random.default_rng(seed)``), as ``--seed``.
+        Seeds RANSAC (``numpy.random.default_rng(seed)``), as ``--seed``; the report records it, so that the run can be
+        repeated from the report alone (a Generator's state could not be recorded so).
     cloud_units, intrinsics, roi_m : see :func:`load_cloud` (used when ``cloud`` is a path).
     vertex_ids : see :func:`load_touched` (used when ``points`` is a path).
     options : SolveOptions
@@ -116,7 +135,7 @@ def calibrate_files(points: str | Path | TouchedPoints, cloud: str | Path | Load
     solve = replace(options, vertex_ids=touched.vertex_ids)
     touched_m, declared = check_touched(touched.points_m, target, solve, what=f"points file {touched.source}")
     loaded = cloud if isinstance(cloud, LoadedCloud) else load_cloud(cloud, target=target, units=cloud_units, intrinsics=intrinsics, roi_m=roi_m)
-    located = locate_in_cloud(loaded, target=target, seed=seed, detection=detection, intrinsics=intrinsics, estimator=options.estimator)
+    located = locate_in_cloud(loaded, target=target, rng=np.random.default_rng(seed), detection=detection, intrinsics=intrinsics, estimator=options.estimator)
     cal = calibrate_located(touched_m, located, target=target, options=replace(solve, vertex_ids=tuple(int(i) for i in declared)))
     report = report_dict(cal, thresholds) | {"points_file": touched.source, "cloud_file": loaded.source, "seed": seed, "ransac": detection.ransac,
                                              "target": target.source, **touched.info(), **loaded.info()}

@@ -21,7 +21,7 @@ from ..detect import PlaneDetectionOptions
 from ..errors import CalibrationError, InputError
 from ..geometry import apply_transform, rotation_angle_rad
 from ..io import LoadedCloud, TouchedPoints, load_cloud, load_touched
-from ..solve import SolveOptions, VerdictThresholds, calibrate_located, check_touched
+from ..solve import LocatedVertices, SolveOptions, VerdictThresholds, calibrate_located, check_touched
 from ..target import Target, load_target
 from ._files import FileCalibration, calibrate_files, locate_in_cloud
 
@@ -96,8 +96,8 @@ def calibrate_mounted_files(
     """Calibrate a camera that rides on the arm, from a cell's files (``cubecal calibrate --robot ... --joints | --captures``).
 
     One capture: :func:`calib.calibrate_files` (the same numbers), then ``mount_from_camera = inv(base_from_mount(q))
-    @ base_from_camera``. Several: each cloud located (RANSAC seeded ``default_rng(seed)``), then
-    :func:`calib.calibrate_mounted`.
+    @ base_from_camera``. Several: each cloud located with a generator of its own, ``default_rng(seed)``
+    (so that a capture locates as it would alone, whatever the others), then :func:`calib.calibrate_mounted`.
 
     Parameters
     ----------
@@ -214,13 +214,13 @@ def calibrate_mounted_files(
     solve = replace(options, vertex_ids=touched.vertex_ids)
     touched_m, declared = check_touched(touched.points_m, target, solve, what=f"points file {touched.source}")
     solve = replace(solve, vertex_ids=tuple(int(i) for i in declared))
-    located: list[dict | CalibrationError] = []
+    located: list[LocatedVertices | CalibrationError] = []
     loaded: list[LoadedCloud] = []
     for cloud in clouds:
         lc = load_cloud(cloud, target=target, units=cloud_units, intrinsics=intrinsics)
         loaded.append(lc)
         try:
-            located.append(locate_in_cloud(lc, target=target, seed=seed, detection=detection, intrinsics=intrinsics, estimator=options.estimator))
+            located.append(locate_in_cloud(lc, target=target, rng=np.random.default_rng(seed), detection=detection, intrinsics=intrinsics, estimator=options.estimator))
         except CalibrationError as exc:  # the capture is excluded with this reason; calibrate_mounted says so
             located.append(exc)
     try:
@@ -304,7 +304,7 @@ def _with_capture_agreement(report: dict, mounted: MountCalibration, located: li
         own = c.mount_from_camera_own
         distance = float(np.linalg.norm(own[:3, 3] - fit[:3, 3]))
         angle = rotation_angle_rad(fit[:3, :3].T @ own[:3, :3])
-        vertices = located[k]["vertices_camera"]
+        vertices = located[k].vertices_camera
         vertices = vertices[np.all(np.isfinite(vertices), axis=1)]
         on_target = float(np.sqrt(np.mean(np.sum((apply_transform(own, vertices) - apply_transform(fit, vertices)) ** 2, axis=1))))
         sigmas = f" (about {on_target / sigma:.0f} sigma)" if np.isfinite(sigma) and sigma > 0 else ""

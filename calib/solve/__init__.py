@@ -3,7 +3,7 @@
 ``base_from_camera`` maps the camera optical frame (x right, y down, z forward) to the robot's base frame; metres inside.
 """
 
-from ._locate import ESTIMATORS, DEFAULT_ESTIMATOR, MAX_CLUSTERS_TRIED, MIN_ON_PATCH_FRACTION, FacePlane, locate_vertices
+from ._locate import ESTIMATORS, DEFAULT_ESTIMATOR, MAX_CLUSTERS_TRIED, MIN_ON_PATCH_FRACTION, FacePlane, LocatedVertices, locate_vertices
 from ._calibrate import (
     Calibration, Exclusion, PriorDecision, SolveOptions, VerdictThresholds, calibrate, calibrate_located, capture_prior_for, check_touched,
     CHI3_MEDIAN,
@@ -18,7 +18,7 @@ from ._model_fit import (
 from ._uncertainty import Uncertainty, estimate_uncertainty, norm_quantile_m
 
 __all__ = [
-    "ESTIMATORS", "DEFAULT_ESTIMATOR", "MAX_CLUSTERS_TRIED", "MIN_ON_PATCH_FRACTION", "FacePlane", "locate_vertices", "Calibration", "Exclusion",
+    "ESTIMATORS", "DEFAULT_ESTIMATOR", "MAX_CLUSTERS_TRIED", "MIN_ON_PATCH_FRACTION", "FacePlane", "LocatedVertices", "locate_vertices", "Calibration", "Exclusion",
     "PriorDecision", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "capture_prior_for", "check_touched", "CHI3_MEDIAN",
     "verdict_of", "SAME_FRAME_TRANSLATION_M", "SAME_FRAME_ROTATION_RAD", "same_frame_reason", "mm_or_none", "report_dict", "matrix_mm", "residual_verdict", "residual_entries",
     "exclusion_entry", "VertexAssignment", "assign_vertices",

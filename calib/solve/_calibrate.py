@@ -13,7 +13,7 @@ from ..errors import CalibrationError, InputError
 from ..geometry import apply_transform, rigid_transform_kabsch
 from ..target import Target, check_vertex_ids, load_target
 from ._correspondence import ASSIGN_TOL_M, VertexAssignment, assign_vertices, check_touched_geometry
-from ._locate import DEFAULT_ESTIMATOR, FacePlane, locate_vertices
+from ._locate import DEFAULT_ESTIMATOR, FacePlane, LocatedVertices, locate_vertices
 from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
 
 __all__ = ["Calibration", "Exclusion", "PriorDecision", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "capture_prior_for", "check_touched"]
@@ -314,7 +314,7 @@ def _loo_residuals(vertices_camera: np.ndarray, touched: np.ndarray) -> np.ndarr
 CHI3_MEDIAN = 1.5381722
 
 
-def calibrate_located(touched_base: np.ndarray, located: dict, *, target: Target, options: SolveOptions = SolveOptions()) -> Calibration:
+def calibrate_located(touched_base: np.ndarray, located: LocatedVertices, *, target: Target, options: SolveOptions = SolveOptions()) -> Calibration:
     """Step 4 of the method on vertices already located (``locate_vertices``'s result): correspondence, Kabsch, bad touches.
 
     1. The vertex each touched row is, from geometry (``assign_vertices``); with ``strict_order`` a row that
@@ -330,7 +330,7 @@ def calibrate_located(touched_base: np.ndarray, located: dict, *, target: Target
     ----------
     touched_base : (N, 3) float array, metres, robot ``base`` frame
         The touched vertices; row k is vertex ``options.vertex_ids[k]`` (default: vertices 1..V in touch order).
-    located : dict
+    located : LocatedVertices
         :func:`locate_vertices`'s result (``vertices_camera`` in metres, camera optical frame, x right,
         y down, z forward).
     target : Target
@@ -365,8 +365,8 @@ def calibrate_located(touched_base: np.ndarray, located: dict, *, target: Target
     if len(excluded) > options.max_excluded:
         raise CalibrationError(f"too many touches disagree with the target's geometry: rows {', '.join(str(e.row) for e in excluded)} are within {ASSIGN_TOL_M * 1e3:.0f} mm of no vertex "
                                f"under the pose that fits the others, more than --max-excluded {options.max_excluded}; check the tool centre point and the points file's unit")
-    vertices_all = located["vertices_camera"]
-    missing_faces = located["detection_info"].get("vertex_missing_faces", {})
+    vertices_all = located.vertices_camera
+    missing_faces = located.detection_info.get("vertex_missing_faces", {})
     lost: list[tuple[int, str]] = []
     rows = []
     for r, vid in enumerate(assignment.vertex_of_row, start=1):
@@ -415,14 +415,14 @@ def calibrate_located(touched_base: np.ndarray, located: dict, *, target: Target
     _check_model_against_faces(located, base_from_camera, t_base, ids)
     prior = capture_prior_for([located], options, depth_m=float(np.mean(v_cam[:, 2])))
     uncertainty = estimate_uncertainty(base_from_camera, v_cam, residuals, working_distance_m=options.working_distance_m, prior=prior.prior,
-                                       cov_fit_twist_camera=located.get("camera_from_target_covariance"), prior_stated=prior.stated, inflation=prior.inflation, inflation_reasons=prior.reasons,
+                                       cov_fit_twist_camera=located.camera_from_target_covariance, prior_stated=prior.stated, inflation=prior.inflation, inflation_reasons=prior.reasons,
                                        assumptions=prior.assumptions, noise_ratio=prior.noise_ratio, robot_accuracy_sigma_m=options.robot_accuracy_sigma_m)
     t2 = time.perf_counter()
     return Calibration(
         base_from_camera=base_from_camera, vertex_ids=ids.copy(), vertices_camera=v_cam, touched_base=t_base,
-        residuals_m=residuals, vertex_conditions=located["conditions"][ids - 1], vertex_derived=tuple(located["derived"][i - 1] for i in ids),
-        faces=tuple(f for f in located["faces"] if f is not None), planes=located["planes"], labelling=located["labelling"],
-        detection_info=located["detection_info"], timings_s={"kabsch": t2 - t1}, rows=rows_arr.copy(), assignment=assignment,
+        residuals_m=residuals, vertex_conditions=located.conditions[ids - 1], vertex_derived=tuple(located.derived[i - 1] for i in ids),
+        faces=tuple(f for f in located.faces if f is not None), planes=located.planes, labelling=located.labelling,
+        detection_info=located.detection_info, timings_s={"kabsch": t2 - t1}, rows=rows_arr.copy(), assignment=assignment,
         excluded=tuple(excluded), lost=tuple(lost), loo_residuals_m=loo, outlier_threshold_m=threshold, uncertainty=uncertainty,
     )
 
@@ -458,7 +458,7 @@ class PriorDecision:
     noise_checks: tuple[NoiseCheck, ...] = ()
 
 
-def _check_model_against_faces(located: dict, base_from_camera: np.ndarray, touched_base: np.ndarray, vertex_ids: np.ndarray) -> None:
+def _check_model_against_faces(located: LocatedVertices, base_from_camera: np.ndarray, touched_base: np.ndarray, vertex_ids: np.ndarray) -> None:
     """Refuse a model-estimator calibration that the faces' own vertices contradict.
 
     With ``estimator="model"`` every vertex is the posed model's, so the touches' residuals show only the touches'
@@ -469,7 +469,7 @@ def _check_model_against_faces(located: dict, base_from_camera: np.ndarray, touc
     Kinect at 1-3 times its noise). A labelling wrong but self-consistent moves both alike and is refused earlier, in
     :func:`locate_vertices` (three measured faces, one per direction).
     """
-    intersected = located.get("vertices_camera_intersected")
+    intersected = located.vertices_camera_intersected
     if intersected is None:
         return
     v = intersected[vertex_ids - 1]
@@ -477,7 +477,7 @@ def _check_model_against_faces(located: dict, base_from_camera: np.ndarray, touc
     if not ok.any():
         return
     gap = np.linalg.norm(touched_base[ok] - apply_transform(base_from_camera, v[ok]), axis=1)
-    limit = max(2e-3, 2.0 * located["detection_info"]["threshold_m"])
+    limit = max(2e-3, 2.0 * located.detection_info["threshold_m"])
     if np.sqrt(np.mean(gap**2)) > limit:
         worst = vertex_ids[ok][int(gap.argmax())]
         raise CalibrationError(f"the faces found disagree with the touches: their plane intersections land {np.sqrt(np.mean(gap**2)) * 1e3:.1f} mm RMS from the touched "
@@ -485,7 +485,7 @@ def _check_model_against_faces(located: dict, base_from_camera: np.ndarray, touc
                                "try --estimator intersect or another --seed")
 
 
-def capture_prior_for(located: list[dict], options: SolveOptions, *, depth_m: float) -> PriorDecision:
+def capture_prior_for(located: list[LocatedVertices], options: SolveOptions, *, depth_m: float) -> PriorDecision:
     """The prior for captures ``located`` (``locate_vertices`` results) at the vertices' depth ``depth_m`` (metres).
 
     The stated prior is ``options.capture_prior``, else the camera model's at ``depth_m``, else zero. With a camera
@@ -494,7 +494,7 @@ def capture_prior_for(located: list[dict], options: SolveOptions, *, depth_m: fl
 
     Parameters
     ----------
-    located : list of dict
+    located : list of LocatedVertices
         The captures' :func:`calib.locate_vertices` results (``faces``, ``face_points``: camera optical frame, metres).
     options : SolveOptions
         ``capture_prior`` and ``camera_model``.
@@ -507,7 +507,7 @@ def capture_prior_for(located: list[dict], options: SolveOptions, *, depth_m: fl
     """
     model = options.camera_model
     stated = options.capture_prior if options.capture_prior is not None else (model.capture_prior(depth_m) if model is not None else CapturePrior())
-    checks = tuple(c for c in (cloud_noise_check(loc["faces"], loc.get("face_points", {}), model) for loc in located) if c is not None) if model is not None else ()
+    checks = tuple(c for c in (cloud_noise_check(loc.faces, loc.face_points, model) for loc in located) if c is not None) if model is not None else ()
     ratio = float(np.median([c.ratio for c in checks])) if checks else float("nan")
     inflation, reasons = 1.0, []
     if np.isfinite(ratio) and ratio > 1.0:

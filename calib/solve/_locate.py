@@ -20,7 +20,7 @@ from ..geometry import apply_transform, intersect_planes, invert_transform, matm
 from ..target import Target
 from ._model_fit import fit_target_pose
 
-__all__ = ["ESTIMATORS", "DEFAULT_ESTIMATOR", "MAX_CLUSTERS_TRIED", "MIN_ON_PATCH_FRACTION", "FacePlane", "locate_vertices"]
+__all__ = ["ESTIMATORS", "DEFAULT_ESTIMATOR", "MAX_CLUSTERS_TRIED", "MIN_ON_PATCH_FRACTION", "FacePlane", "LocatedVertices", "locate_vertices"]
 
 
 #: The vertex estimators of :func:`locate_vertices`.
@@ -69,6 +69,60 @@ class FacePlane:
     rms_m: float
     derived_from: tuple[str, ...] = ()
     inliers: np.ndarray = field(default_factory=lambda: np.zeros(0, int), repr=False)
+
+
+@dataclass(frozen=True)
+class LocatedVertices:
+    """Steps 1-3 on one cloud: the target's vertices in the camera frame, with the faces and planes they came from.
+
+    :func:`locate_vertices` returns it; :func:`calibrate_located`, :func:`calib.calibrate_mounted` and
+    :func:`capture_prior_for` take it. V and F are the target's vertex and face counts; vertex rows run in
+    ``target.vertex_ids`` order. Every frame is the camera optical frame (x right, y down, z forward).
+
+    Attributes
+    ----------
+    vertices_camera : (V, 3) float array, metres, camera optical frame
+        The vertices; NaN rows where a vertex is undetermined (one of its faces neither found nor derivable).
+        With ``estimator="model"``: every vertex, posed by the fit.
+    estimator : {"intersect", "model"}
+        How the vertices were found from the measured faces (:func:`locate_vertices`).
+    conditions : (V,) float array
+        Condition number of each vertex's plane intersection (NaN where undetermined).
+    derived : tuple of V tuples of str
+        The derived faces each vertex's intersection used.
+    faces : tuple of F FacePlane or None
+        Each face's plane (camera optical frame): measured, derived from a parallel face, or None.
+    planes : tuple of DetectedPlane
+        The planes detected in the target's cluster.
+    labelling : FaceLabelling or None
+        Which detected planes are which face.
+    detection_info : dict
+        The detection's diagnostics (lengths in metres): ``threshold_m``, ``faces_measured``,
+        ``vertices_missing``, ``vertex_missing_faces`` (vertex id -> names of its missing faces), ...
+    face_points : dict of int -> (n, 3) float array, metres, camera optical frame
+        Each measured face's inliers, by face index.
+    vertices_camera_intersected : (V, 3) float array, metres, camera optical frame, or None
+        With ``estimator="model"``: the vertices the faces' planes give (NaN where undetermined), against which
+        :func:`calibrate_located` checks the result; else None.
+    camera_from_target : (4, 4) float array, metres, target frame -> camera optical frame, or None
+        With ``estimator="model"``: the target's fitted pose; else None.
+    camera_from_target_covariance : (6, 6) float array, or None
+        With ``estimator="model"``: the pose fit's covariance, left twist [omega (rad); v (m)] in the camera optical
+        frame; else None.
+    """
+
+    vertices_camera: np.ndarray
+    estimator: str
+    conditions: np.ndarray
+    derived: tuple[tuple[str, ...], ...]
+    faces: tuple[FacePlane | None, ...]
+    planes: tuple[DetectedPlane, ...]
+    labelling: FaceLabelling | None
+    detection_info: dict
+    face_points: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
+    vertices_camera_intersected: np.ndarray | None = None
+    camera_from_target: np.ndarray | None = None
+    camera_from_target_covariance: np.ndarray | None = None
 
 
 def _face_planes(cloud: np.ndarray, planes: list[DetectedPlane], labelling: FaceLabelling, target: Target, *, edge_guard_m: float) -> list[FacePlane | None]:
@@ -142,7 +196,7 @@ def locate_vertices(
     rng: np.random.Generator,
     detection: PlaneDetectionOptions = PlaneDetectionOptions(),
     estimator: str = DEFAULT_ESTIMATOR,
-) -> dict:
+) -> LocatedVertices:
     """Steps 1-3 of the method: the target's vertices in the camera frame.
 
     Two estimators of the vertices (``estimator``):
@@ -169,19 +223,10 @@ def locate_vertices(
 
     Returns
     -------
-    dict
-        ``vertices_camera``: (V, 3) float array, metres, camera optical frame, NaN rows where a vertex is
-        undetermined (one of its faces neither found nor derivable); ``conditions``: (V,) float array,
-        condition number of each vertex's plane intersection (NaN where undetermined); ``derived``: tuple of V
-        tuples of str, the derived faces each vertex used; ``faces``: tuple of F ``FacePlane`` or None (camera
-        optical frame); ``planes``: tuple of ``DetectedPlane``; ``labelling``: ``FaceLabelling``;
-        ``detection_info``: dict (lengths in metres). V and F are the target's vertex and face counts;
-        rows run in ``target.vertex_ids`` order (with ``"model"``: every vertex, posed by the fit); ``estimator``;
-        ``camera_from_target`` (4, 4) and ``camera_from_target_covariance`` (6, 6, left twist [omega; v] in the camera
-        optical frame) with ``"model"``, else None; ``vertices_camera_intersected`` with ``"model"``: the vertices
-        the faces' planes give (NaN where undetermined), against which :func:`calibrate_located` checks the result;
-        ``face_points``: dict of face index -> (n, 3) float array, metres,
-        camera optical frame, each measured face's inliers.
+    LocatedVertices
+        The vertices (``vertices_camera``: (V, 3), metres, camera optical frame, NaN rows where undetermined), the
+        faces' planes and the detection's diagnostics; with ``"model"`` also the fitted ``camera_from_target``, its
+        covariance and the intersected vertices.
 
     Raises
     ------
@@ -256,7 +301,7 @@ def locate_vertices(
                 f"the vertices found in the cloud do not form the target's shape (vertex {worst} is {deviation.max() * 1e3:.2f} mm off, limit {limit * 1e3:.1f} mm)"
             )
     face_points = {f: cloud[face.inliers] for f, face in enumerate(faces) if face is not None and not face.derived_from}
-    model_fit = None
+    model_fit, intersected = None, None
     if estimator == "model":
         if ok.sum() < 3:  # the fit starts from the target posed on the intersected vertices
             raise CalibrationError(f"the model fit starts from the vertices the faces' planes give, and only {int(ok.sum())} of them were found "
@@ -267,7 +312,9 @@ def locate_vertices(
         intersected = vertices
         vertices = apply_transform(model_fit.camera_from_target, target.vertices_target)
         info = dict(info, vertices_missing=[], vertex_missing_faces={}, model_fit_rms_m=model_fit.rms_m, model_fit_iterations=model_fit.iterations)
-    return {"vertices_camera": vertices, "estimator": estimator, "vertices_camera_intersected": intersected if model_fit is not None else None,
-            "camera_from_target": None if model_fit is None else model_fit.camera_from_target,
-            "camera_from_target_covariance": None if model_fit is None else model_fit.covariance_twist, "conditions": conditions, "derived": tuple(derived), "faces": tuple(faces),
-            "planes": tuple(planes), "labelling": labelling, "detection_info": info, "face_points": face_points}
+    return LocatedVertices(
+        vertices_camera=vertices, estimator=estimator, conditions=conditions, derived=tuple(derived), faces=tuple(faces), planes=tuple(planes),
+        labelling=labelling, detection_info=info, face_points=face_points, vertices_camera_intersected=intersected,
+        camera_from_target=None if model_fit is None else model_fit.camera_from_target,
+        camera_from_target_covariance=None if model_fit is None else model_fit.covariance_twist,
+    )

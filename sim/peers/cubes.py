@@ -65,6 +65,6 @@ def target_poses(clouds, target: calib.Target, *, seed: int, detection: calib.Pl
         except calib.CalibrationError as exc:
             refused.append((k, str(exc).splitlines()[0] if str(exc) else type(exc).__name__))
             continue
-        poses.append(located["camera_from_target"])
+        poses.append(located.camera_from_target)
         used.append(k)
     return TargetPoses(np.array(poses, float).reshape(-1, 4, 4), np.array(used, int), refused)

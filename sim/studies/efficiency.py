@@ -68,8 +68,8 @@ def efficiency_trial(spec: dict) -> dict:
         work_base = calib.apply_transform(truth, work_camera)[0]
         error = calib.apply_transform(cal.base_from_camera, work_camera)[0] - work_base
         # The bound for the configured noise, on this trial's own inliers and touches (the same for both estimators' data).
-        faces = [(located["face_points"][f], face.normal, config.noise_scale * profile.datasheet.plane_noise_m(located["face_points"][f], face.normal))
-                 for f, face in enumerate(located["faces"]) if face is not None and not face.derived_from]
+        faces = [(located.face_points[f], face.normal, config.noise_scale * profile.datasheet.plane_noise_m(located.face_points[f], face.normal))
+                 for f, face in enumerate(located.faces) if face is not None and not face.derived_from]
         cov_camera = calib.crlb_camera_from_target(faces)
         cov_touch = calib.crlb_touch(cal.touched_base, sigma_t_m) if sigma_t_m > 0 else np.zeros((6, 6))
         cov = calib.compose_base_from_camera_covariance(cov_touch, cov_camera, truth)

@@ -113,7 +113,7 @@ def camera_repeatability(
             try:
                 cap = capture(scene, profile, q, rng=np.random.default_rng(streams[k]), scan=scan)
                 loc = calib.locate_vertices(cap.cloud_camera, target=target, rng=np.random.default_rng([seed, k]), estimator=PAPER_ESTIMATOR)
-                vertices.append(loc["vertices_camera"])
+                vertices.append(loc.vertices_camera)
             except (FusionError, calib.CalibrationError) as exc:  # a failed capture is a result: its vertices are undetermined
                 vertices.append(np.full((target.n_vertices, 3), np.nan))
                 failed.append({"capture": k + 1, "reason": str(exc).splitlines()[0] if str(exc) else type(exc).__name__})

@@ -72,8 +72,8 @@ def plane_detection_trial(spec: dict) -> list[dict]:
             rows.append({**row, "status": f"refused: verdict fail (residual RMS {cal.rms_m * 1e3:.2f} mm)"})
             continue
         errors = calibration_errors(cal, sim_cell.base_from_camera_true, sim_cell.vertices_camera_true, work)
-        row.update(status="ok", verdict=verdict, faces_found=sum(1 for f in located["faces"] if f is not None and not f.derived_from),
-                   planes_detected=len(located["planes"]), vertices_used=len(cal.vertex_ids),
+        row.update(status="ok", verdict=verdict, faces_found=sum(1 for f in located.faces if f is not None and not f.derived_from),
+                   planes_detected=len(located.planes), vertices_used=len(cal.vertex_ids),
                    vertex_detection_error_rms_mm=errors["vertex_detection_error_rms_mm"],
                    work_volume_mapping_error_rms_mm=errors["work_volume_mapping_error_rms_mm"])
         rows.append(row)

@@ -122,6 +122,6 @@ def check_design_in_cell(target_path: str | Path, *, robot: str = "lrmate200id",
         located = calib.locate_vertices(simulated.capture.cloud_camera, target=target, rng=np.random.default_rng(0))
     except calib.CalibrationError as exc:  # the capture shows too little of the piece
         return CellCheck(**base, **view, touchable=True, vertices_lost=tuple(int(v) for v in target.vertex_ids), extra={"locate_error": str(exc).splitlines()[0]})
-    measured = tuple(target.face_names[f] for f, face in enumerate(located["faces"]) if face is not None and not face.derived_from)
-    lost = tuple(int(v) for v, p in zip(target.vertex_ids, located["vertices_camera"]) if not np.all(np.isfinite(p)))
+    measured = tuple(target.face_names[f] for f, face in enumerate(located.faces) if face is not None and not face.derived_from)
+    lost = tuple(int(v) for v, p in zip(target.vertex_ids, located.vertices_camera) if not np.all(np.isfinite(p)))
     return CellCheck(**base, **view, faces_measured=measured, vertices_located=target.n_vertices - len(lost), vertices_lost=lost, touchable=True)
