@@ -45,8 +45,8 @@ from ..geometry import (
     apply_transform, check_rigid, invert_transform, matrix_from_rotvec, rigid_transform_kabsch, rotation_angle_rad, skew_rows,
 )
 from ..solve import (
-    ASSIGN_TOL_M, CHI3_MEDIAN, Calibration, LocatedVertices, SolveOptions, Uncertainty, VertexAssignment, assign_vertices, calibrate_located,
-    capture_prior_for, check_touched, estimate_uncertainty,
+    ASSIGN_TOL_M, Calibration, LocatedVertices, SolveOptions, Uncertainty, VertexAssignment, assign_vertices, calibrate_located,
+    capture_prior_for, check_touched, estimate_uncertainty, next_bad_touch,
 )
 from ..target import Target
 
@@ -568,15 +568,9 @@ def calibrate_mounted(
     while True:
         labels = np.unique(pairs.row)
         loo = _leave_one_out(pairs, pairs.row, labels)
-        sigma = float(np.median(loo) / CHI3_MEDIAN)
-        threshold = max(options.outlier_floor_m, options.outlier_k * sigma)
-        worst = int(np.argmax(loo))
-        if loo[worst] <= threshold:
+        worst, threshold = next_bad_touch(loo, assignment.vertex_of_row[labels - 1], labels, n_excluded=len(excluded), options=options, against="the clouds")
+        if worst is None:
             break
-        if len(excluded) >= options.max_excluded:
-            bad = [f"vertex {assignment.vertex_of_row[labels[k] - 1]} (row {labels[k]}, {loo[k] * 1e3:.2f} mm)" for k in np.argsort(-loo) if loo[k] > threshold]
-            raise CalibrationError(f"too many touches disagree with the clouds: {', '.join(bad)} beyond {threshold * 1e3:.2f} mm after {len(excluded)} exclusion(s), "
-                                   f"more than --max-excluded {options.max_excluded}; check the tool centre point and the touch order")
         row = int(labels[worst])
         excluded.append((row, int(assignment.vertex_of_row[row - 1]), f"leave-one-out residual over the captures {loo[worst] * 1e3:.3f} mm > {threshold * 1e3:.3f} mm (a slipped tip or a wrong corner?)", float(loo[worst])))
         pairs = pairs.take(pairs.row != row)

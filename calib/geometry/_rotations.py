@@ -245,7 +245,7 @@ def rotvec_from_matrix(rotation: np.ndarray) -> np.ndarray:
     Raises
     ------
     ValueError
-        If ``rotation`` is not a finite proper rotation within 1e-6.
+        As :func:`quat_xyzw_from_matrix` raises it, which checks ``rotation``.
 
     Notes
     -----
@@ -274,7 +274,7 @@ def matrix_from_rotvec(rotvec: np.ndarray) -> np.ndarray:
     Returns
     -------
     (3, 3) float array
-        Proper rotation matrix.
+        :func:`matrix_from_quat_xyzw` of the quaternion ``[axis * sin(angle / 2), cos(angle / 2)]``.
 
     Raises
     ------

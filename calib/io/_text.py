@@ -45,12 +45,12 @@ def write_text(path: str | Path, text: str) -> None:
 
 
 def write_json(path: str | Path, obj: object) -> None:
-    """Write JSON atomically.
+    """Write JSON atomically: :func:`write_text` of ``obj`` as JSON.
 
     Parameters
     ----------
     path : str or Path
-        The file to write; its folder must exist.
+        As for :func:`write_text`.
     obj : object
         JSON-serialisable; written with an indent of 2 and a final newline. Units are the caller's
         (name them in the keys, as ``_mm`` or ``_m``).
@@ -58,7 +58,7 @@ def write_json(path: str | Path, obj: object) -> None:
     Raises
     ------
     InputError
-        If the folder does not exist or ``path`` is a folder.
+        As :func:`write_text` raises it.
     """
     write_text(path, json.dumps(obj, indent=2) + "\n")
 

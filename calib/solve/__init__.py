@@ -6,7 +6,7 @@
 from ._locate import ESTIMATORS, DEFAULT_ESTIMATOR, MAX_CLUSTERS_TRIED, MIN_ON_PATCH_FRACTION, FacePlane, LocatedVertices, locate_vertices
 from ._calibrate import (
     Calibration, Exclusion, PriorDecision, SolveOptions, VerdictThresholds, calibrate, calibrate_located, capture_prior_for, check_touched,
-    CHI3_MEDIAN,
+    CHI3_MEDIAN, next_bad_touch,
 )
 from ._report import verdict_of, SAME_FRAME_TRANSLATION_M, SAME_FRAME_ROTATION_RAD, same_frame_reason, mm_or_none, report_dict
 from ._report import matrix_mm, residual_verdict, residual_entries, exclusion_entry
@@ -19,7 +19,7 @@ from ._uncertainty import Uncertainty, estimate_uncertainty, norm_quantile_m
 
 __all__ = [
     "ESTIMATORS", "DEFAULT_ESTIMATOR", "MAX_CLUSTERS_TRIED", "MIN_ON_PATCH_FRACTION", "FacePlane", "LocatedVertices", "locate_vertices", "Calibration", "Exclusion",
-    "PriorDecision", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "capture_prior_for", "check_touched", "CHI3_MEDIAN",
+    "PriorDecision", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "capture_prior_for", "check_touched", "CHI3_MEDIAN", "next_bad_touch",
     "verdict_of", "SAME_FRAME_TRANSLATION_M", "SAME_FRAME_ROTATION_RAD", "same_frame_reason", "mm_or_none", "report_dict", "matrix_mm", "residual_verdict", "residual_entries",
     "exclusion_entry", "VertexAssignment", "assign_vertices",
     "check_touched_geometry", "parse_vertex_ids", "ASSIGN_TOL_M", "TargetPoseFit", "fit_target_pose", "face_fisher", "crlb_camera_from_target", "crlb_touch",

@@ -16,7 +16,8 @@ from ._correspondence import ASSIGN_TOL_M, VertexAssignment, assign_vertices, ch
 from ._locate import DEFAULT_ESTIMATOR, FacePlane, LocatedVertices, locate_vertices
 from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
 
-__all__ = ["Calibration", "Exclusion", "PriorDecision", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "capture_prior_for", "check_touched"]
+__all__ = ["Calibration", "Exclusion", "PriorDecision", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "capture_prior_for", "check_touched",
+           "next_bad_touch"]
 
 
 @dataclass(frozen=True)
@@ -314,6 +315,51 @@ def _loo_residuals(vertices_camera: np.ndarray, touched: np.ndarray) -> np.ndarr
 CHI3_MEDIAN = 1.5381722
 
 
+def next_bad_touch(loo_m: np.ndarray, vertex_ids: np.ndarray, rows: np.ndarray, *, n_excluded: int, options: SolveOptions,
+                   against: str = "the cloud") -> tuple[int | None, float]:
+    """The touch to exclude next by its leave-one-out residual, and the limit the residuals were held to.
+
+    The limit is ``max(options.outlier_floor_m, options.outlier_k * sigma)``, with ``sigma`` the residuals' median
+    over :data:`CHI3_MEDIAN` (isotropic Gaussian errors in 3-D). :func:`calibrate_located` and
+    :func:`calib.calibrate_mounted` call it until it answers None.
+
+    Parameters
+    ----------
+    loo_m : (n,) float array, metres
+        Each touch's leave-one-out residual: its distance from where the fit of the other touches maps its vertex.
+    vertex_ids, rows : (n,) int arrays
+        Each touch's vertex id and its row in the points file, for the refusal's message.
+    n_excluded : int
+        Touches excluded so far.
+    options : SolveOptions
+        ``outlier_floor_m``, ``outlier_k`` and ``max_excluded``.
+    against : str
+        What the touches are fitted to, for the message (``"the cloud"``, ``"the clouds"``).
+
+    Returns
+    -------
+    worst : int or None
+        Index into ``loo_m`` of the touch to exclude; None when every residual is within the limit.
+    threshold_m : float, metres
+        The limit.
+
+    Raises
+    ------
+    CalibrationError
+        A residual beyond the limit when ``max_excluded`` touches are out already.
+    """
+    sigma = float(np.median(loo_m) / CHI3_MEDIAN)
+    threshold = max(options.outlier_floor_m, options.outlier_k * sigma)
+    worst = int(np.argmax(loo_m))
+    if loo_m[worst] <= threshold:
+        return None, threshold
+    if n_excluded >= options.max_excluded:
+        bad = [f"vertex {vertex_ids[k]} (row {rows[k]}, {loo_m[k] * 1e3:.2f} mm)" for k in np.argsort(-loo_m) if loo_m[k] > threshold]
+        raise CalibrationError(f"too many touches disagree with {against}: {', '.join(bad)} beyond {threshold * 1e3:.2f} mm after {n_excluded} exclusion(s), "
+                               f"more than --max-excluded {options.max_excluded}; check the tool centre point and the touch order")
+    return worst, threshold
+
+
 def calibrate_located(touched_base: np.ndarray, located: LocatedVertices, *, target: Target, options: SolveOptions = SolveOptions()) -> Calibration:
     """Step 4 of the method on vertices already located (``locate_vertices``'s result): correspondence, Kabsch, bad touches.
 
@@ -393,19 +439,12 @@ def calibrate_located(touched_base: np.ndarray, located: LocatedVertices, *, tar
 
     refuse_if_too_few(len(rows_arr))
     ids = assignment.vertex_of_row[rows_arr - 1]
-    sigma_floor = options.outlier_floor_m
     while True:
         v_cam, t_base = vertices_all[ids - 1], touched[rows_arr - 1]
         loo = _loo_residuals(v_cam, t_base)
-        sigma = float(np.median(loo) / CHI3_MEDIAN)
-        threshold = max(sigma_floor, options.outlier_k * sigma)
-        worst = int(np.argmax(loo))
-        if loo[worst] <= threshold:
+        worst, threshold = next_bad_touch(loo, ids, rows_arr, n_excluded=len(excluded), options=options)
+        if worst is None:
             break
-        if len(excluded) >= options.max_excluded:
-            bad = [f"vertex {ids[k]} (row {rows_arr[k]}, {loo[k] * 1e3:.2f} mm)" for k in np.argsort(-loo) if loo[k] > threshold]
-            raise CalibrationError(f"too many touches disagree with the cloud: {', '.join(bad)} beyond {threshold * 1e3:.2f} mm after {len(excluded)} exclusion(s), "
-                                   f"more than --max-excluded {options.max_excluded}; check the tool centre point and the touch order")
         excluded.append(Exclusion(int(rows_arr[worst]), int(ids[worst]), f"leave-one-out residual {loo[worst] * 1e3:.3f} mm > {threshold * 1e3:.3f} mm (a slipped tip or a wrong corner?)", float(loo[worst])))
         keep = np.arange(len(rows_arr)) != worst
         rows_arr, ids = rows_arr[keep], ids[keep]

@@ -91,11 +91,16 @@ def _adjoint_of_shift(centre: np.ndarray) -> np.ndarray:
     return ad
 
 
-def _check_points(value: object, name: str, *, min_rows: int = 1) -> np.ndarray:
+def _float_array(value: object, name: str, expected: str) -> np.ndarray:
+    """``value`` as a float array, or an ``InputError`` naming ``name``, what was ``expected`` and what came."""
     try:
-        p = np.asarray(value, dtype=float)
+        return np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise InputError(f"{name}: expected an (N, 3) array of numbers, got {type(value).__name__}") from None
+        raise InputError(f"{name}: expected {expected}, got {type(value).__name__}") from None
+
+
+def _check_points(value: object, name: str, *, min_rows: int = 1) -> np.ndarray:
+    p = _float_array(value, name, "an (N, 3) array of numbers")
     if p.ndim != 2 or p.shape[1] != 3:
         raise InputError(f"{name}: expected shape (N, 3), got {p.shape}")
     if len(p) < min_rows:
@@ -106,10 +111,7 @@ def _check_points(value: object, name: str, *, min_rows: int = 1) -> np.ndarray:
 
 
 def _check_covariance(value: object, name: str) -> np.ndarray:
-    try:
-        c = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"{name}: expected a (6, 6) covariance, got {type(value).__name__}") from None
+    c = _float_array(value, name, "a (6, 6) covariance")
     if c.shape != (6, 6) or not np.all(np.isfinite(c)):
         raise InputError(f"{name}: expected a finite (6, 6) covariance [omega; v], got shape {c.shape}")
     asymmetry = float(np.max(np.abs(c - c.T)))
@@ -219,10 +221,7 @@ def _plane_information(sum_w: np.ndarray, sum_wp: np.ndarray, sum_wpp: np.ndarra
 
 
 def _check_normal(value: object, name: str) -> np.ndarray:
-    try:
-        n = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"{name}: expected a unit 3-vector, got {type(value).__name__}") from None
+    n = _float_array(value, name, "a unit 3-vector")
     if n.shape != (3,) or not np.all(np.isfinite(n)) or abs(np.linalg.norm(n) - 1.0) > 1e-6:
         raise InputError(f"{name}: expected a finite unit 3-vector, got {n.tolist() if n.size <= 6 else n.shape}")
     return n
@@ -563,10 +562,7 @@ def fit_target_pose(
     DegenerateGeometryError
         The faces do not fix all six degrees of freedom of the pose (fewer than three mutually non-parallel faces).
     """
-    try:
-        cloud = np.asarray(cloud_camera, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"cloud_camera: expected an (N, 3) array of numbers, got {type(cloud_camera).__name__}") from None
+    cloud = _float_array(cloud_camera, "cloud_camera", "an (N, 3) array of numbers")
     if cloud.ndim != 2 or cloud.shape[1] != 3:
         raise InputError(f"cloud_camera: expected shape (N, 3), got {cloud.shape}")
     pose = check_rigid(camera_from_target_initial, "camera_from_target_initial")
