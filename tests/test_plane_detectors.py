@@ -53,7 +53,7 @@ def test_noise_free_twin_capture_gives_the_truth(noise_free_twin, detector: str)
     located = calib.locate_vertices(sim_cell.capture.cloud_camera, target=cell.target, rng=np.random.default_rng(0), detection=_detect(detector))
     found = {cell.target.face_names[f] for f, face in enumerate(located.faces) if face is not None and not face.derived_from}
     reference = calib.locate_vertices(sim_cell.capture.cloud_camera, target=cell.target, rng=np.random.default_rng(0), detection=_detect("ransac"))
-    seen = {cell.target.face_names[f] for f, face in enumerate(reference["faces"]) if face is not None and not face.derived_from}
+    seen = {cell.target.face_names[f] for f, face in enumerate(reference.faces) if face is not None and not face.derived_from}
     assert found == seen and len(seen) >= 9
     ok = np.all(np.isfinite(located.vertices_camera), axis=1)
     assert ok.all()
