@@ -309,7 +309,7 @@ def test_each_profile_has_its_colour_camera() -> None:
     assert (kinect.intrinsics.width_px, kinect.intrinsics.height_px, kinect.intrinsics.fx_px, kinect.intrinsics.fy_px,
             kinect.intrinsics.cx_px, kinect.intrinsics.cy_px) == (640, 480, 525.0, 525.0, 319.5, 239.5)
     assert np.array_equal(kinect.depth_from_color, [[1, 0, 0, 0.025], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
-    with pytest.raises(InputError, match="unknown colour camera 'nope'; available: zivid-one-plus-m, kinect360"):
+    with pytest.raises(InputError, match="unknown colour camera 'nope'; expected one of zivid-one-plus-m, kinect360"):
         get_color_camera("nope")
 
 

@@ -180,3 +180,37 @@ def test_correlated_errors_move_a_plane_coherently():
         offsets.append(np.mean(d[d > 0]))
     # the per-capture mean moves by far more than pixel noise averaged over the patch allows
     assert np.std(offsets) > 20 * model.sigma_z_m(1.0) / np.sqrt(d.size)
+
+
+#: The profiles' values, as README.md's "Sensor models" table and the profiles typed them before they were built from
+#: ``calib.cameras.CAMERA_MODELS``: (width, height, fx, fy, cx, cy), (min, max range m), depth scale m/count, fusion,
+#: then the sensor model's fields.
+PROFILE_VALUES = {
+    "zivid-one-plus-m": ((1920, 1200, 2760.0, 2760.0, 959.5, 599.5), (0.6, 1.6), 1e-4, False, dict(
+        baseline_m=0.135, disparity_step_px=1.0 / 256.0, sigma_a_m=0.06e-3, sigma_b_per_m=0.12e-3, z0_m=0.6, sigma_grazing_m=0.01e-3,
+        lateral_sigma_px=0.15, edge_window_px=1, edge_jump_m=0.005, edge_drop_prob=0.4, edge_flying_prob=0.1, grazing_soft_deg=75.0,
+        grazing_dropout_deg=85.0, distortion_sigma_px=(0.02, 0.01, 0.01, 0.005, 0.005, 0.005), pose_sigma_rad=0.05e-3, pose_sigma_m=0.03e-3,
+        scale_sigma=60e-6, planarity_sigma_m=0.03e-3, frame_distortion_sigma_px=0.0)),
+    "kinect360": ((640, 480, 575.8, 575.8, 314.5, 235.5), (0.8, 4.0), 1e-3, True, dict(
+        baseline_m=0.075, disparity_step_px=1.0 / 8.0, sigma_a_m=1.2e-3, sigma_b_per_m=1.9e-3, z0_m=0.4, sigma_grazing_m=0.1e-3,
+        lateral_sigma_px=0.8, edge_window_px=4, edge_jump_m=0.01, edge_drop_prob=0.6, edge_flying_prob=0.25, grazing_soft_deg=70.0,
+        grazing_dropout_deg=80.0, distortion_sigma_px=(0.045, 0.03, 0.03, 0.015, 0.015, 0.015), pose_sigma_rad=0.6e-3, pose_sigma_m=0.4e-3,
+        scale_sigma=0.0, planarity_sigma_m=0.0, frame_distortion_sigma_px=0.01)),
+}
+
+
+@pytest.mark.parametrize("name", sorted(PROFILE_VALUES))
+def test_profiles_are_built_from_the_datasheet_table_with_their_values(name: str) -> None:
+    """Each profile's datasheet facts are calib's table's (one source), and every value is the one the twin had typed."""
+    import calib
+    from sim.sensors.camera import get_profile
+
+    profile, datasheet = get_profile(name), calib.camera_model(name)
+    intrinsics, range_m, depth_scale_m, fusion, sensor = PROFILE_VALUES[name]
+    assert profile.intrinsics is datasheet.intrinsics and profile.datasheet is datasheet
+    i = profile.intrinsics
+    assert (i.width_px, i.height_px, i.fx_px, i.fy_px, i.cx_px, i.cy_px) == intrinsics
+    assert (profile.min_range_m, profile.max_range_m) == range_m == (datasheet.min_range_m, datasheet.max_range_m)
+    assert (profile.depth_scale_m, profile.fusion) == (depth_scale_m, fusion) == (datasheet.depth_scale_m, datasheet.fusion)
+    assert {k: getattr(profile.sensor, k) for k in sensor} == sensor
+    assert list(PROFILES) == list(calib.CAMERA_MODELS)

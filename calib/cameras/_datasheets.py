@@ -19,18 +19,27 @@ A point on a face moves along its ray, so its distance to the face's plane has
 The per-capture prior: rotation, shift and scale sigmas of the camera frame (its trueness), the shift
 including the depth offset that the disparity field's constant term makes at the working depth,
 ``dz = z^2 / (f b) * d_px``, spread over three axes.
+
+The table is the one source of these facts: the twin (``sim.sensors``) builds its camera profiles, structured-light
+sensor models and 2D cameras from it, and adds only its own hidden settings (lateral noise, edges, grazing limits,
+the distortion field's higher terms), which no datasheet states.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 
 from ..errors import InputError
+from ._intrinsics import CameraIntrinsics
 from ._prior import CapturePrior
 
-__all__ = ["CameraModel", "CAMERA_MODELS", "NoiseCheck", "camera_model", "cloud_noise_check"]
+__all__ = ["CameraModel", "CAMERA_MODELS", "NoiseCheck", "camera_entry", "camera_model", "cloud_noise_check"]
+
+_Entry = TypeVar("_Entry")
 
 
 @dataclass(frozen=True)
@@ -43,10 +52,16 @@ class CameraModel:
         The key in :data:`CAMERA_MODELS` (``--camera-model``).
     description : str
         One line: the camera and how the cloud is made.
+    intrinsics : CameraIntrinsics
+        The depth camera's pinhole intrinsics (resolution, focal lengths, principal point), pixels.
+    min_range_m, max_range_m : float, metres
+        The working range: depth (z) outside it is not measured.
+    depth_scale_m : float, metres per count
+        The unit of the camera's 16-bit depth image.
     noise_a_m, noise_b_per_m, noise_z0_m, noise_grazing_m : float
         sigma_z's constant (m), curvature (1/m), vertex depth (m) and grazing term (m^-0.5).
-    focal_px : float, pixels
-        The depth camera's focal length.
+    focal_px : float, pixels (property)
+        The depth camera's focal length along the baseline (x): ``intrinsics.fx_px``.
     baseline_m : float, metres
         Projector-camera baseline.
     disparity_step_px : float, pixels
@@ -59,27 +74,44 @@ class CameraModel:
         Per-capture shift of the camera frame, per axis.
     scale_sigma : float, dimensionless
         Per-capture relative scale error.
+    fusion : bool
+        The cloud is a KinectFusion scan (several frames fused), else a single shot.
     fused_noise_factor : float
         The cloud's point noise over a single frame's (1 for a single shot).
+    color_intrinsics : CameraIntrinsics or None
+        The 2D (colour) camera's pinhole intrinsics, pixels; None: the 2D image comes from the depth camera itself
+        (``intrinsics``).
+    color_offset_m : (3,) tuple of float, metres
+        The 2D camera's optical centre in the depth camera's optical frame (x right, y down, z forward), axes parallel.
     source : str
         Where the values come from.
     """
 
     name: str
     description: str
+    intrinsics: CameraIntrinsics
+    min_range_m: float
+    max_range_m: float
+    depth_scale_m: float
     noise_a_m: float
     noise_b_per_m: float
     noise_z0_m: float
     noise_grazing_m: float
-    focal_px: float
     baseline_m: float
     disparity_step_px: float
     disparity_offset_sigma_px: float
     rotation_sigma_rad: float
     translation_sigma_m: float
     scale_sigma: float = 0.0
+    fusion: bool = False
     fused_noise_factor: float = 1.0
+    color_intrinsics: CameraIntrinsics | None = None
+    color_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     source: str = ""
+
+    @property
+    def focal_px(self) -> float:
+        return self.intrinsics.fx_px
 
     def sigma_z_m(self, z_m: np.ndarray, incidence_rad: np.ndarray | float = 0.0) -> np.ndarray:
         """Axial noise (metres, along the ray) of a single frame at depth ``z_m`` and incidence ``incidence_rad``."""
@@ -121,20 +153,51 @@ class CameraModel:
                 "scale_sigma_ppm": self.scale_sigma * 1e6, "fused_noise_factor": self.fused_noise_factor, "source": self.source}
 
 
-#: The presets of ``--camera-model``. Their values and sources are in README.md ("Camera models").
+#: The presets of ``--camera-model``, and the twin's cameras. Their values and sources are in README.md ("Camera models",
+#: "Sensor models"). The Zivid's 2D image is a 2D capture of the same sensor. The Kinect's RGB camera: the Kinect v1 RGB
+#: defaults of the ROS openni driver (openni_launch; the TUM RGB-D benchmark's "ROS default"), close to the calibrations
+#: N. Burrus published (fx about 525-530 px); ``kinect_frames.launch`` puts ``camera_rgb_frame`` at y = -0.045 m and
+#: ``camera_depth_frame`` at y = -0.02 m of ``camera_link`` (x forward, y left), axes parallel: the RGB camera is 0.025 m
+#: to the IR (depth) camera's right, +0.025 m along the optical x.
 CAMERA_MODELS: dict[str, CameraModel] = {
     "zivid-one-plus-m": CameraModel(
         name="zivid-one-plus-m", description="Zivid ONE+ M structured-light camera, single shot",
-        noise_a_m=0.06e-3, noise_b_per_m=0.12e-3, noise_z0_m=0.6, noise_grazing_m=0.01e-3, focal_px=2760.0, baseline_m=0.135,
+        intrinsics=CameraIntrinsics(1920, 1200, 2760.0, 2760.0, 959.5, 599.5), min_range_m=0.6, max_range_m=1.6, depth_scale_m=1e-4,
+        noise_a_m=0.06e-3, noise_b_per_m=0.12e-3, noise_z0_m=0.6, noise_grazing_m=0.01e-3, baseline_m=0.135,
         disparity_step_px=1.0 / 256.0, disparity_offset_sigma_px=0.02, rotation_sigma_rad=0.05e-3, translation_sigma_m=0.03e-3, scale_sigma=60e-6,
         source="Zivid ONE+ M datasheet: point precision 60 um at 0.6 m, trueness < 0.2 % of distance, 1920x1200, baseline 135 mm; see README"),
     "kinect360": CameraModel(
         name="kinect360", description="Microsoft Kinect 360 (v1), KinectFusion scan of 24 frames",
-        noise_a_m=1.2e-3, noise_b_per_m=1.9e-3, noise_z0_m=0.4, noise_grazing_m=0.1e-3, focal_px=575.8, baseline_m=0.075,
+        intrinsics=CameraIntrinsics(640, 480, 575.8, 575.8, 314.5, 235.5), min_range_m=0.8, max_range_m=4.0, depth_scale_m=1e-3,
+        noise_a_m=1.2e-3, noise_b_per_m=1.9e-3, noise_z0_m=0.4, noise_grazing_m=0.1e-3, baseline_m=0.075,
         disparity_step_px=1.0 / 8.0, disparity_offset_sigma_px=0.045, rotation_sigma_rad=0.6e-3, translation_sigma_m=0.4e-3,
-        fused_noise_factor=0.18,
+        fusion=True, fused_noise_factor=0.18,
+        color_intrinsics=CameraIntrinsics(640, 480, 525.0, 525.0, 319.5, 239.5), color_offset_m=(0.025, 0.0, 0.0),
         source="Khoshelham & Elberink 2012 and Nguyen et al. 2012 (noise, 1/8 px disparity step, 75 mm baseline); fused factor: cubecal's KinectFusion at 24 frames; see README"),
 }
+
+
+def camera_entry(table: Mapping[str, _Entry], name: str, what: str = "camera model") -> _Entry:
+    """The entry called ``name`` of a table keyed by camera name (:data:`CAMERA_MODELS`, or a table built from it).
+
+    Parameters
+    ----------
+    table : mapping of str to any
+        Keyed by camera name (``"zivid-one-plus-m"``, ``"kinect360"``).
+    name : str
+        The camera.
+    what : str
+        What the table holds, for the message (``"camera model"``, ``"camera"``, ``"colour camera"``).
+
+    Raises
+    ------
+    InputError
+        An unknown name; the message lists the known ones.
+    """
+    try:
+        return table[name]
+    except KeyError:
+        raise InputError(f"unknown {what} {name!r}; expected one of {', '.join(table)}") from None
 
 
 def camera_model(name: str) -> CameraModel:
@@ -154,10 +217,7 @@ def camera_model(name: str) -> CameraModel:
     InputError
         An unknown name; the message lists the known ones.
     """
-    try:
-        return CAMERA_MODELS[name]
-    except KeyError:
-        raise InputError(f"unknown camera model {name!r}; expected one of {', '.join(CAMERA_MODELS)}") from None
+    return camera_entry(CAMERA_MODELS, name)
 
 
 #: A cloud whose faces fit this many times better than the datasheet's point noise is not that camera's cloud, or

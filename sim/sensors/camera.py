@@ -1,5 +1,9 @@
 """Camera profiles (intrinsics + structured-light sensor model), pixel rays and back-projection.
 
+Every datasheet fact of a profile (intrinsics, range, depth scale, noise, baseline, trueness) is read from the
+calibrator's table, ``calib.cameras.CAMERA_MODELS``; this module adds only the twin's own sensor settings
+(:data:`TWIN_SENSOR_SETTINGS`), which no datasheet states. ``CameraIntrinsics`` is ``calib.cameras``'s.
+
 Camera optical frame: x right, y down, z forward (OpenCV/ROS "RDF"). Pixel
 (u, v) has its centre at integer coordinates (OpenCV convention); the ray
 through it is ((u - cx)/fx, (v - cy)/fy, 1) in the optical frame.
@@ -11,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calib import InputError
+from calib.cameras import CAMERA_MODELS, CameraIntrinsics, CameraModel, camera_entry, camera_model
 
 from .structured_light import StructuredLightModel
 
@@ -19,41 +23,11 @@ __all__ = [
     "CameraIntrinsics",
     "CameraProfile",
     "PROFILES",
+    "TWIN_SENSOR_SETTINGS",
     "get_profile",
     "pixel_rays",
     "cloud_from_depth",
 ]
-
-
-@dataclass(frozen=True)
-class CameraIntrinsics:
-    """Pinhole intrinsics (pixels).
-
-    Pixel (u, v) has its centre at integer coordinates (OpenCV convention); the ray through it is
-    ``((u - cx_px)/fx_px, (v - cy_px)/fy_px, 1)`` in the camera optical frame (x right, y down, z forward).
-
-    Attributes
-    ----------
-    width_px, height_px : int, pixels
-        Image size.
-    fx_px, fy_px : float, pixels
-        Focal lengths along x (right) and y (down).
-    cx_px, cy_px : float, pixels
-        Principal point.
-    """
-
-    width_px: int
-    height_px: int
-    fx_px: float
-    fy_px: float
-    cx_px: float
-    cy_px: float
-
-    def as_dict(self) -> dict:
-        return {"width_px": self.width_px, "height_px": self.height_px, "fx_px": self.fx_px, "fy_px": self.fy_px, "cx_px": self.cx_px, "cy_px": self.cy_px}
-
-    def fov_deg(self) -> tuple[float, float]:
-        return (float(np.degrees(2 * np.arctan(self.width_px / 2 / self.fx_px))), float(np.degrees(2 * np.arctan(self.height_px / 2 / self.fy_px))))
 
 
 @dataclass(frozen=True)
@@ -69,7 +43,7 @@ class CameraProfile:
     sensor : StructuredLightModel
         The sensor model, SI units.
     description : str
-        One line for reports.
+        One line: the camera and how the cloud is made (its datasheet's).
     fusion : bool
         The capture is a KinectFusion scan (else a single shot).
     depth_scale_m : float, metres per count
@@ -86,12 +60,11 @@ class CameraProfile:
     depth_scale_m: float = 1e-3  # unit of the 16-bit depth PNG
 
     @property
-    def datasheet(self):
+    def datasheet(self) -> CameraModel:
         """The camera's datasheet as the calibrator is given it (``calib.camera_model(name)``): fixed per camera model,
-        never the twin's noise settings. At ``noise_scale`` 1 the twin's sensor model has the datasheet's values (a test checks it)."""
-        import calib
-
-        return calib.camera_model(self.name)
+        never the twin's noise settings. At ``noise_scale`` 1 the twin's sensor model has the datasheet's values (it is
+        built from them)."""
+        return camera_model(self.name)
 
     @property
     def min_range_m(self) -> float:
@@ -106,93 +79,41 @@ class CameraProfile:
         return self.sensor.baseline_m
 
 
-# Parameter values and their reasons are in README.md ("Sensor models").
-KINECT360_SENSOR = StructuredLightModel(
-    baseline_m=0.075,
-    disparity_step_px=1.0 / 8.0,
-    min_range_m=0.8,
-    max_range_m=4.0,
-    sigma_a_m=1.2e-3,
-    sigma_b_per_m=1.9e-3,
-    z0_m=0.4,
-    sigma_grazing_m=0.1e-3,
-    lateral_sigma_px=0.8,
-    edge_window_px=4,
-    edge_jump_m=0.01,
-    edge_drop_prob=0.6,
-    edge_flying_prob=0.25,
-    grazing_soft_deg=70.0,
-    grazing_dropout_deg=80.0,
-    distortion_sigma_px=(0.045, 0.03, 0.03, 0.015, 0.015, 0.015),
-    pose_sigma_rad=0.6e-3,
-    pose_sigma_m=0.4e-3,
-    frame_distortion_sigma_px=0.01,
-)
-
-ZIVID_ONE_PLUS_M_SENSOR = StructuredLightModel(
-    baseline_m=0.135,
-    disparity_step_px=1.0 / 256.0,
-    min_range_m=0.6,
-    max_range_m=1.6,
-    sigma_a_m=0.06e-3,
-    sigma_b_per_m=0.12e-3,
-    z0_m=0.6,
-    sigma_grazing_m=0.01e-3,
-    lateral_sigma_px=0.15,
-    edge_window_px=1,
-    edge_jump_m=0.005,
-    edge_drop_prob=0.4,
-    edge_flying_prob=0.1,
-    grazing_soft_deg=75.0,
-    grazing_dropout_deg=85.0,
-    distortion_sigma_px=(0.02, 0.01, 0.01, 0.005, 0.005, 0.005),
-    pose_sigma_rad=0.05e-3,
-    pose_sigma_m=0.03e-3,
-    scale_sigma=60e-6,
-    planarity_sigma_m=0.03e-3,
-)
-
-PROFILES: dict[str, CameraProfile] = {
-    "zivid-one-plus-m": CameraProfile(
-        name="zivid-one-plus-m",
-        intrinsics=CameraIntrinsics(1920, 1200, 2760.0, 2760.0, 959.5, 599.5),
-        sensor=ZIVID_ONE_PLUS_M_SENSOR,
-        description="Zivid ONE+ M industrial structured-light camera, single shot, 1920x1200",
-        depth_scale_m=1e-4,
-    ),
-    "kinect360": CameraProfile(
-        name="kinect360",
-        intrinsics=CameraIntrinsics(640, 480, 575.8, 575.8, 314.5, 235.5),
-        sensor=KINECT360_SENSOR,
-        description="Microsoft Kinect 360 (v1) consumer structured-light camera, 640x480, KinectFusion scan",
-        fusion=True,
-        depth_scale_m=1e-3,
-    ),
+#: The twin's own sensor settings of each camera, which no datasheet states (values and reasons: README.md, "Sensor
+#: models"): lateral noise, edges, grazing limits, the distortion field's terms after its constant one (per Legendre term
+#: x, y, x^2, xy, y^2; the constant is the datasheet's ``disparity_offset_sigma_px``), planarity and frame-to-frame jitter.
+TWIN_SENSOR_SETTINGS: dict[str, dict] = {
+    "zivid-one-plus-m": dict(lateral_sigma_px=0.15, edge_window_px=1, edge_jump_m=0.005, edge_drop_prob=0.4, edge_flying_prob=0.1, grazing_soft_deg=75.0,
+                             grazing_dropout_deg=85.0, distortion_terms_px=(0.01, 0.01, 0.005, 0.005, 0.005), planarity_sigma_m=0.03e-3),
+    "kinect360": dict(lateral_sigma_px=0.8, edge_window_px=4, edge_jump_m=0.01, edge_drop_prob=0.6, edge_flying_prob=0.25, grazing_soft_deg=70.0,
+                      grazing_dropout_deg=80.0, distortion_terms_px=(0.03, 0.03, 0.015, 0.015, 0.015), frame_distortion_sigma_px=0.01),
 }
 
 
+def _sensor(datasheet: CameraModel, *, distortion_terms_px: tuple[float, ...], **twin) -> StructuredLightModel:
+    """The structured-light model of ``datasheet``'s camera, with the twin's own settings ``twin`` (:data:`TWIN_SENSOR_SETTINGS`)."""
+    m = datasheet
+    return StructuredLightModel(
+        baseline_m=m.baseline_m, disparity_step_px=m.disparity_step_px, min_range_m=m.min_range_m, max_range_m=m.max_range_m,
+        sigma_a_m=m.noise_a_m, sigma_b_per_m=m.noise_b_per_m, z0_m=m.noise_z0_m, sigma_grazing_m=m.noise_grazing_m,
+        distortion_sigma_px=(m.disparity_offset_sigma_px, *distortion_terms_px), pose_sigma_rad=m.rotation_sigma_rad, pose_sigma_m=m.translation_sigma_m,
+        scale_sigma=m.scale_sigma, **twin)
+
+
+def _profile(datasheet: CameraModel) -> CameraProfile:
+    return CameraProfile(name=datasheet.name, intrinsics=datasheet.intrinsics, sensor=_sensor(datasheet, **TWIN_SENSOR_SETTINGS[datasheet.name]),
+                         description=datasheet.description, fusion=datasheet.fusion, depth_scale_m=datasheet.depth_scale_m)
+
+
+#: One profile per camera of ``calib.cameras.CAMERA_MODELS``, in its order.
+PROFILES: dict[str, CameraProfile] = {name: _profile(datasheet) for name, datasheet in CAMERA_MODELS.items()}
+
+
 def get_profile(name: str) -> CameraProfile:
-    """The camera profile called ``name`` (a key of :data:`PROFILES`).
-
-    Parameters
-    ----------
-    name : str
-        ``"zivid-one-plus-m"`` or ``"kinect360"``.
-
-    Returns
-    -------
-    CameraProfile
-        The shared profile object (frozen); intrinsics in pixels, sensor model in SI units.
-
-    Raises
-    ------
-    ValueError
-        An unknown name; the message lists the known ones.
-    """
-    try:
-        return PROFILES[name]
-    except KeyError:
-        raise InputError(f"unknown camera {name!r}; available: {', '.join(PROFILES)}") from None
+    """The camera profile called ``name`` (a key of :data:`PROFILES`: ``"zivid-one-plus-m"`` or ``"kinect360"``), the
+    shared frozen object: intrinsics in pixels, sensor model in SI units. An unknown name raises ``calib.InputError``
+    listing the known ones."""
+    return camera_entry(PROFILES, name, "camera")
 
 
 def pixel_rays(intrinsics: CameraIntrinsics) -> np.ndarray:

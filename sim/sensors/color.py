@@ -26,20 +26,19 @@ The image model, in order:
 
 Camera values (:data:`COLOR_CAMERAS`)
 -------------------------------------
+The intrinsics and the pose on the 3D camera (``depth_from_color``) are the camera's datasheet's
+(``calib.cameras.CAMERA_MODELS``: ``color_intrinsics``, ``color_offset_m``, with their sources); the optics and sensor
+values below are the twin's own.
+
 Zivid ONE+ M: the colour image comes from the same sensor as the point cloud (a Zivid 2D capture), so the
 intrinsics are the profile's (``sim.sensors.camera.PROFILES["zivid-one-plus-m"]``) and ``depth_from_color`` is the
 identity. Blur 0.6 px: assumed (Bayer demosaicing behind a sharp machine-vision lens). Full well 20 ke- and read
 noise 8 e-: assumed, typical of the 5.86 um global-shutter pixels of 1920 x 1200 machine-vision sensors.
 
-Kinect 360 (v1): a separate RGB camera (an Aptina MT9M112, 1280 x 1024, whose 640 x 480 stream is scaled down).
-Intrinsics 640 x 480, fx = fy = 525 px, principal point (319.5, 239.5): the Kinect v1 RGB defaults of the ROS
-openni driver (openni_launch; the TUM RGB-D benchmark's "ROS default"), close to the calibrations N. Burrus
-published for the Kinect's RGB camera (fx about 525-530 px). Pose: ROS openni_launch ``kinect_frames.launch`` puts
-``camera_rgb_frame`` at y = -0.045 m and ``camera_depth_frame`` at y = -0.02 m of ``camera_link`` (x forward,
-y left), axes parallel, so the RGB camera is 0.025 m to the IR (depth) camera's right: +0.025 m along the optical
-x (``depth_from_color``). Blur 0.8 px: assumed (a consumer lens and demosaicing, partly undone by the 2x scaling);
-the board's detection depends on it (``sim.cell.board.BoardSpec``). Full well 6 ke- and read noise 10 e-:
-assumed, typical of consumer 2.8 um rolling-shutter pixels.
+Kinect 360 (v1): a separate RGB camera (an Aptina MT9M112, 1280 x 1024, whose 640 x 480 stream is scaled down),
+0.025 m to the IR (depth) camera's right. Blur 0.8 px: assumed (a consumer lens and demosaicing, partly undone by
+the 2x scaling); the board's detection depends on it (``sim.cell.board.BoardSpec``). Full well 6 ke- and read noise
+10 e-: assumed, typical of consumer 2.8 um rolling-shutter pixels.
 
 Both: white level (``exposure``) 0.8 of full scale, as an auto-exposure that keeps white paper from clipping;
 30 % ambient light.
@@ -58,11 +57,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from calib import InputError, invert_transform
+from calib.cameras import CAMERA_MODELS, CameraModel, camera_entry
 
-from .camera import PROFILES, CameraIntrinsics
+from .camera import CameraIntrinsics
 from .raycast import RaycastWorld
 
-__all__ = ["ColorCameraModel", "PlanarTexture", "COLOR_CAMERAS", "get_color_camera", "render_intensity", "subpixel_offsets", "FULL_SCALE_DN"]
+__all__ = ["ColorCameraModel", "PlanarTexture", "COLOR_CAMERAS", "TWIN_COLOR_SETTINGS", "get_color_camera", "render_intensity", "subpixel_offsets", "FULL_SCALE_DN"]
 
 #: The 8-bit output's full scale (digital numbers).
 FULL_SCALE_DN = 255
@@ -181,56 +181,30 @@ def _translation(x_m: float, y_m: float, z_m: float) -> np.ndarray:
     return out
 
 
-#: The 2D camera of each profile of ``sim.sensors.camera.PROFILES``.
-COLOR_CAMERAS: dict[str, ColorCameraModel] = {
-    # The values' sources and reasons: the module docstring ("Camera values").
-    "zivid-one-plus-m": ColorCameraModel(
-        name="zivid-one-plus-m",
-        intrinsics=PROFILES["zivid-one-plus-m"].intrinsics,
-        depth_from_color=np.eye(4),
-        blur_sigma_px=0.6,
-        exposure=0.8,
-        full_well_e=20000.0,
-        read_noise_e=8.0,
-        ambient=0.3,
-        description="Zivid ONE+ M 2D image: the 3D sensor itself (same intrinsics, identity pose)",
-    ),
-    "kinect360": ColorCameraModel(
-        name="kinect360",
-        intrinsics=CameraIntrinsics(640, 480, 525.0, 525.0, 319.5, 239.5),
-        depth_from_color=_translation(0.025, 0.0, 0.0),
-        blur_sigma_px=0.8,
-        exposure=0.8,
-        full_well_e=6000.0,
-        read_noise_e=10.0,
-        ambient=0.3,
-        description="Kinect 360 RGB camera: 640x480, fx 525 px (ROS/Burrus defaults), 25 mm right of the IR camera",
-    ),
+#: The twin's own optics and sensor values of each 2D camera (the module docstring gives their reasons).
+TWIN_COLOR_SETTINGS: dict[str, dict] = {
+    "zivid-one-plus-m": dict(blur_sigma_px=0.6, exposure=0.8, full_well_e=20000.0, read_noise_e=8.0, ambient=0.3,
+                             description="Zivid ONE+ M 2D image: the 3D sensor itself (same intrinsics, identity pose)"),
+    "kinect360": dict(blur_sigma_px=0.8, exposure=0.8, full_well_e=6000.0, read_noise_e=10.0, ambient=0.3,
+                      description="Kinect 360 RGB camera: its own intrinsics (ROS/Burrus defaults), right of the IR camera"),
 }
 
 
+def _color_camera(datasheet: CameraModel) -> ColorCameraModel:
+    intrinsics = datasheet.intrinsics if datasheet.color_intrinsics is None else datasheet.color_intrinsics
+    return ColorCameraModel(name=datasheet.name, intrinsics=intrinsics, depth_from_color=_translation(*datasheet.color_offset_m),
+                            **TWIN_COLOR_SETTINGS[datasheet.name])
+
+
+#: The 2D camera of each profile of ``sim.sensors.camera.PROFILES`` (one per camera of ``calib.cameras.CAMERA_MODELS``).
+COLOR_CAMERAS: dict[str, ColorCameraModel] = {name: _color_camera(datasheet) for name, datasheet in CAMERA_MODELS.items()}
+
+
 def get_color_camera(name: str) -> ColorCameraModel:
-    """The 2D camera of the profile called ``name``.
-
-    Parameters
-    ----------
-    name : str
-        ``"zivid-one-plus-m"`` or ``"kinect360"`` (a key of :data:`COLOR_CAMERAS`).
-
-    Returns
-    -------
-    ColorCameraModel
-        Intrinsics in pixels, ``depth_from_color`` in metres (camera optical frames, x right, y down, z forward).
-
-    Raises
-    ------
-    InputError
-        An unknown name; the message lists the known ones.
-    """
-    try:
-        return COLOR_CAMERAS[name]
-    except KeyError:
-        raise InputError(f"unknown colour camera {name!r}; available: {', '.join(COLOR_CAMERAS)}") from None
+    """The 2D camera of the profile called ``name`` (a key of :data:`COLOR_CAMERAS`): intrinsics in pixels,
+    ``depth_from_color`` in metres (camera optical frames, x right, y down, z forward). An unknown name raises
+    ``calib.InputError`` listing the known ones."""
+    return camera_entry(COLOR_CAMERAS, name, "colour camera")
 
 
 def _pixel_rays(intrinsics: CameraIntrinsics, u_px: np.ndarray, v_px: np.ndarray) -> np.ndarray:
