@@ -34,6 +34,12 @@ def _check_out(out: Path) -> Path:
     return out
 
 
+def _print_wrote(out: Path | None, stem: str) -> None:
+    """The closing line of a study that wrote ``<stem>.csv`` and ``<stem>.png`` into ``out`` (nothing when ``out`` is None)."""
+    if out is not None:
+        print(f"  wrote {out / (stem + '.csv')} and {out / (stem + '.png')}")
+
+
 def print_camera(s: dict, out: Path | None) -> None:
     lo, hi = s["paper_band_mm"]
     print(f"camera repeatability, {s['camera']}: {s['distances']} distances from {s['captures']} captures")
@@ -42,16 +48,14 @@ def print_camera(s: dict, out: Path | None) -> None:
     print(f"  median {s['median_mm']:.4f} mm, mean {s['mean_mm']:.4f} mm, 10-90 % {s['p10_mm']:.4f}-{s['p90_mm']:.4f} mm")
     print(f"  share in the paper's band {lo}-{hi} mm: {s['share_in_paper_band']:.0%} (paper: about {s['paper_share']:.0%}; "
           f"the most any Gaussian per-capture error can give: {s['gaussian_max_share_in_band']:.1%})")
-    if out is not None:
-        print(f"  wrote {out / 'camera_repeatability.csv'} and {out / 'camera_repeatability.png'}")
+    _print_wrote(out, "camera_repeatability")
 
 
 def print_robot(s: dict, out: Path | None) -> None:
     print(f"robot repeatability: {s['distances']} distances from {s['repetitions']} replays of {s['points']} taught points")
     print(f"  mean {s['mean_mm']:.4f} mm (paper: {s['paper_mean_mm']} mm), median {s['median_mm']:.4f} mm, max {s['max_mm']:.4f} mm "
           f"(FANUC specifies +-{s['fanuc_spec_mm']} mm)")
-    if out is not None:
-        print(f"  wrote {out / 'robot_repeatability.csv'} and {out / 'robot_repeatability.png'}")
+    _print_wrote(out, "robot_repeatability")
 
 
 def print_calibration(s: dict, out: Path | None) -> None:
@@ -59,8 +63,7 @@ def print_calibration(s: dict, out: Path | None) -> None:
     print(f"  mean {s['mean_mm']:.4f} mm, RMS {s['rms_mm']:.4f} mm, max {s['max_mm']:.4f} mm")
     print(f"  against the ground truth: rotation {s['rotation_error_deg']:.4f} deg, camera origin {s['translation_error_mm']:.4f} mm, "
           f"work-volume mapping RMS {s['work_volume_mapping_error_rms_mm']:.4f} mm, max {s['work_volume_mapping_error_max_mm']:.4f} mm")
-    if out is not None:
-        print(f"  wrote {out / 'calibration_error.csv'} and {out / 'calibration_error.png'}")
+    _print_wrote(out, "calibration_error")
 
 
 def print_budget(b: dict, out: Path | None) -> None:
@@ -79,8 +82,7 @@ def print_budget(b: dict, out: Path | None) -> None:
               f"{p['rotation_deg']:>15.4f} {p['translation_mm']:>12.4f}")
     print(f"  parts in quadrature {b['quadrature_sum_mm']:.4f} mm vs all together {b['total_mm']:.4f} mm (ratio {b['quadrature_over_total']:.2f})")
     print(f"  improve first: {b['largest_source'].replace('_', ' ')} ({b['parts'][b['largest_source']]['share']:.0%} of the sum of squares)")
-    if out is not None:
-        print(f"  wrote {out / 'error_budget.csv'} and {out / 'error_budget.png'}")
+    _print_wrote(out, "error_budget")
 
 
 def print_compare(res: dict, out: Path | None) -> None:
@@ -114,6 +116,19 @@ def _counts(text: str | None, flag: str, default: tuple[int, ...]) -> tuple[int,
     if not values or min(values) < 3:
         raise CalibrationError(f"{flag} {text!r}: expected a comma list of pose counts of at least 3, e.g. 5,10,20")
     return values
+
+
+def _check_workers(args: argparse.Namespace) -> None:
+    if args.workers < 1:
+        raise CalibrationError(f"--workers must be at least 1, got {args.workers}")
+
+
+def _count(args: argparse.Namespace, name: str, quick: dict, default: int) -> int:
+    """``--NAME`` as given, else its ``--quick`` count (``quick[name]``) or its default."""
+    value = getattr(args, name)
+    if value is not None:
+        return value
+    return quick[name] if args.quick else default
 
 
 def _efficiency_trials(text: str, cameras: tuple[str, ...]) -> dict[str, int]:
@@ -182,8 +197,7 @@ def _run_study(args: argparse.Namespace) -> int:
 
         if args.executor == "dask" and not args.scheduler:
             raise CalibrationError("--executor dask needs --scheduler ADDRESS (an existing Dask scheduler, e.g. tcp://10.0.0.5:8786)")
-        if args.workers < 1:
-            raise CalibrationError(f"--workers must be at least 1, got {args.workers}")
+        _check_workers(args)
         cameras = tuple(c.strip() for c in args.cameras.split(",") if c.strip())
         from ..studies.trust import TRUST_CAMERAS
 
@@ -203,36 +217,32 @@ def _run_study(args: argparse.Namespace) -> int:
         from ..studies.efficiency import CAMERAS, print_efficiency, run_efficiency
 
         trials = _efficiency_trials(args.trials, CAMERAS)
-        if args.workers < 1:
-            raise CalibrationError(f"--workers must be at least 1, got {args.workers}")
+        _check_workers(args)
         table = run_efficiency(out, trials=trials, seed=args.seed, workers=args.workers, target_path=args.target)
         print_efficiency(table, out)
     elif args.study == "plane-detection":
         from ..studies.planes import PLANE_NOISE_SCALES, QUICK, print_plane_detection, run_plane_detection
 
-        if args.workers < 1:
-            raise CalibrationError(f"--workers must be at least 1, got {args.workers}")
+        _check_workers(args)
         scales = QUICK["noise_scales"] if args.quick and args.noise_scales is None else _floats(args.noise_scales, "--noise-scales", PLANE_NOISE_SCALES)
-        trials = args.trials if args.trials is not None else (QUICK["trials"] if args.quick else 10)
+        trials = _count(args, "trials", QUICK, 10)
         res = run_plane_detection(out, trials=trials, noise_scales=scales, seed=args.seed, workers=args.workers, target_path=args.target)
         print_plane_detection(res, out)
     elif args.study == "target-design":
         from ..studies.designs import QUICK, print_target_design, run_target_design
 
-        if args.workers < 1:
-            raise CalibrationError(f"--workers must be at least 1, got {args.workers}")
-        trials = args.trials if args.trials is not None else (QUICK["trials"] if args.quick else 5)
+        _check_workers(args)
+        trials = _count(args, "trials", QUICK, 5)
         kwargs = {"families": QUICK["families"], "cubes": QUICK["cubes"]} if args.quick else {}
         res = run_target_design(out, trials=trials, seed=args.seed, workers=args.workers, robot=args.robot, **kwargs)
         print_target_design(res, out)
     elif args.study == "peers":
         from ..studies.peers import PEER_CAMERAS, POSE_COUNTS, QUICK, print_peers, run_peers
 
-        if args.workers < 1:
-            raise CalibrationError(f"--workers must be at least 1, got {args.workers}")
+        _check_workers(args)
         poses = QUICK["poses"] if args.quick and args.poses is None else _counts(args.poses, "--poses", POSE_COUNTS)
-        trials = args.trials if args.trials is not None else (QUICK["trials"] if args.quick else 10)
-        frames = args.frames if args.frames is not None else (QUICK["frames"] if args.quick else 24)
+        trials = _count(args, "trials", QUICK, 10)
+        frames = _count(args, "frames", QUICK, 24)
         cameras = tuple(c.strip() for c in args.cameras.split(",") if c.strip())
         if not cameras or any(c not in PEER_CAMERAS for c in cameras):
             raise CalibrationError(f"--cameras {args.cameras!r}: expected a comma list of {', '.join(PEER_CAMERAS)}")
@@ -287,6 +297,15 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
         if scan:
             p.add_argument("--frames", type=int, default=24, help="frames per KinectFusion scan (Kinect; default 24)")
             p.add_argument("--voxel-mm", type=float, default=2.0, help="TSDF voxel size of the KinectFusion scans (default 2 mm)")
+        p.set_defaults(func=run_study)
+
+    def trial_common(p, *, default_out: str, target: bool = True) -> None:
+        """The options a study of trials over worker processes ends with: --workers, --target, --seed, --out."""
+        p.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
+        if target:
+            add_target(p)
+        p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+        p.add_argument("--out", default=default_out, help=f"output folder (default ./{default_out})")
         p.set_defaults(func=run_study)
 
     rep = ssub.add_parser("camera-repeatability", help="the paper's figure 7: captures in a row, pairwise vertex distances",
@@ -354,11 +373,7 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
                                      "the configured noise. Writes efficiency.csv, efficiency_trials.csv and efficiency.png.")
     ef.add_argument("--trials", default="80", help="cells per camera and noise setting, N or per camera as CAMERA=N,CAMERA=N "
                                                    "(default 80; the printed ratio_se tells whether they were enough)")
-    ef.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
-    add_target(ef)
-    ef.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    ef.add_argument("--out", default="cubecal-efficiency", help="output folder (default ./cubecal-efficiency)")
-    ef.set_defaults(func=run_study)
+    trial_common(ef, default_out="cubecal-efficiency")
 
     pd = ssub.add_parser("plane-detection", help="RANSAC, the 3-D Hough transform and planar patches on the same captures, both cameras, several noise scales",
                          description="Per camera and noise scale, N twin cells captured once with every error source on; each plane detector "
@@ -368,11 +383,7 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
     pd.add_argument("--quick", action="store_true", help=f"{QUICK_PLANES['trials']} trials at noise scales {QUICK_PLANES['noise_scales']}")
     pd.add_argument("--trials", type=int, help="cells per camera and noise scale (default 10)")
     pd.add_argument("--noise-scales", help="the cameras' true noise, times their datasheets (default 0.5,1,2,3)")
-    pd.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
-    add_target(pd)
-    pd.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    pd.add_argument("--out", default="cubecal-plane-detection", help="output folder (default ./cubecal-plane-detection)")
-    pd.set_defaults(func=run_study)
+    trial_common(pd, default_out="cubecal-plane-detection")
 
     td = ssub.add_parser("target-design", help="generated targets (podium, staircase, L, pyramid, tower, offset stack; 2-5 cubes) for both cameras",
                          description="Each design is checked in the cell (in view, every vertex located by a noise-free capture and touched) and "
@@ -380,11 +391,8 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
                                      "target_design_trials.csv, target_design.png and each design's JSON and picture in designs/.")
     td.add_argument("--quick", action="store_true", help=f"families {QUICK_DESIGNS['families']} with {QUICK_DESIGNS['cubes']} cubes, {QUICK_DESIGNS['trials']} trials")
     td.add_argument("--trials", type=int, help="trials per design and camera (default 5)")
-    td.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
-    td.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     add_robot(td)
-    td.add_argument("--out", default="cubecal-target-design", help="output folder (default ./cubecal-target-design)")
-    td.set_defaults(func=run_study)
+    trial_common(td, default_out="cubecal-target-design", target=False)
 
     from ..studies.peers import CUBECAL_CAPTURES, POSE_COUNTS, QUICK as QUICK_PEERS
 
@@ -400,10 +408,7 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
     pe.add_argument("--trials", type=int, help="cells per camera (default 10)")
     pe.add_argument("--cameras", default="zivid-one-plus-m,kinect360", help="cameras (default both)")
     pe.add_argument("--frames", type=int, help="frames per KinectFusion scan (default 24; 12 with --quick)")
-    pe.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
-    pe.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    pe.add_argument("--out", default="cubecal-peers", help="output folder (default ./cubecal-peers)")
-    pe.set_defaults(func=run_study)
+    trial_common(pe, default_out="cubecal-peers", target=False)
 
     every = ssub.add_parser("all", help="every study for both cameras (compare-cameras, then the error budget per camera)",
                             description=f"Default counts {ALL_DEFAULTS}; --quick uses {ALL_QUICK}.")
