@@ -50,7 +50,7 @@ from ..sensors.fusion import FusionError
 from ..cell.robot_errors import ROBOT_SOURCES, RobotErrorModel, absolute_error_rms_mm, make_arm, robot_streams, touch_with_errors
 from ..cell.scene import Scene
 from ..twin.metrics import mapping_errors, pose_errors, work_volume_base
-from .common import BUDGET_TCP_ERROR_MM, PAPER_ESTIMATOR, study_cell, plt as _plt, progress_bar as _progress_bar, write_csv as _write_csv
+from .common import BUDGET_TCP_ERROR_MM, PAPER_ESTIMATOR, save_figure, study_cell, plt as _plt, progress_bar as _progress_bar, write_csv as _write_csv
 
 __all__ = ["BUDGET_ROBOT_ERRORS", "BUDGET_TCP_ERROR_MM", "error_budget", "budget_sources", "plot_budget"]
 
@@ -98,19 +98,10 @@ def error_budget(
         Seeded trials per source, at least 1.
     seed : int
         Trial t draws from ``SeedSequence([seed, t])``; the plane detection uses ``default_rng(seed)``.
-    out_dir : str or Path, optional
-        Where to write the CSV and the plot (created if missing).
     robot_errors : RobotErrorModel
         Magnitudes of the robot sources when on, SI units (default: ``BUDGET_ROBOT_ERRORS``).
-    scan : ScanOptions
-        The scan settings, for a fused camera.
-    robot : str
-        One of ``robots.available_robots()``.
-    target_path : str or Path, optional
-        A target description (``cubecal target --design`` writes one; default: the three-cube target), placed for the
-        robot's default view (:func:`sim.studies.common.study_cell`).
-    show_progress : bool
-        Show a progress bar on stderr.
+    out_dir, scan, robot, target_path, show_progress :
+        As every study takes them (:mod:`sim.studies.common`).
 
     Returns
     -------
@@ -267,6 +258,4 @@ def plot_budget(budget: dict, path: str | Path, ax=None) -> None:
     ax.set_title(f"error budget, {budget['camera']}: {budget['trials']} trials per source")
     ax.set_xlim(0, right * 1.6)
     if own:
-        fig.tight_layout()
-        calib.atomic_write(Path(path), fig.savefig)  # (the temporary file keeps the suffix, which names the format)
-        plt.close(fig)
+        save_figure(fig, path)

@@ -1,11 +1,20 @@
-"""Helpers the studies share: the progress bar, CSV tables and matplotlib (headless)."""
+"""Helpers the studies share: the progress bar, CSV tables and matplotlib (headless).
+
+The arguments the studies share, documented here once (each study's docstring names those it takes):
+
+- ``out_dir`` (str or Path, optional): where to write the study's CSV and plot (created if missing); None writes nothing.
+- ``scan`` (``sim.twin.capture.ScanOptions``): the scan settings, for a fused camera.
+- ``robot`` (str) and ``target_path`` (str or Path, optional): the cell, as :func:`study_cell` takes them (the studies
+  of many cells place the target in every cell).
+- ``show_progress`` (bool; ``progress`` in the studies of many cells): show a progress bar on stderr.
+"""
 
 from __future__ import annotations
 
 import csv
 from pathlib import Path
 
-__all__ = ["progress_bar", "write_csv", "plt", "study_cell", "BUDGET_TCP_ERROR_MM", "PAPER_ESTIMATOR"]
+__all__ = ["progress_bar", "write_csv", "plt", "save_figure", "study_cell", "BUDGET_TCP_ERROR_MM", "PAPER_ESTIMATOR"]
 
 #: The error budget's TCP offset when that source is on (mm; light here, so that the CLI's parser needs none of the twin).
 BUDGET_TCP_ERROR_MM = 0.2
@@ -20,6 +29,13 @@ def study_cell(robot: str, target_path: str | Path | None = None):
     Without ``target_path``, the robot's default cell and the three-cube target. With one, that target placed for the
     robot's default view and the capture joints solved for it, as ``cubecal demo --target`` does
     (:func:`sim.twin.views.resolve_cell`).
+
+    Parameters
+    ----------
+    robot : str
+        One of ``robots.available_robots()``.
+    target_path : str or Path, optional
+        A target description (``cubecal target --design`` writes one); default: the three-cube target.
 
     Returns
     -------
@@ -69,3 +85,15 @@ def plt():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def save_figure(fig, path: str | Path, **savefig) -> None:
+    """Lay out ``fig``, write it to ``path`` atomically and close it.
+
+    ``savefig`` goes to ``fig.savefig``; without a ``format`` the suffix names it (the temporary file keeps the suffix).
+    """
+    from calib import atomic_write
+
+    fig.tight_layout()
+    atomic_write(Path(path), lambda tmp: fig.savefig(tmp, **savefig))
+    plt().close(fig)

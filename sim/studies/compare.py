@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from calib import atomic_write, write_text
+from calib import write_text
 
 from ..twin.capture import ScanOptions
-from .common import plt as _plt
+from .common import plt as _plt, save_figure
 from .paper import (PAPER_REPEATABILITY_BANDS_MM, calibration_error, camera_repeatability, plot_calibration_error,
                        robot_repeatability)
 
@@ -139,6 +139,4 @@ def plot_comparison(camera_results: dict, calibration_results: dict, robot: dict
     a.set_title("repeatability: robot vs cameras (shaded: the paper's bands)")
     a.legend(fontsize=8)
     plot_calibration_error({c: calibration_results[c]["rows"] for c in CAMERAS}, path, ax=b)
-    fig.tight_layout()
-    atomic_write(Path(path), fig.savefig)
-    plt.close(fig)
+    save_figure(fig, path)

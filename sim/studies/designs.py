@@ -157,9 +157,7 @@ def print_target_design(result: dict, out: Path | None = None) -> None:
 
 
 def _plot(path: Path, summary: list[dict], cameras) -> None:
-    from calib import atomic_write
-
-    from .common import plt as pyplot
+    from .common import plt as pyplot, save_figure
 
     plt = pyplot()
     fig, axes = plt.subplots(1, len(cameras), figsize=(5.6 * len(cameras), 4.4), squeeze=False)
@@ -181,6 +179,4 @@ def _plot(path: Path, summary: list[dict], cameras) -> None:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle("target designs: error against the number of points, per family (every error source on)")
-    fig.tight_layout()
-    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-    plt.close(fig)
+    save_figure(fig, path, dpi=110, format="png")

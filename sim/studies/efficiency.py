@@ -96,11 +96,8 @@ def run_efficiency(out: Path, *, trials: int | dict[str, int] = 80, seed: int = 
         Process-pool workers (1: in this process).
     cameras, noises : tuple of str
         The cameras and noise settings (keys of :data:`NOISE_SETTINGS`).
-    target_path : str or Path, optional
-        A target description (``cubecal target --design`` writes one; default: the three-cube target), placed for the
-        robot's default view in every cell.
-    progress : bool
-        Show a progress bar.
+    target_path, progress :
+        As every study takes them (:mod:`sim.studies.common`).
 
     Returns
     -------
@@ -166,9 +163,8 @@ def print_efficiency(table: list[dict], out: Path | None = None) -> None:
 
 def _plot(path: Path, table: list[dict], cameras, noises) -> None:
     import calib
-    from calib import atomic_write
 
-    from .common import plt as pyplot
+    from .common import plt as pyplot, save_figure
 
     plt = pyplot()
 
@@ -187,6 +183,4 @@ def _plot(path: Path, table: list[dict], cameras, noises) -> None:
         ax.grid(alpha=0.3, axis="y")
         ax.legend(fontsize=8)
     fig.suptitle("estimator efficiency (1 = at the physical limit)")
-    fig.tight_layout()
-    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-    plt.close(fig)
+    save_figure(fig, path, dpi=110, format="png")

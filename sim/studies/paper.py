@@ -28,7 +28,7 @@ from ..sensors.camera import get_profile
 from ..sensors.fusion import FusionError
 from ..twin.capture import ScanOptions, capture
 from ..cell.scene import Scene
-from .common import PAPER_ESTIMATOR, study_cell, plt as _plt, progress_bar as _progress_bar, write_csv as _write_csv
+from .common import PAPER_ESTIMATOR, save_figure, study_cell, plt as _plt, progress_bar as _progress_bar, write_csv as _write_csv
 
 __all__ = ["PAPER_REPEATABILITY_BANDS_MM", "camera_repeatability", "max_chi_share", "plot_repeatability", "robot_repeatability",
            "calibration_error", "pairwise_distance_rows"]
@@ -63,19 +63,10 @@ def camera_repeatability(
         Captures in a row, at least 2, without moving the robot or the piece.
     seed : int
         Seeds each capture's stream (``SeedSequence(seed)``) and the plane detection (``default_rng([seed, k])``).
-    out_dir : str or Path, optional
-        Where to write the CSV and the plot (created if missing).
-    scan : ScanOptions
-        The scan settings, for a fused camera.
     capture_joints_deg : sequence of 6 float, optional, degrees, URDF joint angles
         The capture pose (default: the robot's default one, checked against the camera's range).
-    robot : str
-        One of ``robots.available_robots()``.
-    target_path : str or Path, optional
-        A target description (``cubecal target --design`` writes one; default: the three-cube target), placed for the
-        robot's default view (:func:`sim.studies.common.study_cell`).
-    show_progress : bool
-        Show a progress bar on stderr.
+    out_dir, scan, robot, target_path, show_progress :
+        As every study takes them (:mod:`sim.studies.common`).
 
     Returns
     -------
@@ -205,9 +196,7 @@ def plot_repeatability(distances_mm: dict[str, np.ndarray], path: str | Path) ->
         ax.set_ylabel("probability per bin")
         ax.set_title(f"{camera}: camera repeatability, {len(d)} distances")
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    calib.atomic_write(Path(path), fig.savefig)  # (the temporary file keeps the suffix, which names the format)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 # ----------------------------------------------------------------------------- robot repeatability (figure 9)
@@ -232,17 +221,10 @@ def robot_repeatability(*, repetitions: int = 10, seed: int = 0, out_dir: str | 
         Replays of the taught program, at least 2.
     seed : int
         Seeds the teaching and the replays (children of ``SeedSequence(seed)``).
-    out_dir : str or Path, optional
-        Where to write the CSV and the plot (created if missing); None writes nothing.
     robot_errors : RobotErrorModel, optional
         The robot's error sources, SI units (default: ``RobotErrorModel()``).
-    robot : str
-        One of ``robots.available_robots()``.
-    target_path : str or Path, optional
-        A target description (``cubecal target --design`` writes one; default: the three-cube target), placed for the
-        robot's default view (:func:`sim.studies.common.study_cell`).
-    show_progress : bool
-        Show a progress bar on stderr.
+    out_dir, robot, target_path, show_progress :
+        As every study takes them (:mod:`sim.studies.common`).
 
     Returns
     -------
@@ -310,9 +292,7 @@ def plot_robot_repeatability(rows: list[tuple], summary: dict, path: str | Path)
     ax.set_ylabel("distance between repetitions (mm)")
     ax.set_title(f"robot repeatability: {summary['repetitions']} replays, {summary['distances']} distances")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    calib.atomic_write(Path(path), fig.savefig)  # (the temporary file keeps the suffix, which names the format)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 # ----------------------------------------------------------------------------- calibration error (figure 8)
@@ -332,17 +312,10 @@ def calibration_error(camera: str, *, seed: int = 0, out_dir: str | Path | None 
         A camera profile (``sim.PROFILES``).
     seed : int
         The twin run's seed (``TwinConfig.seed``).
-    out_dir : str or Path, optional
-        Where to write the CSV and the plot (created if missing); None writes nothing.
     robot_errors : RobotErrorModel, optional
         The robot's error sources, SI units (default: ``RobotErrorModel()``).
-    scan : ScanOptions
-        The scan settings, for a fused camera.
-    robot : str
-        One of ``robots.available_robots()``.
-    target_path : str or Path, optional
-        A target description (``cubecal target --design`` writes one; default: the three-cube target), placed for the
-        robot's default view (:func:`sim.studies.common.study_cell`).
+    out_dir, scan, robot, target_path :
+        As every study takes them (:mod:`sim.studies.common`).
     progress : callable(str), optional
         Called with a line per step of the run.
 
@@ -418,6 +391,4 @@ def plot_calibration_error(rows_by_camera: dict[str, list[tuple]], path: str | P
     ax.set_title("calibration error per point")
     ax.legend(fontsize=8)
     if own:
-        fig.tight_layout()
-        calib.atomic_write(Path(path), fig.savefig)  # (the temporary file keeps the suffix, which names the format)
-        plt.close(fig)
+        save_figure(fig, path)

@@ -50,7 +50,7 @@ from pathlib import Path
 
 import numpy as np
 
-from calib import InputError, atomic_write
+from calib import InputError
 
 __all__ = ["PEER_CAMERAS", "POSE_COUNTS", "CUBECAL_CAPTURES", "UNSEEN_POSES", "QUICK", "CSV_COLUMNS", "peer_robot_errors", "peers_trial",
            "run_peers", "print_peers"]
@@ -296,7 +296,7 @@ def summarise(rows: list[dict], cameras: tuple[str, ...]) -> list[dict]:
 
 def plot_peers(rows: list[dict], cameras: tuple[str, ...], path: Path) -> None:
     """Per camera: the unseen-pose mapping error (median over the trials) against the pose count, one line per method."""
-    from .common import plt as _plt
+    from .common import plt as _plt, save_figure
 
     plt = _plt()
     fig, axes = plt.subplots(1, len(cameras), figsize=(7.5 * len(cameras), 5.2), dpi=120, squeeze=False)
@@ -323,9 +323,7 @@ def plot_peers(rows: list[dict], cameras: tuple[str, ...], path: Path) -> None:
         ax.set_title(f"{camera}: cubecal (black), board + OpenCV (solid), touch-free cubes (dashed)", fontsize=9)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    atomic_write(Path(path), fig.savefig)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def print_peers(res: dict, out: Path | None) -> None:

@@ -98,11 +98,8 @@ def run_plane_detection(out: Path, *, trials: int = 10, noise_scales: tuple[floa
         Trial t runs with seed ``SeedSequence((seed, t))``'s.
     workers : int
         Process-pool workers (1: in this process).
-    target_path : str or Path, optional
-        A target description (``cubecal target --design`` writes one; default: the three-cube target), placed for the
-        robot's default view in every cell.
-    progress : bool
-        Show a progress bar.
+    target_path, progress :
+        As every study takes them (:mod:`sim.studies.common`).
 
     Returns
     -------
@@ -167,9 +164,8 @@ def print_plane_detection(result: dict, out: Path | None = None) -> None:
 
 def _plot(path: Path, table: list[dict], cameras, noise_scales) -> None:
     import calib
-    from calib import atomic_write
 
-    from .common import plt as pyplot
+    from .common import plt as pyplot, save_figure
 
     plt = pyplot()
     fig, axes = plt.subplots(2, len(cameras), figsize=(5.0 * len(cameras), 7.6), squeeze=False)
@@ -187,6 +183,4 @@ def _plot(path: Path, table: list[dict], cameras, noise_scales) -> None:
             ax.grid(alpha=0.3, which="both")
             ax.legend(fontsize=8)
     fig.suptitle("plane detectors on the same captures (every error source on)")
-    fig.tight_layout()
-    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-    plt.close(fig)
+    save_figure(fig, path, dpi=110, format="png")

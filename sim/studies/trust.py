@@ -370,9 +370,7 @@ def print_trust(s: dict, out: Path | None = None) -> None:
 
 
 def _plot(out: Path, rows: list[dict], summary: dict) -> None:
-    from calib import atomic_write
-
-    from .common import plt as pyplot
+    from .common import plt as pyplot, save_figure
 
     plt = pyplot()
     ok = [r for r in rows if r["status"] == "ok"]
@@ -392,9 +390,7 @@ def _plot(out: Path, rows: list[dict], summary: dict) -> None:
     ax.set_title(f"reliability of the error bar ({summary['calibrated']} calibrated trials)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    atomic_write(out / "reliability.png", lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-    plt.close(fig)
+    save_figure(fig, out / "reliability.png", dpi=110, format="png")
 
     fig, ax = plt.subplots(figsize=(6.0, 4.2))
     edges = list(BINS["noise_scale"]) + [3.0]
@@ -418,9 +414,7 @@ def _plot(out: Path, rows: list[dict], summary: dict) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title("coverage of the 95 % bound against the camera's noise")
-    fig.tight_layout()
-    atomic_write(out / "coverage_noise.png", lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-    plt.close(fig)
+    save_figure(fig, out / "coverage_noise.png", dpi=110, format="png")
 
 
 def compare_trust(a: Path, b: Path) -> dict:
