@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -356,6 +357,10 @@ class Robot:
         """Placement of a frame in base_link after a forward pass (a copy)."""
         return pin.SE3(pin.updateFramePlacement(self.model, self._data, frame_id))
 
+    def _q_and_frames(self, q_rad: ArrayLike, frame: str, reference: str) -> tuple[NDArray[np.float64], int, int]:
+        """The checked joint angles and the frame ids of ``frame`` and ``reference`` (ValueError on a bad one)."""
+        return self._check_q(q_rad), self._frame_id(frame), self._frame_id(reference, role="reference frame")
+
     def fk(self, q_rad: ArrayLike, frame: str = "tcp", *, reference: str = "base") -> NDArray[np.float64]:
         """Forward kinematics of one frame.
 
@@ -379,9 +384,7 @@ class Robot:
         ValueError
             On a bad ``q_rad`` or an unknown frame name.
         """
-        q = self._check_q(q_rad)
-        frame_id = self._frame_id(frame)
-        reference_id = self._frame_id(reference, role="reference frame")
+        q, frame_id, reference_id = self._q_and_frames(q_rad, frame, reference)
         pin.forwardKinematics(self.model, self._data, q)
         world_from_frame = self._world_from(frame_id)
         world_from_reference = self._world_from(reference_id)
@@ -469,10 +472,7 @@ class Robot:
         ValueError
             On a bad ``q_rad`` or an unknown frame name.
         """
-        q = self._check_q(q_rad)
-        frame_id = self._frame_id(frame)
-        reference_id = self._frame_id(reference, role="reference frame")
-        return self._pose_and_jacobian(q, frame_id, reference_id)[1]
+        return self._pose_and_jacobian(*self._q_and_frames(q_rad, frame, reference))[1]
 
     # ------------------------------------------------------ inverse kinematics
 
@@ -514,6 +514,7 @@ class Robot:
         damping: float = 1e-6,
         max_restarts: int = IK_DEFAULT_MAX_RESTARTS,
         rng: np.random.Generator | None = None,
+        check: bool = False,
     ) -> IKResult:
         """Joint angles that bring ``frame`` onto a target pose, within limits.
 
@@ -549,15 +550,21 @@ class Robot:
         rng : numpy.random.Generator, optional
             Source of the restart angles; a generator seeded with
             ``IK_DEFAULT_SEED`` if omitted, so the result is reproducible.
+        check : bool
+            Raise :class:`IKError` if no attempt met both tolerances (as
+            :meth:`ik_or_raise` does).
 
         Returns
         -------
         IKResult
             ``converged`` is False if no attempt met both tolerances; this
-            method does not raise then (see :meth:`ik_or_raise`).
+            method does not raise then unless ``check``.
 
         Raises
         ------
+        IKError
+            With ``check``, if no attempt met both tolerances; its ``result``
+            is the best one.
         ValueError
             On a bad target, start, option or frame name.
         """
@@ -620,7 +627,7 @@ class Robot:
             task_jac = np.vstack([jac[:3], rotation_jac])
             return error, task_jac, float(np.linalg.norm(position_error)), angle_rad
 
-        return solve_ik(
+        result = solve_ik(
             residual,
             q_start_rad=q_start,
             lower_rad=np.asarray(self.lower_rad),
@@ -632,23 +639,19 @@ class Robot:
             max_restarts=int(max_restarts),
             rng=rng,
         )
+        if check and not result.converged:
+            what = "position and z axis" if free_z_rotation else "pose"
+            raise IKError(
+                f"IK for the {what} of frame {frame!r} in {reference!r} did not converge "
+                f"after {result.iterations} iterations: position error "
+                f"{result.position_error_m:.3g} m (tolerance {tol_m:g} m), rotation error "
+                f"{result.rotation_error_rad:.3g} rad (tolerance {tol_rad:g} rad)",
+                result=result,
+            )
+        return result
 
-    def ik_or_raise(
-        self,
-        reference_from_target: ArrayLike,
-        *,
-        frame: str = "tcp",
-        reference: str = "base",
-        q0_rad: ArrayLike | None = None,
-        free_z_rotation: bool = False,
-        tol_m: float = 1e-10,
-        tol_rad: float = 1e-9,
-        max_iterations: int = 500,
-        damping: float = 1e-6,
-        max_restarts: int = IK_DEFAULT_MAX_RESTARTS,
-        rng: np.random.Generator | None = None,
-    ) -> IKResult:
-        """Like :meth:`ik`, but raise if it does not converge.
+    def ik_or_raise(self, reference_from_target: ArrayLike, **options: Any) -> IKResult:
+        """Like :meth:`ik` (the same keyword options), but raise if it does not converge: ``ik(..., check=True)``.
 
         Returns
         -------
@@ -662,26 +665,4 @@ class Robot:
         ValueError
             On a bad target, start, option or frame name.
         """
-        result = self.ik(
-            reference_from_target,
-            frame=frame,
-            reference=reference,
-            q0_rad=q0_rad,
-            free_z_rotation=free_z_rotation,
-            tol_m=tol_m,
-            tol_rad=tol_rad,
-            max_iterations=max_iterations,
-            damping=damping,
-            max_restarts=max_restarts,
-            rng=rng,
-        )
-        if not result.converged:
-            what = "position and z axis" if free_z_rotation else "pose"
-            raise IKError(
-                f"IK for the {what} of frame {frame!r} in {reference!r} did not converge "
-                f"after {result.iterations} iterations: position error "
-                f"{result.position_error_m:.3g} m (tolerance {tol_m:g} m), rotation error "
-                f"{result.rotation_error_rad:.3g} rad (tolerance {tol_rad:g} rad)",
-                result=result,
-            )
-        return result
+        return self.ik(reference_from_target, check=True, **options)
