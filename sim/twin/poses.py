@@ -199,8 +199,12 @@ class _Selector:
         if i not in self._checked:
             self.checked_count += 1
             q = self.q[i]
-            self._checked[i] = not capture_problems(self.scene, q) and bool(target_visibility(self.scene, q, camera=self.camera)["visible"])
+            self._checked[i] = not capture_problems(self.scene, q) and self._visible(q)
         return self._checked[i]
+
+    def _visible(self, q_rad: np.ndarray) -> bool:
+        """Check 4 at joints ``q_rad``: the target is seen (:func:`target_visibility`)."""
+        return bool(target_visibility(self.scene, q_rad, camera=self.camera)["visible"])
 
     def distances_m(self, world_from_camera: np.ndarray) -> np.ndarray:
         """(N,) pose distance of every candidate's camera from one camera pose (module docstring), metres."""
@@ -471,12 +475,9 @@ class _BoardSelector(_Selector):
             square_px = intr.fx_px * self.scene.board.spec.square_m / z.max(axis=1)
         return in_image & (square_px >= MIN_SQUARE_PX - PREFILTER_SLACK_PX)
 
-    def valid(self, i: int) -> bool:
-        if i not in self._checked:
-            self.checked_count += 1
-            q = self.q[i]
-            self._checked[i] = not capture_problems(self.scene, q) and bool(board_visibility(self.scene, q, camera=self.camera)["visible"])
-        return self._checked[i]
+    def _visible(self, q_rad: np.ndarray) -> bool:
+        """The board is seen (:func:`board_visibility`)."""
+        return bool(board_visibility(self.scene, q_rad, camera=self.camera)["visible"])
 
     def off_centre(self) -> np.ndarray:
         """(N,) how far each candidate's view puts the board from the image's centre: the largest of its corners'
