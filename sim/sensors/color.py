@@ -35,8 +35,8 @@ intrinsics are the profile's (``sim.sensors.camera.PROFILES["zivid-one-plus-m"]`
 identity. Blur 0.6 px: assumed (Bayer demosaicing behind a sharp machine-vision lens). Full well 20 ke- and read
 noise 8 e-: assumed, typical of the 5.86 um global-shutter pixels of 1920 x 1200 machine-vision sensors.
 
-Kinect 360 (v1): a separate RGB camera (an Aptina MT9M112, 1280 x 1024, whose 640 x 480 stream is scaled down),
-0.025 m to the IR (depth) camera's right. Blur 0.8 px: assumed (a consumer lens and demosaicing, partly undone by
+Kinect 360 (v1): a separate RGB camera (an Aptina MT9M112, 1280 x 1024, whose 640 x 480 stream is scaled down)
+beside the IR (depth) camera. Blur 0.8 px: assumed (a consumer lens and demosaicing, partly undone by
 the 2x scaling); the board's detection depends on it (``sim.cell.board.BoardSpec``). Full well 6 ke- and read noise
 10 e-: assumed, typical of consumer 2.8 um rolling-shutter pixels.
 
