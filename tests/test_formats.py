@@ -453,7 +453,7 @@ def test_failed_write_keeps_the_existing_file(tmp_path: pathlib.Path, writer, mo
 
 @pytest.mark.parametrize("writer", WRITERS)
 def test_writers_reject_bad_arguments(tmp_path: pathlib.Path, writer) -> None:
-    with pytest.raises(InputError, match=r"expected shape \(4, 4\), got \(3, 3\)"):
+    with pytest.raises(InputError, match=r"expected a 4x4 rigid transform \(metres\), got shape \(3, 3\)"):
         writer(tmp_path / "a", np.eye(3))
     with pytest.raises(InputError, match="expected finite numbers"):
         writer(tmp_path / "a", np.full((4, 4), np.nan))

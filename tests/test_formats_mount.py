@@ -282,7 +282,7 @@ def test_mount_writers_refuse_bad_names_and_matrices(tmp_path: pathlib.Path, wri
         writer(tmp_path / "a", np.eye(4), **names, child_frame="<cam>")
     with pytest.raises(InputError, match="mount_link 'camera_optical' is the child_frame too"):
         writer(tmp_path / "a", np.eye(4), **{**names, "mount_link": CAMERA})
-    with pytest.raises(InputError, match=r"mount_from_camera: expected shape \(4, 4\), got \(3, 3\)"):
+    with pytest.raises(InputError, match=r"mount_from_camera: expected a 4x4 rigid transform \(metres\), got shape \(3, 3\)"):
         writer(tmp_path / "a", np.eye(3), **names)
     bad = np.eye(4)
     bad[0, 0] = 2.0

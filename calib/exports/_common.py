@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..geometry import matrix_from_quat_xyzw, quat_xyzw_from_matrix, rpy_from_matrix
+from ..geometry import check_rigid, matrix_from_quat_xyzw, quat_xyzw_from_matrix, rpy_from_matrix
 from ..io import atomic_write, frames_line, kind_refusal, written_by
 
 __all__ = [
@@ -95,24 +95,9 @@ def _check_name(name: str, what: str) -> str:
     return name
 
 
-def _check_transform(base_from_camera: np.ndarray, what: str = "base_from_camera") -> np.ndarray:
-    """Validate a 4x4 rigid transform (metres) and return it as a float array; ``what`` names it in errors."""
-    try:
-        m = np.asarray(base_from_camera, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"{what}: expected a 4x4 array of numbers") from None
-    if m.shape != (4, 4):
-        raise InputError(f"{what}: expected shape (4, 4), got {m.shape}")
-    if not np.all(np.isfinite(m)):
-        raise InputError(f"{what}: expected finite numbers, got NaN or infinity")
-    if not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0], rtol=0.0, atol=1e-9):
-        raise InputError(f"{what}: last row is {m[3].tolist()}, expected [0, 0, 0, 1]")
-    return m
-
-
-def _pose_parts(base_from_camera: np.ndarray, what: str = "base_from_camera") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(translation_m (3,), quat_xyzw (4,), rpy_rad (3,)) of a validated transform."""
-    m = _check_transform(base_from_camera, what)
+def _pose_parts(parent_from_child: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(translation_m (3,), quat_xyzw (4,), rpy_rad (3,)) of a transform that :func:`calib.geometry.check_rigid` passes."""
+    m = check_rigid(parent_from_child, what)
     try:
         quat = quat_xyzw_from_matrix(m[:3, :3])
         rpy = rpy_from_matrix(m[:3, :3])

@@ -26,9 +26,9 @@ __all__ = [
     "skew_rows",
 ]
 
-#: How far the rotation block of ``mount_from_camera`` may be from orthonormal (max abs entry of R^T R - I).
+#: How far the rotation block of a rigid transform may be from orthonormal (max abs entry of R^T R - I).
 RIGID_ROTATION_ATOL = 1e-6
-#: How far the last row of ``mount_from_camera`` may be from ``0 0 0 1``.
+#: How far the last row of a rigid transform may be from ``0 0 0 1``.
 RIGID_LAST_ROW_ATOL = 1e-9
 #: Smallest allowed ratio of the second to the first singular value of a centred point set.
 MIN_SPREAD_RATIO = 1e-6

@@ -30,6 +30,7 @@ from typing import Sequence
 import numpy as np
 
 from ..errors import InputError
+from ..geometry import RIGID_LAST_ROW_ATOL, RIGID_ROTATION_ATOL, check_rigid
 from ._text import LENGTH_UNITS, _parse_table, _read_lines, write_text
 
 __all__ = [
@@ -45,8 +46,6 @@ __all__ = [
 
 CAMERA_AXES = "x right, y down, z forward"
 _MATRIX_DIGITS = 12  # significant digits of each number in the file: 1e-12 relative, 1 nm at 1000 km
-_ROTATION_TOL = 1e-6  # |R^T R - I| a matrix file's rotation may show (the reader's tolerance)
-_LAST_ROW_TOL = 1e-9
 _KIND_RE = re.compile(r"^[A-Za-z0-9]+(?:_[A-Za-z0-9]+)*_from_[A-Za-z0-9]+(?:_[A-Za-z0-9]+)*$")
 _ENTRY_RE = re.compile(r"^#\s*([A-Za-z][A-Za-z0-9_ ]*?)\s*:\s*(.*?)\s*$")
 _UNITS_VALUE_RE = re.compile(r"^(?:(mm|m)|.*\btranslation\s+(?:in\s+)?(mm|m)\b.*)$", re.IGNORECASE)
@@ -116,23 +115,6 @@ def _inverse_kind(kind: str) -> str:
     return f"{source}_from_{target}"
 
 
-def _check_rigid(matrix: np.ndarray, what: str) -> np.ndarray:
-    try:
-        m = np.array(matrix, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"{what}: expected a 4x4 array of numbers") from None
-    if m.shape != (4, 4):
-        raise InputError(f"{what}: expected shape (4, 4), got {m.shape}")
-    if not np.all(np.isfinite(m)):
-        raise InputError(f"{what}: NaN or infinite value")
-    if not np.allclose(m[3], [0, 0, 0, 1], rtol=0, atol=_LAST_ROW_TOL):
-        raise InputError(f"{what}: last row is {m[3].tolist()}, expected 0 0 0 1")
-    r = m[:3, :3]
-    if not np.allclose(r.T @ r, np.eye(3), rtol=0, atol=_ROTATION_TOL) or np.linalg.det(r) < 0:
-        raise InputError(f"{what}: the upper-left 3x3 is not a rotation")
-    return m
-
-
 def write_matrix(path: str | Path, base_from_camera: np.ndarray, *, kind: str = "base_from_camera", source_frame: str | None = None,
                  target_frame: str | None = None, program: str = PYTHON_PROGRAM, entries: Sequence[tuple[str, str]] = (),
                  comment: str = "") -> None:
@@ -172,7 +154,7 @@ def write_matrix(path: str | Path, base_from_camera: np.ndarray, *, kind: str = 
     source, target = source_frame or spec.source, target_frame or spec.target
     if not target:
         raise InputError(f"matrix file {path}: a {kind} file needs the target frame's name (the mount link)")
-    m = _check_rigid(base_from_camera, kind)
+    m = check_rigid(base_from_camera, kind)
     m[:3, 3] *= 1e3
     lines = [
         f"{kind}: maps {spec.maps.format(target=target)}",
@@ -305,10 +287,10 @@ def load_matrix(path: str | Path, *, kind: str | None = None, option: str | None
     table, units = _parse_table(path, lines, "matrix file", 4, units)
     if table.shape != (4, 4):
         raise InputError(f"matrix file {path}: {len(table)} rows, expected 4 rows of 4 numbers")
-    if not np.allclose(table[3], [0, 0, 0, 1], atol=_LAST_ROW_TOL):
+    if not np.allclose(table[3], [0, 0, 0, 1], atol=RIGID_LAST_ROW_ATOL):
         raise InputError(f"matrix file {path}: last row is {table[3].tolist()}, expected 0 0 0 1")
     r = table[:3, :3]
-    if not np.allclose(r.T @ r, np.eye(3), atol=_ROTATION_TOL) or np.linalg.det(r) < 0:
+    if not np.allclose(r.T @ r, np.eye(3), atol=RIGID_ROTATION_ATOL) or np.linalg.det(r) < 0:
         raise InputError(f"matrix file {path}: the upper-left 3x3 is not a rotation")
     table[:3, 3] *= LENGTH_UNITS[units]
     get = {k.lower(): v for k, v, _ in reversed(entries)}
