@@ -47,7 +47,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..geometry import check_rigid, matrix_from_quat_xyzw, quat_xyzw_from_matrix, rpy_from_matrix
-from ..io import atomic_write, frames_line, kind_refusal, written_by
+from ..io import MATRIX_KINDS, atomic_write, frames_line, kind_refusal, written_by
 
 __all__ = [
 ]
@@ -120,6 +120,9 @@ def _check_mount_names(mount_link: str, child_frame: str, replaces_joint: str | 
 BASE_FROM_CAMERA = "base_from_camera"
 MOUNT_FROM_CAMERA = "mount_from_camera"
 EXPORT_KINDS = (BASE_FROM_CAMERA, MOUNT_FROM_CAMERA)
+#: The frames an export names by default, as the matrix files do: the camera optical frame, and the robot base.
+_CAMERA_FRAME = MATRIX_KINDS[BASE_FROM_CAMERA].source
+_BASE_FRAME = MATRIX_KINDS[BASE_FROM_CAMERA].target
 
 
 def _check_kind(kind: str) -> bool:
@@ -136,6 +139,19 @@ def _check_frames(kind: str, parent_frame: str, child_frame: str, replaces_joint
     else:
         _check_name(parent_frame, "parent_frame")
         _check_name(child_frame, "child_frame")
+
+
+def _export_parts(
+    parent_from_child: np.ndarray, kind: str, parent_frame: str, child_frame: str, replaces_joint: str | None
+) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray]:
+    """What every export checks first, in this order: its kind, its transform, its frames' names.
+
+    Returns (whether it is ``mount_from_camera``, translation_m (3,), quat_xyzw (4,), rpy_rad (3,)).
+    """
+    mount = _check_kind(kind)
+    translation, quat, rpy = _pose_parts(parent_from_child, kind)
+    _check_frames(kind, parent_frame, child_frame, replaces_joint)
+    return mount, translation, quat, rpy
 
 
 def _kind_lines(kind: str, parent_frame: str, child_frame: str, program: str) -> list[str]:

@@ -12,9 +12,10 @@ import numpy as np
 
 from ..errors import InputError
 from ..io import PYTHON_PROGRAM
+from ._api import ExportFormat, documented, kind_functions, one_writer
 from ._common import (
-    BASE_FROM_CAMERA, MOUNT_FROM_CAMERA, _CAPTURE_POSE_LINES, _KIND_COMMENT_RE, _OPTICAL_FRAME_NOTE, _check_frames, _check_kind,
-    _check_name, _fmt_m, _fmt_rad, _kind_lines, _pose_parts, _read_text, _refuse_kind, _transform_from_parts, _write_text,
+    BASE_FROM_CAMERA, MOUNT_FROM_CAMERA, _CAMERA_FRAME, _CAPTURE_POSE_LINES, _KIND_COMMENT_RE, _OPTICAL_FRAME_NOTE, _check_name,
+    _export_parts, _fmt_m, _fmt_rad, _kind_lines, _read_text, _refuse_kind, _transform_from_parts, _write_text,
 )
 
 __all__ = ["export_yaml_text", "write_export_yaml", "easy_handeye_yaml", "write_easy_handeye_yaml", "mount_easy_handeye_yaml", "write_mount_easy_handeye_yaml",
@@ -64,13 +65,55 @@ def _easy_handeye_text(translation: np.ndarray, quat: np.ndarray, comments: list
 
 _DEFAULT_NAMESPACE = {BASE_FROM_CAMERA: "cubecal_eye_on_base", MOUNT_FROM_CAMERA: "cubecal_eye_on_mount"}
 
+_YAML = ExportFormat(
+    parent_field={
+        None: "``robot_base_frame`` (or ``robot_effector_frame`` if eye on hand, as a ``mount_from_camera`` always "
+              "is), the tf parent",
+        BASE_FROM_CAMERA: "``robot_base_frame`` (or ``robot_effector_frame`` if ``eye_on_hand``), the tf parent that "
+                          "easy_handeye's publisher uses",
+        MOUNT_FROM_CAMERA: "``robot_effector_frame``",
+    },
+    child_field="``tracking_base_frame``",
+    written_by_field="the ``# written by:`` comment",
+    replaces="the comment says to remove it (cubecal's URDF joint of that name takes its place)",
+    returns={
+        BASE_FROM_CAMERA: (
+            "``#`` header naming the kind (``# kind: base_from_camera``), frames, units and writer (and the "
+            "capture-pose warning), then ``parameters:`` (keys as easy_handeye writes them, sorted; the robot frame not "
+            "used and ``tracking_marker_frame`` are ``''``) and ``transformation:`` with ``qw qx qy qz`` (unit "
+            "quaternion) and ``x y z`` (metres)."
+        ),
+        MOUNT_FROM_CAMERA: (
+            "``#`` comments (kind, frames, units, why eye on hand with the mount link, ``note``), then ``parameters:`` "
+            "(``eye_on_hand: true``, ``robot_base_frame: ''``, ``robot_effector_frame: <mount_link>``, "
+            "``tracking_base_frame: <child_frame>``, ...) and ``transformation:`` with ``qw qx qy qz`` (unit "
+            "quaternion) and ``x y z`` (metres)."
+        ),
+    },
+    entries={
+        "eye_on_hand": "bool\n{base_only}False (default) for a fixed camera (eye on base, eye-to-hand).",
+        "namespace": (
+            "str\neasy_handeye's calibration name; its publisher looks for ``~/.ros/easy_handeye/<namespace>.yaml`` "
+            "(or takes the file as ``calibration_file``). By default the output file's name without its suffix when "
+            f"written, and ``{_DEFAULT_NAMESPACE[BASE_FROM_CAMERA]}`` or ``{_DEFAULT_NAMESPACE[MOUNT_FROM_CAMERA]}`` "
+            "(by kind) in the text alone."
+        ),
+        "capture_pose_only": (
+            "bool\n{base_only}True (default): the camera rides the forearm, so the transform holds at the capture pose "
+            "only; a ``#`` comment block says so and names the command that gives the mount-parented calibration (see "
+            ":func:`mount_easy_handeye_yaml`). False: no such comment."
+        ),
+    },
+)
 
+
+@documented(_YAML)
 def export_yaml_text(
     parent_from_child: np.ndarray,
     *,
     kind: str,
     parent_frame: str,
-    child_frame: str = "camera_optical",
+    child_frame: str = _CAMERA_FRAME,
     eye_on_hand: bool = False,
     namespace: str | None = None,
     capture_pose_only: bool = True,
@@ -80,45 +123,9 @@ def export_yaml_text(
 ) -> str:
     """The one builder of easy_handeye's calibration YAML, for a calibration of either kind.
 
-    Parameters
-    ----------
-    parent_from_child : (4, 4) float array
-        Pose of ``child_frame`` in ``parent_frame``; translation in metres.
-    kind : str
-        What it holds: ``base_from_camera`` (valid at the capture pose) or ``mount_from_camera`` (valid at every
-        pose; ``parent_frame`` the mount link, written as ``robot_effector_frame`` with ``eye_on_hand: true``).
-    parent_frame : str
-        The tf parent: ``robot_base_frame`` (eye on base) or ``robot_effector_frame`` (eye on hand, and always for
-        ``mount_from_camera``).
-    child_frame : str
-        ``tracking_base_frame``, the camera optical frame (x right, y down, z forward).
-    eye_on_hand : bool
-        ``base_from_camera`` only: False (default) for eye on base.
-    namespace : str, optional
-        easy_handeye's calibration name; default ``cubecal_eye_on_base`` or ``cubecal_eye_on_mount`` by kind.
-    capture_pose_only : bool
-        ``base_from_camera`` only: True (default) adds the comment that it holds at the capture pose only.
-    replaces_joint : str, optional
-        ``mount_from_camera`` only: the robot URDF's nominal joint whose child is ``child_frame``.
-    program : str
-        What writes it, for the ``# written by:`` comment.
-    note : str
-        More comment lines, last.
-
-    Returns
-    -------
-    str
-        As :func:`easy_handeye_yaml` (``base_from_camera``) or :func:`mount_easy_handeye_yaml` (``mount_from_camera``).
-
-    Raises
-    ------
-    InputError
-        An unknown kind, a transform that is not a finite rigid 4x4, a name that is not a plain ROS name, or a mount
-        link that is the child frame.
+    A ``mount_from_camera`` file is eye on hand, with ``parent_frame`` (the mount link) as ``robot_effector_frame``.
     """
-    mount = _check_kind(kind)
-    translation, quat, _ = _pose_parts(parent_from_child, kind)
-    _check_frames(kind, parent_frame, child_frame, replaces_joint)
+    mount, translation, quat, _ = _export_parts(parent_from_child, kind, parent_frame, child_frame, replaces_joint)
     namespace = _DEFAULT_NAMESPACE[kind] if namespace is None else namespace
     _check_name(namespace, "namespace")
     eye_on_hand = mount or eye_on_hand
@@ -169,228 +176,30 @@ def export_yaml_text(
     return _easy_handeye_text(translation, quat, comments, params)
 
 
-def write_export_yaml(
-    path: str | Path,
-    parent_from_child: np.ndarray,
-    *,
-    kind: str,
-    parent_frame: str,
-    child_frame: str = "camera_optical",
-    eye_on_hand: bool = False,
-    namespace: str | None = None,
-    capture_pose_only: bool = True,
-    replaces_joint: str | None = None,
-    program: str = PYTHON_PROGRAM,
-    note: str = "",
-) -> None:
-    """The one writer of easy_handeye's calibration YAML: :func:`export_yaml_text` of either kind, written atomically.
-
-    Parameters
-    ----------
-    path : str or Path
-        Output file; its folder must exist (easy_handeye looks for ``~/.ros/easy_handeye/<namespace>.yaml``).
-    parent_from_child : (4, 4) float array
-        Pose of ``child_frame`` in ``parent_frame``; translation in metres.
-    kind, parent_frame, child_frame, eye_on_hand, capture_pose_only, replaces_joint, program, note
-        As in :func:`export_yaml_text`.
-    namespace : str, optional
-        Defaults to the file name without its suffix.
-
-    Raises
-    ------
-    InputError
-        As :func:`export_yaml_text`, or a missing output folder. Nothing is written then.
-    """
-    text = export_yaml_text(
-        parent_from_child, kind=kind, parent_frame=parent_frame, child_frame=child_frame, eye_on_hand=eye_on_hand,
-        namespace=Path(path).stem if namespace is None else namespace, capture_pose_only=capture_pose_only,
-        replaces_joint=replaces_joint, program=program, note=note,
-    )
+@one_writer(export_yaml_text, _YAML)
+def write_export_yaml(path: str | Path, parent_from_child: np.ndarray, *, namespace: str | None = None, **options) -> None:
+    """The one writer of easy_handeye's calibration YAML: :func:`export_yaml_text` of either kind, written to ``path``."""
+    text = export_yaml_text(parent_from_child, namespace=Path(path).stem if namespace is None else namespace, **options)
     _write_text(path, text)
 
 
-def easy_handeye_yaml(
-    base_from_camera: np.ndarray,
-    *,
-    parent_frame: str = "base",
-    child_frame: str = "camera_optical",
-    eye_on_hand: bool = False,
-    namespace: str = "cubecal_eye_on_base",
-    capture_pose_only: bool = True,
-    program: str = PYTHON_PROGRAM,
-) -> str:
-    """The calibration as the text of an easy_handeye (ROS 1) calibration file.
+easy_handeye_yaml, write_easy_handeye_yaml = kind_functions(
+    export_yaml_text, write_export_yaml, BASE_FROM_CAMERA, _YAML, names=("easy_handeye_yaml", "write_easy_handeye_yaml"),
+    defaults={"namespace": _DEFAULT_NAMESPACE[BASE_FROM_CAMERA]},  # the text's; the writer's is the file's name
+    doc="The calibration as the text of an easy_handeye (ROS 1) calibration file.",
+)
 
-    Parameters
-    ----------
-    base_from_camera : (4, 4) float array
-        Pose of ``child_frame`` in ``parent_frame``; translation in metres.
-    parent_frame : str
-        ``robot_base_frame`` (eye on base) or ``robot_effector_frame`` (eye on hand):
-        the tf parent that easy_handeye's publisher uses.
-    child_frame : str
-        ``tracking_base_frame``, the camera optical frame (x right, y down, z forward).
-    eye_on_hand : bool
-        False for a fixed camera (eye on base, eye-to-hand).
-    namespace : str
-        easy_handeye's calibration name; its publisher looks for
-        ``~/.ros/easy_handeye/<namespace>.yaml``.
-    capture_pose_only : bool
-        True (default): the camera rides the forearm, so the transform holds at
-        the capture pose only; a ``#`` comment block says so and names the command
-        that gives the mount-parented calibration (see
-        :func:`mount_easy_handeye_yaml`). False: no such comment.
-    program : str
-        What writes it, for the ``# written by:`` comment (``cubecal calibrate``).
+mount_easy_handeye_yaml, write_mount_easy_handeye_yaml = kind_functions(
+    export_yaml_text, write_export_yaml, MOUNT_FROM_CAMERA, _YAML, names=("mount_easy_handeye_yaml", "write_mount_easy_handeye_yaml"),
+    defaults={"namespace": _DEFAULT_NAMESPACE[MOUNT_FROM_CAMERA]},
+    doc="""The mount-parented calibration as the text of an easy_handeye (ROS 1) calibration file.
 
-    Returns
-    -------
-    str
-        ``#`` header naming the kind (``# kind: base_from_camera``), frames, units and writer (and the
-        capture-pose warning), then
-        ``parameters:`` (keys as easy_handeye writes them, sorted; the robot frame
-        not used and ``tracking_marker_frame`` are ``''``) and ``transformation:``
-        with ``qw qx qy qz`` (unit quaternion) and ``x y z`` (metres).
-    """
-    return export_yaml_text(
-        base_from_camera, kind=BASE_FROM_CAMERA, parent_frame=parent_frame, child_frame=child_frame, eye_on_hand=eye_on_hand,
-        namespace=namespace, capture_pose_only=capture_pose_only, program=program,
-    )
-
-
-def write_easy_handeye_yaml(
-    path: str | Path,
-    base_from_camera: np.ndarray,
-    *,
-    parent_frame: str = "base",
-    child_frame: str = "camera_optical",
-    eye_on_hand: bool = False,
-    namespace: str | None = None,
-    capture_pose_only: bool = True,
-    program: str = PYTHON_PROGRAM,
-) -> None:
-    """Write :func:`easy_handeye_yaml` to ``path``, atomically.
-
-    Parameters
-    ----------
-    path : str or Path
-        Output file; its folder must exist. For easy_handeye's publisher, name it
-        ``~/.ros/easy_handeye/<namespace>.yaml`` (or pass it as ``calibration_file``).
-    base_from_camera : (4, 4) float array
-        Pose of ``child_frame`` in ``parent_frame``; translation in metres.
-    parent_frame, child_frame, eye_on_hand, capture_pose_only, program
-        As in :func:`easy_handeye_yaml`.
-    namespace : str, optional
-        Defaults to the file name without its suffix.
-
-    Raises
-    ------
-    InputError
-        Bad transform or frame name, or a missing output folder. Nothing is written then.
-    """
-    write_export_yaml(
-        path, base_from_camera, kind=BASE_FROM_CAMERA, parent_frame=parent_frame, child_frame=child_frame,
-        eye_on_hand=eye_on_hand, namespace=namespace, capture_pose_only=capture_pose_only, program=program,
-    )
-
-
-def mount_easy_handeye_yaml(
-    mount_from_camera: np.ndarray,
-    *,
-    mount_link: str,
-    child_frame: str = "camera_optical",
-    replaces_joint: str | None = None,
-    namespace: str = "cubecal_eye_on_mount",
-    program: str = PYTHON_PROGRAM,
-    note: str = "",
-) -> str:
-    """The mount-parented calibration as the text of an easy_handeye (ROS 1) calibration file.
-
-    A forearm camera is neither easy_handeye's eye-on-base (a camera fixed in the
-    cell) nor its usual eye-on-hand (a camera on the flange). The file says
-    ``eye_on_hand: true`` with ``robot_effector_frame: <mount_link>``: the
-    eye-on-hand publisher publishes ``robot_effector_frame -> tracking_base_frame``,
-    which with the mount link as effector is exactly ``mount_from_camera``. A
-    comment block explains this.
-
-    Parameters
-    ----------
-    mount_from_camera : (4, 4) float array
-        Pose of ``child_frame`` in ``mount_link``, constant for all joint angles;
-        translation in metres.
-    mount_link : str
-        ``robot_effector_frame``: the arm link that carries the camera (``link_3``,
-        ``forearm_link``).
-    child_frame : str
-        ``tracking_base_frame``, the camera optical frame (x right, y down, z forward).
-    replaces_joint : str, optional
-        The robot URDF's nominal joint whose child is ``child_frame``; the comment
-        says to remove it.
-    namespace : str
-        easy_handeye's calibration name (``~/.ros/easy_handeye/<namespace>.yaml``).
-    program : str
-        What writes it, for the ``# written by:`` comment.
-    note : str
-        More comment lines (the calibration's provenance: how the capture joints were read).
-
-    Returns
-    -------
-    str
-        ``#`` comments (frames, units, why eye on hand with the mount link, ``note``), then
-        ``parameters:`` (``eye_on_hand: true``, ``robot_base_frame: ''``,
-        ``robot_effector_frame: <mount_link>``, ``tracking_base_frame:
-        <child_frame>``, ...) and ``transformation:`` with ``qw qx qy qz`` (unit
-        quaternion) and ``x y z`` (metres).
-
-    Raises
-    ------
-    InputError
-        If the transform is not a finite rigid 4x4, a name is not a plain ROS name,
-        or ``mount_link`` equals ``child_frame``.
-    """
-    return export_yaml_text(
-        mount_from_camera, kind=MOUNT_FROM_CAMERA, parent_frame=mount_link, child_frame=child_frame,
-        namespace=namespace, replaces_joint=replaces_joint, program=program, note=note,
-    )
-
-
-def write_mount_easy_handeye_yaml(
-    path: str | Path,
-    mount_from_camera: np.ndarray,
-    *,
-    mount_link: str,
-    child_frame: str = "camera_optical",
-    replaces_joint: str | None = None,
-    namespace: str | None = None,
-    program: str = PYTHON_PROGRAM,
-    note: str = "",
-) -> None:
-    """Write :func:`mount_easy_handeye_yaml` to ``path``, atomically.
-
-    Parameters
-    ----------
-    path : str or Path
-        Output file; its folder must exist (easy_handeye looks for
-        ``~/.ros/easy_handeye/<namespace>.yaml``).
-    mount_from_camera : (4, 4) float array
-        Pose of ``child_frame`` (camera optical frame: x right, y down, z forward)
-        in ``mount_link``; translation in metres.
-    mount_link, child_frame, replaces_joint, program
-        As in :func:`mount_easy_handeye_yaml`.
-    namespace : str, optional
-        Defaults to the file name without its suffix.
-    note : str
-        More comment lines, as in :func:`mount_easy_handeye_yaml`.
-
-    Raises
-    ------
-    InputError
-        Bad transform or name, or a missing output folder. Nothing is written then.
-    """
-    write_export_yaml(
-        path, mount_from_camera, kind=MOUNT_FROM_CAMERA, parent_frame=mount_link, child_frame=child_frame,
-        namespace=namespace, replaces_joint=replaces_joint, program=program, note=note,
-    )
+    A forearm camera is neither easy_handeye's eye-on-base (a camera fixed in the cell) nor its usual eye-on-hand (a
+    camera on the flange). The file says ``eye_on_hand: true`` with ``robot_effector_frame: <mount_link>``: the
+    eye-on-hand publisher publishes ``robot_effector_frame -> tracking_base_frame``, which with the mount link as
+    effector is exactly ``mount_from_camera``. A comment block explains this.
+    """,
+)
 
 
 def _yaml_value(raw: str) -> str:

@@ -11,9 +11,11 @@ import numpy as np
 
 from ..errors import InputError
 from ..io import PYTHON_PROGRAM
+from ._api import ExportFormat, documented, kind_functions, one_writer
 from ._common import (
-    BASE_FROM_CAMERA, MOUNT_FROM_CAMERA, _CAPTURE_POSE_WARNING, _OPTICAL_FRAME_NOTE, _check_frames, _check_kind, _check_name, _fmt_m,
-    _fmt_rad, _kind_lines, _number, _pose_parts, _read_text, _refuse_kind, _transform_from_parts, _write_text,
+    BASE_FROM_CAMERA, MOUNT_FROM_CAMERA, _BASE_FRAME, _CAMERA_FRAME, _CAPTURE_POSE_WARNING, _OPTICAL_FRAME_NOTE, _check_name,
+    _export_parts, _fmt_m, _fmt_rad, _kind_lines, _number, _pose_parts, _read_text, _refuse_kind, _transform_from_parts,
+    _write_text,
 )
 
 __all__ = ["export_json_dict", "write_export_json", "static_transform_publisher_command", "transform_json_dict", "write_transform_json", "mount_transform_json_dict",
@@ -21,7 +23,7 @@ __all__ = ["export_json_dict", "write_export_json", "static_transform_publisher_
 
 
 def static_transform_publisher_command(
-    base_from_camera: np.ndarray, *, parent_frame: str = "base", child_frame: str = "camera_optical"
+    base_from_camera: np.ndarray, *, parent_frame: str = _BASE_FRAME, child_frame: str = _CAMERA_FRAME
 ) -> str:
     """The ROS 2 command line that publishes the calibration on ``/tf_static``.
 
@@ -40,7 +42,7 @@ def static_transform_publisher_command(
         ``ros2 run tf2_ros static_transform_publisher --x .. --y .. --z .. --qx .. --qy ..
         --qz .. --qw .. --frame-id <parent> --child-frame-id <child>`` (metres, unit quaternion).
     """
-    return _static_command(base_from_camera, parent_frame, child_frame, "base_from_camera")
+    return _static_command(base_from_camera, parent_frame, child_frame, BASE_FROM_CAMERA)
 
 
 def _static_command(parent_from_child: np.ndarray, parent_frame: str, child_frame: str, what: str) -> str:
@@ -53,51 +55,57 @@ def _static_command(parent_from_child: np.ndarray, parent_frame: str, child_fram
     return "ros2 run tf2_ros static_transform_publisher " + " ".join(args)
 
 
+_JSON = ExportFormat(
+    parent_field="``header.frame_id``",
+    child_field="``child_frame_id``",
+    written_by_field="``written_by``",
+    replaces=(
+        "stated (``replaces_urdf_joint``) so that the user removes it, since tf would otherwise see two parents of "
+        "``child_frame``"
+    ),
+    returns={
+        BASE_FROM_CAMERA: (
+            "``kind`` (``base_from_camera``), ``frames`` (``camera_optical (x right, y down, z forward) -> base``), "
+            "``written_by``, ``header.frame_id``, ``child_frame_id``, ``transform.translation.{x,y,z}`` (metres) and "
+            "``transform.rotation.{x,y,z,w}`` as tf2 takes them, plus the same numbers as lists (``translation_m``, "
+            "``quaternion_xyzw``, ``rpy_rad``: URDF fixed-axis roll, pitch, yaw in radians), ``units``, the "
+            "``static_transform_publisher`` command line, ``valid_at_capture_pose_only`` and (if so) ``warning``."
+        ),
+        MOUNT_FROM_CAMERA: (
+            "The entries of :func:`transform_json_dict` (``kind`` = ``mount_from_camera``, ``header.frame_id`` = ``mount_link``, the "
+            "``static_transform_publisher`` command from ``mount_link``), plus ``moves_with_joints: true``, "
+            "``mount_link``, ``valid_at_capture_pose_only: false``, ``replaces_urdf_joint`` (``None`` if not given) "
+            "and ``usage``."
+        ),
+    },
+    entries={
+        "capture_pose_only": (
+            "bool\n{base_only}True (default): the camera rides the arm (cubecal's forearm camera), so the transform "
+            "holds at the capture pose only; the dictionary says so (``valid_at_capture_pose_only: true`` and a "
+            "``warning`` that names the command giving the mount-parented calibration). False: a camera fixed in the "
+            "cell; ``valid_at_capture_pose_only: false`` and no warning."
+        ),
+        "extra": (
+            "dict\nMore JSON-serialisable top-level entries (residuals, date, ...); they may not replace the transform's "
+            "own keys."
+        ),
+    },
+)
+
+
+@documented(_JSON)
 def export_json_dict(
     parent_from_child: np.ndarray,
     *,
     kind: str,
     parent_frame: str,
-    child_frame: str = "camera_optical",
+    child_frame: str = _CAMERA_FRAME,
     capture_pose_only: bool = True,
     replaces_joint: str | None = None,
     program: str = PYTHON_PROGRAM,
 ) -> dict:
-    """The one builder of the tf2 JSON: a calibration of either kind as a ``geometry_msgs/TransformStamped``-shaped dictionary.
-
-    Parameters
-    ----------
-    parent_from_child : (4, 4) float array
-        Pose of ``child_frame`` in ``parent_frame`` (maps child coordinates to parent coordinates); translation in metres.
-    kind : str
-        What it holds: ``base_from_camera`` (valid at the capture pose; ``parent_frame`` the robot base) or
-        ``mount_from_camera`` (valid at every pose; ``parent_frame`` the mount link, which must not be ``child_frame``).
-    parent_frame : str
-        ``header.frame_id``.
-    child_frame : str
-        ``child_frame_id``, the camera optical frame (x right, y down, z forward).
-    capture_pose_only : bool
-        ``base_from_camera`` only: True (default) says the transform holds at the capture pose only (a ``warning``).
-    replaces_joint : str, optional
-        ``mount_from_camera`` only: the robot URDF's nominal joint whose child is ``child_frame``.
-    program : str
-        What writes it, for ``written_by``.
-
-    Returns
-    -------
-    dict
-        As :func:`transform_json_dict` (``base_from_camera``) or :func:`mount_transform_json_dict` (``mount_from_camera``).
-
-    Raises
-    ------
-    InputError
-        An unknown kind, a transform that is not a finite rigid 4x4, a name that is not a plain ROS name, or a mount
-        link that is the child frame.
-    """
-    mount = _check_kind(kind)
-    if mount:
-        _check_frames(kind, parent_frame, child_frame, replaces_joint)
-    translation, quat, rpy = _pose_parts(parent_from_child, kind)
+    """The one builder of the tf2 JSON: a calibration of either kind as a ``geometry_msgs/TransformStamped``-shaped dictionary."""
+    mount, translation, quat, rpy = _export_parts(parent_from_child, kind, parent_frame, child_frame, replaces_joint)
     command = _static_command(parent_from_child, parent_frame, child_frame, kind)
     t, q = [float(v) for v in translation], [float(v) for v in quat]
     facts = dict(line.split(": ", 1) for line in _kind_lines(kind, parent_frame, child_frame, program))
@@ -150,41 +158,10 @@ def export_json_dict(
     return obj
 
 
-def write_export_json(
-    path: str | Path,
-    parent_from_child: np.ndarray,
-    *,
-    kind: str,
-    parent_frame: str,
-    child_frame: str = "camera_optical",
-    capture_pose_only: bool = True,
-    replaces_joint: str | None = None,
-    extra: dict | None = None,
-    program: str = PYTHON_PROGRAM,
-) -> None:
-    """The one writer of the tf2 JSON: :func:`export_json_dict` of either kind, written atomically.
-
-    Parameters
-    ----------
-    path : str or Path
-        Output file; its folder must exist.
-    parent_from_child : (4, 4) float array
-        Pose of ``child_frame`` in ``parent_frame``; translation in metres.
-    kind, parent_frame, child_frame, capture_pose_only, replaces_joint, program
-        As in :func:`export_json_dict`.
-    extra : dict, optional
-        More JSON-serialisable top-level entries; they may not replace the transform's own keys.
-
-    Raises
-    ------
-    InputError
-        As :func:`export_json_dict`, an ``extra`` key that clashes or is not serialisable, or a missing output
-        folder. Nothing is written then.
-    """
-    obj = export_json_dict(
-        parent_from_child, kind=kind, parent_frame=parent_frame, child_frame=child_frame,
-        capture_pose_only=capture_pose_only, replaces_joint=replaces_joint, program=program,
-    )
+@one_writer(export_json_dict, _JSON)
+def write_export_json(path: str | Path, parent_from_child: np.ndarray, *, extra: dict | None = None, **options) -> None:
+    """The one writer of the tf2 JSON: :func:`export_json_dict` of either kind, written to ``path`` with ``extra``."""
+    obj = export_json_dict(parent_from_child, **options)
     if extra:
         clash = sorted(set(extra) & set(obj))
         if clash:
@@ -197,185 +174,19 @@ def write_export_json(
     _write_text(path, text)
 
 
-def transform_json_dict(
-    base_from_camera: np.ndarray,
-    *,
-    parent_frame: str = "base",
-    child_frame: str = "camera_optical",
-    capture_pose_only: bool = True,
-    program: str = PYTHON_PROGRAM,
-) -> dict:
-    """The calibration as a ``geometry_msgs/TransformStamped``-shaped dictionary.
+transform_json_dict, write_transform_json = kind_functions(
+    export_json_dict, write_export_json, BASE_FROM_CAMERA, _JSON, names=("transform_json_dict", "write_transform_json"),
+    doc="The calibration as a ``geometry_msgs/TransformStamped``-shaped dictionary.",
+)
 
-    Parameters
-    ----------
-    base_from_camera : (4, 4) float array
-        Pose of ``child_frame`` in ``parent_frame`` (maps child coordinates to
-        parent coordinates); translation in metres.
-    parent_frame : str
-        ``header.frame_id``, the robot base frame.
-    child_frame : str
-        ``child_frame_id``, the camera optical frame (x right, y down, z forward).
-    capture_pose_only : bool
-        True (default): the camera rides the arm (cubecal's forearm camera), so the
-        transform holds at the capture pose only; the dictionary says so
-        (``valid_at_capture_pose_only: true`` and a ``warning`` that names the
-        command giving the mount-parented calibration). False: a camera fixed in
-        the cell; ``valid_at_capture_pose_only: false`` and no warning.
-    program : str
-        What writes it, for ``written_by`` (``cubecal calibrate``; the version is added).
+mount_transform_json_dict, write_mount_transform_json = kind_functions(
+    export_json_dict, write_export_json, MOUNT_FROM_CAMERA, _JSON, names=("mount_transform_json_dict", "write_mount_transform_json"),
+    doc="""The mount-parented calibration as a ``geometry_msgs/TransformStamped``-shaped dictionary.
 
-    Returns
-    -------
-    dict
-        ``kind`` (``base_from_camera``), ``frames`` (``camera_optical (x right, y down, z forward) -> base``),
-        ``written_by``, ``header.frame_id``, ``child_frame_id``, ``transform.translation.{x,y,z}``
-        (metres) and ``transform.rotation.{x,y,z,w}`` as tf2 takes them, plus the
-        same numbers as lists (``translation_m``, ``quaternion_xyzw``, ``rpy_rad``:
-        URDF fixed-axis roll, pitch, yaw in radians), ``units``, the
-        ``static_transform_publisher`` command line, ``valid_at_capture_pose_only``
-        and (if so) ``warning``.
-
-    Raises
-    ------
-    InputError
-        If the transform is not a finite rigid 4x4 or a frame name is not a plain ROS name.
-    """
-    return export_json_dict(
-        base_from_camera, kind=BASE_FROM_CAMERA, parent_frame=parent_frame, child_frame=child_frame,
-        capture_pose_only=capture_pose_only, program=program,
-    )
-
-
-def write_transform_json(
-    path: str | Path,
-    base_from_camera: np.ndarray,
-    *,
-    parent_frame: str = "base",
-    child_frame: str = "camera_optical",
-    extra: dict | None = None,
-    capture_pose_only: bool = True,
-    program: str = PYTHON_PROGRAM,
-) -> None:
-    """Write :func:`transform_json_dict` as JSON, atomically.
-
-    Parameters
-    ----------
-    path : str or Path
-        Output file; its folder must exist.
-    base_from_camera : (4, 4) float array
-        Pose of ``child_frame`` in ``parent_frame``; translation in metres.
-    parent_frame, child_frame : str
-        tf frame names (the child is the camera optical frame: x right, y down, z forward).
-    extra : dict, optional
-        More JSON-serialisable top-level entries (residuals, date, ...); they may
-        not replace the transform's own keys.
-    capture_pose_only : bool
-        As in :func:`transform_json_dict` (default True: the file warns that the
-        transform holds at the capture pose only).
-    program : str
-        What writes it, for ``written_by``.
-
-    Raises
-    ------
-    InputError
-        Bad transform or frame name, an ``extra`` key that clashes or is not
-        serialisable, or a missing output folder. Nothing is written then.
-    """
-    write_export_json(
-        path, base_from_camera, kind=BASE_FROM_CAMERA, parent_frame=parent_frame, child_frame=child_frame,
-        capture_pose_only=capture_pose_only, extra=extra, program=program,
-    )
-
-
-def mount_transform_json_dict(
-    mount_from_camera: np.ndarray,
-    *,
-    mount_link: str,
-    child_frame: str = "camera_optical",
-    replaces_joint: str | None = None,
-    program: str = PYTHON_PROGRAM,
-) -> dict:
-    """The mount-parented calibration as a ``geometry_msgs/TransformStamped``-shaped dictionary.
-
-    robot_state_publisher publishes ``mount_link`` from the joint states, so a
-    static transform ``mount_link -> child_frame`` is right at every pose.
-
-    Parameters
-    ----------
-    mount_from_camera : (4, 4) float array
-        Pose of ``child_frame`` in ``mount_link`` (maps camera optical-frame
-        coordinates to mount-link coordinates), constant for all joint angles;
-        translation in metres.
-    mount_link : str
-        ``header.frame_id``: the arm link that carries the camera (``link_3`` on the
-        LR Mate, ``forearm_link`` on a UR).
-    child_frame : str
-        ``child_frame_id``, the camera optical frame (x right, y down, z forward).
-    replaces_joint : str, optional
-        The robot URDF's nominal joint whose child is ``child_frame``
-        (``camera_mount-camera_optical``); stated so that the user removes it, since
-        tf would otherwise see two parents of ``child_frame``.
-    program : str
-        What writes it, for ``written_by``.
-
-    Returns
-    -------
-    dict
-        The entries of :func:`transform_json_dict` (``kind`` = ``mount_from_camera``, ``header.frame_id`` = ``mount_link``,
-        the ``static_transform_publisher`` command from ``mount_link``), plus
-        ``moves_with_joints: true``, ``mount_link``, ``valid_at_capture_pose_only:
-        false``, ``replaces_urdf_joint`` (``None`` if not given) and ``usage``.
-
-    Raises
-    ------
-    InputError
-        If the transform is not a finite rigid 4x4, a name is not a plain ROS name,
-        or ``mount_link`` equals ``child_frame``.
-    """
-    return export_json_dict(
-        mount_from_camera, kind=MOUNT_FROM_CAMERA, parent_frame=mount_link, child_frame=child_frame,
-        replaces_joint=replaces_joint, program=program,
-    )
-
-
-def write_mount_transform_json(
-    path: str | Path,
-    mount_from_camera: np.ndarray,
-    *,
-    mount_link: str,
-    child_frame: str = "camera_optical",
-    replaces_joint: str | None = None,
-    extra: dict | None = None,
-    program: str = PYTHON_PROGRAM,
-) -> None:
-    """Write :func:`mount_transform_json_dict` as JSON, atomically.
-
-    Parameters
-    ----------
-    path : str or Path
-        Output file; its folder must exist.
-    mount_from_camera : (4, 4) float array
-        Pose of ``child_frame`` (camera optical frame: x right, y down, z forward)
-        in ``mount_link``, constant for all joint angles; translation in metres.
-    mount_link, child_frame, replaces_joint
-        As in :func:`mount_transform_json_dict`.
-    extra : dict, optional
-        More JSON-serialisable top-level entries; they may not replace the
-        transform's own keys.
-    program : str
-        What writes it, for ``written_by``.
-
-    Raises
-    ------
-    InputError
-        Bad transform or name, an ``extra`` key that clashes or is not
-        serialisable, or a missing output folder. Nothing is written then.
-    """
-    write_export_json(
-        path, mount_from_camera, kind=MOUNT_FROM_CAMERA, parent_frame=mount_link, child_frame=child_frame,
-        replaces_joint=replaces_joint, extra=extra, program=program,
-    )
+    robot_state_publisher publishes ``mount_link`` from the joint states, so a static transform
+    ``mount_link -> child_frame`` is right at every pose.
+    """,
+)
 
 
 def read_transform_json(

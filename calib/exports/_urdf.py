@@ -4,6 +4,7 @@ URDF's nominal camera joint (parent the mount link), and :func:`replace_urdf_joi
 
 from __future__ import annotations
 
+import inspect
 import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -13,9 +14,10 @@ import numpy as np
 
 from ..errors import InputError
 from ..io import PYTHON_PROGRAM
+from ._api import ExportFormat, documented, kind_functions, one_writer
 from ._common import (
-    BASE_FROM_CAMERA, MOUNT_FROM_CAMERA, _CAPTURE_POSE_URDF, _OPTICAL_FRAME_NOTE, _check_frames, _check_kind, _check_name, _fmt_m,
-    _fmt_rad, _kind_lines, _pose_parts, _write_text,
+    BASE_FROM_CAMERA, MOUNT_FROM_CAMERA, _CAMERA_FRAME, _CAPTURE_POSE_URDF, _OPTICAL_FRAME_NOTE, _check_name, _export_parts, _fmt_m,
+    _fmt_rad, _kind_lines, _write_text,
 )
 
 __all__ = ["export_urdf_text", "write_export_urdf", "urdf_origin_snippet", "write_urdf_snippet", "mount_urdf_joint_snippet", "write_mount_urdf_snippet", "replace_urdf_joint"]
@@ -47,12 +49,52 @@ def _urdf_joint(joint_name: str, parent: str, child: str, translation: np.ndarra
     )
 
 
+_BASE_JOINT_NAME = "base_to_camera_optical"  # the base-parented joint's name unless the caller names it
+
+_URDF = ExportFormat(
+    parent_field="The ``<parent link>``",
+    child_field="The ``<child link>``",
+    written_by_field="the comment's ``written by:`` line",
+    replaces=(
+        "the new joint's name, so that it takes the nominal joint's place (a link has one parent: "
+        ":func:`replace_urdf_joint` does the swap). Required for a ``mount_from_camera`` joint"
+    ),
+    returns={
+        BASE_FROM_CAMERA: (
+            "An XML comment naming the kind (``kind: base_from_camera``), frames, units and writer (and the capture-pose "
+            'warning), then ``<joint name=.. type="fixed">`` with ``<parent link/>``, ``<child link/>`` and '
+            '``<origin xyz="x y z" rpy="roll pitch yaw"/>``: metres, and radians about the fixed x, y, z axes, '
+            "``R = Rz(yaw) Ry(pitch) Rx(roll)`` as URDF defines."
+        ),
+        MOUNT_FROM_CAMERA: (
+            "An XML comment (the joint REPLACES the joint of that name, it moves with the arm's joints, frames and "
+            'units), then ``<joint name=<replaces_joint> type="fixed">`` with ``<parent link=<mount_link>/>``, '
+            '``<child link=<child_frame>/>`` and ``<origin xyz="x y z" rpy="roll pitch yaw"/>`` (metres; radians, '
+            "``R = Rz(yaw) Ry(pitch) Rx(roll)``)."
+        ),
+    },
+    entries={
+        "joint_name": f"str\n{{base_only}}The joint's name; ``{_BASE_JOINT_NAME}`` by default.",
+        "capture_pose_only": (
+            "bool\n{base_only}True (default): the camera rides the forearm, so the joint holds at the capture pose only; "
+            "the XML comment says so, that pasting it into a URDF that already has ``child_frame`` gives that link two "
+            "parents, and how to get the mount-parented joint (:func:`mount_urdf_joint_snippet`). False: a camera fixed "
+            "in the cell; no such warning."
+        ),
+    },
+    note_rule="; no ``--`` (an XML comment cannot hold it)",
+    raises=("a comment text with ``--``",),
+    raises_one=("a ``mount_from_camera`` joint without ``replaces_joint`` or with another ``joint_name``",),
+)
+
+
+@documented(_URDF)
 def export_urdf_text(
     parent_from_child: np.ndarray,
     *,
     kind: str,
     parent_frame: str,
-    child_frame: str = "camera_optical",
+    child_frame: str = _CAMERA_FRAME,
     joint_name: str | None = None,
     capture_pose_only: bool = True,
     replaces_joint: str | None = None,
@@ -61,41 +103,10 @@ def export_urdf_text(
 ) -> str:
     """The one builder of the URDF ``<joint>`` snippet (with its XML comment), for a calibration of either kind.
 
-    Parameters
-    ----------
-    parent_from_child : (4, 4) float array
-        Pose of ``child_frame`` in ``parent_frame``; translation in metres.
-    kind : str
-        What it holds: ``base_from_camera`` (valid at the capture pose) or ``mount_from_camera`` (valid at every
-        pose; ``parent_frame`` the mount link, and the joint replaces the URDF's joint ``replaces_joint``).
-    parent_frame, child_frame : str
-        The ``<parent link>`` and ``<child link>`` (the camera optical frame: x right, y down, z forward).
-    joint_name : str, optional
-        ``base_from_camera``: the joint's name (default ``base_to_camera_optical``). ``mount_from_camera``: the joint
-        is named ``replaces_joint``; a different ``joint_name`` is refused.
-    capture_pose_only : bool
-        ``base_from_camera`` only: True (default) adds the comment that it holds at the capture pose only.
-    replaces_joint : str
-        ``mount_from_camera`` only (and required there): the robot URDF's nominal joint whose child is ``child_frame``.
-    program : str
-        What writes it, for the comment's ``written by:`` line.
-    note : str
-        More comment lines, last (no ``--``).
-
-    Returns
-    -------
-    str
-        As :func:`urdf_origin_snippet` (``base_from_camera``) or :func:`mount_urdf_joint_snippet` (``mount_from_camera``).
-
-    Raises
-    ------
-    InputError
-        An unknown kind, a transform that is not a finite rigid 4x4, a name that is not a plain ROS name, a mount
-        link that is the child frame, a ``mount_from_camera`` without ``replaces_joint``, or a comment with ``--``.
+    A ``mount_from_camera`` joint is named ``replaces_joint``: it takes the place of the robot URDF's joint of that
+    name.
     """
-    mount = _check_kind(kind)
-    translation, _, rpy = _pose_parts(parent_from_child, kind)
-    _check_frames(kind, parent_frame, child_frame, replaces_joint)
+    mount, translation, _, rpy = _export_parts(parent_from_child, kind, parent_frame, child_frame, replaces_joint)
     if mount:
         if replaces_joint is None:
             raise InputError("mount_from_camera URDF joint: replaces_joint is missing; expected the name of the URDF's joint it replaces")
@@ -113,7 +124,7 @@ def export_urdf_text(
             "calib.replace_urdf_joint(urdf_text, this_snippet) do it.",
         ]
     else:
-        joint_name = "base_to_camera_optical" if joint_name is None else joint_name
+        joint_name = _BASE_JOINT_NAME if joint_name is None else joint_name
         _check_name(joint_name, "joint_name")
         lines = [
             f"cubecal calibration: pose of {child_frame} in {parent_frame} ({parent_frame}_from_{child_frame}).",
@@ -126,210 +137,27 @@ def export_urdf_text(
     return _xml_comment(lines) + _urdf_joint(joint_name, parent_frame, child_frame, translation, rpy)
 
 
-def write_export_urdf(
-    path: str | Path,
-    parent_from_child: np.ndarray,
-    *,
-    kind: str,
-    parent_frame: str,
-    child_frame: str = "camera_optical",
-    joint_name: str | None = None,
-    capture_pose_only: bool = True,
-    replaces_joint: str | None = None,
-    program: str = PYTHON_PROGRAM,
-    note: str = "",
-) -> None:
-    """The one writer of the URDF ``<joint>`` snippet: :func:`export_urdf_text` of either kind, written atomically.
-
-    Parameters
-    ----------
-    path : str or Path
-        Output file; its folder must exist.
-    parent_from_child : (4, 4) float array
-        Pose of ``child_frame`` in ``parent_frame``; translation in metres.
-    kind, parent_frame, child_frame, joint_name, capture_pose_only, replaces_joint, program, note
-        As in :func:`export_urdf_text`.
-
-    Raises
-    ------
-    InputError
-        As :func:`export_urdf_text`, or a missing output folder. Nothing is written then.
-    """
-    text = export_urdf_text(
-        parent_from_child, kind=kind, parent_frame=parent_frame, child_frame=child_frame, joint_name=joint_name,
-        capture_pose_only=capture_pose_only, replaces_joint=replaces_joint, program=program, note=note,
-    )
-    _write_text(path, text)
+@one_writer(export_urdf_text, _URDF)
+def write_export_urdf(path: str | Path, parent_from_child: np.ndarray, **options) -> None:
+    """The one writer of the URDF ``<joint>`` snippet: :func:`export_urdf_text` of either kind, written to ``path``."""
+    _write_text(path, export_urdf_text(parent_from_child, **options))
 
 
-def urdf_origin_snippet(
-    base_from_camera: np.ndarray,
-    *,
-    parent_frame: str = "base",
-    child_frame: str = "camera_optical",
-    joint_name: str = "base_to_camera_optical",
-    capture_pose_only: bool = True,
-    program: str = PYTHON_PROGRAM,
-) -> str:
-    """A fixed URDF joint placing ``child_frame`` in ``parent_frame``.
+urdf_origin_snippet, write_urdf_snippet = kind_functions(
+    export_urdf_text, write_export_urdf, BASE_FROM_CAMERA, _URDF, names=("urdf_origin_snippet", "write_urdf_snippet"),
+    defaults={"joint_name": _BASE_JOINT_NAME},
+    doc="A fixed URDF joint placing ``child_frame`` in ``parent_frame``.",
+)
 
-    Parameters
-    ----------
-    base_from_camera : (4, 4) float array
-        Pose of ``child_frame`` in ``parent_frame``; translation in metres.
-    parent_frame, child_frame : str
-        URDF link names (the child is the camera optical frame: x right, y down,
-        z forward).
-    joint_name : str
-        The joint's name.
-    capture_pose_only : bool
-        True (default): the camera rides the forearm, so the joint holds at the
-        capture pose only; the XML comment says so, that pasting it into a URDF
-        that already has ``child_frame`` gives that link two parents, and how to
-        get the mount-parented joint (:func:`mount_urdf_joint_snippet`). False: a
-        camera fixed in the cell; no such warning.
-    program : str
-        What writes it, for the comment's ``written by:`` line (``cubecal calibrate``).
+mount_urdf_joint_snippet, write_mount_urdf_snippet = kind_functions(
+    export_urdf_text, write_export_urdf, MOUNT_FROM_CAMERA, _URDF, names=("mount_urdf_joint_snippet", "write_mount_urdf_snippet"),
+    defaults={"replaces_joint": inspect.Parameter.empty},
+    doc="""The fixed URDF joint that hangs ``child_frame`` off ``mount_link``, replacing the robot's nominal one.
 
-    Returns
-    -------
-    str
-        An XML comment naming the kind (``kind: base_from_camera``), frames, units and writer (and the warning), then
-        ``<joint name=.. type="fixed">`` with ``<parent link/>``, ``<child link/>``
-        and ``<origin xyz="x y z" rpy="roll pitch yaw"/>``: metres, and radians about
-        the fixed x, y, z axes, ``R = Rz(yaw) Ry(pitch) Rx(roll)`` as URDF defines.
-    """
-    return export_urdf_text(
-        base_from_camera, kind=BASE_FROM_CAMERA, parent_frame=parent_frame, child_frame=child_frame, joint_name=joint_name,
-        capture_pose_only=capture_pose_only, program=program,
-    )
-
-
-def write_urdf_snippet(
-    path: str | Path,
-    base_from_camera: np.ndarray,
-    *,
-    parent_frame: str = "base",
-    child_frame: str = "camera_optical",
-    joint_name: str = "base_to_camera_optical",
-    capture_pose_only: bool = True,
-    program: str = PYTHON_PROGRAM,
-) -> None:
-    """Write :func:`urdf_origin_snippet` to ``path``, atomically.
-
-    Parameters
-    ----------
-    path : str or Path
-        Output file; its folder must exist.
-    base_from_camera : (4, 4) float array
-        Pose of ``child_frame`` in ``parent_frame``; translation in metres.
-    parent_frame, child_frame : str
-        URDF link names (the child is the camera optical frame: x right, y down,
-        z forward).
-    joint_name : str
-        The joint's name.
-    capture_pose_only : bool
-        As in :func:`urdf_origin_snippet` (default True: the comment warns that
-        the joint holds at the capture pose only).
-    program : str
-        What writes it, for the comment's ``written by:`` line.
-
-    Raises
-    ------
-    InputError
-        Bad transform or name, or a missing output folder. Nothing is written then.
-    """
-    write_export_urdf(
-        path, base_from_camera, kind=BASE_FROM_CAMERA, parent_frame=parent_frame, child_frame=child_frame,
-        joint_name=joint_name, capture_pose_only=capture_pose_only, program=program,
-    )
-
-
-def mount_urdf_joint_snippet(
-    mount_from_camera: np.ndarray,
-    *,
-    mount_link: str,
-    child_frame: str = "camera_optical",
-    replaces_joint: str,
-    program: str = PYTHON_PROGRAM,
-    note: str = "",
-) -> str:
-    """The fixed URDF joint that hangs ``child_frame`` off ``mount_link``, replacing the robot's nominal one.
-
-    Its name is ``replaces_joint``, so that it takes the nominal joint's place: a
-    link has one parent, so the nominal joint must go (:func:`replace_urdf_joint`
-    does the swap).
-
-    Parameters
-    ----------
-    mount_from_camera : (4, 4) float array
-        Pose of ``child_frame`` in ``mount_link``, constant for all joint angles;
-        translation in metres.
-    mount_link : str
-        The ``<parent link>``: the arm link that carries the camera (``link_3``,
-        ``forearm_link``).
-    child_frame : str
-        The ``<child link>``, the camera optical frame (x right, y down, z forward).
-    replaces_joint : str
-        The name of the robot URDF's nominal joint whose child is ``child_frame``
-        (``camera_mount-camera_optical`` in cubecal's robots); the new joint's name.
-    program : str
-        What writes it, for the comment's ``written by:`` line.
-    note : str
-        More comment lines (the calibration's provenance: how the capture joints were read); no ``--``.
-
-    Returns
-    -------
-    str
-        An XML comment (the joint REPLACES the joint of that name, it moves with
-        the arm's joints, frames and units), then ``<joint name=<replaces_joint>
-        type="fixed">`` with ``<parent link=<mount_link>/>``, ``<child
-        link=<child_frame>/>`` and ``<origin xyz="x y z" rpy="roll pitch yaw"/>``
-        (metres; radians, ``R = Rz(yaw) Ry(pitch) Rx(roll)``).
-
-    Raises
-    ------
-    InputError
-        If the transform is not a finite rigid 4x4, a name is not a plain ROS name,
-        or ``mount_link`` equals ``child_frame``.
-    """
-    return export_urdf_text(
-        mount_from_camera, kind=MOUNT_FROM_CAMERA, parent_frame=mount_link, child_frame=child_frame,
-        replaces_joint=replaces_joint, program=program, note=note,
-    )
-
-
-def write_mount_urdf_snippet(
-    path: str | Path,
-    mount_from_camera: np.ndarray,
-    *,
-    mount_link: str,
-    child_frame: str = "camera_optical",
-    replaces_joint: str,
-    program: str = PYTHON_PROGRAM,
-    note: str = "",
-) -> None:
-    """Write :func:`mount_urdf_joint_snippet` to ``path``, atomically.
-
-    Parameters
-    ----------
-    path : str or Path
-        Output file; its folder must exist.
-    mount_from_camera : (4, 4) float array
-        Pose of ``child_frame`` (camera optical frame: x right, y down, z forward)
-        in ``mount_link``; translation in metres.
-    mount_link, child_frame, replaces_joint, program, note
-        As in :func:`mount_urdf_joint_snippet`.
-
-    Raises
-    ------
-    InputError
-        Bad transform or name, or a missing output folder. Nothing is written then.
-    """
-    write_export_urdf(
-        path, mount_from_camera, kind=MOUNT_FROM_CAMERA, parent_frame=mount_link, child_frame=child_frame,
-        replaces_joint=replaces_joint, program=program, note=note,
-    )
+    Its name is ``replaces_joint``, so that it takes the nominal joint's place: a link has one parent, so the nominal
+    joint must go (:func:`replace_urdf_joint` does the swap).
+    """,
+)
 
 
 _XML_MASK_RE = re.compile(r"<!--.*?-->|<!\[CDATA\[.*?\]\]>|<\?.*?\?>|<!DOCTYPE[^>]*>", re.S)
