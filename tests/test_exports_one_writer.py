@@ -5,12 +5,15 @@ Each format (tf2 JSON, easy_handeye YAML, URDF joint) has one builder and one wr
 Every public name must write the same bytes as the one writer called with that kind and those frames, and those
 bytes must be the ones the two separate writers wrote before they were merged (SHA-256 of each file, pinned from
 the code at 308f811, with the package version in ``written by`` replaced by ``V``). Each reader reads both kinds
-back to ``ATOL_FILE``; the URDF origin is checked against scipy's fixed-axis (xyz) Euler angles.
+back to ``ATOL_FILE``; the URDF origin is checked against scipy's fixed-axis (xyz) Euler angles. The generated
+public names keep the signatures they had as hand-written functions (``SIGNATURES``, from f0b0766) and have a numpydoc
+docstring that documents every parameter.
 """
 
 from __future__ import annotations
 
 import hashlib
+import inspect
 import json
 import pathlib
 import re
@@ -162,4 +165,72 @@ def test_one_writer_refuses_what_the_kind_forbids(tmp_path: pathlib.Path) -> Non
         exports.write_export_urdf(tmp_path / "x.urdf", t, kind=M, parent_frame="link_3")
     with pytest.raises(calib.InputError, match="a mount_from_camera joint is named as the joint it replaces"):
         exports.write_export_urdf(tmp_path / "x.urdf", t, kind=M, parent_frame="link_3", replaces_joint="j", joint_name="k")
+    assert list(tmp_path.iterdir()) == []
+
+
+#: Every export function's signature at f0b0766, before the public names were generated from the one builders and
+#: writers (``str(inspect.signature(f))``); the order of keyword-only parameters is free, the rest must be the same.
+SIGNATURES = {
+    "export_json_dict": "(parent_from_child: 'np.ndarray', *, kind: 'str', parent_frame: 'str', child_frame: 'str' = 'camera_optical', capture_pose_only: 'bool' = True, replaces_joint: 'str | None' = None, program: 'str' = 'calib (Python)') -> 'dict'",
+    "write_export_json": "(path: 'str | Path', parent_from_child: 'np.ndarray', *, kind: 'str', parent_frame: 'str', child_frame: 'str' = 'camera_optical', capture_pose_only: 'bool' = True, replaces_joint: 'str | None' = None, extra: 'dict | None' = None, program: 'str' = 'calib (Python)') -> 'None'",
+    "export_yaml_text": "(parent_from_child: 'np.ndarray', *, kind: 'str', parent_frame: 'str', child_frame: 'str' = 'camera_optical', eye_on_hand: 'bool' = False, namespace: 'str | None' = None, capture_pose_only: 'bool' = True, replaces_joint: 'str | None' = None, program: 'str' = 'calib (Python)', note: 'str' = '') -> 'str'",
+    "write_export_yaml": "(path: 'str | Path', parent_from_child: 'np.ndarray', *, kind: 'str', parent_frame: 'str', child_frame: 'str' = 'camera_optical', eye_on_hand: 'bool' = False, namespace: 'str | None' = None, capture_pose_only: 'bool' = True, replaces_joint: 'str | None' = None, program: 'str' = 'calib (Python)', note: 'str' = '') -> 'None'",
+    "export_urdf_text": "(parent_from_child: 'np.ndarray', *, kind: 'str', parent_frame: 'str', child_frame: 'str' = 'camera_optical', joint_name: 'str | None' = None, capture_pose_only: 'bool' = True, replaces_joint: 'str | None' = None, program: 'str' = 'calib (Python)', note: 'str' = '') -> 'str'",
+    "write_export_urdf": "(path: 'str | Path', parent_from_child: 'np.ndarray', *, kind: 'str', parent_frame: 'str', child_frame: 'str' = 'camera_optical', joint_name: 'str | None' = None, capture_pose_only: 'bool' = True, replaces_joint: 'str | None' = None, program: 'str' = 'calib (Python)', note: 'str' = '') -> 'None'",
+    "transform_json_dict": "(base_from_camera: 'np.ndarray', *, parent_frame: 'str' = 'base', child_frame: 'str' = 'camera_optical', capture_pose_only: 'bool' = True, program: 'str' = 'calib (Python)') -> 'dict'",
+    "write_transform_json": "(path: 'str | Path', base_from_camera: 'np.ndarray', *, parent_frame: 'str' = 'base', child_frame: 'str' = 'camera_optical', extra: 'dict | None' = None, capture_pose_only: 'bool' = True, program: 'str' = 'calib (Python)') -> 'None'",
+    "mount_transform_json_dict": "(mount_from_camera: 'np.ndarray', *, mount_link: 'str', child_frame: 'str' = 'camera_optical', replaces_joint: 'str | None' = None, program: 'str' = 'calib (Python)') -> 'dict'",
+    "write_mount_transform_json": "(path: 'str | Path', mount_from_camera: 'np.ndarray', *, mount_link: 'str', child_frame: 'str' = 'camera_optical', replaces_joint: 'str | None' = None, extra: 'dict | None' = None, program: 'str' = 'calib (Python)') -> 'None'",
+    "easy_handeye_yaml": "(base_from_camera: 'np.ndarray', *, parent_frame: 'str' = 'base', child_frame: 'str' = 'camera_optical', eye_on_hand: 'bool' = False, namespace: 'str' = 'cubecal_eye_on_base', capture_pose_only: 'bool' = True, program: 'str' = 'calib (Python)') -> 'str'",
+    "write_easy_handeye_yaml": "(path: 'str | Path', base_from_camera: 'np.ndarray', *, parent_frame: 'str' = 'base', child_frame: 'str' = 'camera_optical', eye_on_hand: 'bool' = False, namespace: 'str | None' = None, capture_pose_only: 'bool' = True, program: 'str' = 'calib (Python)') -> 'None'",
+    "mount_easy_handeye_yaml": "(mount_from_camera: 'np.ndarray', *, mount_link: 'str', child_frame: 'str' = 'camera_optical', replaces_joint: 'str | None' = None, namespace: 'str' = 'cubecal_eye_on_mount', program: 'str' = 'calib (Python)', note: 'str' = '') -> 'str'",
+    "write_mount_easy_handeye_yaml": "(path: 'str | Path', mount_from_camera: 'np.ndarray', *, mount_link: 'str', child_frame: 'str' = 'camera_optical', replaces_joint: 'str | None' = None, namespace: 'str | None' = None, program: 'str' = 'calib (Python)', note: 'str' = '') -> 'None'",
+    "urdf_origin_snippet": "(base_from_camera: 'np.ndarray', *, parent_frame: 'str' = 'base', child_frame: 'str' = 'camera_optical', joint_name: 'str' = 'base_to_camera_optical', capture_pose_only: 'bool' = True, program: 'str' = 'calib (Python)') -> 'str'",
+    "write_urdf_snippet": "(path: 'str | Path', base_from_camera: 'np.ndarray', *, parent_frame: 'str' = 'base', child_frame: 'str' = 'camera_optical', joint_name: 'str' = 'base_to_camera_optical', capture_pose_only: 'bool' = True, program: 'str' = 'calib (Python)') -> 'None'",
+    "mount_urdf_joint_snippet": "(mount_from_camera: 'np.ndarray', *, mount_link: 'str', child_frame: 'str' = 'camera_optical', replaces_joint: 'str', program: 'str' = 'calib (Python)', note: 'str' = '') -> 'str'",
+    "write_mount_urdf_snippet": "(path: 'str | Path', mount_from_camera: 'np.ndarray', *, mount_link: 'str', child_frame: 'str' = 'camera_optical', replaces_joint: 'str', program: 'str' = 'calib (Python)', note: 'str' = '') -> 'None'",
+}
+
+
+def signature_parts(text: str) -> tuple[list[str], set[str], str]:
+    """(positional parameters in order, keyword-only parameters, return annotation) of a signature's text."""
+    head, _, returns = text.rpartition(" -> ")
+    parameters = head[1:-1].split(", ")
+    star = parameters.index("*")
+    return parameters[:star], set(parameters[star + 1:]), returns
+
+
+@pytest.mark.parametrize("name", sorted(SIGNATURES))
+def test_public_functions_keep_their_names_signatures_and_numpydoc(name: str) -> None:
+    function = getattr(exports, name)
+    signature = inspect.signature(function)
+    assert signature_parts(str(signature)) == signature_parts(SIGNATURES[name])
+    assert function.__name__ == function.__qualname__ == name and function.__module__.startswith("calib.exports.")
+    doc = inspect.getdoc(function)
+    sections = re.findall(r"^(\w+)\n-+$", doc, re.M)
+    assert sections == (["Parameters", "Raises"] if name.startswith("write") else ["Parameters", "Returns", "Raises"])
+    entries = re.findall(r"^(\w+) : (.+)$", doc.partition("Parameters\n----------\n")[2].partition("\n\n")[0], re.M)
+    assert [n for n, _ in entries] == list(signature.parameters)  # every parameter, in order, once
+    for parameter_name, type_text in entries:
+        optional = signature.parameters[parameter_name].default is None
+        assert type_text.endswith(", optional") == optional, (parameter_name, type_text)
+    transform = next(n for n in signature.parameters if n.endswith("_from_camera") or n == "parent_from_child")
+    body = doc.partition(f"\n{transform} : ")[2]
+    assert body.startswith("(4, 4) float array\n") and "Translation in metres." in " ".join(body.partition("\n\n")[0].split())
+    child = " ".join(doc.partition("\nchild_frame : ")[2].partition("\n\n")[0].split())
+    assert "the camera optical frame (x right, y down, z forward)" in child
+    raises = " ".join(doc.partition("Raises\n------\n")[2].split())  # the section, its lines joined
+    assert raises.startswith("InputError ") and ("Nothing is written then." in raises) == name.startswith("write")
+
+
+def test_wrong_calls_are_type_errors_that_name_the_function(tmp_path: pathlib.Path) -> None:
+    t = transform()
+    with pytest.raises(TypeError, match=r"^urdf_origin_snippet\(\): got an unexpected keyword argument 'mount_link'$"):
+        calib.urdf_origin_snippet(t, mount_link="link_3")
+    with pytest.raises(TypeError, match=r"^write_mount_urdf_snippet\(\): missing a required argument: 'replaces_joint'$"):
+        calib.write_mount_urdf_snippet(tmp_path / "x.urdf", t, mount_link="link_3")
+    with pytest.raises(TypeError, match=r"^write_export_yaml\(\): got an unexpected keyword argument 'joint_name'$"):
+        exports.write_export_yaml(tmp_path / "x.yaml", t, kind=B, parent_frame="base", joint_name="j")
+    with pytest.raises(TypeError, match=r"^mount_transform_json_dict\(\): too many positional arguments$"):
+        calib.mount_transform_json_dict(t, "link_3")
     assert list(tmp_path.iterdir()) == []

@@ -3,7 +3,8 @@
 Each writes ``base_from_camera`` (a fixed camera) or ``mount_from_camera`` (a camera on the arm, parent the mount link).
 Each format has one builder and one writer that take the kind and the frames (``export_json_dict`` /
 ``write_export_json``, ``export_yaml_text`` / ``write_export_yaml``, ``export_urdf_text`` / ``write_export_urdf``); the
-base- and mount-parented names are thin over them.
+base- and mount-parented names are made from them, with the kind fixed (``_api.kind_functions``), and every docstring's
+parameter entries come from one text per parameter.
 """
 
 from ._common import BASE_FROM_CAMERA, EXPORT_KINDS, MOUNT_FROM_CAMERA
