@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..io import numbered_lines
 from ._kinematics import JOINT_CONVENTIONS, UrdfArm
 
 __all__ = ["CapturesTable", "read_captures_csv", "write_captures_csv", "parse_joints", "check_joint_limits", "JOINT_UNITS", "check_joint_reading"]
@@ -94,10 +95,7 @@ def read_captures_csv(path: str | Path) -> CapturesTable:
     header: list[str] | None = None
     clouds: list[Path] = []
     joints: list[list[float]] = []
-    for lineno, raw in enumerate(lines, start=1):
-        line = raw.strip()
-        if not line:
-            continue
+    for lineno, line in numbered_lines(lines):
         if line.startswith("#"):
             m = _JOINTS_COMMENT.match(line)
             if m:

@@ -8,14 +8,14 @@ import numpy as np
 
 from ..geometry import check_rigid
 from ..io import PYTHON_PROGRAM, load_matrix, write_matrix
-from ..solve import VerdictThresholds, exclusion_entry, matrix_mm as _matrix_mm, mm_or_none, residual_entries, residual_verdict
+from ..solve import VerdictThresholds, exclusion_entry, matrix_mm as _matrix_mm, mm_or_none, report_dict, residual_entries, residual_verdict
 from ._mounted import MountCalibration
 
 __all__ = ["mount_report_dict", "write_mount_matrix", "read_mount_matrix"]
 
 
 def mount_report_dict(mc: MountCalibration, thresholds: VerdictThresholds = VerdictThresholds()) -> dict:
-    """A JSON-ready report of a forearm-mounted calibration (lengths in mm, angles in degrees), with its verdict.
+    """:func:`calib.report_dict` of a forearm-mounted calibration (the one report builder; this name is kept for its callers).
 
     Parameters
     ----------
@@ -27,11 +27,13 @@ def mount_report_dict(mc: MountCalibration, thresholds: VerdictThresholds = Verd
     Returns
     -------
     dict
-        ``verdict``, ``verdict_reasons``, ``mount_from_camera`` and ``base_from_camera`` (at the reference capture;
-        4 lists of 4, translation in mm), ``captures`` (per capture: used, reason, vertices, residual RMS,
-        leave-one-capture-out RMS, its own estimate's deviation), ``spread`` (mm, degrees), ``touches``,
-        ``excluded``, ``uncertainty`` (:meth:`Uncertainty.as_dict`) and ``frames``.
+        ``report_dict(mc, thresholds)``.
     """
+    return report_dict(mc, thresholds)
+
+
+@report_dict.register
+def _report_of_a_mount(mc: MountCalibration, thresholds: VerdictThresholds = VerdictThresholds()) -> dict:
     norms = np.linalg.norm(mc.residuals_m, axis=1)
     verdict, reasons = residual_verdict(mc.rms_m, norms, thresholds)
     s = mc.spread

@@ -9,7 +9,7 @@ folder's manifest; no file cubecal did not write is replaced.
 also uses to keep a file's unit and colours.
 """
 
-from ._text import LENGTH_UNITS, write_text, write_json
+from ._text import LENGTH_UNITS, numbered_lines, write_text, write_json
 from ._manifest import (
     MANIFEST_NAME, atomic_write, output_folder, check_output_folder, check_output_file, output_scope, append_output, replace_output,
     recording_into, manifest_entries, file_owner,
@@ -23,7 +23,7 @@ from ._matrices import (
 )
 
 __all__ = [
-    "LENGTH_UNITS", "write_text", "write_json", "MANIFEST_NAME", "atomic_write", "output_folder", "check_output_folder", "check_output_file",
+    "LENGTH_UNITS", "write_text", "write_json", "numbered_lines", "MANIFEST_NAME", "atomic_write", "output_folder", "check_output_folder", "check_output_file",
     "output_scope", "append_output", "replace_output", "recording_into", "manifest_entries", "file_owner", "POINTS_FILE_MAX_BYTES", "DUPLICATE_POINT_TOL_M",
     "PointsLayout", "PointsTable", "load_points_table", "read_points", "write_points", "read_cloud", "write_cloud", "MAX_CLOUD_POINTS",
     "CloudData", "read_cloud_file", "detect_cloud_units", "depth_scale_hint", "LoadedCloud", "TouchedPoints", "MIN_CLOUD_POINTS", "MAX_SHARE_BEHIND_CAMERA",

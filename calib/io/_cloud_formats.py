@@ -26,7 +26,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError
-from ._text import _is_number, _split_fields
+from ._text import _is_number, _split_fields, numbered_lines
 
 __all__ = []
 
@@ -386,10 +386,7 @@ def _pcd_header(path: Path) -> _Header:
     lines, offset = _header_lines(path, "PCD", re.compile(rb"(?m)^DATA[^\n]*\n"))
     units: list[tuple[str, str]] = []
     entries: dict[str, list[str]] = {}
-    for lineno, line in enumerate(lines, start=1):
-        s = line.strip()
-        if not s:
-            continue
+    for lineno, s in numbered_lines(lines):
         if s.startswith("#"):
             m = _CLOUD_UNITS_RE.match(s)
             if m:

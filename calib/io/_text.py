@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import re
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,7 @@ import numpy as np
 from ..errors import InputError
 from ._manifest import atomic_write
 
-__all__ = ["LENGTH_UNITS", "write_text", "write_json"]
+__all__ = ["LENGTH_UNITS", "write_text", "write_json", "numbered_lines"]
 
 
 #: Metres per unit, for the length units files may state.
@@ -63,6 +64,15 @@ def write_json(path: str | Path, obj: object) -> None:
     write_text(path, json.dumps(obj, indent=2) + "\n")
 
 
+def numbered_lines(lines: Iterable):
+    """``(line number from 1, stripped line)`` of every line that is not blank, for the readers of line-based text files
+    (``str`` or ``bytes`` lines), which then tell a comment from data themselves."""
+    for lineno, raw in enumerate(lines, start=1):
+        line = raw.strip()
+        if line:
+            yield lineno, line
+
+
 def _read_lines(path: Path, what: str) -> list[str]:
     if not path.exists():
         raise InputError(f"{what} {path}: file not found")
@@ -88,20 +98,17 @@ def _units_comment(line: str, path: Path, what: str, lineno: int) -> str | None:
 def _parse_table(path: Path, lines: list[str], what: str, ncols: int, default_units: str) -> tuple[np.ndarray, str]:
     units = default_units
     rows: list[list[float]] = []
-    for lineno, raw in enumerate(lines, start=1):
-        line = raw.strip()
-        if not line:
-            continue
+    for lineno, line in numbered_lines(lines):
         if line.startswith("#"):
             units = _units_comment(line, path, what, lineno) or units
             continue
         fields = [f for f in re.split(r"[,\s;]+", line) if f]
         if len(fields) != ncols:
-            raise InputError(f"{what} {path}, line {lineno}: {len(fields)} values, expected {ncols} ({raw.strip()[:60]!r})")
+            raise InputError(f"{what} {path}, line {lineno}: {len(fields)} values, expected {ncols} ({line[:60]!r})")
         try:
             values = [float(f) for f in fields]
         except ValueError:
-            raise InputError(f"{what} {path}, line {lineno}: not a number in {raw.strip()[:60]!r}") from None
+            raise InputError(f"{what} {path}, line {lineno}: not a number in {line[:60]!r}") from None
         if not all(np.isfinite(values)):
             raise InputError(f"{what} {path}, line {lineno}: NaN or infinite value")
         rows.append(values)

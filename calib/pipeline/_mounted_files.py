@@ -15,13 +15,13 @@ import numpy as np
 from ..arm import (
     POSE_DISAGREES, CapturesTable, MountCalibration, MountTolerance, NominalMount, NominalMountCheck, UrdfArm,
     any_other_reading_within_limits, calibrate_mounted, check_joint_limits, check_joint_reading, check_nominal_mount,
-    default_joint_convention, mount_from_single, mount_report_dict, nominal_mount_from_urdf, read_captures_csv, urdf_joints_rad,
+    default_joint_convention, mount_from_single, nominal_mount_from_urdf, read_captures_csv, urdf_joints_rad,
 )
 from ..detect import PlaneDetectionOptions
 from ..errors import CalibrationError, InputError
 from ..geometry import apply_transform, rotation_angle_rad
 from ..io import LoadedCloud, TouchedPoints, load_cloud, load_touched
-from ..solve import LocatedVertices, SolveOptions, VerdictThresholds, calibrate_located, check_touched
+from ..solve import LocatedVertices, SolveOptions, VerdictThresholds, calibrate_located, check_touched, report_dict
 from ..target import Target, load_target
 from ._files import FileCalibration, calibrate_files, locate_in_cloud
 
@@ -234,7 +234,7 @@ def calibrate_mounted_files(
         raise
     own = np.array([np.full((4, 4), np.nan) if c.calibration is None else c.calibration.base_from_camera for c in mounted.captures])
     check = judge(own, mounted.mount_from_camera)
-    report = mount_report_dict(mounted, thresholds) | robot | {
+    report = report_dict(mounted, thresholds) | robot | {
         "points_file": touched.source, "captures_file": table.source if isinstance(captures, CapturesTable) else None,
         "seed": seed, "ransac": detection.ransac, "target": target.source, "points_units": touched.units,
         "clouds": [lc.info() | {"cloud_file": lc.source} for lc in loaded]}

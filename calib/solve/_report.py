@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from functools import singledispatch
+
 import numpy as np
 
 from ..geometry import rotation_angle_rad
@@ -104,26 +106,46 @@ def exclusion_entry(row: int, vertex: int | None, reason: str, loo_residual_m: f
     return {"row": row, "vertex": vertex, "reason": reason, "loo_residual_mm": mm_or_none(loo_residual_m)}
 
 
-def report_dict(cal: Calibration, thresholds: VerdictThresholds = VerdictThresholds()) -> dict:
-    """A JSON-ready report of a calibration (lengths in mm, angles in degrees), with its verdict.
+@singledispatch
+def report_dict(calibration, thresholds: VerdictThresholds = VerdictThresholds()) -> dict:
+    """A JSON-ready report of a calibration (lengths in mm, angles in degrees), with its verdict: the one report builder
+    of every kind of calibration, as ``cubecal calibrate --report`` writes it.
 
     Parameters
     ----------
-    cal : Calibration
-        The calibration (SI units).
+    calibration : Calibration or MountCalibration
+        The calibration (SI units): ``base_from_camera`` from one capture (:class:`Calibration`), or ``mount_from_camera``
+        from the captures of a forearm camera (``calib.MountCalibration``, whose builder ``calib.arm`` registers here).
     thresholds : VerdictThresholds
-        The verdict's limits, metres.
+        The verdict's limits, metres; with several captures they apply to all the used captures' stacked residuals.
 
     Returns
     -------
     dict
-        ``verdict`` and ``verdict_reasons`` (:func:`verdict_of`), ``thresholds_mm``, ``base_from_camera``
-        (4 lists of 4 floats, camera optical frame (x right, y down, z forward) -> robot ``base``, translation
-        in mm), per-vertex residuals and coordinates in mm (``camera_xyz_mm`` camera optical frame,
-        ``touched_base_mm`` and ``residual_xyz_mm`` base frame), the correspondence, exclusions, lost
-        vertices, the uncertainty (:meth:`Uncertainty.as_dict`, mm and degrees), faces, detection
-        information (``_m`` keys converted to ``_mm``) and ``timings_s`` (seconds).
+        Both kinds: ``verdict`` and ``verdict_reasons`` (:func:`verdict_of`), ``base_from_camera`` (4 lists of 4 floats,
+        camera optical frame (x right, y down, z forward) -> robot ``base``, translation in mm; for a mount, at the
+        reference capture), ``frames``, ``units``, the residuals' RMS and maximum (mm), ``excluded``,
+        ``outlier_threshold_mm``, ``uncertainty`` (:meth:`Uncertainty.as_dict`, mm and degrees) and ``timings_s``
+        (seconds).
+
+        One capture adds ``thresholds_mm``, per-vertex residuals and coordinates in mm (``camera_xyz_mm`` camera
+        optical frame, ``touched_base_mm`` and ``residual_xyz_mm`` base frame), the correspondence, lost vertices,
+        faces and detection information (``_m`` keys converted to ``_mm``).
+
+        A mount adds ``mount_from_camera`` (translation in mm), ``captures`` (per capture: used, reason, vertices,
+        residual RMS, leave-one-capture-out RMS, its own estimate's deviation), ``spread`` (mm, degrees), ``touches``
+        and ``warnings``.
+
+    Raises
+    ------
+    TypeError
+        If ``calibration`` is neither kind.
     """
+    raise TypeError(f"report_dict: expected a calib.Calibration or a calib.MountCalibration, got {type(calibration).__name__}")
+
+
+@report_dict.register
+def _report_of_one_capture(cal: Calibration, thresholds: VerdictThresholds = VerdictThresholds()) -> dict:
     verdict, reasons = residual_verdict(cal.rms_m, cal.residual_norms_m, thresholds)
     same_frame = same_frame_reason(cal.base_from_camera)
     if same_frame:

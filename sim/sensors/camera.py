@@ -110,9 +110,24 @@ PROFILES: dict[str, CameraProfile] = {name: _profile(datasheet) for name, datash
 
 
 def get_profile(name: str) -> CameraProfile:
-    """The camera profile called ``name`` (a key of :data:`PROFILES`: ``"zivid-one-plus-m"`` or ``"kinect360"``), the
-    shared frozen object: intrinsics in pixels, sensor model in SI units. An unknown name raises ``calib.InputError``
-    listing the known ones."""
+    """The camera profile called ``name``, the shared frozen object.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`PROFILES`: ``"zivid-one-plus-m"`` or ``"kinect360"``.
+
+    Returns
+    -------
+    CameraProfile
+        Its datasheet facts (``calib.cameras``) with the twin's own sensor settings: intrinsics in pixels, the sensor
+        model in SI units.
+
+    Raises
+    ------
+    calib.InputError
+        For an unknown name, listing the known ones.
+    """
     return camera_entry(PROFILES, name, "camera")
 
 

@@ -625,7 +625,7 @@ def twin_report(result: TwinResult) -> dict:
         "captures_joints_controller_deg": calib.joints_in_convention(sim.captures_joints_rad, convention=result.joint_convention, unit="deg").tolist(),
         "joints_convention": f"captures_joints_deg: URDF joint angles; captures_joints_controller_deg and captures.csv: {result.joint_convention}",
         "unseen_poses": result.unseen.get("poses", []),
-        "mounted_calibration": None if result.mounted is None else calib.mount_report_dict(result.mounted),
+        "mounted_calibration": None if result.mounted is None else calib.report_dict(result.mounted),
         "config": {k: (asdict(v) if hasattr(v, "__dataclass_fields__") else v) for k, v in asdict(cfg).items()},
         "cell": {"robot": result.cell.robot.name, "placement": asdict(result.cell.placement),
                  "view": asdict(result.cell.view) if result.cell.view is not None else None, "default_pose": result.cell.default_pose},
