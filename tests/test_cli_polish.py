@@ -22,6 +22,7 @@ import calib
 from sim.cli import main
 from sim.cli.commands import build_parser
 
+from _docs import page  # noqa: E402
 from _refusal import assert_refusal  # noqa: E402
 from _synthetic import SEED, synthetic_capture  # noqa: E402
 from _manifest import assert_manifest_lists_every_file  # noqa: E402
@@ -114,8 +115,8 @@ def test_transform_keeps_units_as_a_deprecated_alias_of_cloud_units(tmp_path: Pa
 
 
 def _readme_commands_section() -> str:
-    text = (ROOT / "README.md").read_text()
-    return text.split("\n## Commands\n", 1)[1].split("\n## ", 1)[0]
+    """The README's Commands section, moved to the docs' "Commands at a glance"."""
+    return page("reference/commands")
 
 
 def test_readme_commands_name_only_options_that_exist_and_demo_names_all_its_options() -> None:

@@ -30,6 +30,7 @@ import pytest
 
 from sim.cli import main
 
+from _docs import page
 from _twin_cache import KINECT_CAPTURES_GROUP, NOISE_FREE_KINECT_DEMO, STUDY_ALL_GROUP, demo_run, study_run
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -194,7 +195,7 @@ def _agrees(shown: str, value: float) -> bool:
 def test_readme_demo_table_is_the_golden_numbers(golden: Golden) -> None:
     if golden.update:
         pytest.skip("updating the golden file")
-    text = (ROOT / "README.md").read_text()
+    text = page("tutorial")  # the README's demo table, moved to the docs' tutorial
     rows = {}
     for line in text.splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
@@ -211,7 +212,7 @@ def test_readme_demo_table_is_the_golden_numbers(golden: Golden) -> None:
 def test_readme_example_figures_are_the_golden_numbers(golden: Golden) -> None:
     if golden.update:
         pytest.skip("updating the golden file")
-    text = (ROOT / "README.md").read_text()
+    text = page("howto/real-cell")  # the example's figures, under the README's commands there
     g = golden.data["example calibration"]
     m = re.search(r"residual RMS ([0-9.]+) mm, max ([0-9.]+) mm; a predicted error of ([0-9.]+) mm RMS \(95 % within ([0-9.]+) mm\).*?"
                   r"residuals alone show ([0-9.]+) mm\. The verification against the depth PNG printed a distance RMS of ([0-9.]+) mm \(max ([0-9.]+) mm\)", text, re.S)
@@ -219,7 +220,7 @@ def test_readme_example_figures_are_the_golden_numbers(golden: Golden) -> None:
     keys = ("vertex_rms_mm", "vertex_max_mm", *PREDICTED_KEYS, "verify_distance_rms_mm", "verify_distance_max_mm")
     for shown, key in zip(m.groups(), keys):
         assert _agrees(shown, g[key]), f"README example: {key} shows {shown}, the golden value is {g[key]:.6g}"
-    noise_free = re.search(r"The estimate then equals the truth to ([0-9.]+)° and ([0-9.]+) mm for both cameras", text)
+    noise_free = re.search(r"The estimate then equals the truth to ([0-9.]+)° and ([0-9.]+) mm for both cameras", page("tutorial"))
     assert noise_free, "the README's noise-free figures were not found"
     for camera in ("zivid-one-plus-m", "kinect360"):
         nf = golden.data[f"demo --no-noise {camera}"]
@@ -325,7 +326,7 @@ def _check_readme_table(golden: Golden, row_keys: dict[str, str], entries: tuple
     where a case has no such figure)."""
     if golden.update:
         pytest.skip("updating the golden file")
-    rows = _readme_rows((ROOT / "README.md").read_text(), len(entries) + 1)
+    rows = _readme_rows(page("results/captures"), len(entries) + 1)  # the forearm fits' tables
     for label, key in row_keys.items():
         assert label in rows, label
         for shown, entry in zip(rows[label], entries, strict=True):
@@ -373,7 +374,7 @@ def _readme_rows(text: str, ncells: int) -> dict[str, list[str]]:
 def test_readme_study_and_zoo_figures_are_the_golden_numbers(golden: Golden) -> None:
     if golden.update:
         pytest.skip("updating the golden file")
-    text = (ROOT / "README.md").read_text()
+    text = page("results/repeatability", "results/calibration-error", "results/error-budget", "howto/robots")
     g = golden.data["study all"]
     rows5 = _readme_rows(text, 5)
     for label, camera in (("Zivid ONE+ M", "zivid-one-plus-m"), ("Kinect 360 (fused scans)", "kinect360")):
@@ -446,7 +447,7 @@ def test_readme_peers_table_is_the_golden_numbers(golden: Golden) -> None:
     if golden.update:
         pytest.skip("updating the golden file")
     g = golden.data["study peers --quick"]
-    text = (ROOT / "README.md").read_text()
+    text = page("results/peers")
     start = text.index("<!-- peers quick table -->")
     table = text[start:text.index("<!-- end peers quick table -->")]
     rows = _readme_rows(table, 5)

@@ -1,4 +1,4 @@
-"""The README's two commands are what CI runs, and the README's figures exist."""
+"""The README's two commands are what CI runs, and the pictures of the README and the docs' target page exist."""
 
 from pathlib import Path
 
@@ -20,6 +20,7 @@ def test_ci_runs_the_readme_commands():
 
 
 def test_readme_pictures_exist():
-    text = (ROOT / "README.md").read_text()
-    assert "assets/target.png" in text
-    assert (ROOT / "assets" / "target.png").stat().st_size > 10_000
+    assert "assets/demo/summary.png" in (ROOT / "README.md").read_text()
+    assert "../../assets/target.png" in (ROOT / "docs" / "reference" / "target.md").read_text()  # the README's target section, moved
+    for picture in ("demo/summary.png", "target.png"):
+        assert (ROOT / "assets" / picture).stat().st_size > 10_000

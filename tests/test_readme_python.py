@@ -1,6 +1,7 @@
-"""Every Python block of the README runs as written: plain blocks as scripts, blocks that define tests under pytest.
+"""Every Python block of the README and of the docs' pages runs as written: plain blocks as scripts, blocks that define
+tests under pytest (the README's Python API section moved to ``docs/howto/python.md`` and ``docs/howto/twin-in-ci.md``).
 
-They run from the checkout's top folder (the README's paths are relative to it) in a child interpreter, each on
+They run from the checkout's top folder (the pages' paths are relative to it) in a child interpreter, each on
 its own, so that a block relying on an earlier one's names fails here as it would for a reader.
 """
 
@@ -13,8 +14,11 @@ from pathlib import Path
 
 import pytest
 
+from _docs import pages
+
 ROOT = Path(__file__).resolve().parents[1]
-BLOCKS = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
+SOURCES = [ROOT / "README.md", *pages()]
+BLOCKS = [block for source in SOURCES for block in re.findall(r"```python\n(.*?)```", source.read_text(), re.S)]
 
 
 def test_the_readme_has_python_blocks() -> None:
@@ -32,6 +36,6 @@ def test_readme_python_block_runs(index: int, tmp_path: Path) -> None:
     else:
         cmd = [sys.executable, "-c", block]
     run = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
-    assert run.returncode == 0, f"README Python block {index} failed:\n{block}\n--- stdout\n{run.stdout[-3000:]}\n--- stderr\n{run.stderr[-3000:]}"
+    assert run.returncode == 0, f"Python block {index} (README or docs) failed:\n{block}\n--- stdout\n{run.stdout[-3000:]}\n--- stderr\n{run.stderr[-3000:]}"
     if "def test_" in block:
         assert re.search(r"\b[1-9][0-9]* passed\b", run.stdout) and "failed" not in run.stdout, run.stdout

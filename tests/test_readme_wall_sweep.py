@@ -7,6 +7,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from _docs import page
+
 ROOT = Path(__file__).resolve().parents[1]
 SWEEPS = ROOT / "assets" / "sweeps"
 ROWS = {"2 captures": "captures=2, absolute_accuracy=0", "2 captures, arm's absolute accuracy on": "captures=2, absolute_accuracy=1",
@@ -27,7 +29,7 @@ def _summary_cells(name: str) -> dict[str, tuple[str, str]]:
 
 
 def _readme_table() -> dict[str, list[str]]:
-    text = (ROOT / "README.md").read_text()
+    text = page("results/captures")  # the README's table, moved to the docs' results
     start = text.index("**Past the wall, over 10 trials.**")
     rows = {}
     for line in text[start:].splitlines():
@@ -71,7 +73,7 @@ def _trials(name: str) -> list[dict]:
 def test_the_readme_counts_are_the_committed_trials() -> None:
     """The README's counts under the table, and under "Does the bound hold?", recounted from the two sweeps' committed
     trials (``wall_kinect_trials.parquet`` and ``wall_kinect_gls_trials.parquet``, the sweeps' ``trials.parquet``)."""
-    text = " ".join((ROOT / "README.md").read_text().split())
+    text = " ".join(page("results/captures", "results/trust").split())
     kabsch, gls = _trials("wall_kinect_trials.parquet"), _trials("wall_kinect_gls_trials.parquet")
     assert len(kabsch) == len(gls) == 80 and all(r["status"] == "ok" for r in kabsch + gls)
 

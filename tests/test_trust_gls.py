@@ -17,6 +17,8 @@ from sim.studies.trust import draw_trial
 
 from sim.sweeps.trial import run_trial, trial_key
 
+from _docs import page
+
 ZIVID = ("zivid-one-plus-m",)
 
 
@@ -132,7 +134,7 @@ def test_the_readme_states_the_committed_gls_trust_comparison() -> None:
 
     root = Path(__file__).resolve().parents[1]
     c = compare_trust(root / "assets" / "trust_model", root / "assets" / "trust_gls")
-    text = (root / "README.md").read_text()
+    text = page("results/trust")  # the README's trust figures, moved to the docs' results
     for camera in ("kinect360", "zivid-one-plus-m"):
         g = c["cameras"][camera]["by_captures_used"]["2+"]
         for shown in (f"{g['a']['error_rms_mm']:.3f} mm to {g['b']['error_rms_mm']:.3f} mm", f"{g['a']['work_volume_median_mm']:.3f} mm to {g['b']['work_volume_median_mm']:.3f} mm",

@@ -312,7 +312,7 @@ def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray
     which are per-capture errors, as the camera's pose: with captures from poses far apart in the mount frame
     they tilt the fit (measured on the Kinect: 0.78 deg where each capture alone gave 0.1-0.2 deg; README).
 
-    This fit estimates each capture's error ``eta_k = (omega_k, tau_k, s_k)`` with ``mount_from_camera``, minimising
+    This fit estimates each capture's error ``eta_k = (omega_k, tau_k, s_k)`` with ``mount_from_camera``, minimising::
 
         sum_ki |m_ki - X (v_ki + [v_ki]x omega_k - tau_k - s_k c_k)|^2 / sigma^2
           + sum_k (|omega_k|^2 / sigma_r^2 + |tau_k|^2 / sigma_t^2 + s_k^2 / sigma_s^2),

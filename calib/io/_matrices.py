@@ -157,7 +157,7 @@ def write_matrix(path: str | Path, base_from_camera: np.ndarray, *, kind: str = 
     entries : sequence of (key, value) str pairs
         The kind's own facts, one ``# key: value`` line each after the fixed ones (``mount_link``, ``valid at``).
     comment : str
-        More header lines, each written after ``# ``.
+        More header lines, each written after ``#`` and a space.
 
     Raises
     ------

@@ -553,7 +553,7 @@ def write_points(path: str | Path, points_m: np.ndarray, *, frame: str = "base",
     units : {"mm", "m"}
         The unit of the numbers written (6 decimals in mm, 9 in m: 1 nm); stated in a ``# units:`` line.
     comment : str
-        More header lines, each written after ``# ``.
+        More header lines, each written after ``#`` and a space.
     title : str, optional
         Replaces the first header line.
 
