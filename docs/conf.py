@@ -10,6 +10,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # the checkout's calib, sim and robots, installed or not
+sys.path.insert(0, str(Path(__file__).resolve().parent / "_ext"))  # the site's own extensions
 
 project = "cubecal"
 author = "the cubecal developers"
@@ -20,10 +21,11 @@ extensions = [
     "sphinx.ext.autodoc",  # the Python API from the docstrings
     "numpydoc",  # ... which are numpydoc
     "sphinxarg.ext",  # the command line from the parsers (sim.cli.commands.build_parser)
+    "results_table",  # docs/_ext: the results pages' tables, rendered from the committed study outputs
 ]
 source_suffix = {".md": "markdown"}
 root_doc = "index"
-exclude_patterns = ["_build"]
+exclude_patterns = ["_build", "_ext"]
 
 myst_enable_extensions = ["colon_fence"]
 myst_heading_anchors = 3

@@ -1,0 +1,457 @@
+"""The ``results-table`` directive: a results table rendered at build time from a committed study output.
+
+A study writes its numbers to files (``summary.json``, a CSV, ``trials.parquet``, a sweep's ``summary.md``); a page
+shows them through this directive, so that rebuilding the site after a new study run shows the new numbers, and no
+number is typed twice. The directive's body is the table as the reader sees it, a Markdown pipe table whose cells are
+Python format strings (``str.format``) over the data::
+
+    ```{results-table} ../../assets/efficiency/efficiency.csv
+    :index: camera, noise
+    :pivot: estimator
+    :labels: zivid-one-plus-m=Zivid; kinect360=Kinect
+    | camera | noise | intersect: RMS / bound | model: RMS / bound |
+    |---|---|---|---|
+    | {camera!l} | {noise} | {intersect[ratio]:.3f} ± {intersect[ratio_se]:.3f} | {model[ratio]:.3f} |
+    ```
+
+The argument names one or more files, relative to the page (as its figures are), read by their suffix:
+
+- ``.csv``: one record per row, numbers parsed (int, then float), everything else a string;
+- ``.parquet``: one record per row (pyarrow);
+- ``.json``: the whole object; ``:records: PATH`` picks a list of records (``table``) or iterates dictionaries
+  (``coverage_by_factor.{factor}.{level}``: each ``{name}`` step iterates a dict's items, or a list's elements, and
+  stores the key in the record as ``name``);
+- ``.md``: the first pipe table of a sweep's ``summary.md``, one record per row keyed by the header's words, with the
+  summary's fixed factors (``- camera: kinect360``) and its ``cell`` column's ``key=value`` pairs as fields.
+
+With several files, each record also has ``file``, its file's stem. Without records (a JSON file and no
+``:records:``) every body row is rendered once over the whole object (``{coverage_95:.1p} %``); with records, the
+header is rendered over the first file's object and every body row once per record.
+
+Options:
+
+- ``:records: PATH``: see above; ``:join: NAME = PATH; ...`` adds to each record, as ``NAME``, the record of another
+  path of the same JSON file with the same ``{keys}`` (``–`` in every cell when there is none);
+- ``:filter: EXPR``: keep the records where EXPR holds: conditions ``KEY OP VALUE`` (OP one of ``== != < <= > >=
+  in``; ``in`` takes a comma-separated list) joined by ``and``, alternatives joined by ``or``; numbers compare as
+  numbers;
+- ``:index: KEYS`` and ``:pivot: KEYS``: one row per distinct value of the index keys (in the data's order), whose
+  context holds the first record's fields and, for each value of the pivot keys, that record (``{model[ratio]}``,
+  ``{zivid-one-plus-m[5][rms_mm]}`` for two pivot keys); a pivot value no record has renders ``–`` in every cell;
+- ``:labels: VALUE=LABEL; ...``: the words a value shows with the conversion ``!l`` (``{camera!l}``); a value not
+  listed shows as it is.
+
+Formats are Python's, plus ``p``: a fraction shown as a percentage without the sign (``{share:.1p} %`` shows 0.778 as
+``77.8 %``). NaN and a missing pivot or join record show as ``–``. A key that is in no record is an error, so a renamed
+column fails the build (``sphinx-build -W``) instead of leaving a blank cell. Every file read is a dependency of its
+page: an incremental build rebuilds the page when the file changes.
+
+No maintained Sphinx extension does this: docutils' ``csv-table`` shows a CSV's cells verbatim (no column choice,
+formats, filters, JSON or parquet); ``sphinxcontrib-datatemplates`` renders Jinja templates over JSON/CSV/YAML but has
+no parquet or sweep-summary reader, gives CSV cells as strings, and Jinja's default renders a missing key as an empty
+cell; it would also be a new pinned dependency.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import re
+import string
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import Any
+
+from docutils import nodes
+from docutils.parsers.rst import directives
+from docutils.statemachine import StringList
+from sphinx.application import Sphinx
+from sphinx.util.docutils import SphinxDirective
+
+MISSING_TEXT = "–"
+
+
+class TableDataError(ValueError):
+    """A results table's file, options or template does not fit its data (the message says how)."""
+
+
+# ---------------------------------------------------------------------------------------------------------- readers
+
+
+def _number(text: str) -> Any:
+    """``text`` as an int or a float where it is one, else unchanged."""
+    t = text.strip()
+    if re.fullmatch(r"[+-]?\d+", t):
+        return int(t)
+    if re.fullmatch(r"[+-]?(\d+\.\d*|\.\d+|\d+)([eE][+-]?\d+)?|[+-]?(nan|inf)", t):
+        return float(t)
+    return t
+
+
+def _read_csv(path: Path) -> list[dict]:
+    with path.open(newline="") as f:
+        return [{k: _number(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def _read_parquet(path: Path) -> list[dict]:
+    import pyarrow.parquet as pq
+
+    return pq.read_table(path).to_pylist()
+
+
+def _cells(line: str) -> list[str]:
+    return [c.strip() for c in line.strip().strip("|").split("|")]
+
+
+def _read_summary_md(path: Path) -> list[dict]:
+    """The first pipe table of a sweep's ``summary.md``, with its fixed factors and its ``cell`` pairs as fields."""
+    lines = path.read_text().splitlines()
+    fixed = {}
+    for line in lines:
+        m = re.fullmatch(r"- ([\w.]+): (.*?)( \(default\))?", line)
+        if m:
+            fixed[m[1]] = _number(m[2])
+    start = next((i for i, line in enumerate(lines) if line.startswith("|")), None)
+    if start is None or start + 1 >= len(lines) or not re.fullmatch(r"\|[-|: ]+\|", lines[start + 1].strip()):
+        raise TableDataError(f"{path.name} has no Markdown table")
+    header = _cells(lines[start])
+    records = []
+    for line in lines[start + 2:]:
+        if not line.startswith("|"):
+            break
+        row = dict(fixed)
+        row.update(zip(header, (_number(c) for c in _cells(line)), strict=True))
+        for pair in str(row.get("cell", "")).split(", "):
+            if "=" in pair:
+                key, value = pair.split("=", 1)
+                row[key.strip()] = _number(value)
+        records.append(row)
+    return records
+
+
+def load(path: Path) -> Any:
+    """The data of one committed study output: a JSON value, or a list of records (dicts) for a table file."""
+    if not path.is_file():
+        raise TableDataError(f"no file {path}")
+    suffix = path.suffix.lower()
+    if suffix == ".json":
+        return json.loads(path.read_text())
+    if suffix == ".csv":
+        return _read_csv(path)
+    if suffix == ".parquet":
+        return _read_parquet(path)
+    if suffix == ".md":
+        return _read_summary_md(path)
+    raise TableDataError(f"cannot read {path.name}: a results table reads .json, .csv, .parquet or a sweep's .md")
+
+
+def records_at(data: Any, path: str) -> Iterator[tuple[dict, dict]]:
+    """(keys, record) for each record at a dotted path of a JSON value; ``{name}`` steps iterate (see the module)."""
+
+    def walk(node: Any, steps: list[str], keys: dict) -> Iterator[tuple[dict, dict]]:
+        if not steps:
+            if isinstance(node, list):  # a plain list of records at the end of the path
+                for item in node:
+                    yield keys, item
+            else:
+                yield keys, node
+            return
+        step, rest = steps[0], steps[1:]
+        m = re.fullmatch(r"\{(\w+)\}", step)
+        if m:
+            items = node.items() if isinstance(node, dict) else enumerate(node)
+            for key, child in items:
+                yield from walk(child, rest, {**keys, m[1]: key})
+        else:
+            if not isinstance(node, dict) or step not in node:
+                raise TableDataError(f"no key {step!r} on the records' path {path!r}")
+            yield from walk(node[step], rest, keys)
+
+    for keys, record in walk(data, [s for s in path.split(".") if s], {}):
+        if not isinstance(record, dict):
+            raise TableDataError(f"the records' path {path!r} leads to a {type(record).__name__}, not to records")
+        yield keys, {**record, **keys}
+
+
+# ---------------------------------------------------------------------------------------------------------- filters
+
+_CONDITION = re.compile(r"\s*([\w.-]+)\s*(==|!=|<=|>=|<|>|\bin\b)\s*(.*?)\s*")
+
+
+def _compare(left: Any, op: str, right: str) -> bool:
+    if op == "in":
+        return any(_compare(left, "==", r.strip()) for r in right.split(","))
+    r = _number(right.strip("'\""))
+    if isinstance(left, bool) or not isinstance(left, (int, float)) or not isinstance(r, (int, float)):
+        left, r = str(left), str(r)
+    return {"==": left == r, "!=": left != r, "<": left < r, "<=": left <= r, ">": left > r, ">=": left >= r}[op]
+
+
+def parse_filter(expr: str):
+    """A predicate on records from ``KEY OP VALUE and ... or ...`` (see the module)."""
+    alternatives = []
+    for alternative in re.split(r"\s+or\s+", expr.strip()):
+        conditions = []
+        for condition in re.split(r"\s+and\s+", alternative):
+            m = _CONDITION.fullmatch(condition)
+            if not m:
+                raise TableDataError(f"filter condition {condition!r} is not KEY OP VALUE")
+            conditions.append((m[1], m[2], m[3]))
+        alternatives.append(conditions)
+
+    def keep(record: dict) -> bool:
+        for conditions in alternatives:
+            for key, _, _ in conditions:
+                if key not in record:
+                    raise TableDataError(f"filter key {key!r} is in no record (keys: {', '.join(map(str, record))})")
+            if all(_compare(record[key], op, value) for key, op, value in conditions):
+                return True
+        return False
+
+    return keep
+
+
+# ---------------------------------------------------------------------------------------------------------- formats
+
+
+class _Missing:
+    """A pivot value or join no record has: every field of it, and it itself, shows as ``–``."""
+
+    def __getitem__(self, key: Any) -> _Missing:
+        return self
+
+    def __format__(self, spec: str) -> str:
+        return MISSING_TEXT
+
+    def __str__(self) -> str:
+        return MISSING_TEXT
+
+
+MISSING = _Missing()
+
+
+class _Lookup(dict):
+    """A pivot level: its values' records, looked up by value or by the value's text (``[5]`` and ``[0.5]`` alike)."""
+
+    def __init__(self, items: dict, known: set):
+        super().__init__(items)
+        self.known = known  # every value this level takes anywhere in the table
+
+    def __missing__(self, key: Any) -> Any:
+        for k in self:
+            if str(k) == str(key):
+                return self[k]
+        if key in self.known or str(key) in {str(k) for k in self.known}:
+            return MISSING
+        raise KeyError(key)
+
+
+class _Formatter(string.Formatter):
+    def __init__(self, labels: dict[str, str]):
+        self.labels = labels
+
+    def convert_field(self, value: Any, conversion: str | None) -> Any:
+        if conversion == "l":
+            return self.labels.get(str(value), value)
+        return super().convert_field(value, conversion)
+
+    def format_field(self, value: Any, spec: str) -> str:
+        if value is MISSING or (isinstance(value, float) and math.isnan(value)):
+            return MISSING_TEXT
+        if value is None:
+            return MISSING_TEXT
+        if spec.endswith("p"):
+            return format(100 * value, spec[:-1] + "f")
+        return format(value, spec)
+
+
+def parse_labels(text: str) -> dict[str, str]:
+    labels = {}
+    for pair in (p for p in text.split(";") if p.strip()):
+        if "=" not in pair:
+            raise TableDataError(f"label {pair.strip()!r} is not VALUE=LABEL")
+        value, label = pair.split("=", 1)
+        labels[value.strip()] = label.strip()
+    return labels
+
+
+def _keys(text: str | None) -> list[str]:
+    return [k.strip() for k in (text or "").split(",") if k.strip()]
+
+
+# ---------------------------------------------------------------------------------------------------------- rendering
+
+
+def _nest(members: list[dict], pivot: list[str], known: list[set], level: int = 0) -> _Lookup:
+    """The records of one row under their pivot values, one level per pivot key."""
+    groups: dict = {}
+    for r in members:
+        groups.setdefault(r[pivot[level]], []).append(r)
+    if level == len(pivot) - 1:
+        return _Lookup({v: rs[0] for v, rs in groups.items()}, known[level])
+    return _Lookup({v: _nest(rs, pivot, known, level + 1) for v, rs in groups.items()}, known[level])
+
+
+class _RowContext(dict):
+    """A pivoted row's names: the pivot's first-level values (missing ones ``–``), then its first record's fields."""
+
+    def __init__(self, fields: dict, pivoted: _Lookup):
+        super().__init__()
+        self.fields, self.pivoted = fields, pivoted
+
+    def __missing__(self, key: str) -> Any:
+        try:
+            return self.pivoted[key]
+        except KeyError:
+            return self.fields[key]
+
+    def __iter__(self):  # the names an error message lists
+        return iter([*map(str, self.pivoted.known), *self.fields])
+
+
+def _rows_of(records: list[dict], index: list[str], pivot: list[str]) -> list[dict]:
+    """The rows' contexts: one per record, or one per index value with the pivot's records under their values."""
+    if not pivot:
+        return records
+    if not index:
+        raise TableDataError(":pivot: needs :index:, the keys that make a row")
+    for key in index + pivot:
+        if not all(key in r for r in records):
+            raise TableDataError(f"index or pivot key {key!r} is not in every record")
+    known = [{r[key] for r in records} for key in pivot]
+    groups: dict[tuple, list[dict]] = {}
+    for r in records:
+        groups.setdefault(tuple(r[k] for k in index), []).append(r)
+    return [_RowContext(members[0], _nest(members, pivot, known)) for members in groups.values()]
+
+
+def render_markdown(template: list[str], data: list[Any], *, records: str | None = None, joins: str | None = None,
+                    filter_expr: str | None = None, index: str | None = None, pivot: str | None = None,
+                    labels: str | None = None, file_stems: list[str] | None = None) -> str:
+    """The Markdown pipe table of a ``results-table`` directive, from its body (``template``) and its files' data.
+
+    Parameters
+    ----------
+    template : list of str
+        The directive's body: a header row, a separator row, then row templates (``str.format`` over the data).
+    data : list
+        Each file's data, as :func:`load` returns it.
+    records, joins, filter_expr, index, pivot, labels : str, optional
+        The directive's options of those names (``:filter:`` is ``filter_expr``), as the page writes them.
+    file_stems : list of str, optional
+        Each file's stem, stored in its records as ``file`` when there are several files.
+
+    Raises
+    ------
+    TableDataError
+        Where the template, the options and the data do not fit each other.
+    """
+    lines = [line.strip() for line in template if line.strip()]
+    if len(lines) < 3 or not all(line.startswith("|") for line in lines):
+        raise TableDataError("the body must be a Markdown table: a header row, a separator row and row templates")
+    header, separator, row_templates = lines[0], lines[1], lines[2:]
+    width = len(_cells(header))
+    formatter = _Formatter(parse_labels(labels or ""))
+    top = data[0] if isinstance(data[0], dict) else {"rows": len(data[0])}
+
+    def fill(line: str, context: Any) -> str:
+        cells = _cells(line)
+        if len(cells) != width:
+            raise TableDataError(f"row {line!r} has {len(cells)} cells, the header {width}")
+        out = []
+        for cell in cells:
+            try:
+                text = formatter.vformat(cell, (), context)
+            except (KeyError, IndexError) as e:
+                known = ", ".join(sorted(map(str, context))) if isinstance(context, dict) else ""
+                raise TableDataError(f"cell {cell!r}: no key {e} in the data (its keys: {known[:400]})") from None
+            except (ValueError, TypeError) as e:
+                raise TableDataError(f"cell {cell!r}: {e}") from None
+            out.append(text.replace("|", "\\|"))
+        return "| " + " | ".join(out) + " |"
+
+    tabular = records is not None or any(isinstance(d, list) for d in data)
+    if not tabular:
+        if filter_expr or index or pivot or joins:
+            raise TableDataError(":filter:, :index:, :pivot: and :join: need records (a table file, or :records:)")
+        body = [fill(line, top) for line in row_templates]
+    else:
+        rows: list[dict] = []
+        for n, d in enumerate(data):
+            if records is not None:
+                if not isinstance(d, dict):
+                    raise TableDataError(":records: picks records out of a JSON object")
+                found = list(records_at(d, records))
+                for name, path in _parse_joins(joins):
+                    others = {tuple(sorted(k.items())): r for k, r in records_at(d, path)}
+                    for keys, r in found:
+                        r[name] = others.get(tuple(sorted(keys.items())), MISSING)
+                recs = [r for _, r in found]
+            elif isinstance(d, list):
+                recs = [dict(r) for r in d]
+            else:
+                raise TableDataError("a JSON file among table files needs :records:")
+            if file_stems and len(data) > 1:
+                for r in recs:
+                    r["file"] = file_stems[n]
+            rows.extend(recs)
+        if filter_expr:
+            rows = [r for r in rows if parse_filter(filter_expr)(r)]
+        if not rows:
+            raise TableDataError("no record is left to show (check :filter: and :records:)")
+        body = [fill(line, context) for context in _rows_of(rows, _keys(index), _keys(pivot)) for line in row_templates]
+    return "\n".join([fill(header, top), separator, *body])
+
+
+def _parse_joins(text: str | None) -> list[tuple[str, str]]:
+    joins = []
+    for part in (p for p in (text or "").split(";") if p.strip()):
+        if "=" not in part:
+            raise TableDataError(f"join {part.strip()!r} is not NAME = PATH")
+        name, path = part.split("=", 1)
+        joins.append((name.strip(), path.strip()))
+    return joins
+
+
+class ResultsTable(SphinxDirective):
+    """``results-table``: a Markdown table rendered from committed study files (see the module's docstring)."""
+
+    required_arguments = 1
+    optional_arguments = 8
+    has_content = True
+    option_spec = {
+        "records": directives.unchanged,
+        "join": directives.unchanged,
+        "filter": directives.unchanged,
+        "index": directives.unchanged,
+        "pivot": directives.unchanged,
+        "labels": directives.unchanged,
+    }
+
+    def run(self) -> list[nodes.Node]:
+        paths = []
+        for argument in self.arguments:
+            _, absolute = self.env.relfn2path(argument, self.env.docname)
+            paths.append(Path(absolute))
+            self.env.note_dependency(absolute)
+        try:
+            text = render_markdown(
+                list(self.content), [load(p) for p in paths], records=self.options.get("records"),
+                joins=self.options.get("join"), filter_expr=self.options.get("filter"),
+                index=self.options.get("index"), pivot=self.options.get("pivot"),
+                labels=self.options.get("labels"), file_stems=[p.stem for p in paths])
+        except TableDataError as e:
+            raise self.error(f"results-table {' '.join(self.arguments)}: {e}") from None
+        container = nodes.container(classes=["results-table"])
+        self.state.nested_parse(StringList(text.splitlines(), source=str(paths[0])), self.content_offset, container)
+        return [container]
+
+
+def setup(app: Sphinx) -> dict:
+    app.add_directive("results-table", ResultsTable)
+    return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}
+
+
+__all__ = ["ResultsTable", "TableDataError", "load", "render_markdown", "records_at", "parse_filter", "setup"]
+
