@@ -1,4 +1,4 @@
-"""The README's "Past the wall, over 10 trials" table against the two sweeps' committed summaries
+"""The docs' "Past the wall, over 10 trials" table (rendered by docs/_ext/results_table.py) against the two sweeps' committed summaries
 (``assets/sweeps/wall_kinect_summary.md``, Kabsch, and ``wall_kinect_gls_summary.md``, GLS), cell by cell; and the claim
 that with one table candidate the Kabsch cells are the captures sweep's (``captures_kinect_summary.md``) as printed."""
 
@@ -28,30 +28,44 @@ def _summary_cells(name: str) -> dict[str, tuple[str, str]]:
     return cells
 
 
-def _readme_table() -> dict[str, list[str]]:
+def _wall_directive() -> str:
+    """The page's "Past the wall, over 10 trials" table: its results-table directive (rendered from the summaries)."""
     text = page("results/captures")  # the README's table, moved to the docs' results
-    start = text.index("**Past the wall, over 10 trials.**")
-    rows = {}
-    for line in text[start:].splitlines():
-        parts = [p.strip() for p in line.strip().strip("|").split("|")]
-        if line.startswith("| ") and parts[0] in ROWS:
-            rows[parts[0]] = parts[1:]
-        elif rows and not line.startswith("|"):
-            break
-    return rows
+    start = text.index("```{results-table} ../../assets/sweeps/wall_kinect_summary.md ../../assets/sweeps/wall_kinect_gls_summary.md")
+    return text[start:text.index("```\n", start + 3)]
 
 
-def test_the_readme_wall_table_is_the_committed_sweeps() -> None:
-    rows = _readme_table()
+def test_the_wall_table_is_rendered_from_the_committed_sweeps() -> None:
+    """The table is rendered at build time from the two summaries (correct by construction, ``tests/test_docs_results.py``
+    checks the rendering); here: that each column reads the summary and table candidates its header names, and that
+    the rendered rows are the summaries' cells."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "docs" / "_ext"))
+    import results_table
+
+    block = _wall_directive().splitlines()
+    options = dict(line[1:].split(": ", 1) for line in block if line.startswith(":"))
+    body = [line for line in block if line.startswith("|")]
+    assert options["pivot"] == "file, table_candidates" and options["index"] == "captures, absolute_accuracy"
+    header, template = [c.strip() for c in body[0].strip("|").split("|")], [c.strip() for c in body[2].strip("|").split("|")]
+    names = {"Kabsch": COLUMNS[0], "Kabsch, `--table-candidates 3`": COLUMNS[1], "GLS": COLUMNS[2], "GLS, `--table-candidates 3`": COLUMNS[3]}
+    for label, cell in zip(header[1:], template[1:], strict=True):
+        name, candidates = names[label]
+        assert cell == (f"{{{name[:-3]}[{candidates}][unseen-pose RMS mm (median, 10-90 %)]}}, "
+                        f"{{{name[:-3]}[{candidates}][within predicted 95 %]}}"), (label, cell)
+    rendered = results_table.render_markdown(
+        body, [results_table.load(SWEEPS / name) for name in ("wall_kinect_summary.md", "wall_kinect_gls_summary.md")],
+        index=options["index"], pivot=options["pivot"], labels=options["labels"],
+        file_stems=["wall_kinect_summary", "wall_kinect_gls_summary"])
+    rows = {parts[0]: parts[1:] for line in rendered.splitlines()[2:]
+            for parts in [[p.strip() for p in line.strip("|").split("|")]]}
     assert set(rows) == set(ROWS)
     summaries = {name: _summary_cells(name) for name, _ in COLUMNS}
     for label, cell in ROWS.items():
         for shown, (name, candidates) in zip(rows[label], COLUMNS, strict=True):
-            m = re.fullmatch(r"([\d.]+) mm \[([\d.]+)–([\d.]+)\], (\d+) %", shown)
-            assert m, (label, shown)
             rms, within = summaries[name][f"{cell}, table_candidates={candidates}"]
-            assert rms == f"{m[1]} ({m[2]}-{m[3]})", (label, name, candidates, shown, rms)
-            assert within == f"{m[4]} %", (label, name, candidates, shown, within)
+            assert shown == f"{rms}, {within}", (label, name, candidates, shown)
 
 
 def test_one_table_candidate_gives_the_captures_sweeps_kinect_cells() -> None:

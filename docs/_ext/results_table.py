@@ -22,7 +22,8 @@ The argument names one or more files, relative to the page (as its figures are),
   (``coverage_by_factor.{factor}.{level}``: each ``{name}`` step iterates a dict's items, or a list's elements, and
   stores the key in the record as ``name``);
 - ``.md``: the first pipe table of a sweep's ``summary.md``, one record per row keyed by the header's words, with the
-  summary's fixed factors (``- camera: kinect360``) and its ``cell`` column's ``key=value`` pairs as fields.
+  summary's fixed factors (``- camera: kinect360``) and its ``cell`` column's ``key=value`` pairs as fields; a number
+  shows as the summary wrote it (``0.1390``) unless a format asks otherwise.
 
 With several files, each record also has ``file``, its file's stem. Without records (a JSON file and no
 ``:records:``) every body row is rendered once over the whole object (``{coverage_95:.1p} %``); with records, the
@@ -89,6 +90,26 @@ def _number(text: str) -> Any:
     return t
 
 
+class _Written(float):
+    """A number of a Markdown summary that shows as written (``0.1390``) unless a format asks otherwise."""
+
+    def __new__(cls, text: str):
+        self = super().__new__(cls, text)
+        self.text = text
+        return self
+
+    def __format__(self, spec: str) -> str:
+        return self.text if not spec else super().__format__(spec)
+
+    def __str__(self) -> str:
+        return self.text
+
+
+def _as_written(text: str) -> Any:
+    value = _number(text)
+    return _Written(text.strip()) if isinstance(value, float) else value
+
+
 def _read_csv(path: Path) -> list[dict]:
     with path.open(newline="") as f:
         return [{k: _number(v) for k, v in row.items()} for row in csv.DictReader(f)]
@@ -111,7 +132,7 @@ def _read_summary_md(path: Path) -> list[dict]:
     for line in lines:
         m = re.fullmatch(r"- ([\w.]+): (.*?)( \(default\))?", line)
         if m:
-            fixed[m[1]] = _number(m[2])
+            fixed[m[1]] = _as_written(m[2])
     start = next((i for i, line in enumerate(lines) if line.startswith("|")), None)
     if start is None or start + 1 >= len(lines) or not re.fullmatch(r"\|[-|: ]+\|", lines[start + 1].strip()):
         raise TableDataError(f"{path.name} has no Markdown table")
@@ -121,11 +142,11 @@ def _read_summary_md(path: Path) -> list[dict]:
         if not line.startswith("|"):
             break
         row = dict(fixed)
-        row.update(zip(header, (_number(c) for c in _cells(line)), strict=True))
+        row.update(zip(header, (_as_written(c) for c in _cells(line)), strict=True))
         for pair in str(row.get("cell", "")).split(", "):
             if "=" in pair:
                 key, value = pair.split("=", 1)
-                row[key.strip()] = _number(value)
+                row[key.strip()] = _as_written(value)
         records.append(row)
     return records
 
@@ -250,6 +271,9 @@ class _Lookup(dict):
 class _Formatter(string.Formatter):
     def __init__(self, labels: dict[str, str]):
         self.labels = labels
+
+    def get_value(self, key: int | str, args: Any, kwargs: Any) -> Any:
+        return kwargs[key]  # a number is a name here too (a pivot value: ``{4[rms_mm]}``), never a positional argument
 
     def convert_field(self, value: Any, conversion: str | None) -> Any:
         if conversion == "l":
