@@ -1,5 +1,6 @@
 """The README's two commands are what CI runs, and the pictures of the README and the docs' target page exist."""
 
+import os
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -21,6 +22,7 @@ def test_ci_runs_the_readme_commands():
 
 def test_readme_pictures_exist():
     assert "assets/demo/summary.png" in (ROOT / "README.md").read_text()
-    assert "../../assets/target.png" in (ROOT / "docs" / "reference" / "target.md").read_text()  # the README's target section, moved
+    page = ROOT / "docs" / "reference" / "target.md"  # the README's target section, moved
+    assert os.path.relpath(ROOT / "assets" / "target.png", page.parent) in page.read_text()
     for picture in ("demo/summary.png", "target.png"):
         assert (ROOT / "assets" / picture).stat().st_size > 10_000

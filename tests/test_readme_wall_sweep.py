@@ -4,6 +4,7 @@ that with one table candidate the Kabsch cells are the captures sweep's (``captu
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
@@ -31,7 +32,8 @@ def _summary_cells(name: str) -> dict[str, tuple[str, str]]:
 def _wall_directive() -> str:
     """The page's "Past the wall, over 10 trials" table: its results-table directive (rendered from the summaries)."""
     text = page("results/captures")  # the README's table, moved to the docs' results
-    start = text.index("```{results-table} ../../assets/sweeps/wall_kinect_summary.md ../../assets/sweeps/wall_kinect_gls_summary.md")
+    sweeps = os.path.relpath(ROOT / "assets" / "sweeps", ROOT / "docs" / "results")  # as the page names them, from its folder
+    start = text.index(f"```{{results-table}} {sweeps}/wall_kinect_summary.md {sweeps}/wall_kinect_gls_summary.md")
     return text[start:text.index("```\n", start + 3)]
 
 
