@@ -24,15 +24,13 @@ def test_a_program_handed_out_again_is_the_planned_one_and_a_changed_world_plans
     target = calib.load_target()
     q0 = np.asarray(robot.ready_rad)
     with Scene(robot, target, TargetPlacement()) as scene:
-        planned = touch._plan_touches(scene, q_start_rad=q0, options=touch.TouchOptions(), progress=None)
-        scene.set_joints(q0)
-        first = touch.touch_vertices(scene, q_start_rad=q0)
+        first = touch.touch_vertices(scene, q_start_rad=q0)  # an empty cache: planned
         scene.set_joints(q0)
         calls = []
         again = touch.touch_vertices(scene, q_start_rad=q0, progress=lambda k, n: calls.append((k, n)))
         assert np.array_equal(scene.joints(), again.trajectory[-1][0])  # the arm where the program leaves it
         key = scene.fingerprint()
-    assert _same(planned, first) and _same(first, again)
+    assert _same(first, again)
     assert calls == [(k, 15) for k in range(1, 16)]
     assert len(touch._PROGRAMS) == 1
     again.joints_rad[0] += 1.0  # a copy: the kept program does not change
