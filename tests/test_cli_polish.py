@@ -22,6 +22,8 @@ import calib
 from sim.cli import main
 from sim.cli.commands import build_parser
 
+from _cli import commands
+
 from _docs import page  # noqa: E402
 from _refusal import assert_refusal  # noqa: E402
 from _synthetic import SEED, synthetic_capture  # noqa: E402
@@ -42,15 +44,6 @@ def _help(capsys, *argv: str) -> str:
         main([*argv, "--help"])
     assert exc_info.value.code == 0
     return capsys.readouterr().out
-
-
-def _subparsers(parser: argparse.ArgumentParser, path: tuple[str, ...] = ("cubecal",)):
-    """(path, parser) for the parser and every subcommand below it."""
-    yield path, parser
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            for name, sub in action.choices.items():
-                yield from _subparsers(sub, path + (name,))
 
 
 def _options(parser: argparse.ArgumentParser) -> set[str]:
@@ -77,7 +70,7 @@ def test_verify_help_lists_only_what_verify_uses(capsys) -> None:
 
 def test_every_option_of_every_command_has_help() -> None:
     missing = []
-    for path, parser in _subparsers(build_parser()):
+    for path, parser in commands(build_parser()):
         for action in parser._actions:
             if isinstance(action, argparse._SubParsersAction):
                 missing += [f"{' '.join(path)} {c.dest}" for c in action._choices_actions if not c.help]
@@ -120,7 +113,7 @@ def _readme_commands_section() -> str:
 
 
 def test_readme_commands_name_only_options_that_exist_and_demo_names_all_its_options() -> None:
-    parsers = dict(_subparsers(build_parser()))
+    parsers = dict(commands(build_parser()))
     section = _readme_commands_section()
     for line in section.splitlines():
         for match in re.finditer(r"`cubecal ([a-z-]+(?: [a-z][a-z-]*)?)((?: [^`]*)?)`", line):

@@ -20,6 +20,8 @@ import pytest
 
 from sim.cli.commands import build_parser
 
+from _cli import commands as command_tree
+
 ROOT = Path(__file__).resolve().parents[1]
 DOCS_MODULES = ("sphinx", "sphinxarg", "myst_parser")
 
@@ -32,15 +34,6 @@ def _require_docs_tools() -> None:
         if os.environ.get("CUBECAL_REQUIRE_DOCS") == "1":
             pytest.fail(f"CUBECAL_REQUIRE_DOCS=1 but {', '.join(missing)} not installed: pip install -c requirements.lock -e '.[docs]'")
         pytest.skip(f"the docs extra is not installed ({', '.join(missing)})")
-
-
-def _commands(parser: argparse.ArgumentParser, path: tuple[str, ...] = ("cubecal",)):
-    """(path, parser) for the parser and every subcommand below it, in the order the reference shows them."""
-    yield path, parser
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            for name, sub in action.choices.items():
-                yield from _commands(sub, path + (name,))
 
 
 def _expected(parser: argparse.ArgumentParser) -> set[str]:
@@ -68,7 +61,7 @@ def cli_html(tmp_path_factory) -> str:
 
 
 def test_every_option_of_every_command_is_in_the_cli_reference(cli_html: str) -> None:
-    commands = list(_commands(build_parser()))
+    commands = list(command_tree(build_parser()))
     assert len(commands) > 20  # cubecal, its commands, the studies
     assert sum(len(_expected(p)) for _, p in commands) > 250  # 259 when this test was written
     starts = {}
