@@ -149,63 +149,63 @@ def peers_trial(spec: dict) -> list[dict]:
     mount_link = nominal.default_mount_link("camera_optical")
 
     # cubecal: the touches and one capture; then K captures fitted together, by Kabsch and by GLS (the same captures, kept in a
-    # scratch cache between the two runs). Their truth serves every method.
+    # scratch cache for the trial, from which the cubes' N captures below take their first K scans). Their truth serves every method.
     with tempfile.TemporaryDirectory(prefix="cubecal-peers-") as cache:
         runs = [run_twin(replace(config, captures=k, stacked_fit=fit), capture_cache=cache)
                 for k, fit in ((1, "kabsch"), (CUBECAL_CAPTURES, "kabsch"), (CUBECAL_CAPTURES, "gls"))]
-    truth = runs[0].simulated
-    q0, unseen_q, unseen_true = truth.captures_joints_rad[0], truth.unseen_joints_rad, truth.unseen_base_from_camera_true
-    base_from_camera_true0 = truth.captures_base_from_camera_true[0]
+        truth = runs[0].simulated
+        q0, unseen_q, unseen_true = truth.captures_joints_rad[0], truth.unseen_joints_rad, truth.unseen_base_from_camera_true
+        base_from_camera_true0 = truth.captures_base_from_camera_true[0]
 
-    def errors_of(mount_from_camera: np.ndarray) -> dict:
-        return _errors(nominal, mount_link, mount_from_camera, q0, base_from_camera_true0, work, unseen_q, unseen_true)
+        def errors_of(mount_from_camera: np.ndarray) -> dict:
+            return _errors(nominal, mount_link, mount_from_camera, q0, base_from_camera_true0, work, unseen_q, unseen_true)
 
-    for r in runs:
-        k, gls = r.config.captures, r.config.stacked_fit == "gls"
-        rows.append({**base, "method": "cubecal-gls" if gls else "cubecal", "family": "cubecal",
-                     "solver": "forearm fit, gls" if gls else ("kabsch" if k == 1 else "forearm fit"), "poses": k,
-                     "touches": len(r.calibration.vertex_ids), "captures": k, "images": 0, "used": k if r.mounted is None else r.mounted.n_used, "status": "ok",
-                     **errors_of(r.mount_from_camera_estimate), "time_s": r.timings_s["calibrate_s"]})
+        for r in runs:
+            k, gls = r.config.captures, r.config.stacked_fit == "gls"
+            rows.append({**base, "method": "cubecal-gls" if gls else "cubecal", "family": "cubecal",
+                         "solver": "forearm fit, gls" if gls else ("kabsch" if k == 1 else "forearm fit"), "poses": k,
+                         "touches": len(r.calibration.vertex_ids), "captures": k, "images": 0, "used": k if r.mounted is None else r.mounted.n_used, "status": "ok",
+                         **errors_of(r.mount_from_camera_estimate), "time_s": r.timings_s["calibrate_s"]})
 
-    # The same physical arm as the twin's runs (its kinematic errors come first from the seed's robot streams).
-    touch_ss, _ = np.random.SeedSequence(seed).spawn(2)
-    physical = make_arm(cell.robot, model, robot_streams(touch_ss)).physical
+        # The same physical arm as the twin's runs (its kinematic errors come first from the seed's robot streams).
+        touch_ss, _ = np.random.SeedSequence(seed).spawn(2)
+        physical = make_arm(cell.robot, model, robot_streams(touch_ss)).physical
 
-    # The board: N images from N poses that see it.
-    color = get_color_camera(camera)
-    image_ss = np.random.SeedSequence(seed, spawn_key=(3,))
-    with Scene(cell.robot, cell.target, cell.placement, board=(board_spec, placement)) as scene:
-        q_board = board_pose_set(scene, board_view_pose(scene, q0, camera=camera), max(counts), camera=camera)
-        base_from_mount, color_from_board, seconds, attempted = [], [], [], []
-        for k, q in enumerate(q_board):
-            world_from_camera = physical.fk(q, "camera_optical", reference=cell.robot.root_frame)
-            image = capture_image(scene, camera, q, rng=np.random.default_rng(np.random.SeedSequence(image_ss.entropy, spawn_key=(3, k))), noise=noise,
-                                  world_from_camera=world_from_camera)
-            t0 = time.perf_counter()
-            obs = detect_board(image.image, board_spec, color.intrinsics)
-            dt = time.perf_counter() - t0
-            if obs is None:  # too few corners in this image: the pose is dropped, as a user would drop it
-                continue
-            attempted.append(k)
-            base_from_mount.append(nominal.fk(q[None], mount_link)[0])
-            color_from_board.append(obs.camera_from_board)
-            seconds.append(dt)
-    board_rows = _solver_rows({**base, "touches": 0, "captures": 0}, "board", np.array(base_from_mount).reshape(-1, 4, 4),
-                              np.array(color_from_board).reshape(-1, 4, 4), np.array(attempted, int), counts, np.array(seconds), errors_of,
-                              depth_from_color=color.depth_from_color)
-    rows += [{**r, "images": r["poses"]} for r in board_rows]
+        # The board: N images from N poses that see it.
+        color = get_color_camera(camera)
+        image_ss = np.random.SeedSequence(seed, spawn_key=(3,))
+        with Scene(cell.robot, cell.target, cell.placement, board=(board_spec, placement)) as scene:
+            q_board = board_pose_set(scene, board_view_pose(scene, q0, camera=camera), max(counts), camera=camera)
+            base_from_mount, color_from_board, seconds, attempted = [], [], [], []
+            for k, q in enumerate(q_board):
+                world_from_camera = physical.fk(q, "camera_optical", reference=cell.robot.root_frame)
+                image = capture_image(scene, camera, q, rng=np.random.default_rng(np.random.SeedSequence(image_ss.entropy, spawn_key=(3, k))), noise=noise,
+                                      world_from_camera=world_from_camera)
+                t0 = time.perf_counter()
+                obs = detect_board(image.image, board_spec, color.intrinsics)
+                dt = time.perf_counter() - t0
+                if obs is None:  # too few corners in this image: the pose is dropped, as a user would drop it
+                    continue
+                attempted.append(k)
+                base_from_mount.append(nominal.fk(q[None], mount_link)[0])
+                color_from_board.append(obs.camera_from_board)
+                seconds.append(dt)
+        board_rows = _solver_rows({**base, "touches": 0, "captures": 0}, "board", np.array(base_from_mount).reshape(-1, 4, 4),
+                                  np.array(color_from_board).reshape(-1, 4, 4), np.array(attempted, int), counts, np.array(seconds), errors_of,
+                                  depth_from_color=color.depth_from_color)
+        rows += [{**r, "images": r["poses"]} for r in board_rows]
 
-    # The touch-free cubes: N captures of the piece from the forearm fit's pose set, its pose in each from the model fit.
-    _, simulated = simulate_cell(replace(config, captures=max(counts)))
-    clouds = [c.cloud_camera for c in simulated.captures]
-    t0 = time.perf_counter()
-    found = target_poses(clouds, cell.target, seed=seed)
-    per_capture = (time.perf_counter() - t0) / len(clouds)
-    q_used = simulated.captures_joints_rad[found.used]
-    cube_rows = _solver_rows({**base, "touches": 0, "images": 0}, "cubes", nominal.fk(q_used, mount_link).reshape(-1, 4, 4), found.camera_from_target,
-                             found.used, counts, np.full(len(found.used), per_capture), errors_of)
-    rows += [{**r, "captures": r["poses"]} for r in cube_rows]
-    return rows
+        # The touch-free cubes: N captures of the piece from the forearm fit's pose set, its pose in each from the model fit.
+        _, simulated = simulate_cell(replace(config, captures=max(counts)), capture_cache=cache)
+        clouds = [c.cloud_camera for c in simulated.captures]
+        t0 = time.perf_counter()
+        found = target_poses(clouds, cell.target, seed=seed)
+        per_capture = (time.perf_counter() - t0) / len(clouds)
+        q_used = simulated.captures_joints_rad[found.used]
+        cube_rows = _solver_rows({**base, "touches": 0, "images": 0}, "cubes", nominal.fk(q_used, mount_link).reshape(-1, 4, 4), found.camera_from_target,
+                                 found.used, counts, np.full(len(found.used), per_capture), errors_of)
+        rows += [{**r, "captures": r["poses"]} for r in cube_rows]
+        return rows
 
 
 def run_peers(out: Path, *, trials: int = 10, poses: tuple[int, ...] = POSE_COUNTS, cameras: tuple[str, ...] = PEER_CAMERAS, seed: int = 0,

@@ -391,7 +391,7 @@ def _touch_and_capture(config: TwinConfig, cell: ResolvedCell, scene: Scene, tou
                          unseen_q, unseen_true, mount_from_camera_true, mount_link)
 
 
-def simulate_cell(config: TwinConfig, *, progress=None) -> tuple[ResolvedCell, SimulatedCell]:
+def simulate_cell(config: TwinConfig, *, progress=None, capture_cache: str | Path | None = None) -> tuple[ResolvedCell, SimulatedCell]:
     """Steps 1 and 2 of the twin run alone: the touches and the capture of ``config``'s cell, with the truth.
 
     The same seed gives the same touches and cloud as :func:`run_twin` (the same random streams). Returns the
@@ -403,6 +403,9 @@ def simulate_cell(config: TwinConfig, *, progress=None) -> tuple[ResolvedCell, S
         The run's configuration.
     progress : callable(str), optional
         Called with a line per step (and drives a scan's per-frame progress).
+    capture_cache : str or Path, optional
+        A folder of fused scans shared with :func:`run_twin` runs of the same cell (its ``capture_cache``): a scan made
+        there is read back, not made again (the first K captures of a run are the same for every larger K).
 
     Returns
     -------
@@ -424,7 +427,8 @@ def simulate_cell(config: TwinConfig, *, progress=None) -> tuple[ResolvedCell, S
     scene = Scene(cell.robot, cell.target, cell.placement)
     try:
         check_default_view(cell, scene)
-        return cell, _touch_and_capture(config, cell, scene, touch_ss, sensor_ss, step=progress or (lambda msg: None), progress=progress)
+        return cell, _touch_and_capture(config, cell, scene, touch_ss, sensor_ss, step=progress or (lambda msg: None), progress=progress,
+                                        capture_cache=Path(capture_cache) if capture_cache is not None else None)
     finally:
         scene.close()
 
