@@ -112,7 +112,7 @@ def _readme_commands_section() -> str:
     return page("reference/commands")
 
 
-def test_readme_commands_name_only_options_that_exist_and_demo_names_all_its_options() -> None:
+def test_readme_commands_name_only_options_that_exist_and_type_no_option_list() -> None:
     parsers = dict(commands(build_parser()))
     section = _readme_commands_section()
     for line in section.splitlines():
@@ -122,9 +122,10 @@ def test_readme_commands_name_only_options_that_exist_and_demo_names_all_its_opt
             options = _options(parsers[path])
             for option in re.findall(r"--[a-z][a-z0-9-]*", rest):
                 assert option in options, f"README: `cubecal {' '.join(path[1:])}` has no option {option}"
-    demo_options = _options(parsers[("cubecal", "demo")]) - {"-h", "--help"}
-    named = set(re.findall(r"--[a-z][a-z0-9-]*", "\n".join(line for line in section.splitlines() if "cubecal demo" in line)))
-    assert demo_options <= named, f"README's demo lines omit {sorted(demo_options - named)}"
+    # Every command's usage line is generated from the parser (tests/test_docs.py checks that none is missing), and
+    # none is typed beside it, where it would drift.
+    assert "```{commands-overview}" in section
+    assert not re.search(r"`cubecal [a-z][a-z -]* \[-", section), "a hand-typed option list on the commands page"
 
 
 # ----------------------------------------------------------------- 5: the row count leads with what is required

@@ -1,8 +1,9 @@
 """The docs site's command-line reference is generated from the parsers: every option of every command is in it.
 
-The page ``docs/reference/cli.md`` (sphinx-argparse on ``sim.cli.commands.build_parser``) is built here on its own, in a
-few seconds, and each command's section of the HTML must list every option string and positional argument of that
-command's parser. Needs the extra ``docs`` (Sphinx, sphinx-argparse, myst-parser); without it the test is skipped,
+The page ``docs/reference/cli.md`` (sphinx-argparse on ``sim.cli.commands.build_parser``) is built here with
+``docs/reference/commands.md`` (the ``commands-overview`` directive, ``docs/_ext/commands_overview.py``), in a few
+seconds. Each command's section of the reference must list every option string and positional argument of that
+command's parser, and the overview must list every command, linked to its section, with its usage line. Needs the extra ``docs`` (Sphinx, sphinx-argparse, myst-parser); without it the test is skipped,
 unless ``CUBECAL_REQUIRE_DOCS=1`` (``.ci/docs`` sets it), where it fails.
 """
 
@@ -48,16 +49,27 @@ def _expected(parser: argparse.ArgumentParser) -> set[str]:
 
 
 @pytest.fixture(scope="module")
-def cli_html(tmp_path_factory) -> str:
+def site(tmp_path_factory) -> dict[str, str]:
+    """The command-line reference (``index``, from docs/reference/cli.md) and the commands overview (``commands``,
+    from docs/reference/commands.md), built together as a tiny site: the HTML of each. The overview's links to other
+    pages of the real site do not resolve here (warnings, not errors: no -W)."""
     _require_docs_tools()
     src = tmp_path_factory.mktemp("cli-src")
-    (src / "conf.py").write_text(f"import sys\nsys.path.insert(0, {str(ROOT)!r})\nextensions = ['myst_parser', 'sphinxarg.ext']\n"
+    (src / "conf.py").write_text(f"import sys\nsys.path.insert(0, {str(ROOT)!r})\nsys.path.insert(0, {str(ROOT / 'docs' / '_ext')!r})\n"
+                                 "extensions = ['myst_parser', 'sphinxarg.ext', 'commands_overview']\n"
                                  "source_suffix = {'.md': 'markdown'}\n")
     (src / "index.md").write_text((ROOT / "docs" / "reference" / "cli.md").read_text())
+    (src / "commands.md").write_text((ROOT / "docs" / "reference" / "commands.md").read_text())
     out = tmp_path_factory.mktemp("cli-html")
     run = subprocess.run([sys.executable, "-m", "sphinx", "-q", "-b", "html", str(src), str(out)], capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-3000:]
-    return (out / "index.html").read_text()
+    assert "no command xref target" not in run.stderr, run.stderr[-3000:]
+    return {"index": (out / "index.html").read_text(), "commands": (out / "commands.html").read_text()}
+
+
+@pytest.fixture(scope="module")
+def cli_html(site: dict[str, str]) -> str:
+    return site["index"]
 
 
 def test_every_option_of_every_command_is_in_the_cli_reference(cli_html: str) -> None:
@@ -86,3 +98,91 @@ def test_the_check_finds_a_missing_option(cli_html: str) -> None:
     gutted = cli_html.replace("<kbd>--table-candidates</kbd>", "<kbd>--gone</kbd>")
     with pytest.raises(AssertionError, match="table-candidates"):
         test_every_option_of_every_command_is_in_the_cli_reference(gutted)
+
+
+# ------------------------------------------------------------------------------------- the commands overview
+
+
+def _text(fragment: str) -> str:
+    return " ".join(html.unescape(re.sub(r"<[^>]+>", "", fragment)).split())
+
+
+def _overview_missing(overview_html: str, cli_html: str) -> list[str]:
+    """What the built overview lacks: per command of the parser (walked by tests/_cli.py, not by the extension), an
+    entry named as the command, linked to an id of the CLI reference, followed by a usage line that starts with the
+    command and names each of its options (the first option string of each, as argparse's usage shows them)."""
+    entries = [(m.start(), m[1], _text(m[2])) for m in
+               re.finditer(r'<a class="reference internal" href="index\.html#([^"]+)"[^>]*>(<code.*?</code>)</a>', overview_html, re.S)]
+    ids = set(re.findall(r'id="([^"]+)"', cli_html))
+    missing = []
+    for path, parser in command_tree(build_parser()):
+        name = " ".join(path)
+        found = [(start, anchor) for start, anchor, text in entries if text == name]
+        if not found:
+            missing.append(f"`{name}`: no entry")
+            continue
+        start, anchor = found[0]
+        if anchor not in ids:
+            missing.append(f"`{name}`: links to #{anchor}, which the CLI reference does not have")
+        block = re.search(r"<pre>(.*?)</pre>", overview_html[start:], re.S)
+        shown = _text(block[1]) if block else ""
+        if not shown.startswith(f"usage: {name}"):
+            missing.append(f"`{name}`: no usage line after its name")
+            continue
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction) or action.help == argparse.SUPPRESS:
+                continue
+            word = action.option_strings[0] if action.option_strings else (action.metavar or action.dest)
+            if not re.search(rf"(?<![\w-]){re.escape(word)}(?![\w-])", shown):
+                missing.append(f"`{name}`: {word} not in its usage line")
+    return missing
+
+
+def test_the_overview_lists_every_command_with_its_usage_and_a_link(site: dict[str, str]) -> None:
+    assert len(list(command_tree(build_parser()))) > 20
+    missing = _overview_missing(site["commands"], site["index"])
+    assert not missing, "the commands overview lacks: " + "; ".join(missing)
+
+
+def test_the_overview_check_finds_a_missing_command(site: dict[str, str]) -> None:
+    """The check above can fail: an entry removed from the built page, or a link to no section, is reported."""
+    page = site["commands"]
+    entry = re.search(r'<p><a class="reference internal" href="index\.html#cubecal-study-all".*?</pre>', page, re.S)
+    assert entry
+    with pytest.raises(AssertionError, match="`cubecal study all`: no entry"):
+        test_the_overview_lists_every_command_with_its_usage_and_a_link({**site, "commands": page.replace(entry[0], "")})
+    relinked = page.replace('href="index.html#cubecal-sweep"', 'href="index.html#cubecal-sweeps"')
+    with pytest.raises(AssertionError, match="`cubecal sweep`: links to #cubecal-sweeps"):
+        test_the_overview_lists_every_command_with_its_usage_and_a_link({**site, "commands": relinked})
+
+
+def test_the_extension_walks_the_parser_as_the_tests_do() -> None:
+    """docs/_ext cannot import tests/: its own walk must give the same commands, in the same order, as tests/_cli.py's,
+    and a command added to the parser shows up in the overview's Markdown with its help and usage line."""
+    _require_docs_tools()
+    sys.path.insert(0, str(ROOT / "docs" / "_ext"))
+    import commands_overview
+
+    parser = build_parser()
+    assert [c.path for c in commands_overview.walk(parser)] == [path for path, _ in command_tree(parser)]
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    study = next(a for a in sub.choices["study"]._actions if isinstance(a, argparse._SubParsersAction))
+    study.add_parser("extra-study", help="a study no page knows").add_argument("--wobble-mm", type=float)
+    text = commands_overview.overview_markdown(parser)
+    assert "{commands:command}`cubecal study extra-study`: a study no page knows" in text
+    assert re.search(r"usage: cubecal study extra-study \[-h\] \[--wobble-mm WOBBLE_MM\]", text)
+    assert [c.path for c in commands_overview.walk(parser)] == [path for path, _ in command_tree(parser)]
+
+
+def test_a_note_for_a_command_the_parser_lacks_is_an_error() -> None:
+    _require_docs_tools()
+    sys.path.insert(0, str(ROOT / "docs" / "_ext"))
+    import commands_overview
+
+    known = {c.name for c in commands_overview.walk(build_parser())}
+    notes = commands_overview.parse_notes(["cubecal demo: the twin;", "  more of it.", "cubecal study all: all."], known)
+    assert notes == {"cubecal demo": "the twin;\n  more of it.", "cubecal study all": "all."}
+    with pytest.raises(commands_overview.OverviewError, match="`cubecal demos`, which the parser does not have"):
+        commands_overview.parse_notes(["cubecal demos: the twin."], known)
+    with pytest.raises(commands_overview.OverviewError, match="commands the parser does not have: cubecal gone"):
+        commands_overview.overview_markdown(build_parser(), {"cubecal gone": "a note"})
