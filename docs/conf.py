@@ -23,6 +23,7 @@ extensions = [
     "sphinxarg.ext",  # the command line from the parsers (sim.cli.commands.build_parser)
     "results_table",  # docs/_ext: the results pages' tables, rendered from the committed study outputs
     "commands_overview",  # docs/_ext: every command's usage line, from the parsers (reference/commands)
+    "verdicts",  # docs/_ext: the verdict's limits and defaults, from the code (reference/exit-codes)
 ]
 source_suffix = {".md": "markdown"}
 root_doc = "index"

@@ -3,7 +3,9 @@
 The page ``docs/reference/cli.md`` (sphinx-argparse on ``sim.cli.commands.build_parser``) is built here with
 ``docs/reference/commands.md`` (the ``commands-overview`` directive, ``docs/_ext/commands_overview.py``), in a few
 seconds. Each command's section of the reference must list every option string and positional argument of that
-command's parser, and the overview must list every command, linked to its section, with its usage line. Needs the extra ``docs`` (Sphinx, sphinx-argparse, myst-parser); without it the test is skipped,
+command's parser, and the overview must list every command, linked to its section, with its usage line. The page
+``docs/reference/exit-codes.md`` is built beside them: its verdict limits and defaults must be the code's
+(``docs/_ext/verdicts.py``). Needs the extra ``docs`` (Sphinx, sphinx-argparse, myst-parser); without it the test is skipped,
 unless ``CUBECAL_REQUIRE_DOCS=1`` (``.ci/docs`` sets it), where it fails.
 """
 
@@ -11,6 +13,8 @@ from __future__ import annotations
 
 import argparse
 import html
+import importlib
+import math
 import os
 import re
 import subprocess
@@ -50,21 +54,23 @@ def _expected(parser: argparse.ArgumentParser) -> set[str]:
 
 @pytest.fixture(scope="module")
 def site(tmp_path_factory) -> dict[str, str]:
-    """The command-line reference (``index``, from docs/reference/cli.md) and the commands overview (``commands``,
-    from docs/reference/commands.md), built together as a tiny site: the HTML of each. The overview's links to other
+    """The command-line reference (``index``, from docs/reference/cli.md), the commands overview (``commands``, from
+    docs/reference/commands.md) and the exit codes (``exit-codes``), built together as a tiny site: the HTML of each. The overview's links to other
     pages of the real site do not resolve here (warnings, not errors: no -W)."""
     _require_docs_tools()
     src = tmp_path_factory.mktemp("cli-src")
     (src / "conf.py").write_text(f"import sys\nsys.path.insert(0, {str(ROOT)!r})\nsys.path.insert(0, {str(ROOT / 'docs' / '_ext')!r})\n"
-                                 "extensions = ['myst_parser', 'sphinxarg.ext', 'commands_overview']\n"
+                                 "extensions = ['myst_parser', 'sphinxarg.ext', 'commands_overview', 'verdicts']\n"
                                  "source_suffix = {'.md': 'markdown'}\n")
     (src / "index.md").write_text((ROOT / "docs" / "reference" / "cli.md").read_text())
     (src / "commands.md").write_text((ROOT / "docs" / "reference" / "commands.md").read_text())
+    (src / "exit-codes.md").write_text((ROOT / "docs" / "reference" / "exit-codes.md").read_text())
     out = tmp_path_factory.mktemp("cli-html")
     run = subprocess.run([sys.executable, "-m", "sphinx", "-q", "-b", "html", str(src), str(out)], capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-3000:]
     assert "no command xref target" not in run.stderr, run.stderr[-3000:]
-    return {"index": (out / "index.html").read_text(), "commands": (out / "commands.html").read_text()}
+    assert "option-default:" not in run.stderr and "code-value:" not in run.stderr, run.stderr[-3000:]
+    return {name: (out / f"{name}.html").read_text() for name in ("index", "commands", "exit-codes")}
 
 
 @pytest.fixture(scope="module")
@@ -186,3 +192,74 @@ def test_a_note_for_a_command_the_parser_lacks_is_an_error() -> None:
         commands_overview.parse_notes(["cubecal demos: the twin."], known)
     with pytest.raises(commands_overview.OverviewError, match="commands the parser does not have: cubecal gone"):
         commands_overview.overview_markdown(build_parser(), {"cubecal gone": "a note"})
+
+
+# ------------------------------------------------------------------------------------- the verdicts' numbers
+
+
+def _ext(name: str):
+    _require_docs_tools()
+    sys.path.insert(0, str(ROOT / "docs" / "_ext"))
+    return importlib.import_module(name)
+
+
+def _table_rows(fragment: str) -> list[list[str]]:
+    return [[_text(c) for c in re.findall(r"<t[hd].*?</t[hd]>", row, re.S)] for row in re.findall(r"<tr.*?</tr>", fragment, re.S)]
+
+
+def test_the_verdict_table_shows_the_code_s_limits_and_changes_with_them() -> None:
+    """The table's limits are calib.VerdictThresholds()'s, in mm, each beside the option whose default is that limit
+    (read from the parser: an independent route to the same numbers); other thresholds render other numbers."""
+    from calib import VerdictThresholds
+
+    verdicts = _ext("verdicts")
+    calibrate = dict(command_tree(build_parser()))[("cubecal", "calibrate")]
+    defaults = {a.option_strings[0]: a.default for a in calibrate._actions if a.option_strings}
+    rows = verdicts.thresholds_markdown(VerdictThresholds(), calibrate).splitlines()
+    assert rows[2] == (f"| `ok` | 0 | at most {defaults['--ok-rms-mm']:g} mm (`--ok-rms-mm`) | and at most {defaults['--ok-max-mm']:g} mm (`--ok-max-mm`) |")
+    assert rows[3] == (f"| `poor` | 1 | at most {defaults['--poor-rms-mm']:g} mm (`--poor-rms-mm`) "
+                       f"| and at most {defaults['--poor-max-mm']:g} mm (`--poor-max-mm`) |")
+    assert rows[4] == f"| `fail` | 2 | above {defaults['--poor-rms-mm']:g} mm | or above {defaults['--poor-max-mm']:g} mm |"
+    other = verdicts.thresholds_markdown(VerdictThresholds(ok_rms_m=0.7e-3, ok_max_m=1.5e-3, poor_rms_m=2.5e-3, poor_max_m=6e-3), calibrate)
+    assert other.splitlines()[2:] == ["| `ok` | 0 | at most 0.7 mm (`--ok-rms-mm`) | and at most 1.5 mm (`--ok-max-mm`) |",
+                                      "| `poor` | 1 | at most 2.5 mm (`--poor-rms-mm`) | and at most 6 mm (`--poor-max-mm`) |",
+                                      "| `fail` | 2 | above 2.5 mm | or above 6 mm |"]
+    renamed = argparse.ArgumentParser(prog="cubecal calibrate")
+    renamed.add_argument("--ok-rms", dest="ok_rms", type=float)
+    with pytest.raises(verdicts.ValueLookupError, match=r"has no option for 'ok_rms_mm'"):
+        verdicts.thresholds_markdown(VerdictThresholds(), renamed)
+
+
+def test_the_exit_codes_page_renders_the_defaults_of_the_code(site: dict[str, str]) -> None:
+    """The built page: the verdicts' table holds the limits of calib.VerdictThresholds() (mm), and the defaults it
+    quotes are the parser's and the calibrator's constants, as the code has them now."""
+    from calib import SolveOptions, VerdictThresholds
+    from calib.solve import SAME_FRAME_ROTATION_RAD, SAME_FRAME_TRANSLATION_M
+
+    page = site["exit-codes"]
+    v = VerdictThresholds()
+    table = next(t for t in re.findall(r"<table.*?</table>", page, re.S) if "residual RMS" in t)
+    assert _table_rows(table)[1:] == [["ok", "0", f"at most {v.ok_rms_m * 1e3:g} mm (--ok-rms-mm)", f"and at most {v.ok_max_m * 1e3:g} mm (--ok-max-mm)"],
+                                      ["poor", "1", f"at most {v.poor_rms_m * 1e3:g} mm (--poor-rms-mm)", f"and at most {v.poor_max_m * 1e3:g} mm (--poor-max-mm)"],
+                                      ["fail", "2", f"above {v.poor_rms_m * 1e3:g} mm", f"or above {v.poor_max_m * 1e3:g} mm"]]
+    calibrate = dict(command_tree(build_parser()))[("cubecal", "calibrate")]
+    default = {a.option_strings[0]: a.default for a in calibrate._actions if a.option_strings}
+    text = _text(page)
+    for quoted in (f"--max-excluded ({default['--max-excluded']})", f"--min-vertices ({default['--min-vertices']})",
+                   f"--outlier-mm ({default['--outlier-mm']:g} mm) and {SolveOptions().outlier_k:g} σ",
+                   f"Beyond {default['--mount-tolerance-mm']:g} mm (--mount-tolerance-mm) or {default['--mount-tolerance-deg']:g}° (--mount-tolerance-deg)",
+                   f"within {SAME_FRAME_TRANSLATION_M * 1e3:g} mm and {math.degrees(SAME_FRAME_ROTATION_RAD):g}° of the identity"):
+        assert quoted in text, quoted
+
+
+def test_a_value_the_code_lacks_is_an_error() -> None:
+    verdicts = _ext("verdicts")
+    parser = build_parser()
+    assert verdicts.option_default("calibrate --max-excluded", parser) == str(dict(command_tree(parser))[("cubecal", "calibrate")].get_default("max_excluded"))
+    assert verdicts.code_value("calib.SolveOptions.outlier_k") == f"{__import__('calib').SolveOptions().outlier_k:g}"
+    with pytest.raises(verdicts.ValueLookupError, match=r"`cubecal calibrate` has no option --max-excludes"):
+        verdicts.option_default("calibrate --max-excludes", parser)
+    with pytest.raises(verdicts.ValueLookupError, match=r"no command `cubecal calibrates`"):
+        verdicts.option_default("calibrates --max-excluded", parser)
+    with pytest.raises(verdicts.ValueLookupError, match=r"no numeric constant 'calib.solve.SAME_FRAME_TRANSLATION_MM'"):
+        verdicts.code_value("calib.solve.SAME_FRAME_TRANSLATION_MM mm")
