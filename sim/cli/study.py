@@ -155,8 +155,28 @@ def run_study(args: argparse.Namespace) -> int:
 
     if args.study == "trust-compare":  # reads two folders, writes nothing
         return _run_study(args)
+    if getattr(args, "replot", False):
+        return _replot(args)
     with calib.output_folder(_check_out(Path(args.out)), command=f"cubecal study {args.study}", force_option=False):
         return _run_study(args)
+
+
+#: The studies whose figures ``--replot`` redraws from their folder's data: study -> (module under sim.studies, its replot function).
+REPLOTS = {"trust": ("trust", "replot_trust"), "efficiency": ("efficiency", "replot_efficiency"), "plane-detection": ("planes", "replot_plane_detection"),
+           "target-design": ("designs", "replot_target_design"), "peers": ("peers", "replot_peers")}
+
+
+def _replot(args: argparse.Namespace) -> int:
+    """``--replot``: redraw the study's figures from the CSV and JSON in ``--out``; the data files are left as they are."""
+    import importlib
+
+    out = Path(args.out)
+    if not out.is_dir():
+        raise CalibrationError(f"--out {out} is not a folder: --replot redraws the figures of a folder cubecal study {args.study} wrote")
+    module, name = REPLOTS[args.study]
+    getattr(importlib.import_module(f"..studies.{module}", __package__), name)(out)
+    print(f"redrew the figures of {out} from its data")
+    return 0
 
 
 def _run_study(args: argparse.Namespace) -> int:
@@ -299,6 +319,10 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
             p.add_argument("--voxel-mm", type=float, default=2.0, help="TSDF voxel size of the KinectFusion scans (default 2 mm)")
         p.set_defaults(func=run_study)
 
+    def add_replot(p) -> None:
+        p.add_argument("--replot", action="store_true", help="only redraw the figures of --out from the data the study wrote there "
+                                                              "(nothing is run, no data file changes; the other options are ignored)")
+
     def trial_common(p, *, default_out: str, target: bool = True) -> None:
         """The options a study of trials over worker processes ends with: --workers, --target, --seed, --out."""
         p.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
@@ -306,6 +330,7 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
             add_target(p)
         p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
         p.add_argument("--out", default=default_out, help=f"output folder (default ./{default_out})")
+        add_replot(p)
         p.set_defaults(func=run_study)
 
     rep = ssub.add_parser("camera-repeatability", help="the paper's figure 7: captures in a row, pairwise vertex distances",
@@ -358,6 +383,7 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
     add_target(tr)
     tr.add_argument("--seed", type=int, default=0, help="seed of every draw (default 0)")
     tr.add_argument("--out", default="cubecal-trust", help="output folder (default ./cubecal-trust)")
+    add_replot(tr)
     tr.set_defaults(func=run_study)
 
     tc = ssub.add_parser("trust-compare", help="two trust studies of the same seed (two estimators, say) compared trial by trial",

@@ -14,7 +14,8 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-__all__ = ["progress_bar", "write_csv", "plt", "save_figure", "study_cell", "BUDGET_TCP_ERROR_MM", "PAPER_ESTIMATOR"]
+__all__ = ["progress_bar", "write_csv", "read_csv", "plt", "save_figure", "replot_folder", "legend_outside", "plain_log_ticks", "study_cell",
+           "BUDGET_TCP_ERROR_MM", "PAPER_ESTIMATOR"]
 
 #: The error budget's TCP offset when that source is on (mm; light here, so that the CLI's parser needs none of the twin).
 BUDGET_TCP_ERROR_MM = 0.2
@@ -94,6 +95,66 @@ def save_figure(fig, path: str | Path, **savefig) -> None:
     """
     from calib import atomic_write
 
-    fig.tight_layout()
+    if fig.get_layout_engine() is None:  # (a figure made with layout="constrained" lays itself out, legends outside included)
+        fig.tight_layout()
     atomic_write(Path(path), lambda tmp: fig.savefig(tmp, **savefig))
     plt().close(fig)
+
+
+def read_csv(path: Path, *, numbers: tuple[str, ...] = (), flags: tuple[str, ...] = ()) -> list[dict]:
+    """The rows of a study's CSV (as :func:`write_csv` wrote it), with the columns ``numbers`` as floats (empty: NaN) and
+    ``flags`` as bools (``"True"``); the other columns stay text."""
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    for r in rows:
+        for k in numbers:
+            r[k] = float(r[k]) if r.get(k) not in (None, "") else float("nan")
+        for k in flags:
+            r[k] = r.get(k) == "True"
+    return rows
+
+
+def replot_folder(out: Path, *, command: str, needs: tuple[str, ...], draw) -> None:
+    """Redraw a study's figures from the data it wrote into ``out``, writing nothing else.
+
+    Parameters
+    ----------
+    out : Path
+        The study's folder.
+    command : str
+        The study's command (``"cubecal study trust"``), for the refusal and the folder's manifest.
+    needs : tuple of str
+        The data files the figures are drawn from; a missing one is refused before anything is drawn.
+    draw : callable
+        ``draw()`` reads those files and writes the figures (atomically, :func:`save_figure`).
+
+    Raises
+    ------
+    calib.InputError
+        ``out`` lacks one of ``needs``.
+    """
+    import calib
+
+    missing = [n for n in needs if not (out / n).is_file()]
+    if missing:
+        raise calib.InputError(f"{out} holds no {' or '.join(missing)}: nothing to redraw the figures from (a folder written by {command})")
+    if (out / calib.MANIFEST_NAME).is_file():  # a folder cubecal keeps: the new figures are recorded in its manifest as the old were
+        with calib.output_folder(out, command=command, force_option=False):
+            draw()
+    else:  # a folder without a manifest (the committed assets/): only the figures are replaced
+        draw()
+
+
+def legend_outside(ax, **kwargs) -> None:
+    """The axes' legend to their right, outside the data (``kwargs`` go to ``ax.legend``)."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, **{"fontsize": 8, **kwargs})
+
+
+def plain_log_ticks(axis) -> None:
+    """Tick labels of a log ``axis`` (``ax.yaxis``) as plain numbers (0.2, 0.5, 1, 2) rather than powers of ten."""
+    from matplotlib.ticker import FuncFormatter, LogLocator
+
+    fmt = FuncFormatter(lambda v, _: f"{v:g}")
+    axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    axis.set_major_formatter(fmt)
+    axis.set_minor_formatter(FuncFormatter(lambda v, _: ""))

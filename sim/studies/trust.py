@@ -369,33 +369,56 @@ def print_trust(s: dict, out: Path | None = None) -> None:
         print(f"  wrote {out / 'trust.csv'}, {out / 'summary.json'}, {out / 'reliability.png'} and {out / 'coverage_noise.png'}")
 
 
+def replot_trust(out: Path) -> None:
+    """Redraw ``reliability.png`` and ``coverage_noise.png`` in ``out`` from its ``trust.csv`` and ``summary.json``, writing nothing else.
+
+    Raises
+    ------
+    calib.InputError
+        ``out`` lacks ``trust.csv`` or ``summary.json``.
+    """
+    from .common import read_csv, replot_folder
+
+    def draw() -> None:
+        numbers = ("noise_scale", "error_at_working_point_mm", "predicted_bound95_mm", *(f"predicted_bound{int(round(q * 100))}_mm" for q in TRUST_LEVELS if q != 0.95))
+        rows = read_csv(out / "trust.csv", numbers=numbers, flags=("within_bound95",))
+        _plot(out, rows, json.loads((out / "summary.json").read_text()))
+
+    replot_folder(out, command="cubecal study trust", needs=("trust.csv", "summary.json"), draw=draw)
+
+
+#: The cameras of the trust figures, each with its marker; None is every trial together.
+_PLOT_GROUPS = (("zivid-one-plus-m", "o"), ("kinect360", "s"), (None, "D"))
+
+
 def _plot(out: Path, rows: list[dict], summary: dict) -> None:
-    from .common import plt as pyplot, save_figure
+    from .common import legend_outside, plt as pyplot, save_figure
 
     plt = pyplot()
     ok = [r for r in rows if r["status"] == "ok"]
-    fig, ax = plt.subplots(figsize=(5.2, 4.6))
+    fig, ax = plt.subplots(figsize=(7.4, 4.6))
     levels = np.array(TRUST_LEVELS)
-    for camera, marker in (("zivid-one-plus-m", "o"), ("kinect360", "s"), (None, "D")):
+    for camera, marker in _PLOT_GROUPS:
         mine = [r for r in ok if camera is None or r["camera"] == camera]
         if not mine:
             continue
         shares = np.array([np.mean([r["error_at_working_point_mm"] <= _bound(r, q) for r in mine]) for q in levels])
         ci = np.array([_wilson(int(round(s * len(mine))), len(mine)) for s in shares])
         ax.errorbar(levels, shares, yerr=[np.maximum(shares - ci[:, 0], 0), np.maximum(ci[:, 1] - shares, 0)], marker=marker, capsize=3,
-                    label=f"{camera or 'all'} (n={len(mine)})", lw=1.5 if camera is None else 1, alpha=1 if camera is None else 0.7)
-    ax.plot([0.45, 1.0], [0.45, 1.0], "k--", lw=0.8, label="ideal")
-    ax.set_xlabel("nominal level of the predicted bound")
-    ax.set_ylabel("share of trials whose true error lies within it")
-    ax.set_title(f"reliability of the error bar ({summary['calibrated']} calibrated trials)")
+                    label=f"{camera or 'every trial'} (n={len(mine)})", lw=1.5 if camera is None else 1, alpha=1 if camera is None else 0.7)
+    ax.plot([0.45, 1.0], [0.45, 1.0], "k--", lw=0.8, label="ideal (share = level)")
+    ax.set_xlabel("nominal level of the predicted error bound")
+    ax.set_ylabel("share of trials whose true error\nat the working point lies within the bound")
+    ax.set_title(f"reliability of the error bar ({summary['calibrated']} calibrated trials; bars: 95 % intervals)", fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    legend_outside(ax)
     save_figure(fig, out / "reliability.png", dpi=110, format="png")
 
-    fig, ax = plt.subplots(figsize=(6.0, 4.2))
+    fig, ax = plt.subplots(figsize=(7.8, 4.2))
     edges = list(BINS["noise_scale"]) + [3.0]
     centres = [(a + b) / 2 for a, b in zip(edges[:-1], edges[1:])]
-    for camera, marker in (("zivid-one-plus-m", "o"), ("kinect360", "s"), (None, "D")):
+    lowest = 0.5
+    for camera, marker in _PLOT_GROUPS:
         mine = [r for r in ok if camera is None or r["camera"] == camera]
         cov, lo, hi, xs = [], [], [], []
         for a, b, c in zip(edges[:-1], edges[1:], centres):
@@ -405,15 +428,17 @@ def _plot(out: Path, rows: list[dict], summary: dict) -> None:
                 w = _wilson(k, len(v))
                 cov.append(k / len(v)), lo.append(max(k / len(v) - w[0], 0.0)), hi.append(max(w[1] - k / len(v), 0.0)), xs.append(c)
         if xs:
-            ax.errorbar(xs, cov, yerr=[lo, hi], marker=marker, capsize=3, label=camera or "all", alpha=1 if camera is None else 0.7)
+            ax.errorbar(xs, cov, yerr=[lo, hi], marker=marker, capsize=3, label=camera or "every trial", alpha=1 if camera is None else 0.7)
+            lowest = min(lowest, min(c - d for c, d in zip(cov, lo)))
     ax.axhspan(0.93, 0.97, color="green", alpha=0.12, label="goal 93-97 %")
-    ax.axhline(0.95, color="k", lw=0.8, ls="--")
-    ax.set_xlabel("the camera's true noise scale (x its datasheet; the calibrator is not told)")
-    ax.set_ylabel("share within the predicted 95 % bound")
-    ax.set_ylim(0.5, 1.02)
+    ax.axhline(0.95, color="k", lw=0.8, ls="--", label="95 %")
+    ax.set_xticks(centres, [f"{a:g}-{b:g}" for a, b in zip(edges[:-1], edges[1:])])
+    ax.set_xlabel("the camera's true noise, times its datasheet's (the calibrator is not told)")
+    ax.set_ylabel("share of trials within\nthe predicted 95 % bound")
+    ax.set_ylim(lowest - 0.03, 1.02)  # every point and interval in view
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title("coverage of the 95 % bound against the camera's noise")
+    legend_outside(ax)
+    ax.set_title("coverage of the 95 % bound against the camera's noise (bars: 95 % intervals)", fontsize=10)
     save_figure(fig, out / "coverage_noise.png", dpi=110, format="png")
 
 
