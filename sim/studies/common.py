@@ -14,6 +14,8 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
+import numpy as np
+
 __all__ = ["progress_bar", "write_csv", "read_csv", "plt", "save_figure", "replot_folder", "legend_outside", "plain_log_ticks", "study_cell",
            "BUDGET_TCP_ERROR_MM", "PAPER_ESTIMATOR"]
 
@@ -151,10 +153,13 @@ def legend_outside(ax, **kwargs) -> None:
 
 
 def plain_log_ticks(axis) -> None:
-    """Tick labels of a log ``axis`` (``ax.yaxis``) as plain numbers (0.2, 0.5, 1, 2) rather than powers of ten."""
-    from matplotlib.ticker import FuncFormatter, LogLocator
+    """Tick labels of a log ``axis`` (``ax.yaxis``, its data drawn) as plain numbers (0.2, 0.5, 1, 2) rather than powers of ten,
+    at 1, 2, 5 per decade, or closer where the axis spans little more than one."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
-    fmt = FuncFormatter(lambda v, _: f"{v:g}")
-    axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
-    axis.set_major_formatter(fmt)
-    axis.set_minor_formatter(FuncFormatter(lambda v, _: ""))
+    lo, hi = sorted(axis.get_view_interval())
+    span = np.log10(hi / lo) if lo > 0 and hi > 0 else 2.0
+    subs = (1.0, 2.0, 5.0) if span > 1.3 else (1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 7.0) if span > 0.6 else (1.0, 1.2, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
+    axis.set_major_locator(LogLocator(subs=subs))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(NullFormatter())

@@ -156,27 +156,49 @@ def print_target_design(result: dict, out: Path | None = None) -> None:
         print(f"  wrote {out / 'target_design.csv'}, {out / 'target_design_trials.csv'}, {out / 'target_design.png'} and {out / 'designs'}/")
 
 
+def replot_target_design(out: Path) -> None:
+    """Redraw ``target_design.png`` in ``out`` from its ``target_design.csv`` (the cameras in the table's order), writing nothing else;
+    the designs' own pictures in ``designs/`` are not redrawn (``cubecal target --figure`` draws a design).
+
+    Raises
+    ------
+    calib.InputError
+        ``out`` lacks ``target_design.csv``.
+    """
+    from .common import read_csv, replot_folder
+
+    def draw() -> None:
+        summary = read_csv(out / "target_design.csv", numbers=("vertices", "calibrated", "work_volume_rms_median_mm", "work_volume_rms_p10_mm",
+                                                               "work_volume_rms_p90_mm"))
+        _plot(out / "target_design.png", summary, tuple(dict.fromkeys(s["camera"] for s in summary)))
+
+    replot_folder(out, command="cubecal study target-design", needs=("target_design.csv",), draw=draw)
+
+
 def _plot(path: Path, summary: list[dict], cameras) -> None:
     from .common import plt as pyplot, save_figure
 
     plt = pyplot()
-    fig, axes = plt.subplots(1, len(cameras), figsize=(5.6 * len(cameras), 4.4), squeeze=False)
+    fig, axes = plt.subplots(1, len(cameras), figsize=(5.6 * len(cameras), 4.8), squeeze=False, layout="constrained")
     markers = "osD^v<>"
+    families = list(dict.fromkeys(s["family"] for s in summary))
     for ax, camera in zip(axes[0], cameras):
-        families = list(dict.fromkeys(s["family"] for s in summary))
-        for family, marker in zip(families, markers):
+        for i, (family, marker) in enumerate(zip(families, markers)):
             mine = [s for s in summary if s["camera"] == camera and s["family"] == family and s["calibrated"]]
-            if not mine:
+            if not mine:  # (a family none of whose designs calibrated: none drawn; each family keeps its colour in every panel)
                 continue
             x = np.array([s["vertices"] for s in mine], float)
             y = np.array([s["work_volume_rms_median_mm"] for s in mine])
             lo = y - np.array([s["work_volume_rms_p10_mm"] for s in mine])
             hi = np.array([s["work_volume_rms_p90_mm"] for s in mine]) - y
-            ax.errorbar(x, y, yerr=[np.maximum(lo, 0), np.maximum(hi, 0)], marker=marker, capsize=3, label=family, alpha=0.85)
+            ax.errorbar(x, y, yerr=[np.maximum(lo, 0), np.maximum(hi, 0)], marker=marker, color=f"C{i}", capsize=3, label=family, alpha=0.85)
         ax.set_xlabel("touched vertices of the design")
-        ax.set_ylabel("work-volume mapping error, median RMS (mm; bars 10-90 %)")
+        ax.set_ylabel("work-volume mapping error,\nmedian RMS of the trials (mm)")
         ax.set_title(camera)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.suptitle("target designs: error against the number of points, per family (every error source on)")
+    shown = {}
+    for ax in axes[0]:
+        shown.update(zip(*reversed(ax.get_legend_handles_labels())))
+    fig.legend(list(shown.values()), [f"family {f}" for f in shown], loc="outside lower center", ncol=len(shown), fontsize=8)
+    fig.suptitle("target designs: error against the number of touched vertices (every error source on; bars: 10-90 % of the trials)")
     save_figure(fig, path, dpi=110, format="png")

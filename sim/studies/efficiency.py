@@ -161,26 +161,50 @@ def print_efficiency(table: list[dict], out: Path | None = None) -> None:
         print(f"wrote {out / 'efficiency.csv'}, {out / 'efficiency_trials.csv'} and {out / 'efficiency.png'}")
 
 
+def replot_efficiency(out: Path) -> None:
+    """Redraw ``efficiency.png`` in ``out`` from its ``efficiency.csv`` (the cameras and noise settings in the table's order), writing nothing else.
+
+    Raises
+    ------
+    calib.InputError
+        ``out`` lacks ``efficiency.csv``.
+    """
+    from .common import read_csv, replot_folder
+
+    def draw() -> None:
+        table = read_csv(out / "efficiency.csv", numbers=("ratio", "ratio_se"))
+        _plot(out / "efficiency.png", table, tuple(dict.fromkeys(r["camera"] for r in table)), tuple(dict.fromkeys(r["noise"] for r in table)))
+
+    replot_folder(out, command="cubecal study efficiency", needs=("efficiency.csv",), draw=draw)
+
+
+#: The noise settings of the efficiency study, in words on the figure's axis.
+NOISE_NAMES = {"camera random": "the camera's\nrandom noise", "random": "random noise\nand touches", "all": "every\nerror source"}
+
+
 def _plot(path: Path, table: list[dict], cameras, noises) -> None:
     import calib
 
-    from .common import plt as pyplot, save_figure
+    from .common import plain_log_ticks, plt as pyplot, save_figure
 
     plt = pyplot()
 
-    fig, axes = plt.subplots(1, len(cameras), figsize=(5.0 * len(cameras), 4.2), squeeze=False)
+    fig, axes = plt.subplots(1, len(cameras), figsize=(5.0 * len(cameras), 4.6), squeeze=False, layout="constrained")
     for ax, c in zip(axes[0], cameras):
         x = np.arange(len(noises))
         for i, est in enumerate(calib.ESTIMATORS):
             mine = [next(r for r in table if r["camera"] == c and r["noise"] == n and r["estimator"] == est) for n in noises]
-            ax.bar(x + (i - 0.5) * 0.38, [r["ratio"] for r in mine], 0.36, yerr=[r["ratio_se"] for r in mine], capsize=3, label=est)
-        ax.axhline(1.0, color="k", lw=0.8)
-        ax.axhline(1.1, color="r", lw=0.8, ls="--", label="goal 1.1")
+            ax.bar(x + (i - 0.5) * 0.38, [r["ratio"] for r in mine], 0.36, yerr=[r["ratio_se"] for r in mine], capsize=3, label=f"estimator {est}")
+        ax.axhline(1.0, color="k", lw=0.8, label="the physical limit (1)")
+        ax.axhline(1.1, color="r", lw=0.8, ls="--", label="goal (1.1)")
         ax.set_yscale("log")
-        ax.set_xticks(x, list(noises))
-        ax.set_ylabel("RMS error / Cramér-Rao bound at the working point")
+        plain_log_ticks(ax.yaxis)
+        ax.set_xticks(x, [NOISE_NAMES.get(n, n) for n in noises])
+        ax.set_xlabel("error sources on")
+        ax.set_ylabel("RMS error at the working point,\nover its Cramér-Rao bound")
         ax.set_title(c)
-        ax.grid(alpha=0.3, axis="y")
-        ax.legend(fontsize=8)
-    fig.suptitle("estimator efficiency (1 = at the physical limit)")
+        ax.grid(alpha=0.3, axis="y", which="both")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=8)
+    fig.suptitle("estimator efficiency (1 = at the physical limit; bars: standard errors)")
     save_figure(fig, path, dpi=110, format="png")

@@ -162,25 +162,47 @@ def print_plane_detection(result: dict, out: Path | None = None) -> None:
         print(f"wrote {out / 'plane_detection.csv'}, {out / 'summary.json'} and {out / 'plane_detection.png'}")
 
 
+def replot_plane_detection(out: Path) -> None:
+    """Redraw ``plane_detection.png`` in ``out`` from its ``summary.json`` (the medians per detector, camera and noise scale), writing nothing else.
+
+    Raises
+    ------
+    calib.InputError
+        ``out`` lacks ``summary.json``.
+    """
+    import json
+
+    from .common import replot_folder
+
+    def draw() -> None:
+        s = json.loads((out / "summary.json").read_text())
+        _plot(out / "plane_detection.png", s["table"], s["cameras"], s["noise_scales"])
+
+    replot_folder(out, command="cubecal study plane-detection", needs=("summary.json",), draw=draw)
+
+
 def _plot(path: Path, table: list[dict], cameras, noise_scales) -> None:
     import calib
 
-    from .common import plt as pyplot, save_figure
+    from .common import plain_log_ticks, plt as pyplot, save_figure
 
     plt = pyplot()
-    fig, axes = plt.subplots(2, len(cameras), figsize=(5.0 * len(cameras), 7.6), squeeze=False)
+    fig, axes = plt.subplots(2, len(cameras), figsize=(5.0 * len(cameras), 7.8), squeeze=False, layout="constrained")
     for col, c in enumerate(cameras):
-        for d, marker in zip(calib.DETECTORS, ("o", "s", "^")):
+        for d, (marker, ls) in zip(calib.DETECTORS, (("o", "-"), ("s", "--"), ("^", ":"))):
+            # (the detectors' lines lie on one another where they agree: dashes and dots keep each in view)
             mine = [next(r for r in table if r["camera"] == c and r["noise_scale"] == s and r["detector"] == d) for s in noise_scales]
-            axes[0, col].plot(noise_scales, [r["work_volume_error_mm"] for r in mine], marker=marker, label=d)
-            axes[1, col].plot(noise_scales, [r["vertex_error_mm"] for r in mine], marker=marker, label=d)
+            axes[0, col].plot(noise_scales, [r["work_volume_error_mm"] for r in mine], marker=marker, ls=ls, label=d)
+            axes[1, col].plot(noise_scales, [r["vertex_error_mm"] for r in mine], marker=marker, ls=ls, label=d)
         axes[0, col].set_title(c)
-        axes[0, col].set_ylabel("work-volume mapping error, median RMS (mm)")
-        axes[1, col].set_ylabel("located vertices' error, median RMS (mm)")
+        axes[0, col].set_ylabel("work-volume mapping error,\nmedian RMS of the trials (mm)")
+        axes[1, col].set_ylabel("located vertices' error,\nmedian RMS of the trials (mm)")
         for ax in axes[:, col]:
-            ax.set_xlabel("camera noise (x its datasheet)")
+            ax.set_xlabel("the camera's noise, times its datasheet's")
             ax.set_yscale("log")
+            plain_log_ticks(ax.yaxis)
             ax.grid(alpha=0.3, which="both")
-            ax.legend(fontsize=8)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, [f"plane detector {lab}" for lab in labels], loc="outside lower center", ncol=len(labels), fontsize=8)
     fig.suptitle("plane detectors on the same captures (every error source on)")
     save_figure(fig, path, dpi=110, format="png")
