@@ -294,35 +294,77 @@ def summarise(rows: list[dict], cameras: tuple[str, ...]) -> list[dict]:
     return table
 
 
+def replot_peers(out: Path) -> None:
+    """Redraw ``peers.png`` in ``out`` from its ``peers.csv`` and ``summary.json`` (the cameras), writing nothing else.
+
+    Raises
+    ------
+    calib.InputError
+        ``out`` lacks ``peers.csv`` or ``summary.json``.
+    """
+    import json
+
+    from .common import read_csv, replot_folder
+
+    def draw() -> None:
+        rows = read_csv(out / "peers.csv", numbers=("unseen_pose_error_rms_mm",))
+        for r in rows:
+            r["poses"] = int(r["poses"])
+        plot_peers(rows, tuple(json.loads((out / "summary.json").read_text())["cameras"]), out / "peers.png")
+
+    replot_folder(out, command="cubecal study peers", needs=("peers.csv", "summary.json"), draw=draw)
+
+
+#: The rows of the peers figure: the board with OpenCV's solvers, and the touch-free cubes with the same solvers; cubecal in both.
+_PEER_PANELS = (("board", "a ChArUco board through OpenCV's solvers"), ("cubes", "the touch-free cubes through OpenCV's solvers"))
+
+
 def plot_peers(rows: list[dict], cameras: tuple[str, ...], path: Path) -> None:
-    """Per camera: the unseen-pose mapping error (median over the trials) against the pose count, one line per method."""
-    from .common import plt as _plt, save_figure
+    """Per camera (columns) and peer family (rows: the board, the touch-free cubes): the unseen-pose mapping error (median over
+    the trials) against the pose count, one line per solver, with cubecal's in every panel."""
+    from .common import plain_log_ticks, plt as _plt, save_figure
 
     plt = _plt()
-    fig, axes = plt.subplots(1, len(cameras), figsize=(7.5 * len(cameras), 5.2), dpi=120, squeeze=False)
-    for ax, camera in zip(axes[0], cameras):
-        methods = []
-        for r in rows:
-            if r["camera"] == camera and r["method"] not in methods:
-                methods.append(r["method"])
-        for m in methods:
-            ok = [r for r in rows if r["camera"] == camera and r["method"] == m and r.get("status") == "ok"]
-            ns = sorted({r["poses"] for r in ok})
-            if not ns:
-                continue
-            med = [np.median([r["unseen_pose_error_rms_mm"] for r in ok if r["poses"] == n]) for n in ns]
-            style = {"cubecal": dict(color="k", lw=2.5, marker="s"), "board": dict(ls="-", marker="o", alpha=0.8),
-                     "cubes": dict(ls="--", marker="^", alpha=0.8)}[ok[0]["family"]]
-            if m == "cubecal-gls":
-                style = dict(color="tab:red", lw=0, marker="*", markersize=14)
-            ax.plot(ns, med, label=m, **style)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("poses (cubecal: captures)")
-        ax.set_ylabel("mapping error at unseen poses, RMS over the work volume (mm, median of trials)")
-        ax.set_title(f"{camera}: cubecal (black), board + OpenCV (solid), touch-free cubes (dashed)", fontsize=9)
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7, ncol=2)
+    fig, axes = plt.subplots(len(_PEER_PANELS), len(cameras), figsize=(6.0 * len(cameras), 4.0 * len(_PEER_PANELS)), dpi=110, squeeze=False,
+                             layout="constrained")
+    solvers = list(dict.fromkeys(r["solver"] for r in rows if r["family"] != "cubecal"))
+    for col, camera in enumerate(cameras):
+        for row, (family, words) in enumerate(_PEER_PANELS):
+            ax = axes[row, col]
+            methods = list(dict.fromkeys(r["method"] for r in rows if r["camera"] == camera and r["family"] in (family, "cubecal")))
+            for m in methods:
+                ok = [r for r in rows if r["camera"] == camera and r["method"] == m and r.get("status") == "ok"]
+                ns = sorted({r["poses"] for r in ok})
+                if not ns:
+                    continue
+                med = [np.median([r["unseen_pose_error_rms_mm"] for r in ok if r["poses"] == n]) for n in ns]
+                if ok[0]["family"] == "cubecal":
+                    style = dict(color="tab:red", lw=0, marker="*", markersize=13) if m == "cubecal-gls" else dict(color="k", lw=2.5, marker="s")
+                    label = f"{m} (captures)"
+                else:
+                    solver = ok[0]["solver"]
+                    style = dict(color=f"C{solvers.index(solver) % 10}", marker="o" if family == "board" else "^", alpha=0.85)
+                    label = f"solver {solver}"
+                ax.plot(ns, med, label=label, **style)
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_xticks(sorted({r["poses"] for r in rows if r["camera"] == camera}))
+            ax.xaxis.set_major_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
+            ax.xaxis.set_minor_formatter(plt.NullFormatter())
+            plain_log_ticks(ax.yaxis)
+            ax.set_xlabel("poses (cubecal: captures)")
+            ax.set_ylabel("mapping error at unseen poses,\nRMS over the work volume (mm)")
+            ax.set_title(f"{camera}: cubecal and {words}", fontsize=9)
+            ax.grid(True, which="both", alpha=0.3)
+    from matplotlib.lines import Line2D
+
+    shown = {}
+    for ax in axes.flat:
+        shown.update(zip(*reversed(ax.get_legend_handles_labels())))
+    for s_ in solvers:  # a solver's colour, whatever its marker (circles: the board; triangles: the touch-free cubes)
+        shown[f"solver {s_}"] = Line2D([], [], color=f"C{solvers.index(s_) % 10}")
+    fig.legend(list(shown.values()), list(shown), loc="outside right upper", fontsize=8, title="median of the trials\n(lines hidden under\nanother agree with it)",
+               title_fontsize=8)
     save_figure(fig, path)
 
 
