@@ -24,7 +24,14 @@ def _split(text: str) -> list[str]:
 
 
 def _run_sweep(args: argparse.Namespace) -> int:
-    from ..sweeps.sweep import SweepSpec, check_levels, load_config, print_summary, run_sweep
+    from ..sweeps.sweep import SweepSpec, check_levels, load_config, print_summary, replot_sweep, run_sweep
+
+    if args.replot:
+        out = Path(args.out)
+        if not out.is_dir():
+            raise CalibrationError(f"--out {out} is not a folder: --replot redraws the figures of a folder cubecal sweep wrote")
+        print(f"redrew {', '.join(replot_sweep(out))} in {out} from its sweep.json and trials")
+        return 0
 
     config = load_config(args.config) if args.config else {"levels": {}}
     levels = dict(config["levels"])
@@ -93,6 +100,8 @@ def add_sweep_command(sub: "argparse._SubParsersAction") -> None:
     p.add_argument("--seed", type=int, help="sweep seed (default 0)")
     p.add_argument("--out", default="cubecal-sweep", help="output folder (default ./cubecal-sweep)")
     p.add_argument("--csv", action="store_true", help="write trials.csv instead of trials.parquet")
+    p.add_argument("--replot", action="store_true", help="only redraw the figures of --out from its sweep.json and trials (nothing is run, no data "
+                                                         "file changes; the other options are ignored)")
     p.add_argument("--force", action="store_true", help="start afresh in an --out holding a different sweep, replacing its files (those its "
                                                        "cubecal-manifest.json lists); a file cubecal did not write is never replaced: with one there, "
                                                        "the sweep refuses, --force or not")

@@ -29,7 +29,7 @@ from calib import InputError
 
 from .trial import LATER_FACTORS, init_worker, run_trial, trial_key
 
-__all__ = ["SweepSpec", "FACTORS", "build_trials", "executor_map", "run_sweep", "summarise", "load_config", "trial_seed"]
+__all__ = ["SweepSpec", "FACTORS", "build_trials", "executor_map", "run_sweep", "replot_sweep", "summarise", "load_config", "trial_seed"]
 
 #: Factor name -> (type, default level). The defaults are the twin's.
 FACTORS: dict[str, tuple[type, object]] = {
@@ -496,13 +496,76 @@ def print_summary(summary: dict) -> None:
         print(f"  (cells with fewer than {BAND_MIN_TRIALS} calibrated trials: their 10-90 % band is not meaningful; summary.md shows min-max)")
 
 
-#: The metrics drawn against each varied factor.
+#: The metrics drawn against each varied factor, and their axis labels.
 PLOTTED_METRICS = ("work_volume_rms_mm", "unseen_pose_rms_mm", "error_at_working_point_mm", "rotation_error_deg")
+METRIC_LABELS = {"work_volume_rms_mm": "work-volume mapping error, RMS (mm)", "unseen_pose_rms_mm": "mapping error at unseen poses, RMS (mm)",
+                 "error_at_working_point_mm": "true error at the working point (mm)", "rotation_error_deg": "rotation error of the estimate (deg)"}
+#: The factors in words, on the figures (units as in the names).
+FACTOR_LABELS = {"camera": "camera", "robot": "robot", "distance_mm": "camera distance (mm)", "elevation_deg": "camera elevation (deg)",
+                 "noise_scale": "camera noise, times its datasheet's", "touch_sigma_mm": "touch error per axis, sigma (mm)",
+                 "repeatability_sigma_mm": "robot repeatability per axis, sigma (mm)", "tcp_error_mm": "TCP error (mm)", "vertices": "touched vertices",
+                 "target_x_mm": "target x (mm)", "target_y_mm": "target y (mm)", "target_yaw_deg": "target yaw (deg)",
+                 "detect_voxel_mm": "detection voxel (mm)", "captures": "captures", "absolute_accuracy": "arm's absolute-accuracy errors (0 off, 1 on)",
+                 "frames": "frames per KinectFusion scan", "estimator": "vertex estimator", "target": "target", "stacked_fit": "fit of several captures",
+                 "table_candidates": "table candidates"}
+
+
+def _level_text(factor: str, value) -> str:
+    if factor == "absolute_accuracy":
+        return f"arm accuracy errors {'on' if value else 'off'}"
+    return f"{FACTOR_LABELS.get(factor, factor).split(' (')[0]} {Path(value).stem if factor == 'target' and value else value}"
+
+
+def replot_sweep(out: Path) -> list[str]:
+    """Redraw a sweep's figures (``sweep_<factor>.png``) from ``out/sweep.json`` and ``out/trials.parquet`` (or ``trials.csv``), writing nothing else.
+
+    Returns
+    -------
+    list of str
+        The figures' file names.
+
+    Raises
+    ------
+    InputError
+        ``out`` lacks ``sweep.json`` or the trials table.
+    """
+    import calib
+
+    table = next((out / n for n in ("trials.parquet", "trials.csv") if (out / n).is_file()), None)
+    if table is None or not (out / "sweep.json").is_file():
+        raise InputError(f"{out} holds no {'sweep.json' if table is not None else 'trials.parquet or trials.csv'}: nothing to redraw the figures from "
+                         "(a folder written by cubecal sweep)")
+    d = json.loads((out / "sweep.json").read_text())["spec"]
+    spec = SweepSpec(levels=check_levels(d["levels"]), trials=int(d["trials"]), seed=int(d["seed"]))
+    if table.suffix == ".parquet":
+        import pyarrow.parquet as pq
+
+        rows = pq.read_table(table).to_pylist()
+    else:
+        import csv as csv_mod
+
+        with open(table, newline="") as fh:
+            rows = list(csv_mod.DictReader(fh))
+        for r in rows:  # the columns the figures read, typed as the sweep wrote them
+            for k in spec.varied():
+                r[k] = FACTORS[k][0](float(r[k])) if FACTORS[k][0] is int else FACTORS[k][0](r[k])
+            for k in (*PLOTTED_METRICS, "predicted_bound95_mm"):
+                r[k] = float(r[k]) if r.get(k) not in (None, "") else float("nan")
+    if (out / calib.MANIFEST_NAME).is_file():
+        with calib.output_folder(out, command="cubecal sweep", force_option=False):
+            _plot(out, spec, rows)
+    else:
+        _plot(out, spec, rows)
+    return [f"sweep_{f}.png" for f in spec.varied()]
+
+
+#: More lines than this in a panel, and their 10-90 % bands would cover one another: the medians alone are drawn.
+MAX_BANDED_LINES = 2
 
 
 def _plot(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
-    """One PNG per varied factor: each metric's median and 10-90 % band against the factor's levels, one line per
-    combination of the other varied factors' levels."""
+    """One PNG per varied factor: each metric's median (and 10-90 % band, for up to ``MAX_BANDED_LINES`` lines) against the
+    factor's levels, one line per combination of the other varied factors' levels (the legend below the panels)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -518,7 +581,7 @@ def _plot(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
         others = [f for f in varied if f != factor]
         groups = [dict(zip(others, combo)) for combo in itertools.product(*(spec.levels[f] for f in others))] or [{}]
         metrics = [m for m in PLOTTED_METRICS if any(np.isfinite(r.get(m, np.nan)) for r in rows if r["status"] == "ok")]
-        fig, axes = plt.subplots(1, len(metrics), figsize=(4.4 * len(metrics), 4.2), squeeze=False)
+        fig, axes = plt.subplots(1, len(metrics), figsize=(4.4 * len(metrics), 4.6), squeeze=False, layout="constrained")
         for ax, metric in zip(axes[0], metrics):
             for g, group in enumerate(groups):
                 mine = [r for r in rows if r["status"] == "ok" and all(r[k] == v for k, v in group.items())]
@@ -526,25 +589,33 @@ def _plot(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
                 med = [np.nan if b["median"] is None else b["median"] for b in bands]
                 lo = [np.nan if b["p10"] is None else b["p10"] for b in bands]
                 hi = [np.nan if b["p90"] is None else b["p90"] for b in bands]
-                label = ", ".join(f"{k}={v}" for k, v in group.items()) or "median"
+                label = ", ".join(_level_text(k, v) for k, v in group.items()) or "median of the trials"
                 color = f"C{g % 10}"
-                ax.fill_between(x, lo, hi, alpha=0.18, color=color)
+                if len(groups) <= MAX_BANDED_LINES:
+                    ax.fill_between(x, lo, hi, alpha=0.15, color=color)
                 ax.plot(x, med, "o-", color=color, label=label)
                 if metric == "error_at_working_point_mm":
                     pred = [np.nanmedian([r["predicted_bound95_mm"] for r in mine if r[factor] == lev] or [np.nan]) for lev in levels]
-                    ax.plot(x, pred, "s--", color=color, alpha=0.7, label=f"predicted 95 % bound{' (' + label + ')' if group else ''}")
-            ax.set_xlabel(factor)
-            ax.set_ylabel(metric)
+                    ax.plot(x, pred, "s--", color=color, alpha=0.7, ms=4)
+            if metric == "error_at_working_point_mm":
+                ax.plot([], [], "s--", color="0.4", ms=4, label="dashed: the predicted 95 % bound (median)")
+            ax.set_xlabel(FACTOR_LABELS.get(factor, factor))
+            ax.set_ylabel(METRIC_LABELS.get(metric, metric))
             if not numeric:
                 ax.set_xticks(x, [str(v) for v in levels])
             elif factor == "captures":
                 ax.set_xscale("log", base=2)
                 ax.set_xticks(x, [str(v) for v in levels])
+            elif factor in ("absolute_accuracy", "table_candidates", "vertices", "frames"):
+                ax.set_xticks(x, [str(v) for v in levels])
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=7)
-        how = f"one line per {', '.join(others)}" if others else "median"
-        fig.suptitle(f"sweep: error against {factor} ({how}; band 10-90 %; {spec.trials} trials per cell)")
-        fig.tight_layout()
+        shown = {}
+        for ax in axes[0]:
+            shown.update(zip(*reversed(ax.get_legend_handles_labels())))
+        fig.legend(list(shown.values()), list(shown), loc="outside lower center", ncol=min(len(shown), 3), fontsize=8)
+        how = f"one line per {', '.join(FACTOR_LABELS.get(f, f).split(' (')[0] for f in others)}" if others else "median of the trials"
+        bands = "bands: 10-90 % of the trials" if len(groups) <= MAX_BANDED_LINES else "medians; summary.md gives the 10-90 % bands"
+        fig.suptitle(f"sweep: errors against {FACTOR_LABELS.get(factor, factor).split(' (')[0]} ({how}; {bands}; {spec.trials} trials per cell)", fontsize=11)
         atomic_write(out / f"sweep_{factor}.png", lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
         plt.close(fig)
 
