@@ -80,9 +80,9 @@ def _frame_panel(ax, base_from_camera_true: np.ndarray, base_from_camera_est: np
     ax.set_xlabel("base x")
     ax.set_ylabel("base y")
     ax.set_zlabel("base z")
-    ax.set_title(f"the camera frame: true (solid) and estimated (dashed)\nrotation {errors['rotation_error_deg']:.4f} deg off, drawn x{magnify:.0f}; "
-                 f"origin {errors['translation_error_mm']:.3f} mm off,\ndrawn at 1 axis length = {axis_mm:g} mm", fontsize=9)
-    ax.legend(fontsize=7, loc="lower left")
+    ax.set_title(f"the camera frame: true (solid) and estimated (dashed)\nturned {errors['rotation_error_deg']:.4f} deg (drawn {magnify:.0f} times larger), "
+                 f"moved {errors['translation_error_mm']:.3f} mm\n(drawn to scale: one axis length = {axis_mm:g} mm)", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, 1.0))
 
 
 def plot_run_summary(path: str | Path, *, scene, result) -> None:
@@ -110,15 +110,17 @@ def plot_run_summary(path: str | Path, *, scene, result) -> None:
     for c, marker in zip(range(3), ("x", "+", "1")):
         ax_bars.plot(x - 0.2, np.abs(res[:, c]), marker, color="k", ms=4, alpha=0.7, ls="none", label=f"|{'xyz'[c]}| of the residual")
     ax_bars.set_xticks(x, [str(v) for v in errs["vertex_ids"]])
-    ax_bars.set_xlabel("vertex")
-    ax_bars.set_ylabel("mm (robot base frame)")
-    ax_bars.set_title("per vertex: touched minus seen-and-mapped (the paper's figure 8), and the true error", fontsize=9)
-    ax_bars.legend(fontsize=7)
+    ax_bars.set_xlabel("vertex (in touch order)")
+    ax_bars.set_ylabel("distance, robot base frame (mm)")
+    ax_bars.set_title("per vertex: touched minus seen-and-mapped (the paper's figure 8),\nand the true error", fontsize=9)
+    top = float(max(norms.max(initial=0.0), true_used.max(initial=0.0)))
+    ax_bars.set_ylim(0.0, 1.45 * top if top > 0 else 1.0)  # headroom: the legend sits above the tallest bar
+    ax_bars.legend(fontsize=7, loc="upper left", ncol=2)
     ax_bars.grid(True, axis="y", alpha=0.3)
 
     _frame_panel(ax_frame, result.base_from_camera_true, estimated_base_from_camera(result), e)
     captures = "" if result.mounted is None else f", {result.mounted.n_used} of {len(result.mounted.captures)} captures"
-    fig.suptitle(f"cubecal demo: {cfg.camera}, seed {cfg.seed}, estimator {cfg.estimator}{captures}{'' if cfg.noise else ', noise-free'}: "
+    fig.suptitle(f"cubecal demo ({cfg.camera}, seed {cfg.seed}, the {cfg.estimator} estimator{captures}{'' if cfg.noise else ', noise-free'}): "
                  f"work-volume mapping error {e['work_volume_mapping_error_rms_mm']:.3f} mm RMS", fontsize=11)
     draw_target(fig, ax_piece, scene.target, title=f"{scene.target.name}: the vertices in touch order\n(hollow: a face derived from a parallel one)",
                 fontsize=9)
