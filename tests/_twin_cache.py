@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["twin_run", "twin_folder", "cell_run", "demo_run", "DemoRun", "study_run", "STUDY_ALL_GROUP", "KINECT_CAPTURES_GROUP", "RECORDING_FILES", "NOISE_FREE_KINECT_DEMO"]
+__all__ = ["twin_run", "twin_folder", "cell_run", "demo_run", "DemoRun", "study_run", "STUDY_ALL_GROUP", "KINECT_CAPTURES_GROUP", "ZIVID_CAPTURES_GROUP", "RECORDING_FILES", "NOISE_FREE_KINECT_DEMO"]
 
 #: The files a run writes only with ``record=True``.
 RECORDING_FILES = ("recording.rrd", "summary.png")
@@ -53,6 +53,7 @@ _ROOT: list[Path] = []
 #: ``xdist_group`` names of tests that read one heavy case: one worker makes it, and its readers follow on that worker.
 STUDY_ALL_GROUP = "study all"
 KINECT_CAPTURES_GROUP = "kinect captures"
+ZIVID_CAPTURES_GROUP = "zivid captures"
 #: The environment variable naming the folder the workers of one pytest run share (set by tests/conftest.py).
 SHARED_ENV = "CUBECAL_TEST_SHARED_DIR"
 

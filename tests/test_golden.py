@@ -31,7 +31,7 @@ import pytest
 from sim.cli import main
 
 from _docs import page
-from _twin_cache import KINECT_CAPTURES_GROUP, NOISE_FREE_KINECT_DEMO, STUDY_ALL_GROUP, demo_run, study_run
+from _twin_cache import KINECT_CAPTURES_GROUP, NOISE_FREE_KINECT_DEMO, STUDY_ALL_GROUP, ZIVID_CAPTURES_GROUP, demo_run, study_run
 
 ROOT = Path(__file__).resolve().parents[1]
 GOLDEN_PATH = Path(__file__).with_name("golden.json")
@@ -291,7 +291,8 @@ def _captures_figures(report: dict) -> dict:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("fit", ["kabsch", "gls"])
-@pytest.mark.parametrize("camera", ["zivid-one-plus-m", pytest.param("kinect360", marks=pytest.mark.xdist_group(KINECT_CAPTURES_GROUP))])
+@pytest.mark.parametrize("camera", [pytest.param("zivid-one-plus-m", marks=pytest.mark.xdist_group(ZIVID_CAPTURES_GROUP)),  # with the forearm page's block
+                                    pytest.param("kinect360", marks=pytest.mark.xdist_group(KINECT_CAPTURES_GROUP))])
 def test_captures_demo_is_golden(tmp_path: Path, golden: Golden, camera: str, fit: str) -> None:
     extra = [] if fit == "kabsch" else ["--stacked-fit", fit]
     case = f"demo --captures {CAPTURES_DEMO} {' '.join(extra) + ' ' if extra else ''}{camera}"
