@@ -2,6 +2,7 @@
 
 The pages are ``docs/tutorial.md`` and ``docs/howto/*.md``, with the README blocks they pull in through MyST's
 ``{include}`` (``:start-after:`` / ``:end-before:`` markers) resolved, so a block is checked where the reader sees it.
+Fenced blocks only (also inside other directives); the pages hold no indented code blocks.
 Python blocks are run by ``tests/test_readme_python.py``; this test takes the shell blocks (``bash``, ``sh``, ``shell``,
 ``console`` and blocks without a language) and refuses a block of a language it does not know.
 
@@ -20,7 +21,7 @@ stopped or smaller equivalent, and a long run's must say how long it takes.
 **Running.** Each other block runs in a fresh temporary folder as its working directory, in which ``.venv`` (the
 interpreter's environment that runs these tests, ``sys.prefix``) and ``assets`` (the checkout's) are symbolic links, since
 the blocks name ``.venv/bin/cubecal`` and ``assets/...`` relative to the checkout. The block goes to ``bash`` with
-``set -e``, so a failing line fails it; it must exit 0, and afterwards every relative path it names must exist (the
+``set -eo pipefail``, so a failing line fails it; it must exit 0, and afterwards every relative path it names must exist (the
 inputs were there; the others are the outputs it promised).
 
 **Demos.** No block runs a twin demo of its own. A line ``cubecal demo ARGS --out X`` (``X`` by default
@@ -156,13 +157,18 @@ def _commands(text: str) -> list[list[str]]:
     return [words for line in joined.splitlines() if (words := shlex.split(line, comments=True))]
 
 
-def _demo_lines(text: str) -> tuple[dict[str, tuple[str, ...]], str]:
-    """The folders the block's ``cubecal demo`` lines write -> their session case, and the script without those lines."""
-    demos, kept = {}, []
+def _is_demo(words: list[str], at: int) -> bool:
+    return Path(words[at]).name == "cubecal" and words[at + 1:at + 2] == ["demo"]
+
+
+def _demo_lines(text: str) -> tuple[dict[str, tuple[str, ...]], str, list[str]]:
+    """The folders the block's ``cubecal demo`` lines write -> their session case, the script without those lines, and
+    the lines that run a demo inside another command (which this test cannot serve)."""
+    demos, kept, embedded = {}, [], []
     for line in re.sub(r"\\\n", " ", text).splitlines():
         words = shlex.split(line, comments=True)
-        if len(words) >= 2 and Path(words[0]).name == "cubecal" and words[1] == "demo":
-            args, out = list(words[2:]), DEFAULT_DEMO_OUT
+        if words and _is_demo(words, 0) and not set(words) & {"&&", "||", ";", "|"}:
+            args, out = [w for w in words[2:] if not w.startswith("--out=")], next((w[6:] for w in words if w.startswith("--out=")), DEFAULT_DEMO_OUT)
             if "--out" in args:
                 k = args.index("--out")
                 out = args[k + 1]
@@ -172,10 +178,11 @@ def _demo_lines(text: str) -> tuple[dict[str, tuple[str, ...]], str]:
             demos[out] = tuple(args)
             kept.append(f"# {line.strip()}  (served from the session's demo)")
         else:
+            embedded += [line.strip()] if any(_is_demo(words, k) for k in range(len(words))) else []
             kept.append(line)
     if f"{DEFAULT_DEMO_OUT}/" in text and DEFAULT_DEMO_OUT not in demos:  # the README's `cubecal demo`, run before
         demos[DEFAULT_DEMO_OUT] = ("--camera", DEFAULT_CAMERA)
-    return demos, "\n".join(kept) + "\n"
+    return demos, "\n".join(kept) + "\n", embedded
 
 
 def _paths(text: str) -> list[str]:
@@ -205,7 +212,7 @@ def block_marks(block: Block) -> tuple:
     """The marks of a block's test: those of the session demos it reads."""
     if block.language not in SHELL_LANGUAGES or MARKER.fullmatch(next((s.strip() for s in block.text.splitlines() if s.strip()), "")):
         return ()
-    demos, _ = _demo_lines(block.text)
+    demos, _, _ = _demo_lines(block.text)
     return tuple(mark for case in demos.values() for mark in SESSION_DEMOS.get(case, ("", ()))[1])
 
 
@@ -217,7 +224,8 @@ def check_block(block: Block, cwd: Path) -> str:
     reason = marker_reason(block)
     if reason is not None:
         return f"marked: {reason}"
-    demos, script = _demo_lines(block.text)
+    demos, script, embedded = _demo_lines(block.text)
+    assert not embedded, f"{block.where}: `cubecal demo` must be a line of its own, to be served from the session's demo: {embedded}"
     for out, case in demos.items():
         assert case in SESSION_DEMOS, (f"{block.where}: the block runs `cubecal demo {' '.join(case)}`, which no other test makes "
                                        f"(those made: {sorted(SESSION_DEMOS)}); use one of those or mark the block")
@@ -232,7 +240,7 @@ def check_block(block: Block, cwd: Path) -> str:
     named = _paths(block.text)
     before = {p for p in named if (cwd / p).exists()}
     cpu_before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    done = subprocess.run(["bash", "-c", "set -e\n" + script], cwd=cwd, capture_output=True, text=True, timeout=RUN_TIMEOUT_S, env=os.environ.copy())
+    done = subprocess.run(["bash", "-c", "set -eo pipefail\n" + script], cwd=cwd, capture_output=True, text=True, timeout=RUN_TIMEOUT_S, env=os.environ.copy())
     cpu_after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu_s = cpu_after.ru_utime + cpu_after.ru_stime - cpu_before.ru_utime - cpu_before.ru_stime
     assert done.returncode == 0, (f"{block.where}: the block exited {done.returncode}:\n{block.text}--- stdout\n{done.stdout[-2000:]}\n"
@@ -280,6 +288,8 @@ def test_an_unmarked_server_block_fails(tmp_path: Path) -> None:
     block = _one("Teach:\n\n```bash\n.venv/bin/cubecal demo --serve\n```\n", tmp_path)
     with pytest.raises(AssertionError, match=r"page.md:3: the block runs `cubecal demo --camera zivid-one-plus-m --serve`, which no other test makes"):
         check_block(block, tmp_path)
+    with pytest.raises(AssertionError, match=r"must be a line of its own"):
+        check_block(_one("```\nmkdir -p d && .venv/bin/cubecal demo --out d/x\n```\n", tmp_path), tmp_path)
     marked = _one("```bash\n# not run by the tests: runs until stopped (a server; tests/test_teaching.py stops one)\n.venv/bin/cubecal demo --serve\n```\n", tmp_path)
     assert check_block(marked, tmp_path).startswith("marked: runs until stopped")
 
