@@ -102,7 +102,10 @@ def _shared_command(name: str, argv: list[str], key: tuple, *, run_twin_kwargs: 
         original = run_module.run_twin
         if run_twin_kwargs:
             def with_kwargs(config, **kwargs):
-                return original(config, **{**kwargs, **run_twin_kwargs})
+                given = {**kwargs, **run_twin_kwargs}
+                if kwargs.get("capture_cache") is not None:  # a run with a cache of its own (the peers study's trials) keeps it
+                    given["capture_cache"] = kwargs["capture_cache"]
+                return original(config, **given)
 
             run_module.run_twin = with_kwargs
         out, err = io.StringIO(), io.StringIO()
@@ -149,14 +152,15 @@ def twin_run(config, *, out_dir: str | Path | None = None, record: bool = False,
     and, with ``out_dir``, they are copied there (created; the test owns the copy); without either, nothing is written
     (a run that writes reads its files back, so its numbers may differ in the last bits from one that does not: the two
     are separate cases). ``record`` also writes ``recording.rrd`` and ``summary.png``. The result is shared: its arrays
-    are read-only.
+    are read-only. Its fused scans go through the session capture cache that the demos share (one scan per case in the
+    whole run, whichever worker makes it).
     """
     from sim.twin.run import run_twin
 
     files = files or out_dir is not None or record
     key = (config, files, record)
     if not files and key not in _RUNS:
-        _RUNS[key] = (_freeze(run_twin(config)), None)
+        _RUNS[key] = (_freeze(run_twin(config, capture_cache=_shared_folder("captures"))), None)
     folder = twin_folder(config, record=record) if files else None
     result = _RUNS[key][0]
     if out_dir is not None:
@@ -174,7 +178,7 @@ def twin_folder(config, *, record: bool = False) -> Path:
         from sim.twin.run import run_twin
 
         folder = _session_folder(f"r{_key_name(key)}")
-        _RUNS[key] = (_freeze(run_twin(config, out_dir=folder, record=record)), folder)
+        _RUNS[key] = (_freeze(run_twin(config, out_dir=folder, record=record, capture_cache=_shared_folder("captures"))), folder)
     return _RUNS[key][1]
 
 
@@ -183,7 +187,7 @@ def cell_run(config):
     from sim.twin.run import simulate_cell
 
     if config not in _CELLS:
-        _CELLS[config] = _freeze(simulate_cell(config))
+        _CELLS[config] = _freeze(simulate_cell(config, capture_cache=_shared_folder("captures")))
     return _CELLS[config]
 
 
@@ -220,8 +224,10 @@ def demo_run(*args: str, record: bool = False) -> DemoRun:
 
 def study_run(*args: str) -> DemoRun:
     """``cubecal study ARGS --out FOLDER`` in this process, once per session for equal ``args``: its folder (to read,
-    never to write), exit code and printed text. A heavy study is run once however many tests read it."""
+    never to write), exit code and printed text. A heavy study is run once however many tests read it. Its twin runs
+    (``run_twin``) go through the demos' session capture cache: ``study all``'s calibration error of the Kinect is the
+    default Kinect demo's scan."""
     key = tuple(str(a) for a in args)
     if key not in _STUDIES:
-        _STUDIES[key] = _shared_command(f"s{_key_name(key)}", ["study", *key], key)
+        _STUDIES[key] = _shared_command(f"s{_key_name(key)}", ["study", *key], key, run_twin_kwargs={"capture_cache": _shared_folder("captures")})
     return _STUDIES[key]

@@ -252,7 +252,8 @@ def test_kinect_scan_calibrates_within_its_correlated_error_budget():
     """A KinectFusion scan with every error on: the vertex errors stay within what the model's correlated errors allow."""
     result = twin_run(TwinConfig(camera="kinect360", seed=4))  # shared with tests/test_planes_backends.py
     cap = result.capture
-    assert cap.fusion is not None and cap.stats["frames"] == TwinConfig().scan.frames
+    # A fused scan (through the session capture cache, which keeps its cloud, normals and statistics, not the fusion object).
+    assert cap.normals_camera is not None and cap.stats["frames"] == TwinConfig().scan.frames
     s = cap.profile.sensor
     z = float(np.mean(result.vertices_camera_true[:, 2]))
     depth_per_px = z**2 / (cap.profile.intrinsics.fx_px * s.baseline_m)

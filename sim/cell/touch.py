@@ -81,7 +81,14 @@ def _tcp_orientation(tool_axis_base: np.ndarray, position_base: np.ndarray) -> n
         ref = np.array([0.0, 0.0, 1.0])
     x = ref - (ref @ z) * z
     x /= np.linalg.norm(x)
-    return np.column_stack([x, np.cross(z, x), z])
+    # z x x, as np.cross computes it (each component a1 b2 - a2 b1 in float64) without its overhead (80 us a call, on
+    # some 2000 waypoints a program): the same bits.
+    rotation = np.empty((3, 3))
+    rotation[:, 0], rotation[:, 2] = x, z
+    z0, z1, z2 = z.tolist()
+    x0, x1, x2 = x.tolist()
+    rotation[:, 1] = (z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0)
+    return rotation
 
 
 def _copy(result: TouchResult) -> TouchResult:

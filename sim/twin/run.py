@@ -10,6 +10,7 @@ from __future__ import annotations
 import shutil
 import tempfile
 import time
+from collections import OrderedDict
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -327,19 +328,52 @@ def capture_cache_key(config: TwinConfig, k: int, q_rad: np.ndarray) -> str:
                                      sort_keys=True, default=str).encode()).hexdigest()[:32]
 
 
+#: Captures of this process's last runs with a capture cache, in memory (``_cached_capture``), newest last: enough for the
+#: K captures that several runs of one cell share (the peers study's three cubecal runs and its cubes; K = 4 there), few
+#: enough that the Zivid's (some 150 MB each) stay within a worker's memory.
+_RECENT_CAPTURES: "OrderedDict[tuple[str, str], Capture]" = OrderedDict()
+RECENT_CAPTURES_KEPT = 4
+
+
+def _freeze_capture(cap: Capture) -> Capture:
+    """``cap`` with its arrays marked read-only: a capture handed to several runs cannot be changed by one of them."""
+    for value in (*vars(cap).values(), *(vars(cap.frame).values() if cap.frame is not None else ())):
+        if isinstance(value, np.ndarray):
+            value.flags.writeable = False
+    return cap
+
+
 def _cached_capture(cache: Path | None, config: TwinConfig, k: int, q_rad: np.ndarray, make) -> Capture:
     """Capture k of ``config``'s run from ``cache`` (a folder), or made by ``make()`` and stored there.
 
-    Only fused scans are kept (a scan takes tens of seconds; a single shot is made again). The key holds everything a
-    capture depends on (:func:`capture_cache_key`): the config without its capture and unseen-pose counts and its
-    calibrator's settings (the first K captures of a run are the same for every larger K: the same poses and per-capture
-    streams), the capture's index and joints, and ``CAPTURE_CACHE_VERSION``. What is stored is the capture without the fusion's working objects.
+    The key holds everything a capture depends on (:func:`capture_cache_key`): the config without its capture and unseen-pose
+    counts and its calibrator's settings (the first K captures of a run are the same for every larger K: the same poses and
+    per-capture streams), the capture's index and joints, and ``CAPTURE_CACHE_VERSION``. Fused scans are kept on disk (a scan
+    takes tens of seconds), without the fusion's working objects; a single shot (about a second to make again, less than
+    its 85 MB (Zivid) take to store and read) is not. Either is also kept in this process's memory for the next runs with
+    the same cache (the last ``RECENT_CAPTURES_KEPT``, read-only), as they are handed out.
     """
-    if cache is None or not (config.fusion if config.fusion is not None else get_profile(config.camera).fusion) or not config.noise:
-        return make()  # a single shot takes about a second to make again, less than its 85 MB (Zivid) take to store and read
+    if cache is None:
+        return make()
+    key = capture_cache_key(config, k, q_rad)
+    memory_key = (str(cache), key)
+    if memory_key in _RECENT_CAPTURES:
+        _RECENT_CAPTURES.move_to_end(memory_key)
+        return _RECENT_CAPTURES[memory_key]
+    cap = _fused_capture(Path(cache), key, config, make)
+    _RECENT_CAPTURES[memory_key] = _freeze_capture(cap)
+    while len(_RECENT_CAPTURES) > RECENT_CAPTURES_KEPT:
+        _RECENT_CAPTURES.popitem(last=False)
+    return cap
+
+
+def _fused_capture(cache: Path, key: str, config: TwinConfig, make) -> Capture:
+    """A fused scan from the disk cache, or made and stored there; a single shot made (it is not kept on disk)."""
+    if not (config.fusion if config.fusion is not None else get_profile(config.camera).fusion) or not config.noise:
+        return make()
     import pickle
 
-    path = Path(cache) / f"capture-{capture_cache_key(config, k, q_rad)}.pkl"
+    path = Path(cache) / f"capture-{key}.pkl"
     if path.is_file():
         with open(path, "rb") as f:
             return pickle.load(f)
