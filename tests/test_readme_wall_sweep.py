@@ -5,7 +5,6 @@ that with one table candidate the Kabsch cells are the captures sweep's (``captu
 from __future__ import annotations
 
 import os
-import re
 from pathlib import Path
 
 from _docs import page

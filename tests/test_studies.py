@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import csv
-import json
 
 import numpy as np
 import pytest
 from scipy.stats import chi
 
 from sim.studies.budget import error_budget
-from sim.studies.compare import compare_cameras
 from sim.studies.paper import calibration_error, camera_repeatability, max_chi_share, robot_repeatability
 from sim.cli import main
 from sim.cli.study import ALL_DEFAULTS, ALL_QUICK

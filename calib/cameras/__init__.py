@@ -6,9 +6,9 @@ facts. :class:`CapturePrior` is what a datasheet says about a capture's own erro
 
 from ._prior import CapturePrior
 from ._intrinsics import CameraIntrinsics
-from ._datasheets import CameraModel, CAMERA_MODELS, NoiseCheck, camera_entry, camera_model, camera_model_doubt, cloud_noise_check
+from ._datasheets import CameraModel, CAMERA_MODELS, NoiseCheck, QUIETER_THAN_DATASHEET, camera_entry, camera_model, camera_model_doubt, cloud_noise_check
 
 __all__ = [
     "CapturePrior", "CameraIntrinsics", "CameraModel", "CAMERA_MODELS", "NoiseCheck", "camera_entry", "camera_model", "camera_model_doubt",
-    "cloud_noise_check",
+    "cloud_noise_check", "QUIETER_THAN_DATASHEET",
 ]

@@ -60,7 +60,7 @@ import json
 import math
 import re
 import string
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 

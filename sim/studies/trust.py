@@ -343,7 +343,7 @@ def print_trust(s: dict, out: Path | None = None) -> None:
             print(f"  {c}: true error at the working point RMS {e['error_at_working_point_rms_mm']:.4f} mm, work-volume RMS median "
                   f"{e['work_volume_rms_median_mm']:.4f} mm (n={e['n']})")
         print("  reliability (nominal -> observed): " + ", ".join(f"{k} -> {v:.3f}" for k, v in s["reliability"].items()))
-        print(f"  coverage per factor level (goal >= 90 % each):")
+        print("  coverage per factor level (goal >= 90 % each):")
         for name, levels in s["coverage_by_factor"].items():
             print(f"    {name:<18} " + "  ".join(f"{lev}: {100 * d['coverage']:.0f} % (n={d['n']})" for lev, d in levels.items()))
         c = s["calibrated_arm"]
