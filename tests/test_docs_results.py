@@ -196,3 +196,78 @@ def test_every_results_table_reads_a_committed_asset() -> None:
                 assert path.is_file() and path.is_relative_to(ROOT / "assets"), (p.name, argument)
                 directives.append(argument)
     assert len(directives) >= 14  # the results pages' tables, as of this test
+
+
+def test_a_golden_case_is_selected_by_its_key_and_a_key_the_file_lacks_fails() -> None:
+    """``:key:`` picks one case of the golden file (or names several); a case it lacks fails and says which."""
+    golden = json.loads((ROOT / "tests" / "golden.json").read_text())
+    data = [results_table.load(ROOT / "tests" / "golden.json")]
+    md = results_table.render_markdown(["| a | b |", "|---|---|", "| {robot_mean_mm:.4f} | {kinect360 budget all_mm:.2f} |"], data, key="study all")
+    assert md.splitlines()[2] == f"| {golden['study all']['robot_mean_mm']:.4f} | {golden['study all']['kinect360 budget all_mm']:.2f} |"
+    md = results_table.render_markdown(["| a | b |", "|---|---|", "| {s[robot_mean_mm]} | {z[rotation_error_deg]} |"], data,
+                                       key="s = study all; z = demo --estimator intersect zivid-one-plus-m")
+    assert md.splitlines()[2] == f"| {golden['study all']['robot_mean_mm']} | {golden['demo --estimator intersect zivid-one-plus-m']['rotation_error_deg']} |"
+    with pytest.raises(results_table.TableDataError, match=r"no key 'study al' on the :key: path 'study al' \(keys there: demo "):
+        results_table.render_markdown(["| a |", "|---|", "| {robot_mean_mm} |"], data, key="study al")
+    with pytest.raises(results_table.TableDataError, match=r"cell '\{robot_mean\}': no key 'robot_mean' in the data"):
+        results_table.render_markdown(["| a |", "|---|", "| {robot_mean} |"], data, key="study all")
+    with pytest.raises(results_table.TableDataError, match=r"key 'demo zivid-one-plus-m' is not NAME = PATH"):
+        results_table.render_markdown(["| a |", "|---|", "| {s} |"], data, key="s = study all; demo zivid-one-plus-m")
+
+
+def test_a_field_marked_optional_shows_a_dash_where_the_data_lacks_it() -> None:
+    data = [{"a": 1.5}]
+    md = results_table.render_markdown(["| a | b |", "|---|---|", "| {a?:.2f} | {b?:.2f} |"], data)
+    assert md.splitlines()[2] == "| 1.50 | – |"
+    with pytest.raises(results_table.TableDataError, match=r"no key 'b' in the data"):
+        results_table.render_markdown(["| b |", "|---|", "| {b:.2f} |"], data)
+
+
+def test_lets_derive_values_from_the_data() -> None:
+    """Shares of a sum of squares and a ratio, as the error budget shows them, against the same arithmetic done here."""
+    golden = json.loads((ROOT / "tests" / "golden.json").read_text())["study all"]
+    data = [results_table.load(ROOT / "tests" / "golden.json")]
+    lets = ("parts = {kinect360 budget touch_mm}**2 + {kinect360 budget tcp_mm}**2; share = {kinect360 budget touch_mm}**2 / parts; "
+            "ratio = parts**0.5 / {kinect360 budget all_mm}")
+    md = results_table.render_markdown(["| share | ratio |", "|---|---|", "| {share:.1p} % | {ratio:.3f} |"], data, key="study all", lets=lets)
+    touch, tcp = golden["kinect360 budget touch_mm"], golden["kinect360 budget tcp_mm"]
+    assert md.splitlines()[2] == f"| {100 * touch**2 / (touch**2 + tcp**2):.1f} % | {(touch**2 + tcp**2) ** 0.5 / golden['kinect360 budget all_mm']:.3f} |"
+    with pytest.raises(results_table.TableDataError, match=r"let 'x': no key 'nothing' in the data"):
+        results_table.render_markdown(["| a |", "|---|", "| {x} |"], data, key="study all", lets="x = {nothing} + 1")
+    with pytest.raises(results_table.TableDataError, match=r"let 'x': '__import__\(\"os\"\)' is not arithmetic"):
+        results_table.render_markdown(["| a |", "|---|", "| {x} |"], data, key="study all", lets='x = __import__("os")')
+    with pytest.raises(results_table.TableDataError, match=r"let 'x': no name 'y'"):
+        results_table.render_markdown(["| a |", "|---|", "| {x} |"], data, key="study all", lets="x = y + 1; y = 2")
+    # Per row, with a pivot: a missing pivot record makes the let a dash.
+    rows = [{"m": "a", "c": "z", "v": 2.0}, {"m": "a", "c": "k", "v": 4.0}, {"m": "b", "c": "k", "v": 1.0}]
+    md = results_table.render_markdown(["| m | z / k |", "|---|---|", "| {m} | {r:.2f} |"], [rows], index="m", pivot="c",
+                                       lets="r = {z[v]} / {k[v]}")
+    assert md.splitlines()[2:] == ["| a | 0.50 |", "| b | – |"]
+
+
+def test_a_json_lines_file_renders_its_figures_by_name(tmp_path: Path) -> None:
+    """``cubecal bench``'s output format (``sim/cli/bench.py``'s ``_emit``: one object per line), read by ``.jsonl``."""
+    lines = [{"name": "trial_zivid_s", "value": 2.5, "unit": "s", "cores": 2, "repeats": 3, "touch_s": 0.5, "capture_s": 1.25, "calibrate_s": 0.75},
+             {"name": "sensor_zivid_fps", "value": 0.7412, "unit": "frames/s", "cores": 2, "pixels": 2_000_000}]
+    path = tmp_path / "bench.jsonl"
+    path.write_text("".join(json.dumps(line) + "\n" for line in lines) + "\n")  # a trailing blank line is no record
+    assert results_table.load(path) == lines
+    md = results_table.render_markdown(
+        ["| figure | value |", "|---|---|", "| trial (touch {trial_zivid_s[touch_s]:.2f} s) | {trial_zivid_s[value]:.2f} {trial_zivid_s[unit]} |",
+         "| sensor | {sensor_zivid_fps[value]:.2f} {sensor_zivid_fps[unit]} |"], [results_table.load(path)], by="name")
+    assert md.splitlines()[2:] == ["| trial (touch 0.50 s) | 2.50 s |", "| sensor | 0.74 frames/s |"]
+    # As records, too: a filter over the figures' names.
+    md = results_table.render_markdown(["| name | unit |", "|---|---|", "| {name} | {unit} |"], [results_table.load(path)],
+                                       filter_expr="unit == frames/s")
+    assert md.splitlines()[2:] == ["| sensor_zivid_fps | frames/s |"]
+    with pytest.raises(results_table.TableDataError, match=r"no key 'trial_kinect_s' in the data"):
+        results_table.render_markdown(["| a |", "|---|", "| {trial_kinect_s[value]} |"], [results_table.load(path)], by="name")
+    path.write_text(path.read_text() + json.dumps(lines[0]) + "\n")
+    with pytest.raises(results_table.TableDataError, match=r"two records have name 'trial_zivid_s'; :by: needs one record per value"):
+        results_table.render_markdown(["| a |", "|---|", "| {trial_zivid_s[value]} |"], [results_table.load(path)], by="name")
+    path.write_text(json.dumps(lines[0]) + "\n[1, 2]\n")
+    with pytest.raises(results_table.TableDataError, match=r"bench.jsonl line 2 is a JSON list, not an object"):
+        results_table.load(path)
+    path.write_text(json.dumps(lines[0]) + "\n{oops\n")
+    with pytest.raises(results_table.TableDataError, match=r"bench.jsonl line 2 is not JSON"):
+        results_table.load(path)

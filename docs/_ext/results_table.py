@@ -1,8 +1,8 @@
 """The ``results-table`` directive: a results table rendered at build time from a committed study output.
 
-A study writes its numbers to files (``summary.json``, a CSV, ``trials.parquet``, a sweep's ``summary.md``); a page
-shows them through this directive, so that rebuilding the site after a new study run shows the new numbers, and no
-number is typed twice. The directive's body is the table as the reader sees it, a Markdown pipe table whose cells are
+A study writes its numbers to files (``summary.json``, a CSV, ``trials.parquet``, a sweep's ``summary.md``, the golden
+file ``tests/golden.json``, ``cubecal bench``'s JSON lines); a page shows them through this directive, so that
+rebuilding the site after a new study run shows the new numbers, and no number is typed twice. The directive's body is the table as the reader sees it, a Markdown pipe table whose cells are
 Python format strings (``str.format``) over the data::
 
     ```{results-table} ../../assets/efficiency/efficiency.csv
@@ -18,6 +18,8 @@ The argument names one or more files, relative to the page (as its figures are),
 
 - ``.csv``: one record per row, numbers parsed (int, then float), everything else a string;
 - ``.parquet``: one record per row (pyarrow);
+- ``.jsonl``: one record per line, each line a JSON object (``cubecal bench`` prints ``{"name": ..., "value": ...,
+  "unit": ..., ...}`` per figure);
 - ``.json``: the whole object; ``:records: PATH`` picks a list of records (``table``) or iterates dictionaries
   (``coverage_by_factor.{factor}.{level}``: each ``{name}`` step iterates a dict's items, or a list's elements, and
   stores the key in the record as ``name``);
@@ -26,11 +28,20 @@ The argument names one or more files, relative to the page (as its figures are),
   shows as the summary wrote it (``0.1390``) unless a format asks otherwise.
 
 With several files, each record also has ``file``, its file's stem. Without records (a JSON file and no
-``:records:``) every body row is rendered once over the whole object (``{coverage_95:.1p} %``); with records, the
+``:records:``, or ``:by:``) every body row is rendered once over the whole object (``{coverage_95:.1p} %``); with records, the
 header is rendered over the first file's object and every body row once per record.
 
 Options:
 
+- ``:key: PATH``: the data is the part of the JSON file at PATH (dotted steps: ``:key: study all`` in the golden file),
+  or, with ``:key: NAME = PATH; ...``, an object of those parts under their names (``{zivid[rotation_error_deg]}``);
+  a step the data lacks fails and says which, and what keys were there;
+- ``:by: FIELD``: a table file's records as one object, each under its FIELD's value, so that a cell names the record
+  it shows (``:by: name`` over bench lines: ``{trial_zivid_s[value]:.2f} s``); two records with the same value fail;
+- ``:let: NAME = EXPR; ...``: values derived from the data, computed for each row (and once without records) and named
+  in the cells like a field: EXPR is arithmetic (numbers, ``+ - * / **``, parentheses) over fields written as
+  ``{field}`` and the lets above it (``:let: share = {touch_mm}**2 / parts``); a missing pivot or join record makes a
+  let ``–``;
 - ``:records: PATH``: see above; ``:join: NAME = PATH; ...`` adds to each record, as ``NAME``, the record of another
   path of the same JSON file with the same ``{keys}`` (``–`` in every cell when there is none);
 - ``:filter: EXPR``: keep the records where EXPR holds: conditions ``KEY OP VALUE`` (OP one of ``== != < <= > >=
@@ -44,8 +55,9 @@ Options:
 
 Formats are Python's, plus ``p``: a fraction shown as a percentage without the sign (``{share:.1p} %`` shows 0.778 as
 ``77.8 %``). NaN and a missing pivot or join record show as ``–``. A key that is in no record is an error, so a renamed
-column fails the build (``sphinx-build -W``) instead of leaving a blank cell. Every file read is a dependency of its
-page: an incremental build rebuilds the page when the file changes.
+column fails the build (``sphinx-build -W``) instead of leaving a blank cell; only a field whose first name ends in
+``?`` (``{board-tsai 5 unseen_mm?:.3f}``) is one the data may lack, such as a method that gave no answer, and shows as
+``–`` then. Every file read is a dependency of its page: an incremental build rebuilds the page when the file changes.
 
 No maintained Sphinx extension does this: docutils' ``csv-table`` shows a CSV's cells verbatim (no column choice,
 formats, filters, JSON or parquet); ``sphinxcontrib-datatemplates`` renders Jinja templates over JSON/CSV/YAML but has
@@ -55,8 +67,10 @@ cell; it would also be a new pinned dependency.
 
 from __future__ import annotations
 
+import ast
 import csv
 import json
+import operator
 import math
 import re
 import string
@@ -151,6 +165,22 @@ def _read_summary_md(path: Path) -> list[dict]:
     return records
 
 
+def _read_jsonl(path: Path) -> list[dict]:
+    """One record per line of a JSON-lines file (``cubecal bench``'s output: ``{"name": ..., "value": ..., ...}``)."""
+    records = []
+    for n, line in enumerate(path.read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError as e:
+            raise TableDataError(f"{path.name} line {n} is not JSON ({e.msg})") from None
+        if not isinstance(record, dict):
+            raise TableDataError(f"{path.name} line {n} is a JSON {type(record).__name__}, not an object")
+        records.append(record)
+    return records
+
+
 def load(path: Path) -> Any:
     """The data of one committed study output: a JSON value, or a list of records (dicts) for a table file."""
     if not path.is_file():
@@ -158,13 +188,15 @@ def load(path: Path) -> Any:
     suffix = path.suffix.lower()
     if suffix == ".json":
         return json.loads(path.read_text())
+    if suffix == ".jsonl":
+        return _read_jsonl(path)
     if suffix == ".csv":
         return _read_csv(path)
     if suffix == ".parquet":
         return _read_parquet(path)
     if suffix == ".md":
         return _read_summary_md(path)
-    raise TableDataError(f"cannot read {path.name}: a results table reads .json, .csv, .parquet or a sweep's .md")
+    raise TableDataError(f"cannot read {path.name}: a results table reads .json, .jsonl, .csv, .parquet or a sweep's .md")
 
 
 def records_at(data: Any, path: str) -> Iterator[tuple[dict, dict]]:
@@ -273,6 +305,11 @@ class _Formatter(string.Formatter):
         self.labels = labels
 
     def get_value(self, key: int | str, args: Any, kwargs: Any) -> Any:
+        if isinstance(key, str) and key.endswith("?"):  # a figure the data may lack (a method that gave no answer)
+            try:
+                return kwargs[key[:-1]]
+            except KeyError:
+                return MISSING
         return kwargs[key]  # a number is a name here too (a pivot value: ``{4[rms_mm]}``), never a positional argument
 
     def convert_field(self, value: Any, conversion: str | None) -> Any:
@@ -302,6 +339,129 @@ def parse_labels(text: str) -> dict[str, str]:
 
 def _keys(text: str | None) -> list[str]:
     return [k.strip() for k in (text or "").split(",") if k.strip()]
+
+
+# ---------------------------------------------------------------------------------------------------------- selection
+
+
+def _at(data: Any, path: str) -> Any:
+    node = data
+    for step in (s.strip() for s in path.split(".") if s.strip()):
+        if not isinstance(node, dict) or step not in node:
+            there = ", ".join(map(str, node)) if isinstance(node, dict) else f"a {type(node).__name__}"
+            raise TableDataError(f"no key {step!r} on the :key: path {path.strip()!r} (keys there: {there[:300]})")
+        node = node[step]
+    return node
+
+
+def select_key(data: Any, spec: str) -> Any:
+    """The part of a JSON value a ``:key:`` names: ``PATH`` (that value), or ``NAME = PATH; ...`` (an object of them)."""
+    if not isinstance(data, dict):
+        raise TableDataError(":key: picks a part of a JSON object")
+    if "=" not in spec:
+        return _at(data, spec)
+    named = {}
+    for part in (p for p in spec.split(";") if p.strip()):
+        if "=" not in part:
+            raise TableDataError(f"key {part.strip()!r} is not NAME = PATH (with several keys, each needs its name)")
+        name, path = part.split("=", 1)
+        named[name.strip()] = _at(data, path)
+    return named
+
+
+def records_by(data: Any, field: str) -> dict:
+    """A table file's records as one object, each under its ``field``'s value (``:by: name``)."""
+    if not isinstance(data, list):
+        raise TableDataError(":by: needs records: a CSV, parquet, JSON-lines or summary.md file, or a JSON list")
+    out: dict = {}
+    for n, record in enumerate(data, 1):
+        if not isinstance(record, dict) or field not in record:
+            raise TableDataError(f"record {n} has no field {field!r} for :by:")
+        if record[field] in out:
+            raise TableDataError(f"two records have {field} {record[field]!r}; :by: needs one record per value")
+        out[record[field]] = record
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------------- lets
+
+_LET_FIELD = re.compile(r"\{([^{}]+)\}")
+_OPERATORS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
+              ast.Pow: operator.pow, ast.USub: operator.neg, ast.UAdd: operator.pos}
+
+
+def parse_lets(text: str) -> list[tuple[str, ast.expr, list[str]]]:
+    """``NAME = EXPR; ...``: (name, expression, the ``{field}`` names it reads) for each derived value (see the module)."""
+    lets = []
+    for part in (p for p in text.split(";") if p.strip()):
+        name, _, expr = part.partition("=")
+        name = name.strip()
+        if not re.fullmatch(r"[A-Za-z_]\w*", name) or not expr.strip():
+            raise TableDataError(f"let {part.strip()!r} is not NAME = EXPR")
+        fields: list[str] = []
+
+        def placeholder(m: re.Match) -> str:
+            fields.append(m[1].strip())
+            return f" _field{len(fields) - 1} "
+
+        try:
+            tree = ast.parse(_LET_FIELD.sub(placeholder, expr).strip(), mode="eval").body
+        except SyntaxError:
+            raise TableDataError(f"let {name!r}: {expr.strip()!r} is not an expression") from None
+        for node in ast.walk(tree):
+            if not isinstance(node, (ast.BinOp, ast.UnaryOp, ast.Name, ast.Load, *_OPERATORS)) and not (
+                    isinstance(node, ast.Constant) and type(node.value) in (int, float)):
+                raise TableDataError(f"let {name!r}: {expr.strip()!r} is not arithmetic (numbers, names, {{fields}}, + - * / **)")
+        lets.append((name, tree, fields))
+    return lets
+
+
+def _evaluate(node: ast.expr, names: dict, let: str) -> Any:
+    if isinstance(node, ast.Constant):
+        return node.value
+    if isinstance(node, ast.Name):
+        if node.id not in names:
+            raise TableDataError(f"let {let!r}: no name {node.id!r} (a let reads the lets above it, and {{fields}})")
+        return names[node.id]
+    operands = [_evaluate(n, names, let) for n in ((node.left, node.right) if isinstance(node, ast.BinOp) else (node.operand,))]
+    if any(v is MISSING or v is None for v in operands):
+        return MISSING
+    for v in operands:
+        if isinstance(v, str) or not isinstance(v, (int, float)):
+            raise TableDataError(f"let {let!r}: {v!r} is not a number")
+    try:
+        return _OPERATORS[type(node.op)](*operands)
+    except ZeroDivisionError:
+        raise TableDataError(f"let {let!r}: division by zero") from None
+
+
+class _Scope(dict):
+    """A row's names with the table's lets over them."""
+
+    def __init__(self, lets: dict, base: Any):
+        super().__init__(lets)
+        self.base = base
+
+    def __missing__(self, key: Any) -> Any:
+        return self.base[key]
+
+    def __iter__(self):  # the names an error message lists
+        return iter([*dict.keys(self), *self.base])
+
+
+def _with_lets(context: Any, lets: list, formatter: string.Formatter) -> Any:
+    if not lets:
+        return context
+    scope = _Scope({}, context)
+    for name, tree, fields in lets:
+        names = dict(dict.items(scope))
+        for i, field in enumerate(fields):
+            try:
+                names[f"_field{i}"] = formatter.get_field(field, (), scope)[0]
+            except (KeyError, IndexError) as e:
+                raise TableDataError(f"let {name!r}: no key {e} in the data") from None
+        scope[name] = _evaluate(tree, names, name)
+    return scope
 
 
 # ---------------------------------------------------------------------------------------------------------- rendering
@@ -352,7 +512,8 @@ def _rows_of(records: list[dict], index: list[str], pivot: list[str]) -> list[di
 
 def render_markdown(template: list[str], data: list[Any], *, records: str | None = None, joins: str | None = None,
                     filter_expr: str | None = None, index: str | None = None, pivot: str | None = None,
-                    labels: str | None = None, file_stems: list[str] | None = None) -> str:
+                    labels: str | None = None, file_stems: list[str] | None = None, key: str | None = None,
+                    by: str | None = None, lets: str | None = None) -> str:
     """The Markdown pipe table of a ``results-table`` directive, from its body (``template``) and its files' data.
 
     Parameters
@@ -361,8 +522,9 @@ def render_markdown(template: list[str], data: list[Any], *, records: str | None
         The directive's body: a header row, a separator row, then row templates (``str.format`` over the data).
     data : list
         Each file's data, as :func:`load` returns it.
-    records, joins, filter_expr, index, pivot, labels : str, optional
-        The directive's options of those names (``:filter:`` is ``filter_expr``), as the page writes them.
+    records, joins, filter_expr, index, pivot, labels, key, by, lets : str, optional
+        The directive's options of those names (``:filter:`` is ``filter_expr``, ``:join:`` ``joins``, ``:let:``
+        ``lets``), as the page writes them.
     file_stems : list of str, optional
         Each file's stem, stored in its records as ``file`` when there are several files.
 
@@ -377,6 +539,11 @@ def render_markdown(template: list[str], data: list[Any], *, records: str | None
     header, separator, row_templates = lines[0], lines[1], lines[2:]
     width = len(_cells(header))
     formatter = _Formatter(parse_labels(labels or ""))
+    if key is not None:
+        data = [select_key(d, key) for d in data]
+    if by is not None:
+        data = [records_by(d, by.strip()) for d in data]
+    derived = parse_lets(lets or "")
     top = data[0] if isinstance(data[0], dict) else {"rows": len(data[0])}
 
     def fill(line: str, context: Any) -> str:
@@ -399,7 +566,7 @@ def render_markdown(template: list[str], data: list[Any], *, records: str | None
     if not tabular:
         if filter_expr or index or pivot or joins:
             raise TableDataError(":filter:, :index:, :pivot: and :join: need records (a table file, or :records:)")
-        body = [fill(line, top) for line in row_templates]
+        body = [fill(line, _with_lets(top, derived, formatter)) for line in row_templates]
     else:
         rows: list[dict] = []
         for n, d in enumerate(data):
@@ -424,8 +591,23 @@ def render_markdown(template: list[str], data: list[Any], *, records: str | None
             rows = [r for r in rows if parse_filter(filter_expr)(r)]
         if not rows:
             raise TableDataError("no record is left to show (check :filter: and :records:)")
-        body = [fill(line, context) for context in _rows_of(rows, _keys(index), _keys(pivot)) for line in row_templates]
+        body = [fill(line, scope) for context in _rows_of(rows, _keys(index), _keys(pivot))
+                for scope in [_with_lets(context, derived, formatter)] for line in row_templates]
     return "\n".join([fill(header, top), separator, *body])
+
+
+#: The directive's options, as render_markdown's arguments.
+OPTION_ARGUMENTS = {"records": "records", "join": "joins", "filter": "filter_expr", "index": "index", "pivot": "pivot",
+                    "labels": "labels", "key": "key", "by": "by", "let": "lets"}
+
+
+def render_files(template: list[str], paths: list[Path], options: dict[str, str]) -> str:
+    """The Markdown table of a ``results-table`` directive: its body, its files (resolved) and its options by name."""
+    unknown = set(options) - set(OPTION_ARGUMENTS)
+    if unknown:
+        raise TableDataError(f"unknown option {', '.join(sorted(unknown))} (options: {', '.join(OPTION_ARGUMENTS)})")
+    return render_markdown(template, [load(p) for p in paths], file_stems=[p.stem for p in paths],
+                           **{OPTION_ARGUMENTS[name]: value for name, value in options.items()})
 
 
 def _parse_joins(text: str | None) -> list[tuple[str, str]]:
@@ -451,6 +633,9 @@ class ResultsTable(SphinxDirective):
         "index": directives.unchanged,
         "pivot": directives.unchanged,
         "labels": directives.unchanged,
+        "key": directives.unchanged,
+        "by": directives.unchanged,
+        "let": directives.unchanged,
     }
 
     def run(self) -> list[nodes.Node]:
@@ -460,11 +645,7 @@ class ResultsTable(SphinxDirective):
             paths.append(Path(absolute))
             self.env.note_dependency(absolute)
         try:
-            text = render_markdown(
-                list(self.content), [load(p) for p in paths], records=self.options.get("records"),
-                joins=self.options.get("join"), filter_expr=self.options.get("filter"),
-                index=self.options.get("index"), pivot=self.options.get("pivot"),
-                labels=self.options.get("labels"), file_stems=[p.stem for p in paths])
+            text = render_files(list(self.content), paths, self.options)
         except TableDataError as e:
             raise self.error(f"results-table {' '.join(self.arguments)}: {e}") from None
         container = nodes.container(classes=["results-table"])
@@ -477,5 +658,6 @@ def setup(app: Sphinx) -> dict:
     return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}
 
 
-__all__ = ["ResultsTable", "TableDataError", "load", "render_markdown", "records_at", "parse_filter", "setup"]
+__all__ = ["ResultsTable", "TableDataError", "load", "render_markdown", "render_files", "records_at", "parse_filter",
+           "parse_lets", "select_key", "records_by", "setup"]
 
