@@ -4,8 +4,9 @@ Issue 27's done-when: every results table on the site changes when its ``summary
 is rebuilt. Checked here on a tiny Sphinx project (myst-parser and the directive, a few seconds): a copy of a committed
 CSV and of a committed ``summary.json``, built; one number changed in each copy, rebuilt incrementally; the rendered
 HTML cells must have changed to the new numbers and nothing else. And: no results page keeps a typed table, except
-those whose numbers come from the demos (checked against ``tests/golden.json`` by ``tests/test_golden.py``) or from a
-command with no committed output, each listed below with its reason.
+those with no measured numbers or from a command with no committed output, each listed below with its reason. The
+tables of the demos' and studies' golden figures are rendered from ``tests/golden.json`` (``tests/test_golden.py``
+checks them, rendered, against that file's values).
 """
 
 from __future__ import annotations
@@ -30,15 +31,6 @@ import results_table  # noqa: E402  (docs/_ext is not a package)
 
 #: The typed tables a results page may keep: (page, header row) -> why its numbers are not rendered from an asset.
 TYPED = {
-    ("calibration-error.md", "| | Zivid ONE+ M | Kinect 360 |"): "golden: study all (tests/test_golden.py)",
-    ("error-budget.md", "| source | Zivid ONE+ M | Kinect 360 |"): "golden: study all (tests/test_golden.py)",
-    ("repeatability.md", "| | median | 10–90 % | share in the paper's band | paper |"): "golden: study all",
-    ("captures.md", "| | Zivid, 1 capture | Kinect, 1 capture | Zivid, 4 captures | Kinect, 4 captures |"): "golden: demos",
-    ("captures.md", "| | Kabsch | Kabsch, `--table-candidates 3` | GLS | GLS, `--table-candidates 3` |"): "golden: demos",
-    ("captures.md", "| | Zivid, 4 captures, Kabsch | Zivid, 4 captures, GLS | Kinect, 4 captures, Kabsch | Kinect, 4 captures, GLS |"):
-        "golden: demos",
-    ("peers.md", "| method | Zivid, 5 poses (cubecal: 1 capture) | Zivid, 10 poses (cubecal: 4 captures) | Kinect, 5 poses "
-                 "(cubecal: 1 capture) | Kinect, 10 poses (cubecal: 4 captures) |"): "golden: peers quick",
     ("peers.md", "| method | touches | poses | captures / images |"): "no numbers measured: each method's cost",
     ("speed.md", "| figure | value |"): "cubecal bench: timings of this machine, no committed output",
     ("speed.md", "| stage, per frame | seconds |"): "cubecal bench: timings of this machine, no committed output",
@@ -187,15 +179,16 @@ def test_no_results_page_types_a_table_a_committed_asset_holds() -> None:
 
 
 def test_every_results_table_reads_a_committed_asset() -> None:
-    """Each results-table directive of the site names files that are committed study outputs under assets/."""
+    """Each results-table directive of the site names files that are committed study outputs under assets/, or the
+    golden file (``tests/golden.json``, committed, and rewritten only by ``pytest tests/test_golden.py --update-golden``)."""
     directives = []
     for p in sorted(DOCS.rglob("*.md")):
         for m in re.finditer(r"^```\{results-table\} (.+)$", p.read_text(), re.M):
             for argument in m[1].split():
                 path = (p.parent / argument).resolve()
-                assert path.is_file() and path.is_relative_to(ROOT / "assets"), (p.name, argument)
+                assert path.is_file() and (path.is_relative_to(ROOT / "assets") or path == ROOT / "tests" / "golden.json"), (p.name, argument)
                 directives.append(argument)
-    assert len(directives) >= 14  # the results pages' tables, as of this test
+    assert len(directives) >= 21  # the results pages' tables, as of this test
 
 
 def test_a_golden_case_is_selected_by_its_key_and_a_key_the_file_lacks_fails() -> None:

@@ -2,8 +2,9 @@
 
 The figures come from the project's own commands (``cubecal demo``, ``cubecal calibrate`` and
 ``cubecal verify`` on the example set), run here exactly as the README runs them. They are compared
-with ``tests/golden.json``, and the README's tables are compared with the golden values, rounded as
-the README shows them. A change that moves the numbers on purpose runs
+with ``tests/golden.json``. The docs' results tables of these figures are rendered from ``tests/golden.json`` at build
+time (``docs/_ext/results_table.py``); here each is rendered as the site build renders it, and its cells are compared
+with the golden values, rounded as the table shows them (the tutorial's demo table, typed, likewise). A change that moves the numbers on purpose runs
 ``pytest tests/test_golden.py --update-golden`` (and ``-m slow`` for the slow ones) and updates the
 README in the same commit; anything else that moves them fails here the day it happens.
 
@@ -30,7 +31,7 @@ import pytest
 
 from sim.cli import main
 
-from _docs import page
+from _docs import page, rendered
 from _twin_cache import KINECT_CAPTURES_GROUP, NOISE_FREE_KINECT_DEMO, STUDY_ALL_GROUP, ZIVID_CAPTURES_GROUP, demo_run, study_run
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -327,7 +328,7 @@ def _check_readme_table(golden: Golden, row_keys: dict[str, str], entries: tuple
     where a case has no such figure)."""
     if golden.update:
         pytest.skip("updating the golden file")
-    rows = _readme_rows(page("results/captures"), len(entries) + 1)  # the forearm fits' tables
+    rows = _readme_rows(rendered("results/captures"), len(entries) + 1)  # the forearm fits' tables, rendered from golden.json
     for label, key in row_keys.items():
         assert label in rows, label
         for shown, entry in zip(rows[label], entries, strict=True):
@@ -375,7 +376,7 @@ def _readme_rows(text: str, ncells: int) -> dict[str, list[str]]:
 def test_readme_study_and_zoo_figures_are_the_golden_numbers(golden: Golden) -> None:
     if golden.update:
         pytest.skip("updating the golden file")
-    text = page("results/repeatability", "results/calibration-error", "results/error-budget", "howto/robots")
+    text = rendered("results/repeatability", "results/calibration-error", "results/error-budget", "howto/robots")  # tables rendered from golden.json
     g = golden.data["study all"]
     rows5 = _readme_rows(text, 5)
     for label, camera in (("Zivid ONE+ M", "zivid-one-plus-m"), ("Kinect 360 (fused scans)", "kinect360")):
@@ -448,7 +449,7 @@ def test_readme_peers_table_is_the_golden_numbers(golden: Golden) -> None:
     if golden.update:
         pytest.skip("updating the golden file")
     g = golden.data["study peers --quick"]
-    text = page("results/peers")
+    text = rendered("results/peers")  # the quick table rendered from golden.json
     start = text.index("<!-- peers quick table -->")
     table = text[start:text.index("<!-- end peers quick table -->")]
     rows = _readme_rows(table, 5)
