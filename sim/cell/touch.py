@@ -40,6 +40,12 @@ PROGRAM_CACHE_SIZE = 16
 _PROGRAMS: OrderedDict = OrderedDict()
 
 
+def forget_programs() -> None:
+    """Empty this process's cache of touching programs, so that the next ``touch_vertices`` plans anew (a benchmark of a
+    trial on a new cell)."""
+    _PROGRAMS.clear()
+
+
 class TouchError(RuntimeError):
     """The scripted tool could not touch a vertex without collision."""
 

@@ -25,12 +25,14 @@ def _twin_figures(rows: list[dict], *, repeats: int, only: set[str] | None) -> N
     """Groups ``trial`` and ``calibrate``: one twin trial per camera, then the calibration of its cloud alone.
 
     ``trial_<camera>_s``: wall time of ``run_twin(TwinConfig(camera=..., seed=0))`` (touch, capture,
-    calibrate, compare), median of ``repeats`` trials. ``calibrate_zivid_full_s`` / ``calibrate_kinect_s``:
+    calibrate, compare), median of ``repeats`` trials, each planning its touching program (``forget_programs``: a trial
+    on a new cell; a sweep of one cell plans once per worker). ``calibrate_zivid_full_s`` / ``calibrate_kinect_s``:
     ``calib.calibrate`` on the trial's cloud, already in memory (full resolution for the Zivid), to the
     matrix, median of ``repeats`` runs; ``..._open3d_ransac_s`` the same with Open3D's RANSAC backend.
     """
     import calib
 
+    from ..cell.touch import forget_programs
     from ..twin.run import TwinConfig, run_twin
 
     want_trial = not only or "trial" in only
@@ -41,6 +43,7 @@ def _twin_figures(rows: list[dict], *, repeats: int, only: set[str] | None) -> N
     for camera, short, figure in (("zivid-one-plus-m", "zivid", "calibrate_zivid_full_s"), ("kinect360", "kinect", "calibrate_kinect_s")):
         walls, parts = [], []
         for _ in range(max(1, repeats) if want_trial else 1):
+            forget_programs()  # each trial plans its touching program, as a trial on a new cell does
             t0 = time.perf_counter()
             result = run_twin(TwinConfig(camera=camera, seed=0))
             walls.append(time.perf_counter() - t0)
