@@ -4,7 +4,7 @@ Issue 27's done-when: every results table on the site changes when its ``summary
 is rebuilt. Checked here on a tiny Sphinx project (myst-parser and the directive, a few seconds): a copy of a committed
 CSV and of a committed ``summary.json``, built; one number changed in each copy, rebuilt incrementally; the rendered
 HTML cells must have changed to the new numbers and nothing else. And: no results page keeps a typed table, except
-those with no measured numbers or from a command with no committed output, each listed below with its reason. The
+those with no measured numbers, each listed below with its reason. The
 tables of the demos' and studies' golden figures are rendered from ``tests/golden.json`` (``tests/test_golden.py``
 checks them, rendered, against that file's values).
 """
@@ -32,8 +32,6 @@ import results_table  # noqa: E402  (docs/_ext is not a package)
 #: The typed tables a results page may keep: (page, header row) -> why its numbers are not rendered from an asset.
 TYPED = {
     ("peers.md", "| method | touches | poses | captures / images |"): "no numbers measured: each method's cost",
-    ("speed.md", "| figure | value |"): "cubecal bench: timings of this machine, no committed output",
-    ("speed.md", "| stage, per frame | seconds |"): "cubecal bench: timings of this machine, no committed output",
 }
 
 
@@ -186,9 +184,10 @@ def test_every_results_table_reads_a_committed_asset() -> None:
         for m in re.finditer(r"^```\{results-table\} (.+)$", p.read_text(), re.M):
             for argument in m[1].split():
                 path = (p.parent / argument).resolve()
-                assert path.is_file() and (path.is_relative_to(ROOT / "assets") or path == ROOT / "tests" / "golden.json"), (p.name, argument)
+                assert path.is_file(), f"{p.name} reads {argument}, which is not in the checkout (commit the study's or the bench's output)"
+                assert path.is_relative_to(ROOT / "assets") or path == ROOT / "tests" / "golden.json", (p.name, argument)
                 directives.append(argument)
-    assert len(directives) >= 21  # the results pages' tables, as of this test
+    assert len(directives) >= 23  # the results pages' tables, as of this test
 
 
 def test_a_golden_case_is_selected_by_its_key_and_a_key_the_file_lacks_fails() -> None:
