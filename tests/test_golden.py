@@ -4,7 +4,7 @@ The figures come from the project's own commands (``cubecal demo``, ``cubecal ca
 ``cubecal verify`` on the example set), run here exactly as the README runs them. They are compared
 with ``tests/golden.json``. The docs' results tables of these figures are rendered from ``tests/golden.json`` at build
 time (``docs/_ext/results_table.py``); here each is rendered as the site build renders it, and its cells are compared
-with the golden values, rounded as the table shows them (the tutorial's demo table, typed, likewise). A change that moves the numbers on purpose runs
+with the golden values, rounded as the table shows them. A change that moves the numbers on purpose runs
 ``pytest tests/test_golden.py --update-golden`` (and ``-m slow`` for the slow ones) and updates the
 README in the same commit; anything else that moves them fails here the day it happens.
 
@@ -196,7 +196,7 @@ def _agrees(shown: str, value: float) -> bool:
 def test_readme_demo_table_is_the_golden_numbers(golden: Golden) -> None:
     if golden.update:
         pytest.skip("updating the golden file")
-    text = page("tutorial")  # the README's demo table, moved to the docs' tutorial
+    text = rendered("tutorial")  # the README's demo table, moved to the docs' tutorial (rendered from golden.json)
     rows = {}
     for line in text.splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
@@ -208,6 +208,9 @@ def test_readme_demo_table_is_the_golden_numbers(golden: Golden) -> None:
         for camera, shown in (("zivid-one-plus-m", zivid), ("kinect360", kinect)):
             value = golden.data[f"demo {camera}"][key]
             assert _agrees(shown, value), f"README demo table, {label!r}, {camera}: shows {shown}, the golden value is {value:.6g}"
+    paper = _readme_rows(text, 3)["the same over the work volume with `--estimator intersect` (the paper's)"]
+    for shown, camera in zip(paper, ("zivid-one-plus-m", "kinect360")):
+        assert _agrees(shown, golden.data[f"demo --estimator intersect {camera}"]["work_volume_mapping_error_rms_mm"]), (camera, shown)
 
 
 def test_readme_example_figures_are_the_golden_numbers(golden: Golden) -> None:
@@ -221,11 +224,11 @@ def test_readme_example_figures_are_the_golden_numbers(golden: Golden) -> None:
     keys = ("vertex_rms_mm", "vertex_max_mm", *PREDICTED_KEYS, "verify_distance_rms_mm", "verify_distance_max_mm")
     for shown, key in zip(m.groups(), keys):
         assert _agrees(shown, g[key]), f"README example: {key} shows {shown}, the golden value is {g[key]:.6g}"
-    noise_free = re.search(r"The estimate then equals the truth to ([0-9.]+)° and ([0-9.]+) mm for both cameras", page("tutorial"))
-    assert noise_free, "the README's noise-free figures were not found"
-    for camera in ("zivid-one-plus-m", "kinect360"):
-        nf = golden.data[f"demo --no-noise {camera}"]
-        assert nf["rotation_error_deg"] <= float(noise_free.group(1)) and nf["translation_error_mm"] <= float(noise_free.group(2)), (camera, nf)
+    rows = _readme_rows(rendered("tutorial"), 3)  # the noise-free demo's table, rendered from golden.json
+    for label, key in (("rotation error, no noise", "rotation_error_deg"), ("camera origin error, no noise", "translation_error_mm")):
+        for shown, camera in zip(rows[label], ("zivid-one-plus-m", "kinect360")):
+            value = golden.data[f"demo --no-noise {camera}"][key]
+            assert _agrees(shown, value) and value < (1e-3 if key == "rotation_error_deg" else 1e-2), (label, camera, shown, value)
     assert np.isfinite(list(g.values())).all()
 
 

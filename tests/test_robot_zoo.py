@@ -421,3 +421,27 @@ def test_a_sweep_records_the_ur3_with_the_kinect_as_refused() -> None:
     row = run_trial(spec)
     assert row["status"].startswith("refused: robot 'ur3': its capture pose sees the target at 0.698-0.829 m"), row["status"]
     assert row["verdict"] == "fail" and row["within_bound95"] is False
+
+
+def test_the_robots_page_describes_each_arm_as_the_code_does() -> None:
+    """The how-to's table of arms (docs/howto/robots.md): each row's reach, default view and target position are what
+    ``cubecal robots`` prints from the descriptions (its results column is rendered from tests/golden.json and checked
+    by tests/test_golden.py)."""
+    import re
+
+    from _docs import page
+
+    rows = {}
+    for line in page("howto/robots").splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 5 and cells[0] in available_robots():
+            rows[cells[0]] = cells[1:4]
+    assert set(rows) == set(available_robots()), sorted(rows)
+    for name, (reach, view, target) in rows.items():
+        d = robot_defaults(name)
+        assert float(reach) == round(load_robot(name).reach_m, 3), (name, reach)
+        distance, elevation = re.match(r"([0-9.]+) m, ([0-9.]+)°", view).groups()
+        decimals = len(distance.split(".")[1])
+        assert float(distance) == round(d.view.distance_m, decimals) and math.isclose(float(elevation), d.view.elevation_deg, abs_tol=0.05 + 1e-9), (name, view)
+        x, y = (float(v.replace("−", "-")) for v in re.match(r"\(([-−0-9.]+), ([-−0-9.]+)\)", target).groups())
+        assert math.isclose(x, d.placement.center_xy_m[0], abs_tol=5e-4) and math.isclose(y, d.placement.center_xy_m[1], abs_tol=5e-4), (name, target)
