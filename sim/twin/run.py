@@ -367,6 +367,38 @@ def _cached_capture(cache: Path | None, config: TwinConfig, k: int, q_rad: np.nd
     return cap
 
 
+#: Vertices located in this process's last captures of a cache (``_located_vertices``), newest last.
+_RECENT_LOCATED: "OrderedDict[tuple, calib.LocatedVertices]" = OrderedDict()
+
+
+def _located_vertices(cache: Path | None, config: TwinConfig, k: int, q_rad: np.ndarray, cloud: np.ndarray, target, detection) -> calib.LocatedVertices:
+    """``calib.locate_vertices`` on capture k's cloud, as every twin run calls it (``default_rng(config.seed)``, ``detection``,
+    ``config.estimator``); with a capture cache, done once per capture and settings in this process and handed out as copies.
+
+    Runs of one cell that differ only in what acts after the vertices (the several-capture fit, the count of captures:
+    the peers study's three cubecal runs, a Kabsch and a GLS demo) locate the same clouds with the same generator: the
+    capture's cache key, the cloud's bytes and the locating settings name the result. A refusal is not kept (it is
+    raised again, made anew).
+    """
+    def locate() -> calib.LocatedVertices:
+        return calib.locate_vertices(cloud, target=target, rng=np.random.default_rng(config.seed), detection=detection, estimator=config.estimator)
+
+    if cache is None:
+        return locate()
+    import copy
+    import hashlib
+
+    # The cloud's bytes too: a run that writes its files reads the cloud back from them, as a cell's files would be read.
+    content = hashlib.sha1(np.ascontiguousarray(cloud, float)).hexdigest()
+    key = (str(cache), capture_cache_key(config, k, q_rad), content, config.seed, repr(detection), config.estimator)
+    if key not in _RECENT_LOCATED:
+        _RECENT_LOCATED[key] = locate()
+        while len(_RECENT_LOCATED) > RECENT_CAPTURES_KEPT:
+            _RECENT_LOCATED.popitem(last=False)
+    _RECENT_LOCATED.move_to_end(key)
+    return copy.deepcopy(_RECENT_LOCATED[key])  # a copy each time: no run can change what the next is handed
+
+
 def _fused_capture(cache: Path, key: str, config: TwinConfig, make) -> Capture:
     """A fused scan from the disk cache, or made and stored there; a single shot made (it is not kept on disk)."""
     if not (config.fusion if config.fusion is not None else get_profile(config.camera).fusion) or not config.noise:
@@ -570,8 +602,13 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
                                                 table_candidates=config.table_candidates)
         options = calib.SolveOptions(camera_model=profile.datasheet, vertex_ids=ids, estimator=config.estimator, stacked_fit=config.stacked_fit)
         mounted = None
+        cache = None if capture_cache is None else Path(capture_cache)
         if n_captures == 1:
-            cal = calib.calibrate(touched, clouds[0], target=target, rng=np.random.default_rng(config.seed), detection=detection, options=options)
+            # calib.calibrate's steps, with the vertices located once per capture of a cache (_located_vertices).
+            checked, declared = calib.check_touched(touched, target, options)
+            cal = calib.calibrate_located(checked, _located_vertices(cache, config, 0, sim_cell.captures_joints_rad[0], clouds[0], target, detection),
+                                          target=target, options=replace(options, vertex_ids=tuple(int(i) for i in declared)))
+            cal.timings_s.update({"planes_and_vertices": time.perf_counter() - t2 - cal.timings_s["kabsch"], "total": time.perf_counter() - t2})
             base_from_camera_estimate = cal.base_from_camera
             mount_from_camera_estimate = calib.mount_from_single(cal.base_from_camera, base_from_mount[0])
             reference = 0
@@ -579,8 +616,7 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
             located: list = []
             for k, cloud in enumerate(clouds):
                 try:
-                    located.append(calib.locate_vertices(cloud, target=target, rng=np.random.default_rng(config.seed), detection=detection,
-                                                         estimator=config.estimator))
+                    located.append(_located_vertices(cache, config, k, sim_cell.captures_joints_rad[k], cloud, target, detection))
                 except calib.CalibrationError as exc:  # that capture is excluded, with this reason, as cubecal calibrate --captures does
                     located.append(exc)
             mounted = calib.calibrate_mounted(touched, located, base_from_mount, target=target, options=options,
