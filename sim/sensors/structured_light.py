@@ -49,6 +49,8 @@ import numpy as np
 
 from calib import InputError, matmul_rows
 
+from . import _sensor_kernels as _kernels
+
 __all__ = ["StructuredLightModel", "CaptureDraw", "SensedFrame", "sense_frame", "draw_capture"]
 
 
@@ -245,30 +247,18 @@ def _legendre_field(coeffs: np.ndarray, intrinsics) -> np.ndarray:
     return out
 
 
-# Exact numpy versions of the few image filters the model needs (scipy.ndimage's semantics, in place
-# and without its per-call overheads). For a maximum or minimum, scipy's default 'reflect' border only
-# repeats pixels already in the window, so the window is simply cut at the border.
-
-def _sliding(a: np.ndarray, half: int, op, axis: int) -> np.ndarray:
-    out = a.copy()
-    n = a.shape[axis]
-    for k in range(1, min(half, n - 1) + 1):
-        lo = [slice(None)] * a.ndim
-        hi = [slice(None)] * a.ndim
-        lo[axis], hi[axis] = slice(0, n - k), slice(k, n)
-        op(out[tuple(lo)], a[tuple(hi)], out=out[tuple(lo)])
-        op(out[tuple(hi)], a[tuple(lo)], out=out[tuple(hi)])
-    return out
-
+# Exact versions of the few image filters the model needs (scipy.ndimage's semantics, without its per-call
+# overheads). For a maximum or minimum, scipy's default 'reflect' border only repeats pixels already in the window,
+# so the window is simply cut at the border (the compiled loops of _sensor_kernels).
 
 def _max_filter(a: np.ndarray, size: int) -> np.ndarray:
-    """``scipy.ndimage.maximum_filter(a, size)`` for an odd size."""
-    return _sliding(_sliding(a, size // 2, np.maximum, 0), size // 2, np.maximum, 1)
+    """``scipy.ndimage.maximum_filter(a, size)`` for an odd size (a float array without NaN: the compiled loop)."""
+    return _kernels.window_max(np.ascontiguousarray(a, float), size)
 
 
 def _min_filter(a: np.ndarray, size: int) -> np.ndarray:
-    """``scipy.ndimage.minimum_filter(a, size)`` for an odd size."""
-    return _sliding(_sliding(a, size // 2, np.minimum, 0), size // 2, np.minimum, 1)
+    """``scipy.ndimage.minimum_filter(a, size)`` for an odd size (a float array without NaN: the compiled loop)."""
+    return _kernels.window_min(np.ascontiguousarray(a, float), size)
 
 
 def _cross_neighbours(mask: np.ndarray, op) -> np.ndarray:
@@ -378,18 +368,17 @@ def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.rando
             d2, t2, n2, b2 = cast_pixels(bu + du, bv + dv)
             dirs[idx], t[idx], normals[idx], body[idx] = d2, t2, n2, b2
     hit = np.isfinite(t)
-    z = np.where(hit, t, 0.0)  # rays have unit z in the apparent frame: t is its depth
-    # Incidence angle at the camera.
-    cos_inc = np.abs(np.einsum("ij,ij->i", normals, dirs)) / row_norms(dirs)
-    incidence = np.arccos(np.clip(cos_inc, 0.0, 1.0))
-    del cos_inc
-
-    # 1. Projector shadows: the projector, b to the left, must see the point unobstructed and from the front.
-    to_point = np.multiply(dirs, z[:, None], out=dirs)  # the rays are not needed any more: reuse them
-    del dirs
-    to_point += origin  # the surface points
+    # Per ray, in one compiled pass (_sensor_kernels, the same bits as the numpy expressions in its comments): the depth
+    # (rays have unit z in the apparent frame: t is its depth), the incidence angle at the camera, and, written over the
+    # rays (not needed any more), the vector from the projector, b to the left, to the surface point.
     projector = origin + nominal_from_apparent[:3, :3] @ np.array([-b, 0.0, 0.0])
-    to_point -= projector
+    z, cos_inc = _kernels.surface_points(t, normals, dirs, origin, projector)
+    incidence = np.arccos(cos_inc)
+    del cos_inc
+    to_point = dirs
+    del dirs
+
+    # 1. Projector shadows: the projector must see the point unobstructed and from the front.
     shadow = np.zeros(len(t), bool)
     every = bool(hit.all())  # then the rows need no gathering
     idx = slice(None) if every else np.nonzero(hit)[0]
@@ -401,38 +390,27 @@ def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.rando
             ts, _, _ = world.cast(np.broadcast_to(projector, to_hit.shape), to_hit)
             blocked = np.isfinite(ts) & ((1.0 - ts) * row_norms(to_hit) > 2e-4)
             del ts
-        np.negative(to_hit, out=to_hit)
-        back_lit = np.einsum("ij,ij->i", normals if every else normals[idx], to_hit) <= 0
-        shadow[idx] = blocked | back_lit
+        shadow[idx] = blocked | _kernels.back_lit(normals, to_point, np.zeros(0, np.intp) if every else idx)
     del to_point, normals
 
-    z_img = z.reshape(h, w)
-    valid = hit.reshape(h, w) & (z_img > 0)
-    ideal = np.where(valid, z_img, 0.0)
-
-    # 4b. Grazing dropouts, soft ramp.
-    inc_deg = np.degrees(incidence).reshape(h, w)
-    ramp = np.clip((inc_deg - model.grazing_soft_deg) / max(model.grazing_dropout_deg - model.grazing_soft_deg, 1e-9), 0.0, 1.0)
-    grazing = valid & ((inc_deg >= model.grazing_dropout_deg) | (rng.random((h, w)) < ramp))
-    del ramp, inc_deg
-
-    # 2-3, 5. Disparity with noise and the distortion field, then quantisation.
-    sigma_z = model.sigma_z_m(ideal, incidence.reshape(h, w))
-    disparity = np.where(valid, f * b / np.where(valid, ideal, 1.0), 0.0)
-    noise_px = rng.standard_normal((h, w)) * sigma_z * f * b / np.where(valid, ideal, 1.0) ** 2
-    del sigma_z
-    field_px = 0.0
+    # 4b. Grazing dropouts (soft ramp), then 2-3, 5. disparity with noise and the distortion field, then quantisation:
+    # one compiled pass over the pixels, with the frame's draws made here, in the order the model has always drawn them.
+    grazing_draw = rng.random((h, w))
+    noise_draw = rng.standard_normal((h, w))
+    field_px = None
     if draw is not None and np.any(draw.distortion_px):
         coeffs = draw.distortion_px
         if model.frame_distortion_sigma_px > 0:
             coeffs = coeffs + rng.standard_normal(len(coeffs)) * model.frame_distortion_sigma_px
         field_px = _legendre_field(coeffs, intrinsics)
-    d = disparity + noise_px + field_px
-    del disparity, noise_px, field_px
-    if model.disparity_step_px > 0:
-        d = np.round(d / model.disparity_step_px) * model.disparity_step_px
-    measured = np.where(valid & (d > 0), f * b / np.where(d > 0, d, 1.0), 0.0)
-    del d
+    ideal, valid, grazing, measured = _kernels.depth_from_disparity(
+        z, hit, incidence, z**1.5, grazing_draw.reshape(-1), noise_draw.reshape(-1),  # z >= 0 (ray casts): z**1.5 is ideal**1.5 where valid
+        np.zeros(1) if field_px is None else field_px.reshape(-1), field_px is not None,
+        model.sigma_a_m, model.sigma_b_per_m, model.z0_m, model.sigma_grazing_m, f * b, f, b,
+        model.grazing_soft_deg, max(model.grazing_dropout_deg - model.grazing_soft_deg, 1e-9), model.grazing_dropout_deg,
+        float(np.radians(89.0)), model.disparity_step_px)
+    del grazing_draw, noise_draw, field_px, incidence, z
+    ideal, valid, grazing, measured = (a.reshape(h, w) for a in (ideal, valid, grazing, measured))
 
     # 4a. Depth edges: lost or flying pixels within the matching window.
     edge_lost = np.zeros((h, w), bool)
@@ -461,17 +439,13 @@ def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.rando
                 wmax = _max_filter(np.where(valid, ideal, 0.0), k)
                 wmin = _min_filter(filled, k)
                 mix = rng.random((h, w))
-                measured = np.where(flying, wmin + mix * (wmax - wmin), measured)
+                measured = _kernels.flying_depth(flying, wmin, wmax, mix, measured)
 
     # 5. Zivid trueness: scale and planarity.
     if draw is not None and (draw.scale != 1.0 or draw.planarity_m != 0.0):
         xn = (np.arange(w) - intrinsics.cx_px) / (w / 2)
         yn = (np.arange(h) - intrinsics.cy_px) / (h / 2)
-        r2 = (xn[None, :] ** 2 + yn[:, None] ** 2) / 2.0
-        scaled = measured * draw.scale
-        scaled += draw.planarity_m * r2
-        measured = np.where(measured > 0, scaled, 0.0)
-        del scaled
+        measured = _kernels.trueness(measured, draw.scale, draw.planarity_m, xn, yn)
 
     lost = ~valid | shadow.reshape(h, w) | grazing | edge_lost
     measured = np.where(lost, 0.0, measured)
