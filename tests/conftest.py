@@ -17,7 +17,8 @@ def pytest_addoption(parser) -> None:
 
 def pytest_configure(config) -> None:
     """The folder the workers of this run share (``tests/_twin_cache.py``), made by the controller (or the only process)
-    before any worker starts, so every worker inherits its name; removed when the run ends."""
+    before any worker starts, so every worker inherits its name (and the shared touching programs' folder in it,
+    ``sim.cell.touch``); removed when the run ends."""
     import os
     import tempfile
 
@@ -26,6 +27,10 @@ def pytest_configure(config) -> None:
     if not hasattr(config, "workerinput"):
         config._cubecal_shared = tempfile.mkdtemp(prefix="ccs-")  # short: refusals print these paths
         os.environ[SHARED_ENV] = config._cubecal_shared
+        # The touching programs too: planned once per run, by the first of the workers (or of their pools) to need each.
+        from sim.cell.touch import PROGRAM_CACHE_ENV
+
+        os.environ[PROGRAM_CACHE_ENV] = os.path.join(config._cubecal_shared, "programs")
 
 
 def pytest_unconfigure(config) -> None:

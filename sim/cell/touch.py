@@ -16,16 +16,26 @@ The program is the same for the same world and start (no random draw enters it),
 for each: ``touch_vertices`` keeps the last ``PROGRAM_CACHE_SIZE`` programs, keyed by the scene's fingerprint
 (``Scene.fingerprint``: the robot, the target, its placement and the static bodies), the start and the options, and
 hands out copies. Trials of a study that differ only in their seeds plan it once.
+
+Processes that share a folder named by the environment variable ``CUBECAL_PROGRAM_CACHE`` (``PROGRAM_CACHE_ENV``) share
+their programs too: a program planned in one is written there (a pickle, atomically, named by a hash of the same key and
+``PROGRAM_CACHE_VERSION``) and read by the others. The test suite sets it for its workers and their process pools (one
+folder per test run); nothing else does unless a user sets it. The folder must hold programs of this code only: bump
+``PROGRAM_CACHE_VERSION`` when the planner's output changes.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
+import pickle
 from collections import OrderedDict
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 
-from calib import apply_transform, invert_transform
+from calib import apply_transform, atomic_write, invert_transform
 
 from .robot_errors import make_arm, touch_with_errors
 from .scene import Scene
@@ -38,12 +48,27 @@ TIP_LINKS = ("torch_tip", "tcp")
 #: Programs kept per process (a program's arrays take a few hundred kB).
 PROGRAM_CACHE_SIZE = 16
 _PROGRAMS: OrderedDict = OrderedDict()
+#: The environment variable naming a folder of programs shared by processes (module docstring).
+PROGRAM_CACHE_ENV = "CUBECAL_PROGRAM_CACHE"
+#: Part of a shared program's name: bump it when the planner's output changes.
+PROGRAM_CACHE_VERSION = 1
+_REPLAN: list[bool] = [False]
 
 
 def forget_programs() -> None:
-    """Empty this process's cache of touching programs, so that the next ``touch_vertices`` plans anew (a benchmark of a
-    trial on a new cell)."""
+    """Empty this process's cache of touching programs, so that the next ``touch_vertices`` plans anew, whatever the
+    shared folder holds (a benchmark of a trial on a new cell)."""
     _PROGRAMS.clear()
+    _REPLAN[0] = True
+
+
+def _shared_program_path(key: tuple) -> Path | None:
+    """The file of the program of ``key`` in the folder ``PROGRAM_CACHE_ENV`` names, or None without one."""
+    folder = os.environ.get(PROGRAM_CACHE_ENV)
+    if not folder:
+        return None
+    digest = hashlib.sha256(repr((PROGRAM_CACHE_VERSION, key[0], key[1].hex(), key[2])).encode()).hexdigest()[:32]
+    return Path(folder) / f"program-{digest}.pkl"
 
 
 class TouchError(RuntimeError):
@@ -117,7 +142,16 @@ def touch_vertices(scene: Scene, *, q_start_rad: np.ndarray, options: TouchOptio
             if progress is not None:
                 progress(k + 1, len(result.joints_rad))
         return result
+    shared = None if _REPLAN[0] else _shared_program_path(key)
+    _REPLAN[0] = False
+    if shared is not None and shared.is_file():
+        with open(shared, "rb") as f:
+            _PROGRAMS[key] = pickle.load(f)
+        return touch_vertices(scene, q_start_rad=q_start_rad, options=options, progress=progress)  # handed out as above
     result = _plan_touches(scene, q_start_rad=q_start_rad, options=options, progress=progress)
+    if shared is not None:
+        shared.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(shared, lambda tmp: tmp.write_bytes(pickle.dumps(_copy(result), protocol=5)))
     _PROGRAMS[key] = _copy(result)
     while len(_PROGRAMS) > PROGRAM_CACHE_SIZE:
         _PROGRAMS.popitem(last=False)
