@@ -7,7 +7,9 @@ run is made once and its result handed to every test that asks for the same case
 - :func:`twin_run` -- ``sim.run_twin(config)``, with its files if ``out_dir`` is given (copied there from the one run);
 - :func:`cell_run` -- ``sim.simulate_cell(config)`` (the touches and captures alone);
 - :func:`demo_run` -- ``cubecal demo ARGS`` into a session folder, which tests read and never write;
-- :func:`study_run` -- ``cubecal study ARGS`` likewise (``study all`` runs once, for its golden figures and its checks).
+- :func:`study_run` -- ``cubecal study ARGS`` likewise (``study all`` runs once, for its golden figures and its checks);
+- :func:`sweep_rows` -- ``sim.run_sweep(spec)``'s rows, likewise (the 48 default Zivid trials of the coverage check, which
+  the check of the predicted uncertainty against the twin's scatter reads too).
 
 Under pytest-xdist every worker has its own memory, so what can be shared on disk is shared between the workers of one
 run: :func:`demo_run` and :func:`study_run` folders and the capture cache live in the run's shared folder
@@ -37,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["twin_run", "twin_folder", "cell_run", "demo_run", "DemoRun", "study_run", "STUDY_ALL_GROUP", "KINECT_CAPTURES_GROUP", "ZIVID_CAPTURES_GROUP", "RECORDING_FILES", "NOISE_FREE_KINECT_DEMO"]
+__all__ = ["twin_run", "twin_folder", "cell_run", "demo_run", "DemoRun", "study_run", "sweep_rows", "coverage_sweep_rows", "COVERAGE_TRIALS", "COVERAGE_SWEEP_GROUP", "STUDY_ALL_GROUP", "KINECT_CAPTURES_GROUP", "ZIVID_CAPTURES_GROUP", "RECORDING_FILES", "NOISE_FREE_KINECT_DEMO"]
 
 #: The files a run writes only with ``record=True``.
 RECORDING_FILES = ("recording.rrd", "summary.png")
@@ -49,11 +51,13 @@ _RUNS: dict = {}
 _CELLS: dict = {}
 _DEMOS: dict = {}
 _STUDIES: dict = {}
+_SWEEPS: dict = {}
 _ROOT: list[Path] = []
 #: ``xdist_group`` names of tests that read one heavy case: one worker makes it, and its readers follow on that worker.
 STUDY_ALL_GROUP = "study all"
 KINECT_CAPTURES_GROUP = "kinect captures"
 ZIVID_CAPTURES_GROUP = "zivid captures"
+COVERAGE_SWEEP_GROUP = "coverage sweep"
 #: The environment variable naming the folder the workers of one pytest run share (set by tests/conftest.py).
 SHARED_ENV = "CUBECAL_TEST_SHARED_DIR"
 
@@ -232,3 +236,36 @@ def study_run(*args: str) -> DemoRun:
     if key not in _STUDIES:
         _STUDIES[key] = _shared_command(f"s{_key_name(key)}", ["study", *key], key, run_twin_kwargs={"capture_cache": _shared_folder("captures")})
     return _STUDIES[key]
+
+
+def sweep_rows(spec, *, workers: int = 1) -> list[dict]:
+    """``sim.sweeps.sweep.run_sweep(spec, FOLDER, workers=workers)``'s rows, made once per pytest run for equal
+    ``(spec, workers)`` (in the run's shared folder, under its lock; the rows, as the sweep's ``trials.jsonl`` holds
+    them, kept beside it). The sweep's rows do not depend on the workers (``tests/test_sweep.py`` checks it)."""
+    from sim.sweeps.sweep import run_sweep
+
+    key = (json.dumps(spec.as_dict(), sort_keys=True), workers)
+    if key not in _SWEEPS:
+        name = f"w{_key_name(key)}"
+        folder = _shared_folder(name)
+        done = folder.with_name(f"{name}.json")
+        with _made_once(name):
+            if not done.is_file():
+                rows = run_sweep(spec, folder, workers=workers, progress=False)
+                tmp = done.with_suffix(".tmp")
+                tmp.write_text(json.dumps(rows))
+                tmp.replace(done)
+            _SWEEPS[key] = json.loads(done.read_text())
+    return [dict(r) for r in _SWEEPS[key]]
+
+
+#: The coverage check's sweep (``tests/test_sweep.py``): default Zivid trials, one seed each, over 2 worker processes.
+COVERAGE_TRIALS = 48
+COVERAGE_SEED = 21
+
+
+def coverage_sweep_rows() -> list[dict]:
+    """The rows of the coverage sweep (``COVERAGE_TRIALS`` default Zivid trials, seed ``COVERAGE_SEED``), made once a run."""
+    from sim.sweeps.sweep import SweepSpec
+
+    return sweep_rows(SweepSpec(levels={"camera": ["zivid-one-plus-m"]}, trials=COVERAGE_TRIALS, seed=COVERAGE_SEED), workers=2)

@@ -9,12 +9,13 @@ from scipy.spatial.transform import Rotation
 import calib
 from sim.twin.run import TwinConfig, run_twin
 
+from _twin_cache import COVERAGE_SWEEP_GROUP, coverage_sweep_rows
+
 # Recalibrating a transformed copy of the same capture: only RANSAC's sampling and the voxel grid differ.
 ATOL_SAME_CAPTURE_M = 0.02e-3
 ATOL_SAME_CAPTURE_DEG = 2e-3
 # The predicted sigma must lie within this factor of the scatter the twin shows (issue 5).
 SIGMA_FACTOR = 1.5
-UNCERTAINTY_TRIALS = 8
 
 
 def _mapping_difference_m(a: np.ndarray, b: np.ndarray, points_camera: np.ndarray) -> float:
@@ -22,14 +23,8 @@ def _mapping_difference_m(a: np.ndarray, b: np.ndarray, points_camera: np.ndarra
 
 
 @pytest.fixture(scope="module")
-def zivid_runs() -> list:
-    """Repeated Zivid trials, every error source on, one seed each."""
-    return [run_twin(TwinConfig(camera="zivid-one-plus-m", seed=100 + k)) for k in range(UNCERTAINTY_TRIALS)]
-
-
-@pytest.fixture(scope="module")
 def zivid_run():
-    """The first of those trials, made alone (the same seed, so the same run)."""
+    """One default Zivid trial, every error source on."""
     return run_twin(TwinConfig(camera="zivid-one-plus-m", seed=100))
 
 
@@ -56,21 +51,23 @@ def test_random_rigid_transforms_of_a_twin_capture_are_recovered(zivid_run, draw
 
 
 @pytest.mark.slow  # 8 twin runs
-def test_predicted_uncertainty_matches_the_twins_scatter(zivid_runs) -> None:
+@pytest.mark.slow
+@pytest.mark.xdist_group(COVERAGE_SWEEP_GROUP)
+def test_predicted_uncertainty_matches_the_twins_scatter() -> None:
     """Issue 5: the predicted sigma at the working distance is within a factor 1.5 of the scatter of repeated trials.
 
-    Every error source is on (touch, robot, sensor noise and the camera's per-capture errors); the calibrator
-    knows the camera's datasheet-level sigmas (``CameraProfile.capture_prior``), never a capture's draw.
+    The trials are the coverage check's (``tests/test_sweep.py``: 48 default Zivid trials, one seed each, made once a
+    run): every error source is on (touch, robot, sensor noise and the camera's per-capture errors); the calibrator
+    knows the camera's datasheet-level sigmas (``CameraProfile.capture_prior``), never a capture's draw. Each row holds
+    the true error at the working point (the distance between the estimated and the true camera's mapping of the point
+    on the optical axis at the working distance) and the predicted sigma there.
     """
-    errors, predicted = [], []
-    for r in zivid_runs:
-        u = r.calibration.uncertainty
-        p = [[0.0, 0.0, u.working_distance_m]]
-        errors.append(calib.apply_transform(r.calibration.base_from_camera, p)[0] - calib.apply_transform(r.base_from_camera_true, p)[0])
-        predicted.append(u.working_point_sigma_m)
-    observed = float(np.sqrt(np.mean(np.sum(np.square(errors), axis=1))))
-    ratio = float(np.mean(predicted)) / observed
-    print(f"predicted {np.mean(predicted) * 1e3:.4f} mm, observed {observed * 1e3:.4f} mm over {UNCERTAINTY_TRIALS} trials, ratio {ratio:.3f}")
+    rows = [r for r in coverage_sweep_rows() if r["status"] == "ok"]
+    assert len(rows) >= 40, len(rows)
+    observed = float(np.sqrt(np.mean(np.square([r["error_at_working_point_mm"] for r in rows]))))
+    predicted = float(np.mean([r["predicted_sigma_mm"] for r in rows]))
+    ratio = predicted / observed
+    print(f"predicted {predicted:.4f} mm, observed {observed:.4f} mm over {len(rows)} trials, ratio {ratio:.3f}")
     assert 1 / SIGMA_FACTOR < ratio < SIGMA_FACTOR
 
 

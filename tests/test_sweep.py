@@ -14,11 +14,12 @@ import sim.sweeps.sweep as sweep
 from sim.sweeps.sweep import SweepSpec, build_trials, run_sweep
 from sim.cli import main
 
+from _twin_cache import COVERAGE_SWEEP_GROUP, COVERAGE_TRIALS, coverage_sweep_rows
+
 SPEC = SweepSpec(levels={"touch_sigma_mm": [0.0, 0.2]}, trials=1, seed=4)
 NOT_COMPARED = {"wall_s", "capture_s"}  # timings
 #: Coverage: the count of trials within the bound must lie within this many binomial standard deviations of 95 %.
 K_BINOMIAL = 4.0
-COVERAGE_TRIALS = 48
 
 
 def _comparable(rows: list[dict]) -> list[dict]:
@@ -150,13 +151,14 @@ def test_csv_output(tmp_path: Path, inline_sweep) -> None:
 
 
 @pytest.mark.slow
-def test_the_predicted_95_bound_covers_95_percent_of_trials(tmp_path: Path) -> None:
+@pytest.mark.xdist_group(COVERAGE_SWEEP_GROUP)  # the trials tests/test_calibrate_twin.py's scatter check reads: made once, on one worker
+def test_the_predicted_95_bound_covers_95_percent_of_trials() -> None:
     """48 default Zivid trials: the share whose true error at the working point lies within the calibrator's 95 % bound.
 
     With n trials and a true coverage of 95 %, the count is binomial: within 4 sqrt(n 0.05 0.95) of 0.95 n. With
     48 trials that is 45.6 +- 6.0, so the check fails below 40 (a bound too tight); it cannot see one too wide.
     """
-    rows = run_sweep(SweepSpec(levels={"camera": ["zivid-one-plus-m"]}, trials=COVERAGE_TRIALS, seed=21), tmp_path / "coverage", workers=2, progress=False)
+    rows = coverage_sweep_rows()  # made once a run (tests/_twin_cache.py); the scatter check reads it too
     ok = [r for r in rows if r["status"] == "ok"]
     n, k = len(ok), sum(r["within_bound95"] for r in ok)
     ratios = np.array([r["error_at_working_point_mm"] / r["predicted_sigma_mm"] for r in ok])

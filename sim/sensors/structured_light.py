@@ -49,8 +49,6 @@ import numpy as np
 
 from calib import InputError, matmul_rows
 
-from . import _sensor_kernels as _kernels
-
 __all__ = ["StructuredLightModel", "CaptureDraw", "SensedFrame", "sense_frame", "draw_capture"]
 
 
@@ -253,12 +251,16 @@ def _legendre_field(coeffs: np.ndarray, intrinsics) -> np.ndarray:
 
 def _max_filter(a: np.ndarray, size: int) -> np.ndarray:
     """``scipy.ndimage.maximum_filter(a, size)`` for an odd size (a float array without NaN: the compiled loop)."""
-    return _kernels.window_max(np.ascontiguousarray(a, float), size)
+    from ._sensor_kernels import window_max
+
+    return window_max(np.ascontiguousarray(a, float), size)
 
 
 def _min_filter(a: np.ndarray, size: int) -> np.ndarray:
     """``scipy.ndimage.minimum_filter(a, size)`` for an odd size (a float array without NaN: the compiled loop)."""
-    return _kernels.window_min(np.ascontiguousarray(a, float), size)
+    from ._sensor_kernels import window_min
+
+    return window_min(np.ascontiguousarray(a, float), size)
 
 
 def _cross_neighbours(mask: np.ndarray, op) -> np.ndarray:
@@ -321,6 +323,9 @@ def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.rando
     rng : per-frame random draws (pixel noise, lateral jitter, edge effects)
     draw : the capture's correlated errors (``draw_capture``); None for none
     """
+    # numba, a twin dependency, imported here: the calibrator's commands build their parser without it (cubecal[twin])
+    from ._sensor_kernels import back_lit, depth_from_disparity, flying_depth, surface_points, trueness
+
     h, w = intrinsics.height_px, intrinsics.width_px
     f = intrinsics.fx_px
     b = model.baseline_m
@@ -368,11 +373,11 @@ def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.rando
             d2, t2, n2, b2 = cast_pixels(bu + du, bv + dv)
             dirs[idx], t[idx], normals[idx], body[idx] = d2, t2, n2, b2
     hit = np.isfinite(t)
-    # Per ray, in one compiled pass (_sensor_kernels, the same bits as the numpy expressions in its comments): the depth
+    # Per ray, in one compiled pass (_sensor_kernels: bit for bit what the numpy form computed): the depth
     # (rays have unit z in the apparent frame: t is its depth), the incidence angle at the camera, and, written over the
     # rays (not needed any more), the vector from the projector, b to the left, to the surface point.
     projector = origin + nominal_from_apparent[:3, :3] @ np.array([-b, 0.0, 0.0])
-    z, cos_inc = _kernels.surface_points(t, normals, dirs, origin, projector)
+    z, cos_inc = surface_points(t, normals, dirs, origin, projector)
     incidence = np.arccos(cos_inc)
     del cos_inc
     to_point = dirs
@@ -390,7 +395,7 @@ def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.rando
             ts, _, _ = world.cast(np.broadcast_to(projector, to_hit.shape), to_hit)
             blocked = np.isfinite(ts) & ((1.0 - ts) * row_norms(to_hit) > 2e-4)
             del ts
-        shadow[idx] = blocked | _kernels.back_lit(normals, to_point, np.zeros(0, np.intp) if every else idx)
+        shadow[idx] = blocked | back_lit(normals, to_point, np.zeros(0, np.intp) if every else idx)
     del to_point, normals
 
     # 4b. Grazing dropouts (soft ramp), then 2-3, 5. disparity with noise and the distortion field, then quantisation:
@@ -403,7 +408,7 @@ def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.rando
         if model.frame_distortion_sigma_px > 0:
             coeffs = coeffs + rng.standard_normal(len(coeffs)) * model.frame_distortion_sigma_px
         field_px = _legendre_field(coeffs, intrinsics)
-    ideal, valid, grazing, measured = _kernels.depth_from_disparity(
+    ideal, valid, grazing, measured = depth_from_disparity(
         z, hit, incidence, z**1.5, grazing_draw.reshape(-1), noise_draw.reshape(-1),  # z >= 0 (ray casts): z**1.5 is ideal**1.5 where valid
         np.zeros(1) if field_px is None else field_px.reshape(-1), field_px is not None,
         model.sigma_a_m, model.sigma_b_per_m, model.z0_m, model.sigma_grazing_m, f * b, f, b,
@@ -439,13 +444,13 @@ def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.rando
                 wmax = _max_filter(np.where(valid, ideal, 0.0), k)
                 wmin = _min_filter(filled, k)
                 mix = rng.random((h, w))
-                measured = _kernels.flying_depth(flying, wmin, wmax, mix, measured)
+                measured = flying_depth(flying, wmin, wmax, mix, measured)
 
     # 5. Zivid trueness: scale and planarity.
     if draw is not None and (draw.scale != 1.0 or draw.planarity_m != 0.0):
         xn = (np.arange(w) - intrinsics.cx_px) / (w / 2)
         yn = (np.arange(h) - intrinsics.cy_px) / (h / 2)
-        measured = _kernels.trueness(measured, draw.scale, draw.planarity_m, xn, yn)
+        measured = trueness(measured, draw.scale, draw.planarity_m, xn, yn)
 
     lost = ~valid | shadow.reshape(h, w) | grazing | edge_lost
     measured = np.where(lost, 0.0, measured)
