@@ -11,8 +11,8 @@ call per pixel and are kept where they were. Where numpy sums three products, th
 ("ij,ij->i")`` adds the third product to the first, then the second (``(a + c) + b``), and ``row_norms`` adds them in
 order. The random draws stay with the caller's generator, drawn where the numpy model drew them, and are handed in.
 
-The filters are those of ``structured_light``'s numpy helpers (a maximum or minimum over a square window cut at the
-image border; the cross-shaped erosion), which give exact results in any order: there is no rounding in a minimum.
+The image filters (a maximum or minimum over a square window, the cross-shaped erosion) stay numpy's: they are a few
+whole-array passes of numpy's vector loops, bound by memory, and a compiled loop was no faster on a Zivid-sized image.
 
 ``cache=True`` keeps the compiled code in ``__pycache__`` beside this file, so only the first process after an install
 compiles (a few seconds).
@@ -23,7 +23,20 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["surface_points", "back_lit", "depth_from_disparity", "window_max", "window_min", "flying_depth", "trueness"]
+__all__ = ["ray_block", "surface_points", "back_lit", "depth_from_disparity", "flying_depth", "trueness"]
+
+
+@njit(cache=True, nogil=True)
+def ray_block(origins, directions):
+    """(N, 6) float32 rays (origin, direction) for Open3D's ray caster, each coordinate rounded to float32 as numpy's
+    assignment rounds it; ``origins`` may be a broadcast view (N, 3) of one origin."""
+    n = directions.shape[0]
+    rays = np.empty((n, 6), np.float32)
+    for i in range(n):
+        for j in range(3):
+            rays[i, j] = np.float32(origins[i, j])
+            rays[i, 3 + j] = np.float32(directions[i, j])
+    return rays
 
 
 @njit(cache=True, nogil=True)
@@ -112,46 +125,6 @@ def depth_from_disparity(z, hit, incidence, z15, uniform, normal, field, has_fie
             d = np.rint(d / step) * step
         measured[i] = fb / (d if d > 0 else 1.0) if (ok and d > 0) else 0.0
     return ideal, valid, grazing, measured
-
-
-@njit(cache=True, nogil=True)
-def _window(a, half, take_max):
-    """Maximum (or minimum) of ``a`` (H, W) over the (2 half + 1)^2 window around each pixel, the window cut at the
-    border (``structured_light._max_filter`` / ``_min_filter``; for arrays without NaN)."""
-    h, w = a.shape
-    rows = np.empty_like(a)
-    for y in range(h):
-        lo, hi = max(y - half, 0), min(y + half, h - 1)
-        for x in range(w):
-            best = a[lo, x]
-            for yy in range(lo + 1, hi + 1):
-                v = a[yy, x]
-                if (v > best) if take_max else (v < best):
-                    best = v
-            rows[y, x] = best
-    out = np.empty_like(a)
-    for y in range(h):
-        for x in range(w):
-            lo, hi = max(x - half, 0), min(x + half, w - 1)
-            best = rows[y, lo]
-            for xx in range(lo + 1, hi + 1):
-                v = rows[y, xx]
-                if (v > best) if take_max else (v < best):
-                    best = v
-            out[y, x] = best
-    return out
-
-
-@njit(cache=True, nogil=True)
-def window_max(a, size):
-    """``scipy.ndimage.maximum_filter(a, size)`` for an odd size and an array without NaN."""
-    return _window(a, size // 2, True)
-
-
-@njit(cache=True, nogil=True)
-def window_min(a, size):
-    """``scipy.ndimage.minimum_filter(a, size)`` for an odd size and an array without NaN."""
-    return _window(a, size // 2, False)
 
 
 @njit(cache=True, nogil=True)

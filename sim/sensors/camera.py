@@ -146,5 +146,11 @@ def cloud_from_depth(depth_m: np.ndarray, intrinsics: CameraIntrinsics) -> tuple
     """Back-project a depth image. Returns ``(points_camera (N,3) metres, pixel_index (N,))`` for pixels with depth > 0."""
     flat = depth_m.reshape(-1)
     idx = np.nonzero(flat > 0)[0]
-    rays = pixel_rays(intrinsics).reshape(-1, 3)[idx]
-    return rays * flat[idx, None], idx
+    d = flat[idx]
+    row, column = np.divmod(idx, intrinsics.width_px)
+    # pixel_rays' (u, v, 1) times the depth, for the valid pixels only (the same products, without the (H, W, 3) rays)
+    points = np.empty((len(idx), 3))
+    np.multiply(((np.arange(intrinsics.width_px) - intrinsics.cx_px) / intrinsics.fx_px)[column], d, out=points[:, 0])
+    np.multiply(((np.arange(intrinsics.height_px) - intrinsics.cy_px) / intrinsics.fy_px)[row], d, out=points[:, 1])
+    points[:, 2] = d
+    return points, idx

@@ -51,9 +51,10 @@ class RaycastWorld:
 
     @staticmethod
     def _rays(origins: np.ndarray, directions: np.ndarray):
-        rays = np.empty((len(directions), 6), np.float32)
-        rays[:, :3] = origins
-        rays[:, 3:] = directions
+        from ._sensor_kernels import ray_block  # one compiled pass (numba, a twin dependency)
+
+        directions = np.asarray(directions, float)
+        rays = ray_block(np.broadcast_to(np.asarray(origins, float), directions.shape), directions)
         return rays, o3d.core.Tensor.from_numpy(rays)  # no copy: ``rays`` must outlive the call
 
     def cast(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -245,22 +245,30 @@ def _legendre_field(coeffs: np.ndarray, intrinsics) -> np.ndarray:
     return out
 
 
-# Exact versions of the few image filters the model needs (scipy.ndimage's semantics, without its per-call
-# overheads). For a maximum or minimum, scipy's default 'reflect' border only repeats pixels already in the window,
-# so the window is simply cut at the border (the compiled loops of _sensor_kernels).
+# Exact numpy versions of the few image filters the model needs (scipy.ndimage's semantics, in place
+# and without its per-call overheads). For a maximum or minimum, scipy's default 'reflect' border only
+# repeats pixels already in the window, so the window is simply cut at the border.
+
+def _sliding(a: np.ndarray, half: int, op, axis: int) -> np.ndarray:
+    out = a.copy()
+    n = a.shape[axis]
+    for k in range(1, min(half, n - 1) + 1):
+        lo = [slice(None)] * a.ndim
+        hi = [slice(None)] * a.ndim
+        lo[axis], hi[axis] = slice(0, n - k), slice(k, n)
+        op(out[tuple(lo)], a[tuple(hi)], out=out[tuple(lo)])
+        op(out[tuple(hi)], a[tuple(lo)], out=out[tuple(hi)])
+    return out
+
 
 def _max_filter(a: np.ndarray, size: int) -> np.ndarray:
-    """``scipy.ndimage.maximum_filter(a, size)`` for an odd size (a float array without NaN: the compiled loop)."""
-    from ._sensor_kernels import window_max
-
-    return window_max(np.ascontiguousarray(a, float), size)
+    """``scipy.ndimage.maximum_filter(a, size)`` for an odd size."""
+    return _sliding(_sliding(a, size // 2, np.maximum, 0), size // 2, np.maximum, 1)
 
 
 def _min_filter(a: np.ndarray, size: int) -> np.ndarray:
-    """``scipy.ndimage.minimum_filter(a, size)`` for an odd size (a float array without NaN: the compiled loop)."""
-    from ._sensor_kernels import window_min
-
-    return window_min(np.ascontiguousarray(a, float), size)
+    """``scipy.ndimage.minimum_filter(a, size)`` for an odd size."""
+    return _sliding(_sliding(a, size // 2, np.minimum, 0), size // 2, np.minimum, 1)
 
 
 def _cross_neighbours(mask: np.ndarray, op) -> np.ndarray:
