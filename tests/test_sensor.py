@@ -214,3 +214,42 @@ def test_profiles_are_built_from_the_datasheet_table_with_their_values(name: str
     assert (profile.depth_scale_m, profile.fusion) == (depth_scale_m, fusion) == (datasheet.depth_scale_m, datasheet.fusion)
     assert {k: getattr(profile.sensor, k) for k in sensor} == sensor
     assert list(PROFILES) == list(calib.CAMERA_MODELS)
+
+
+@pytest.mark.parametrize("name", ["kinect360", "zivid-one-plus-m"])
+def test_the_compiled_depth_model_is_the_numpy_form_to_the_bit(name: str) -> None:
+    """``_sensor_kernels.depth_from_disparity`` against the numpy expressions it replaced, written out here with the
+    model's own ``sigma_z_m`` (the one source of the axial noise): on random depths, incidences (misses, zeros and
+    grazing angles among them), draws and a distortion field, every output is equal to the bit. A change to the noise
+    formula in one place and not the other fails here."""
+    from sim.sensors._sensor_kernels import depth_from_disparity
+
+    model = PROFILES[name].sensor
+    f, b = PROFILES[name].intrinsics.fx_px, model.baseline_m
+    rng = np.random.default_rng(7)
+    n = 20_000
+    z = np.where(rng.random(n) < 0.1, 0.0, rng.uniform(0.3, 2.5, n))
+    hit = rng.random(n) > 0.05
+    incidence = np.arccos(np.clip(rng.uniform(-0.05, 1.0, n), 0.0, 1.0))
+    uniform, normal, field = rng.random(n), rng.standard_normal(n), rng.normal(0.0, 0.3, n)
+    for with_field in (False, True):
+        ideal, valid, grazing, measured = depth_from_disparity(
+            z, hit, incidence, z**1.5, uniform, normal, field, with_field, model.sigma_a_m, model.sigma_b_per_m, model.z0_m, model.sigma_grazing_m,
+            f * b, f, b, model.grazing_soft_deg, max(model.grazing_dropout_deg - model.grazing_soft_deg, 1e-9), model.grazing_dropout_deg,
+            float(np.radians(89.0)), model.disparity_step_px)
+        # the numpy form (sim/sensors/structured_light.py before its loops were compiled)
+        valid_np = hit & (z > 0)
+        ideal_np = np.where(valid_np, z, 0.0)
+        inc_deg = np.degrees(incidence)
+        ramp = np.clip((inc_deg - model.grazing_soft_deg) / max(model.grazing_dropout_deg - model.grazing_soft_deg, 1e-9), 0.0, 1.0)
+        grazing_np = valid_np & ((inc_deg >= model.grazing_dropout_deg) | (uniform < ramp))
+        sigma_z = model.sigma_z_m(ideal_np, incidence)
+        disparity = np.where(valid_np, f * b / np.where(valid_np, ideal_np, 1.0), 0.0)
+        noise_px = normal * sigma_z * f * b / np.where(valid_np, ideal_np, 1.0) ** 2
+        d = disparity + noise_px + (field if with_field else 0.0)
+        if model.disparity_step_px > 0:
+            d = np.round(d / model.disparity_step_px) * model.disparity_step_px
+        measured_np = np.where(valid_np & (d > 0), f * b / np.where(d > 0, d, 1.0), 0.0)
+        for got, expected in ((ideal, ideal_np), (valid, valid_np), (grazing, grazing_np), (measured, measured_np)):
+            assert np.array_equal(got, expected)
+        assert np.count_nonzero(measured) > n // 2 and np.count_nonzero(grazing) > 0
