@@ -223,6 +223,7 @@ def test_the_compiled_depth_model_is_the_numpy_form_to_the_bit(name: str) -> Non
     grazing angles among them), draws and a distortion field, every output is equal to the bit. A change to the noise
     formula in one place and not the other fails here."""
     from sim.sensors._sensor_kernels import depth_from_disparity
+    from sim.sensors.structured_light import MAX_INCIDENCE_RAD
 
     model = PROFILES[name].sensor
     f, b = PROFILES[name].intrinsics.fx_px, model.baseline_m
@@ -236,7 +237,7 @@ def test_the_compiled_depth_model_is_the_numpy_form_to_the_bit(name: str) -> Non
         ideal, valid, grazing, measured = depth_from_disparity(
             z, hit, incidence, z**1.5, uniform, normal, field, with_field, model.sigma_a_m, model.sigma_b_per_m, model.z0_m, model.sigma_grazing_m,
             f * b, f, b, model.grazing_soft_deg, max(model.grazing_dropout_deg - model.grazing_soft_deg, 1e-9), model.grazing_dropout_deg,
-            float(np.radians(89.0)), model.disparity_step_px)
+            MAX_INCIDENCE_RAD, model.disparity_step_px)
         # the numpy form (sim/sensors/structured_light.py before its loops were compiled)
         valid_np = hit & (z > 0)
         ideal_np = np.where(valid_np, z, 0.0)

@@ -30,13 +30,13 @@ NOISE_RATIO_RTOL = 0.05
 def _handed_options(monkeypatch, config: TwinConfig):
     """Run the twin and keep the SolveOptions it hands the calibrator."""
     seen = []
-    real = calib.calibrate_located  # the twin locates the vertices, then hands them and its options to the calibrator
+    real = calib.calibrate
 
     def spy(*args, **kwargs):
         seen.append(kwargs["options"])
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(calib, "calibrate_located", spy)
+    monkeypatch.setattr(calib, "calibrate", spy)
     result = run_twin(config)
     monkeypatch.undo()
     assert len(seen) == 1

@@ -207,6 +207,7 @@ def calibrate(
     target: Target | None = None,
     detection: PlaneDetectionOptions = PlaneDetectionOptions(),
     options: SolveOptions = SolveOptions(),
+    located: LocatedVertices | None = None,
 ) -> Calibration:
     """Calibrate the camera to the robot base from touched vertices and one cloud (arrays in metres).
 
@@ -221,6 +222,10 @@ def calibrate(
     target : the target's geometry (default: the three-cube target, :func:`calib.load_target`)
     detection : plane detection options
     options : correspondence, bad-touch rejection and uncertainty options
+    located : LocatedVertices, optional
+        The vertices already located in ``cloud_camera`` (:func:`calib.locate_vertices` with this ``rng``, ``detection``
+        and ``options.estimator``), for a caller that calibrates one cloud several times; the cloud is then not searched
+        again (and ``rng`` is not drawn from)
 
     Returns
     -------
@@ -235,7 +240,8 @@ def calibrate(
     t0 = time.perf_counter()
     target = load_target() if target is None else target
     touched, declared = check_touched(touched_base, target, options)
-    located = locate_vertices(cloud_camera, target=target, rng=rng, detection=detection, estimator=options.estimator)
+    if located is None:
+        located = locate_vertices(cloud_camera, target=target, rng=rng, detection=detection, estimator=options.estimator)
     cal = calibrate_located(touched, located, target=target, options=replace(options, vertex_ids=tuple(int(i) for i in declared)))
     t1 = time.perf_counter()
     cal.timings_s.update({"planes_and_vertices": t1 - t0 - cal.timings_s["kabsch"], "total": t1 - t0})

@@ -131,10 +131,15 @@ def get_profile(name: str) -> CameraProfile:
     return camera_entry(PROFILES, name, "camera")
 
 
+def _normalised_pixels(intrinsics: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """``((u - cx) / fx for each column (W,), (v - cy) / fy for each row (H,))``: a pixel's ray with unit z."""
+    return ((np.arange(intrinsics.width_px) - intrinsics.cx_px) / intrinsics.fx_px,
+            (np.arange(intrinsics.height_px) - intrinsics.cy_px) / intrinsics.fy_px)
+
+
 def pixel_rays(intrinsics: CameraIntrinsics) -> np.ndarray:
     """(H, W, 3) ray directions in the optical frame with unit z: ((u - cx)/fx, (v - cy)/fy, 1)."""
-    u = (np.arange(intrinsics.width_px) - intrinsics.cx_px) / intrinsics.fx_px
-    v = (np.arange(intrinsics.height_px) - intrinsics.cy_px) / intrinsics.fy_px
+    u, v = _normalised_pixels(intrinsics)
     rays = np.empty((intrinsics.height_px, intrinsics.width_px, 3))
     rays[..., 0] = u[None, :]
     rays[..., 1] = v[:, None]
@@ -150,7 +155,8 @@ def cloud_from_depth(depth_m: np.ndarray, intrinsics: CameraIntrinsics) -> tuple
     row, column = np.divmod(idx, intrinsics.width_px)
     # pixel_rays' (u, v, 1) times the depth, for the valid pixels only (the same products, without the (H, W, 3) rays)
     points = np.empty((len(idx), 3))
-    np.multiply(((np.arange(intrinsics.width_px) - intrinsics.cx_px) / intrinsics.fx_px)[column], d, out=points[:, 0])
-    np.multiply(((np.arange(intrinsics.height_px) - intrinsics.cy_px) / intrinsics.fy_px)[row], d, out=points[:, 1])
+    u, v = _normalised_pixels(intrinsics)
+    np.multiply(u[column], d, out=points[:, 0])
+    np.multiply(v[row], d, out=points[:, 1])
     points[:, 2] = d
     return points, idx

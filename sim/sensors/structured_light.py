@@ -52,6 +52,10 @@ from calib import InputError, matmul_rows
 __all__ = ["StructuredLightModel", "CaptureDraw", "SensedFrame", "sense_frame", "draw_capture"]
 
 
+#: The axial noise's incidence term is evaluated at most at this incidence (radians): it grows without bound towards 90 deg.
+MAX_INCIDENCE_RAD = float(np.radians(89.0))
+
+
 @dataclass(frozen=True)
 class StructuredLightModel:
     """Parameters of a structured-light sensor (SI units unless the name says otherwise).
@@ -124,7 +128,7 @@ class StructuredLightModel:
     def sigma_z_m(self, z_m: np.ndarray, incidence_rad: np.ndarray | float = 0.0) -> np.ndarray:
         """Axial noise (metres) at depth z and incidence angle theta."""
         z = np.asarray(z_m, float)
-        th = np.clip(np.asarray(incidence_rad, float), 0.0, np.radians(89.0))
+        th = np.clip(np.asarray(incidence_rad, float), 0.0, MAX_INCIDENCE_RAD)
         return self.sigma_a_m + self.sigma_b_per_m * (z - self.z0_m) ** 2 + self.sigma_grazing_m * z**1.5 * th**2 / (np.pi / 2 - th) ** 2
 
     def quantisation_step_m(self, z_m: float, fx_px: float) -> float:
@@ -421,7 +425,7 @@ def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.rando
         np.zeros(1) if field_px is None else field_px.reshape(-1), field_px is not None,
         model.sigma_a_m, model.sigma_b_per_m, model.z0_m, model.sigma_grazing_m, f * b, f, b,
         model.grazing_soft_deg, max(model.grazing_dropout_deg - model.grazing_soft_deg, 1e-9), model.grazing_dropout_deg,
-        float(np.radians(89.0)), model.disparity_step_px)
+        MAX_INCIDENCE_RAD, model.disparity_step_px)
     del grazing_draw, noise_draw, field_px, incidence, z
     ideal, valid, grazing, measured = (a.reshape(h, w) for a in (ideal, valid, grazing, measured))
 

@@ -604,11 +604,9 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
         mounted = None
         cache = None if capture_cache is None else Path(capture_cache)
         if n_captures == 1:
-            # calib.calibrate's steps, with the vertices located once per capture of a cache (_located_vertices).
-            checked, declared = calib.check_touched(touched, target, options)
-            cal = calib.calibrate_located(checked, _located_vertices(cache, config, 0, sim_cell.captures_joints_rad[0], clouds[0], target, detection),
-                                          target=target, options=replace(options, vertex_ids=tuple(int(i) for i in declared)))
-            cal.timings_s.update({"planes_and_vertices": time.perf_counter() - t2 - cal.timings_s["kabsch"], "total": time.perf_counter() - t2})
+            # The vertices located once per capture of a cache (_located_vertices), handed to the calibrator with the cloud.
+            cal = calib.calibrate(touched, clouds[0], target=target, rng=np.random.default_rng(config.seed), detection=detection, options=options,
+                                  located=_located_vertices(cache, config, 0, sim_cell.captures_joints_rad[0], clouds[0], target, detection))
             base_from_camera_estimate = cal.base_from_camera
             mount_from_camera_estimate = calib.mount_from_single(cal.base_from_camera, base_from_mount[0])
             reference = 0
