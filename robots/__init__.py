@@ -41,7 +41,7 @@ Examples
 True
 """
 
-from robots._descriptions import controller_joint_convention
+from robots._descriptions import ACCURACY_NOTES, controller_joint_convention, stated_absolute_accuracy_m
 from robots._urdf_paths import robot_urdf_path
 
 # The names below need pinocchio; they are imported on first use, so that ``robots.robot_urdf_path`` and
@@ -58,7 +58,7 @@ _EXPORTS = {
     "urdf_from_fanuc_joints": "robots._kinematics",
 }
 
-__all__ = sorted([*_EXPORTS, "controller_joint_convention", "robot_urdf_path"])
+__all__ = sorted([*_EXPORTS, "ACCURACY_NOTES", "controller_joint_convention", "robot_urdf_path", "stated_absolute_accuracy_m"])
 
 
 def __getattr__(name: str):

@@ -212,3 +212,24 @@ def test_captures_that_scatter_more_than_the_prior_widen_it_to_their_spread() ->
     calm = calib.calibrate_mounted(touched, [located_of(apply_transform(invert_transform(b @ mc.mount_from_camera), touched)) for b in poses], poses,
                                    target=TARGET, options=calib.SolveOptions(capture_prior=stated))
     assert calm.uncertainty.inflation == 1.0 and not calm.uncertainty.inflation_reasons
+
+
+def test_an_arm_worse_than_stated_is_noticed_in_the_captures_spread() -> None:
+    """Issue 29: each capture pose's arm error (here 0.6 mm per axis on each capture's frame, as an arm whose kinematics
+    err differently at each pose moves it) scatters the captures' own estimates; with the arm stated at 0.1 mm and a
+    camera prior of 0.01 mm, the spread says the arm errs by about 0.6 mm per axis: a warning names it, the bound takes
+    it (the report's estimate within a factor of its sampling spread), and an arm stated exact leaves the spread to the camera."""
+    rng = np.random.default_rng(12)
+    touched, located, poses, _ = cell(rng, 6, camera_sigma_m=1e-5)
+    for k, loc in enumerate(located):
+        located[k] = dataclasses.replace(loc, vertices_camera=loc.vertices_camera + rng.normal(size=3) * 6e-4)
+    prior = calib.CapturePrior(translation_sigma_m=1e-5)
+    mc = calib.calibrate_mounted(touched, located, poses, target=TARGET, options=calib.SolveOptions(capture_prior=prior, robot_accuracy_sigma_m=1e-4))
+    u = mc.uncertainty
+    assert 0.3e-3 < u.robot_accuracy_estimated_m < 1.2e-3 and u.robot_accuracy_sigma_m == u.robot_accuracy_estimated_m
+    assert u.robot_accuracy_estimated_m == pytest.approx(np.sqrt(mc.spread["working_point_sd_m"] ** 2 - np.trace(prior.covariance_camera_m2(
+        np.array([0.0, 0.0, mc.working_distance_m]), u.centroid_camera))) / np.sqrt(3), rel=1e-6)
+    assert any("the arm errs by about" in w for w in mc.warnings)
+    assert calib.report_dict(mc)["uncertainty"]["robot_accuracy_estimated_mm"] == pytest.approx(u.robot_accuracy_estimated_m * 1e3)
+    exact = calib.calibrate_mounted(touched, located, poses, target=TARGET, options=calib.SolveOptions(capture_prior=prior))
+    assert exact.uncertainty.robot_accuracy_sigma_m == 0.0 and not any("arm errs" in w for w in exact.warnings) and exact.uncertainty.inflation > 10

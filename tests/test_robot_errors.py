@@ -127,6 +127,17 @@ def test_absolute_accuracy_reports_with_the_nominal_model(robot, program):
     expected_mm2, se_mm2 = np.trace(m) / v * 1e6, np.sqrt(2 * np.trace(m @ m) / len(rms)) / v * 1e6
     assert np.mean(np.square(rms)) == pytest.approx(expected_mm2, abs=K_SE * se_mm2)
     assert 0.3 < np.sqrt(expected_mm2) < 1.0  # a few tenths of a millimetre
+    # Issue 29: the class value the calibrator states for such an arm (per axis) holds its per-axis RMS at the touches, within 25 %;
+    # a calibrated arm's errors are those scaled by the calibration's ratio, and so is its class value.
+    import calib
+
+    per_axis_mm = np.sqrt(expected_mm2 / 3.0)
+    assert calib.arm_accuracy_m("uncalibrated") * 1e3 == pytest.approx(per_axis_mm, rel=0.25)
+    calibrated = RobotErrorModel.of_arm("calibrated")
+    assert calibrated.link_sigma_m == pytest.approx(absolute.link_sigma_m * calib.CALIBRATED_OVER_UNCALIBRATED)
+    assert calibrated.kinematics == "calibrated" and RobotErrorModel.of_arm("uncalibrated").kinematics == "uncalibrated" == absolute.kinematics
+    assert RobotErrorModel().kinematics == "calibrated"  # the twin's exact arm, a calibrated arm idealised
+    assert calib.arm_accuracy_m("calibrated") * 1e3 == pytest.approx(per_axis_mm * calib.CALIBRATED_OVER_UNCALIBRATED, rel=0.25)
 
 
 def test_sources_draw_from_their_own_streams(robot, program):

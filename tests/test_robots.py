@@ -109,7 +109,21 @@ def test_public_api_is_exported() -> None:
     assert set(robots.__all__) == {
         "IKError", "IKResult", "Robot", "available_robots", "fanuc_from_urdf_joints",
         "load_robot", "urdf_from_fanuc_joints", "LRMATE_TORCH", "TorchTool", "controller_joint_convention", "robot_urdf_path",
+        "ACCURACY_NOTES", "stated_absolute_accuracy_m",
     }  # fmt: skip
+
+
+def test_every_robot_states_its_absolute_accuracy() -> None:
+    """Issue 29: every robot description states an absolute accuracy for either kinematics, the calibrator's class values."""
+    import calib
+
+    assert set(robots.ACCURACY_NOTES) == set(robots.available_robots())
+    for name in robots.available_robots():
+        for kinematics in calib.ARM_KINEMATICS:
+            assert robots.stated_absolute_accuracy_m(name, kinematics) == calib.ARM_ACCURACY_CLASSES_M[kinematics]
+    assert calib.ARM_ACCURACY_CLASSES_M["calibrated"] < calib.ARM_ACCURACY_CLASSES_M["uncalibrated"]
+    with pytest.raises(calib.InputError, match="states no absolute accuracy"):
+        robots.stated_absolute_accuracy_m("ur99", "calibrated")
     docstring = " ".join(robots.__doc__.replace("*", "").split())
     assert "takes and returns URDF joint angles in radians" in docstring
     assert "joint_3 (URDF) = J3 + J2" in docstring

@@ -138,25 +138,44 @@ def test_the_model_estimator_recovers_a_noise_free_cell(camera: str) -> None:
 
 
 @pytest.mark.slow
-def test_a_small_trust_runs_coverage_agrees_with_its_nominal_level(tmp_path) -> None:
-    """30 randomised Zivid trials (every factor drawn, the calibrator told none). The arm's absolute accuracy is drawn on
-    or off, and no data of one target placement show it, so the bound is checked where its assumptions hold: on the
-    trials whose arm was accurate (what the calibrator assumes unless told), and on all of them had the user stated an
-    uncalibrated arm's accuracy. Each share within the 95 % bound is not below the binomial 99.5 % lower limit for its
-    count, and no 'ok' verdict lies beyond 3 predicted sigma there."""
+def test_a_small_trust_runs_bound_holds_on_calibrated_and_uncalibrated_arms(tmp_path) -> None:
+    """30 randomised Zivid trials (every factor drawn, the calibrator told none of the twin's settings; the arm's
+    kinematics, calibrated or not, stated as a user would, by its description's class value). The share within the 95 %
+    bound is not below the binomial 99.5 % lower limit for its count, over all trials and over those on an uncalibrated
+    arm (whose touches err by 0.6-0.7 mm RMS, which no residual shows); no 'ok' verdict lies beyond 3 predicted sigma;
+    a cell the twin could not set up was drawn again, never counted as the calibrator's refusal."""
     from sim.studies.trust import run_trust
 
     s = run_trust(tmp_path, trials=30, seed=1, cameras=("zivid-one-plus-m",), progress=False)
     n = s["calibrated"]
-    assert n >= 20, s["refusal_reasons"]
-    accurate = s["calibrated_arm"]
-    for share, count in ((accurate["coverage_95"], accurate["calibrated"]), (s["coverage_95_if_arm_stated"], n)):
+    assert n >= 25, s["refusal_reasons"]
+    assert all(not why.startswith("setup:") for why in s["refusal_reasons"]), s["refusal_reasons"]
+    uncalibrated = s["coverage_by_factor"]["absolute_accuracy"]["1"]
+    for share, count in ((s["coverage_95"], n), (uncalibrated["coverage"], uncalibrated["n"])):
         assert count >= 8
         lowest = stats.binom.ppf(0.005, count, 0.95) / count
         assert share >= lowest, (share, lowest, count)
-    assert accurate["ok_beyond_3sigma"] == 0 and s["if_arm_stated"]["ok_beyond_3sigma"] == 0
+    assert s["ok_beyond_3sigma"] == 0, s["ok_beyond_3sigma_trials"]
+    rows = [json.loads(line) for line in (tmp_path / "trust.jsonl").read_text().splitlines()]
+    assert all(r["robot_accuracy_stated_mm"] > 0 for r in rows if r["status"] == "ok")  # the arm's accuracy is in every bound
+    assert s["setup_redraws"]["redraws"] == sum(r["redraws"] for r in rows)
     for name in ("trust.csv", "summary.json", "reliability.png", "coverage_noise.png"):
         assert (tmp_path / name).stat().st_size > 0
+
+
+def test_a_cell_the_twin_cannot_set_up_is_drawn_again() -> None:
+    """Trial 45 of seed 0 draws a UR3 view whose first transit lies beyond the arm's reach (the elbow straightens: a
+    set-up failure of the twin, not the calibrator's); the trust trial draws it again and runs the redrawn cell."""
+    from sim.studies.trust import draw_trial, run_trust_trial
+    from sim.sweeps.trial import run_trial
+
+    spec = draw_trial(0, 45)
+    first = run_trial({k: v for k, v in spec.items() if k not in ("draw", "view", "redraw")})
+    assert first["status"].startswith("setup: vertex 1: transit"), first["status"]
+    row = run_trust_trial(spec)
+    assert row["redraws"] >= 1 and len(row["setup_failures"]) == row["redraws"]
+    assert not row["status"].startswith("setup:") and row["first_seed"] == spec["seed"] and row["trial"] == 45
+    assert row["seed"] == draw_trial(0, 45, redraw=row["redraws"])["seed"] != spec["seed"]
 
 
 def test_an_efficiency_trial_bounds_both_estimators_on_the_same_data() -> None:

@@ -10,6 +10,7 @@ from ._joint_readings import (
 )
 from ._mounted import STACKED_FITS, CaptureResult, MountCalibration, calibrate_mounted, fit_with_capture_errors, mount_from_single, POSE_DISAGREES
 from ._mount_report import mount_report_dict, write_mount_matrix, read_mount_matrix
+from ._accuracy import ARM_KINEMATICS, ARM_ACCURACY_CLASSES_M, ARM_ACCURACY_SOURCE, CALIBRATED_OVER_UNCALIBRATED, arm_accuracy_m
 from ._captures import CapturesTable, read_captures_csv, write_captures_csv, parse_joints, check_joint_limits, JOINT_UNITS, check_joint_reading
 
 __all__ = [
@@ -17,5 +18,6 @@ __all__ = [
     "JointReading", "MountTolerance", "NominalMount", "NominalMountCheck", "any_other_reading_within_limits", "check_nominal_mount", "mount_file_doubt", "nominal_mount_from_urdf", "read_nominal_mount",
     "reading_flags", "readings_of", "STACKED_FITS", "CaptureResult", "MountCalibration", "calibrate_mounted", "fit_with_capture_errors", "mount_from_single",
     "POSE_DISAGREES", "mount_report_dict", "write_mount_matrix", "read_mount_matrix", "CapturesTable", "read_captures_csv", "write_captures_csv", "parse_joints",
-    "check_joint_limits", "JOINT_UNITS", "check_joint_reading",
+    "check_joint_limits", "JOINT_UNITS", "check_joint_reading", "ARM_KINEMATICS", "ARM_ACCURACY_CLASSES_M", "ARM_ACCURACY_SOURCE",
+    "CALIBRATED_OVER_UNCALIBRATED", "arm_accuracy_m",
 ]

@@ -46,7 +46,7 @@ from ..geometry import (
 )
 from ..solve import (
     ASSIGN_TOL_M, Calibration, LocatedVertices, SolveOptions, Uncertainty, VertexAssignment, assign_vertices, calibrate_located,
-    capture_prior_for, check_touched, estimate_uncertainty, next_bad_touch,
+    capture_prior_for, check_touched, checked_scale, estimate_uncertainty, next_bad_touch, stated_trueness,
 )
 from ..target import Target
 
@@ -254,17 +254,21 @@ def _prior_deviation_m(prior: CapturePrior, points_camera: np.ndarray) -> float:
     return float(np.sqrt(2.0 * np.mean(variance)))
 
 
-def _widened_prior(decision, spread_sd_m: float, k_used: int, work_camera: np.ndarray, centroid_camera: np.ndarray) -> tuple[CapturePrior, float, list[str]]:
+def _widened_prior(decision, spread_sd_m: float, k_used: int, work_camera: np.ndarray, centroid_camera: np.ndarray,
+                   arm_sigma_m: float = 0.0) -> tuple[CapturePrior, float, list[str]]:
     """The per-capture prior widened by the clouds' noise (``decision``) and, with two or more captures, by their spread.
 
     The captures' own estimates scatter at the working point by the per-capture error itself (the touches are common
-    to all), so a spread (sd, metres) larger than the prior predicts there widens it. Returns the prior, its total
+    to all) and by the arm's error at each capture pose (``arm_sigma_m`` per axis, as stated), so a spread (sd, metres)
+    larger than both predict there widens the camera's prior to what the arm's share leaves. Returns the prior, its total
     inflation and the reasons.
     """
     per_capture, inflation, why = decision.prior, decision.inflation, list(decision.reasons)
     if k_used >= 2 and np.isfinite(spread_sd_m):
         predicted = float(np.sqrt(np.trace(per_capture.covariance_camera_m2(work_camera, centroid_camera))))
-        if spread_sd_m > predicted:
+        camera_share = float(np.sqrt(max(spread_sd_m**2 - 3.0 * arm_sigma_m**2, 0.0)))
+        if camera_share > predicted:
+            spread_sd_m = camera_share
             if predicted > 0:
                 per_capture, inflation = per_capture.scaled(spread_sd_m / predicted), inflation * spread_sd_m / predicted
             else:
@@ -272,6 +276,26 @@ def _widened_prior(decision, spread_sd_m: float, k_used: int, work_camera: np.nd
             why.append(f"the {k_used} captures' own estimates spread {spread_sd_m * 1e3:.4f} mm (sd) at the working point, more than the {predicted * 1e3:.4f} mm "
                        "the per-capture prior predicts: the prior is widened to the spread")
     return per_capture, inflation, why
+
+
+def _arm_error_from_spread(decision, spread_sd_m: float, k_used: int, work_camera: np.ndarray, centroid_camera: np.ndarray) -> float:
+    """The arm's absolute error (metres per axis) that the captures' spread shows beyond the datasheet prior; NaN with one capture.
+
+    Each capture's own estimate errs by the camera's per-capture error (the stated prior, widened by the cloud's noise)
+    and by the arm's error at its pose, independent between poses J1-J3 apart: ``sd^2 = predicted^2 + 3 sigma_arm^2``.
+    The excess over the prior is the arm's if the camera is as stated; 0 when there is none. Only a spread beyond the
+    chi-square 95 % quantile of the prior's prediction counts (``k_used - 1`` degrees of freedom): the captures' own
+    scatter alone exceeds the prior by chance half the time.
+    """
+    from scipy import stats
+
+    if k_used < 2 or not np.isfinite(spread_sd_m):
+        return float("nan")
+    predicted2 = float(np.trace(decision.prior.covariance_camera_m2(work_camera, centroid_camera)))
+    dof = k_used - 1
+    if spread_sd_m**2 <= predicted2 * stats.chi2.ppf(0.95, 3 * dof) / (3 * dof):
+        return 0.0
+    return float(np.sqrt(max(spread_sd_m**2 - predicted2, 0.0) / 3.0))
 
 
 def _spread_sd_m(mounts: list[np.ndarray], work_camera: np.ndarray) -> float:
@@ -513,6 +537,8 @@ def calibrate_mounted(
     if options.stacked_fit not in STACKED_FITS:
         raise InputError(f"stacked fit {options.stacked_fit!r}: expected one of {', '.join(STACKED_FITS)}")
     solve = replace(options, vertex_ids=tuple(int(i) for i in declared))
+    # Each cloud's scale against the target, corrected first with fit_scale (the captures' own fits and the stacked pairs then agree).
+    located = [loc if isinstance(loc, Exception) else checked_scale(loc, target, trueness=stated_trueness(options), fit_scale=options.fit_scale) for loc in located]
 
     # Each capture's own calibration: its own estimate, and the judge of whether its cloud holds the target at all.
     own: list[Calibration | None] = []
@@ -674,8 +700,25 @@ def calibrate_mounted(
     k_used = len(used)
     # The per-capture prior, widened by the clouds' noise (capture_prior_for) and, with two or more captures, by their spread:
     # the captures' own estimates scatter at the working point by the per-capture error itself (the touches are common to all).
-    per_capture, inflation, why = _widened_prior(decision, spread["working_point_sd_m"], k_used, work_camera, distinct_camera.mean(axis=0))
-    prior = per_capture.scaled(1.0 / np.sqrt(k_used))
+    arm_sigma_m, arm_estimate_m = options.robot_accuracy_sigma_m, _arm_error_from_spread(decision, spread["working_point_sd_m"], k_used, work_camera,
+                                                                                           distinct_camera.mean(axis=0))
+    # An arm stated exact (0) leaves the spread to the camera, as a user who knows the arm's error says; else a spread beyond
+    # the camera's prior and the stated arm is the arm's (the larger share of the bound: the touches are common to every capture).
+    arm_worse = bool(options.robot_accuracy_sigma_m > 0 and np.isfinite(arm_estimate_m) and arm_estimate_m > options.robot_accuracy_sigma_m)
+    # The spread is the arm's when it is beyond what the stated arm and the camera's prior explain together, else the camera's.
+    per_capture, inflation, why = _widened_prior(decision, spread["working_point_sd_m"], k_used, work_camera, distinct_camera.mean(axis=0),
+                                                 arm_sigma_m=arm_estimate_m if arm_worse else options.robot_accuracy_sigma_m)
+    if arm_worse:
+        # The arm errs differently at each capture pose, so its error shows in the captures' spread as the camera's per-capture
+        # error does: what the datasheet prior does not explain, if the camera is as stated, is the arm's.
+        warnings.append(f"the {k_used} captures spread {spread['working_point_sd_m'] * 1e3:.3f} mm (sd) at the working point, more than the camera's "
+                        f"datasheet prior explains: if the camera is as stated, the arm errs by about {arm_estimate_m * 1e3:.3f} mm per axis, more than the "
+                        f"{options.robot_accuracy_sigma_m * 1e3:.3g} mm stated ({options.robot_accuracy_source}); the bound takes {arm_estimate_m * 1e3:.3f} mm. "
+                        "Check the arm's kinematic calibration, or state its accuracy with --robot-accuracy-mm")
+        why.append(f"the arm's absolute accuracy is taken as {arm_estimate_m * 1e3:.3f} mm per axis, as the captures' spread shows it, above the "
+                   f"{options.robot_accuracy_sigma_m * 1e3:.3g} mm stated")
+        arm_sigma_m = arm_estimate_m
+    prior = per_capture.scaled(1.0 / np.sqrt(k_used)).with_scale_floor(decision.measured_scale_sigma)  # a measured scale drift is common to every capture
     assumptions = decision.assumptions + (f"the camera's per-capture errors are independent between captures: averaged over the {k_used} used, "
                                           "their variance divided by it (an error common to every capture, a slow drift, is not averaged)",)
     # The model estimator's per-capture fit errors, independent between captures: their mean's covariance (camera frame).
@@ -684,7 +727,8 @@ def calibrate_mounted(
     uncertainty = estimate_uncertainty(base_from_camera, distinct_camera, None, working_distance_m=working_distance, prior=prior, cov_fit_twist_camera=cov_fit,
                                        sigma_m=float(np.sqrt(sigma2)), dof=3 * len(final_rows) - 6, prior_stated=decision.stated, inflation=inflation,
                                        inflation_reasons=tuple(why), assumptions=assumptions, noise_ratio=decision.noise_ratio,
-                                       robot_accuracy_sigma_m=options.robot_accuracy_sigma_m)
+                                       robot_accuracy_sigma_m=arm_sigma_m, scale_checks=decision.scale_checks, robot_accuracy_estimated_m=arm_estimate_m,
+                                       scale_bias=decision.scale_bias)
     return MountCalibration(
         mount_from_camera=mount_from_camera, base_from_camera=base_from_camera, reference=reference, captures=tuple(results),
         touch_rows=final_rows, touch_vertex_ids=assignment.vertex_of_row[final_rows - 1], touch_rms_m=touch_rms, touch_loo_m=touch_loo,

@@ -85,6 +85,9 @@ class CameraModel:
         The 2D camera's optical centre in the depth camera's optical frame (x right, y down, z forward), axes parallel.
     source : str
         Where the values come from.
+    scale_trueness : float or None
+        The largest relative scale error the datasheet allows (its trueness, "< 0.2 % of distance" is 0.002); None if it
+        states none. A cloud whose scale, measured against the target, lies beyond it is not ``ok``.
     """
 
     name: str
@@ -108,6 +111,7 @@ class CameraModel:
     color_intrinsics: CameraIntrinsics | None = None
     color_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     source: str = ""
+    scale_trueness: float | None = None
 
     @property
     def focal_px(self) -> float:
@@ -150,7 +154,7 @@ class CameraModel:
                 "noise_z0_mm": self.noise_z0_m * 1e3, "noise_grazing_mm": self.noise_grazing_m * 1e3, "focal_px": self.focal_px,
                 "baseline_mm": self.baseline_m * 1e3, "disparity_step_px": self.disparity_step_px, "disparity_offset_sigma_px": self.disparity_offset_sigma_px,
                 "rotation_sigma_deg": float(np.degrees(self.rotation_sigma_rad)), "translation_sigma_mm": self.translation_sigma_m * 1e3,
-                "scale_sigma_ppm": self.scale_sigma * 1e6, "fused_noise_factor": self.fused_noise_factor, "source": self.source}
+                "scale_sigma_ppm": self.scale_sigma * 1e6, "scale_trueness_ppm": None if self.scale_trueness is None else self.scale_trueness * 1e6, "fused_noise_factor": self.fused_noise_factor, "source": self.source}
 
 
 #: The presets of ``--camera-model``, and the twin's cameras. Their values and sources are in README.md ("Camera models",
@@ -165,7 +169,8 @@ CAMERA_MODELS: dict[str, CameraModel] = {
         intrinsics=CameraIntrinsics(1920, 1200, 2760.0, 2760.0, 959.5, 599.5), min_range_m=0.6, max_range_m=1.6, depth_scale_m=1e-4,
         noise_a_m=0.06e-3, noise_b_per_m=0.12e-3, noise_z0_m=0.6, noise_grazing_m=0.01e-3, baseline_m=0.135,
         disparity_step_px=1.0 / 256.0, disparity_offset_sigma_px=0.02, rotation_sigma_rad=0.05e-3, translation_sigma_m=0.03e-3, scale_sigma=60e-6,
-        source="Zivid ONE+ M datasheet: point precision 60 um at 0.6 m, trueness < 0.2 % of distance, 1920x1200, baseline 135 mm; see README"),
+        source="Zivid ONE+ M datasheet: point precision 60 um at 0.6 m, trueness < 0.2 % of distance, 1920x1200, baseline 135 mm; see README",
+        scale_trueness=0.002),
     "kinect360": CameraModel(
         name="kinect360", description="Microsoft Kinect 360 (v1), KinectFusion scan of 24 frames",
         intrinsics=CameraIntrinsics(640, 480, 575.8, 575.8, 314.5, 235.5), min_range_m=0.8, max_range_m=4.0, depth_scale_m=1e-3,

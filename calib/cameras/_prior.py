@@ -52,6 +52,10 @@ class CapturePrior:
     def is_zero(self) -> bool:
         return self.rotation_sigma_rad == 0 and self.translation_sigma_m == 0 and self.scale_sigma == 0
 
+    def with_scale_floor(self, scale_sigma: float) -> "CapturePrior":
+        """This prior with its scale sigma at least ``scale_sigma`` (dimensionless); itself when already so."""
+        return self if scale_sigma <= self.scale_sigma else CapturePrior(self.rotation_sigma_rad, self.translation_sigma_m, float(scale_sigma))
+
     def scaled(self, factor: float) -> "CapturePrior":
         """Every sigma times ``factor`` (>= 0)."""
         return CapturePrior(self.rotation_sigma_rad * factor, self.translation_sigma_m * factor, self.scale_sigma * factor)

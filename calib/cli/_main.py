@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..arm import STACKED_FITS
+from ..arm import ARM_ACCURACY_CLASSES_M, ARM_ACCURACY_SOURCE, ARM_KINEMATICS, STACKED_FITS, arm_accuracy_m
 from ..cameras import CAMERA_MODELS, CapturePrior, camera_model, camera_model_doubt
 from ..detect import DETECTORS, RANSAC_BACKENDS, PlaneDetectionOptions
 from ..errors import CalibrationError, InputError
@@ -64,8 +64,9 @@ def _parse_roi(text: str | None) -> np.ndarray | None:
 
 
 def _solve_options(args: argparse.Namespace, vertex_ids) -> SolveOptions:
-    if getattr(args, "robot_accuracy_mm", 0.0) is not None and not (np.isfinite(args.robot_accuracy_mm) and args.robot_accuracy_mm >= 0):
+    if getattr(args, "robot_accuracy_mm", None) is not None and not (np.isfinite(args.robot_accuracy_mm) and args.robot_accuracy_mm >= 0):
         raise InputError(f"--robot-accuracy-mm must be a number >= 0, got {args.robot_accuracy_mm}")
+    accuracy_m, accuracy_source = _stated_arm_accuracy(args)
     for name in ("outlier_mm", "working_distance_mm"):
         v = getattr(args, name, None)
         if v is not None and not v > 0:
@@ -93,8 +94,18 @@ def _solve_options(args: argparse.Namespace, vertex_ids) -> SolveOptions:
     return SolveOptions(vertex_ids=vertex_ids, strict_order=getattr(args, "strict_order", False), min_vertices=args.min_vertices,
                         max_excluded=getattr(args, "max_excluded", 2), outlier_floor_m=getattr(args, "outlier_mm", 0.5) * 1e-3,
                         working_distance_m=None if args.working_distance_mm is None else args.working_distance_mm * 1e-3, capture_prior=prior,
-                        camera_model=model, estimator=getattr(args, "estimator", DEFAULT_ESTIMATOR), robot_accuracy_sigma_m=getattr(args, "robot_accuracy_mm", 0.0) * 1e-3,
-                        stacked_fit=getattr(args, "stacked_fit", "kabsch"))
+                        camera_model=model, estimator=getattr(args, "estimator", DEFAULT_ESTIMATOR), robot_accuracy_sigma_m=accuracy_m,
+                        robot_accuracy_source=accuracy_source,
+                        stacked_fit=getattr(args, "stacked_fit", "kabsch"), fit_scale=bool(getattr(args, "fit_scale", False)))
+
+
+def _stated_arm_accuracy(args: argparse.Namespace) -> tuple[float, str]:
+    """The arm's absolute accuracy (metres per axis) the bound takes, and where it came from, for the report."""
+    if not getattr(args, "uncertainty_options", False):
+        return 0.0, "not used (no transform is estimated)"
+    if args.robot_accuracy_mm is not None:
+        return args.robot_accuracy_mm * 1e-3, "--robot-accuracy-mm"
+    return arm_accuracy_m(args.arm_kinematics), f"the class value of an arm with {args.arm_kinematics} kinematics (--arm-kinematics; {ARM_ACCURACY_SOURCE})"
 
 
 def _detection_options(args: argparse.Namespace) -> PlaneDetectionOptions:
@@ -207,6 +218,16 @@ def _print_prior(u: dict) -> None:
     else:
         print(f"  (with the camera's per-capture errors: rotation {prior['rotation_sigma_deg']:.4g} deg, shift {prior['translation_sigma_mm']:.4g} mm, "
               f"scale {prior['scale_sigma_ppm']:.4g} ppm; residuals alone: {u['predicted_error_from_residuals_alone_mm']:.4f} mm)")
+    terms = u.get("terms_at_working_distance_rms_mm")
+    if terms:
+        print("  terms at that point (RMS): " + ", ".join(f"{k.replace('_', ' ')} {v:.4f} mm" for k, v in terms.items())
+              + f"; the largest: {u['dominant_term'].replace('_', ' ')}")
+        print(f"  the arm's absolute accuracy in it: {u['robot_accuracy_sigma_mm']:.3g} mm per axis; without it, 95 % within "
+              f"{u['predicted_error_bound95_without_arm_mm']:.4f} mm")
+    for c in u.get("scale_checks", []):
+        print(f"  scale against the target: {c['scale_error_ppm']:+.0f} ppm (+-{c['sigma_ppm']:.0f}, {c['vertices']} vertices on measured faces)"
+              + (f", stated trueness +-{c['stated_trueness_ppm']:.0f} ppm" if c["stated_trueness_ppm"] is not None else "")
+              + (" (corrected, --fit-scale)" if c["corrected"] else ""))
     if u.get("cloud_noise_over_datasheet") is not None:
         print(f"  the cloud's faces: fit residuals {u['cloud_noise_over_datasheet']:.2f} x the datasheet's point noise")
     for why in u.get("prior_inflation_reasons", []):
@@ -578,11 +599,19 @@ def _add_common(p: argparse.ArgumentParser, *, uncertainty: bool = True, capture
         p.add_argument("--camera-rotation-sigma-deg", type=float, help="the camera's per-capture rotation error, per axis (its datasheet trueness; default: the --camera-model's, else 0)")
         p.add_argument("--camera-translation-sigma-mm", type=float, help="the camera's per-capture shift, per axis (default: the --camera-model's, else 0)")
         p.add_argument("--camera-scale-sigma-ppm", type=float, help="the camera's per-capture scale error (default: the --camera-model's, else 0)")
-        p.add_argument("--robot-accuracy-mm", type=float, default=0.0,
-                       help="the arm's absolute accuracy at the touches, per axis: an error common to every touch, which no residual shows "
-                            "(default 0: a calibrated arm; an uncalibrated small arm is about 0.4)")
+        p.add_argument("--arm-kinematics", choices=ARM_KINEMATICS, default="uncalibrated",
+                       help="whether the arm's kinematic parameters were calibrated (a maker's option or a laser-tracker calibration): sets the "
+                            "arm's absolute accuracy in the bound to its class value, " + ", ".join(f"{k} {v * 1e3:g} mm" for k, v in ARM_ACCURACY_CLASSES_M.items())
+                            + " per axis (default uncalibrated)")
+        p.add_argument("--robot-accuracy-mm", type=float, default=None,
+                       help="the arm's absolute accuracy at the touches, per axis, as its calibration certificate states it: an error common to every "
+                            "touch, which no residual shows (default: --arm-kinematics's class value; 0 states an exact arm)")
+        p.add_argument("--fit-scale", action="store_true",
+                       help="correct each cloud's scale by the one measured against the target's known size before the fit (a camera whose scale "
+                            "has drifted); the report says by how much. Without it the scale is measured and checked against --camera-model's trueness")
+        p.set_defaults(uncertainty_options=True)
     else:
-        p.set_defaults(robot_accuracy_mm=0.0, working_distance_mm=None, camera_model=None, camera_rotation_sigma_deg=None, camera_translation_sigma_mm=None, camera_scale_sigma_ppm=None)
+        p.set_defaults(uncertainty_options=False, fit_scale=False, robot_accuracy_mm=None, arm_kinematics="uncalibrated", working_distance_mm=None, camera_model=None, camera_rotation_sigma_deg=None, camera_translation_sigma_mm=None, camera_scale_sigma_ppm=None)
     v = VerdictThresholds()
     p.add_argument("--ok-rms-mm", type=float, default=v.ok_rms_m * 1e3, help=f"verdict ok up to this residual RMS (default {v.ok_rms_m * 1e3:g})")
     p.add_argument("--ok-max-mm", type=float, default=v.ok_max_m * 1e3, help=f"verdict ok up to this largest residual (default {v.ok_max_m * 1e3:g})")

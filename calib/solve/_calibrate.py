@@ -14,10 +14,11 @@ from ..geometry import apply_transform, rigid_transform_kabsch
 from ..target import Target, check_vertex_ids, load_target
 from ._correspondence import ASSIGN_TOL_M, VertexAssignment, assign_vertices, check_touched_geometry
 from ._locate import DEFAULT_ESTIMATOR, FacePlane, LocatedVertices, locate_vertices
+from ._scale import ScaleCheck, checked_scale
 from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
 
 __all__ = ["Calibration", "Exclusion", "PriorDecision", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "capture_prior_for", "check_touched",
-           "next_bad_touch"]
+           "next_bad_touch", "stated_trueness"]
 
 
 @dataclass(frozen=True)
@@ -52,12 +53,18 @@ class SolveOptions:
         How :func:`calibrate` finds the vertices in the cloud (:func:`locate_vertices`).
     robot_accuracy_sigma_m : float, metres
         The arm's absolute accuracy at the touches, per axis: an error common to every touch, which no residual shows
-        (0: a calibrated arm, stated as an assumption in the report).
+        (0: an exact arm, stated as an assumption in the report). ``calib.arm_accuracy_m`` gives the class values.
     stacked_fit : {"kabsch", "gls"}
         Several captures only (:func:`calib.calibrate_mounted`): ``"kabsch"`` fits the stacked pairs as exact up to
         point noise; ``"gls"`` also estimates each capture's own camera error under the per-capture prior
         (:func:`calib.fit_with_capture_errors`), the prior widened as the uncertainty's is: by the cloud's noise, and to
         the captures' own estimates' spread when that is larger (so without a camera model the spread alone sets it).
+    robot_accuracy_source : str
+        Where ``robot_accuracy_sigma_m`` came from, for the report's assumptions (an option, a class value).
+    fit_scale : bool
+        Correct each cloud's scale by the one measured against the target's known size (:func:`calib.checked_scale`)
+        before the fit; the report says so. Without it the scale is measured, widens the bound when it is, and a scale
+        beyond the camera model's stated trueness makes the verdict ``poor``.
     """
 
     vertex_ids: tuple[int, ...] | None = None
@@ -72,6 +79,8 @@ class SolveOptions:
     estimator: str = DEFAULT_ESTIMATOR
     robot_accuracy_sigma_m: float = 0.0
     stacked_fit: str = "kabsch"
+    robot_accuracy_source: str = "--robot-accuracy-mm"
+    fit_scale: bool = False
 
 
 @dataclass(frozen=True)
@@ -407,6 +416,7 @@ def calibrate_located(touched_base: np.ndarray, located: LocatedVertices, *, tar
     """
     touched, declared = check_touched(touched_base, target, options)
     t1 = time.perf_counter()
+    located = checked_scale(located, target, trueness=stated_trueness(options), fit_scale=options.fit_scale)
     assignment = assign_vertices(touched, declared, target)
     if options.strict_order and assignment.relabelled:
         rows = "; ".join(f"row {r} is vertex {f}, not {d}" for r, d, f in assignment.relabelled)
@@ -459,7 +469,8 @@ def calibrate_located(touched_base: np.ndarray, located: LocatedVertices, *, tar
     residuals = t_base - apply_transform(base_from_camera, v_cam)
     _check_model_against_faces(located, base_from_camera, t_base, ids)
     prior = capture_prior_for([located], options, depth_m=float(np.mean(v_cam[:, 2])))
-    uncertainty = estimate_uncertainty(base_from_camera, v_cam, residuals, working_distance_m=options.working_distance_m, prior=prior.prior,
+    uncertainty = estimate_uncertainty(base_from_camera, v_cam, residuals, working_distance_m=options.working_distance_m, prior=prior.prior.with_scale_floor(prior.measured_scale_sigma),
+                                       scale_checks=prior.scale_checks, scale_bias=prior.scale_bias,
                                        cov_fit_twist_camera=located.camera_from_target_covariance, prior_stated=prior.stated, inflation=prior.inflation, inflation_reasons=prior.reasons,
                                        assumptions=prior.assumptions, noise_ratio=prior.noise_ratio, robot_accuracy_sigma_m=options.robot_accuracy_sigma_m)
     t2 = time.perf_counter()
@@ -492,6 +503,15 @@ class PriorDecision:
         The captures' median noise ratio (NaN without a camera model).
     noise_checks : tuple of NoiseCheck
         Each capture's face-by-face comparison.
+    scale_checks : tuple of ScaleCheck
+        Each capture's scale against the target (those that could be measured).
+    measured_scale_sigma : float
+        The scale's uncertainty once measured, which the bound takes at least (a drift common to every capture, so not
+        averaged over them): the measurement's sigma (over the captures, inverse-variance weighted), or with ``fit_scale``
+        the corrections' largest sigma; 0 when none is measured.
+    scale_bias : float
+        The measured scale error left in the result (not corrected), whose shift ``k c`` the bound adds as a known error;
+        0 when none is measured (or it was corrected, or the cloud is fused).
     """
 
     stated: CapturePrior
@@ -501,6 +521,9 @@ class PriorDecision:
     assumptions: tuple[str, ...]
     noise_ratio: float
     noise_checks: tuple[NoiseCheck, ...] = ()
+    scale_checks: tuple[ScaleCheck, ...] = ()
+    measured_scale_sigma: float = 0.0
+    scale_bias: float = 0.0
 
 
 def _check_model_against_faces(located: LocatedVertices, base_from_camera: np.ndarray, touched_base: np.ndarray, vertex_ids: np.ndarray) -> None:
@@ -570,11 +593,45 @@ def capture_prior_for(located: list[LocatedVertices], options: SolveOptions, *, 
     if model is None:
         assumptions.append("the cloud's noise was not compared with a datasheet (give --camera-model)")
     if options.robot_accuracy_sigma_m > 0:
-        assumptions.append(f"the arm's absolute accuracy at the touches is {options.robot_accuracy_sigma_m * 1e3:.3g} mm per axis (--robot-accuracy-mm), "
+        assumptions.append(f"the arm's absolute accuracy at the touches is {options.robot_accuracy_sigma_m * 1e3:.3g} mm per axis ({options.robot_accuracy_source}), "
                            "an error common to every touch that no residual shows; a TCP offset is not in the bound")
     else:
         assumptions.append("the touches' errors are independent between vertices: an error common to every touch (a TCP offset, the arm's absolute "
-                           "accuracy at the target) moves the result without a trace in the residuals and is not in the bound (state it with --robot-accuracy-mm)")
-    return PriorDecision(stated, stated.scaled(inflation), inflation, tuple(reasons), tuple(assumptions), ratio, checks)
+                           "accuracy at the target) moves the result without a trace in the residuals and is not in the bound: the arm is taken as exact "
+                           "(state its accuracy with --robot-accuracy-mm or --arm-kinematics)")
+    # What the prior explains of an apparent scale: its scale sigma, and its depth offset dz over the depth (a range offset is a scale over a small target).
+    offset_rel = depth_m / (model.focal_px * model.baseline_m) * model.disparity_offset_sigma_px if model is not None and options.capture_prior is None else 0.0
+    expected = float(np.hypot(stated.scale_sigma * inflation, offset_rel * inflation))
+    scales = tuple(replace(loc.scale_check, expected=expected) for loc in located if loc.scale_check is not None)
+    measured, bias = 0.0, 0.0
+    corrected = [c for c in scales if c.corrected]
+    fused = model is not None and model.fusion
+    if fused and scales and not corrected:
+        # A fused scan's surfaces sit a fraction of a TSDF voxel off the true ones: the target looks larger or smaller about its own
+        # centre, which its shape cannot tell from a scale about the camera's origin (the Kinect's vertices show some 1000-3000 ppm).
+        assumptions.append(f"the cloud is fused ({model.name}): its surfaces' offset mimics a scale, so the scale measured against the target "
+                           f"({', '.join(f'{c.scale_error * 1e6:+.0f} ppm' for c in scales)}) is reported, not used; the datasheet states no trueness")
+        scales = tuple(replace(c, trueness=None) for c in scales)
+    elif corrected:
+        measured = max(c.sigma for c in corrected)
+        reasons.append(f"the cloud's scale was corrected by the one measured against the target ({', '.join(f'{c.scale_error * 1e6:+.0f} ppm' for c in corrected)}, "
+                       f"--fit-scale): the result's scale error is taken as that measurement's, +-{measured * 1e6:.0f} ppm")
+    elif any(c.significant for c in scales):
+        # The scale is measured: its error moves the result by k c (c the vertices' centroid, camera frame), known up to the
+        # measurement's sigma. The bound takes that shift as a known bias and the measurement's sigma as the scale's uncertainty.
+        weights = np.array([1.0 / c.sigma**2 for c in scales])
+        bias = float(np.sum(weights * np.array([c.scale_error for c in scales])) / np.sum(weights))
+        measured = float(np.sqrt(1.0 / np.sum(weights)))
+        reasons.append(f"the cloud's scale, measured against the target's known size, is {bias * 1e6:+.0f} ppm (+-{measured * 1e6:.0f}), more than the camera's "
+                       f"prior explains ({expected * 1e6:.0f} ppm): the bound adds the shift it makes as a known error, with its sigma "
+                       "(--fit-scale corrects it instead)")
+    if not scales:
+        assumptions.append("the cloud's scale could not be measured against the target (fewer than 5 vertices on measured faces): it is taken as the prior states")
+    return PriorDecision(stated, stated.scaled(inflation), inflation, tuple(reasons), tuple(assumptions), ratio, checks, scales, measured, bias)
+
+
+def stated_trueness(options: SolveOptions) -> float | None:
+    """The camera model's stated scale trueness (relative), None without a camera model or a stated one."""
+    return None if options.camera_model is None else options.camera_model.scale_trueness
 
 

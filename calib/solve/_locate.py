@@ -109,6 +109,9 @@ class LocatedVertices:
     camera_from_target_covariance : (6, 6) float array, or None
         With ``estimator="model"``: the pose fit's covariance, left twist [omega (rad); v (m)] in the camera optical
         frame; else None.
+    scale_check : calib.ScaleCheck or None
+        The cloud's scale measured against the target (:func:`calib.checked_scale` sets it; with ``fit_scale`` the
+        fields above are then the rescaled cloud's); None until checked.
     """
 
     vertices_camera: np.ndarray
@@ -123,6 +126,7 @@ class LocatedVertices:
     vertices_camera_intersected: np.ndarray | None = None
     camera_from_target: np.ndarray | None = None
     camera_from_target_covariance: np.ndarray | None = None
+    scale_check: "ScaleCheck | None" = None  # noqa: F821 (calib.solve._scale, which imports this module)
 
 
 def _face_planes(cloud: np.ndarray, planes: list[DetectedPlane], labelling: FaceLabelling, target: Target, *, edge_guard_m: float) -> list[FacePlane | None]:

@@ -96,6 +96,31 @@ def residual_verdict(rms_m: float, norms_m: np.ndarray, thresholds: VerdictThres
     return verdict_of(rms_m, float(norms_m.max()) if len(norms_m) else float("nan"), thresholds)
 
 
+_VERDICT_ORDER = ("ok", "poor", "fail")
+
+
+def uncertainty_verdict(verdict: str, reasons: list[str], uncertainty) -> tuple[str, list[str]]:
+    """The residuals' verdict and reasons, made at least ``poor`` by what the uncertainty shows that no residual does:
+    a cloud's scale beyond its camera's stated trueness (``calib.ScaleCheck.outside_trueness``, not corrected).
+
+    Parameters
+    ----------
+    verdict : {"ok", "poor", "fail"}
+        The residuals' verdict (:func:`verdict_of`).
+    reasons : list of str
+        Its reasons.
+    uncertainty : Uncertainty or None
+        The calibration's uncertainty (its ``scale_checks``).
+    """
+    if uncertainty is None:
+        return verdict, reasons
+    off = [c for c in uncertainty.scale_checks if c.outside_trueness and not c.corrected]
+    if not off:
+        return verdict, reasons
+    worst = max(off, key=lambda c: abs(c.scale_error))
+    return _VERDICT_ORDER[max(_VERDICT_ORDER.index(verdict), 1)], [*reasons, worst.reason("the camera")]
+
+
 def residual_entries(rms_m: float, norms_m: np.ndarray) -> dict:
     """A report's ``vertex_rms_mm`` and ``vertex_max_mm`` (``None`` without residuals) from metres."""
     return {"vertex_rms_mm": rms_m * 1e3, "vertex_max_mm": float(norms_m.max() * 1e3) if len(norms_m) else None}
@@ -146,7 +171,7 @@ def report_dict(calibration, thresholds: VerdictThresholds = VerdictThresholds()
 
 @report_dict.register
 def _report_of_one_capture(cal: Calibration, thresholds: VerdictThresholds = VerdictThresholds()) -> dict:
-    verdict, reasons = residual_verdict(cal.rms_m, cal.residual_norms_m, thresholds)
+    verdict, reasons = uncertainty_verdict(*residual_verdict(cal.rms_m, cal.residual_norms_m, thresholds), cal.uncertainty)
     same_frame = same_frame_reason(cal.base_from_camera)
     if same_frame:
         verdict, reasons = "fail", [same_frame, *reasons]

@@ -117,20 +117,40 @@ class Uncertainty:
     noise_ratio: float = float("nan")
     cov_fit_twist_camera: np.ndarray | None = None
     robot_accuracy_sigma_m: float = 0.0
+    scale_checks: tuple = ()
+    robot_accuracy_estimated_m: float = float("nan")
+    scale_bias_base_m: np.ndarray | None = None
 
     def point_covariance_parts_m2(self, point_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The (3,3) covariances (metres^2) at a base-frame point: (from the residuals' estimated sigma, from the stated sigmas)."""
-        y = np.asarray(point_base, float)
+        terms = self.terms_m2(point_base)
+        return terms["residuals"], ((np.zeros((3, 3)) + terms["camera"]) + terms["arm"]) + terms["model_fit"]
+
+    def terms_m2(self, point_base: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The (3,3) covariances (metres^2) at a base-frame point (default the working point), term by term.
+
+        Keys: ``"residuals"`` (the touches' and the vertices' independent errors, as the residuals show them),
+        ``"camera"`` (the per-capture prior: the camera frame's rotation, shift and scale), ``"model_fit"`` (the
+        model-based estimator's pose of the target, when used) and ``"arm"`` (the arm's stated absolute accuracy).
+        Their sum is :meth:`point_covariance_m2`.
+        """
+        y = self.working_point_base if point_base is None else np.asarray(point_base, float)
         a = skew(y - self.centroid_base)
-        residual = a @ self.cov_rotation_rad2 @ a.T + self.cov_centroid_m2
-        known = np.zeros((3, 3))
+        terms = {"residuals": a @ self.cov_rotation_rad2 @ a.T + self.cov_centroid_m2, "camera": np.zeros((3, 3)), "model_fit": np.zeros((3, 3)),
+                 "arm": self.robot_accuracy_sigma_m**2 * np.eye(3)}
         if not self.prior.is_zero and self.base_from_camera is not None:
             r, t = self.base_from_camera[:3, :3], self.base_from_camera[:3, 3]
-            known = known + r @ self.prior.covariance_camera_m2(r.T @ (y - t), self.centroid_camera) @ r.T
-        known = known + self.robot_accuracy_sigma_m**2 * np.eye(3)
+            terms["camera"] = r @ self.prior.covariance_camera_m2(r.T @ (y - t), self.centroid_camera) @ r.T
         if self.cov_fit_twist_camera is not None and self.base_from_camera is not None:
-            known = known + point_covariance(compose_base_from_camera_covariance(np.zeros((6, 6)), self.cov_fit_twist_camera, self.base_from_camera), y)
-        return residual, known
+            terms["model_fit"] = point_covariance(compose_base_from_camera_covariance(np.zeros((6, 6)), self.cov_fit_twist_camera, self.base_from_camera), y)
+        return terms
+
+    @property
+    def dominant_term(self) -> str:
+        """The term of :meth:`terms_m2` with the largest variance at the working point, or ``"scale_bias"`` when the
+        measured scale's shift is larger still."""
+        sizes = {k: float(np.trace(v)) for k, v in self.terms_m2().items()} | {"scale_bias": self.scale_bias_m**2}
+        return max(sizes, key=sizes.get)
 
     def point_covariance_m2(self, point_base: np.ndarray) -> np.ndarray:
         """(3,3) covariance of the calibration's error at a base-frame point (metres^2)."""
@@ -155,7 +175,14 @@ class Uncertainty:
             widen = float(3.0 * stats.f.ppf(level, 3, self.dof) / stats.chi2.ppf(level, 3))
         if extra_cov_m2 is not None:
             known = known + np.asarray(extra_cov_m2, float)
-        return norm_quantile_m(widen * residual + known, z=float(stats.norm.ppf(level)))
+        radius = norm_quantile_m(widen * residual + known, z=float(stats.norm.ppf(level)))
+        # A measured, uncorrected scale shifts every point by the same known vector: |bias + e| <= |bias| + |e|.
+        return radius + self.scale_bias_m
+
+    @property
+    def scale_bias_m(self) -> float:
+        """Length (metres) of the known shift an uncorrected measured scale makes (0 without one)."""
+        return 0.0 if self.scale_bias_base_m is None else float(np.linalg.norm(self.scale_bias_base_m))
 
     @property
     def rotation_sigma_rad(self) -> float:
@@ -169,7 +196,7 @@ class Uncertainty:
     @property
     def working_point_sigma_m(self) -> float:
         """Predicted RMS (3-D) error of a point at the working distance."""
-        return float(np.sqrt(np.trace(self.cov_working_point_m2)))
+        return float(np.sqrt(np.trace(self.cov_working_point_m2) + self.scale_bias_m**2))
 
     @property
     def working_point_bound95_m(self) -> float:
@@ -200,6 +227,12 @@ class Uncertainty:
             "cloud_noise_over_datasheet": None if not np.isfinite(self.noise_ratio) else self.noise_ratio,
             "model_fit_included": self.cov_fit_twist_camera is not None,
             "robot_accuracy_sigma_mm": self.robot_accuracy_sigma_m * 1e3,
+            "predicted_error_bound95_without_arm_mm": replace(self, robot_accuracy_sigma_m=0.0).bound_m(0.95) * 1e3,
+            "terms_at_working_distance_rms_mm": {k: float(np.sqrt(max(np.trace(v), 0.0)) * 1e3) for k, v in self.terms_m2().items()}
+            | {"scale_bias": self.scale_bias_m * 1e3},
+            "dominant_term": self.dominant_term,
+            "scale_checks": [c.as_dict() for c in self.scale_checks],
+            "robot_accuracy_estimated_mm": None if not np.isfinite(self.robot_accuracy_estimated_m) else self.robot_accuracy_estimated_m * 1e3,
             "assumptions": list(self.assumptions),
         }
 
@@ -224,7 +257,11 @@ def estimate_uncertainty(base_from_camera: np.ndarray, vertices_camera: np.ndarr
         touches' error alone) and is added as known
     described : ``prior_stated``, ``inflation``, ``inflation_reasons``, ``assumptions``, ``noise_ratio``: how the prior
         was arrived at, for the report; ``robot_accuracy_sigma_m``: the arm's stated absolute accuracy at the touches (metres
-        per axis, an error common to every touch), added at every point
+        per axis, an error common to every touch), added at every point; ``scale_checks``: the captures' scales measured
+        against the target (``calib.ScaleCheck``), for the report; ``robot_accuracy_estimated_m``: the arm's error
+        (metres per axis) that several captures' spread shows (NaN with one capture); ``scale_bias``: a measured scale
+        error left in the result (dimensionless), whose shift ``R (k c)`` (``c`` the vertices' centroid, camera frame)
+        every bound adds as known (``scale_bias_base_m``)
 
     Returns
     -------
@@ -233,6 +270,9 @@ def estimate_uncertainty(base_from_camera: np.ndarray, vertices_camera: np.ndarr
         the centroid's shift, the camera origin and the working point (m^2); ``sigma_m`` (metres, per axis)
         is NaN when ``3n - 6 <= 0``.
     """
+    scale_bias = float(described.pop("scale_bias", 0.0))
+    if scale_bias:  # the measured scale's shift k c (camera frame), as the base sees it
+        described["scale_bias_base_m"] = base_from_camera[:3, :3] @ (scale_bias * vertices_camera.mean(axis=0))
     x = vertices_camera @ base_from_camera[:3, :3].T + base_from_camera[:3, 3]
     n = len(x)
     if sigma_m is None:

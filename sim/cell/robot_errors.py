@@ -138,6 +138,27 @@ class RobotErrorModel:
             "tcp": replace(off, tcp_error_m=self.tcp_error_m),
         }[source]
 
+    @classmethod
+    def of_arm(cls, kinematics: str, **magnitudes_mm) -> "RobotErrorModel":
+        """An arm whose kinematics are ``"uncalibrated"`` (the default kinematic errors) or ``"calibrated"`` (the same errors
+        scaled by ``calib.CALIBRATED_OVER_UNCALIBRATED``, what a kinematic calibration leaves), with the other magnitudes
+        as :meth:`from_mm` takes them."""
+        import calib
+
+        if kinematics not in calib.ARM_KINEMATICS:
+            raise InputError(f"arm kinematics {kinematics!r}: expected one of {', '.join(calib.ARM_KINEMATICS)}")
+        f = 1.0 if kinematics == "uncalibrated" else calib.CALIBRATED_OVER_UNCALIBRATED
+        return cls.from_mm(absolute_accuracy=True, link_sigma_mm=DEFAULT_LINK_SIGMA_MM * f, joint_zero_sigma_deg=DEFAULT_JOINT_ZERO_SIGMA_DEG * f, **magnitudes_mm)
+
+    @property
+    def kinematics(self) -> str:
+        """What a user of this arm would state (``calib.ARM_KINEMATICS``): ``"uncalibrated"`` with kinematic errors larger than a
+        calibration leaves, else ``"calibrated"`` (an exact arm, the twin's default, is a calibrated arm idealised)."""
+        import calib
+
+        calibrated_link_m = DEFAULT_LINK_SIGMA_MM * _MM * calib.CALIBRATED_OVER_UNCALIBRATED
+        return "uncalibrated" if self.absolute_accuracy and self.link_sigma_m > calibrated_link_m * (1 + 1e-9) else "calibrated"
+
     @property
     def is_off(self) -> bool:
         """True if no source is on."""

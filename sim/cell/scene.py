@@ -20,7 +20,13 @@ from .board import BoardPlacement, BoardSpec
 from .mesh import target_mesh, write_obj
 from .bullet import p
 
-__all__ = ["TargetPlacement", "Scene", "SceneBoard"]
+
+class SetupError(InputError):
+    """The twin cannot set up the cell it was asked for: a view out of the arm's reach, a capture pose that collides or does
+    not show the target. A study that draws its cells redraws one (``sim.studies.trust``); a user's command refuses it as
+    bad input (exit code 2)."""
+
+__all__ = ["TargetPlacement", "Scene", "SceneBoard", "SetupError"]
 
 
 def _rot_z(yaw_rad: float) -> np.ndarray:

@@ -16,6 +16,7 @@ _FLAGS = {  # CLI flag -> factor
     "vertices": "vertices", "target_x_mm": "target_x_mm", "target_y_mm": "target_y_mm", "target_yaw_deg": "target_yaw_deg",
     "detect_voxel_mm": "detect_voxel_mm", "captures": "captures", "absolute_accuracy": "absolute_accuracy",
     "frames": "frames", "estimator": "estimator", "target": "target", "stacked_fit": "stacked_fit", "table_candidates": "table_candidates",
+    "arm": "arm", "robot_accuracy_mm": "robot_accuracy_mm", "scale_error_ppm": "scale_error_ppm",
 }
 
 
@@ -93,6 +94,11 @@ def add_sweep_command(sub: "argparse._SubParsersAction") -> None:
     p.add_argument("--target", help="target description files, e.g. a.json,b.json (`cubecal target --design` writes them; default the three-cube target), "
                                     "each placed for the robot's default view; a level is the path as given")
     p.add_argument("--absolute-accuracy", help="the arm's absolute-accuracy errors: 0 off (default), 1 on (sigma 0.1 mm per joint origin, 0.01 deg per joint zero)")
+    p.add_argument("--arm", help="the arm's kinematics: calibrated or uncalibrated (kinematic errors drawn at that class; default: as "
+                                 "--absolute-accuracy says), e.g. calibrated,uncalibrated")
+    p.add_argument("--robot-accuracy-mm", help="the arm's absolute accuracy told to the calibrator, mm per axis (default: the robot description's "
+                                               "class value for the arm's kinematics)")
+    p.add_argument("--scale-error-ppm", help="the camera's scale drift, every cloud scaled about the camera's origin, ppm (default 0), e.g. 0,1000,3000")
     p.add_argument("--trials", type=int, help="seeded trials per cell (default 5)")
     p.add_argument("--workers", type=int, help="worker processes (default 1: in this process)")
     p.add_argument("--executor", choices=("process", "dask"), default="process", help="process pool (default) or an existing Dask cluster")

@@ -42,8 +42,14 @@ BINS = {"noise_scale": (0.5, 1.0, 1.5, 2.0, 2.5), "touch_sigma_mm": (0.0, 0.1, 0
 TRUE_CLASSES = ((0.5, "<= 0.5 mm"), (2.0, "0.5-2 mm"), (float("inf"), "> 2 mm"))
 
 
+#: Most redraws of one trial whose cell the twin cannot set up, before the study stops with an error (the draws are then wrong).
+MAX_REDRAWS = 25
+#: The drawn scale drift's range, times the camera's stated trueness (cameras whose datasheet states one).
+SCALE_DRIFT_RANGE = 1.5
+
+
 def draw_trial(seed: int, trial: int, *, cameras: tuple[str, ...] = tuple(TRUST_CAMERAS), estimator: str = DEFAULT_ESTIMATOR,
-               target: str | None = None, target_vertices: int = 15, stacked_fit: str = "kabsch") -> dict:
+               target: str | None = None, target_vertices: int = 15, stacked_fit: str = "kabsch", redraw: int = 0) -> dict:
     """The JSON-ready spec of trial ``trial``: its factors drawn from ``SeedSequence((seed, trial))``, as :func:`sim.sweeps.run_trial` takes it.
 
     Parameters
@@ -65,6 +71,9 @@ def draw_trial(seed: int, trial: int, *, cameras: tuple[str, ...] = tuple(TRUST_
     stacked_fit : str
         Several captures' fit (``calib.STACKED_FITS``); not drawn either, so that two studies of one seed and two fits
         run the same trials (a one-capture trial is the same trial under both).
+    redraw : int
+        The how-manyth draw of trial t (0 first): a cell the twin cannot set up is drawn again from
+        ``SeedSequence((seed, trial, redraw))``.
 
     Returns
     -------
@@ -74,7 +83,9 @@ def draw_trial(seed: int, trial: int, *, cameras: tuple[str, ...] = tuple(TRUST_
     from ..sweeps.sweep import FACTORS
     from ..twin.views import robot_defaults
 
-    rng = np.random.default_rng(np.random.SeedSequence((seed, trial)))
+    import calib
+
+    rng = np.random.default_rng(np.random.SeedSequence((seed, trial) if redraw == 0 else (seed, trial, redraw)))
     camera = str(cameras[int(rng.integers(len(cameras)))])
     robots = TRUST_CAMERAS[camera]
     robot = str(robots[int(rng.integers(len(robots)))])
@@ -89,14 +100,49 @@ def draw_trial(seed: int, trial: int, *, cameras: tuple[str, ...] = tuple(TRUST_
     trial_seed = int(rng.integers(2**31))
     ids = (sorted(int(i) for i in rng.choice(np.arange(1, target_vertices + 1), size=n_vertices, replace=False))
            if n_vertices < target_vertices else None)
+    # Drawn after the factors above, so that they stay those of the same seed before these two were drawn.
+    trueness = calib.camera_model(camera).scale_trueness
+    drift = rng.uniform(-SCALE_DRIFT_RANGE, SCALE_DRIFT_RANGE) * trueness * 1e6 if trueness is not None else 0.0
+    scale_ppm = float(np.round(drift, 1)) if rng.random() < 0.5 else 0.0
     cell = {name: default for name, (_, default) in FACTORS.items()}
-    cell.update(estimator=estimator, stacked_fit=stacked_fit, camera=camera, robot=robot, noise_scale=noise_scale, touch_sigma_mm=touch, vertices=n_vertices, absolute_accuracy=absolute, captures=captures)
+    cell.update(estimator=estimator, stacked_fit=stacked_fit, camera=camera, robot=robot, noise_scale=noise_scale, touch_sigma_mm=touch, vertices=n_vertices,
+                absolute_accuracy=absolute, arm="uncalibrated" if absolute else "calibrated", captures=captures, scale_error_ppm=scale_ppm)
     if target is not None:
         cell["target"] = target
     if varied_view:
         view = robot_defaults(robot).view
         cell.update(distance_mm=float(np.round(view.distance_m * distance_factor * 1e3, 1)), elevation_deg=float(np.round(view.elevation_deg + elevation_shift, 2)))
-    return {"cell": cell, "trial": trial, "seed": trial_seed, "vertex_ids": ids, "view": "varied" if varied_view else "default"}
+    return {"cell": cell, "trial": trial, "seed": trial_seed, "vertex_ids": ids, "view": "varied" if varied_view else "default", "redraw": redraw,
+            "draw": {"seed": seed, "cameras": list(cameras), "estimator": estimator, "target": target, "target_vertices": target_vertices,
+                     "stacked_fit": stacked_fit}}
+
+
+def run_trust_trial(spec: dict) -> dict:
+    """Run a trust trial (:func:`sim.sweeps.run_trial`), drawing its cell again while the twin cannot set it up.
+
+    A view out of the arm's reach, a colliding capture pose, a target the tool cannot touch or a scan that cannot be fused
+    (``status`` ``"setup: ..."``) is the twin's failure, not the calibrator's: the trial is drawn again
+    (:func:`draw_trial` with ``redraw`` 1, 2, ...). The row records ``redraws`` and the set-up failures it met
+    (``setup_failures``); a calibrator's refusal is kept as the trial's result.
+
+    Raises
+    ------
+    RuntimeError
+        ``MAX_REDRAWS`` draws in a row could not be set up: the study draws cells the twin cannot build.
+    """
+    from ..sweeps.trial import run_trial
+
+    failures = []
+    current = spec
+    for redraw in range(MAX_REDRAWS + 1):
+        if redraw:
+            current = draw_trial(spec["draw"]["seed"], spec["trial"], redraw=redraw, **{k: v for k, v in spec["draw"].items() if k != "seed"} | {"cameras": tuple(spec["draw"]["cameras"])})
+        row = run_trial({k: v for k, v in current.items() if k not in ("draw", "view", "redraw")})
+        if not str(row["status"]).startswith("setup:"):
+            row.update(redraws=redraw, setup_failures=failures, view=current["view"], first_seed=spec["seed"])
+            return row
+        failures.append(f"{row['camera']} on {row['robot']}: {row['status'][len('setup: '):]}")
+    raise RuntimeError(f"trust trial {spec['trial']}: {MAX_REDRAWS + 1} draws could not be set up; the last: {failures[-1]}")
 
 
 def _key(trial: int, seed: int) -> str:
@@ -156,7 +202,7 @@ def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, execut
     n_target = calib.load_target(target).n_vertices  # a missing or malformed file: its InputError, before anything is written
     out.mkdir(parents=True, exist_ok=True)
     meta_path, rows_path = out / "trust.json", out / "trust.jsonl"
-    meta = {"seed": seed, "cameras": list(cameras), "estimator": estimator, "format": 1}
+    meta = {"seed": seed, "cameras": list(cameras), "estimator": estimator, "format": 2}  # 2: set-up failures redrawn, the arm and scale drawn
     if target is not None:  # (no key for the three cubes, so that the folders of earlier studies resume)
         meta["target"] = target
     if stacked_fit != "kabsch":  # (likewise: no key for the Kabsch fit)
@@ -184,11 +230,9 @@ def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, execut
         print(f"[cubecal] trust: {trials} trials, {trials - len(todo)} already done, {len(todo)} to run", file=sys.stderr)
     from tqdm import tqdm
 
-    views = {s["trial"]: s["view"] for s in specs}
     bar = tqdm(total=trials, initial=trials - len(todo), unit="trial", disable=not progress, file=sys.stderr, smoothing=0.1)
-    for row in executor_map(todo, workers=workers, executor=executor, scheduler=scheduler):
-        row["_key"] = _key(row["trial"], row["seed"])
-        row["view"] = views[row["trial"]]
+    for row in executor_map(todo, workers=workers, executor=executor, scheduler=scheduler, fn=run_trust_trial):
+        row["_key"] = _key(row["trial"], row["first_seed"])
         calib.append_output(rows_path, json.dumps(row) + "\n")  # flushed to disk, and recorded in the folder's manifest
         done[row["_key"]] = row
         bar.update(1)
@@ -206,7 +250,8 @@ def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, execut
 
 #: The columns of trust.csv, in order: the drawn factors, the truth, the calibrator's prediction and the verdict.
 CSV_COLUMNS = ("trial", "seed", "camera", "robot", "noise_scale", "touch_sigma_mm", "vertices", "vertex_ids", "view", "distance_mm", "elevation_deg",
-               "absolute_accuracy", "captures", "status", "error_at_working_point_mm", "work_volume_rms_mm", "work_volume_max_mm",
+               "absolute_accuracy", "arm", "scale_error_ppm", "captures", "redraws", "status", "robot_accuracy_stated_mm", "predicted_bound95_without_arm_mm",
+               "dominant_term", "scale_measured_ppm", "scale_sigma_ppm", "error_at_working_point_mm", "work_volume_rms_mm", "work_volume_max_mm",
                "predicted_sigma_mm", "predicted_bound95_mm", *(f"predicted_bound{int(round(q * 100))}_mm" for q in TRUST_LEVELS if q != 0.95),
                "within_bound95", "predicted_bound95_arm_mm", "within_bound95_arm", "verdict", "residual_rms_mm", "prior_inflation", "cloud_noise_over_datasheet", "captures_used", "wall_s")
 
@@ -232,7 +277,18 @@ def _level_of(name: str, value) -> str:
     return str(value)
 
 
-FACTOR_NAMES = ("camera", "robot", "noise_scale", "touch_sigma_mm", "vertices", "view", "absolute_accuracy", "captures")
+FACTOR_NAMES = ("camera", "robot", "noise_scale", "touch_sigma_mm", "vertices", "view", "absolute_accuracy", "captures", "scale_drift")
+
+
+def _scale_drift_level(row: dict) -> str:
+    """A row's drawn scale drift: none, within its camera's stated trueness, or beyond it."""
+    import calib
+
+    ppm = float(row.get("scale_error_ppm") or 0.0)
+    if ppm == 0.0:
+        return "none"
+    trueness = calib.camera_model(row["camera"]).scale_trueness
+    return "within trueness" if trueness is not None and abs(ppm) <= trueness * 1e6 else "beyond trueness"
 
 
 def _wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -279,7 +335,8 @@ def summarise_trust(rows: list[dict]) -> dict:
         for name in FACTOR_NAMES:
             groups: dict[str, list[bool]] = {}
             for r in chosen:
-                groups.setdefault(_level_of(name, r[name]), []).append(bool(r[key]))
+                level = _scale_drift_level(r) if name == "scale_drift" else _level_of(name, r[name])
+                groups.setdefault(level, []).append(bool(r[key]))
             out[name] = {lev: {"n": len(v), "coverage": float(np.mean(v)), "interval": _wilson(int(sum(v)), len(v))} for lev, v in sorted(groups.items())}
         return out
 
@@ -297,7 +354,35 @@ def summarise_trust(rows: list[dict]) -> dict:
     arm = {lev: {"n": len(v), "coverage": float(np.mean(v))} for lev, v in
            ((lev, [bool(r["within_bound95_arm"]) for r in ok if str(r["absolute_accuracy"]) == lev]) for lev in ("0", "1")) if v}
     worst = min(((name, lev, d) for name, levels in by_factor.items() for lev, d in levels.items()), key=lambda x: x[2]["coverage"], default=None)
+    redrawn = [r for r in rows if r.get("redraws")]
+    setup_kinds: dict[str, int] = {}
+    for r in rows:
+        for why in r.get("setup_failures") or []:
+            kind = ("view out of reach" if "out of reach" in why or "unreachable" in why else "view collides" if "collides" in why
+                    else "touch: no IK solution" if "no IK solution" in why else "touch: collision" if "comes within" in why
+                    else "scan not fused" if "KinectFusion" in why or "track" in why else "capture pose" if "capture pose" in why else "other")
+            setup_kinds[kind] = setup_kinds.get(kind, 0) + 1
+    without_arm = [r for r in ok if r.get("predicted_bound95_without_arm_mm") is not None and np.isfinite(r["predicted_bound95_without_arm_mm"])]
+
+    def sharpness(chosen: list[dict]) -> dict:
+        if not chosen:
+            return {"n": 0}
+        bound = float(np.median([r["predicted_bound95_mm"] for r in chosen]))
+        p95 = float(np.percentile([r["error_at_working_point_mm"] for r in chosen], 95))
+        return {"n": len(chosen), "bound95_median_mm": bound, "true_error_p95_mm": p95, "ratio": bound / p95 if p95 > 0 else None}
+
+    goals_met = (bool(ok) and 0.93 <= float(np.mean(inside)) <= 0.97 and len(beyond) == 0
+                 and all(d["coverage"] >= 0.90 for levels in by_factor.values() for d in levels.values())
+                 and len(refused) < 0.02 * max(len(rows), 1))
     return {
+        "setup_redraws": {"trials_redrawn": len(redrawn), "redraws": int(sum(r.get("redraws") or 0 for r in rows)), "by_kind": setup_kinds,
+                          "what": "cells the twin could not set up (a view out of reach, a colliding pose, a target the tool cannot touch, a scan not "
+                                  "fused), drawn again; never counted as the calibrator's refusals"},
+        "calibrator_refusal_share": len(refused) / len(rows) if rows else None,
+        "sharpness": {"all": sharpness(ok), **{c: sharpness([r for r in ok if r["camera"] == c]) for c in sorted({r["camera"] for r in ok})},
+                      "what": "the predicted 95 % bound's median against the true error's 95th percentile: a bound that covers by being huge has a ratio well above 1"},
+        "coverage_95_without_arm": float(np.mean([r["error_at_working_point_mm"] <= r["predicted_bound95_without_arm_mm"] for r in without_arm])) if without_arm else None,
+        "goals_met": goals_met,
         "trials": len(rows), "calibrated": len(ok), "refused": len(refused), "refusal_reasons": reasons,
         "coverage_95": float(np.mean(inside)) if ok else None, "coverage_95_interval": _wilson(int(sum(inside)), len(inside)),
         "coverage_by_factor": by_factor,
@@ -324,7 +409,7 @@ def summarise_trust(rows: list[dict]) -> dict:
         "errors_by_camera": {c: {"n": len(mine), "error_at_working_point_rms_mm": float(np.sqrt(np.mean([r["error_at_working_point_mm"] ** 2 for r in mine]))),
                                  "work_volume_rms_median_mm": float(np.median([r["work_volume_rms_mm"] for r in mine]))}
                              for c in sorted({r["camera"] for r in ok}) for mine in [[r for r in ok if r["camera"] == c]]},
-        "goals": {"coverage_95": [0.93, 0.97], "coverage_95_every_level_at_least": 0.90, "ok_beyond_3sigma": 0},
+        "goals": {"coverage_95": [0.93, 0.97], "coverage_95_every_level_at_least": 0.90, "ok_beyond_3sigma": 0, "calibrator_refusal_share_below": 0.02},
     }
 
 
@@ -336,6 +421,16 @@ def print_trust(s: dict, out: Path | None = None) -> None:
         print(f"  true error within the predicted 95 % bound: {100 * s['coverage_95']:.1f} % (95 % interval {100 * lo:.1f}-{100 * hi:.1f} %); "
               f"goal 93-97 %")
         print(f"  'ok' verdicts beyond 3 predicted sigma: {s['ok_beyond_3sigma']} (goal 0); median true / predicted sigma {s['ratio_median']:.2f}")
+        if s.get("setup_redraws") is not None:
+            r = s["setup_redraws"]
+            print(f"  set-up redraws: {r['redraws']} in {r['trials_redrawn']} trials ({', '.join(f'{k} {n}' for k, n in r['by_kind'].items()) or 'none'}); "
+                  f"calibrator refusals {s['refused']} ({100 * s['calibrator_refusal_share']:.1f} %, goal < 2 %)")
+            for c, d in s["sharpness"].items():
+                if c != "what" and d["n"]:
+                    print(f"  sharpness, {c}: bound95 median {d['bound95_median_mm']:.3f} mm, true error p95 {d['true_error_p95_mm']:.3f} mm (ratio {d['ratio']:.2f})")
+            if s.get("coverage_95_without_arm") is not None:
+                print(f"  coverage had the arm's accuracy been left out of the bound: {100 * s['coverage_95_without_arm']:.1f} %")
+            print(f"  goals met: {'yes' if s['goals_met'] else 'no'}")
         for c, q in s["noise_seen_over_true_scale"].items():
             if q["n"]:
                 print(f"  {c}: the cloud's noise over the datasheet's, divided by the true noise scale: median {q['median']:.3f} [10-90 % {q['p10']:.3f}-{q['p90']:.3f}] (n={q['n']})")

@@ -53,6 +53,9 @@ FACTORS: dict[str, tuple[type, object]] = {
     "target": (str, None),
     "stacked_fit": (str, "kabsch"),  # several captures' fit (calib.STACKED_FITS)
     "table_candidates": (int, 1),  # planes the calibrator may take for the table (calib.PlaneDetectionOptions.table_candidates)
+    "arm": (str, None),  # "calibrated" or "uncalibrated" kinematics (RobotErrorModel.of_arm); None: as absolute_accuracy says
+    "robot_accuracy_mm": (float, None),  # the arm's accuracy told to the calibrator; None: its description's (TwinConfig.robot_accuracy_mm)
+    "scale_error_ppm": (float, 0.0),  # the camera's scale drift, every capture's cloud (TwinConfig.scale_error_ppm)
 }
 METRICS = ("work_volume_rms_mm", "unseen_pose_rms_mm", "rotation_error_deg", "translation_error_mm", "error_at_working_point_mm", "residual_rms_mm",
            "predicted_sigma_mm", "capture_s")
@@ -141,6 +144,13 @@ def check_levels(levels: dict) -> dict:
             raise InputError(f"factor frames: levels must lie in 2..96 (frames of a KinectFusion scan), got {vals}")
         if name == "absolute_accuracy" and any(v not in (0, 1) for v in vals):
             raise InputError(f"factor absolute_accuracy: levels are 0 (off) and 1 (on: the arm's kinematic errors), got {vals}")
+        if name == "arm":
+            from calib import ARM_KINEMATICS
+
+            if any(v not in ARM_KINEMATICS for v in vals):
+                raise InputError(f"factor arm: levels are {', '.join(ARM_KINEMATICS)}, got {vals}")
+        if name == "scale_error_ppm" and any(not np.isfinite(v) or abs(v) >= 1e5 for v in vals):
+            raise InputError(f"factor scale_error_ppm: levels must be finite and below 100000 ppm in size, got {vals}")
         if name == "target":
             from calib import load_target
 
@@ -148,7 +158,7 @@ def check_levels(levels: dict) -> dict:
                 load_target(v)  # a missing or malformed file: its InputError names the file and what is wrong
         if name == "vertices" and any(not 9 <= v <= 15 for v in vals):
             raise InputError(f"factor vertices: levels must lie in 9..15 (the paper recommends at least 9), got {vals}")
-        if typ is float and any(not np.isfinite(v) or (v < 0 and name not in ("target_x_mm", "target_y_mm", "target_yaw_deg", "elevation_deg")) for v in vals):
+        if typ is float and any(not np.isfinite(v) or (v < 0 and name not in ("target_x_mm", "target_y_mm", "target_yaw_deg", "elevation_deg", "scale_error_ppm")) for v in vals):
             raise InputError(f"factor {name}: levels must be finite and >= 0, got {vals}")
         out[name] = vals
     if ("distance_mm" in out) != ("elevation_deg" in out):

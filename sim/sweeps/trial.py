@@ -42,7 +42,8 @@ def init_worker(counter, threads: int = 1) -> None:
 
 #: Factors added after sweep folders were first written, with their defaults: at the default they are left out of a trial's
 #: key, so that a folder written before them resumes instead of running every trial again.
-LATER_FACTORS = {"frames": 24, "estimator": "intersect", "target": None, "stacked_fit": "kabsch", "table_candidates": 1}
+LATER_FACTORS = {"frames": 24, "estimator": "intersect", "target": None, "stacked_fit": "kabsch", "table_candidates": 1, "arm": None,
+                 "robot_accuracy_mm": None, "scale_error_ppm": 0.0}
 
 
 def trial_key(cell: dict, trial: int) -> str:
@@ -68,16 +69,19 @@ def run_trial(spec: dict) -> dict:
     """Run one twin trial from a JSON-ready spec and return its row (inputs, truth errors, the calibrator's own view).
 
     ``spec``: ``{"cell": {factor: value}, "trial": int, "seed": int, "vertex_ids": [..] | None}``.
-    A trial the calibrator refuses, whose view the arm cannot reach, whose target the tool cannot touch at every vertex,
-    or whose scan cannot be fused (KinectFusion lost track of too many frames) is a row with ``status`` naming why and
-    NaN errors: refusals are results too.
+    A trial the calibrator refuses is a row with ``status`` ``"refused: <why>"`` and NaN errors: refusals are results too.
+    A cell the twin cannot set up (a view out of the arm's reach or colliding, a target the tool cannot touch at every
+    vertex, a scan KinectFusion cannot fuse) is a row with ``status`` ``"setup: <why>"``: not the calibrator's doing,
+    which a study that draws its cells redraws (``sim.studies.trust``).
     """
+    from dataclasses import replace
+
     import numpy as np
 
     import calib
 
     from ..cell.robot_errors import RobotErrorModel
-    from ..cell.scene import TargetPlacement
+    from ..cell.scene import SetupError, TargetPlacement
     from ..cell.touch import TouchError
     from ..sensors.fusion import FusionError
     from ..twin.run import TwinConfig, run_twin
@@ -99,11 +103,12 @@ def run_trial(spec: dict) -> dict:
                 center_xy_m=(default.center_xy_m[0] if cell.get("target_x_mm") is None else cell["target_x_mm"] * 1e-3,
                              default.center_xy_m[1] if cell.get("target_y_mm") is None else cell["target_y_mm"] * 1e-3),
                 yaw_deg=default.yaw_deg if cell.get("target_yaw_deg") is None else cell["target_yaw_deg"])
-        errors_model = RobotErrorModel.from_mm(touch_sigma_mm=cell["touch_sigma_mm"], repeatability_sigma_mm=cell["repeatability_sigma_mm"], tcp_error_mm=cell["tcp_error_mm"],
-                                               absolute_accuracy=bool(cell.get("absolute_accuracy", 0)))
+        magnitudes = dict(touch_sigma_mm=cell["touch_sigma_mm"], repeatability_sigma_mm=cell["repeatability_sigma_mm"], tcp_error_mm=cell["tcp_error_mm"])
+        if cell.get("arm") is not None:  # an arm with calibrated or uncalibrated kinematics, as a user would name it
+            errors_model = RobotErrorModel.of_arm(cell["arm"], **magnitudes)
+        else:
+            errors_model = RobotErrorModel.from_mm(absolute_accuracy=bool(cell.get("absolute_accuracy", 0)), **magnitudes)
         if cell.get("frames") is not None:
-            from dataclasses import replace
-
             from ..twin.capture import ScanOptions
 
             kwargs["scan"] = replace(ScanOptions(), frames=int(cell["frames"]), static_frames=min(ScanOptions().static_frames, int(cell["frames"]) - 1))
@@ -111,18 +116,18 @@ def run_trial(spec: dict) -> dict:
                             vertex_ids=tuple(spec["vertex_ids"]) if spec["vertex_ids"] else None, detection_voxel_mm=cell.get("detect_voxel_mm"),
                             captures=int(cell.get("captures", 1)), estimator=cell.get("estimator", LATER_FACTORS["estimator"]), target_path=cell.get("target"),
                             stacked_fit=cell.get("stacked_fit", LATER_FACTORS["stacked_fit"]), table_candidates=int(cell.get("table_candidates", LATER_FACTORS["table_candidates"])),
-                            **kwargs)
+                            robot_accuracy_mm=cell.get("robot_accuracy_mm"), scale_error_ppm=float(cell.get("scale_error_ppm") or 0.0), **kwargs)
         result = run_twin(config, capture_cache=spec.get("capture_cache"))
         cal, mounted = result.calibration, result.mounted
         u = cal.uncertainty if mounted is None else mounted.uncertainty
         work = np.array([[0.0, 0.0, u.working_distance_m]])
         true_at_work_mm = float(np.linalg.norm(calib.apply_transform(result.base_from_camera_estimate, work) - calib.apply_transform(result.base_from_camera_true, work)) * 1e3)
+        verdict = calib.report_dict(cal if mounted is None else mounted)["verdict"]  # the verdict the user reads
+        scales = [c for c in u.scale_checks]
         if mounted is None:
-            verdict, _ = calib.verdict_of(cal.rms_m, float(cal.residual_norms_m.max()))
             vertices_used, excluded = int(len(cal.vertex_ids)), ",".join(str(x.vertex) for x in cal.excluded)
             captures_used, spread_mm = 1, None  # none to spread (None, not NaN: rows compare equal after a JSON round trip)
         else:
-            verdict, _ = calib.verdict_of(mounted.rms_m, float(np.linalg.norm(mounted.residuals_m, axis=1).max()))
             vertices_used, excluded = int(len(mounted.touch_rows)), ",".join(str(x[1]) for x in mounted.excluded)
             sd = mounted.spread["working_point_sd_m"]
             captures_used, spread_mm = mounted.n_used, (float(sd) * 1e3 if np.isfinite(sd) else None)
@@ -140,15 +145,26 @@ def run_trial(spec: dict) -> dict:
                    noise_scale_estimated=result.capture.stats.get("noise_scale_estimated"), prior_inflation=float(u.inflation),
                    cloud_noise_over_datasheet=float(u.noise_ratio) if np.isfinite(u.noise_ratio) else None,
                    **{f"predicted_bound{int(round(q * 100))}_mm": u.bound_m(q) * 1e3 for q in BOUND_LEVELS},
-                   predicted_bound95_arm_mm=u.bound_m(0.95, extra_cov_m2=(ARM_ACCURACY_WHAT_IF_MM * 1e-3) ** 2 * np.eye(3)) * 1e3)
+                   predicted_bound95_arm_mm=u.bound_m(0.95, extra_cov_m2=(ARM_ACCURACY_WHAT_IF_MM * 1e-3) ** 2 * np.eye(3)) * 1e3,
+                   robot_accuracy_stated_mm=u.robot_accuracy_sigma_m * 1e3, predicted_bound95_without_arm_mm=replace(u, robot_accuracy_sigma_m=0.0).bound_m(0.95) * 1e3,
+                   dominant_term=u.dominant_term, scale_measured_ppm=max((c.scale_error * 1e6 for c in scales), key=abs, default=None),
+                   scale_sigma_ppm=max((c.sigma * 1e6 for c in scales), default=None))
         row["within_bound95_arm"] = bool(true_at_work_mm <= row["predicted_bound95_arm_mm"])
-    except (calib.CalibrationError, FusionError, TouchError) as exc:  # a scan that cannot be fused, a target the tool cannot touch: results too
-        row.update(status="refused: " + (str(exc).splitlines()[0] if str(exc) else type(exc).__name__), rotation_error_deg=_nan(), translation_error_mm=_nan(),
-                   work_volume_rms_mm=_nan(), work_volume_max_mm=_nan(), target_max_mm=_nan(), error_at_working_point_mm=_nan(),
-                   residual_rms_mm=_nan(), residual_max_mm=_nan(), predicted_sigma_mm=_nan(), predicted_bound95_mm=_nan(),
-                   predicted_rotation_sigma_deg=_nan(), within_bound95=False, verdict="fail", vertices_used=0, excluded="", unseen_pose_rms_mm=_nan(),
-                   unseen_pose_max_mm=_nan(), captures_used=0, capture_spread_sd_mm=None, mount_rotation_error_deg=_nan(), capture_s=_nan(),
-                   frames_dropped=None, noise_scale_estimated=None, prior_inflation=_nan(), cloud_noise_over_datasheet=None,
-                   **{f"predicted_bound{int(round(q * 100))}_mm": _nan() for q in BOUND_LEVELS}, predicted_bound95_arm_mm=_nan(), within_bound95_arm=False)
+    except (SetupError, FusionError, TouchError) as exc:  # the twin's own set-up: a view out of reach, a target the tool cannot touch, a scan it cannot fuse
+        _failed(row, "setup: " + (str(exc).splitlines()[0] if str(exc) else type(exc).__name__))
+    except calib.CalibrationError as exc:  # the calibrator's refusal: a result too
+        _failed(row, "refused: " + (str(exc).splitlines()[0] if str(exc) else type(exc).__name__))
     row["wall_s"] = time.perf_counter() - t0
     return row
+
+
+def _failed(row: dict, status: str) -> None:
+    """A row without a calibration: ``status`` and NaN (or empty) results."""
+    row.update(status=status, rotation_error_deg=_nan(), translation_error_mm=_nan(),
+               work_volume_rms_mm=_nan(), work_volume_max_mm=_nan(), target_max_mm=_nan(), error_at_working_point_mm=_nan(),
+               residual_rms_mm=_nan(), residual_max_mm=_nan(), predicted_sigma_mm=_nan(), predicted_bound95_mm=_nan(),
+               predicted_rotation_sigma_deg=_nan(), within_bound95=False, verdict="fail", vertices_used=0, excluded="", unseen_pose_rms_mm=_nan(),
+               unseen_pose_max_mm=_nan(), captures_used=0, capture_spread_sd_mm=None, mount_rotation_error_deg=_nan(), capture_s=_nan(),
+               frames_dropped=None, noise_scale_estimated=None, prior_inflation=_nan(), cloud_noise_over_datasheet=None,
+               **{f"predicted_bound{int(round(q * 100))}_mm": _nan() for q in BOUND_LEVELS}, predicted_bound95_arm_mm=_nan(), within_bound95_arm=False,
+               robot_accuracy_stated_mm=_nan(), predicted_bound95_without_arm_mm=_nan(), dominant_term=None, scale_measured_ppm=None, scale_sigma_ppm=None)

@@ -68,7 +68,7 @@ import numpy as np
 
 from calib import InputError, apply_transform, invert_transform
 
-from ..cell.scene import Scene
+from ..cell.scene import Scene, SetupError
 from ..sensors.camera import CameraProfile, get_profile
 from .views import IMAGE_MARGIN_FRACTION, RANGE_MARGIN_M, RAY_HIT_TOL_M, capture_problems, target_visibility
 
@@ -315,7 +315,7 @@ def capture_pose_set(scene: Scene, q_default_rad, count: int, *, camera: str | C
     try:
         problem = _default_problem(scene, q_default, name)
         if problem:
-            raise InputError(f"robot {scene.robot.name!r} with camera {name!r}: the default capture pose "
+            raise SetupError(f"robot {scene.robot.name!r} with camera {name!r}: the default capture pose "
                              f"{np.degrees(q_default).round(3).tolist()} deg {problem}; start from a pose that shows the target")
         if count == 1:
             return q_default[None].copy()

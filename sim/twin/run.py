@@ -18,7 +18,7 @@ import numpy as np
 
 import calib
 from calib import InputError, apply_transform, invert_transform
-from robots import available_robots, controller_joint_convention
+from robots import available_robots, controller_joint_convention, stated_absolute_accuracy_m
 
 from ..sensors.camera import CameraProfile, get_profile
 from .capture import Capture, ScanOptions, ScanProgress, capture
@@ -93,6 +93,13 @@ class TwinConfig:
         Several captures' fit, ``"kabsch"`` or ``"gls"`` (``calib.SolveOptions.stacked_fit``).
     table_candidates : int
         The planes, largest first, that the calibrator may take for the table (``calib.PlaneDetectionOptions.table_candidates``).
+    robot_accuracy_mm : float or None, millimetres per axis
+        The arm's absolute accuracy the calibrator is told (``calib.SolveOptions.robot_accuracy_sigma_m``); None: what
+        the robot's description states for the arm's kinematics (``robots.stated_absolute_accuracy_m`` with
+        ``robot_errors.kinematics``), as a user of that arm would state it, and 0 in a noise-free run.
+    scale_error_ppm : float, parts per million
+        The camera's scale drift (temperature, age), which its datasheet's trueness bounds: every capture's cloud is
+        scaled by ``1 + scale_error_ppm * 1e-6`` about the camera's origin, as the calibrator receives it.
 
     Raises
     ------
@@ -118,6 +125,10 @@ class TwinConfig:
             raise InputError(f"table_candidates must be a whole number of at least 1, got {self.table_candidates!r}")
         if self.stacked_fit not in calib.STACKED_FITS:
             raise InputError(f"unknown stacked fit {self.stacked_fit!r}; expected one of {', '.join(calib.STACKED_FITS)}")
+        if not np.isfinite(self.scale_error_ppm) or abs(self.scale_error_ppm) >= 1e5:
+            raise InputError(f"scale_error_ppm must be a finite number of parts per million below 100000 in size, got {self.scale_error_ppm!r}")
+        if self.robot_accuracy_mm is not None and not (np.isfinite(self.robot_accuracy_mm) and self.robot_accuracy_mm >= 0):
+            raise InputError(f"robot_accuracy_mm must be a number >= 0 (mm per axis), got {self.robot_accuracy_mm!r}")
         if not (isinstance(self.unseen_poses, int) and 0 <= self.unseen_poses <= MAX_CAPTURES):
             raise InputError(f"unseen_poses must be a whole number 0..{MAX_CAPTURES}, got {self.unseen_poses!r}")
 
@@ -141,6 +152,8 @@ class TwinConfig:
     estimator: str = calib.DEFAULT_ESTIMATOR  # the calibrator's vertex estimator (calib.ESTIMATORS): the model fit, or the paper's plane intersection
     stacked_fit: str = "kabsch"  # several captures' fit (calib.STACKED_FITS): Kabsch on the stacked pairs, or GLS with each capture's own camera error
     table_candidates: int = 1  # planes the calibrator may take for the table, largest first (calib.PlaneDetectionOptions.table_candidates)
+    robot_accuracy_mm: float | None = None  # the arm's accuracy told to the calibrator; None: its description's, for its kinematics
+    scale_error_ppm: float = 0.0  # the camera's scale drift: every cloud scaled by 1 + this about the camera's origin
 
 
 @dataclass(frozen=True, eq=False)
@@ -314,7 +327,8 @@ CAPTURE_CACHE_VERSION = 2
 
 #: TwinConfig fields a capture does not depend on: the counts of captures and unseen poses (capture k's joints, in the key,
 #: are the same for every larger count) and the calibrator's settings, which act after the capture.
-NOT_IN_CAPTURE_KEY = ("captures", "unseen_poses", "estimator", "stacked_fit", "table_candidates", "vertex_ids", "detection_voxel_mm")
+NOT_IN_CAPTURE_KEY = ("captures", "unseen_poses", "estimator", "stacked_fit", "table_candidates", "vertex_ids", "detection_voxel_mm",
+                      "robot_accuracy_mm", "scale_error_ppm")  # the last two act after the capture (the calibrator's options, the cloud's scale)
 
 
 def capture_cache_key(config: TwinConfig, k: int, q_rad: np.ndarray) -> str:
@@ -572,7 +586,8 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
 
         # What a real cell hands to the calibrator: the points file and the clouds (with their joints, for several).
         out = Path(out_dir) if out_dir is not None else None
-        clouds = [c.cloud_camera for c in sim_cell.captures]
+        drift = 1.0 + config.scale_error_ppm * 1e-6
+        clouds = [c.cloud_camera if drift == 1.0 else c.cloud_camera * drift for c in sim_cell.captures]
         if out is not None:
             created = out if not out.exists() else None
             out.mkdir(parents=True, exist_ok=True)
@@ -580,8 +595,8 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
             points_path = staging / "points.txt"
             cloud_names = ["cloud.ply"] + [f"cloud_{k + 1}.ply" for k in range(1, n_captures)]
             calib.write_points(points_path, touch.touched_base, comment=f"cubecal twin, camera {profile.name}, seed {config.seed}")
-            for name, c in zip(cloud_names, sim_cell.captures):
-                calib.write_cloud(staging / name, c.cloud_camera)
+            for name, c in zip(cloud_names, clouds):
+                calib.write_cloud(staging / name, c)
             calib.write_captures_csv(staging / "captures.csv", cloud_names, joints_given, convention=convention, unit="deg",
                                      comment=f"cubecal twin, robot {cell.robot.name}, camera {profile.name}, seed {config.seed}")
             touched, clouds = calib.read_points(points_path), [calib.read_cloud(staging / name) for name in cloud_names]
@@ -600,7 +615,9 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
             touched = touched[np.array(ids) - 1]
         detection = calib.PlaneDetectionOptions(voxel_m=None if config.detection_voxel_mm is None else config.detection_voxel_mm * 1e-3,
                                                 table_candidates=config.table_candidates)
-        options = calib.SolveOptions(camera_model=profile.datasheet, vertex_ids=ids, estimator=config.estimator, stacked_fit=config.stacked_fit)
+        accuracy_m, accuracy_source = stated_arm_accuracy(config)
+        options = calib.SolveOptions(camera_model=profile.datasheet, vertex_ids=ids, estimator=config.estimator, stacked_fit=config.stacked_fit,
+                                     robot_accuracy_sigma_m=accuracy_m, robot_accuracy_source=accuracy_source)
         mounted = None
         cache = None if capture_cache is None else Path(capture_cache)
         if n_captures == 1:
@@ -665,6 +682,21 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
                 created.rmdir()  # only if still empty
             except OSError:
                 pass
+
+
+def stated_arm_accuracy(config: TwinConfig) -> tuple[float, str]:
+    """The arm's absolute accuracy (metres per axis) the twin tells the calibrator, and where it came from.
+
+    ``config.robot_accuracy_mm`` when given; else 0 in a noise-free run (no robot error at all); else what the robot's
+    description states for its kinematics (``robots.stated_absolute_accuracy_m``), as the arm's user would state it.
+    """
+    if config.robot_accuracy_mm is not None:
+        return config.robot_accuracy_mm * 1e-3, "--robot-accuracy-mm"
+    if not config.noise:
+        return 0.0, "a noise-free run: the arm is exact"
+    kinematics = config.robot_errors.kinematics
+    return (stated_absolute_accuracy_m(config.robot, kinematics),
+            f"robot {config.robot}'s description, {kinematics} kinematics (--arm-kinematics {kinematics}; {calib.ARM_ACCURACY_SOURCE})")
 
 
 def _mm(m: np.ndarray) -> list:

@@ -70,7 +70,7 @@ from robots import Robot, load_robot
 
 from ..sensors.camera import CameraProfile, get_profile
 from ..cell.bullet import p
-from ..cell.scene import BACKGROUND_BOXES, Scene, TargetPlacement
+from ..cell.scene import BACKGROUND_BOXES, Scene, SetupError, TargetPlacement
 
 __all__ = [
     "View",
@@ -387,7 +387,7 @@ def _solve_view(robot: Robot, scene: Scene, view: View, *, bearing_from_target_d
             hint = (f"; camera_optical moves with {len(moving)} joints ({names}) and a view fixes 5 numbers, so with the target "
                     "where the scene has it only the views along one curve are reachable: let the target be placed for the "
                     "view (sim.twin.views.placement_for_view, or TwinConfig(camera_view=...) without a placement)")
-        raise InputError(
+        raise SetupError(
             f"{view} is unreachable for robot {robot.name!r} with the target at {tuple(round(c, 4) for c in scene.placement.center_xy_m)} m, "
             f"yaw {scene.placement.yaw_deg:.4g} deg: the closest camera pose found misses it by {result.position_error_m * 1e3:.3g} mm "
             f"and {math.degrees(result.rotation_error_rad):.3g} deg{hint}"
@@ -396,7 +396,7 @@ def _solve_view(robot: Robot, scene: Scene, view: View, *, bearing_from_target_d
     q[list(moving)] = result.q_rad[list(moving)]  # the wrist keeps its starting angles
     problems = capture_problems(scene, q)
     if problems:
-        raise InputError(f"{view} of robot {robot.name!r} collides at joints {np.degrees(q).round(2).tolist()} deg: {'; '.join(problems)}")
+        raise SetupError(f"{view} of robot {robot.name!r} collides at joints {np.degrees(q).round(2).tolist()} deg: {'; '.join(problems)}")
     return q
 
 
@@ -553,7 +553,7 @@ def placement_for_view(robot: Robot, target: calib.Target, *, distance_m: float,
     found = _placements_for_view(robot, target, view, bearing_deg=float(bearing_deg), bearing_from_target_deg=defaults.bearing_from_target_deg,
                                  q0_rad=q0, preferred_radius_m=math.hypot(*defaults.placement.center_xy_m))
     if not found:
-        raise InputError(f"{view} is out of reach for robot {robot.name!r}: no joint angles within the limits hold the camera at that "
+        raise SetupError(f"{view} is out of reach for robot {robot.name!r}: no joint angles within the limits hold the camera at that "
                          "elevation with the target's centre on the table at that distance")
     return found[0]
 
