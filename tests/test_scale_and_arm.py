@@ -101,3 +101,21 @@ def test_the_scale_of_exact_vertices_is_exact() -> None:
         check = calib.scale_from_target(located, target, trueness=2e-3)
         assert check.scale_error == pytest.approx(k, abs=1e-12) and check.sigma < 1e-12 and check.vertices == len(vertices)
         assert check.significant == (k != 0.0) and check.outside_trueness == (abs(k) > 2e-3)
+
+
+def test_a_cloud_noisier_than_its_models_validated_range_is_not_ok() -> None:
+    """A fused Kinect scan more than 2.5 times noisier than its datasheet (the range its error model is known to hold in)
+    makes an ok verdict poor, its reason naming the ratio; within the range the verdict is the residuals'."""
+    from dataclasses import replace
+
+    from calib.solve import uncertainty_verdict
+
+    limit = calib.camera_model("kinect360").noise_ratio_limit
+    assert limit == 2.5 and calib.camera_model("zivid-one-plus-m").noise_ratio_limit is None
+    target = calib.load_target()
+    v = target.vertices_target + np.array([0.0, 0.0, 1.0])
+    u = replace(calib.estimate_uncertainty(np.eye(4), v, np.zeros_like(v)), noise_ratio_limit=limit)
+    assert uncertainty_verdict("ok", [], replace(u, noise_ratio=2.4)) == ("ok", [])
+    verdict, reasons = uncertainty_verdict("ok", [], replace(u, noise_ratio=2.9))
+    assert verdict == "poor" and "2.90 x noisier" in reasons[0]
+    assert uncertainty_verdict("fail", ["residual RMS"], replace(u, noise_ratio=2.9))[0] == "fail"

@@ -46,12 +46,14 @@ from ..geometry import (
 )
 from ..solve import (
     ASSIGN_TOL_M, Calibration, LocatedVertices, SolveOptions, Uncertainty, VertexAssignment, assign_vertices, calibrate_located,
-    capture_prior_for, check_touched, checked_scale, estimate_uncertainty, next_bad_touch, stated_trueness,
+    capture_prior_for, check_touched, checked_scale, estimate_uncertainty, next_bad_touch, noise_ratio_limit, stated_trueness,
 )
 from ..target import Target
 
 __all__ = ["STACKED_FITS", "CaptureResult", "MountCalibration", "calibrate_mounted", "fit_with_capture_errors", "mount_from_single"]
 
+#: The GLS fit weights each capture by its own fit's residual sigma, shrunk towards the pooled one by this many degrees of freedom.
+CAPTURE_SIGMA_SHRINK_DOF = 12.0
 #: How several captures' pairs give one ``mount_from_camera`` (``SolveOptions.stacked_fit``, ``--stacked-fit``).
 STACKED_FITS = ("kabsch", "gls")
 #: The least point noise the GLS fit assumes (metres): noise-free pairs fit exactly under any noise.
@@ -364,8 +366,10 @@ def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray
         Each pair's capture (any labels).
     prior : CapturePrior
         The camera's per-capture error sigmas (per axis; camera frame).
-    sigma_m : float, metres
-        The pairs' point noise per axis, not counting the per-capture error (each capture's own fit's residuals).
+    sigma_m : float or (K,) float array, metres
+        The pairs' point noise per axis, not counting the per-capture error (each capture's own fit's residuals): one
+        for every capture, or one per capture in the order of ``numpy.unique(capture)`` (each capture's pairs then
+        weighted by its own).
         Raised to ``sqrt(eps)`` times the prior's largest point shift (the rotation sigma times the farthest vertex,
         the translation sigma, the scale sigma times the farthest centroid) and to ``64 eps`` times the largest
         coordinate, ``eps`` float64's 2.2e-16: below it the whitened system's rounding swamps its steps (and a
@@ -397,8 +401,10 @@ def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray
         raise InputError(f"vertex_camera {v.shape}, touched_mount {m.shape} and capture ({len(group)},): expected (N, 3), (N, 3) and (N,)")
     if not (np.all(np.isfinite(v)) and np.all(np.isfinite(m))):
         raise InputError("vertex_camera and touched_mount must be finite")
-    if not (np.isfinite(sigma_m) and sigma_m > 0):
-        raise InputError(f"sigma_m must be a positive number of metres, got {sigma_m}")
+    sigma_given = np.asarray(sigma_m, float)
+    if sigma_given.ndim not in (0, 1) or (sigma_given.ndim == 1 and len(sigma_given) != len(labels)) or not (
+            np.all(np.isfinite(sigma_given)) and np.all(sigma_given > 0)):
+        raise InputError(f"sigma_m must be a positive number of metres, or one per capture ({len(labels)}), got {sigma_m}")
     n, n_cap = len(v), len(labels)
     sigmas = np.array([prior.rotation_sigma_rad] * 3 + [prior.translation_sigma_m] * 3 + [prior.scale_sigma], float)
     free = np.flatnonzero(sigmas > 0)  # the error components estimated; the others are held at zero
@@ -407,7 +413,8 @@ def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray
     scale_m = max(float(np.max(np.abs(v))), float(np.max(np.abs(m))), _TINY)
     prior_shift_m = max(prior.rotation_sigma_rad * float(np.max(np.linalg.norm(v, axis=1))), prior.translation_sigma_m,
                         prior.scale_sigma * float(np.max(np.linalg.norm(centroids, axis=1))))
-    sigma_m = max(float(sigma_m), np.sqrt(_EPS) * prior_shift_m, 64.0 * _EPS * scale_m)  # the floor (docstring's sigma_m)
+    floor = max(np.sqrt(_EPS) * prior_shift_m, 64.0 * _EPS * scale_m)  # the floor (docstring's sigma_m)
+    sigma_pair = np.maximum(np.broadcast_to(sigma_given, (n_cap,)), floor)[group][:, None]  # (n, 1): each pair's capture's point noise
     x = rigid_transform_kabsch(v, m) if start is None else np.array(start, float)
     rotation, translation = x[:3, :3].copy(), x[:3, 3].copy()
     eta = np.zeros((n_cap, 7))
@@ -419,7 +426,7 @@ def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray
         corrected = v - np.cross(e[:, :3], v) - e[:, 3:6] - e[:, 6:7] * centroids[group]  # v + [v]x omega - tau - s c
         predicted = corrected @ rotation.T + translation
         r = m - predicted
-        return predicted, -np.concatenate([r.reshape(-1) / sigma_m, (eta[:, free] / sigmas[free]).reshape(-1)])
+        return predicted, -np.concatenate([(r / sigma_pair).reshape(-1), (eta[:, free] / sigmas[free]).reshape(-1)])
 
     def linearised(rotation: np.ndarray, translation: np.ndarray, eta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(a, b)``: the linearised objective |(r + J step) / sigma|^2 + |(eta + step_eta) / sigma_eta|^2 is |a step - b|^2."""
@@ -433,7 +440,7 @@ def fit_with_capture_errors(vertex_camera: np.ndarray, touched_mount: np.ndarray
         for j in range(d):
             jac[rows, :, 6 + group * d + j] = d_eta[:, :, j]
         a = np.zeros((3 * n + d * n_cap, 6 + d * n_cap))
-        a[:3 * n] = jac.reshape(3 * n, -1) / sigma_m
+        a[:3 * n] = (jac / sigma_pair[:, :, None]).reshape(3 * n, -1)
         a[3 * n + np.arange(d * n_cap), 6 + np.arange(d * n_cap)] = 1.0 / np.tile(sigmas[free], n_cap)
         return a, b
 
@@ -657,10 +664,16 @@ def calibrate_mounted(
         touches_camera = apply_transform(invert_transform(poses[reference] @ mount_from_camera), touched[final_rows - 1])
         prior_fit, _, _ = _widened_prior(decision, _spread_sd_m([own_fit[k] for k in used], work_camera), len(used), work_camera, touches_camera.mean(axis=0))
         if not prior_fit.is_zero:
-            rss = sum(float(np.sum(pairs.take(pairs.capture == k).residual_norms(own_fit[k]) ** 2)) for k in used)
-            dof = sum(3 * int(np.sum(pairs.capture == k)) - 6 for k in used)
+            rss_k = np.array([float(np.sum(pairs.take(pairs.capture == k).residual_norms(own_fit[k]) ** 2)) for k in used])
+            dof_k = np.array([3 * int(np.sum(pairs.capture == k)) - 6 for k in used], float)
+            rss, dof = float(rss_k.sum()), float(dof_k.sum())
             sigma_within = max(float(np.sqrt(rss / dof)) if dof > 0 else 0.0, _SIGMA_FLOOR_M)
-            mount_from_camera, _ = fit_with_capture_errors(pairs.vertex_camera, pairs.touched_mount, pairs.capture, prior_fit, sigma_within, start=mount_from_camera)
+            # Each capture weighted by its own measured noise: its own fit's residuals, shrunk towards the pooled sigma by
+            # CAPTURE_SIGMA_SHRINK_DOF degrees of freedom (one capture's 20-40 are few). A poor view (a wall-filled scan whose
+            # table is small) then counts for less than a good one.
+            sigma_k = np.maximum(np.sqrt((rss_k + CAPTURE_SIGMA_SHRINK_DOF * sigma_within**2) / (np.maximum(dof_k, 0.0) + CAPTURE_SIGMA_SHRINK_DOF)),
+                                 _SIGMA_FLOOR_M)
+            mount_from_camera, _ = fit_with_capture_errors(pairs.vertex_camera, pairs.touched_mount, pairs.capture, prior_fit, sigma_k, start=mount_from_camera)
     base_from_camera = poses[reference] @ mount_from_camera
 
     results = []
@@ -728,7 +741,7 @@ def calibrate_mounted(
                                        sigma_m=float(np.sqrt(sigma2)), dof=3 * len(final_rows) - 6, prior_stated=decision.stated, inflation=inflation,
                                        inflation_reasons=tuple(why), assumptions=assumptions, noise_ratio=decision.noise_ratio,
                                        robot_accuracy_sigma_m=arm_sigma_m, scale_checks=decision.scale_checks, robot_accuracy_estimated_m=arm_estimate_m,
-                                       scale_bias=decision.scale_bias)
+                                       scale_bias=decision.scale_bias, noise_ratio_limit=noise_ratio_limit(options))
     return MountCalibration(
         mount_from_camera=mount_from_camera, base_from_camera=base_from_camera, reference=reference, captures=tuple(results),
         touch_rows=final_rows, touch_vertex_ids=assignment.vertex_of_row[final_rows - 1], touch_rms_m=touch_rms, touch_loo_m=touch_loo,

@@ -88,6 +88,12 @@ class CameraModel:
     scale_trueness : float or None
         The largest relative scale error the datasheet allows (its trueness, "< 0.2 % of distance" is 0.002); None if it
         states none. A cloud whose scale, measured against the target, lies beyond it is not ``ok``.
+    noise_ratio_limit : float or None
+        The noisiest cloud, over the datasheet's point noise, for which the per-capture prior (widened by the ratio)
+        is known to hold; None: no limit. Beyond it the verdict is at best ``poor``. A fused scan's tracking drifts
+        faster than its noise grows: in the trust study of the twin's KinectFusion (seed 11), 2 of the 11 Kinect
+        clouds more than 2.5 times noisier than the datasheet erred by 15-18 mm, 2-3 times their 95 % bound, and
+        none of the clouds below it erred beyond 3 predicted sigma.
     """
 
     name: str
@@ -112,6 +118,7 @@ class CameraModel:
     color_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     source: str = ""
     scale_trueness: float | None = None
+    noise_ratio_limit: float | None = None
 
     @property
     def focal_px(self) -> float:
@@ -176,7 +183,7 @@ CAMERA_MODELS: dict[str, CameraModel] = {
         intrinsics=CameraIntrinsics(640, 480, 575.8, 575.8, 314.5, 235.5), min_range_m=0.8, max_range_m=4.0, depth_scale_m=1e-3,
         noise_a_m=1.2e-3, noise_b_per_m=1.9e-3, noise_z0_m=0.4, noise_grazing_m=0.1e-3, baseline_m=0.075,
         disparity_step_px=1.0 / 8.0, disparity_offset_sigma_px=0.045, rotation_sigma_rad=0.6e-3, translation_sigma_m=0.4e-3,
-        fusion=True, fused_noise_factor=0.18,
+        fusion=True, fused_noise_factor=0.18, noise_ratio_limit=2.5,
         color_intrinsics=CameraIntrinsics(640, 480, 525.0, 525.0, 319.5, 239.5), color_offset_m=(0.025, 0.0, 0.0),
         source="Khoshelham & Elberink 2012 and Nguyen et al. 2012 (noise, 1/8 px disparity step, 75 mm baseline); fused factor: cubecal's KinectFusion at 24 frames; see README"),
 }

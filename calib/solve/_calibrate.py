@@ -18,7 +18,7 @@ from ._scale import ScaleCheck, checked_scale
 from ._uncertainty import CapturePrior, Uncertainty, estimate_uncertainty
 
 __all__ = ["Calibration", "Exclusion", "PriorDecision", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "capture_prior_for", "check_touched",
-           "next_bad_touch", "stated_trueness"]
+           "next_bad_touch", "stated_trueness", "noise_ratio_limit"]
 
 
 @dataclass(frozen=True)
@@ -470,7 +470,7 @@ def calibrate_located(touched_base: np.ndarray, located: LocatedVertices, *, tar
     _check_model_against_faces(located, base_from_camera, t_base, ids)
     prior = capture_prior_for([located], options, depth_m=float(np.mean(v_cam[:, 2])))
     uncertainty = estimate_uncertainty(base_from_camera, v_cam, residuals, working_distance_m=options.working_distance_m, prior=prior.prior.with_scale_floor(prior.measured_scale_sigma),
-                                       scale_checks=prior.scale_checks, scale_bias=prior.scale_bias,
+                                       scale_checks=prior.scale_checks, scale_bias=prior.scale_bias, noise_ratio_limit=noise_ratio_limit(options),
                                        cov_fit_twist_camera=located.camera_from_target_covariance, prior_stated=prior.stated, inflation=prior.inflation, inflation_reasons=prior.reasons,
                                        assumptions=prior.assumptions, noise_ratio=prior.noise_ratio, robot_accuracy_sigma_m=options.robot_accuracy_sigma_m)
     t2 = time.perf_counter()
@@ -628,6 +628,12 @@ def capture_prior_for(located: list[LocatedVertices], options: SolveOptions, *, 
     if not scales:
         assumptions.append("the cloud's scale could not be measured against the target (fewer than 5 vertices on measured faces): it is taken as the prior states")
     return PriorDecision(stated, stated.scaled(inflation), inflation, tuple(reasons), tuple(assumptions), ratio, checks, scales, measured, bias)
+
+
+def noise_ratio_limit(options: SolveOptions) -> float:
+    """The camera model's ``noise_ratio_limit`` (infinite without a camera model or a stated one)."""
+    limit = None if options.camera_model is None else options.camera_model.noise_ratio_limit
+    return float("inf") if limit is None else float(limit)
 
 
 def stated_trueness(options: SolveOptions) -> float | None:

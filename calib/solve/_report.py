@@ -101,7 +101,8 @@ _VERDICT_ORDER = ("ok", "poor", "fail")
 
 def uncertainty_verdict(verdict: str, reasons: list[str], uncertainty) -> tuple[str, list[str]]:
     """The residuals' verdict and reasons, made at least ``poor`` by what the uncertainty shows that no residual does:
-    a cloud's scale beyond its camera's stated trueness (``calib.ScaleCheck.outside_trueness``, not corrected).
+    a cloud's scale beyond its camera's stated trueness (``calib.ScaleCheck.outside_trueness``, not corrected), and a
+    cloud noisier than its camera model's ``noise_ratio_limit``.
 
     Parameters
     ----------
@@ -114,11 +115,17 @@ def uncertainty_verdict(verdict: str, reasons: list[str], uncertainty) -> tuple[
     """
     if uncertainty is None:
         return verdict, reasons
+    extra = []
     off = [c for c in uncertainty.scale_checks if c.outside_trueness and not c.corrected]
-    if not off:
+    if off:
+        extra.append(max(off, key=lambda c: abs(c.scale_error)).reason("the camera"))
+    if np.isfinite(uncertainty.noise_ratio) and uncertainty.noise_ratio > uncertainty.noise_ratio_limit:
+        extra.append(f"the cloud is {uncertainty.noise_ratio:.2f} x noisier than the camera's datasheet, beyond the {uncertainty.noise_ratio_limit:g} x "
+                     "for which its error model is known to hold (a fused scan this noisy can drift by more than the bound): clean the lens, "
+                     "shade the cell, or scan again")
+    if not extra:
         return verdict, reasons
-    worst = max(off, key=lambda c: abs(c.scale_error))
-    return _VERDICT_ORDER[max(_VERDICT_ORDER.index(verdict), 1)], [*reasons, worst.reason("the camera")]
+    return _VERDICT_ORDER[max(_VERDICT_ORDER.index(verdict), 1)], [*reasons, *extra]
 
 
 def residual_entries(rms_m: float, norms_m: np.ndarray) -> dict:

@@ -120,6 +120,7 @@ class Uncertainty:
     scale_checks: tuple = ()
     robot_accuracy_estimated_m: float = float("nan")
     scale_bias_base_m: np.ndarray | None = None
+    noise_ratio_limit: float = float("inf")
 
     def point_covariance_parts_m2(self, point_base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The (3,3) covariances (metres^2) at a base-frame point: (from the residuals' estimated sigma, from the stated sigmas)."""
