@@ -59,7 +59,7 @@ from .solve import (
 )
 from .solve import VertexAssignment, assign_vertices, parse_vertex_ids
 from .solve import Uncertainty, estimate_uncertainty
-from .solve import ScaleCheck, checked_scale, scale_from_target
+from .solve import ScaleCheck, calibration_verdict, checked_scale, scale_from_target
 from .solve import (TargetPoseFit, compose_base_from_camera_covariance, crlb_camera_from_target, crlb_touch, face_fisher, fit_target_pose,
                     point_covariance, transform_from_twist, twist_from_transform)
 from .arm import JOINT_CONVENTIONS, UrdfArm, camera_pose, default_joint_convention, joints_in_convention, urdf_joints_rad
@@ -83,7 +83,7 @@ from .exports import (
 )
 
 __all__ = [
-    "ScaleCheck", "checked_scale", "scale_from_target",
+    "ScaleCheck", "calibration_verdict", "checked_scale", "scale_from_target",
     "ARM_ACCURACY_CLASSES_M", "ARM_ACCURACY_SOURCE", "ARM_KINEMATICS", "CALIBRATED_OVER_UNCALIBRATED", "arm_accuracy_m",
     "DEFAULT_ESTIMATOR", "ESTIMATORS", "Calibration", "Exclusion", "FacePlane", "LocatedVertices", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "check_touched",
     "locate_vertices", "report_dict", "same_frame_reason", "verdict_of", "VertexAssignment", "assign_vertices", "parse_vertex_ids", "CapturePrior", "Uncertainty", "estimate_uncertainty", "TargetPoseFit", "compose_base_from_camera_covariance", "crlb_camera_from_target", "crlb_touch", "face_fisher",

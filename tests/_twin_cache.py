@@ -265,7 +265,11 @@ COVERAGE_SEED = 21
 
 
 def coverage_sweep_rows() -> list[dict]:
-    """The rows of the coverage sweep (``COVERAGE_TRIALS`` default Zivid trials, seed ``COVERAGE_SEED``), made once a run."""
+    """The rows of the coverage sweep (``COVERAGE_TRIALS`` default Zivid trials, seed ``COVERAGE_SEED``), made once a run.
+
+    The twin's default arm is exact (its kinematics the controller's), and these trials state it so
+    (``robot_accuracy_mm`` 0): the bound then holds exactly the errors the trials draw, which the scatter and the
+    coverage checks compare it with. (By default the twin states an exact arm as a calibrated one, 0.11 mm per axis.)"""
     from sim.sweeps.sweep import SweepSpec
 
-    return sweep_rows(SweepSpec(levels={"camera": ["zivid-one-plus-m"]}, trials=COVERAGE_TRIALS, seed=COVERAGE_SEED), workers=2)
+    return sweep_rows(SweepSpec(levels={"camera": ["zivid-one-plus-m"], "robot_accuracy_mm": [0.0]}, trials=COVERAGE_TRIALS, seed=COVERAGE_SEED), workers=2)

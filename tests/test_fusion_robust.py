@@ -86,7 +86,7 @@ def test_a_scan_that_cannot_be_fused_is_a_refused_sweep_row_and_a_one_line_cli_e
     cell = {"camera": "kinect360", "robot": "lrmate200id", "noise_scale": 1.0, "touch_sigma_mm": 0.05, "repeatability_sigma_mm": 0.01,
             "tcp_error_mm": 0.0}
     row = run_trial({"cell": cell, "trial": 0, "seed": 1, "vertex_ids": None})
-    assert row["status"].startswith("refused: KinectFusion lost track of 13 of 24 frames"), row["status"]
+    assert row["status"].startswith("setup: KinectFusion lost track of 13 of 24 frames"), row["status"]  # the twin's scan, not the calibrator
     assert np.isnan(row["work_volume_rms_mm"]) and row["verdict"] == "fail"
 
     out = tmp_path / "demo"

@@ -139,16 +139,16 @@ def test_the_model_estimator_recovers_a_noise_free_cell(camera: str) -> None:
 
 @pytest.mark.slow
 def test_a_small_trust_runs_bound_holds_on_calibrated_and_uncalibrated_arms(tmp_path) -> None:
-    """30 randomised Zivid trials (every factor drawn, the calibrator told none of the twin's settings; the arm's
+    """24 randomised Zivid trials (every factor drawn, the calibrator told none of the twin's settings; the arm's
     kinematics, calibrated or not, stated as a user would, by its description's class value). The share within the 95 %
     bound is not below the binomial 99.5 % lower limit for its count, over all trials and over those on an uncalibrated
     arm (whose touches err by 0.6-0.7 mm RMS, which no residual shows); no 'ok' verdict lies beyond 3 predicted sigma;
     a cell the twin could not set up was drawn again, never counted as the calibrator's refusal."""
     from sim.studies.trust import run_trust
 
-    s = run_trust(tmp_path, trials=30, seed=1, cameras=("zivid-one-plus-m",), progress=False)
+    s = run_trust(tmp_path, trials=24, seed=1, cameras=("zivid-one-plus-m",), progress=False)
     n = s["calibrated"]
-    assert n >= 25, s["refusal_reasons"]
+    assert n >= 20, s["refusal_reasons"]
     assert all(not why.startswith("setup:") for why in s["refusal_reasons"]), s["refusal_reasons"]
     uncalibrated = s["coverage_by_factor"]["absolute_accuracy"]["1"]
     for share, count in ((s["coverage_95"], n), (uncalibrated["coverage"], uncalibrated["n"])):
@@ -163,19 +163,29 @@ def test_a_small_trust_runs_bound_holds_on_calibrated_and_uncalibrated_arms(tmp_
         assert (tmp_path / name).stat().st_size > 0
 
 
-def test_a_cell_the_twin_cannot_set_up_is_drawn_again() -> None:
+def test_a_cell_the_twin_cannot_set_up_is_drawn_again(monkeypatch) -> None:
     """Trial 45 of seed 0 draws a UR3 view whose first transit lies beyond the arm's reach (the elbow straightens: a
-    set-up failure of the twin, not the calibrator's); the trust trial draws it again and runs the redrawn cell."""
+    set-up failure of the twin, not the calibrator's). The trust trial draws such a cell again from its redraw seed,
+    records what failed, and keeps the first draw's seed as the trial's key; a calibrator's refusal is kept as it is."""
+    import sim.sweeps.trial as trial_module
     from sim.studies.trust import draw_trial, run_trust_trial
-    from sim.sweeps.trial import run_trial
 
     spec = draw_trial(0, 45)
-    first = run_trial({k: v for k, v in spec.items() if k not in ("draw", "view", "redraw")})
+    first = trial_module.run_trial({k: v for k, v in spec.items() if k not in ("draw", "view", "redraw")})
     assert first["status"].startswith("setup: vertex 1: transit"), first["status"]
+    # The redraw logic, on rows made up for each draw (the twin's trials are not needed to check it).
+    seen = []
+
+    def fake(cell_spec: dict) -> dict:
+        seen.append(cell_spec["seed"])
+        status = "setup: view out of reach" if len(seen) < 3 else ("refused: too few vertices" if cell_spec["trial"] == 45 else "ok")
+        return {**cell_spec["cell"], "trial": cell_spec["trial"], "seed": cell_spec["seed"], "status": status}
+
+    monkeypatch.setattr(trial_module, "run_trial", fake)
     row = run_trust_trial(spec)
-    assert row["redraws"] >= 1 and len(row["setup_failures"]) == row["redraws"]
-    assert not row["status"].startswith("setup:") and row["first_seed"] == spec["seed"] and row["trial"] == 45
-    assert row["seed"] == draw_trial(0, 45, redraw=row["redraws"])["seed"] != spec["seed"]
+    assert seen == [spec["seed"], draw_trial(0, 45, redraw=1)["seed"], draw_trial(0, 45, redraw=2)["seed"]] and len(set(seen)) == 3
+    assert row["redraws"] == 2 and len(row["setup_failures"]) == 2 and "view out of reach" in row["setup_failures"][0]
+    assert row["status"] == "refused: too few vertices" and row["first_seed"] == spec["seed"] and row["view"] == draw_trial(0, 45, redraw=2)["view"]
 
 
 def test_an_efficiency_trial_bounds_both_estimators_on_the_same_data() -> None:

@@ -27,7 +27,8 @@ def test_a_gls_study_draws_the_trials_a_kabsch_study_draws() -> None:
         kabsch, gls = draw_trial(0, t), draw_trial(0, t, stacked_fit="gls")
         assert kabsch["cell"]["stacked_fit"] == "kabsch" and gls["cell"]["stacked_fit"] == "gls"
         assert {**kabsch["cell"], "stacked_fit": "gls"} == gls["cell"]
-        assert {k: v for k, v in kabsch.items() if k != "cell"} == {k: v for k, v in gls.items() if k != "cell"}
+        assert {k: v for k, v in kabsch.items() if k not in ("cell", "draw")} == {k: v for k, v in gls.items() if k not in ("cell", "draw")}
+        assert {**kabsch["draw"], "stacked_fit": "gls"} == gls["draw"]  # what a redraw draws from: the same but for the fit
 
 
 def test_the_kabsch_trials_keep_the_keys_they_had_before_the_fit_was_an_option() -> None:

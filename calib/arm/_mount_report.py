@@ -8,7 +8,7 @@ import numpy as np
 
 from ..geometry import check_rigid
 from ..io import PYTHON_PROGRAM, load_matrix, write_matrix
-from ..solve import VerdictThresholds, exclusion_entry, matrix_mm as _matrix_mm, mm_or_none, report_dict, residual_entries, residual_verdict, uncertainty_verdict
+from ..solve import VerdictThresholds, exclusion_entry, matrix_mm as _matrix_mm, mm_or_none, report_dict, residual_entries, calibration_verdict
 from ._mounted import MountCalibration
 
 __all__ = ["mount_report_dict", "write_mount_matrix", "read_mount_matrix"]
@@ -35,7 +35,7 @@ def mount_report_dict(mc: MountCalibration, thresholds: VerdictThresholds = Verd
 @report_dict.register
 def _report_of_a_mount(mc: MountCalibration, thresholds: VerdictThresholds = VerdictThresholds()) -> dict:
     norms = np.linalg.norm(mc.residuals_m, axis=1)
-    verdict, reasons = uncertainty_verdict(*residual_verdict(mc.rms_m, norms, thresholds), mc.uncertainty)
+    verdict, reasons = calibration_verdict(mc, thresholds)
     s = mc.spread
     return {
         "verdict": verdict,

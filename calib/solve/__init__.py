@@ -9,7 +9,7 @@ from ._calibrate import (
     CHI3_MEDIAN, next_bad_touch, noise_ratio_limit, stated_trueness,
 )
 from ._scale import SCALE_SIGNIFICANCE, ScaleCheck, checked_scale, rescaled, scale_from_target
-from ._report import verdict_of, SAME_FRAME_TRANSLATION_M, SAME_FRAME_ROTATION_RAD, same_frame_reason, mm_or_none, report_dict
+from ._report import calibration_verdict, verdict_of, SAME_FRAME_TRANSLATION_M, SAME_FRAME_ROTATION_RAD, same_frame_reason, mm_or_none, report_dict
 from ._report import matrix_mm, residual_verdict, residual_entries, exclusion_entry, uncertainty_verdict
 from ._correspondence import VertexAssignment, assign_vertices, check_touched_geometry, parse_vertex_ids, ASSIGN_TOL_M
 from ._model_fit import (
@@ -22,7 +22,7 @@ __all__ = [
     "ESTIMATORS", "DEFAULT_ESTIMATOR", "MAX_CLUSTERS_TRIED", "MIN_ON_PATCH_FRACTION", "FacePlane", "LocatedVertices", "locate_vertices", "Calibration", "Exclusion",
     "PriorDecision", "SolveOptions", "VerdictThresholds", "calibrate", "calibrate_located", "capture_prior_for", "check_touched", "CHI3_MEDIAN", "next_bad_touch",
     "stated_trueness", "noise_ratio_limit", "SCALE_SIGNIFICANCE", "ScaleCheck", "checked_scale", "rescaled", "scale_from_target",
-    "verdict_of", "SAME_FRAME_TRANSLATION_M", "SAME_FRAME_ROTATION_RAD", "same_frame_reason", "mm_or_none", "report_dict", "matrix_mm", "residual_verdict", "uncertainty_verdict", "residual_entries",
+    "calibration_verdict", "verdict_of", "SAME_FRAME_TRANSLATION_M", "SAME_FRAME_ROTATION_RAD", "same_frame_reason", "mm_or_none", "report_dict", "matrix_mm", "residual_verdict", "uncertainty_verdict", "residual_entries",
     "exclusion_entry", "VertexAssignment", "assign_vertices",
     "check_touched_geometry", "parse_vertex_ids", "ASSIGN_TOL_M", "TargetPoseFit", "fit_target_pose", "face_fisher", "crlb_camera_from_target", "crlb_touch",
     "compose_base_from_camera_covariance", "point_covariance", "transform_from_twist", "twist_from_transform", "Uncertainty", "estimate_uncertainty", "norm_quantile_m",

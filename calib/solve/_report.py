@@ -128,6 +128,33 @@ def uncertainty_verdict(verdict: str, reasons: list[str], uncertainty) -> tuple[
     return _VERDICT_ORDER[max(_VERDICT_ORDER.index(verdict), 1)], [*reasons, *extra]
 
 
+def calibration_verdict(calibration, thresholds: VerdictThresholds = VerdictThresholds()) -> tuple[str, list[str]]:
+    """The verdict and its reasons that :func:`report_dict` gives ``calibration`` (a ``Calibration`` or a
+    ``calib.MountCalibration``), without building the report: the residuals' (:func:`verdict_of`), lowered by what the
+    uncertainty shows (:func:`uncertainty_verdict`), and for one capture ``fail`` when its result is the identity
+    (:func:`same_frame_reason`).
+
+    Parameters
+    ----------
+    calibration : Calibration or MountCalibration
+        The calibration (SI units).
+    thresholds : VerdictThresholds
+        The residual limits, metres.
+
+    Returns
+    -------
+    verdict : {"ok", "poor", "fail"}
+    reasons : list of str
+    """
+    norms = np.linalg.norm(calibration.residuals_m, axis=1)
+    verdict, reasons = uncertainty_verdict(*residual_verdict(calibration.rms_m, norms, thresholds), calibration.uncertainty)
+    if isinstance(calibration, Calibration):
+        same_frame = same_frame_reason(calibration.base_from_camera)
+        if same_frame:
+            verdict, reasons = "fail", [same_frame, *reasons]
+    return verdict, reasons
+
+
 def residual_entries(rms_m: float, norms_m: np.ndarray) -> dict:
     """A report's ``vertex_rms_mm`` and ``vertex_max_mm`` (``None`` without residuals) from metres."""
     return {"vertex_rms_mm": rms_m * 1e3, "vertex_max_mm": float(norms_m.max() * 1e3) if len(norms_m) else None}
@@ -178,10 +205,7 @@ def report_dict(calibration, thresholds: VerdictThresholds = VerdictThresholds()
 
 @report_dict.register
 def _report_of_one_capture(cal: Calibration, thresholds: VerdictThresholds = VerdictThresholds()) -> dict:
-    verdict, reasons = uncertainty_verdict(*residual_verdict(cal.rms_m, cal.residual_norms_m, thresholds), cal.uncertainty)
-    same_frame = same_frame_reason(cal.base_from_camera)
-    if same_frame:
-        verdict, reasons = "fail", [same_frame, *reasons]
+    verdict, reasons = calibration_verdict(cal, thresholds)
     a = cal.assignment
     return {
         "verdict": verdict,

@@ -122,7 +122,7 @@ def run_trial(spec: dict) -> dict:
         u = cal.uncertainty if mounted is None else mounted.uncertainty
         work = np.array([[0.0, 0.0, u.working_distance_m]])
         true_at_work_mm = float(np.linalg.norm(calib.apply_transform(result.base_from_camera_estimate, work) - calib.apply_transform(result.base_from_camera_true, work)) * 1e3)
-        verdict = calib.report_dict(cal if mounted is None else mounted)["verdict"]  # the verdict the user reads
+        verdict, _ = calib.calibration_verdict(cal if mounted is None else mounted)  # the verdict the user reads (the report's)
         scales = [c for c in u.scale_checks]
         if mounted is None:
             vertices_used, excluded = int(len(cal.vertex_ids)), ",".join(str(x.vertex) for x in cal.excluded)
