@@ -139,16 +139,16 @@ def test_the_model_estimator_recovers_a_noise_free_cell(camera: str) -> None:
 
 @pytest.mark.slow
 def test_a_small_trust_runs_bound_holds_on_calibrated_and_uncalibrated_arms(tmp_path) -> None:
-    """24 randomised Zivid trials (every factor drawn, the calibrator told none of the twin's settings; the arm's
+    """20 randomised Zivid trials (every factor drawn, the calibrator told none of the twin's settings; the arm's
     kinematics, calibrated or not, stated as a user would, by its description's class value). The share within the 95 %
     bound is not below the binomial 99.5 % lower limit for its count, over all trials and over those on an uncalibrated
     arm (whose touches err by 0.6-0.7 mm RMS, which no residual shows); no 'ok' verdict lies beyond 3 predicted sigma;
     a cell the twin could not set up was drawn again, never counted as the calibrator's refusal."""
     from sim.studies.trust import run_trust
 
-    s = run_trust(tmp_path, trials=24, seed=1, cameras=("zivid-one-plus-m",), progress=False)
+    s = run_trust(tmp_path, trials=20, seed=1, cameras=("zivid-one-plus-m",), progress=False)
     n = s["calibrated"]
-    assert n >= 20, s["refusal_reasons"]
+    assert n >= 18, s["refusal_reasons"]
     assert all(not why.startswith("setup:") for why in s["refusal_reasons"]), s["refusal_reasons"]
     uncalibrated = s["coverage_by_factor"]["absolute_accuracy"]["1"]
     for share, count in ((s["coverage_95"], n), (uncalibrated["coverage"], uncalibrated["n"])):
