@@ -71,11 +71,6 @@ class ScaleCheck:
         """The scale error exceeds the stated trueness by more than ``SCALE_SIGNIFICANCE`` sigmas."""
         return self.trueness is not None and abs(self.scale_error) - SCALE_SIGNIFICANCE * self.sigma > self.trueness
 
-    @property
-    def variance(self) -> float:
-        """The squared scale error the bound takes when the scale is measured and not corrected: ``k^2 + sigma^2``."""
-        return self.scale_error**2 + self.sigma**2
-
     def reason(self, camera: str) -> str:
         """One line for a verdict: the scale, in ppm, against the trueness, and the likely cause."""
         text = f"the cloud's scale is {self.scale_error * 1e6:+.0f} ppm (+-{self.sigma * 1e6:.0f}) against the target's known size"

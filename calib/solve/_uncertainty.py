@@ -87,6 +87,16 @@ class Uncertainty:
         The calibration (camera optical frame -> ``base``), used to map the prior.
     centroid_camera : (3,) float array or None, metres, camera optical frame (x right, y down, z forward)
         The vertices' centroid, where the prior's scale error acts.
+    robot_accuracy_sigma_m : float, metres per axis
+        The arm's absolute accuracy at the touches in the bound (stated, or as several captures' spread showed it).
+    scale_checks : tuple of calib.ScaleCheck
+        Each capture's scale measured against the target.
+    robot_accuracy_estimated_m : float, metres per axis
+        The arm's error that several captures' spread shows (NaN with one capture).
+    scale_bias_base_m : (3,) float array or None, metres, ``base`` frame
+        The shift an uncorrected measured scale makes, the same at every point, added to every bound as known.
+    noise_ratio_limit : float
+        The noisiest cloud (over the datasheet) for which the camera's error model holds; beyond it the verdict is at best ``poor``.
     rotation_sigma_rad : float, radians (property)
         RMS of the rotation error's angle, ``sqrt(trace cov_rotation_rad2)``.
     camera_origin_sigma_m : float, metres (property)
