@@ -63,7 +63,7 @@ from .solve import ScaleCheck, calibration_verdict, checked_scale, scale_from_ta
 from .solve import (TargetPoseFit, compose_base_from_camera_covariance, crlb_camera_from_target, crlb_touch, face_fisher, fit_target_pose,
                     point_covariance, transform_from_twist, twist_from_transform)
 from .arm import JOINT_CONVENTIONS, UrdfArm, camera_pose, default_joint_convention, joints_in_convention, urdf_joints_rad
-from .arm import (STACKED_FITS, CaptureResult, MountCalibration, calibrate_mounted, fit_with_capture_errors, mount_from_single, mount_report_dict,
+from .arm import (DEFAULT_STACKED_FIT, STACKED_FITS, resolved_stacked_fit, CaptureResult, MountCalibration, calibrate_mounted, fit_with_capture_errors, mount_from_single, mount_report_dict,
                   read_mount_matrix, write_mount_matrix)
 from .arm import JointReading, MountTolerance, NominalMount, NominalMountCheck, check_nominal_mount, mount_file_doubt, nominal_mount_from_urdf, read_nominal_mount
 from .arm import CapturesTable, read_captures_csv, write_captures_csv
@@ -92,7 +92,7 @@ __all__ = [
     "CalibrationError", "DegenerateGeometryError", "InputError", "PlaneDetectionError",
     "apply_transform", "fit_plane", "matmul_rows", "intersect_planes", "invert_transform", "rigid_transform_kabsch",
     "rotation_angle_rad", "transform_from_rt",
-    "STACKED_FITS", "CaptureResult", "MountCalibration", "calibrate_mounted", "fit_with_capture_errors", "mount_from_single", "mount_report_dict", "read_mount_matrix", "write_mount_matrix",
+    "STACKED_FITS", "DEFAULT_STACKED_FIT", "resolved_stacked_fit", "CaptureResult", "MountCalibration", "calibrate_mounted", "fit_with_capture_errors", "mount_from_single", "mount_report_dict", "read_mount_matrix", "write_mount_matrix",
     "CapturesTable", "MountedFileCalibration", "calibrate_mounted_files", "read_captures_csv", "write_captures_csv",
     "JointReading", "MountTolerance", "NominalMount", "NominalMountCheck", "check_nominal_mount", "mount_file_doubt", "nominal_mount_from_urdf", "read_nominal_mount",
     "calibrate_files", "load_cloud", "load_touched", "FileCalibration", "LoadedCloud", "TouchedPoints", "CloudData", "detect_cloud_units",

@@ -83,11 +83,17 @@ class Golden:
     def compare(self, case: str, values: dict, *, abs_tol: dict | None = None) -> None:
         here = machine_kernels()
         if self.update:
-            self.data[case] = values
-            self.data.setdefault("kernels_by_case", {})[case] = here
-            tmp = GOLDEN_PATH.with_suffix(".json.tmp")
-            tmp.write_text(json.dumps(self.data, indent=2, sort_keys=True) + "\n")
-            tmp.replace(GOLDEN_PATH)
+            import fcntl
+
+            # Read again and write under a lock: xdist workers each update their own cases, none may drop another's.
+            with open(GOLDEN_PATH.with_suffix(".json.lock"), "w") as lock:
+                fcntl.flock(lock, fcntl.LOCK_EX)
+                self.data = json.loads(GOLDEN_PATH.read_text()) if GOLDEN_PATH.exists() else {}
+                self.data[case] = values
+                self.data.setdefault("kernels_by_case", {})[case] = here
+                tmp = GOLDEN_PATH.with_suffix(".json.tmp")
+                tmp.write_text(json.dumps(self.data, indent=2, sort_keys=True) + "\n")
+                tmp.replace(GOLDEN_PATH)
             return
         assert case in self.data, f"no golden values for {case!r}: run pytest tests/test_golden.py --update-golden"
         expected = self.data[case]
@@ -293,37 +299,23 @@ def _captures_figures(report: dict) -> dict:
     return figures
 
 
+#: The fit that ``--stacked-fit auto`` (the default) is not, per camera: the other one, pinned too.
+OTHER_FIT = {"zivid-one-plus-m": "gls", "kinect360": "kabsch"}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("fit", ["kabsch", "gls"])
+@pytest.mark.parametrize("fit", ["default", "other"])
 @pytest.mark.parametrize("camera", [pytest.param("zivid-one-plus-m", marks=pytest.mark.xdist_group(ZIVID_CAPTURES_GROUP)),  # with the forearm page's block
                                     pytest.param("kinect360", marks=pytest.mark.xdist_group(KINECT_CAPTURES_GROUP))])
 def test_captures_demo_is_golden(tmp_path: Path, golden: Golden, camera: str, fit: str) -> None:
-    extra = [] if fit == "kabsch" else ["--stacked-fit", fit]
+    """The 4-capture demo under the default fit and the other; the default fit uses every capture the twin's poses give."""
+    extra = [] if fit == "default" else ["--stacked-fit", OTHER_FIT[camera]]
     case = f"demo --captures {CAPTURES_DEMO} {' '.join(extra) + ' ' if extra else ''}{camera}"
-    golden.compare(case, _captures_figures(_demo(tmp_path, "--camera", camera, "--captures", str(CAPTURES_DEMO), *extra)))
-
-
-@pytest.mark.slow
-@pytest.mark.xdist_group(KINECT_CAPTURES_GROUP)  # the same four scans as the 4-capture Kinect demo: made once, on one worker
-@pytest.mark.parametrize("fit", ["kabsch", "gls"])
-def test_captures_demo_past_the_wall_is_golden(tmp_path: Path, golden: Golden, fit: str) -> None:
-    """``--table-candidates 3``: the Kinect's second capture pose, where the wall outgrows the table, is used too."""
-    extra = ["--table-candidates", "3"] + ([] if fit == "kabsch" else ["--stacked-fit", fit])
-    figures = _captures_figures(_demo(tmp_path, "--camera", "kinect360", "--captures", str(CAPTURES_DEMO), *extra))
-    assert figures["captures_used"] == CAPTURES_DEMO
-    golden.compare(f"demo --captures {CAPTURES_DEMO} {' '.join(extra)} kinect360", figures)
-
-
-#: The README's table of the Kinect's 4-capture fits past the wall (``--table-candidates 3``): row label -> figure.
-README_WALL_ROWS = {"captures used": "captures_used", "unseen-pose mapping error (5 poses), RMS, past the wall": "unseen_pose_mapping_error_rms_mm",
-                    "work-volume mapping error at the first pose, RMS, past the wall": "work_volume_mapping_error_rms_mm",
-                    "`mount_from_camera` rotation error, past the wall": "mount_rotation_deg"}
-
-
-def test_readme_wall_table_is_the_golden_numbers(golden: Golden) -> None:
-    _check_readme_table(golden, README_WALL_ROWS, (f"demo --captures {CAPTURES_DEMO} kinect360", f"demo --captures {CAPTURES_DEMO} --table-candidates 3 kinect360",
-                                                   f"demo --captures {CAPTURES_DEMO} --stacked-fit gls kinect360",
-                                                   f"demo --captures {CAPTURES_DEMO} --table-candidates 3 --stacked-fit gls kinect360"))
+    report = _demo(tmp_path, "--camera", camera, "--captures", str(CAPTURES_DEMO), *extra)
+    mounted = report["mounted_calibration"]
+    assert mounted["stacked_fit"] == ({"zivid-one-plus-m": "kabsch", "kinect360": "gls"}[camera] if fit == "default" else OTHER_FIT[camera])
+    assert mounted["captures_used"] == CAPTURES_DEMO, [c["reason"] for c in mounted["captures"] if not c["used"]]
+    golden.compare(case, _captures_figures(report))
 
 
 def _check_readme_table(golden: Golden, row_keys: dict[str, str], entries: tuple[str, ...]) -> None:

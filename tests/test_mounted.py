@@ -227,8 +227,10 @@ def test_an_arm_worse_than_stated_is_noticed_in_the_captures_spread() -> None:
     mc = calib.calibrate_mounted(touched, located, poses, target=TARGET, options=calib.SolveOptions(capture_prior=prior, robot_accuracy_sigma_m=1e-4))
     u = mc.uncertainty
     assert 0.3e-3 < u.robot_accuracy_estimated_m < 1.2e-3 and u.robot_accuracy_sigma_m == u.robot_accuracy_estimated_m
+    # sd^2 = prior + the captures' own fits' noise (their residuals' mean variance at the working point) + 3 sigma_arm^2
+    own = np.mean([np.trace(c.calibration.uncertainty.terms_m2()["residuals"]) for c in mc.captures if c.used])
     assert u.robot_accuracy_estimated_m == pytest.approx(np.sqrt(mc.spread["working_point_sd_m"] ** 2 - np.trace(prior.covariance_camera_m2(
-        np.array([0.0, 0.0, mc.working_distance_m]), u.centroid_camera))) / np.sqrt(3), rel=1e-6)
+        np.array([0.0, 0.0, mc.working_distance_m]), u.centroid_camera)) - own) / np.sqrt(3), rel=1e-6)
     assert any("the arm errs by about" in w for w in mc.warnings)
     assert calib.report_dict(mc)["uncertainty"]["robot_accuracy_estimated_mm"] == pytest.approx(u.robot_accuracy_estimated_m * 1e3)
     exact = calib.calibrate_mounted(touched, located, poses, target=TARGET, options=calib.SolveOptions(capture_prior=prior))

@@ -194,3 +194,44 @@ def test_one_pose_is_the_default_and_a_profile_is_accepted(lrmate):
 def test_exported_from_sim():
     assert sim.capture_pose_set is poses.capture_pose_set
     assert sim.unseen_pose_set is poses.unseen_pose_set
+
+
+def _full_image_counts(scene, q, camera):
+    """Pixels of the full-resolution rendered image on the table and on the other static bodies (an independent count)."""
+    from sim.sensors.camera import get_profile
+    from sim.twin.render import render_depth_o3d
+
+    profile = get_profile(camera)
+    scene.set_joints(q)
+    camera_from_world = calib.invert_transform(scene.world_from_link("camera_optical"))
+    _, body = render_depth_o3d(scene, camera_from_world, profile.intrinsics, max_range_m=profile.max_range_m)
+    counts = {name: int(np.count_nonzero(body == b)) for name, _, _, b in scene.static_boxes}
+    return counts.pop("table"), max(counts.values())
+
+
+def test_every_capture_pose_shows_the_table_over_any_other_surface(chosen, target):
+    """Issue 29: the calibrator takes the dominant plane for the table, so a capture pose must not show more wall than
+    table. Counted again on the full rendered image (not the selection's coarse grid of rays): the table fills more
+    than 1.3 times the pixels of any other static body at every capture pose but the default, which is taken as given."""
+    robot, placement, _, camera, captures, _, _, _ = chosen
+    with Scene(robot, target, placement) as scene:
+        for q in captures[1:]:
+            table, other = _full_image_counts(scene, q, camera)
+            assert table > 1.3 * other, (np.degrees(q), table, other)
+
+
+def test_a_low_view_that_shows_more_wall_than_table_is_not_a_capture_pose(target):
+    """The Kinect pose on the LR Mate's grid that the selection reached second before the table rule (URDF J1-J3 3.5,
+    -42, -19.5 deg): the full image shows more wall than table, the rule refuses it, and the capture set avoids it."""
+    from sim.twin.views import TABLE_DOMINANCE_RATIO, table_view
+
+    robot, placement, q_default = default_cell("lrmate200id")
+    low = q_default.copy()
+    low[:3] = np.radians([3.5, -42.0, -19.5])
+    with Scene(robot, target, placement) as scene:
+        table, other = _full_image_counts(scene, low, "kinect360")
+        assert other > table
+        view = table_view(scene, low, camera="kinect360")
+        assert not view["table_dominates"] and view["largest_other_name"] == "wall" and view["table"] < TABLE_DOMINANCE_RATIO * view["largest_other"]
+        chosen = capture_pose_set(scene, q_default, CAPTURES, camera="kinect360")
+    assert not np.any(np.all(np.abs(chosen - low) < 1e-9, axis=1))

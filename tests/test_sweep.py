@@ -174,6 +174,7 @@ def test_the_sweeps_default_estimator_is_the_calibrators() -> None:
     from sim.twin.run import TwinConfig
 
     assert sweep.FACTORS["estimator"][1] == calib.DEFAULT_ESTIMATOR == TwinConfig().estimator == draw_trial(0, 0)["cell"]["estimator"]
+    assert sweep.FACTORS["stacked_fit"][1] == calib.DEFAULT_STACKED_FIT == TwinConfig().stacked_fit == draw_trial(0, 0)["cell"]["stacked_fit"]
     assert LATER_FACTORS["estimator"] == "intersect"  # what every row written before the factor existed ran
 
 

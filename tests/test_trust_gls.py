@@ -24,7 +24,7 @@ ZIVID = ("zivid-one-plus-m",)
 
 def test_a_gls_study_draws_the_trials_a_kabsch_study_draws() -> None:
     for t in range(60):
-        kabsch, gls = draw_trial(0, t), draw_trial(0, t, stacked_fit="gls")
+        kabsch, gls = draw_trial(0, t, stacked_fit="kabsch"), draw_trial(0, t, stacked_fit="gls")
         assert kabsch["cell"]["stacked_fit"] == "kabsch" and gls["cell"]["stacked_fit"] == "gls"
         assert {**kabsch["cell"], "stacked_fit": "gls"} == gls["cell"]
         assert {k: v for k, v in kabsch.items() if k not in ("cell", "draw")} == {k: v for k, v in gls.items() if k not in ("cell", "draw")}
@@ -32,9 +32,12 @@ def test_a_gls_study_draws_the_trials_a_kabsch_study_draws() -> None:
 
 
 def test_the_kabsch_trials_keep_the_keys_they_had_before_the_fit_was_an_option() -> None:
-    """At their defaults the new factors are left out of a trial's key, so that a folder written before them resumes."""
+    """At the values trials had before they were factors (Kabsch, one table candidate) the new factors are left out of a
+    trial's key, so that a folder written before them resumes; the default fit now (auto) is another trial."""
     for t in range(5):
-        cell = draw_trial(0, t)["cell"]
+        cell = draw_trial(0, t, stacked_fit="kabsch")["cell"]
+        assert draw_trial(0, t)["cell"]["stacked_fit"] == calib.DEFAULT_STACKED_FIT == "auto"
+        assert trial_key({**cell, "stacked_fit": "auto"}, t) != trial_key(cell, t)
         before = {k: v for k, v in cell.items() if k not in ("stacked_fit", "table_candidates")}
         assert trial_key(cell, t) == trial_key(before, t)
         assert trial_key({**cell, "stacked_fit": "gls"}, t) != trial_key(cell, t)
@@ -53,7 +56,7 @@ def test_a_kabsch_folder_is_not_resumed_as_a_gls_study(tmp_path: Path, capfd) ->
     assert not (out / "trust.jsonl").exists()
 
 
-@pytest.mark.parametrize("flag,bad,expected", [("--stacked-fit", "ols", "factor stacked_fit: levels are kabsch, gls"),
+@pytest.mark.parametrize("flag,bad,expected", [("--stacked-fit", "ols", "factor stacked_fit: levels are auto, kabsch, gls"),
                                                ("--table-candidates", "0", "factor table_candidates: levels must be at least 1")])
 def test_the_sweeps_new_factors_refuse_bad_levels(tmp_path: Path, capfd, flag: str, bad: str, expected: str) -> None:
     assert main(["sweep", flag, bad, "--trials", "1", "--out", str(tmp_path / "s")]) == 2

@@ -48,6 +48,7 @@ def _report_of_a_mount(mc: MountCalibration, thresholds: VerdictThresholds = Ver
         "units": {"translation": "mm", "residuals": "mm", "angles": "deg"},
         "captures_given": len(mc.captures),
         "captures_used": mc.n_used,
+        "stacked_fit": mc.stacked_fit,
         **residual_entries(mc.rms_m, norms),
         "captures": [
             {"capture": k + 1, "name": c.name, "used": c.used, "reason": c.reason,

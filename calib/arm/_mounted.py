@@ -50,12 +50,48 @@ from ..solve import (
 )
 from ..target import Target
 
-__all__ = ["STACKED_FITS", "CaptureResult", "MountCalibration", "calibrate_mounted", "fit_with_capture_errors", "mount_from_single"]
+__all__ = ["STACKED_FITS", "DEFAULT_STACKED_FIT", "resolved_stacked_fit", "CaptureResult", "MountCalibration", "calibrate_mounted", "fit_with_capture_errors", "mount_from_single"]
 
 #: The GLS fit weights each capture by its own fit's residual sigma, shrunk towards the pooled one by this many degrees of freedom.
 CAPTURE_SIGMA_SHRINK_DOF = 12.0
 #: How several captures' pairs give one ``mount_from_camera`` (``SolveOptions.stacked_fit``, ``--stacked-fit``).
-STACKED_FITS = ("kabsch", "gls")
+STACKED_FITS = ("auto", "kabsch", "gls")
+#: The default: ``"auto"`` is GLS for a fused cloud and Kabsch for a single shot (:func:`resolved_stacked_fit`).
+DEFAULT_STACKED_FIT = "auto"
+
+
+def resolved_stacked_fit(options: SolveOptions) -> str:
+    """The fit ``options.stacked_fit`` stands for: ``"kabsch"`` or ``"gls"``.
+
+    ``"auto"`` is ``"gls"`` when the camera model's clouds are fused (``CameraModel.fusion``: a KinectFusion scan,
+    whose tracking drift gives each capture a rigid error of its own, which GLS estimates) and ``"kabsch"`` otherwise
+    (a single shot, or no camera model). Measured by ``cubecal sweep --camera zivid-one-plus-m,kinect360 --captures
+    1,2,4,8 --stacked-fit auto,kabsch,gls --trials 6 --seed 1`` (``assets/sweeps/captures_kinect_zivid_summary.md``): with
+    8 captures, the Kinect's median error at unseen poses was 0.942 mm under Kabsch and 0.424 mm under GLS; the Zivid's
+    0.074 mm under Kabsch and 0.148 mm under GLS, whose per-capture freedom gives away the captures' different views of
+    the common touches.
+
+    Parameters
+    ----------
+    options : SolveOptions
+        Its ``stacked_fit`` (``"auto"``, ``"kabsch"`` or ``"gls"``) and ``camera_model``.
+
+    Returns
+    -------
+    str
+        ``"kabsch"`` or ``"gls"``.
+
+    Raises
+    ------
+    InputError
+        ``options.stacked_fit`` is none of :data:`STACKED_FITS`.
+    """
+    if options.stacked_fit not in STACKED_FITS:
+        raise InputError(f"stacked fit {options.stacked_fit!r}: expected one of {', '.join(STACKED_FITS)}")
+    if options.stacked_fit != "auto":
+        return options.stacked_fit
+    model = options.camera_model
+    return "gls" if model is not None and bool(getattr(model, "fusion", False)) else "kabsch"
 #: The least point noise the GLS fit assumes (metres): noise-free pairs fit exactly under any noise.
 _SIGMA_FLOOR_M = 1e-9
 #: How a capture's ``reason`` starts when it was left out because its own estimate disagrees with the others'.
@@ -182,6 +218,9 @@ class MountCalibration:
         Which vertex each touched row is.
     timings_s : dict of str to float, seconds
     warnings : tuple of str
+        What the fit noticed and the user should know.
+    stacked_fit : str
+        The fit that was made, ``"kabsch"`` or ``"gls"`` (``"auto"`` resolved by :func:`resolved_stacked_fit`).
         What the fit doubts without refusing (two captures that disagree more than their errors explain).
     n_used : int (property)
         Captures used.
@@ -208,6 +247,7 @@ class MountCalibration:
     assignment: VertexAssignment
     timings_s: dict
     warnings: tuple[str, ...] = ()
+    stacked_fit: str = "kabsch"
 
     @property
     def n_used(self) -> int:
@@ -257,18 +297,19 @@ def _prior_deviation_m(prior: CapturePrior, points_camera: np.ndarray) -> float:
 
 
 def _widened_prior(decision, spread_sd_m: float, k_used: int, work_camera: np.ndarray, centroid_camera: np.ndarray,
-                   arm_sigma_m: float = 0.0) -> tuple[CapturePrior, float, list[str]]:
+                   arm_sigma_m: float = 0.0, own_residual_m2: float = 0.0) -> tuple[CapturePrior, float, list[str]]:
     """The per-capture prior widened by the clouds' noise (``decision``) and, with two or more captures, by their spread.
 
-    The captures' own estimates scatter at the working point by the per-capture error itself (the touches are common
-    to all) and by the arm's error at each capture pose (``arm_sigma_m`` per axis, as stated), so a spread (sd, metres)
-    larger than both predict there widens the camera's prior to what the arm's share leaves. Returns the prior, its total
-    inflation and the reasons.
+    The captures' own estimates scatter at the working point by the per-capture error itself, by the arm's error at
+    each capture pose (``arm_sigma_m`` per axis, as stated) and by their own fits' noise (``own_residual_m2``, the
+    mean variance their residuals give at the working point: the common touches' errors seen from each capture's
+    pose), so a spread (sd, metres) larger than these predict there widens the camera's prior to what the others
+    leave. Returns the prior, its total inflation and the reasons.
     """
     per_capture, inflation, why = decision.prior, decision.inflation, list(decision.reasons)
     if k_used >= 2 and np.isfinite(spread_sd_m):
         predicted = float(np.sqrt(np.trace(per_capture.covariance_camera_m2(work_camera, centroid_camera))))
-        camera_share = float(np.sqrt(max(spread_sd_m**2 - 3.0 * arm_sigma_m**2, 0.0)))
+        camera_share = float(np.sqrt(max(spread_sd_m**2 - 3.0 * arm_sigma_m**2 - own_residual_m2, 0.0)))
         if camera_share > predicted:
             spread_sd_m = camera_share
             if predicted > 0:
@@ -280,11 +321,13 @@ def _widened_prior(decision, spread_sd_m: float, k_used: int, work_camera: np.nd
     return per_capture, inflation, why
 
 
-def _arm_error_from_spread(decision, spread_sd_m: float, k_used: int, work_camera: np.ndarray, centroid_camera: np.ndarray) -> float:
+def _arm_error_from_spread(decision, spread_sd_m: float, k_used: int, work_camera: np.ndarray, centroid_camera: np.ndarray,
+                           own_residual_m2: float = 0.0) -> float:
     """The arm's absolute error (metres per axis) that the captures' spread shows beyond the datasheet prior; NaN with one capture.
 
-    Each capture's own estimate errs by the camera's per-capture error (the stated prior, widened by the cloud's noise)
-    and by the arm's error at its pose, independent between poses J1-J3 apart: ``sd^2 = predicted^2 + 3 sigma_arm^2``.
+    Each capture's own estimate errs by the camera's per-capture error (the stated prior, widened by the cloud's noise),
+    by its own fit's noise (``own_residual_m2``, metres^2 at the working point) and by the arm's error at its pose,
+    independent between poses J1-J3 apart: ``sd^2 = predicted^2 + own + 3 sigma_arm^2``.
     The excess over the prior is the arm's if the camera is as stated; 0 when there is none. Only a spread beyond the
     chi-square 95 % quantile of the prior's prediction counts (``k_used - 1`` degrees of freedom): the captures' own
     scatter alone exceeds the prior by chance half the time.
@@ -293,11 +336,17 @@ def _arm_error_from_spread(decision, spread_sd_m: float, k_used: int, work_camer
 
     if k_used < 2 or not np.isfinite(spread_sd_m):
         return float("nan")
-    predicted2 = float(np.trace(decision.prior.covariance_camera_m2(work_camera, centroid_camera)))
+    predicted2 = float(np.trace(decision.prior.covariance_camera_m2(work_camera, centroid_camera))) + own_residual_m2
     dof = k_used - 1
     if spread_sd_m**2 <= predicted2 * stats.chi2.ppf(0.95, 3 * dof) / (3 * dof):
         return 0.0
     return float(np.sqrt(max(spread_sd_m**2 - predicted2, 0.0) / 3.0))
+
+
+def _own_residual_m2(calibrations: list) -> float:
+    """The mean variance (metres^2, trace at each one's working point) that the captures' own calibrations' residuals give."""
+    values = [float(np.trace(c.uncertainty.terms_m2()["residuals"])) for c in calibrations if c is not None and c.uncertainty is not None]
+    return float(np.mean(values)) if values else 0.0
 
 
 def _spread_sd_m(mounts: list[np.ndarray], work_camera: np.ndarray) -> float:
@@ -541,8 +590,7 @@ def calibrate_mounted(
     if len(names) != n_cap:
         raise InputError(f"{n_cap} captures but {len(names)} names")
     max_excluded_captures = max(n_cap - 2, 0) if max_excluded_captures is None else max_excluded_captures
-    if options.stacked_fit not in STACKED_FITS:
-        raise InputError(f"stacked fit {options.stacked_fit!r}: expected one of {', '.join(STACKED_FITS)}")
+    stacked_fit = resolved_stacked_fit(options)
     solve = replace(options, vertex_ids=tuple(int(i) for i in declared))
     # Each cloud's scale against the target, corrected first with fit_scale (the captures' own fits and the stacked pairs then agree).
     located = [loc if isinstance(loc, Exception) else checked_scale(loc, target, trueness=stated_trueness(options), fit_scale=options.fit_scale) for loc in located]
@@ -658,11 +706,12 @@ def calibrate_mounted(
                         else float(options.working_distance_m))
     work_camera = np.array([0.0, 0.0, working_distance])
     final_rows = np.unique(pairs.row)
-    if options.stacked_fit == "gls" and len(used) >= 2:
+    if stacked_fit == "gls" and len(used) >= 2:
         # Each capture's own camera error, estimated under the per-capture prior (widened as the uncertainty's is), with the point
         # noise of the captures' own fits, whose residuals hold no per-capture error (a capture's rigid error is a move of its fit).
         touches_camera = apply_transform(invert_transform(poses[reference] @ mount_from_camera), touched[final_rows - 1])
-        prior_fit, _, _ = _widened_prior(decision, _spread_sd_m([own_fit[k] for k in used], work_camera), len(used), work_camera, touches_camera.mean(axis=0))
+        prior_fit, _, _ = _widened_prior(decision, _spread_sd_m([own_fit[k] for k in used], work_camera), len(used), work_camera, touches_camera.mean(axis=0),
+                                         own_residual_m2=_own_residual_m2([own[k] for k in used]))
         if not prior_fit.is_zero:
             rss_k = np.array([float(np.sum(pairs.take(pairs.capture == k).residual_norms(own_fit[k]) ** 2)) for k in used])
             dof_k = np.array([3 * int(np.sum(pairs.capture == k)) - 6 for k in used], float)
@@ -713,8 +762,9 @@ def calibrate_mounted(
     k_used = len(used)
     # The per-capture prior, widened by the clouds' noise (capture_prior_for) and, with two or more captures, by their spread:
     # the captures' own estimates scatter at the working point by the per-capture error itself (the touches are common to all).
+    own_residual_m2 = _own_residual_m2([own[k] for k in used])
     arm_sigma_m, arm_estimate_m = options.robot_accuracy_sigma_m, _arm_error_from_spread(decision, spread["working_point_sd_m"], k_used, work_camera,
-                                                                                           distinct_camera.mean(axis=0))
+                                                                                           distinct_camera.mean(axis=0), own_residual_m2)
     # An arm stated exact (0) leaves the spread to the camera, as a user who knows the arm's error says; else a spread beyond
     # the camera's prior and the stated arm is the arm's (the larger share of the bound: the touches are common to every capture).
     arm_worse = bool(options.robot_accuracy_sigma_m > 0 and np.isfinite(arm_estimate_m) and arm_estimate_m > options.robot_accuracy_sigma_m)
@@ -747,6 +797,7 @@ def calibrate_mounted(
         touch_rows=final_rows, touch_vertex_ids=assignment.vertex_of_row[final_rows - 1], touch_rms_m=touch_rms, touch_loo_m=touch_loo,
         excluded=tuple(excluded), outlier_threshold_m=threshold, capture_threshold_m=capture_threshold, spread=spread, uncertainty=uncertainty,
         working_distance_m=working_distance, assignment=assignment, timings_s={"fit_s": time.perf_counter() - t0}, warnings=tuple(warnings),
+        stacked_fit=stacked_fit,
     )
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..arm import ARM_ACCURACY_CLASSES_M, ARM_ACCURACY_SOURCE, ARM_KINEMATICS, STACKED_FITS, arm_accuracy_m
+from ..arm import ARM_ACCURACY_CLASSES_M, ARM_ACCURACY_SOURCE, ARM_KINEMATICS, DEFAULT_STACKED_FIT, STACKED_FITS, arm_accuracy_m
 from ..cameras import CAMERA_MODELS, CapturePrior, camera_model, camera_model_doubt
 from ..detect import DETECTORS, RANSAC_BACKENDS, PlaneDetectionOptions
 from ..errors import CalibrationError, InputError
@@ -96,7 +96,7 @@ def _solve_options(args: argparse.Namespace, vertex_ids) -> SolveOptions:
                         working_distance_m=None if args.working_distance_mm is None else args.working_distance_mm * 1e-3, capture_prior=prior,
                         camera_model=model, estimator=getattr(args, "estimator", DEFAULT_ESTIMATOR), robot_accuracy_sigma_m=accuracy_m,
                         robot_accuracy_source=accuracy_source,
-                        stacked_fit=getattr(args, "stacked_fit", "kabsch"), fit_scale=bool(getattr(args, "fit_scale", False)))
+                        stacked_fit=getattr(args, "stacked_fit", DEFAULT_STACKED_FIT), fit_scale=bool(getattr(args, "fit_scale", False)))
 
 
 def _stated_arm_accuracy(args: argparse.Namespace) -> tuple[float, str]:
@@ -241,7 +241,7 @@ def _print_mounted(report: dict) -> None:
     print(f"verdict: {report['verdict']}" + (f" ({'; '.join(report['verdict_reasons'])})" if report["verdict_reasons"] else ""))
     if "points_rows" in report:
         _print_points(report)
-    print(f"captures: {report['captures_used']} of {report['captures_given']} used" +
+    print(f"captures: {report['captures_used']} of {report['captures_given']} used" + (f", fit {report['stacked_fit']}" if report.get("stacked_fit") else "") +
           (f", bad-capture limit {report['capture_threshold_mm']:.3f} mm" if report.get("capture_threshold_mm") is not None else ""))
     print(f"{'capture':>7} {'used':>4} {'vertices':>8} {'residual_mm':>11} {'loco_mm':>8} {'own_dev_mm':>10} {'own_dev_deg':>11}  cloud")
     for c in report["captures"]:
@@ -634,9 +634,10 @@ def add_calibrate_command(sub: "argparse._SubParsersAction", *, robot_resolver=N
     )
     _add_common(p, captures_help="several captures of the unmoved target instead of --cloud: a CSV with a header cloud,j1,...,j6 and one row per capture "
                                  "(the cloud's path relative to the CSV, then the joints); needs --robot")
-    p.add_argument("--stacked-fit", choices=STACKED_FITS, default="kabsch",
-                   help="with --captures: kabsch (default: the stacked pairs as one rigid registration) or gls (each capture's own camera error "
-                        "estimated too, under the camera's per-capture prior; README 'A camera on the forearm')")
+    p.add_argument("--stacked-fit", choices=STACKED_FITS, default=DEFAULT_STACKED_FIT,
+                   help="with --captures: auto (default: gls for a fused camera model such as the Kinect's, kabsch for a single shot such as the "
+                        "Zivid's), kabsch (the stacked pairs as one rigid registration) or gls (each capture's own camera error estimated too, under "
+                        "the camera's per-capture prior)")
     add_arm_options(p, joints_help="the capture pose's joint angles, J1,...,J6 (or a file of them), in --joint-convention and --joint-units; with --robot, "
                                    "the calibration also gives mount_from_camera", resolver=robot_resolver)
     add_mount_check_options(p)

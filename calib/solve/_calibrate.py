@@ -54,8 +54,9 @@ class SolveOptions:
     robot_accuracy_sigma_m : float, metres
         The arm's absolute accuracy at the touches, per axis: an error common to every touch, which no residual shows
         (0: an exact arm, stated as an assumption in the report). ``calib.arm_accuracy_m`` gives the class values.
-    stacked_fit : {"kabsch", "gls"}
-        Several captures only (:func:`calib.calibrate_mounted`): ``"kabsch"`` fits the stacked pairs as exact up to
+    stacked_fit : {"auto", "kabsch", "gls"}
+        Several captures only (:func:`calib.calibrate_mounted`): ``"auto"`` (the default) is ``"gls"`` for a fused
+        camera model and ``"kabsch"`` otherwise (:func:`calib.resolved_stacked_fit`); ``"kabsch"`` fits the stacked pairs as exact up to
         point noise; ``"gls"`` also estimates each capture's own camera error under the per-capture prior
         (:func:`calib.fit_with_capture_errors`), the prior widened as the uncertainty's is: by the cloud's noise, and to
         the captures' own estimates' spread when that is larger (so without a camera model the spread alone sets it).
@@ -78,7 +79,7 @@ class SolveOptions:
     camera_model: CameraModel | None = None
     estimator: str = DEFAULT_ESTIMATOR
     robot_accuracy_sigma_m: float = 0.0
-    stacked_fit: str = "kabsch"
+    stacked_fit: str = "auto"  # calib.DEFAULT_STACKED_FIT (defined in calib.arm, which builds on this room)
     robot_accuracy_source: str = "--robot-accuracy-mm"
     fit_scale: bool = False
 

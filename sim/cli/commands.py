@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import calib
-from calib import DEFAULT_ESTIMATOR, ESTIMATORS, STACKED_FITS, CalibrationError, InputError
+from calib import DEFAULT_ESTIMATOR, DEFAULT_STACKED_FIT, ESTIMATORS, STACKED_FITS, CalibrationError, InputError
 from calib.cli import FORCE_FILES_HELP, CommandParser, add_calibrator_commands, refusal_text
 
 #: --force of a command that writes a folder; ``what``: whose files it replaces.
@@ -381,8 +381,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--unseen-poses", type=int, default=5, help="poses the fit never saw, where the mapping error is measured too (default 5)")
     demo.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR,
                       help="the calibrator's vertex estimator: model (default) or intersect (the paper's plane intersection)")
-    demo.add_argument("--stacked-fit", choices=STACKED_FITS, default="kabsch",
-                      help="with --captures K > 1: kabsch (default) or gls (each capture's own camera error estimated too, under the datasheet's prior)")
+    demo.add_argument("--stacked-fit", choices=STACKED_FITS, default=DEFAULT_STACKED_FIT,
+                      help="with --captures K > 1: auto (default: gls for the Kinect's fused scans, kabsch for the Zivid's single shots), kabsch, "
+                           "or gls (each capture's own camera error estimated too, under the datasheet's prior)")
     demo.add_argument("--table-candidates", type=int, default=1,
                       help="planes, largest first, that the calibrator may take for the table (default 1; 3 passes over a wall larger than the table in "
                            "the view, as the Kinect's second capture pose sees; README 'A camera on the forearm')")

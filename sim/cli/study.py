@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from calib import DEFAULT_ESTIMATOR, ESTIMATORS, STACKED_FITS, CalibrationError
+from calib import DEFAULT_ESTIMATOR, DEFAULT_STACKED_FIT, ESTIMATORS, STACKED_FITS, CalibrationError
 
 #: Trial counts of ``cubecal study all`` by default and with --quick (the wall times are in the README).
 ALL_DEFAULTS = {"captures": 7, "repetitions": 10, "budget_trials": 5, "frames": 24}
@@ -378,8 +378,9 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
     tr.add_argument("--scheduler", help="Dask scheduler address, with --executor dask")
     tr.add_argument("--cameras", default="zivid-one-plus-m,kinect360", help="cameras drawn from (default both)")
     tr.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR, help=f"the calibrator's vertex estimator in every trial (default {DEFAULT_ESTIMATOR})")
-    tr.add_argument("--stacked-fit", choices=STACKED_FITS, default="kabsch",
-                    help="the fit of a trial's several captures: kabsch (default) or gls (each capture's own camera error estimated too)")
+    tr.add_argument("--stacked-fit", choices=STACKED_FITS, default=DEFAULT_STACKED_FIT,
+                    help="the fit of a trial's several captures: auto (default: gls for the Kinect, kabsch for the Zivid), kabsch, or gls "
+                         "(each capture's own camera error estimated too)")
     add_target(tr)
     tr.add_argument("--seed", type=int, default=0, help="seed of every draw (default 0)")
     tr.add_argument("--out", default="cubecal-trust", help="output folder (default ./cubecal-trust)")

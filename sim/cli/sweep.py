@@ -89,7 +89,7 @@ def add_sweep_command(sub: "argparse._SubParsersAction") -> None:
     p.add_argument("--captures", help="numbers of captures from different J1-J3 poses, fitted as one mount_from_camera (e.g. 1,2,4,8)")
     p.add_argument("--frames", help="frames of a KinectFusion scan (fused cameras only; default 24), e.g. 6,12,24,48")
     p.add_argument("--estimator", help="the calibrator's vertex estimators: model (default: the joint model fit), intersect (the paper's), or both")
-    p.add_argument("--stacked-fit", help="several captures' fits: kabsch (default), gls (each capture's own camera error estimated too), or both")
+    p.add_argument("--stacked-fit", help="several captures' fits: auto (default: gls for the Kinect, kabsch for the Zivid), kabsch, gls (each capture's own camera error estimated too), or a list")
     p.add_argument("--table-candidates", help="planes the calibrator may take for the table, largest first: 1 (default), or e.g. 1,3 (README 'Past the wall')")
     p.add_argument("--target", help="target description files, e.g. a.json,b.json (`cubecal target --design` writes them; default the three-cube target), "
                                     "each placed for the robot's default view; a level is the path as given")

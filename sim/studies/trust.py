@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from calib import DEFAULT_ESTIMATOR, InputError
+from calib import DEFAULT_ESTIMATOR, DEFAULT_STACKED_FIT, InputError
 
 from ..sweeps.trial import ARM_ACCURACY_WHAT_IF_MM
 
@@ -49,7 +49,7 @@ SCALE_DRIFT_RANGE = 1.5
 
 
 def draw_trial(seed: int, trial: int, *, cameras: tuple[str, ...] = tuple(TRUST_CAMERAS), estimator: str = DEFAULT_ESTIMATOR,
-               target: str | None = None, target_vertices: int = 15, stacked_fit: str = "kabsch", redraw: int = 0) -> dict:
+               target: str | None = None, target_vertices: int = 15, stacked_fit: str = DEFAULT_STACKED_FIT, redraw: int = 0) -> dict:
     """The JSON-ready spec of trial ``trial``: its factors drawn from ``SeedSequence((seed, trial))``, as :func:`sim.sweeps.run_trial` takes it.
 
     Parameters
@@ -151,7 +151,7 @@ def _key(trial: int, seed: int) -> str:
 
 def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, executor: str = "process", scheduler: str | None = None,
               cameras: tuple[str, ...] = tuple(TRUST_CAMERAS), estimator: str = DEFAULT_ESTIMATOR, target_path: str | Path | None = None,
-              stacked_fit: str = "kabsch", progress: bool = True) -> dict:
+              stacked_fit: str = DEFAULT_STACKED_FIT, progress: bool = True) -> dict:
     """Run (or resume) ``trials`` trust trials into ``out`` and summarise them.
 
     Parameters
@@ -278,6 +278,9 @@ def _level_of(name: str, value) -> str:
 
 
 FACTOR_NAMES = ("camera", "robot", "noise_scale", "touch_sigma_mm", "vertices", "view", "absolute_accuracy", "captures", "scale_drift")
+#: The factors whose every level the goals hold to 90 % coverage (issue 29: each camera, each robot, the arm calibrated or
+#: not, the noise scale); the others' levels are reported beside them.
+GOAL_FACTORS = ("camera", "robot", "absolute_accuracy", "noise_scale")
 
 
 def _scale_drift_level(row: dict) -> str:
@@ -360,7 +363,8 @@ def summarise_trust(rows: list[dict]) -> dict:
         for why in r.get("setup_failures") or []:
             kind = ("view out of reach" if "out of reach" in why or "unreachable" in why else "view collides" if "collides" in why
                     else "touch: no IK solution" if "no IK solution" in why else "touch: collision" if "comes within" in why
-                    else "scan not fused" if "KinectFusion" in why or "track" in why else "capture pose" if "capture pose" in why else "other")
+                    else "scan not fused" if "KinectFusion" in why or "track" in why
+                    else "too few capture or unseen poses" if " poses and " in why else "capture pose" if "capture pose" in why else "other")
             setup_kinds[kind] = setup_kinds.get(kind, 0) + 1
     without_arm = [r for r in ok if r.get("predicted_bound95_without_arm_mm") is not None and np.isfinite(r["predicted_bound95_without_arm_mm"])]
 
@@ -372,7 +376,7 @@ def summarise_trust(rows: list[dict]) -> dict:
         return {"n": len(chosen), "bound95_median_mm": bound, "true_error_p95_mm": p95, "ratio": bound / p95 if p95 > 0 else None}
 
     goals_met = (bool(ok) and 0.93 <= float(np.mean(inside)) <= 0.97 and len(beyond) == 0
-                 and all(d["coverage"] >= 0.90 for levels in by_factor.values() for d in levels.values())
+                 and all(d["coverage"] >= 0.90 for name in GOAL_FACTORS for d in by_factor[name].values())
                  and len(refused) < 0.02 * max(len(rows), 1))
     return {
         "setup_redraws": {"trials_redrawn": len(redrawn), "redraws": int(sum(r.get("redraws") or 0 for r in rows)), "by_kind": setup_kinds,
@@ -409,7 +413,8 @@ def summarise_trust(rows: list[dict]) -> dict:
         "errors_by_camera": {c: {"n": len(mine), "error_at_working_point_rms_mm": float(np.sqrt(np.mean([r["error_at_working_point_mm"] ** 2 for r in mine]))),
                                  "work_volume_rms_median_mm": float(np.median([r["work_volume_rms_mm"] for r in mine]))}
                              for c in sorted({r["camera"] for r in ok}) for mine in [[r for r in ok if r["camera"] == c]]},
-        "goals": {"coverage_95": [0.93, 0.97], "coverage_95_every_level_at_least": 0.90, "ok_beyond_3sigma": 0, "calibrator_refusal_share_below": 0.02},
+        "goals": {"coverage_95": [0.93, 0.97], "coverage_95_every_level_at_least": 0.90, "levels_of": list(GOAL_FACTORS), "ok_beyond_3sigma": 0,
+                  "calibrator_refusal_share_below": 0.02},
     }
 
 

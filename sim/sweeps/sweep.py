@@ -51,7 +51,7 @@ FACTORS: dict[str, tuple[type, object]] = {
     "frames": (int, 24),
     "estimator": (str, "model"),  # calib.DEFAULT_ESTIMATOR (a test checks they agree); rows written before issue 13 ran "intersect"
     "target": (str, None),
-    "stacked_fit": (str, "kabsch"),  # several captures' fit (calib.STACKED_FITS)
+    "stacked_fit": (str, "auto"),  # several captures' fit (calib.STACKED_FITS; calib.DEFAULT_STACKED_FIT, a test checks they agree); rows before issue 29 ran "kabsch"
     "table_candidates": (int, 1),  # planes the calibrator may take for the table (calib.PlaneDetectionOptions.table_candidates)
     "arm": (str, None),  # "calibrated" or "uncalibrated" kinematics (RobotErrorModel.of_arm); None: as absolute_accuracy says
     "robot_accuracy_mm": (float, None),  # the arm's accuracy told to the calibrator; None: its description's (TwinConfig.robot_accuracy_mm)

@@ -34,9 +34,16 @@ cached for the call):
 4. :func:`sim.twin.views.target_visibility` ``["visible"]``: in the image
    ``IMAGE_MARGIN_FRACTION`` from the border, within the range
    ``RANGE_MARGIN_M`` inside, and no ray to the target's camera-facing faces
-   blocked by the robot (about 5-10 ms a pose: it casts rays).
+   blocked by the robot (about 5-10 ms a pose: it casts rays);
+5. capture poses only (not the unseen poses, which are never captured):
+   :func:`sim.twin.views.table_view` ``["table_dominates"]``, the table fills
+   at least ``TABLE_DOMINANCE_RATIO`` times the image of any other static
+   body. The calibrator takes the cloud's dominant plane for the table; from
+   a low view the Kinect sees more wall than table (at the LR Mate's second
+   pose of the grid, 1112 wall rays against 847 table rays of 3072), and that
+   capture gave no calibration, so a set of two captures used one.
 
-Checks 3 and 4 run only on the candidates the selection reaches.
+Checks 3-5 run only on the candidates the selection reaches.
 
 Selection
 ---------
@@ -70,7 +77,7 @@ from calib import InputError, apply_transform, invert_transform
 
 from ..cell.scene import Scene, SetupError
 from ..sensors.camera import CameraProfile, get_profile
-from .views import IMAGE_MARGIN_FRACTION, RANGE_MARGIN_M, RAY_HIT_TOL_M, capture_problems, target_visibility
+from .views import IMAGE_MARGIN_FRACTION, RANGE_MARGIN_M, RAY_HIT_TOL_M, capture_problems, table_view, target_visibility
 
 __all__ = ["capture_pose_set", "unseen_pose_set", "board_pose_set", "board_view_pose", "board_visibility", "DEFAULT_MAX_OFFSET_DEG", "GRID_STEP_DEG",
            "MIN_SQUARE_PX", "MAX_BOARD_TILT_DEG"]
@@ -154,9 +161,10 @@ def _in_image(frame_from_points: np.ndarray, points: np.ndarray, intr) -> tuple[
 class _Selector:
     """The candidates of one call, their camera poses and their cached checks."""
 
-    def __init__(self, scene: Scene, q_default: np.ndarray, camera: str, max_offset_deg: float):
+    def __init__(self, scene: Scene, q_default: np.ndarray, camera: str, max_offset_deg: float, *, for_capture: bool = True):
         robot = scene.robot
         self.scene, self.camera, self.robot = scene, camera, robot
+        self.for_capture = for_capture  # check 5: the table dominates the view (capture poses only)
         moving = robot.joints_moving("camera_optical")
         if not moving:
             raise InputError(f"robot {robot.name!r}: camera_optical does not move with any joint, so there is only one view")
@@ -195,11 +203,12 @@ class _Selector:
         return in_image & in_range
 
     def valid(self, i: int) -> bool:
-        """Checks 3 and 4 of candidate i (module docstring), cached."""
+        """Checks 3-5 of candidate i (module docstring), cached."""
         if i not in self._checked:
             self.checked_count += 1
             q = self.q[i]
-            self._checked[i] = not capture_problems(self.scene, q) and self._visible(q)
+            self._checked[i] = (not capture_problems(self.scene, q) and self._visible(q)
+                                and (not self.for_capture or table_view(self.scene, q, camera=self.camera)["table_dominates"]))
         return self._checked[i]
 
     def _visible(self, q_rad: np.ndarray) -> bool:
@@ -243,12 +252,13 @@ class _Selector:
 
 
 def _refuse(scene: Scene, camera: str, what: str, needed: int, found: int, exact: bool, selector: _Selector, max_offset_deg: float,
-            hint: str) -> ValueError:
+            hint: str) -> SetupError:
+    """Too few valid poses in the box: the twin cannot set up the cell (a study redraws it; a command refuses it, exit 2)."""
     prefiltered = int(selector.prefilter.sum())
     how = f"found {found}" if exact else f"at most {found} exist"
     small = (f"; a box narrower than the grid's step, {GRID_STEP_DEG:g} deg, holds no pose but the default"
              if max_offset_deg < GRID_STEP_DEG else "")
-    return ValueError(
+    return SetupError(
         f"robot {scene.robot.name!r} with camera {camera!r}: {what} needs {needed} poses and {how}: of {len(selector.q)} "
         f"candidates within the joint limits in the +-{max_offset_deg:g} deg box on the camera joints, {prefiltered} see the "
         f"target in the image and in range, {selector.checked_count} were checked for the robot blocking the view and for "
@@ -294,7 +304,8 @@ def capture_pose_set(scene: Scene, q_default_rad, count: int, *, camera: str | C
     (count, 6) float array, radians, URDF joint angles
         Row 0 is ``q_default_rad``; the others differ from it on the camera joints only, by multiples of
         ``GRID_STEP_DEG`` within +-``max_offset_deg``, in the order they were chosen. All within the joint limits,
-        the target visible (``target_visibility(...)["visible"]``) and no capture problem (``capture_problems``).
+        the target visible (``target_visibility(...)["visible"]``), no capture problem (``capture_problems``) and the
+        table the view's dominant body (``table_view(...)["table_dominates"]``; the default pose is taken as given).
 
     Raises
     ------
@@ -369,7 +380,7 @@ def unseen_pose_set(scene: Scene, q_default_rad, count: int, *, camera: str | Ca
     name = _camera_name(camera)
     q_before = scene.joints()
     try:
-        selector = _Selector(scene, q_default, name, max_offset_deg)
+        selector = _Selector(scene, q_default, name, max_offset_deg, for_capture=False)
         chosen, found, exact = selector.select(count, start_rad=captures, exclude_rad=np.zeros((0, 6)))
         if found < count:
             raise _refuse(scene, name, f"an unseen set beside {len(captures)} capture poses", count, found, exact, selector, max_offset_deg,
@@ -461,7 +472,7 @@ class _BoardSelector(_Selector):
 
         self._color = get_color_camera(camera)
         self._board_world = _board_points(scene)
-        super().__init__(scene, q_default, camera, max_offset_deg)
+        super().__init__(scene, q_default, camera, max_offset_deg, for_capture=False)  # a board's views: its own checks, no table rule
         world_from_default = self._fk(q_default)
         self.rotation_weight_m = float(np.linalg.norm(world_from_default[:3, 3] - self._board_world.mean(axis=0)))
 

@@ -90,7 +90,7 @@ class TwinConfig:
     estimator : str
         The calibrator's vertex estimator, ``"intersect"`` or ``"model"`` (``calib.locate_vertices``).
     stacked_fit : str
-        Several captures' fit, ``"kabsch"`` or ``"gls"`` (``calib.SolveOptions.stacked_fit``).
+        Several captures' fit, ``"auto"`` (the default), ``"kabsch"`` or ``"gls"`` (``calib.SolveOptions.stacked_fit``).
     table_candidates : int
         The planes, largest first, that the calibrator may take for the table (``calib.PlaneDetectionOptions.table_candidates``).
     robot_accuracy_mm : float or None, millimetres per axis
@@ -150,7 +150,7 @@ class TwinConfig:
     captures: int = 1  # captures of the unmoved target from different J1-J3 poses (sim.twin.poses), fitted as one mount_from_camera
     unseen_poses: int = DEFAULT_UNSEEN_POSES  # poses the fit never saw, where the mapping error is measured too
     estimator: str = calib.DEFAULT_ESTIMATOR  # the calibrator's vertex estimator (calib.ESTIMATORS): the model fit, or the paper's plane intersection
-    stacked_fit: str = "kabsch"  # several captures' fit (calib.STACKED_FITS): Kabsch on the stacked pairs, or GLS with each capture's own camera error
+    stacked_fit: str = calib.DEFAULT_STACKED_FIT  # several captures' fit (calib.STACKED_FITS): auto (GLS for a fused camera, else Kabsch), Kabsch, or GLS
     table_candidates: int = 1  # planes the calibrator may take for the table, largest first (calib.PlaneDetectionOptions.table_candidates)
     robot_accuracy_mm: float | None = None  # the arm's accuracy told to the calibrator; None: its description's, for its kinematics
     scale_error_ppm: float = 0.0  # the camera's scale drift: every cloud scaled by 1 + this about the camera's origin
@@ -432,7 +432,7 @@ def _fused_capture(cache: Path, key: str, config: TwinConfig, make) -> Capture:
 
 
 def _touch_and_capture(config: TwinConfig, cell: ResolvedCell, scene: Scene, touch_ss: np.random.SeedSequence, sensor_ss: np.random.SeedSequence,
-                       *, step, progress, capture_cache: Path | None = None) -> SimulatedCell:
+                       *, step, progress, capture_cache: Path | None = None, tracking: str = "icp") -> SimulatedCell:
     """Touch the vertices and capture the target in ``scene``, and keep the truth (steps 1 and 2 of the method)."""
     t0 = time.perf_counter()
     target, profile, robot = cell.target, cell.camera, cell.robot
@@ -455,7 +455,7 @@ def _touch_and_capture(config: TwinConfig, cell: ResolvedCell, scene: Scene, tou
         step(f"capturing with {profile.name}" + (f" ({k + 1} of {len(capture_q)})" if len(capture_q) > 1 else ""))
         caps.append(_cached_capture(capture_cache, config, k, q, lambda: capture(
             scene, profile, q, rng=np.random.default_rng(_capture_stream(sensor_ss, k)), model=model, fusion=fusion, scan=config.scan,
-            progress=ScanProgress(step) if progress else None, world_from_camera_at=camera_at)))
+            progress=ScanProgress(step) if progress else None, world_from_camera_at=camera_at, tracking=tracking)))
     scene.set_joints(capture_q[0])
     timings["capture_s"] = time.perf_counter() - t1
 
@@ -471,7 +471,7 @@ def _touch_and_capture(config: TwinConfig, cell: ResolvedCell, scene: Scene, tou
                          unseen_q, unseen_true, mount_from_camera_true, mount_link)
 
 
-def simulate_cell(config: TwinConfig, *, progress=None, capture_cache: str | Path | None = None) -> tuple[ResolvedCell, SimulatedCell]:
+def simulate_cell(config: TwinConfig, *, progress=None, capture_cache: str | Path | None = None, tracking: str = "icp") -> tuple[ResolvedCell, SimulatedCell]:
     """Steps 1 and 2 of the twin run alone: the touches and the capture of ``config``'s cell, with the truth.
 
     The same seed gives the same touches and cloud as :func:`run_twin` (the same random streams). Returns the
@@ -486,6 +486,9 @@ def simulate_cell(config: TwinConfig, *, progress=None, capture_cache: str | Pat
     capture_cache : str or Path, optional
         A folder of fused scans shared with :func:`run_twin` runs of the same cell (its ``capture_cache``): a scan made
         there is read back, not made again (the first K captures of a run are the same for every larger K).
+    tracking : {"icp", "both"}
+        ``"both"`` (error studies, a fused scan, no ``capture_cache``): each capture also holds its frames fused at their
+        true poses (``Capture.oracle_cloud_camera``), so that the tracking's drift can be measured; the cloud is the same.
 
     Returns
     -------
@@ -502,13 +505,15 @@ def simulate_cell(config: TwinConfig, *, progress=None, capture_cache: str | Pat
     sim.sensors.fusion.FusionError
         A scan's frames cannot be fused.
     """
+    if tracking not in ("icp", "both") or (tracking == "both" and capture_cache is not None):
+        raise InputError(f"tracking must be 'icp', or 'both' without a capture cache (which keeps no fusion at true poses); got {tracking!r}")
     touch_ss, sensor_ss = np.random.SeedSequence(config.seed).spawn(2)
     cell = resolve_cell(config)
     scene = Scene(cell.robot, cell.target, cell.placement)
     try:
         check_default_view(cell, scene)
         return cell, _touch_and_capture(config, cell, scene, touch_ss, sensor_ss, step=progress or (lambda msg: None), progress=progress,
-                                        capture_cache=Path(capture_cache) if capture_cache is not None else None)
+                                        capture_cache=Path(capture_cache) if capture_cache is not None else None, tracking=tracking)
     finally:
         scene.close()
 

@@ -82,6 +82,8 @@ __all__ = [
     "derive_defaults",
     "choose_tool",
     "target_visibility",
+    "table_view",
+    "TABLE_DOMINANCE_RATIO",
     "capture_problems",
     "self_collisions",
     "target_centre_world",
@@ -363,6 +365,41 @@ def target_visibility(scene: Scene, q_rad: np.ndarray, *, camera: str = SEARCH_C
     blocked = int(np.count_nonzero((body == scene.robot_id) & (t < distance - RAY_HIT_TOL_M)))
     return {"in_image": in_image, "in_range": in_range, "depth_min_m": float(z.min()), "depth_max_m": float(z.max()),
             "rays": int(len(samples)), "blocked_by_robot": blocked, "visible": in_image and in_range and blocked == 0}
+
+
+#: A capture pose must show the table over at least this many times the pixels of any other static body (a wall, a tote):
+#: the calibrator takes the cloud's dominant plane for the table (``--table-candidates 1``), and a fused cloud samples
+#: surfaces by area, not by pixel, so a margin over 1 keeps a table seen at a grazing angle from losing to a wall.
+TABLE_DOMINANCE_RATIO = 1.5
+#: The coarse grid of pixel rays (columns, rows) that :func:`table_view` casts.
+TABLE_VIEW_GRID = (64, 48)
+
+
+def table_view(scene: Scene, q_rad: np.ndarray, *, camera: str = SEARCH_CAMERA) -> dict:
+    """How much of the camera's image the table fills at ``q_rad``, against the other static bodies.
+
+    Casts a coarse grid of pixel rays (``TABLE_VIEW_GRID``) within the camera's range. Returns a dict: ``rays``,
+    ``table`` (rays that meet the table first), ``largest_other`` (the most rays any other static body meets first),
+    ``largest_other_name`` and ``table_dominates`` (``table >= TABLE_DOMINANCE_RATIO * largest_other``).
+    """
+    from .render import raycast_world
+
+    profile = get_profile(camera)
+    intr = profile.intrinsics
+    scene.set_joints(q_rad)
+    camera_from_world = invert_transform(scene.world_from_link("camera_optical"))
+    columns, rows = TABLE_VIEW_GRID
+    u, v = np.meshgrid(np.linspace(0.0, intr.width_px - 1.0, columns), np.linspace(0.0, intr.height_px - 1.0, rows))
+    rays = np.stack([(u - intr.cx_px) / intr.fx_px, (v - intr.cy_px) / intr.fy_px, np.ones_like(u)], axis=-1).reshape(-1, 3)
+    t, _, body = raycast_world(scene, camera_from_world).cast(np.zeros_like(rays), rays / np.linalg.norm(rays, axis=1)[:, None])
+    depth = t / np.linalg.norm(rays, axis=1)  # the ray's z: t along a unit ray over the ray's length at unit z
+    body = np.where(np.isfinite(t) & (depth <= profile.max_range_m), body, -1)
+    counts = {name: int(np.count_nonzero(body == b)) for name, _, _, b in scene.static_boxes}
+    table = counts.pop("table")
+    other_name = max(counts, key=counts.get) if counts else ""
+    other = counts.get(other_name, 0)
+    return {"rays": int(len(rays)), "table": table, "largest_other": other, "largest_other_name": other_name,
+            "table_dominates": bool(table >= TABLE_DOMINANCE_RATIO * other)}
 
 
 # ------------------------------------------------------------------ capture joints for a view
