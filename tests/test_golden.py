@@ -355,8 +355,9 @@ README_GLS_ROWS = {"work-volume mapping error at the first pose, RMS": "work_vol
 
 
 def test_readme_gls_table_is_the_golden_numbers(golden: Golden) -> None:
+    # Its columns: each camera's default fit (Kabsch for the Zivid, GLS for the Kinect), then the other fit.
     _check_readme_table(golden, README_GLS_ROWS, tuple(f"demo --captures {CAPTURES_DEMO} {c}" for c in ("zivid-one-plus-m", "--stacked-fit gls zivid-one-plus-m",
-                                                                                                     "kinect360", "--stacked-fit gls kinect360")))
+                                                                                                     "kinect360", "--stacked-fit kabsch kinect360")))
 
 
 def _readme_rows(text: str, ncells: int) -> dict[str, list[str]]:

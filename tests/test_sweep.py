@@ -83,7 +83,7 @@ def test_an_interrupted_sweep_resumes_and_skips_what_it_has(inline_sweep, tmp_pa
 def test_a_sweep_written_before_the_frames_factor_resumes_without_running_again(inline_sweep, tmp_path: Path, monkeypatch) -> None:
     """Rows written before ``frames``, ``estimator`` and ``target`` existed have no such columns and were keyed without them:
     they still count as done for the sweep that names their levels then (24 frames, ``--estimator intersect``, the default
-    target), in the folder whose ``sweep.json`` does not name them."""
+    target, ``--stacked-fit kabsch``), in the folder whose ``sweep.json`` does not name them."""
     out, rows = inline_sweep
     old = tmp_path / "old"
     old.mkdir()
@@ -99,7 +99,8 @@ def test_a_sweep_written_before_the_frames_factor_resumes_without_running_again(
     (old / "trials.jsonl").write_text("\n".join(lines) + "\n")
     calls = []
     monkeypatch.setattr(sweep, "run_trial", lambda s: calls.append(s) or {})
-    run_sweep(SweepSpec(levels={**SPEC.levels, "estimator": ["intersect"]}, trials=SPEC.trials, seed=SPEC.seed), old, workers=1, progress=False)
+    run_sweep(SweepSpec(levels={**SPEC.levels, "estimator": ["intersect"], "stacked_fit": ["kabsch"]}, trials=SPEC.trials, seed=SPEC.seed), old,
+              workers=1, progress=False)
     assert calls == []
 
 
