@@ -573,6 +573,11 @@ def replot_sweep(out: Path) -> list[str]:
 MAX_BANDED_LINES = 2
 
 
+#: Each line of a sweep's figure has its own dash and marker (cycled), besides its colour.
+LINE_STYLES = ("-", "--", "-.", ":")
+LINE_MARKERS = ("o", "s", "^", "D", "v", "P")
+
+
 def _plot(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
     """One PNG per varied factor: each metric's median (and 10-90 % band, for up to ``MAX_BANDED_LINES`` lines) against the
     factor's levels, one line per combination of the other varied factors' levels (the legend below the panels)."""
@@ -603,7 +608,11 @@ def _plot(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
                 color = f"C{g % 10}"
                 if len(groups) <= MAX_BANDED_LINES:
                     ax.fill_between(x, lo, hi, alpha=0.15, color=color)
-                ax.plot(x, med, "o-", color=color, label=label)
+                # Lines drawn first are wider and each has its own dash and marker, so that two cells with the same
+                # medians (a default level and the level it stands for) both stay visible, one over the other.
+                width = 1.2 + 2.8 * (len(groups) - 1 - g) / max(len(groups) - 1, 1)
+                ax.plot(x, med, color=color, label=label, lw=width, ls=LINE_STYLES[g % len(LINE_STYLES)], marker=LINE_MARKERS[g % len(LINE_MARKERS)],
+                        ms=3.0 + width)
                 if metric == "error_at_working_point_mm":
                     pred = [np.nanmedian([r["predicted_bound95_mm"] for r in mine if r[factor] == lev] or [np.nan]) for lev in levels]
                     ax.plot(x, pred, "s--", color=color, alpha=0.7, ms=4)
