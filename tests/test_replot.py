@@ -18,6 +18,7 @@ ASSETS = ROOT / "assets"
 
 #: (the study command, the assets folder, the figures it redraws)
 STUDIES = (("trust", "trust", ("reliability.png", "coverage_noise.png")),
+           ("trust", "trust_seed0", ("reliability.png", "coverage_noise.png")),
            ("trust", "trust_gls", ("reliability.png", "coverage_noise.png")),
            ("efficiency", "efficiency", ("efficiency.png",)),
            ("plane-detection", "plane_detection", ("plane_detection.png",)),

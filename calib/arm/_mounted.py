@@ -311,13 +311,13 @@ def _widened_prior(decision, spread_sd_m: float, k_used: int, work_camera: np.nd
         predicted = float(np.sqrt(np.trace(per_capture.covariance_camera_m2(work_camera, centroid_camera))))
         camera_share = float(np.sqrt(max(spread_sd_m**2 - 3.0 * arm_sigma_m**2 - own_residual_m2, 0.0)))
         if camera_share > predicted:
-            spread_sd_m = camera_share
             if predicted > 0:
-                per_capture, inflation = per_capture.scaled(spread_sd_m / predicted), inflation * spread_sd_m / predicted
+                per_capture, inflation = per_capture.scaled(camera_share / predicted), inflation * camera_share / predicted
             else:
-                per_capture = CapturePrior(translation_sigma_m=spread_sd_m / np.sqrt(3.0))
-            why.append(f"the {k_used} captures' own estimates spread {spread_sd_m * 1e3:.4f} mm (sd) at the working point, more than the {predicted * 1e3:.4f} mm "
-                       "the per-capture prior predicts: the prior is widened to the spread")
+                per_capture = CapturePrior(translation_sigma_m=camera_share / np.sqrt(3.0))
+            why.append(f"the {k_used} captures' own estimates spread {spread_sd_m * 1e3:.4f} mm (sd) at the working point; beyond what the arm and "
+                       f"their own fits' noise explain, {camera_share * 1e3:.4f} mm is the camera's, more than the {predicted * 1e3:.4f} mm the "
+                       "per-capture prior predicts: the prior is widened to it")
     return per_capture, inflation, why
 
 
