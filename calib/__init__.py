@@ -68,6 +68,7 @@ from .arm import (DEFAULT_STACKED_FIT, STACKED_FITS, resolved_stacked_fit, Captu
 from .arm import JointReading, MountTolerance, NominalMount, NominalMountCheck, check_nominal_mount, mount_file_doubt, nominal_mount_from_urdf, read_nominal_mount
 from .arm import CapturesTable, read_captures_csv, write_captures_csv
 from .arm import ARM_ACCURACY_CLASSES_M, ARM_ACCURACY_SOURCE, ARM_KINEMATICS, CALIBRATED_OVER_UNCALIBRATED, arm_accuracy_m
+from .arm import DRIFT_VERDICTS, DriftCheck, check_drift
 from .io import LoadedCloud, TouchedPoints, load_cloud, load_touched
 from .pipeline import FileCalibration, calibrate_files
 from .pipeline import MountedFileCalibration, calibrate_mounted_files
@@ -92,7 +93,7 @@ __all__ = [
     "CalibrationError", "DegenerateGeometryError", "InputError", "PlaneDetectionError",
     "apply_transform", "fit_plane", "matmul_rows", "intersect_planes", "invert_transform", "rigid_transform_kabsch",
     "rotation_angle_rad", "transform_from_rt",
-    "STACKED_FITS", "DEFAULT_STACKED_FIT", "resolved_stacked_fit", "CaptureResult", "MountCalibration", "calibrate_mounted", "fit_with_capture_errors", "mount_from_single", "mount_report_dict", "read_mount_matrix", "write_mount_matrix",
+    "DRIFT_VERDICTS", "DriftCheck", "check_drift", "STACKED_FITS", "DEFAULT_STACKED_FIT", "resolved_stacked_fit", "CaptureResult", "MountCalibration", "calibrate_mounted", "fit_with_capture_errors", "mount_from_single", "mount_report_dict", "read_mount_matrix", "write_mount_matrix",
     "CapturesTable", "MountedFileCalibration", "calibrate_mounted_files", "read_captures_csv", "write_captures_csv",
     "JointReading", "MountTolerance", "NominalMount", "NominalMountCheck", "check_nominal_mount", "mount_file_doubt", "nominal_mount_from_urdf", "read_nominal_mount",
     "calibrate_files", "load_cloud", "load_touched", "FileCalibration", "LoadedCloud", "TouchedPoints", "CloudData", "detect_cloud_units",

@@ -10,6 +10,7 @@ from ._joint_readings import (
 )
 from ._mounted import DEFAULT_STACKED_FIT, STACKED_FITS, resolved_stacked_fit, CaptureResult, MountCalibration, calibrate_mounted, fit_with_capture_errors, mount_from_single, POSE_DISAGREES
 from ._mount_report import mount_report_dict, write_mount_matrix, read_mount_matrix
+from ._drift import DRIFT_VERDICTS, DriftCheck, check_drift
 from ._accuracy import ARM_KINEMATICS, ARM_ACCURACY_CLASSES_M, ARM_ACCURACY_SOURCE, CALIBRATED_OVER_UNCALIBRATED, arm_accuracy_m
 from ._captures import CapturesTable, read_captures_csv, write_captures_csv, parse_joints, check_joint_limits, JOINT_UNITS, check_joint_reading
 
@@ -19,5 +20,5 @@ __all__ = [
     "reading_flags", "readings_of", "STACKED_FITS", "DEFAULT_STACKED_FIT", "resolved_stacked_fit", "CaptureResult", "MountCalibration", "calibrate_mounted", "fit_with_capture_errors", "mount_from_single",
     "POSE_DISAGREES", "mount_report_dict", "write_mount_matrix", "read_mount_matrix", "CapturesTable", "read_captures_csv", "write_captures_csv", "parse_joints",
     "check_joint_limits", "JOINT_UNITS", "check_joint_reading", "ARM_KINEMATICS", "ARM_ACCURACY_CLASSES_M", "ARM_ACCURACY_SOURCE",
-    "CALIBRATED_OVER_UNCALIBRATED", "arm_accuracy_m",
+    "CALIBRATED_OVER_UNCALIBRATED", "arm_accuracy_m", "DRIFT_VERDICTS", "DriftCheck", "check_drift",
 ]
