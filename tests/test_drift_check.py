@@ -6,8 +6,6 @@ lifted off its table; and, without noise, the bump recovered exactly.
 
 from __future__ import annotations
 
-from types import SimpleNamespace
-
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -18,7 +16,7 @@ from calib import apply_transform, invert_transform, transform_from_rt
 from test_mounted import TARGET, cell, located_of
 
 
-def _table_in_camera(camera_from_base: np.ndarray, base_from_target: np.ndarray, lift_m: float = 0.0) -> SimpleNamespace:
+def _table_in_camera(camera_from_base: np.ndarray, base_from_target: np.ndarray, lift_m: float = 0.0) -> dict:
     """The table the target stands on, as the detection reports it (a plane in the camera frame), lowered by ``lift_m``."""
     lo, _ = TARGET.bounds_m()
     normal_b = base_from_target[:3, :3] @ np.array([0.0, 0.0, 1.0])
@@ -27,7 +25,7 @@ def _table_in_camera(camera_from_base: np.ndarray, base_from_target: np.ndarray,
     point_c = apply_transform(camera_from_base, point_b[None])[0]
     if normal_c @ point_c > 0:  # oriented toward the camera
         normal_c = -normal_c
-    return SimpleNamespace(normal=normal_c, offset_m=float(normal_c @ point_c))
+    return {"normal": normal_c.tolist(), "offset_m": float(normal_c @ point_c), "inliers": 1000}  # as calib.detect_planes reports it
 
 
 def _calibrated(seed: int, *, camera_sigma_m: float, touch_sigma_m: float):

@@ -226,7 +226,8 @@ def check_drift(touched_base: np.ndarray, vertex_ids, located: LocatedVertices, 
         # The table predicted in the calibration-time camera frame, then carried into the new camera frame by inv(move).
         to_new = invert_transform(move) @ camera_from_base
         normal_new = to_new[:3, :3] @ normal_b
-        table_normal, table_offset = np.asarray(table.normal, float), float(table.offset_m)
+        # The detection reports the table as a dict (``normal``, ``offset_m``, camera frame, normal toward the camera).
+        table_normal, table_offset = np.asarray(table["normal"], float), float(table["offset_m"])
         # Distance, along the measured normal, between the predicted table (through its foot below the target) and the measured one.
         foot_base = centre_b - normal_b * float(normal_b @ centre_b - offset_b)
         foot_new = apply_transform(to_new, foot_base[None])[0]
