@@ -116,16 +116,13 @@ class DriftCheck:
                 "move": [[float(v) for v in row] for row in self.move]}
 
 
-def _table_plane_base(touched_base: np.ndarray, ids: np.ndarray, target: Target) -> tuple[np.ndarray, float, np.ndarray]:
-    """The table's plane in ``base`` (unit normal up, offset) and the target's centre there: the plane of the target's
-    lowest face, posed by the touches."""
+def _table_plane_base(touched_base: np.ndarray, ids: np.ndarray, target: Target) -> tuple[np.ndarray, np.ndarray]:
+    """The table's plane in ``base``: its unit normal (up) and the point of it below the target's centre (the plane of
+    the target's lowest face, posed by the touches)."""
     base_from_target = rigid_transform_kabsch(target.vertices_target[ids - 1], touched_base)
     lo, hi = target.bounds_m()
-    bottom = np.array([0.0, 0.0, lo[2]])
-    normal = base_from_target[:3, :3] @ np.array([0.0, 0.0, 1.0])
-    point = apply_transform(base_from_target, bottom[None])[0]
-    centre = apply_transform(base_from_target, ((lo + hi) / 2)[None])[0]
-    return normal, float(normal @ point), centre
+    foot = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
+    return base_from_target[:3, :3] @ np.array([0.0, 0.0, 1.0]), apply_transform(base_from_target, foot[None])[0]
 
 
 def check_drift(touched_base: np.ndarray, vertex_ids, located: LocatedVertices, base_from_mount: np.ndarray, mount_from_camera: np.ndarray, *,
@@ -222,17 +219,16 @@ def check_drift(touched_base: np.ndarray, vertex_ids, located: LocatedVertices, 
     moved_by = float("nan")
     table = (located.detection_info or {}).get("table")
     if table is not None:
-        normal_b, offset_b, centre_b = _table_plane_base(touched, ids, target)
+        normal_b, foot_base = _table_plane_base(touched, ids, target)
         # The table predicted in the calibration-time camera frame, then carried into the new camera frame by inv(move).
         to_new = invert_transform(move) @ camera_from_base
         normal_new = to_new[:3, :3] @ normal_b
         # The detection reports the table as a dict (``normal``, ``offset_m``, camera frame, normal toward the camera).
         table_normal, table_offset = np.asarray(table["normal"], float), float(table["offset_m"])
         # Distance, along the measured normal, between the predicted table (through its foot below the target) and the measured one.
-        foot_base = centre_b - normal_b * float(normal_b @ centre_b - offset_b)
         foot_new = apply_transform(to_new, foot_base[None])[0]
         moved_by = abs(float(table_normal @ foot_new - table_offset))
-        tilt = rotation_angle_rad(_rotation_between(normal_new, table_normal if table_normal @ normal_new > 0 else -table_normal))
+        tilt = float(np.arctan2(np.linalg.norm(np.cross(normal_new, table_normal)), abs(float(normal_new @ table_normal))))  # unsigned normals
         lo, hi = target.bounds_m()
         moved_by = max(moved_by, tilt * float(np.linalg.norm(hi - lo)))  # a tilt, as the shift it makes across the target
         if moved_by > max(TARGET_MOVED_TOL_M, bound_work):
@@ -257,14 +253,3 @@ def check_drift(touched_base: np.ndarray, vertex_ids, located: LocatedVertices, 
     return DriftCheck(verdict, tuple(reasons), move, translation_mount, angle, shift, bound_work, bound_rot, working_distance, n, rms, moved_by, u,
                       m[:3, :3] @ shift_camera)
 
-
-def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(3, 3) the smallest rotation taking unit vector ``a`` to unit vector ``b``."""
-    a = a / np.linalg.norm(a)
-    b = b / np.linalg.norm(b)
-    v = np.cross(a, b)
-    c = float(a @ b)
-    if np.linalg.norm(v) < 1e-15:
-        return np.eye(3)
-    k = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + k + k @ k * (1.0 / (1.0 + c))

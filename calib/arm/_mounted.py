@@ -706,12 +706,13 @@ def calibrate_mounted(
                         else float(options.working_distance_m))
     work_camera = np.array([0.0, 0.0, working_distance])
     final_rows = np.unique(pairs.row)
+    own_residual_m2 = _own_residual_m2([own[k] for k in used])  # the used captures' own fits' noise at the working point
     if stacked_fit == "gls" and len(used) >= 2:
         # Each capture's own camera error, estimated under the per-capture prior (widened as the uncertainty's is), with the point
         # noise of the captures' own fits, whose residuals hold no per-capture error (a capture's rigid error is a move of its fit).
         touches_camera = apply_transform(invert_transform(poses[reference] @ mount_from_camera), touched[final_rows - 1])
         prior_fit, _, _ = _widened_prior(decision, _spread_sd_m([own_fit[k] for k in used], work_camera), len(used), work_camera, touches_camera.mean(axis=0),
-                                         own_residual_m2=_own_residual_m2([own[k] for k in used]))
+                                         own_residual_m2=own_residual_m2)
         if not prior_fit.is_zero:
             rss_k = np.array([float(np.sum(pairs.take(pairs.capture == k).residual_norms(own_fit[k]) ** 2)) for k in used])
             dof_k = np.array([3 * int(np.sum(pairs.capture == k)) - 6 for k in used], float)
@@ -762,7 +763,6 @@ def calibrate_mounted(
     k_used = len(used)
     # The per-capture prior, widened by the clouds' noise (capture_prior_for) and, with two or more captures, by their spread:
     # the captures' own estimates scatter at the working point by the per-capture error itself (the touches are common to all).
-    own_residual_m2 = _own_residual_m2([own[k] for k in used])
     arm_sigma_m, arm_estimate_m = options.robot_accuracy_sigma_m, _arm_error_from_spread(decision, spread["working_point_sd_m"], k_used, work_camera,
                                                                                            distinct_camera.mean(axis=0), own_residual_m2)
     # An arm stated exact (0) leaves the spread to the camera, as a user who knows the arm's error says; else a spread beyond
