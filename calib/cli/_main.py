@@ -565,13 +565,16 @@ class _DeprecatedAlias(argparse.Action):
         setattr(namespace, self.dest, values)
 
 
-def _add_common(p: argparse.ArgumentParser, *, uncertainty: bool = True, captures_help: str | None = None) -> None:
-    """The options calibrate and verify share. ``captures_help``: ``--captures`` too, one of it and ``--cloud`` required (calibrate)."""
-    p.add_argument("--points", required=True, help="touched vertices in the robot base frame: 'x y z' or 'id x y z' per line, spaces or commas (mm unless '# units: m')")
+def _add_common(p: argparse.ArgumentParser, *, uncertainty: bool = True, captures_help: str | None = None, inputs_required: bool = True,
+                points_help: str = "touched vertices in the robot base frame: 'x y z' or 'id x y z' per line, spaces or commas (mm unless '# units: m')",
+                cloud_help: str = "point cloud in the camera optical frame: PLY, PCD, XYZ/PTS/CSV text, NPY, or a 16-bit depth PNG with --intrinsics") -> None:
+    """The options calibrate, verify and check share. ``captures_help``: ``--captures`` too, one of it and ``--cloud`` required (calibrate).
+    ``inputs_required=False``: ``--points`` and ``--cloud`` are checked by the command (check, whose report may name the points)."""
+    p.add_argument("--points", required=inputs_required, help=points_help)
     capture = p.add_mutually_exclusive_group(required=True) if captures_help else p
     if captures_help:
         capture.add_argument("--captures", help=captures_help)
-    capture.add_argument("--cloud", required=not captures_help, help="point cloud in the camera optical frame: PLY, PCD, XYZ/PTS/CSV text, NPY, or a 16-bit depth PNG with --intrinsics")
+    capture.add_argument("--cloud", required=inputs_required and not captures_help, help=cloud_help)
     p.add_argument("--intrinsics", help="intrinsics JSON of a depth PNG (fx, fy, cx, cy, width, height, depth_scale); default: the PNG's name with .json")
     p.add_argument("--cloud-units", choices=("auto", "m", "mm"), default="auto", help="unit of the cloud's coordinates (default auto: detected from the target's size and the camera's range)")
     p.add_argument("--roi", help="keep only the cloud inside x0,x1,y0,y1,z0,z1 (camera optical frame, metres); optional")
@@ -655,7 +658,7 @@ def add_calibrate_command(sub: "argparse._SubParsersAction", *, robot_resolver=N
 
 
 def add_calibrator_commands(sub: "argparse._SubParsersAction", *, robot_resolver=None) -> None:
-    """The calibrator's subcommands on ``sub``: calibrate, verify, transform and camera-pose.
+    """The calibrator's subcommands on ``sub``: calibrate, verify, camera-pose and transform (``calib.cli`` adds check after them).
 
     ``robot_resolver``: a callable from a robot name to its URDF path, for ``--robot NAME`` (without it, ``--robot``
     takes URDF paths only).

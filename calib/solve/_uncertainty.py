@@ -40,19 +40,42 @@ __all__ = [ "Uncertainty", "estimate_uncertainty", "norm_quantile_m"]
 _Z95 = 1.6448536269514722
 
 
-def norm_quantile_m(cov: np.ndarray, z: float = _Z95) -> float:
-    """Approximate quantile of |d| for d ~ N(0, cov) (3x3): the scaled chi-square that matches mean and variance.
+def norm_quantile_m(cov: np.ndarray, z: float = _Z95, mean: np.ndarray | None = None) -> float:
+    """Quantile of |d| for d ~ N(mean, cov) (3x3), at the standard normal's quantile ``z`` (the level Phi(z)).
 
-    |d|^2 = sum lambda_k chi2_1; Satterthwaite: ~ g chi2_nu with g = tr(C^2)/tr(C), nu = tr(C)^2/tr(C^2);
-    the chi2_nu quantile by Wilson-Hilferty. Exact for isotropic C up to the Wilson-Hilferty error (< 1 %).
+    |d|^2 = c0 + sum lambda_k (z_k + delta_k)^2 (lambda_k the eigenvalues of C, delta_k = (Q'b)_k / sqrt(lambda_k), b =
+    ``mean``, default 0; c0 the part of |b|^2 along directions without spread). Without b and with at most two distinct
+    eigenvalues this is a scaled (sum of) chi-square; in general its quantile has no closed form. It is taken by Liu, Tang
+    and Zhang's approximation (Computational Statistics & Data Analysis 53 (2009) 853-856): a noncentral chi-square
+    matched to the quadratic form's first four cumulants, whose quantile scipy gives (``scipy.stats.ncx2``). No
+    maintained Python package computes it (``momentchi2`` has central forms only), so it is written here.
+    ``tests/test_uncertainty_quantile.py`` checks it against sampled quantiles, with and without b.
     """
+    from scipy import stats
+
     c = np.asarray(cov, float)
-    tr, tr2 = float(np.trace(c)), float(np.trace(c @ c))
-    if tr <= 0:
-        return 0.0
-    g, nu = tr2 / tr, tr * tr / tr2
-    q = nu * (1.0 - 2.0 / (9.0 * nu) + z * np.sqrt(2.0 / (9.0 * nu))) ** 3
-    return float(np.sqrt(g * q))
+    b = np.zeros(3) if mean is None else np.asarray(mean, float)
+    lam, vec = np.linalg.eigh(0.5 * (c + c.T))
+    proj = vec.T @ b
+    spread = lam > max(float(lam.max()), 0.0) * 1e-12
+    c0 = float(np.sum(proj[~spread] ** 2))
+    lam, proj = lam[spread], proj[spread]
+    if lam.size == 0:
+        return float(np.sqrt(c0))
+    nc = proj**2 / lam  # delta_k^2
+    cum = [float(np.sum(lam**k * (1.0 + k * nc))) for k in (1, 2, 3, 4)]
+    s1, s2 = cum[2] / cum[1] ** 1.5, cum[3] / cum[1] ** 2
+    if s1 * s1 > s2:
+        a = 1.0 / (s1 - np.sqrt(s1 * s1 - s2))
+        delta = s1 * a**3 - a * a
+        dof = a * a - 2.0 * delta
+    else:
+        a, delta = 1.0 / s1, 0.0
+        dof = a * a
+    level = float(stats.norm.cdf(z))
+    chi = float(stats.ncx2.ppf(level, dof, delta)) if delta > 0 else float(stats.chi2.ppf(level, dof))
+    q = c0 + cum[0] + (chi - (dof + delta)) / (np.sqrt(2.0) * a) * np.sqrt(2.0 * cum[1])
+    return float(np.sqrt(max(q, 0.0)))
 
 
 @dataclass(frozen=True)
@@ -186,9 +209,9 @@ class Uncertainty:
             widen = float(3.0 * stats.f.ppf(level, 3, self.dof) / stats.chi2.ppf(level, 3))
         if extra_cov_m2 is not None:
             known = known + np.asarray(extra_cov_m2, float)
-        radius = norm_quantile_m(widen * residual + known, z=float(stats.norm.ppf(level)))
-        # A measured, uncorrected scale shifts every point by the same known vector: |bias + e| <= |bias| + |e|.
-        return radius + self.scale_bias_m
+        # A measured, uncorrected scale shifts every point by the same known vector b: the bound is the quantile of |b + e|,
+        # e ~ N(0, C) (a noncentral quantile; |b| + the quantile of |e| would hold too, but wider than its level says).
+        return norm_quantile_m(widen * residual + known, z=float(stats.norm.ppf(level)), mean=self.scale_bias_base_m)
 
     @property
     def scale_bias_m(self) -> float:
@@ -228,6 +251,7 @@ class Uncertainty:
             "translation_covariance_mm2": (self.cov_camera_origin_m2 * mm2).tolist(),
             "working_distance_mm": self.working_distance_m * 1e3,
             "working_point_base_mm": (self.working_point_base * 1e3).tolist(),
+            "working_point_covariance_mm2": (self.point_covariance_m2(self.working_point_base) * mm2).tolist(),
             "predicted_error_at_working_distance_mm": self.working_point_sigma_m * 1e3,
             "predicted_error_bound95_at_working_distance_mm": self.working_point_bound95_m * 1e3,
             "predicted_error_from_residuals_alone_mm": None if self.cov_working_point_residuals_m2 is None else float(np.sqrt(np.trace(self.cov_working_point_residuals_m2)) * 1e3),
