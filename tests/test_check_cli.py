@@ -123,7 +123,7 @@ def test_the_history_gets_a_row_per_check_and_its_plot_is_a_png(calibration: Pat
     assert calib.file_owner(history) == "cubecal check"
 
 
-@pytest.mark.parametrize("case", ["foreign history", "not a report", "plot with inputs", "no camera model", "no cloud"])
+@pytest.mark.parametrize("case", ["foreign history", "not a report", "plot with inputs", "no camera model", "no cloud", "bad level"])
 def test_bad_input_is_one_line_exit_2_and_changes_nothing(case: str, calibration: Path, tmp_path: Path, capsys) -> None:
     history = tmp_path / "mine.csv"
     history.write_text("my,own,file\n1,2,3\n")
@@ -134,7 +134,9 @@ def test_bad_input_is_one_line_exit_2_and_changes_nothing(case: str, calibration
                              "--camera-model", "zivid-one-plus-m"],
             "plot with inputs": ["check", "--plot", str(history), "--cloud", str(EXAMPLES / "cloud_mm.ply")],
             "no camera model": ["check", "--calibration", str(calibration / "report.json"), "--cloud", str(EXAMPLES / "cloud_mm.ply"), "--joints", JOINTS],
-            "no cloud": ["check", "--calibration", str(calibration / "report.json"), "--joints", JOINTS, "--camera-model", "zivid-one-plus-m"]}[case]
+            "no cloud": ["check", "--calibration", str(calibration / "report.json"), "--joints", JOINTS, "--camera-model", "zivid-one-plus-m"],
+            "bad level": ["check", "--calibration", str(calibration / "report.json"), "--cloud", str(EXAMPLES / "cloud_mm.ply"), "--joints", JOINTS,
+                          "--camera-model", "zivid-one-plus-m", "--level", "95"]}[case]
     capsys.readouterr()
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()

@@ -192,6 +192,8 @@ def _run_check(args: argparse.Namespace) -> int:
         return EXIT_HOLDS
     if bool(args.calibration) == bool(args.mount):
         raise InputError("give --calibration (cubecal calibrate's --report of a forearm calibration) or --mount with --points and --robot, one of them")
+    if not 0.5 <= args.level < 1.0:
+        raise InputError(f"--level {args.level:g}: expected the bounds' probability, at least 0.5 and below 1 (default 0.95)")
     if not args.cloud or not args.joints:
         raise InputError("a check needs the new capture: --cloud (its point cloud) and --joints (the arm's joints when it was taken)")
     outputs = [(Path(p), what) for p, what in ((args.report, "report file"),) if p]
