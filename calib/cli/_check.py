@@ -92,7 +92,7 @@ def _read_calibration_report(path: str) -> dict:
         return check_rigid(m, f"--calibration {path}: {key}")
 
     return {"base_from_camera": matrix("base_from_camera"), "mount_from_camera": matrix("mount_from_camera"), "robot": report["robot"],
-            "points_file": report.get("points_file"), "target": report.get("target"), "vertex_ids": report.get("points_ids"),
+            "points_file": report.get("points_file"), "target": report.get("target"),
             "uncertainty": ReportedUncertainty(_matrix3(u["working_point_covariance_mm2"], f"--calibration {path}: working_point_covariance_mm2") * 1e-6,
                                                _matrix3(u["rotation_covariance_rad2"], f"--calibration {path}: rotation_covariance_rad2")),
             "robot_accuracy_sigma_m": float(u.get("robot_accuracy_sigma_mm") or 0.0) * 1e-3}
@@ -196,9 +196,8 @@ def _run_check(args: argparse.Namespace) -> int:
         raise InputError(f"--level {args.level:g}: expected the bounds' probability, at least 0.5 and below 1 (default 0.95)")
     if not args.cloud or not args.joints:
         raise InputError("a check needs the new capture: --cloud (its point cloud) and --joints (the arm's joints when it was taken)")
-    outputs = [(Path(p), what) for p, what in ((args.report, "report file"),) if p]
-    for path, what in outputs:
-        check_output(path, args.force, what)
+    if args.report:
+        check_output(Path(args.report), args.force, "report file")
     history = Path(args.history) if args.history else None
     if history is not None:
         if args.report and history.resolve() == Path(args.report).resolve():
