@@ -119,3 +119,23 @@ def test_a_cloud_noisier_than_its_models_validated_range_is_not_ok() -> None:
     verdict, reasons = uncertainty_verdict("ok", [], replace(u, noise_ratio=2.9))
     assert verdict == "poor" and "2.90 x noisier" in reasons[0]
     assert uncertainty_verdict("fail", ["residual RMS"], replace(u, noise_ratio=2.9))[0] == "fail"
+
+
+def test_the_known_shift_of_a_measured_scale_is_the_error_it_makes() -> None:
+    """Exact vertices seen by a camera whose scale is off by k (every vertex at (1 + k) v): Kabsch keeps the true rotation
+    and moves every mapped point by -R k c (c the vertices' centroid, camera frame). The bound's known shift is that
+    vector, sign included (its length alone sets the bound; the direction is what a user reads as the error's)."""
+    target = calib.load_target()
+    rot = calib.matrix_from_rotvec(np.array([0.3, -0.5, 0.2]))
+    vertices = target.vertices_target @ rot.T + np.array([0.05, -0.02, 0.9])
+    base_from_camera = np.eye(4)
+    base_from_camera[:3, :3] = calib.matrix_from_rotvec(np.array([2.0, 0.4, -0.7]))
+    base_from_camera[:3, 3] = [0.6, -0.1, 0.8]
+    touched = calib.apply_transform(base_from_camera, vertices)
+    work = np.array([[0.0, 0.0, 0.9]])
+    for k in (2.5e-3, -1e-3):
+        estimate = calib.rigid_transform_kabsch(vertices * (1 + k), touched)
+        error = (calib.apply_transform(estimate, work) - calib.apply_transform(base_from_camera, work))[0]
+        u = calib.estimate_uncertainty(estimate, vertices * (1 + k), touched - calib.apply_transform(estimate, vertices * (1 + k)), scale_bias=k)
+        np.testing.assert_allclose(error, -base_from_camera[:3, :3] @ (k * vertices.mean(axis=0)), atol=1e-12)
+        np.testing.assert_allclose(u.scale_bias_base_m, error, atol=1e-9)

@@ -117,7 +117,7 @@ class Uncertainty:
     robot_accuracy_estimated_m : float, metres per axis
         The arm's error that several captures' spread shows (NaN with one capture).
     scale_bias_base_m : (3,) float array or None, metres, ``base`` frame
-        The shift an uncorrected measured scale makes, the same at every point, added to every bound as known.
+        The shift an uncorrected measured scale makes (estimate minus truth, -R k c), the same at every point, added to every bound as known.
     noise_ratio_limit : float
         The noisiest cloud (over the datasheet) for which the camera's error model holds; beyond it the verdict is at best ``poor``.
     rotation_sigma_rad : float, radians (property)
@@ -295,7 +295,7 @@ def estimate_uncertainty(base_from_camera: np.ndarray, vertices_camera: np.ndarr
         per axis, an error common to every touch), added at every point; ``scale_checks``: the captures' scales measured
         against the target (``calib.ScaleCheck``), for the report; ``robot_accuracy_estimated_m``: the arm's error
         (metres per axis) that several captures' spread shows (NaN with one capture); ``scale_bias``: a measured scale
-        error left in the result (dimensionless), whose shift ``R (k c)`` (``c`` the vertices' centroid, camera frame)
+        error left in the result (dimensionless), whose shift ``-R (k c)`` (``c`` the vertices' centroid, camera frame)
         every bound adds as known (``scale_bias_base_m``)
 
     Returns
@@ -306,8 +306,12 @@ def estimate_uncertainty(base_from_camera: np.ndarray, vertices_camera: np.ndarr
         is NaN when ``3n - 6 <= 0``.
     """
     scale_bias = float(described.pop("scale_bias", 0.0))
-    if scale_bias:  # the measured scale's shift k c (camera frame), as the base sees it
-        described["scale_bias_base_m"] = base_from_camera[:3, :3] @ (scale_bias * vertices_camera.mean(axis=0))
+    if scale_bias:
+        # The shift a scale error k makes: the cloud's vertices at (1 + k) v, the fit's rotation is the true one (a scale
+        # about the centroid c does not turn the vertices) and its translation takes the centroid's excess k c away, so
+        # every point the result maps lies -R k c from where the true calibration maps it (c the true centroid: the
+        # measured one over 1 + k).
+        described["scale_bias_base_m"] = -(base_from_camera[:3, :3] @ (scale_bias / (1.0 + scale_bias) * vertices_camera.mean(axis=0)))
     x = vertices_camera @ base_from_camera[:3, :3].T + base_from_camera[:3, 3]
     n = len(x)
     if sigma_m is None:
