@@ -140,6 +140,31 @@ def test_absolute_accuracy_reports_with_the_nominal_model(robot, program):
     assert calib.arm_accuracy_m("calibrated") * 1e3 == pytest.approx(per_axis_mm * calib.CALIBRATED_OVER_UNCALIBRATED, rel=0.25)
 
 
+def test_an_arm_of_a_class_has_the_class_value_at_its_touches(robot, program):
+    """Issue 29: an arm named by its kinematics' state (``RobotErrorModel.of_arm``) is one of that state's class, on every
+    robot: its kinematic errors' per-axis RMS at the touches is the class value the calibrator states. The propagation
+    that scales them (``kinematic_sigma_m``) is the tests' own sensitivities' quadratic form; 40 drawn arms of each
+    class give the class value within their sampling error (the quadratic form's, as above, times the scale)."""
+    from sim.cell.robot_errors import kinematic_sigma_m
+
+    shape = RobotErrorModel(absolute_accuracy=True)
+    sigmas = np.concatenate([np.full(18, shape.link_sigma_m), np.full(6, shape.joint_zero_sigma_rad)])
+    b = _tip_sensitivities(robot, program.joints_rad) * sigmas
+    m = np.einsum("vij,vik->jk", b, b)
+    v = len(program.joints_rad)
+    assert kinematic_sigma_m(robot, shape, program.joints_rad) == pytest.approx(np.sqrt(np.trace(m) / v / 3.0), rel=1e-4)
+    for kinematics in calib.ARM_KINEMATICS:
+        model = RobotErrorModel.of_arm(kinematics)
+        assert model.accuracy_class_m == calib.arm_accuracy_m(kinematics) and model.kinematics == kinematics
+        factor = model.accuracy_class_m / kinematic_sigma_m(robot, model, program.joints_rad)
+        rms = [absolute_error_rms_mm(make_arm(robot, model, robot_streams(np.random.SeedSequence(s)), program.joints_rad), program.joints_rad) for s in range(40)]
+        per_axis_ms_mm2 = np.mean(np.square(rms)) / 3.0
+        se_mm2 = factor**2 * np.sqrt(2 * np.trace(m @ m) / len(rms)) / v * 1e6 / 3.0 * (model.link_sigma_m / shape.link_sigma_m) ** 2
+        assert per_axis_ms_mm2 == pytest.approx((model.accuracy_class_m * 1e3) ** 2, abs=K_SE * se_mm2), kinematics
+    with pytest.raises(ValueError, match="needs the touches' joints"):
+        make_arm(robot, RobotErrorModel.of_arm("uncalibrated"), robot_streams(np.random.SeedSequence(0)))
+
+
 def test_sources_draw_from_their_own_streams(robot, program):
     full = RobotErrorModel(absolute_accuracy=True, tcp_error_m=0.2e-3)
     alone = full.only("touch")

@@ -142,7 +142,7 @@ def test_a_small_trust_runs_bound_holds_on_calibrated_and_uncalibrated_arms(tmp_
     """20 randomised Zivid trials (every factor drawn, the calibrator told none of the twin's settings; the arm's
     kinematics, calibrated or not, stated as a user would, by its description's class value). The share within the 95 %
     bound is not below the binomial 99.5 % lower limit for its count, over all trials and over those on an uncalibrated
-    arm (whose touches err by 0.6-0.7 mm RMS, which no residual shows); no 'ok' verdict lies beyond 3 predicted sigma;
+    arm (whose touches err by its class's 0.30 mm per axis, which no residual shows); no 'ok' verdict lies beyond 3 predicted sigma;
     a cell the twin could not set up was drawn again, never counted as the calibrator's refusal."""
     from sim.studies.trust import run_trust
 

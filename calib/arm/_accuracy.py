@@ -17,7 +17,8 @@ The values below are classes from the literature, per axis:
   Manufacturing 29 (2013) 236-245). Kinematic errors act through the links' lengths, so scaled by reach to a small
   arm's (the LR Mate 200iD's 0.717 m) that is a mean of 0.48 mm, and the mean norm of a 3-D Gaussian error is
   1.60 times its per-axis sigma: 0.30 mm. The twin's kinematic errors (0.1 mm on every joint origin, 0.01 degrees on
-  every zero) give 0.26 mm per axis at the LR Mate's touches, the same class.
+  every zero) give 0.26 mm per axis at the LR Mate's touches; an arm the twin draws as an uncalibrated or a
+  calibrated one has them scaled, on each robot, to its class value at its touches.
 - ``calibrated``: 0.11 mm per axis. The same study reached a mean of 0.364 mm (largest 0.696 mm) after identifying
   the kinematic parameters, 0.376 of the uncalibrated mean; 0.376 x 0.30 mm is 0.11 mm.
 

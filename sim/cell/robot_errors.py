@@ -22,8 +22,13 @@ edges (the CLI's ``--touch-sigma-mm``, :meth:`RobotErrorModel.from_mm`, :meth:`R
   assembly of the castings) and ``joint_zero_sigma_rad`` on every joint's zero
   (encoder mastering). The arm moves with the perturbed model and reports with
   the nominal one. The defaults (0.1 mm, 0.01 deg) give a TCP position error of
-  about 0.6 mm RMS at the touches, the class of an uncalibrated small arm
-  (``absolute_error_rms_mm`` measures it; the error budget prints it).
+  about 0.46 mm RMS (0.26 mm per axis) at the LR Mate's touches
+  (``absolute_error_rms_mm`` measures it; the error budget prints it). An arm
+  named by its kinematics' state (:meth:`RobotErrorModel.of_arm`, the trust
+  study's and the sweeps' ``arm`` factor) is one of that state's class: those
+  errors scaled, on each robot, so that their per-axis RMS at the touches is
+  the class value the calibrator states (``calib.ARM_ACCURACY_CLASSES_M``:
+  0.30 mm uncalibrated, 0.11 mm calibrated).
 - **TCP calibration error** (``tcp_error_m``, default 0): the real tip sits
   this far from the nominal ``tcp`` frame, in a direction drawn once per arm
   (a fixed offset, as a four-point TCP teach leaves it; 0.1-0.3 mm is
@@ -48,7 +53,7 @@ from calib import InputError
 if TYPE_CHECKING:  # the error model's defaults are read by the CLI's parser, which must not need pinocchio
     from robots import Robot
 
-__all__ = ["RobotErrorModel", "PhysicalArm", "make_arm", "touch_with_errors", "replay_taught_points", "absolute_error_rms_mm",
+__all__ = ["RobotErrorModel", "PhysicalArm", "make_arm", "kinematic_sigma_m", "touch_with_errors", "replay_taught_points", "absolute_error_rms_mm",
            "DEFAULT_REPEATABILITY_SIGMA_MM", "DEFAULT_TOUCH_SIGMA_MM", "DEFAULT_LINK_SIGMA_MM", "DEFAULT_JOINT_ZERO_SIGMA_DEG",
            "ROBOT_SOURCES", "Touches", "robot_streams"]
 
@@ -83,6 +88,12 @@ class RobotErrorModel:
         On every joint's zero, when ``absolute_accuracy``.
     tcp_error_m : float, metres
         How far the real tip sits from the nominal ``tcp``.
+    accuracy_class_m : float or None, metres per axis
+        With ``absolute_accuracy``: the arm is one of this class. Its kinematic errors (``link_sigma_m``,
+        ``joint_zero_sigma_rad`` give their shape) are scaled, per robot, so that their expected TCP position error at
+        the touches is this value per axis (:func:`kinematic_sigma_m`): the literature's class value
+        (``calib.ARM_ACCURACY_CLASSES_M``, what a user of such an arm states) holds for every arm of the zoo. None: the
+        magnitudes as given, whatever error they make on this robot.
     """
 
     touch_sigma_m: float = DEFAULT_TOUCH_SIGMA_MM * _MM
@@ -91,12 +102,15 @@ class RobotErrorModel:
     link_sigma_m: float = DEFAULT_LINK_SIGMA_MM * _MM
     joint_zero_sigma_rad: float = float(np.radians(DEFAULT_JOINT_ZERO_SIGMA_DEG))
     tcp_error_m: float = 0.0
+    accuracy_class_m: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("touch_sigma_m", "repeatability_sigma_m", "link_sigma_m", "joint_zero_sigma_rad", "tcp_error_m"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise InputError(f"robot error {name} must be a finite number >= 0, got {value}")
+        if self.accuracy_class_m is not None and not (np.isfinite(self.accuracy_class_m) and self.accuracy_class_m > 0):
+            raise InputError(f"robot error accuracy_class_m must be a finite number > 0, got {self.accuracy_class_m}")
 
     @classmethod
     def from_mm(cls, *, touch_sigma_mm: float = DEFAULT_TOUCH_SIGMA_MM, repeatability_sigma_mm: float = DEFAULT_REPEATABILITY_SIGMA_MM,
@@ -140,15 +154,18 @@ class RobotErrorModel:
 
     @classmethod
     def of_arm(cls, kinematics: str, **magnitudes_mm) -> "RobotErrorModel":
-        """An arm whose kinematics are ``"uncalibrated"`` (the default kinematic errors) or ``"calibrated"`` (the same errors
-        scaled by ``calib.CALIBRATED_OVER_UNCALIBRATED``, what a kinematic calibration leaves), with the other magnitudes
-        as :meth:`from_mm` takes them."""
+        """An arm whose kinematics are ``"uncalibrated"`` or ``"calibrated"``: an arm of that state's class
+        (``calib.arm_accuracy_m``: 0.30 or 0.11 mm per axis at the touches, from the literature), its kinematic errors of
+        the default shape (``DEFAULT_LINK_SIGMA_MM`` on every joint origin, ``DEFAULT_JOINT_ZERO_SIGMA_DEG`` on every zero,
+        a calibrated arm's scaled by ``calib.CALIBRATED_OVER_UNCALIBRATED``) scaled on each robot to its class
+        (``accuracy_class_m``), with the other magnitudes as :meth:`from_mm` takes them."""
         import calib
 
         if kinematics not in calib.ARM_KINEMATICS:
             raise InputError(f"arm kinematics {kinematics!r}: expected one of {', '.join(calib.ARM_KINEMATICS)}")
         f = 1.0 if kinematics == "uncalibrated" else calib.CALIBRATED_OVER_UNCALIBRATED
-        return cls.from_mm(absolute_accuracy=True, link_sigma_mm=DEFAULT_LINK_SIGMA_MM * f, joint_zero_sigma_deg=DEFAULT_JOINT_ZERO_SIGMA_DEG * f, **magnitudes_mm)
+        shape = cls.from_mm(absolute_accuracy=True, link_sigma_mm=DEFAULT_LINK_SIGMA_MM * f, joint_zero_sigma_deg=DEFAULT_JOINT_ZERO_SIGMA_DEG * f, **magnitudes_mm)
+        return replace(shape, accuracy_class_m=calib.arm_accuracy_m(kinematics))
 
     @property
     def kinematics(self) -> str:
@@ -156,6 +173,8 @@ class RobotErrorModel:
         calibration leaves, else ``"calibrated"`` (an exact arm, the twin's default, is a calibrated arm idealised)."""
         import calib
 
+        if self.absolute_accuracy and self.accuracy_class_m is not None:  # an arm of a class: the state whose class is nearest
+            return min(calib.ARM_KINEMATICS, key=lambda k: abs(calib.arm_accuracy_m(k) - self.accuracy_class_m))
         calibrated_link_m = DEFAULT_LINK_SIGMA_MM * _MM * calib.CALIBRATED_OVER_UNCALIBRATED
         return "uncalibrated" if self.absolute_accuracy and self.link_sigma_m > calibrated_link_m * (1 + 1e-9) else "calibrated"
 
@@ -194,14 +213,51 @@ def robot_streams(seed_sequence: np.random.SeedSequence) -> dict[str, np.random.
             for i, name in enumerate(ROBOT_SOURCES)}
 
 
-def make_arm(robot: Robot, model: RobotErrorModel, streams: dict[str, np.random.Generator]) -> PhysicalArm:
-    """Draw one arm's fixed errors (kinematic deviations and TCP offset) from its streams."""
+#: The finite step (metres, radians) of :func:`kinematic_sigma_m`'s first-order propagation.
+_KINEMATIC_STEP = 1e-5
+
+
+def kinematic_sigma_m(robot: Robot, model: RobotErrorModel, joints_rad: np.ndarray) -> float:
+    """Per-axis RMS (metres) of the TCP position error that ``model``'s kinematic errors (``link_sigma_m`` on every joint
+    origin, ``joint_zero_sigma_rad`` on every zero, independent) make at ``joints_rad`` (K, 6), to first order: the
+    derivatives of the TCP's position by each of the 4 x 6 parameters (finite steps of ``_KINEMATIC_STEP``), weighted by
+    the parameters' variances, averaged over the K poses and the three axes."""
+    joints = np.atleast_2d(np.asarray(joints_rad, float))
+    n = len(robot.joint_names)
+
+    def tcp(arm: Robot) -> np.ndarray:
+        return np.array([arm.fk(q, "tcp", reference="base")[:3, 3] for q in joints])
+
+    nominal = tcp(robot)
+    total = 0.0
+    for j in range(n):
+        for axis in range(3):
+            step = np.zeros((n, 3))
+            step[j, axis] = _KINEMATIC_STEP
+            total += model.link_sigma_m**2 * float(np.sum(((tcp(robot.perturbed(joint_origin_offsets_m=step)) - nominal) / _KINEMATIC_STEP) ** 2))
+        zero = np.zeros(n)
+        zero[j] = _KINEMATIC_STEP
+        total += model.joint_zero_sigma_rad**2 * float(np.sum(((tcp(robot.perturbed(joint_zero_offsets_rad=zero)) - nominal) / _KINEMATIC_STEP) ** 2))
+    return float(np.sqrt(total / (3 * len(joints))))
+
+
+def make_arm(robot: Robot, model: RobotErrorModel, streams: dict[str, np.random.Generator], joints_rad: np.ndarray | None = None) -> PhysicalArm:
+    """Draw one arm's fixed errors (kinematic deviations and TCP offset) from its streams.
+
+    ``joints_rad`` (K, 6): the touches' joints, where an arm of a class (``model.accuracy_class_m``) has its class value;
+    its draws are those of the model's magnitudes, scaled by the class over :func:`kinematic_sigma_m` there (the same
+    normal draws, so that the arm's errors keep their direction whatever the class)."""
     n = len(robot.joint_names)
     origins, zeros = np.zeros((n, 3)), np.zeros(n)
     if model.absolute_accuracy:
         kin = streams["absolute_accuracy"]
         origins = kin.standard_normal((n, 3)) * model.link_sigma_m
         zeros = kin.standard_normal(n) * model.joint_zero_sigma_rad
+        if model.accuracy_class_m is not None:
+            if joints_rad is None:
+                raise ValueError("an arm of a stated accuracy class needs the touches' joints, where the class holds")
+            factor = model.accuracy_class_m / kinematic_sigma_m(robot, model, joints_rad)
+            origins, zeros = origins * factor, zeros * factor
     direction = streams["tcp"].standard_normal(3)
     offset = direction / np.linalg.norm(direction) * model.tcp_error_m
     if not model.absolute_accuracy and model.tcp_error_m == 0:

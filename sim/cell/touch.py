@@ -241,6 +241,6 @@ def teach_program(scene: Scene, robot_errors, streams: dict, *, progress=None) -
     robot = scene.robot
     scene.set_joints(robot.ready_rad)
     program = touch_vertices(scene, q_start_rad=np.asarray(robot.ready_rad), progress=progress)
-    arm = make_arm(robot, robot_errors, streams)
+    arm = make_arm(robot, robot_errors, streams, program.joints_rad)
     touches = touch_with_errors(arm, program.joints_rad, program.true_touch_base, robot_errors, streams)
     return program, arm, touches
