@@ -102,15 +102,25 @@ def _run_demo(args: argparse.Namespace) -> int:
         raise CalibrationError(f"--captures must lie in 1..64, got {args.captures}")
     if not 0 <= args.unseen_poses <= 64:
         raise CalibrationError(f"--unseen-poses must lie in 0..64, got {args.unseen_poses}")
+    bump = None
+    if args.bump_mm is not None or args.bump_deg is not None:
+        import numpy as np
+
+        from ..twin.bump import Bump
+
+        size_mm, size_deg = args.bump_mm or 0.0, args.bump_deg or 0.0
+        if not (np.isfinite(size_mm) and size_mm >= 0 and np.isfinite(size_deg) and size_deg >= 0):
+            raise InputError(f"--bump-mm and --bump-deg must be numbers >= 0, got {args.bump_mm} and {args.bump_deg}")
+        bump = Bump.drawn(size_mm, size_deg, np.random.default_rng([args.seed, 31]))  # directions drawn from the seed
     mine = ["points.txt", "cloud.ply", *(f"cloud_{k}.ply" for k in range(2, args.captures + 1)), "captures.csv", "base_from_camera.txt", "mount_from_camera.txt",
-            "report.json", "recording.rrd", "summary.png"]
+            "report.json", "recording.rrd", "summary.png", *(("check_cloud.ply", "check_joints.txt") if bump is not None else ())]
     if args.serve and args.spawn:
         raise InputError("--serve and --spawn both open a viewer; expected one of them")
     if args.recording_points is not None and args.recording_points < 100:
         raise InputError(f"--recording-points must be at least 100, got {args.recording_points}")
     config = TwinConfig(camera=args.camera, seed=args.seed, noise=not args.no_noise, robot_errors=_robot_errors_from_args(args), robot=args.robot,
                         captures=args.captures, unseen_poses=args.unseen_poses, target_path=args.target, estimator=args.estimator,
-                        stacked_fit=args.stacked_fit, table_candidates=args.table_candidates)
+                        stacked_fit=args.stacked_fit, table_candidates=args.table_candidates, bump=bump)
     # A folder holding any file cubecal did not write (listed, hash matching, in its cubecal-manifest.json) is refused here, before any work.
     with calib.output_folder(out, command="cubecal demo", force=args.force, writes=tuple(mine)):
         if any((out / n).exists() for n in mine):
@@ -135,6 +145,13 @@ def _run_demo(args: argparse.Namespace) -> int:
     print(f"  {'mount_from_camera translation (mm)':<38} {mount['translation_mm']:>12.6f}")
     if config.unseen_poses:
         print(f"  {f'mapping error, {config.unseen_poses} unseen poses RMS (mm)':<38} {e['unseen_pose_mapping_error_rms_mm']:>12.6f}")
+    if result.check is not None:
+        import numpy as np
+
+        c = result.check
+        print(f"  the camera bumped on its mount by {c.bump.size_mm:g} mm and {c.bump.size_deg:g} deg (directions from the seed), then captured again: "
+              + (f"the check says {c.drift.verdict}, shift at the working point {c.drift.working_point_shift_m * 1e3:.3f} mm (bound {c.drift.bound_working_point_m * 1e3:.3f} mm; "
+                 f"true {np.linalg.norm(c.true_working_point_shift_mount_m) * 1e3:.3f} mm)" if c.drift is not None else f"the check was refused: {c.refusal}"))
     print(f"  wall time {wall:.2f} s (touch {result.timings_s['touch_s']:.2f}, capture {result.timings_s['capture_s']:.2f}, calibrate {result.timings_s['calibrate_s']:.2f})")
     print(f"  wrote {', '.join(n for n in mine if (out / n).exists())} to {out}")
     if args.serve:
@@ -388,6 +405,9 @@ def build_parser() -> argparse.ArgumentParser:
                       help="planes, largest first, that the calibrator may take for the table (default 1; 3 passes over a wall larger than the table in "
                            "the view, as the Kinect's second capture pose sees; README 'A camera on the forearm')")
     demo.add_argument("--target", help="target description JSON (default: the three-cube target); another target is placed for the robot's default view (`cubecal target --design` writes one)")
+    demo.add_argument("--bump-mm", type=float, help="after the calibration, shift the camera on its mount by this much (a direction drawn from the seed) and "
+                                                     "capture again at the first capture's pose: check_cloud.ply and check_joints.txt, for cubecal check")
+    demo.add_argument("--bump-deg", type=float, help="and turn it about its optical centre by this much (with or without --bump-mm)")
     _add_robot_error_options(demo)
     demo.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the recording")
     demo.add_argument("--serve", action="store_true",

@@ -228,6 +228,19 @@ def _run_study(args: argparse.Namespace) -> int:
         summary = run_trust(out, trials=args.trials, seed=args.seed, workers=args.workers, executor=args.executor, scheduler=args.scheduler,
                             cameras=cameras, estimator=args.estimator, target_path=args.target, stacked_fit=args.stacked_fit)
         print_trust(summary, out)
+    elif args.study == "drift":
+        from ..studies.drift import DRIFT_CAMERAS, QUICK_DRIFT, print_drift, run_drift
+
+        if args.executor == "dask" and not args.scheduler:
+            raise CalibrationError("--executor dask needs --scheduler ADDRESS (an existing Dask scheduler, e.g. tcp://10.0.0.5:8786)")
+        _check_workers(args)
+        cameras = tuple(c.strip() for c in args.cameras.split(",") if c.strip())
+        bad = [c for c in cameras if c not in DRIFT_CAMERAS]
+        if bad or not cameras:
+            raise CalibrationError(f"--cameras {args.cameras!r}: expected a comma list of {', '.join(DRIFT_CAMERAS)}")
+        sizes = {"translations_mm": QUICK_DRIFT["translations_mm"], "rotations_deg": QUICK_DRIFT["rotations_deg"]} if args.quick else {}
+        seeds = args.seeds if args.seeds is not None else (QUICK_DRIFT["seeds"] if args.quick else 20)
+        print_drift(run_drift(out, seeds=seeds, seed=args.seed, cameras=cameras, workers=args.workers, executor=args.executor, scheduler=args.scheduler, **sizes), out)
     elif args.study == "trust-compare":
         from ..studies.trust import compare_trust, print_trust_comparison
 
@@ -386,6 +399,25 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
     tr.add_argument("--out", default="cubecal-trust", help="output folder (default ./cubecal-trust)")
     add_replot(tr)
     tr.set_defaults(func=run_study)
+
+    dr = ssub.add_parser("drift", help="how small a bump of the camera cubecal check sees: detection against the bump's size, per camera",
+                         description="Per camera and seed the twin calibrates the default cell, then bumps the camera on its mount by each size "
+                                     "(translations 0-5 mm, rotations 0.02-1 deg, in drawn directions) and checks one new capture at the calibration's pose "
+                                     "with calib.check_drift. Writes drift.csv (camera, bump_mm, bump_deg, trials, detected, false_alarm, the detection rate, "
+                                     "the median estimated and true shift, the share within the bound), drift_trials.csv, drift.png (the power curves) "
+                                     "and summary.json (the goals).")
+    dr.add_argument("--seeds", type=int, default=None, help="calibrations per camera, each checked at every size (default 20; 2 with --quick)")
+    from ..studies.drift import QUICK_DRIFT
+
+    dr.add_argument("--quick", action="store_true", help=f"{QUICK_DRIFT['seeds']} seeds per camera, translations {QUICK_DRIFT['translations_mm']} mm "
+                                                        f"and rotations {QUICK_DRIFT['rotations_deg']} deg")
+    dr.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in this process)")
+    dr.add_argument("--executor", choices=("process", "dask"), default="process", help="process pool (default) or an existing Dask cluster")
+    dr.add_argument("--scheduler", help="Dask scheduler address, with --executor dask")
+    dr.add_argument("--cameras", default="zivid-one-plus-m,kinect360", help="cameras (default both)")
+    dr.add_argument("--seed", type=int, default=0, help="the first calibration's seed (default 0)")
+    dr.add_argument("--out", default="cubecal-drift", help="output folder (default ./cubecal-drift)")
+    dr.set_defaults(func=run_study)
 
     tc = ssub.add_parser("trust-compare", help="two trust studies of the same seed (two estimators, say) compared trial by trial",
                          description="Reads both folders' trust.csv; prints, per camera and over the trials both calibrated, the true error's RMS, "

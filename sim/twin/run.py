@@ -21,6 +21,7 @@ from calib import InputError, apply_transform, invert_transform
 from robots import available_robots, controller_joint_convention, stated_absolute_accuracy_m
 
 from ..sensors.camera import CameraProfile, get_profile
+from .bump import Bump
 from .capture import Capture, ScanOptions, ScanProgress, capture
 from ..sensors.structured_light import StructuredLightModel
 from ..cell.scene import Scene, TargetPlacement
@@ -100,6 +101,9 @@ class TwinConfig:
     scale_error_ppm : float, parts per million
         The camera's scale drift (temperature, age), which its datasheet's trueness bounds: every capture's cloud is
         scaled by ``1 + scale_error_ppm * 1e-6`` about the camera's origin, as the calibrator receives it.
+    bump : Bump or None
+        After the calibration the camera moves on its mount by this much (``sim.twin.bump``), and the twin takes one more
+        capture at the first capture's pose, which ``calib.check_drift`` judges (``TwinResult.check``); None: no check.
 
     Raises
     ------
@@ -131,6 +135,8 @@ class TwinConfig:
             raise InputError(f"robot_accuracy_mm must be a number >= 0 (mm per axis), got {self.robot_accuracy_mm!r}")
         if not (isinstance(self.unseen_poses, int) and 0 <= self.unseen_poses <= MAX_CAPTURES):
             raise InputError(f"unseen_poses must be a whole number 0..{MAX_CAPTURES}, got {self.unseen_poses!r}")
+        if self.bump is not None and not isinstance(self.bump, Bump):
+            raise InputError(f"bump must be a sim.twin.bump.Bump or None, got {self.bump!r}")
 
     camera: str = "zivid-one-plus-m"
     seed: int = 0
@@ -154,6 +160,7 @@ class TwinConfig:
     table_candidates: int = 1  # planes the calibrator may take for the table, largest first (calib.PlaneDetectionOptions.table_candidates)
     robot_accuracy_mm: float | None = None  # the arm's accuracy told to the calibrator; None: its description's, for its kinematics
     scale_error_ppm: float = 0.0  # the camera's scale drift: every cloud scaled by 1 + this about the camera's origin
+    bump: Bump | None = None  # the camera's move on its mount after the calibration, which one more capture checks
 
 
 @dataclass(frozen=True, eq=False)
@@ -195,6 +202,8 @@ class TwinResult:
         The mapping error at the poses the fit never saw (:func:`sim.twin.metrics.unseen_pose_errors`).
     joint_convention : str
         How the cell's files give the joints (its controller's convention), in degrees.
+    check : TwinCheck or None
+        With ``config.bump``: the check capture after the bump, ``calib.check_drift``'s answer and the true move.
     """
 
     config: TwinConfig
@@ -215,6 +224,38 @@ class TwinResult:
     simulated: SimulatedCell | None = None
     unseen: dict = field(default_factory=dict)
     joint_convention: str = "urdf"
+    check: "TwinCheck | None" = None
+
+
+@dataclass(frozen=True, eq=False)
+class TwinCheck:
+    """The check after a bump (``TwinConfig.bump``): one capture with the moved camera, and what the check made of it.
+
+    Attributes
+    ----------
+    bump : Bump
+    joints_rad : (6,) float array, radians, URDF joint angles of the check capture (the first capture's pose)
+    joints_given : (6,) float array, degrees, those joints as the cell's controller gives them (``TwinResult.joint_convention``)
+    capture : Capture
+        The check capture (``cloud_camera``: what ``cubecal check --cloud`` reads).
+    drift : calib.DriftCheck or None
+        ``calib.check_drift``'s answer; None when the calibrator refused the check capture (``refusal`` says why).
+    refusal : str
+        The calibrator's refusal of the check capture, else "".
+    true_move : (4, 4) float array, metres
+        The bump as a move of the calibration-time camera frame (``Bump.camera_move`` of the true mount).
+    true_working_point_shift_mount_m : (3,) float array, metres, mount link frame
+        Where the true move carries the point at the check's working distance on the optical axis (NaN when refused).
+    """
+
+    bump: Bump
+    joints_rad: np.ndarray
+    joints_given: np.ndarray
+    capture: Capture
+    drift: object | None
+    refusal: str
+    true_move: np.ndarray
+    true_working_point_shift_mount_m: np.ndarray
 
 
 def sensor_model(profile: CameraProfile, *, noise: bool = True, correlated_errors: bool = True, noise_scale: float = 1.0) -> StructuredLightModel:
@@ -274,6 +315,8 @@ class SimulatedCell:
         The camera optical frame in its mount link (the arm's physical one), constant.
     mount_link : str
         The link the camera hangs on (``link_3``, ``forearm_link``).
+    physical : Robot or None
+        The arm the camera rides (its kinematic errors drawn, or the nominal robot when it has none).
     """
 
     touch: TouchResult
@@ -289,6 +332,7 @@ class SimulatedCell:
     unseen_base_from_camera_true: np.ndarray | None = None
     mount_from_camera_true: np.ndarray | None = None
     mount_link: str = ""
+    physical: object | None = None
 
 
 #: Pose sets, by (robot, placement, target, camera, default joints, K, M): deterministic, and a few ray casts to find.
@@ -328,7 +372,7 @@ CAPTURE_CACHE_VERSION = 2
 #: TwinConfig fields a capture does not depend on: the counts of captures and unseen poses (capture k's joints, in the key,
 #: are the same for every larger count) and the calibrator's settings, which act after the capture.
 NOT_IN_CAPTURE_KEY = ("captures", "unseen_poses", "estimator", "stacked_fit", "table_candidates", "vertex_ids", "detection_voxel_mm",
-                      "robot_accuracy_mm", "scale_error_ppm")  # the last two act after the capture (the calibrator's options, the cloud's scale)
+                      "robot_accuracy_mm", "scale_error_ppm", "bump")  # the last three act after the capture (the calibrator's options, the cloud's scale, the check's bump)
 
 
 def capture_cache_key(config: TwinConfig, k: int, q_rad: np.ndarray) -> str:
@@ -468,7 +512,7 @@ def _touch_and_capture(config: TwinConfig, cell: ResolvedCell, scene: Scene, tou
     mount_link = robot.camera_link
     mount_from_camera_true = invert_transform(physical.fk(capture_q[0], mount_link, reference=robot.root_frame)) @ physical.fk(capture_q[0], "camera_optical", reference=robot.root_frame)
     return SimulatedCell(touch, caps[0], capture_q[0], base_from_camera_true[0], vertices_camera_true, timings, tuple(caps), capture_q, base_from_camera_true,
-                         unseen_q, unseen_true, mount_from_camera_true, mount_link)
+                         unseen_q, unseen_true, mount_from_camera_true, mount_link, physical)
 
 
 def simulate_cell(config: TwinConfig, *, progress=None, capture_cache: str | Path | None = None, tracking: str = "icp") -> tuple[ResolvedCell, SimulatedCell]:
@@ -591,8 +635,7 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
 
         # What a real cell hands to the calibrator: the points file and the clouds (with their joints, for several).
         out = Path(out_dir) if out_dir is not None else None
-        drift = 1.0 + config.scale_error_ppm * 1e-6
-        clouds = [c.cloud_camera if drift == 1.0 else c.cloud_camera * drift for c in sim_cell.captures]
+        clouds = [_as_delivered(config, c.cloud_camera) for c in sim_cell.captures]
         if out is not None:
             created = out if not out.exists() else None
             out.mkdir(parents=True, exist_ok=True)
@@ -645,6 +688,14 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
             cal = mounted.captures[reference].calibration
             base_from_camera_estimate, mount_from_camera_estimate = mounted.base_from_camera, mounted.mount_from_camera
         timings["calibrate_s"] = time.perf_counter() - t2
+        check = None
+        if config.bump is not None:
+            step("bumping the camera on its mount and capturing again")
+            t3 = time.perf_counter()
+            check = _bumped_check(config, cell, scene, sim_cell, sensor_ss, arm=arm, mount_link=mount_link, convention=convention, touched=touched,
+                                  ids=ids, detection=detection, options=options, mount_from_camera=mount_from_camera_estimate,
+                                  uncertainty=cal.uncertainty if mounted is None else mounted.uncertainty, base_from_camera=base_from_camera_estimate)
+            timings["check_s"] = time.perf_counter() - t3
 
         # Only now: compare with the truth.
         base_from_camera_true = sim_cell.captures_base_from_camera_true[reference]
@@ -657,7 +708,7 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
         result = TwinResult(config, cal, base_from_camera_true, vertices_camera_true, q_capture, touch, cap, errors, timings, cell,
                             mounted=mounted, base_from_camera_estimate=base_from_camera_estimate, mount_from_camera_estimate=mount_from_camera_estimate,
                             mount_from_camera_true=sim_cell.mount_from_camera_true, mount_link=mount_link, simulated=sim_cell, unseen=unseen,
-                            joint_convention=convention)
+                            joint_convention=convention, check=check)
         if out is not None:
             valid_at = (f"the joints of capture {reference + 1} of captures.csv ({', '.join(f'{v:g}' for v in joints_given[reference])} ({convention}, deg)) "
                         f"of {cell.robot.name} only")
@@ -666,6 +717,10 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
                                + ("" if n_captures == 1 else f", at the joints of capture {reference + 1} of captures.csv"))
             calib.write_mount_matrix(staging / "mount_from_camera.txt", mount_from_camera_estimate, mount_link=mount_link, robot=cell.robot.name, program="sim.run_twin",
                                      comment=f"cubecal twin estimate from {n_captures} capture{'s' if n_captures > 1 else ''}, camera {profile.name}, seed {config.seed}")
+            if check is not None:  # what cubecal check reads: the check capture's cloud and its joints, as the controller shows them
+                calib.write_cloud(staging / "check_cloud.ply", _as_delivered(config, check.capture.cloud_camera))
+                calib.write_text(staging / "check_joints.txt", f"# the check capture's pose after the bump, as the {cell.robot.name}'s controller shows it: J1-J6, degrees\n"
+                                 f"# joints: {convention}, deg\n" + " ".join(f"{v:.9f}" for v in check.joints_given) + "\n")
             calib.write_json(staging / "report.json", twin_report(result))
             if record:
                 step("writing the Rerun recording and the summary picture")
@@ -710,6 +765,65 @@ def _mm(m: np.ndarray) -> list:
     return m.tolist()
 
 
+def _as_delivered(config: TwinConfig, cloud_camera: np.ndarray) -> np.ndarray:
+    """A capture's cloud as the camera hands it over: scaled by its scale drift (``config.scale_error_ppm``) about its origin."""
+    drift = 1.0 + config.scale_error_ppm * 1e-6
+    return cloud_camera if drift == 1.0 else cloud_camera * drift
+
+
+#: The check capture's sensor stream index (``_capture_stream``): apart from every calibration capture's.
+CHECK_CAPTURE_STREAM = 999
+
+
+def _bumped_check(config: TwinConfig, cell: ResolvedCell, scene: Scene, sim_cell: SimulatedCell, sensor_ss: np.random.SeedSequence, *, arm, mount_link: str,
+                  convention: str, touched: np.ndarray, ids, detection, options, mount_from_camera: np.ndarray, uncertainty, base_from_camera: np.ndarray) -> TwinCheck:
+    """The camera bumped on its mount (``config.bump``), one capture at the first capture's pose, and ``calib.check_drift`` on
+    it with the calibration's own files: the touches, the mount, its uncertainty, the joints as the controller gives them."""
+    bump, profile, robot = config.bump, cell.camera, cell.robot
+    mount_true = sim_cell.mount_from_camera_true
+    bumped = bump.mount_from_bumped_mount(mount_true) @ mount_true
+    physical = sim_cell.physical
+
+    def camera_at(q: np.ndarray) -> np.ndarray:  # the bumped camera rides the physical arm
+        return physical.fk(q, sim_cell.mount_link, reference=robot.root_frame) @ bumped
+
+    q = np.asarray(sim_cell.captures_joints_rad[0], float)
+    model = sensor_model(profile, noise=config.noise, correlated_errors=config.correlated_errors, noise_scale=config.noise_scale)
+    cap = capture(scene, profile, q, rng=np.random.default_rng(_capture_stream(sensor_ss, CHECK_CAPTURE_STREAM)), model=model,
+                  fusion=config.fusion if config.noise else False, scan=config.scan, world_from_camera_at=camera_at)
+    scene.set_joints(q)
+    given = calib.joints_in_convention(q[None], convention=convention, unit="deg")[0]
+    base_from_mount = arm.fk(calib.urdf_joints_rad(given[None], convention=convention, unit="deg"), mount_link)[0]
+    declared = np.array(ids, int) if ids is not None else np.arange(1, len(touched) + 1)
+    true_move = bump.camera_move(mount_true)
+    drift, refusal = None, ""
+    try:
+        located = calib.locate_vertices(_as_delivered(config, cap.cloud_camera), target=cell.target, rng=np.random.default_rng(config.seed),
+                                        detection=detection, estimator=config.estimator)
+        drift = calib.check_drift(touched, declared, located, base_from_mount, mount_from_camera, target=cell.target, calibration_uncertainty=uncertainty,
+                                  base_from_camera_calibrated=base_from_camera, camera_model=profile.datasheet, robot_accuracy_sigma_m=options.robot_accuracy_sigma_m)
+    except calib.CalibrationError as exc:  # the calibrator's refusal of the check capture (or of a target that looks moved): a result too
+        refusal = str(exc).splitlines()[0]
+    shift = np.full(3, np.nan)
+    if drift is not None and np.isfinite(drift.working_distance_m):
+        work = np.array([0.0, 0.0, drift.working_distance_m])
+        shift = mount_true[:3, :3] @ (calib.apply_transform(true_move, work[None])[0] - work)
+    return TwinCheck(bump, q, given, cap, drift, refusal, true_move, shift)
+
+
+def _check_report(check: TwinCheck | None, convention: str) -> dict | None:
+    """The report's ``check``: the bump, the check capture's joints, the check's answer and the truth (mm, degrees)."""
+    if check is None:
+        return None
+    move = check.true_move
+    return {"bump": check.bump.as_dict(), "bump_frame": "the mount link's: the camera turned about its optical centre, then shifted",
+            "cloud": "check_cloud.ply", "joints_file": "check_joints.txt", "joints_controller_deg": check.joints_given.tolist(), "joints_convention": convention,
+            "true_move_translation_mount_mm": (np.asarray(check.bump.translation_mm, float)).tolist(),
+            "true_move_rotation_deg": float(np.degrees(calib.rotation_angle_rad(move[:3, :3]))),
+            "true_working_point_shift_mm": float(np.linalg.norm(check.true_working_point_shift_mount_m) * 1e3),
+            "check": None if check.drift is None else check.drift.as_dict(), "refusal": check.refusal}
+
+
 def twin_report(result: TwinResult) -> dict:
     """The run's ``report.json``: the errors (mm, degrees), both matrices (translation in mm), the config as given,
     its resolved cell, the sensor model, the capture's statistics, the calibration report and the timings."""
@@ -743,5 +857,6 @@ def twin_report(result: TwinResult) -> dict:
         "cloud_points": int(len(result.capture.cloud_camera)),
         "touch_min_clearance_mm": result.touch.min_clearance_m * 1e3,
         "calibration": calib.report_dict(result.calibration),
+        "check": _check_report(result.check, result.joint_convention),
         "timings_s": result.timings_s,
     }
