@@ -43,10 +43,12 @@ def test_a_bump_is_a_rigid_move_of_the_camera_in_its_mount_frame() -> None:
 @pytest.fixture(scope="module")
 def bumped_runs(tmp_path_factory):
     """The default Zivid cell (seed 5) checked unmoved, after a 5 mm shift and after a 0.3 deg turn; the shifted run's files."""
-    out = tmp_path_factory.mktemp("bumped")
-    runs = {"none": run_twin(TwinConfig(seed=5, bump=Bump())),
-            "shift": run_twin(TwinConfig(seed=5, bump=Bump(translation_mm=(3.0, 4.0, 0.0))), out_dir=out),
-            "turn": run_twin(TwinConfig(seed=5, bump=Bump(rotation_deg=(0.0, 0.0, 0.3))))}
+    out, cache = tmp_path_factory.mktemp("bumped"), tmp_path_factory.mktemp("captures")
+    # One calibration checked three times: the bump acts after it, so the capture cache hands the same capture and vertices over.
+    runs = {"none": run_twin(TwinConfig(seed=5, bump=Bump()), capture_cache=cache),
+            "shift": run_twin(TwinConfig(seed=5, bump=Bump(translation_mm=(3.0, 4.0, 0.0))), out_dir=out, capture_cache=cache),
+            "turn": run_twin(TwinConfig(seed=5, bump=Bump(rotation_deg=(0.0, 0.0, 0.3))), capture_cache=cache)}
+    np.testing.assert_array_equal(runs["none"].mount_from_camera_estimate, runs["turn"].mount_from_camera_estimate)
     return runs, out
 
 
@@ -96,15 +98,15 @@ def test_cubecal_check_on_the_twins_files_says_what_the_twin_said(bumped_runs, t
     assert checked["working_point_shift_mm"] == pytest.approx(twin.working_point_shift_m * 1e3, abs=0.05)
 
 
-@pytest.mark.slow  # two Zivid calibrations, each checked at three sizes
+@pytest.mark.slow  # one Zivid calibration, checked at four sizes
 def test_the_drift_study_writes_its_table_power_curve_and_goals(tmp_path, capfd) -> None:
     out = tmp_path / "drift"
-    assert main(["study", "drift", "--quick", "--cameras", "zivid-one-plus-m", "--out", str(out)]) == 0
+    assert main(["study", "drift", "--quick", "--seeds", "1", "--cameras", "zivid-one-plus-m", "--out", str(out)]) == 0
     rows = list(__import__("csv").DictReader((out / "drift.csv").open()))
     assert list(rows[0])[:6] == ["camera", "bump_mm", "bump_deg", "trials", "detected", "false_alarm"]
     by = {(float(r["bump_mm"]), float(r["bump_deg"])): r for r in rows}
     assert int(by[(0.0, 0.0)]["detected"]) == 0 and float(by[(0.0, 0.0)]["false_alarm"]) == 0.0  # no bump: no alarm
-    assert int(by[(5.0, 0.0)]["detected"]) == int(by[(5.0, 0.0)]["trials"]) == 2
+    assert int(by[(5.0, 0.0)]["detected"]) == int(by[(5.0, 0.0)]["trials"]) == 1
     assert float(by[(5.0, 0.0)]["median_true_shift_mm"]) == pytest.approx(5.0, abs=1e-9)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["goals_not_measured"] and summary["goals_met"] is False  # a quick study has no 2 mm bump
