@@ -48,13 +48,20 @@ def _rectangle(centre_xy: np.ndarray, half: tuple[float, float], yaw_rad: float)
 
 
 def _separated(a: np.ndarray, b: np.ndarray, gap: float) -> bool:
-    """Two convex polygons (k, 2) are at least ``gap`` apart along some edge normal (separating axis test)."""
-    for poly in (a, b):
-        edges = np.roll(poly, -1, axis=0) - poly
-        for e in edges:
-            n = np.array([-e[1], e[0]]) / np.linalg.norm(e)
-            pa, pb = a @ n, b @ n
-            if pa.min() - pb.max() >= gap or pb.min() - pa.max() >= gap:
+    """Two convex polygons (k, 2) are at least ``gap`` apart along some edge normal (separating axis test).
+
+    In Python floats, the first separating axis ending the test: the search asks some 50 000 times, and for polygons of
+    four corners numpy's per-call overheads made two thirds of the search's time (95 us a call against 10 us here)."""
+    pa, pb = a.tolist(), b.tolist()
+    for poly in (pa, pb):
+        k = len(poly)
+        for i in range(k):
+            ex, ey = poly[(i + 1) % k][0] - poly[i][0], poly[(i + 1) % k][1] - poly[i][1]
+            length = math.sqrt(ex * ex + ey * ey)
+            nx, ny = -ey / length, ex / length
+            along_a = [x * nx + y * ny for x, y in pa]
+            along_b = [x * nx + y * ny for x, y in pb]
+            if min(along_a) - max(along_b) >= gap or min(along_b) - max(along_a) >= gap:
                 return True
     return False
 
