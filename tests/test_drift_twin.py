@@ -111,3 +111,15 @@ def test_the_drift_study_writes_its_table_power_curve_and_goals(tmp_path, capfd)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["goals_not_measured"] and summary["goals_met"] is False  # a quick study has no 2 mm bump
     assert (out / "drift.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("argv, message", [(["--cameras", "zivid"], "--cameras 'zivid': expected a comma list of"),
+                                           (["--seeds", "0"], "--seeds must be at least 1, got 0"),
+                                           (["--executor", "dask"], "--executor dask needs --scheduler"),
+                                           (["--workers", "0"], "--workers must be at least 1")])
+def test_the_drift_study_refuses_bad_input_in_one_line_and_writes_nothing(tmp_path, capfd, argv, message) -> None:
+    out = tmp_path / "drift"
+    assert main(["study", "drift", *argv, "--out", str(out)]) == 2
+    err = capfd.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1, err
+    assert not out.exists()

@@ -118,6 +118,17 @@ def _counts(text: str | None, flag: str, default: tuple[int, ...]) -> tuple[int,
     return values
 
 
+def _executor_and_cameras(args: argparse.Namespace, known: tuple[str, ...]) -> tuple[str, ...]:
+    """A study's ``--executor``/``--scheduler`` and ``--workers`` checked, and its ``--cameras`` comma list, each one of ``known``."""
+    if args.executor == "dask" and not args.scheduler:
+        raise CalibrationError("--executor dask needs --scheduler ADDRESS (an existing Dask scheduler, e.g. tcp://10.0.0.5:8786)")
+    _check_workers(args)
+    cameras = tuple(c.strip() for c in args.cameras.split(",") if c.strip())
+    if not cameras or any(c not in known for c in cameras):
+        raise CalibrationError(f"--cameras {args.cameras!r}: expected a comma list of {', '.join(known)}")
+    return cameras
+
+
 def _check_workers(args: argparse.Namespace) -> None:
     if args.workers < 1:
         raise CalibrationError(f"--workers must be at least 1, got {args.workers}")
@@ -215,15 +226,9 @@ def _run_study(args: argparse.Namespace) -> int:
     elif args.study == "trust":
         from ..studies.trust import print_trust, run_trust
 
-        if args.executor == "dask" and not args.scheduler:
-            raise CalibrationError("--executor dask needs --scheduler ADDRESS (an existing Dask scheduler, e.g. tcp://10.0.0.5:8786)")
-        _check_workers(args)
-        cameras = tuple(c.strip() for c in args.cameras.split(",") if c.strip())
         from ..studies.trust import TRUST_CAMERAS
 
-        bad = [c for c in cameras if c not in TRUST_CAMERAS]
-        if bad or not cameras:
-            raise CalibrationError(f"--cameras {args.cameras!r}: expected a comma list of {', '.join(TRUST_CAMERAS)}")
+        cameras = _executor_and_cameras(args, TRUST_CAMERAS)
         # A folder holding another study, or a bad count, is an InputError (exit 2, one line); nothing else is caught.
         summary = run_trust(out, trials=args.trials, seed=args.seed, workers=args.workers, executor=args.executor, scheduler=args.scheduler,
                             cameras=cameras, estimator=args.estimator, target_path=args.target, stacked_fit=args.stacked_fit)
@@ -231,13 +236,7 @@ def _run_study(args: argparse.Namespace) -> int:
     elif args.study == "drift":
         from ..studies.drift import DRIFT_CAMERAS, QUICK_DRIFT, print_drift, run_drift
 
-        if args.executor == "dask" and not args.scheduler:
-            raise CalibrationError("--executor dask needs --scheduler ADDRESS (an existing Dask scheduler, e.g. tcp://10.0.0.5:8786)")
-        _check_workers(args)
-        cameras = tuple(c.strip() for c in args.cameras.split(",") if c.strip())
-        bad = [c for c in cameras if c not in DRIFT_CAMERAS]
-        if bad or not cameras:
-            raise CalibrationError(f"--cameras {args.cameras!r}: expected a comma list of {', '.join(DRIFT_CAMERAS)}")
+        cameras = _executor_and_cameras(args, DRIFT_CAMERAS)
         sizes = {"translations_mm": QUICK_DRIFT["translations_mm"], "rotations_deg": QUICK_DRIFT["rotations_deg"]} if args.quick else {}
         seeds = args.seeds if args.seeds is not None else (QUICK_DRIFT["seeds"] if args.quick else 20)
         print_drift(run_drift(out, seeds=seeds, seed=args.seed, cameras=cameras, workers=args.workers, executor=args.executor, scheduler=args.scheduler, **sizes), out)
