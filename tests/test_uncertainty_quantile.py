@@ -47,3 +47,21 @@ def test_a_known_shift_is_tighter_than_adding_it_and_never_below_it() -> None:
         assert np.linalg.norm(b) - 1e-12 <= q <= q0 + np.linalg.norm(b) + 1e-12
     assert norm_quantile_m(np.zeros((3, 3)), mean=np.array([3e-3, 4e-3, 0.0])) == pytest.approx(5e-3)
     assert norm_quantile_m(np.zeros((3, 3))) == 0.0
+
+
+def test_the_total_rotation_covariance_adds_the_cameras_per_capture_rotation() -> None:
+    """The residuals' rotation covariance cannot hold the camera frame's own turn, which is common to every vertex of a
+    capture: the total adds the prior's sigma squared about every axis (what ``calib.check_drift``'s rotation bound uses),
+    and nothing else when there is no model fit."""
+    import calib
+    from calib import CapturePrior
+
+    target = calib.load_target()
+    v = target.vertices_target + np.array([0.02, -0.01, 0.9])
+    residuals = np.random.default_rng(3).standard_normal(v.shape) * 1e-4
+    plain = calib.estimate_uncertainty(np.eye(4), v, residuals)
+    turned = calib.estimate_uncertainty(np.eye(4), v, residuals, prior=CapturePrior(rotation_sigma_rad=6e-4))
+    np.testing.assert_allclose(plain.cov_rotation_total_rad2, plain.cov_rotation_rad2, atol=0)
+    np.testing.assert_allclose(turned.cov_rotation_rad2, plain.cov_rotation_rad2, atol=0)  # the residuals' own part is the same
+    np.testing.assert_allclose(turned.cov_rotation_total_rad2 - turned.cov_rotation_rad2, 3.6e-7 * np.eye(3), rtol=1e-12, atol=1e-20)
+    assert turned.as_dict()["rotation_covariance_total_rad2"] == turned.cov_rotation_total_rad2.tolist()

@@ -202,13 +202,15 @@ def check_drift(touched_base: np.ndarray, vertex_ids, located: LocatedVertices, 
         r = ref[:3, :3]
         point_base = apply_transform(ref, work[None])[0]
         extra = r.T @ calibration_uncertainty.point_covariance_m2(point_base) @ r
-        extra_rot = r.T @ calibration_uncertainty.cov_rotation_rad2 @ r
+        extra_rot = r.T @ calibration_uncertainty.cov_rotation_total_rad2 @ r
     from scipy import stats
 
     # Two tests, the shift and the rotation, each at 1 - (1 - level) / 2 (Bonferroni): together a false alarm at most 1 - level.
     each = 1.0 - (1.0 - level) / 2.0
     bound_work = u.bound_m(each, apply_transform(move, work[None])[0], extra_cov_m2=extra)
-    bound_rot = norm_quantile_m(u.cov_rotation_rad2 + extra_rot, z=float(stats.norm.ppf(each)))
+    # The rotation's: the move fit's residuals and the new capture's per-capture rotation (its prior), and the calibration's
+    # own, its camera's per-capture rotation and the model fit included (``Uncertainty.cov_rotation_total_rad2``).
+    bound_rot = norm_quantile_m(u.cov_rotation_total_rad2 + extra_rot, z=float(stats.norm.ppf(each)))
     shift_camera = apply_transform(move, work[None])[0] - work
     shift = float(np.linalg.norm(shift_camera))
     angle = rotation_angle_rad(move[:3, :3])

@@ -47,9 +47,11 @@ class ReportedUncertainty:
     rotation. The target has not moved, so the new capture's working point (the target's place) is the calibration's,
     and the point covariance is taken there whatever point is asked."""
 
-    def __init__(self, cov_working_point_m2: np.ndarray, cov_rotation_rad2: np.ndarray) -> None:
+    def __init__(self, cov_working_point_m2: np.ndarray, cov_rotation_rad2: np.ndarray, cov_rotation_total_rad2: np.ndarray | None = None) -> None:
         self.cov_working_point_m2 = cov_working_point_m2
         self.cov_rotation_rad2 = cov_rotation_rad2
+        # The rotation with the camera's per-capture error and the model fit's (a report written before it held only the residuals').
+        self.cov_rotation_total_rad2 = cov_rotation_rad2 if cov_rotation_total_rad2 is None else cov_rotation_total_rad2
 
     def point_covariance_m2(self, point_base: np.ndarray) -> np.ndarray:
         return self.cov_working_point_m2
@@ -94,7 +96,9 @@ def _read_calibration_report(path: str) -> dict:
     return {"base_from_camera": matrix("base_from_camera"), "mount_from_camera": matrix("mount_from_camera"), "robot": report["robot"],
             "points_file": report.get("points_file"), "target": report.get("target"),
             "uncertainty": ReportedUncertainty(_matrix3(u["working_point_covariance_mm2"], f"--calibration {path}: working_point_covariance_mm2") * 1e-6,
-                                               _matrix3(u["rotation_covariance_rad2"], f"--calibration {path}: rotation_covariance_rad2")),
+                                               _matrix3(u["rotation_covariance_rad2"], f"--calibration {path}: rotation_covariance_rad2"),
+                                               None if "rotation_covariance_total_rad2" not in u else
+                                               _matrix3(u["rotation_covariance_total_rad2"], f"--calibration {path}: rotation_covariance_total_rad2")),
             "robot_accuracy_sigma_m": float(u.get("robot_accuracy_sigma_mm") or 0.0) * 1e-3}
 
 

@@ -219,6 +219,16 @@ class Uncertainty:
         return 0.0 if self.scale_bias_base_m is None else float(np.linalg.norm(self.scale_bias_base_m))
 
     @property
+    def cov_rotation_total_rad2(self) -> np.ndarray:
+        """(3, 3), rad^2, ``base`` axes: the rotation's covariance with what the residuals cannot show added, the camera's
+        per-capture rotation (the prior's, the same about every axis) and the model fit's (its twist's rotation block)."""
+        total = self.cov_rotation_rad2 + self.prior.rotation_sigma_rad**2 * np.eye(3)
+        if self.cov_fit_twist_camera is not None and self.base_from_camera is not None:
+            r = self.base_from_camera[:3, :3]
+            total = total + r @ np.asarray(self.cov_fit_twist_camera, float)[:3, :3] @ r.T
+        return total
+
+    @property
     def rotation_sigma_rad(self) -> float:
         """RMS of the rotation error's angle, sqrt(trace Cov(w))."""
         return float(np.sqrt(np.trace(self.cov_rotation_rad2)))
@@ -246,6 +256,7 @@ class Uncertainty:
             "dof": self.dof,
             "rotation_sigma_deg": float(np.degrees(self.rotation_sigma_rad)),
             "rotation_covariance_rad2": self.cov_rotation_rad2.tolist(),
+            "rotation_covariance_total_rad2": self.cov_rotation_total_rad2.tolist(),
             "rotation_about_base_mm": (self.centroid_base * 1e3).tolist(),
             "translation_sigma_mm": self.camera_origin_sigma_m * 1e3,
             "translation_covariance_mm2": (self.cov_camera_origin_m2 * mm2).tolist(),
