@@ -16,7 +16,6 @@ share of checks whose estimated shift lies within its bound of the true one), ``
 
 from __future__ import annotations
 
-import csv
 import shutil
 import tempfile
 import time
@@ -146,16 +145,11 @@ def run_drift(out: Path, *, seeds: int = 20, seed: int = 0, cameras: tuple[str, 
     return summary
 
 
-def _write_csv(path: Path, columns, rows) -> None:
-    from calib import atomic_write
+def _write_csv(path: Path, columns, rows: list[dict]) -> None:
+    """``rows`` (dicts) under ``columns`` with the studies' one CSV writer (``sim.studies.common.write_csv``)."""
+    from .common import write_csv
 
-    def write(tmp: Path) -> None:
-        with tmp.open("w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(columns))
-            w.writeheader()
-            w.writerows({k: r.get(k, "") for k in columns} for r in rows)
-
-    atomic_write(path, write)
+    write_csv(path, list(columns), [tuple(r.get(k, "") for k in columns) for r in rows])
 
 
 def summarise_drift(rows: list[dict]) -> dict:
@@ -207,14 +201,9 @@ def summarise_drift(rows: list[dict]) -> dict:
 def plot_drift(summary: dict, path: Path) -> None:
     """The power curves: the share of checks that said ``moved`` against the bump's size, translations and rotations, one
     line per camera, the 95 % detection and 5 % false-alarm levels drawn."""
-    import matplotlib
+    from .common import plt, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from calib import atomic_write
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    fig, axes = plt().subplots(1, 2, figsize=(10, 4), sharey=True)
     for camera in dict.fromkeys(x["camera"] for x in summary["table"]):
         t = [x for x in summary["table"] if x["camera"] == camera]
         moves = sorted((x["bump_mm"], x["detection_rate"]) for x in t if x["bump_deg"] == 0)
@@ -232,9 +221,7 @@ def plot_drift(summary: dict, path: Path) -> None:
     axes[0].set_ylabel("checks that said 'moved'")
     axes[0].legend()
     fig.suptitle("cubecal check: detection of a bumped camera (dotted 95 %, dashed 5 % false alarms)")
-    fig.tight_layout()
-    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-    plt.close(fig)
+    save_figure(fig, path, dpi=110, format="png")
 
 
 def print_drift(summary: dict, out: Path) -> None:
