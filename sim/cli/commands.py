@@ -211,6 +211,9 @@ def _run_capture(args: argparse.Namespace) -> int:
         raise CalibrationError(f"--frames must be at least 1, got {args.frames}")
     if not args.voxel_mm > 0:
         raise CalibrationError(f"--voxel-mm must be positive, got {args.voxel_mm}")
+    if args.volume_margin_mm is not None and not (np.isfinite(args.volume_margin_mm) and args.volume_margin_mm >= 0):
+        raise CalibrationError(f"--volume-margin-mm must be a number >= 0 (millimetres), got {args.volume_margin_mm}")
+    margin_m = None if args.volume_margin_mm is None else args.volume_margin_mm * 1e-3
     profile = get_profile(args.camera)
     cell = resolve_cell(TwinConfig(camera=profile.name, robot=args.robot, target_path=args.target))
     robot, target, placement, q = cell.robot, cell.target, cell.placement, cell.capture_joints_rad
@@ -218,7 +221,7 @@ def _run_capture(args: argparse.Namespace) -> int:
         check_view_range(scene, q, profile.name)
 
         cap = capture(scene, profile, q, rng=np.random.default_rng(args.seed), fusion=False if args.no_fusion else None,
-                      scan=ScanOptions(frames=args.frames, voxel_m=args.voxel_mm * 1e-3), progress=ScanProgress(_progress))
+                      scan=ScanOptions(frames=args.frames, voxel_m=args.voxel_mm * 1e-3, volume_margin_m=margin_m), progress=ScanProgress(_progress))
         base_from_camera = calib.invert_transform(scene.world_from_base) @ cap.world_from_camera
         vertices_camera = calib.apply_transform(calib.invert_transform(cap.world_from_camera) @ scene.world_from_target, target.vertices_target)
     calib.write_cloud(args.out, cap.cloud_camera)
@@ -427,6 +430,9 @@ def build_parser() -> argparse.ArgumentParser:
     cap.add_argument("--depth-out", help="16-bit depth PNG of the (first) raw frame; its intrinsics and depth scale go to the same name with .json")
     cap.add_argument("--frames", type=int, default=24, help="frames of a KinectFusion scan (default 24)")
     cap.add_argument("--no-fusion", action="store_true", help="a single raw frame, for the Kinect too")
+    cap.add_argument("--volume-margin-mm", type=float,
+                     help="a KinectFusion scan renders, senses and fuses only the pixels that see the target's bounding box grown by this "
+                          "much on every side: faster, but its tracking has less to hold on to (default: every pixel)")
     cap.add_argument("--voxel-mm", type=float, default=2.0, help="TSDF voxel size of the KinectFusion scan (default 2 mm)")
     cap.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
     cap.add_argument("--robot", default="lrmate200id", help="the arm, at its default cell: lrmate200id (default) or a zoo arm ('cubecal robots')")

@@ -49,7 +49,7 @@ import numpy as np
 
 from calib import InputError, matmul_rows
 
-__all__ = ["StructuredLightModel", "CaptureDraw", "SensedFrame", "sense_frame", "draw_capture"]
+__all__ = ["StructuredLightModel", "CaptureDraw", "SensedFrame", "PixelWindow", "sense_frame", "draw_capture"]
 
 
 #: The axial noise's incidence term is evaluated at most at this incidence (radians): it grows without bound towards 90 deg.
@@ -225,17 +225,57 @@ class SensedFrame:
     stats: dict = field(default_factory=dict)
 
 
-def _legendre_field(coeffs: np.ndarray, intrinsics) -> np.ndarray:
-    """(H,W) sum of ``coeffs`` times the Legendre terms 1, x, y, x^2, xy, y^2 over the image (x, y in [-1, 1]).
+@dataclass(frozen=True)
+class PixelWindow:
+    """A rectangle of a camera's image: columns ``u0 .. u0 + width_px - 1`` and rows ``v0 .. v0 + height_px - 1``.
+
+    A scan that fuses only the volume around the target renders, senses and fuses only the pixels that see it
+    (``sim.twin.capture``). The window's own pinhole is the camera's with the principal point moved by
+    (-u0, -v0) (:meth:`intrinsics_of`); the sensor's image-wide errors (the distortion field, the Zivid's
+    planarity) keep their full-image coordinates.
+    """
+
+    u0: int
+    v0: int
+    width_px: int
+    height_px: int
+
+    def __post_init__(self) -> None:
+        if min(self.u0, self.v0) < 0 or min(self.width_px, self.height_px) < 1:
+            raise InputError(f"a pixel window needs u0, v0 >= 0 and a size of at least 1 x 1 pixel, got {self}")
+
+    @classmethod
+    def full(cls, intrinsics) -> "PixelWindow":
+        """The whole image."""
+        return cls(0, 0, intrinsics.width_px, intrinsics.height_px)
+
+    def fits(self, intrinsics) -> bool:
+        return self.u0 + self.width_px <= intrinsics.width_px and self.v0 + self.height_px <= intrinsics.height_px
+
+    def intrinsics_of(self, intrinsics):
+        """The window's own intrinsics (pixels): the same focal lengths, the principal point moved by (-u0, -v0)."""
+        return replace(intrinsics, width_px=self.width_px, height_px=self.height_px, cx_px=intrinsics.cx_px - self.u0, cy_px=intrinsics.cy_px - self.v0)
+
+    def embed(self, image: np.ndarray, shape: tuple[int, int], fill) -> np.ndarray:
+        """``image`` (the window's pixels) placed in a full image of ``shape``, ``fill`` elsewhere."""
+        out = np.full(shape, fill, dtype=image.dtype)
+        out[self.v0:self.v0 + self.height_px, self.u0:self.u0 + self.width_px] = image
+        return out
+
+
+def _legendre_field(coeffs: np.ndarray, intrinsics, window: PixelWindow | None = None) -> np.ndarray:
+    """(h,w) sum of ``coeffs`` times the Legendre terms 1, x, y, x^2, xy, y^2 over the image (x, y in [-1, 1]),
+    at the pixels of ``window`` (default: the whole image, (H, W)).
 
     Each pixel gets exactly the sum ``((((c0 + c1 x) + c2 y) + c3 P2(x)) + c4 xy) + c5 P2(y)``, the
     terms of one variable computed once per column or row and broadcast.
     """
-    u = (np.arange(intrinsics.width_px) - intrinsics.cx_px) / (intrinsics.width_px / 2)
-    v = (np.arange(intrinsics.height_px) - intrinsics.cy_px) / (intrinsics.height_px / 2)
-    shape = (intrinsics.height_px, intrinsics.width_px)
+    window = window or PixelWindow.full(intrinsics)
+    u = (np.arange(window.u0, window.u0 + window.width_px) - intrinsics.cx_px) / (intrinsics.width_px / 2)
+    v = (np.arange(window.v0, window.v0 + window.height_px) - intrinsics.cy_px) / (intrinsics.height_px / 2)
+    shape = (window.height_px, window.width_px)
     terms = [
-        lambda: np.ones(intrinsics.width_px)[None, :],
+        lambda: np.ones(window.width_px)[None, :],
         lambda: u[None, :],
         lambda: v[:, None],
         lambda: (1.5 * u**2 - 0.5)[None, :],
@@ -323,7 +363,8 @@ def _squared_distance_to(features: np.ndarray, radius: int) -> np.ndarray:
     return np.minimum(out, far, out=out)
 
 
-def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.random.Generator, draw: CaptureDraw | None = None) -> SensedFrame:
+def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.random.Generator, draw: CaptureDraw | None = None,
+                window: PixelWindow | None = None) -> SensedFrame:
     """Measure one frame of ``world`` (a ``RaycastWorld`` in the nominal camera frame).
 
     Parameters
@@ -334,10 +375,19 @@ def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.rando
     intrinsics : ``CameraIntrinsics``
     rng : per-frame random draws (pixel noise, lateral jitter, edge effects)
     draw : the capture's correlated errors (``draw_capture``); None for none
+    window : PixelWindow, optional
+        Only these pixels are measured, and the frame's images are the window's (``window.intrinsics_of(intrinsics)``
+        is their pinhole); default the whole image. Its pixels see what the whole image's would, but the random draws
+        are the window's and its filters stop at its border.
     """
     # numba, a twin dependency, imported here: the calibrator's commands build their parser without it (cubecal[twin])
     from ._sensor_kernels import back_lit, depth_from_disparity, flying_depth, surface_points, trueness
 
+    full = intrinsics
+    if window is not None:
+        if not window.fits(full):
+            raise InputError(f"the pixel window {window} does not fit the {full.width_px} x {full.height_px} image")
+        intrinsics = window.intrinsics_of(full)
     h, w = intrinsics.height_px, intrinsics.width_px
     f = intrinsics.fx_px
     b = model.baseline_m
@@ -419,7 +469,7 @@ def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.rando
         coeffs = draw.distortion_px
         if model.frame_distortion_sigma_px > 0:
             coeffs = coeffs + rng.standard_normal(len(coeffs)) * model.frame_distortion_sigma_px
-        field_px = _legendre_field(coeffs, intrinsics)
+        field_px = _legendre_field(coeffs, full, window)
     ideal, valid, grazing, measured = depth_from_disparity(
         z, hit, incidence, z**1.5, grazing_draw.reshape(-1), noise_draw.reshape(-1),  # z >= 0 (ray casts): z**1.5 is ideal**1.5 where valid
         np.zeros(1) if field_px is None else field_px.reshape(-1), field_px is not None,
@@ -460,8 +510,8 @@ def sense_frame(world, intrinsics, model: StructuredLightModel, *, rng: np.rando
 
     # 5. Zivid trueness: scale and planarity.
     if draw is not None and (draw.scale != 1.0 or draw.planarity_m != 0.0):
-        xn = (np.arange(w) - intrinsics.cx_px) / (w / 2)
-        yn = (np.arange(h) - intrinsics.cy_px) / (h / 2)
+        xn = (np.arange(w) - intrinsics.cx_px) / (full.width_px / 2)
+        yn = (np.arange(h) - intrinsics.cy_px) / (full.height_px / 2)
         measured = trueness(measured, draw.scale, draw.planarity_m, xn, yn)
 
     lost = ~valid | shadow.reshape(h, w) | grazing | edge_lost

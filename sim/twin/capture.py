@@ -20,9 +20,13 @@ from calib import InputError, invert_transform
 from ..sensors.camera import CameraProfile, cloud_from_depth
 from .render import raycast_world
 from ..cell.scene import Scene
-from ..sensors.structured_light import SensedFrame, StructuredLightModel, draw_capture, sense_frame
+from ..sensors.structured_light import PixelWindow, SensedFrame, StructuredLightModel, draw_capture, sense_frame
 
-__all__ = ["Capture", "ScanOptions", "ScanProgress", "capture", "scan_joints"]
+__all__ = ["Capture", "ScanOptions", "ScanProgress", "capture", "scan_joints", "scan_window"]
+
+#: Pixels added around the projected volume: the sensor model's edge filters then see the volume's border pixels
+#: with the neighbours the whole image would give them.
+WINDOW_PAD_PX = 8
 
 
 @dataclass(frozen=True)
@@ -44,6 +48,14 @@ class ScanOptions:
         The fused volume's depth limit (at most the sensor's ``max_range_m``).
     icp_max_pair_m : float, metres
         ICP pairs farther apart are rejected (the fusion's depth outlier truncation).
+    volume_margin_m : float or None, metres
+        A volume for the scan, as a KinectFusion user may set one around what they scan: the target's bounding box
+        grown by this margin on every side (so that it holds the table around the target). Only the image window
+        that sees the volume from the scan's frames is rendered, sensed and fused (:func:`scan_window`). None (the
+        default): the whole image. Measured on the default Kinect cell (24 frames, 12 seeds), 0.1 m halves the
+        capture's time (10.0 to 5.2 s, median) at the same error at unseen poses (1.46 and 1.31 mm RMS, median), but
+        its tracking has less of the cell to hold on to: at three times the Kinect's noise one of two seeds drifted
+        32 mm (8 mm with the whole image), and 0.05 m drifted 8 mm at the datasheet's noise. So it is not the default.
     """
 
     frames: int = 24
@@ -52,6 +64,11 @@ class ScanOptions:
     static_frames: int = 4  # the arm rests at the capture pose for the first frames, as scans start
     depth_max_m: float = 1.6  # the fused volume's depth limit
     icp_max_pair_m: float = 0.05  # ICP pairs farther apart are rejected
+    volume_margin_m: float | None = None  # a fused volume: the target's box grown by this; None (default): the whole image
+
+    def __post_init__(self) -> None:
+        if self.volume_margin_m is not None and not (np.isfinite(self.volume_margin_m) and self.volume_margin_m >= 0):
+            raise InputError(f"volume_margin_m must be a finite number >= 0 (metres) or None, got {self.volume_margin_m!r}")
 
 
 class ScanProgress:
@@ -123,15 +140,17 @@ class Capture:
     profile : CameraProfile
         The camera.
     depth_m : (H, W) float array, metres
-        The first (or only) raw frame's depth (z in the camera optical frame), 0 = no data.
+        The first (or only) raw frame's depth (z in the camera optical frame), 0 = no data (and outside a scan's
+        window, ``stats["window_px"]``).
     body : (H, W) int array
-        The pybullet body id each pixel of that frame sees, -1 for none.
+        The pybullet body id each pixel of that frame sees, -1 for none (and outside a scan's window).
     cloud_camera : (N, 3) float array, metres, camera optical frame (x right, y down, z forward) at the capture pose
         The single shot's back-projected depth, or the fused scan's points.
     world_from_camera : (4, 4) float array, metres
         The true camera optical frame at the capture pose in the world (the robot's URDF root link).
     frame : SensedFrame or None
-        The first (or only) frame with its masks and statistics.
+        The first (or only) frame with its masks and statistics; a scan's are its window's pixels
+        (``stats["window_px"]``: u0, v0, width, height; None for the whole image).
     normals_camera : (N, 3) float array or None, unit vectors, camera optical frame
         The fused points' normals (scans only).
     fusion : FusionResult or None
@@ -168,6 +187,39 @@ def scan_joints(q_capture_rad: np.ndarray, options: ScanOptions) -> np.ndarray:
     dq[:, 1] = 0.5 * a * (1 - np.cos(2 * np.pi * s))
     dq[:, 2] = 0.5 * a * (1 - np.cos(2 * np.pi * s))
     return np.asarray(q_capture_rad)[None, :] + dq
+
+
+def scan_window(scene: Scene, intrinsics, world_from_frames: np.ndarray, margin_m: float | None) -> PixelWindow | None:
+    """The image window that sees the scan's volume from every one of its frames, or None for the whole image.
+
+    The volume is the target's axis-aligned bounding box in the world, grown by ``margin_m`` (metres) on every side.
+    Its eight corners are projected into each frame's camera (``world_from_frames`` (F, 4, 4), metres, optical
+    frames) and the window is the pixels' bounding rectangle over all frames, grown by ``WINDOW_PAD_PX`` and cut to
+    the image. None when ``margin_m`` is None, or a corner lies within 5 cm of a camera's plane (the box is not in
+    front of the camera), or the window would be the whole image anyway.
+    """
+    if margin_m is None:
+        return None
+    corners_target = scene.mesh_vertices
+    world = corners_target @ scene.world_from_target[:3, :3].T + scene.world_from_target[:3, 3]
+    low, high = world.min(axis=0) - margin_m, world.max(axis=0) + margin_m
+    box = np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1]) for z in (low[2], high[2])])
+    us, vs = [], []
+    for world_from_frame in world_from_frames:
+        frame_from_world = invert_transform(world_from_frame)
+        c = box @ frame_from_world[:3, :3].T + frame_from_world[:3, 3]
+        if np.any(c[:, 2] < 0.05):
+            return None
+        us.append(intrinsics.fx_px * c[:, 0] / c[:, 2] + intrinsics.cx_px)
+        vs.append(intrinsics.fy_px * c[:, 1] / c[:, 2] + intrinsics.cy_px)
+    u0 = max(int(np.floor(np.min(us))) - WINDOW_PAD_PX, 0)
+    v0 = max(int(np.floor(np.min(vs))) - WINDOW_PAD_PX, 0)
+    u1 = min(int(np.ceil(np.max(us))) + WINDOW_PAD_PX, intrinsics.width_px - 1)
+    v1 = min(int(np.ceil(np.max(vs))) + WINDOW_PAD_PX, intrinsics.height_px - 1)
+    if u1 < u0 or v1 < v0:  # the volume lies outside the image: nothing to scan, the whole image shows why
+        return None
+    window = PixelWindow(u0, v0, u1 - u0 + 1, v1 - v0 + 1)
+    return None if window == PixelWindow.full(intrinsics) else window
 
 
 def capture(
@@ -251,14 +303,20 @@ def capture(
     joints = scan_joints(q_capture_rad, scan)
     depths, poses, frames = [], [], []
     clock = {"pose_s": 0.0, "world_s": 0.0, "raycast_s": 0.0, "sensor_s": 0.0}
+    world_from_frames = []
+    for q in joints:
+        scene.set_joints(q)
+        world_from_frames.append(camera_at(q))
+    window = scan_window(scene, profile.intrinsics, np.array(world_from_frames), scan.volume_margin_m)
+    intrinsics = profile.intrinsics if window is None else window.intrinsics_of(profile.intrinsics)
     for i, q in enumerate(joints):
         t0 = time.perf_counter()
         scene.set_joints(q)
-        world_from_frame = camera_at(q)
+        world_from_frame = world_from_frames[i]
         t1 = time.perf_counter()
         world = _TimedWorld(raycast_world(scene, invert_transform(world_from_frame)), clock)
         t2 = time.perf_counter()
-        fr = sense_frame(world, profile.intrinsics, model, rng=rng, draw=draw)
+        fr = sense_frame(world, profile.intrinsics, model, rng=rng, draw=draw, window=window)
         t3 = time.perf_counter()
         clock["pose_s"] += t1 - t0
         clock["world_s"] += t2 - t1
@@ -275,13 +333,13 @@ def capture(
     fusion_options = FusionOptions(voxel_m=scan.voxel_m, depth_max_m=min(model.max_range_m, scan.depth_max_m), depth_outlier_trunc_m=scan.icp_max_pair_m,
                                    noise=DepthNoise.from_sensor(profile.sensor, profile.intrinsics.fx_px))
     if tracking == "true":
-        fused = fuse_at_known_poses(depths, profile.intrinsics, first_from_frame_true, options=fusion_options)
+        fused = fuse_at_known_poses(depths, intrinsics, first_from_frame_true, options=fusion_options)
     else:
-        fused = fuse_depth_frames(depths, profile.intrinsics, options=fusion_options,
+        fused = fuse_depth_frames(depths, intrinsics, options=fusion_options,
                                   progress=(lambda i, n: progress("fuse", i + 1, n)) if progress is not None else None)
     oracle = None
     if tracking == "both":
-        oracle = np.asarray(fuse_at_known_poses(depths, profile.intrinsics, first_from_frame_true, options=fusion_options).points_camera, float)
+        oracle = np.asarray(fuse_at_known_poses(depths, intrinsics, first_from_frame_true, options=fusion_options).points_camera, float)
     drift = fused.drift(first_from_frame_true)
     stats = {
         "frames": scan.frames,
@@ -295,6 +353,10 @@ def capture(
         "scan_timings_s": {**clock, "sensor_s": clock["sensor_s"] - clock["raycast_s"]},
         "noise_scale_estimated": float(fused.noise_scale),
         "sdf_trunc_mm": float(fused.sdf_trunc_m * 1e3),
+        "window_px": None if window is None else [window.u0, window.v0, window.width_px, window.height_px],
     }
-    return Capture(profile, frames[0].depth_m, frames[0].body, np.asarray(fused.points_camera, float), world_from_camera, frames[0],
+    shape = (profile.intrinsics.height_px, profile.intrinsics.width_px)
+    depth0 = frames[0].depth_m if window is None else window.embed(frames[0].depth_m, shape, 0.0)
+    body0 = frames[0].body if window is None else window.embed(frames[0].body, shape, -1)
+    return Capture(profile, depth0, body0, np.asarray(fused.points_camera, float), world_from_camera, frames[0],
                    np.asarray(fused.normals_camera, float), fused, first_from_frame_true, stats, oracle)
