@@ -216,8 +216,10 @@ def _print_prior(u: dict) -> None:
         print("  (residuals only: blind to the camera's per-capture errors; state them with --camera-model, or --camera-rotation-sigma-deg, "
               "--camera-translation-sigma-mm, --camera-scale-sigma-ppm)")
     else:
+        local = prior.get("local_rotation_sigma_deg") or 0.0
+        turn = f", the scene's own turn {local:.4g} deg (a fused cloud's)" if local else ""
         print(f"  (with the camera's per-capture errors: rotation {prior['rotation_sigma_deg']:.4g} deg, shift {prior['translation_sigma_mm']:.4g} mm, "
-              f"scale {prior['scale_sigma_ppm']:.4g} ppm; residuals alone: {u['predicted_error_from_residuals_alone_mm']:.4f} mm)")
+              f"scale {prior['scale_sigma_ppm']:.4g} ppm{turn}; residuals alone: {u['predicted_error_from_residuals_alone_mm']:.4f} mm)")
     terms = u.get("terms_at_working_distance_rms_mm")
     if terms:
         print("  terms at that point (RMS): " + ", ".join(f"{k.replace('_', ' ')} {v:.4f} mm" for k, v in terms.items())

@@ -221,8 +221,9 @@ class Uncertainty:
     @property
     def cov_rotation_total_rad2(self) -> np.ndarray:
         """(3, 3), rad^2, ``base`` axes: the rotation's covariance with what the residuals cannot show added, the camera's
-        per-capture rotation (the prior's, the same about every axis) and the model fit's (its twist's rotation block)."""
-        total = self.cov_rotation_rad2 + self.prior.rotation_sigma_rad**2 * np.eye(3)
+        per-capture rotation (the prior's, camera frame and scene, the same about every axis) and the model fit's (its
+        twist's rotation block)."""
+        total = self.cov_rotation_rad2 + self.prior.total_rotation_sigma_rad**2 * np.eye(3)
         if self.cov_fit_twist_camera is not None and self.base_from_camera is not None:
             r = self.base_from_camera[:3, :3]
             total = total + r @ np.asarray(self.cov_fit_twist_camera, float)[:3, :3] @ r.T
