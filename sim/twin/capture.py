@@ -200,8 +200,7 @@ def scan_window(scene: Scene, intrinsics, world_from_frames: np.ndarray, margin_
     """
     if margin_m is None:
         return None
-    corners_target = scene.mesh_vertices
-    world = corners_target @ scene.world_from_target[:3, :3].T + scene.world_from_target[:3, 3]
+    world = scene.mesh_vertices @ scene.world_from_target[:3, :3].T + scene.world_from_target[:3, 3]  # the target's mesh, world frame
     low, high = world.min(axis=0) - margin_m, world.max(axis=0) + margin_m
     box = np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1]) for z in (low[2], high[2])])
     us, vs = [], []
