@@ -7,13 +7,16 @@ camera's datasheet states it (trueness, repeatability); :mod:`calib.solve` adds 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..geometry import skew
 
 __all__ = ["CapturePrior"]
+
+#: The prior's fields, every one a sigma (``scaled`` multiplies them all, ``__post_init__`` checks them all).
+_SIGMAS = ("rotation_sigma_rad", "translation_sigma_m", "scale_sigma", "local_rotation_sigma_rad")
 
 
 
@@ -47,14 +50,14 @@ class CapturePrior:
     local_rotation_sigma_rad: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("rotation_sigma_rad", "translation_sigma_m", "scale_sigma", "local_rotation_sigma_rad"):
+        for name in _SIGMAS:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"CapturePrior.{name} must be a finite number >= 0, got {v}")
 
     @property
     def is_zero(self) -> bool:
-        return self.rotation_sigma_rad == 0 and self.translation_sigma_m == 0 and self.scale_sigma == 0 and self.local_rotation_sigma_rad == 0
+        return all(getattr(self, name) == 0 for name in _SIGMAS)
 
     @property
     def total_rotation_sigma_rad(self) -> float:
@@ -63,13 +66,11 @@ class CapturePrior:
 
     def with_scale_floor(self, scale_sigma: float) -> "CapturePrior":
         """This prior with its scale sigma at least ``scale_sigma`` (dimensionless); itself when already so."""
-        return self if scale_sigma <= self.scale_sigma else CapturePrior(self.rotation_sigma_rad, self.translation_sigma_m, float(scale_sigma),
-                                                                         self.local_rotation_sigma_rad)
+        return self if scale_sigma <= self.scale_sigma else replace(self, scale_sigma=float(scale_sigma))
 
     def scaled(self, factor: float) -> "CapturePrior":
         """Every sigma times ``factor`` (>= 0)."""
-        return CapturePrior(self.rotation_sigma_rad * factor, self.translation_sigma_m * factor, self.scale_sigma * factor,
-                            self.local_rotation_sigma_rad * factor)
+        return replace(self, **{name: getattr(self, name) * factor for name in _SIGMAS})
 
     def as_dict(self) -> dict:
         """JSON-ready: degrees, mm and ppm."""
