@@ -2,18 +2,21 @@
 
 The scene's own turn about the capture's centroid moves a point by ``omega x (p - c)``: its covariance is checked
 against that, analytically and by drawing. The Kinect datasheet's value is checked against the twin's scans: the model
-fit's ``camera_from_target`` of 8 scans of the default Kinect cell (24 frames, every error on, the datasheet's noise)
-against the true target pose, the per-axis RMS of the rotation errors (24 values, a relative standard error of about
-15 %) within [0.6, 1.6] of the stated total, and well above the camera frame's own ``rotation_sigma_rad``.
+fit's ``camera_from_target`` of 7 scans of the default Kinect cell (``cubecal study all``'s camera repeatability: 24
+frames, every error on, the datasheet's noise) against the true target pose, the per-axis RMS of the rotation errors (21
+values, a relative standard error of about 15 %) within [0.6, 1.6] of the stated total, and well above the camera frame's
+own ``rotation_sigma_rad``.
 """
 
 from __future__ import annotations
 
+import csv
+
 import numpy as np
 import pytest
+from _twin_cache import STUDY_ALL_GROUP, study_run
 
-import calib
-from calib import CapturePrior, invert_transform, rotvec_from_matrix
+from calib import CapturePrior
 from calib.cameras import camera_model
 
 
@@ -43,23 +46,21 @@ def test_the_prior_of_a_fused_camera_carries_its_fused_rotation() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group(STUDY_ALL_GROUP)
 def test_the_twins_kinect_scans_turn_the_target_as_the_datasheet_states() -> None:
-    from sim.cell.scene import Scene
-    from sim.sensors.camera import PROFILES
-    from sim.twin.capture import capture
-    from sim.twin.run import TwinConfig, sensor_model
-    from sim.twin.views import resolve_cell
-
-    profile = PROFILES["kinect360"]
+    """The 7 Kinect scans of ``cubecal study all``'s camera repeatability (made once a run, ``tests/_twin_cache.py``): the
+    model fit's target pose against the truth, per capture (``camera_repeatability_poses.csv``)."""
+    run = study_run("all")
+    assert run.code == 0, run.err
+    with open(run.folder / "kinect360" / "camera_repeatability_poses.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 7, rows
+    errors = np.array([[float(r[f"rotation_{a}_mrad"]) * 1e-3 for a in "xyz"] for r in rows])
     stated = camera_model("kinect360")
-    cell = resolve_cell(TwinConfig(camera="kinect360"))
-    errors = []
-    with Scene(cell.robot, cell.target, cell.placement) as scene:
-        for seed in range(8):
-            cap = capture(scene, profile, cell.capture_joints_rad, rng=np.random.default_rng(2000 + seed), model=sensor_model(profile, noise_scale=1.0))
-            located = calib.locate_vertices(cap.cloud_camera, target=cell.target, rng=np.random.default_rng(0))
-            true = invert_transform(cap.world_from_camera) @ scene.world_from_target
-            errors.append(rotvec_from_matrix((located.camera_from_target @ invert_transform(true))[:3, :3]))
     rms = float(np.sqrt(np.mean(np.square(errors))))
     assert 0.6 * stated.fused_rotation_sigma_rad < rms < 1.6 * stated.fused_rotation_sigma_rad, np.degrees(rms)
     assert rms > 1.4 * stated.rotation_sigma_rad, np.degrees(rms)
+    # The Zivid's single shots do not turn the scene: their rotation stays near the camera frame's own.
+    with open(run.folder / "zivid-one-plus-m" / "camera_repeatability_poses.csv", newline="") as fh:
+        zivid = np.array([[float(r[f"rotation_{a}_mrad"]) * 1e-3 for a in "xyz"] for r in csv.DictReader(fh)])
+    assert float(np.sqrt(np.mean(np.square(zivid)))) < 0.25 * rms

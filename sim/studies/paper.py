@@ -52,8 +52,12 @@ def camera_repeatability(
 ) -> dict:
     """Run the camera-repeatability study; returns the distances and their summary.
 
-    Writes ``camera_repeatability.csv`` (vertex, capture_a, capture_b, distance_mm)
-    and ``camera_repeatability.png`` into ``out_dir`` when given.
+    Writes ``camera_repeatability.csv`` (vertex, capture_a, capture_b, distance_mm), ``camera_repeatability.png`` and
+    ``camera_repeatability_poses.csv`` into ``out_dir`` when given. The last holds, per capture, how far the capture put
+    the target from where it is (the twin knows it): the model fit's ``camera_from_target`` against the truth, as a
+    rotation vector (mrad, camera optical frame) and the shift of the target's vertex centroid (mm). A KinectFusion
+    scan turns the scene about itself (``calib.CameraModel.fused_rotation_sigma_rad``); ``tests/test_fused_rotation_prior.py``
+    checks the Kinect datasheet's value against these rows.
 
     Parameters
     ----------
@@ -95,6 +99,7 @@ def camera_repeatability(
         q = np.radians(capture_joints_deg)
     streams = np.random.SeedSequence(seed).spawn(captures)
     vertices = []
+    poses: list[tuple] = []  # (capture, the model fit's target pose against the truth), for camera_repeatability_poses.csv
     failed: list[dict] = []
     with Scene(arm, target, placement) as scene:
         if capture_joints_deg is None:
@@ -103,8 +108,7 @@ def camera_repeatability(
         for k in range(captures):
             try:
                 cap = capture(scene, profile, q, rng=np.random.default_rng(streams[k]), scan=scan)
-                loc = calib.locate_vertices(cap.cloud_camera, target=target, rng=np.random.default_rng([seed, k]), estimator=PAPER_ESTIMATOR)
-                vertices.append(loc.vertices_camera)
+                vertices.append(_paper_vertices(cap, target, seed, k, scene.world_from_target, poses))
             except (FusionError, calib.CalibrationError) as exc:  # a failed capture is a result: its vertices are undetermined
                 vertices.append(np.full((target.n_vertices, 3), np.nan))
                 failed.append({"capture": k + 1, "reason": str(exc).splitlines()[0] if str(exc) else type(exc).__name__})
@@ -139,8 +143,33 @@ def camera_repeatability(
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         _write_csv(out / "camera_repeatability.csv", ["vertex", "capture_a", "capture_b", "distance_mm"], rows)
+        _write_csv(out / "camera_repeatability_poses.csv", POSE_COLUMNS, poses)
         plot_repeatability({camera: dist}, out / "camera_repeatability.png")
     return {"summary": summary, "distances_mm": dist, "vertices_camera": vertices, "rows": rows}
+
+
+#: The columns of ``camera_repeatability_poses.csv``.
+POSE_COLUMNS = ["capture", "rotation_x_mrad", "rotation_y_mrad", "rotation_z_mrad", "centroid_shift_x_mm", "centroid_shift_y_mm", "centroid_shift_z_mm"]
+
+
+def _paper_vertices(cap, target, seed: int, k: int, world_from_target: np.ndarray, poses: list) -> np.ndarray:
+    """The paper's vertices (the planes' intersections) of capture ``k`` (0-based), and its row of ``poses``.
+
+    One detection serves both: the model fit (``estimator="model"``) keeps the intersected vertices it starts from, which
+    are the paper's estimator's, bit for bit (the same detection with the same generator). Should the model fit itself
+    refuse where the intersections stand, they come from the paper's estimator alone and the capture has no pose row.
+    """
+    try:
+        loc = calib.locate_vertices(cap.cloud_camera, target=target, rng=np.random.default_rng([seed, k]), estimator="model")
+    except calib.CalibrationError:
+        loc = calib.locate_vertices(cap.cloud_camera, target=target, rng=np.random.default_rng([seed, k]), estimator=PAPER_ESTIMATOR)
+        return loc.vertices_camera
+    camera_from_target = calib.invert_transform(cap.world_from_camera) @ world_from_target
+    error = loc.camera_from_target @ calib.invert_transform(camera_from_target)  # true camera frame -> as captured
+    centroid = calib.apply_transform(camera_from_target, target.vertices_target).mean(axis=0)
+    shift = calib.apply_transform(error, centroid[None])[0] - centroid
+    poses.append((k + 1, *(float(v) for v in calib.rotvec_from_matrix(error[:3, :3]) * 1e3), *(float(v) for v in shift * 1e3)))
+    return loc.vertices_camera_intersected
 
 
 def pairwise_distance_rows(positions: np.ndarray, vertex_ids: np.ndarray) -> list[tuple]:
