@@ -22,17 +22,9 @@ def pytest_configure(config) -> None:
     import os
     import tempfile
 
-    if hasattr(config, "workerinput"):
-        # A worker of pytest-xdist (-n auto, one per core): one native thread, pinned to a core of its own, as a sweep's
-        # pool workers are. Its libraries then start no threads that the other workers' would compete with; measured
-        # here (two processes making two Kinect captures each, on two cores): 29.7 s unpinned, 23.4 s pinned, the
-        # same bits. Set before any test module imports numpy, numba or Open3D.
-        from sim.sweeps.trial import pin_to_core
+    from _twin_cache import SHARED_ENV
 
-        pin_to_core(int(config.workerinput["workerid"].lstrip("gw")))
-    else:
-        from _twin_cache import SHARED_ENV
-
+    if not hasattr(config, "workerinput"):
         config._cubecal_shared = tempfile.mkdtemp(prefix="ccs-")  # short: refusals print these paths
         os.environ[SHARED_ENV] = config._cubecal_shared
         # The touching programs too: planned once per run, by the first of the workers (or of their pools) to need each.

@@ -2,7 +2,7 @@
 
 Open3D's ``segment_plane`` is multi-threaded; run as the calibrator runs it (batches scored in full,
 seeded from the caller's Generator) it must give the same planes whatever the thread count, which
-a subprocess with another ``OMP_NUM_THREADS`` (1, or 2 in a pytest-xdist worker, which runs one) checks against this process.
+a subprocess with ``OMP_NUM_THREADS=1`` checks against this process.
 """
 
 from __future__ import annotations
@@ -66,10 +66,7 @@ def test_the_open3d_backend_is_reproducible_whatever_the_thread_count(tmp_path: 
         " detection=calib.PlaneDetectionOptions(ransac='open3d'))\n"
         "print(json.dumps(r.base_from_camera.tolist()))\n"
     )
-    # Another thread count than this process's: one, or two where this process has one (a pytest-xdist worker is
-    # pinned to one thread, tests/conftest.py).
-    other = "2" if os.environ.get("OMP_NUM_THREADS") == "1" else "1"
-    env = {**os.environ, "OMP_NUM_THREADS": other, "PYTHONPATH": str(ROOT)}
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
     out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True, cwd=ROOT)
     one_thread = np.array(json.loads(out.stdout.strip().splitlines()[-1]))
     assert np.array_equal(here, one_thread)
