@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 import time
 
-__all__ = ["run_trial", "limit_threads", "init_worker", "pin_to_core", "trial_key"]
+__all__ = ["run_trial", "limit_threads", "init_worker", "trial_key"]
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS", "TBB_NUM_THREADS", "NUMBA_NUM_THREADS")
 
@@ -25,27 +25,17 @@ def init_worker(counter, threads: int = 1) -> None:
     """Pool initialiser: ``threads`` native threads, and the worker pinned to one core of its own.
 
     ``counter`` is a shared ``multiprocessing.Value`` that numbers the workers as they start; worker ``i``
-    runs on the ``i``-th core this process may use (modulo their count) (:func:`pin_to_core`).
-    """
-    with counter.get_lock():
-        index = counter.value
-        counter.value += 1
-    pin_to_core(index, threads)
-
-
-def pin_to_core(index: int, threads: int = 1) -> None:
-    """``threads`` native threads, and this process pinned to the ``index``-th core it may use (modulo their count).
-
-    For one of several worker processes sharing the machine's cores (a sweep's pool, pytest's workers), before numpy,
-    Open3D and pybullet load. Capping the thread variables alone leaves the ray casting's task scheduler (Embree's,
-    under Open3D) free to start a thread per core in every worker, so two workers on two cores ran four busy threads
-    and each capture took 27 % longer than alone. Pinned, each worker's libraries see one core and start one thread.
-    The results do not depend on it: every kernel of the twin and the calibrator gives the same bits on any number of
-    threads (``tests/test_sweep.py`` compares a sweep's rows across executors).
+    runs on the ``i``-th core this process may use (modulo their count). Capping the thread variables
+    alone leaves the ray casting's task scheduler (Embree's, under Open3D) free to start a thread per
+    core in every worker, so two workers on two cores ran four busy threads and each capture took
+    27 % longer than alone. Pinned, each worker's libraries see one core and start one thread.
     """
     limit_threads(threads)
     if not hasattr(os, "sched_setaffinity"):  # not Linux: threads capped, not pinned
         return
+    with counter.get_lock():
+        index = counter.value
+        counter.value += 1
     cores = sorted(os.sched_getaffinity(0))
     os.sched_setaffinity(0, {cores[index % len(cores)]})
 
