@@ -135,6 +135,12 @@ def base_from_camera_at(args: argparse.Namespace, *, command: str = "camera-pose
     A ``--mount`` file of another kind (``base_from_camera``) is refused; one that does not say its kind is read as
     ``mount_from_camera`` with a warning (``command`` names the command in it), and ``mount_kind`` in the result says so.
     """
+    _, base_from_camera, info = mounted_camera_at(args, command=command)
+    return base_from_camera, info
+
+
+def mounted_camera_at(args: argparse.Namespace, *, command: str = "camera-pose") -> tuple[np.ndarray, np.ndarray, dict]:
+    """:func:`base_from_camera_at` with the ``--mount`` file's ``mount_from_camera`` (4, 4), metres, first: the file read once."""
     if not args.robot or not args.joints:
         raise InputError("--mount needs --robot (the arm) and --joints (where it is)")
     mount_file = read_matrix_option(args.mount, kind="mount_from_camera", option="--mount", command=command)
@@ -152,7 +158,7 @@ def base_from_camera_at(args: argparse.Namespace, *, command: str = "camera-pose
     base_from_camera = camera_pose(arm, mount_from_camera, q, mount_link=mount_link)
     info = {"mount_file": str(args.mount), "mount_kind": mount_file.kind_report("mount_from_camera", "--mount"), "robot": arm.name, "urdf": str(arm.source), "mount_link": mount_link,
             "joints": {"convention": convention, "unit": unit, "as_given": given.tolist(), "urdf_deg": np.degrees(q).tolist()}}
-    return base_from_camera, info
+    return mount_from_camera, base_from_camera, info
 
 
 def _run_camera_pose(args: argparse.Namespace) -> int:

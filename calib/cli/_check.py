@@ -27,8 +27,8 @@ from ..errors import InputError
 from ..geometry import check_rigid, invert_transform
 from ..io import atomic_write, check_output_file, file_owner, write_json
 from ..pipeline import locate_in_cloud
-from ._arm import add_arm_options, arm_from_args, base_from_camera_at, joints_from_args
-from ._common import _warn, check_output, read_matrix_option
+from ._arm import add_arm_options, arm_from_args, joints_from_args, mounted_camera_at
+from ._common import _warn, check_output
 from ._main import _add_common, _detection_options, _read_inputs
 
 __all__ = ["add_check_command", "HISTORY_COLUMNS", "ReportedUncertainty", "read_history"]
@@ -230,8 +230,7 @@ def _run_check(args: argparse.Namespace) -> int:
         mount_from_camera = reported["mount_from_camera"]
         base_from_camera_now, pose = _camera_pose_at(args, mount_from_camera)
     else:
-        base_from_camera_now, pose = base_from_camera_at(args, command="check")
-        mount_from_camera = _mount_of(args)
+        mount_from_camera, base_from_camera_now, pose = mounted_camera_at(args, command="check")
     base_from_mount = base_from_camera_now @ invert_transform(mount_from_camera)
     target, points, _, touched, declared, cloud = _read_inputs(args)
     located = locate_in_cloud(cloud, target=target, rng=np.random.default_rng(args.seed), detection=_detection_options(args), intrinsics=args.intrinsics,
@@ -283,10 +282,6 @@ def _run_check(args: argparse.Namespace) -> int:
         _warn("check", f"cannot tell ({'; '.join(result.reasons)})")
         return EXIT_CANNOT_TELL
     return EXIT_HOLDS
-
-
-def _mount_of(args: argparse.Namespace) -> np.ndarray:
-    return read_matrix_option(args.mount, kind="mount_from_camera", option="--mount", command="check").matrix
 
 
 def _camera_pose_at(args: argparse.Namespace, mount_from_camera: np.ndarray) -> tuple[np.ndarray, dict]:
