@@ -20,6 +20,7 @@ ASSETS = ROOT / "assets"
 STUDIES = (("trust", "trust", ("reliability.png", "coverage_noise.png")),
            ("trust", "trust_seed0", ("reliability.png", "coverage_noise.png")),
            ("trust", "trust_gls", ("reliability.png", "coverage_noise.png")),
+           ("trust", "trust_intersect", ("reliability.png", "coverage_noise.png")),
            ("efficiency", "efficiency", ("efficiency.png",)),
            ("plane-detection", "plane_detection", ("plane_detection.png",)),
            ("target-design", "target_design", ("target_design.png",)),
