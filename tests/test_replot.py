@@ -24,7 +24,8 @@ STUDIES = (("trust", "trust", ("reliability.png", "coverage_noise.png")),
            ("efficiency", "efficiency", ("efficiency.png",)),
            ("plane-detection", "plane_detection", ("plane_detection.png",)),
            ("target-design", "target_design", ("target_design.png",)),
-           ("peers", "peers", ("peers.png",)))
+           ("peers", "peers", ("peers.png",)),
+           ("drift", "drift", ("drift.png",)))
 
 
 def _hashes(folder: Path) -> dict[str, str]:

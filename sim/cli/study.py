@@ -174,7 +174,7 @@ def run_study(args: argparse.Namespace) -> int:
 
 #: The studies whose figures ``--replot`` redraws from their folder's data: study -> (module under sim.studies, its replot function).
 REPLOTS = {"trust": ("trust", "replot_trust"), "efficiency": ("efficiency", "replot_efficiency"), "plane-detection": ("planes", "replot_plane_detection"),
-           "target-design": ("designs", "replot_target_design"), "peers": ("peers", "replot_peers")}
+           "target-design": ("designs", "replot_target_design"), "peers": ("peers", "replot_peers"), "drift": ("drift", "replot_drift")}
 
 
 def _replot(args: argparse.Namespace) -> int:
@@ -416,6 +416,7 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
     dr.add_argument("--cameras", default="zivid-one-plus-m,kinect360", help="cameras (default both)")
     dr.add_argument("--seed", type=int, default=0, help="the first calibration's seed (default 0)")
     dr.add_argument("--out", default="cubecal-drift", help="output folder (default ./cubecal-drift)")
+    add_replot(dr)
     dr.set_defaults(func=run_study)
 
     tc = ssub.add_parser("trust-compare", help="two trust studies of the same seed (two estimators, say) compared trial by trial",

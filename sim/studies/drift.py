@@ -25,7 +25,7 @@ import numpy as np
 
 from calib import InputError
 
-__all__ = ["DRIFT_TRANSLATIONS_MM", "DRIFT_ROTATIONS_DEG", "DRIFT_CAMERAS", "QUICK_DRIFT", "drift_trial", "run_drift", "summarise_drift", "print_drift"]
+__all__ = ["DRIFT_TRANSLATIONS_MM", "DRIFT_ROTATIONS_DEG", "DRIFT_CAMERAS", "QUICK_DRIFT", "drift_trial", "run_drift", "summarise_drift", "print_drift", "replot_drift"]
 
 #: Bump sizes: translations (mm, no rotation) and rotations (deg, no translation); 0 is the check of an unmoved camera.
 DRIFT_TRANSLATIONS_MM = (0.0, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 5.0)
@@ -222,6 +222,23 @@ def plot_drift(summary: dict, path: Path) -> None:
     axes[0].legend()
     fig.suptitle("cubecal check: detection of a bumped camera (dotted 95 %, dashed 5 % false alarms)")
     save_figure(fig, path, dpi=110, format="png")
+
+
+def replot_drift(out: Path) -> None:
+    """Redraw ``drift.png`` in ``out`` from its ``drift.csv`` (the table the power curves show), writing nothing else.
+
+    Raises
+    ------
+    calib.InputError
+        ``out`` lacks ``drift.csv``.
+    """
+    from .common import read_csv, replot_folder
+
+    def draw() -> None:
+        table = read_csv(out / "drift.csv", numbers=("bump_mm", "bump_deg", "detection_rate"))
+        plot_drift({"table": table}, out / "drift.png")
+
+    replot_folder(out, command="cubecal study drift", needs=("drift.csv",), draw=draw)
 
 
 def print_drift(summary: dict, out: Path) -> None:
