@@ -5,9 +5,11 @@ and the rest are made by a command from committed inputs. A figure of a run whos
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 
+import pytest
 from test_replot import STUDIES
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,3 +66,56 @@ def test_a_figure_without_its_trials_is_caught(tmp_path):
     assert redrawable_from("assets/sweeps/no_such_sweep.png") is None
     assert redrawable_from("assets/trust/reliability.png") == "cubecal study trust --replot"
     assert redrawable_from("assets/trust/summary.png") is None
+
+
+#: Every committed sweep figure: (its trials' stem in assets/sweeps, the factor it is drawn against, the command on the docs
+#: page that made it, without its --out). The command is parsed as ``cubecal sweep`` parses it into the sweep's spec.
+SWEEP_FIGURES = {
+    "camera_touch_camera.png": ("camera_touch", "camera", "sweep --camera zivid-one-plus-m,kinect360 --touch-sigma-mm 0,0.1,0.3 --estimator intersect --trials 20 --workers 2 --seed 1"),
+    "camera_touch_sigma.png": ("camera_touch", "touch_sigma_mm", "sweep --camera zivid-one-plus-m,kinect360 --touch-sigma-mm 0,0.1,0.3 --estimator intersect --trials 20 --workers 2 --seed 1"),
+    "captures_defaults.png": ("captures_defaults", "captures", "sweep --camera zivid-one-plus-m,kinect360 --captures 1,2,4,8 --trials 20 --seed 1 --workers 2"),
+    "captures_kinect_zivid.png": ("captures_kinect_zivid", "captures", "sweep --camera zivid-one-plus-m,kinect360 --captures 1,2,4,8 --stacked-fit auto,kabsch,gls --trials 6 --seed 1 --workers 2"),
+    "kinect_frames.png": ("kinect_frames", "frames", "sweep --camera kinect360 --frames 6,12,24,48 --estimator intersect --trials 10 --workers 2 --seed 0"),
+    "kinect_noise_scale.png": ("kinect_noise", "noise_scale", "sweep --camera kinect360 --noise-scale 0.5,1,2,3 --estimator intersect --trials 5 --workers 2 --seed 0"),
+    "detect_voxel.png": ("detect_voxel", "detect_voxel_mm", "sweep --detect-voxel-mm 0.5,1,2,4 --estimator intersect --trials 10 --seed 2"),
+    "wall_kinect.png": ("wall_kinect", "table_candidates", "sweep --camera kinect360 --captures 2,4 --absolute-accuracy 0,1 --table-candidates 1,3 --estimator intersect --trials 10 --workers 2"),
+    "wall_kinect_gls.png": ("wall_kinect_gls", "table_candidates", "sweep --camera kinect360 --captures 2,4 --absolute-accuracy 0,1 --table-candidates 1,3 --stacked-fit gls --estimator intersect --trials 10 --workers 2"),
+}
+
+
+def _docs_text() -> str:
+    return "\n".join(p.read_text() for p in sorted((ROOT / "docs").rglob("*.md")) if "_build" not in p.parts)
+
+
+def test_every_committed_sweep_figure_is_listed_with_the_command_the_docs_give():
+    committed = {p.name for p in (ROOT / "assets" / "sweeps").glob("*.png")}
+    assert committed == set(SWEEP_FIGURES), "a sweep figure is committed without its entry here, or listed but not committed"
+    docs = _docs_text()
+    for name, (stem, _, command) in SWEEP_FIGURES.items():
+        assert (ROOT / "assets" / "sweeps" / f"{stem}_trials.parquet").is_file(), name
+        assert f"cubecal {command}" in docs, f"{name}: no docs page gives `cubecal {command}`"
+
+
+@pytest.mark.parametrize("name", sorted(SWEEP_FIGURES))
+def test_a_committed_sweep_figure_is_what_its_trials_draw(tmp_path, name, request):
+    """``cubecal sweep --replot`` on the committed trials and the documented command's spec draws the committed PNG, byte
+    for byte (matplotlib and its fonts are locked). ``--update-golden`` writes the redrawn figure over it instead, after a
+    change to the figures' style."""
+    import shlex
+    import shutil
+
+    from sim.cli.commands import build_parser
+    from sim.cli.sweep import sweep_spec_from_args
+    from sim.sweeps.sweep import replot_sweep
+
+    stem, factor, command = SWEEP_FIGURES[name]
+    spec, _ = sweep_spec_from_args(build_parser().parse_args(shlex.split(command)))
+    assert factor in spec.varied(), (name, spec.varied())
+    shutil.copy(ROOT / "assets" / "sweeps" / f"{stem}_trials.parquet", tmp_path / "trials.parquet")
+    (tmp_path / "sweep.json").write_text(json.dumps({"spec": spec.as_dict(), "format": 1}))
+    assert f"sweep_{factor}.png" in replot_sweep(tmp_path)
+    drawn = (tmp_path / f"sweep_{factor}.png").read_bytes()
+    committed = ROOT / "assets" / "sweeps" / name
+    if request.config.getoption("--update-golden"):
+        committed.write_bytes(drawn)
+    assert drawn == committed.read_bytes(), f"{name} is not what {stem}_trials.parquet draws with today's plotting code (--update-golden redraws it)"

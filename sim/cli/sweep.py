@@ -24,15 +24,10 @@ def _split(text: str) -> list[str]:
     return [v.strip() for v in text.split(",") if v.strip()]
 
 
-def _run_sweep(args: argparse.Namespace) -> int:
-    from ..sweeps.sweep import SweepSpec, check_levels, load_config, print_summary, replot_sweep, run_sweep
-
-    if args.replot:
-        out = Path(args.out)
-        if not out.is_dir():
-            raise CalibrationError(f"--out {out} is not a folder: --replot redraws the figures of a folder cubecal sweep wrote")
-        print(f"redrew {', '.join(replot_sweep(out))} in {out} from its sweep.json and trials")
-        return 0
+def sweep_spec_from_args(args: argparse.Namespace):
+    """The sweep a ``cubecal sweep`` command line asks for (its ``--config`` file, then its factor options over it), and its
+    worker count: ``(SweepSpec, workers)``. Refuses fewer than one trial or worker."""
+    from ..sweeps.sweep import SweepSpec, check_levels, load_config
 
     config = load_config(args.config) if args.config else {"levels": {}}
     levels = dict(config["levels"])
@@ -46,9 +41,22 @@ def _run_sweep(args: argparse.Namespace) -> int:
     workers = args.workers if args.workers is not None else int(config.get("workers", 1))
     if trials < 1 or workers < 1:
         raise CalibrationError(f"--trials and --workers must be at least 1, got {trials} and {workers}")
+    return SweepSpec(levels=levels, trials=trials, seed=seed), workers
+
+
+def _run_sweep(args: argparse.Namespace) -> int:
+    from ..sweeps.sweep import print_summary, replot_sweep, run_sweep
+
+    if args.replot:
+        out = Path(args.out)
+        if not out.is_dir():
+            raise CalibrationError(f"--out {out} is not a folder: --replot redraws the figures of a folder cubecal sweep wrote")
+        print(f"redrew {', '.join(replot_sweep(out))} in {out} from its sweep.json and trials")
+        return 0
+
+    spec, workers = sweep_spec_from_args(args)
     if args.executor == "dask" and not args.scheduler:
         raise CalibrationError("--executor dask needs --scheduler ADDRESS (an existing Dask scheduler, e.g. tcp://10.0.0.5:8786)")
-    spec = SweepSpec(levels=levels, trials=trials, seed=seed)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CalibrationError(f"--out {out} exists and is not a folder")

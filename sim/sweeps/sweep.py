@@ -575,7 +575,9 @@ MAX_BANDED_LINES = 2
 
 #: Each line of a sweep's figure has its own dash and marker (cycled), besides its colour.
 LINE_STYLES = ("-", "--", "-.", ":")
-LINE_MARKERS = ("o", "s", "^", "D", "v", "P")
+LINE_MARKERS = ("o", "s", "^", "D", "P", "X")
+#: The predicted bound's line, in every line's colour: thin, dotted, hollow triangles (no median line has that marker).
+BOUND_STYLE = "v:"
 
 
 def _plot(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
@@ -615,9 +617,9 @@ def _plot(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
                         ms=3.0 + width)
                 if metric == "error_at_working_point_mm":
                     pred = [np.nanmedian([r["predicted_bound95_mm"] for r in mine if r[factor] == lev] or [np.nan]) for lev in levels]
-                    ax.plot(x, pred, "s--", color=color, alpha=0.7, ms=4)
+                    ax.plot(x, pred, BOUND_STYLE, color=color, lw=1.0, ms=5, mfc="none")
             if metric == "error_at_working_point_mm":
-                ax.plot([], [], "s--", color="0.4", ms=4, label="dashed: the predicted 95 % bound (median)")
+                ax.plot([], [], BOUND_STYLE, color="0.4", lw=1.0, ms=5, mfc="none", label="thin dotted, hollow triangles: the predicted 95 % bound (median)")
             ax.set_xlabel(FACTOR_LABELS.get(factor, factor))
             ax.set_ylabel(METRIC_LABELS.get(metric, metric))
             if not numeric:
