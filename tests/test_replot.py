@@ -21,6 +21,7 @@ STUDIES = (("trust", "trust", ("reliability.png", "coverage_noise.png")),
            ("trust", "trust_seed0", ("reliability.png", "coverage_noise.png")),
            ("trust", "trust_gls", ("reliability.png", "coverage_noise.png")),
            ("trust", "trust_intersect", ("reliability.png", "coverage_noise.png")),
+           ("trust", "trust_model", ("reliability.png", "coverage_noise.png")),
            ("efficiency", "efficiency", ("efficiency.png",)),
            ("plane-detection", "plane_detection", ("plane_detection.png",)),
            ("target-design", "target_design", ("target_design.png",)),
@@ -55,8 +56,8 @@ def test_replot_rewrites_only_the_figures(tmp_path, study, folder, figures, caps
     assert set(after) == set(before), "replot added or removed a file"
     changed = {n for n in before if before[n] != after[n]}
     assert changed == set(figures)
-    for name in figures:
-        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for name in figures:  # the committed figure is what its data draws today, byte for byte (matplotlib is locked)
+        assert (out / name).read_bytes() == (ASSETS / folder / name).read_bytes(), f"assets/{folder}/{name} is not what its data draws"
 
 
 def test_replot_of_a_sweep_rewrites_only_its_figures(tmp_path):
