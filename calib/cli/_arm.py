@@ -21,7 +21,7 @@ from ..errors import InputError
 from ..io import write_json, write_matrix
 from ._common import FORCE_FILES_HELP, check_output, read_matrix_option
 
-__all__ = ["add_arm_options", "arm_from_args", "joints_from_args", "add_camera_pose_command", "base_from_camera_at", "add_mount_check_options",
+__all__ = ["add_arm_options", "arm_from_args", "joints_from_args", "camera_at_joints", "add_camera_pose_command", "base_from_camera_at", "add_mount_check_options",
            "mount_check_from_args"]
 
 
@@ -154,11 +154,18 @@ def mounted_camera_at(args: argparse.Namespace, *, command: str = "camera-pose")
         raise InputError(refusal)
     if doubt:
         print(f"cubecal {command}: warning: {doubt}", file=sys.stderr)
+    base_from_camera, info = camera_at_joints(args, arm, mount_from_camera, mount_link)
+    return mount_from_camera, base_from_camera, {"mount_file": str(args.mount), "mount_kind": mount_file.kind_report("mount_from_camera", "--mount"), **info}
+
+
+def camera_at_joints(args: argparse.Namespace, arm, mount_from_camera: np.ndarray, mount_link: str) -> tuple[np.ndarray, dict]:
+    """``base_from_camera`` (4, 4), metres, of a camera ``mount_from_camera`` on ``mount_link`` of ``arm`` at ``--joints``
+    (read in the arm's convention, ``--joints-deg``/``--joints-rad``), and what it came from: the robot, its URDF, the link
+    and the joints as given and in the URDF's degrees."""
     given, q, convention, unit = joints_from_args(args, arm, args.joints)
-    base_from_camera = camera_pose(arm, mount_from_camera, q, mount_link=mount_link)
-    info = {"mount_file": str(args.mount), "mount_kind": mount_file.kind_report("mount_from_camera", "--mount"), "robot": arm.name, "urdf": str(arm.source), "mount_link": mount_link,
+    info = {"robot": arm.name, "urdf": str(arm.source), "mount_link": mount_link,
             "joints": {"convention": convention, "unit": unit, "as_given": given.tolist(), "urdf_deg": np.degrees(q).tolist()}}
-    return mount_from_camera, base_from_camera, info
+    return camera_pose(arm, mount_from_camera, q, mount_link=mount_link), info
 
 
 def _run_camera_pose(args: argparse.Namespace) -> int:

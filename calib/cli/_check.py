@@ -21,13 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..arm import DRIFT_VERDICTS, arm_accuracy_m, camera_pose, check_drift
+from ..arm import DRIFT_VERDICTS, arm_accuracy_m, check_drift
 from ..cameras import CAMERA_MODELS, camera_model
 from ..errors import InputError
 from ..geometry import check_rigid, invert_transform
 from ..io import atomic_write, check_output_file, file_owner, write_json
 from ..pipeline import locate_in_cloud
-from ._arm import add_arm_options, arm_from_args, joints_from_args, mounted_camera_at
+from ._arm import add_arm_options, arm_from_args, camera_at_joints, mounted_camera_at
 from ._common import _warn, check_output
 from ._main import _add_common, _detection_options, _read_inputs
 
@@ -228,7 +228,7 @@ def _run_check(args: argparse.Namespace) -> int:
     model = camera_model(args.camera_model)
     if reported is not None:  # the mount as the report states it, written where base_from_camera_at reads it
         mount_from_camera = reported["mount_from_camera"]
-        base_from_camera_now, pose = _camera_pose_at(args, mount_from_camera)
+        base_from_camera_now, pose = camera_at_joints(args, arm_from_args(args), mount_from_camera, args.mount_link)
     else:
         mount_from_camera, base_from_camera_now, pose = mounted_camera_at(args, command="check")
     base_from_mount = base_from_camera_now @ invert_transform(mount_from_camera)
@@ -282,15 +282,6 @@ def _run_check(args: argparse.Namespace) -> int:
         _warn("check", f"cannot tell ({'; '.join(result.reasons)})")
         return EXIT_CANNOT_TELL
     return EXIT_HOLDS
-
-
-def _camera_pose_at(args: argparse.Namespace, mount_from_camera: np.ndarray) -> tuple[np.ndarray, dict]:
-    """base_from_camera at ``--joints`` from a report's mount, and what it came from (as ``base_from_camera_at`` says it)."""
-    arm = arm_from_args(args)
-    given, q, convention, unit = joints_from_args(args, arm, args.joints)
-    info = {"robot": arm.name, "urdf": str(arm.source), "mount_link": args.mount_link,
-            "joints": {"convention": convention, "unit": unit, "as_given": given.tolist(), "urdf_deg": np.degrees(q).tolist()}}
-    return camera_pose(arm, mount_from_camera, q, mount_link=args.mount_link), info
 
 
 def add_check_command(sub: "argparse._SubParsersAction", *, robot_resolver=None) -> None:
