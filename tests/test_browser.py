@@ -29,6 +29,7 @@ import numpy as np
 import pytest
 
 from _rerun_web import GET_BLUEPRINT_REQUEST, blueprint_json, viewer_state
+from _twin_cache import NOISE_FREE_KINECT_DEMO, demo_run
 
 ROOT = Path(__file__).resolve().parents[1]
 CANDIDATES = ("/usr/lib/chromium/chromium-headless-shell", "/usr/lib/chromium/chromium", "chromium-headless-shell", "chromium")
@@ -72,13 +73,12 @@ def test_the_served_demo_opens_in_headless_chromium(tmp_path: Path) -> None:
 
     import rerun as rr
 
-    from sim.cli import main
     from sim.twin.recording import VIEW_NAMES
 
-    # A short demo recording: noise-free (one frame), a light cloud.
-    out = tmp_path / "demo"
-    assert main(["demo", "--no-noise", "--camera", "kinect360", "--recording-points", "3000", "--out", str(out)]) == 0
-    rrd = out / "recording.rrd"
+    # The noise-free Kinect demo's recording, with a light cloud: the one the teaching tests read (made once per run).
+    run = demo_run(*NOISE_FREE_KINECT_DEMO, record=True)
+    assert run.code == 0, run.err
+    rrd = run.folder / "recording.rrd"
     recording_id = rr.chunk.RrdReader(str(rrd)).recordings()[0].recording_id
 
     web, grpc = _free_port(), _free_port()
