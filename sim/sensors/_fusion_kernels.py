@@ -302,9 +302,28 @@ def _row_window_sums(a, half):
 
 @njit(cache=True, nogil=True)
 def _box_sum(a, half):
-    """Sum of each pixel's (2 half + 1)^2 window, zeros outside the image (``uniform_filter(mode="constant")`` times its size)."""
+    """Sum of each pixel's (2 half + 1)^2 window, zeros outside the image (``uniform_filter(mode="constant")`` times its size).
+
+    The row sums, then one running sum per column down the rows, in the same order as a running sum along each row of
+    the transpose (the same additions, so the same bits), without the transposed copies and their strided reads.
+    """
+    h, w = a.shape
     rows = _row_window_sums(a, half)
-    return _row_window_sums(np.ascontiguousarray(rows.T), half).T
+    out = np.empty((h, w), dtype=np.float64)
+    acc = np.zeros(w, dtype=np.float64)
+    for v in range(min(half, h)):
+        for u in range(w):
+            acc[u] += rows[v, u]
+    for v in range(h):
+        if v + half < h:
+            for u in range(w):
+                acc[u] += rows[v + half, u]
+        if v - half - 1 >= 0:
+            for u in range(w):
+                acc[u] -= rows[v - half - 1, u]
+        for u in range(w):
+            out[v, u] = acc[u]
+    return out
 
 
 @njit(cache=True, nogil=True)
