@@ -303,3 +303,10 @@ def test_bench_prints_one_json_line_per_figure(capsys):
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.startswith("{")]
     assert [r["name"] for r in rows] == ["sensor_zivid_fps", "sensor_kinect360_fps"]
     assert all(r["value"] > 0 and r["unit"] == "frames/s" and r["cores"] >= 1 for r in rows)
+
+
+def test_bench_refuses_an_unknown_group(capsys):
+    """`cubecal bench --only fusoin`: a one-line refusal naming the groups, exit 2, nothing run."""
+    assert main(["bench", "--only", "fusoin"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and "unknown group fusoin" in captured.err and "sensor, render, fusion, scale" in captured.err

@@ -8,7 +8,10 @@ import time
 
 import numpy as np
 
-__all__ = ["run_bench"]
+__all__ = ["BENCH_GROUPS", "run_bench"]
+
+#: The groups of figures ``cubecal bench --only`` picks from.
+BENCH_GROUPS = ("sensor", "render", "fusion", "scale", "calibrate", "trial", "sweep")
 
 
 def _emit(name: str, value: float, unit: str, **extra) -> dict:
@@ -40,6 +43,7 @@ def _twin_figures(rows: list[dict], *, repeats: int, only: set[str] | None) -> N
     if not (want_trial or want_calibrate):
         return
     target = calib.load_target()
+    trial_s = {}
     for camera, short, figure in (("zivid-one-plus-m", "zivid", "calibrate_zivid_full_s"), ("kinect360", "kinect", "calibrate_kinect_s")):
         walls, parts = [], []
         for _ in range(max(1, repeats) if want_trial else 1):
@@ -49,7 +53,8 @@ def _twin_figures(rows: list[dict], *, repeats: int, only: set[str] | None) -> N
             walls.append(time.perf_counter() - t0)
             parts.append(result.timings_s)
         if want_trial:
-            rows.append(_emit(f"trial_{short}_s", _median_s(walls), "s", repeats=len(walls),
+            trial_s[short] = _median_s(walls)
+            rows.append(_emit(f"trial_{short}_s", trial_s[short], "s", repeats=len(walls),
                               **{k: round(_median_s([p[k] for p in parts]), 4) for k in ("touch_s", "capture_s", "calibrate_s")}))
         if want_calibrate:
             cloud, touched = result.capture.cloud_camera, result.touch.touched_base
@@ -59,6 +64,13 @@ def _twin_figures(rows: list[dict], *, repeats: int, only: set[str] | None) -> N
                 calib.calibrate(touched, cloud, target=target, rng=np.random.default_rng(0))
                 times.append(time.perf_counter() - t0)
             rows.append(_emit(figure, _median_s(times), "s", points=len(cloud), repeats=len(times), ransac="numpy"))
+            if short == "zivid":
+                # Beside it, in the same run, the bare Open3D pipeline a user would write for the same cloud: ten planes
+                # peeled off in turn, each Open3D's segment_plane with 1000 iterations (issue 30's reference).
+                bare = [_bare_open3d_planes_s(cloud) for _ in range(max(1, repeats))]
+                rows.append(_emit("open3d_ten_planes_zivid_full_s", _median_s(bare), "s", points=len(cloud), repeats=len(bare), planes=BARE_PLANES,
+                                  iterations=BARE_ITERATIONS))
+                rows.append(_emit("calibrate_vs_open3d_ratio", _median_s(times) / _median_s(bare), "x", points=len(cloud)))
             # The same with Open3D's segment_plane as the RANSAC backend (calib.detect, step 5).
             detection = calib.PlaneDetectionOptions(ransac="open3d")
             times = []
@@ -67,6 +79,29 @@ def _twin_figures(rows: list[dict], *, repeats: int, only: set[str] | None) -> N
                 calib.calibrate(touched, cloud, target=target, rng=np.random.default_rng(0), detection=detection)
                 times.append(time.perf_counter() - t0)
             rows.append(_emit(f"{figure[:-2]}_open3d_ransac_s", _median_s(times), "s", points=len(cloud), repeats=len(times), ransac="open3d"))
+    if len(trial_s) == 2:
+        rows.append(_emit("trial_kinect_over_zivid", trial_s["kinect"] / trial_s["zivid"], "x"))
+
+
+#: The bare Open3D pipeline of ``calibrate_vs_open3d_ratio``: this many planes, each from this many RANSAC iterations, at
+#: this inlier distance (the Zivid's point noise is about 0.1 mm at 0.9 m).
+BARE_PLANES, BARE_ITERATIONS, BARE_THRESHOLD_M = 10, 1000, 0.5e-3
+
+
+def _bare_open3d_planes_s(points: np.ndarray) -> float:
+    """Seconds for what a user would write with Open3D alone: ``segment_plane(threshold, 3, 1000)`` ten times, each plane's
+    inliers removed before the next (Open3D's RANSAC seeded, its default early stop kept); the cloud's conversion included."""
+    from calib import o3d
+
+    o3d.utility.random.seed(0)
+    t0 = time.perf_counter()
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(points, float)))
+    for _ in range(BARE_PLANES):
+        if len(cloud.points) < 3:
+            break
+        _, inliers = cloud.segment_plane(distance_threshold=BARE_THRESHOLD_M, ransac_n=3, num_iterations=BARE_ITERATIONS)
+        cloud = cloud.select_by_index(inliers, invert=True)
+    return time.perf_counter() - t0
 
 
 def _stream_s(_: int = 0) -> float:
@@ -149,11 +184,15 @@ def _twin_capture_slowdown_beside_spin() -> tuple[float, float, float]:
     return alone, beside, beside / alone
 
 
+#: The scan lengths of the ``scale`` group.
+SCAN_FRAMES = (12, 24, 48)
+
+
 def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
     """Sensor-model frame rate per profile, fusion time per frame (with each stage's part: ``fusion_<stage>_s_per_frame``,
     ``fusion_icp_level<k>_s_per_frame`` coarsest first, and the scan's render and sensor model per frame), vertex location
     and calibration time per profile, whole twin trials and sweep throughput (groups: sensor, render, fusion, calibrate,
-    trial, sweep)."""
+    trial, sweep, scale)."""
     import calib
     from calib import invert_transform
     from robots import load_robot
@@ -216,6 +255,16 @@ def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
             for level, seconds in enumerate(t["icp_levels_s"]):
                 rows.append(_emit(f"fusion_icp_level{level}_s_per_frame", seconds / frames, "s", frames=frames,
                                   stride=2 ** (len(t["icp_levels_s"]) - 1 - level)))
+        if not only or "scale" in only:
+            # How a scan's cost grows with its frames: whole scans (render, sensor model, fusion) of 12, 24 and 48 frames.
+            capture(scene, kinect, q, rng=np.random.default_rng(1), scan=ScanOptions(frames=2, static_frames=1))  # compiled kernels warm
+            scan_s = {}
+            for frames in SCAN_FRAMES:
+                t0 = time.perf_counter()
+                capture(scene, kinect, q, rng=np.random.default_rng(1), scan=ScanOptions(frames=frames))
+                scan_s[frames] = time.perf_counter() - t0
+                rows.append(_emit(f"scan_kinect_{frames}_frames_s", scan_s[frames], "s", frames=frames, s_per_frame=round(scan_s[frames] / frames, 4)))
+            rows.append(_emit("scan_kinect_48_over_12_frames", scan_s[48] / scan_s[12], "x", frames_ratio=4))
         if not only or "calibrate" in only:
             for name, profile in PROFILES.items():
                 short = name.split("-")[0]
@@ -242,6 +291,13 @@ def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
             rows.append(_emit(f"sweep_trials_per_min_{workers}w", best[workers][0], "trials/min", trials=16, workers=workers, runs=2,
                               trial_wall_s=round(best[workers][1], 3)))
         rows.append(_emit("sweep_scaling_2w", best[2][0] / best[1][0], "x", workers=2))
+        # The same 16 trials on a Dask LocalCluster of two worker processes, one thread each (started before the timing).
+        from dask.distributed import LocalCluster
+
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+            per_min, wall = bench_throughput(2, trials=16, scheduler=cluster.scheduler_address)
+        rows.append(_emit("sweep_trials_per_min_dask_2w", per_min, "trials/min", trials=16, workers=2, trial_wall_s=round(wall, 3)))
+        rows.append(_emit("sweep_dask_over_pool_2w", per_min / best[2][0], "x", workers=2))
         # What two workers share. A pure memory stream beside a copy of itself; and a Zivid capture beside a pure-Python
         # loop on the other core, which needs no memory bandwidth: if that slows the capture too, the cores share more.
         rows.append(_emit("memory_stream_slowdown_2w", _stream_slowdown_2w(), "x", array_mb=56))

@@ -272,9 +272,13 @@ def _run_robots(args: argparse.Namespace) -> int:
 
 
 def _run_bench(args: argparse.Namespace) -> int:
-    from .bench import run_bench
+    from .bench import BENCH_GROUPS, run_bench
 
-    run_bench(repeats=args.repeats, only=set(args.only.split(",")) if args.only else None)
+    only = {g.strip() for g in args.only.split(",") if g.strip()} if args.only else None
+    unknown = sorted(only - set(BENCH_GROUPS) - {"sensor_zivid", "sensor_kinect360"}) if only is not None else []
+    if only is not None and (unknown or not only):
+        raise InputError(f"--only {args.only!r}: {'unknown group ' + ', '.join(unknown) if unknown else 'no group'}; expected a comma list of {', '.join(BENCH_GROUPS)}")
+    run_bench(repeats=args.repeats, only=only)
     return 0
 
 
@@ -456,7 +460,7 @@ def build_parser() -> argparse.ArgumentParser:
     rob.set_defaults(func=_run_robots)
     bench = sub.add_parser("bench", help="benchmarks: print one JSON line per figure", description="Sensor-model frame rates, fusion time per frame, vertex location time. Figures are printed, never asserted.")
     bench.add_argument("--repeats", type=int, default=3, help="how often each figure is timed; its median or mean is printed (default 3)")
-    bench.add_argument("--only", help="comma list of groups: sensor, render, fusion, calibrate, trial, sweep")
+    bench.add_argument("--only", help="comma list of groups: sensor, render, fusion, scale, calibrate, trial, sweep")
     bench.set_defaults(func=_run_bench)
     ex = sub.add_parser("make-examples", help="write the real-format example set (assets/examples) from the twin",
                         description="A Zivid cell's files as a user would have them: points.txt (mm), cloud_mm.ply (float32, mm), depth.png + depth.json, and truth.json.")

@@ -641,9 +641,10 @@ def _plot(out: Path, spec: SweepSpec, rows: list[dict]) -> None:
         plt.close(fig)
 
 
-def bench_throughput(workers: int, *, trials: int = 4, seed: int = 0, in_process: bool = False) -> tuple[float, float]:
+def bench_throughput(workers: int, *, trials: int = 4, seed: int = 0, in_process: bool = False, scheduler: str | None = None) -> tuple[float, float]:
     """Sweep throughput: ``trials`` Zivid trials (default cell) with ``workers`` pool workers (pool start
-    included), or in this process with ``in_process`` (what ``--workers 1`` does).
+    included), in this process with ``in_process`` (what ``--workers 1`` does), or on the running Dask cluster at
+    ``scheduler`` (``--executor dask``; the cluster's start is not included, as a user's cluster is already up).
 
     Returns
     -------
@@ -654,6 +655,9 @@ def bench_throughput(workers: int, *, trials: int = 4, seed: int = 0, in_process
     spec = SweepSpec(levels={"touch_sigma_mm": [0.05]}, trials=trials, seed=seed)
     with tempfile.TemporaryDirectory(prefix="cubecal-bench-sweep-") as tmp:
         t0 = time.perf_counter()
-        rows = run_sweep(spec, Path(tmp), workers=1 if in_process else workers, progress=False, pool_of_one=not in_process)
+        if scheduler is not None:
+            rows = run_sweep(spec, Path(tmp), executor="dask", scheduler=scheduler, progress=False)
+        else:
+            rows = run_sweep(spec, Path(tmp), workers=1 if in_process else workers, progress=False, pool_of_one=not in_process)
         per_min = trials / (time.perf_counter() - t0) * 60.0
     return per_min, float(np.median([r["wall_s"] for r in rows]))
