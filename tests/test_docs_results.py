@@ -111,9 +111,17 @@ def test_a_rebuilt_site_shows_the_changed_numbers(tmp_path: Path) -> None:
                          ["ok beyond 3σ", str(summary["ok_beyond_3sigma"])]]
 
     # One number changed in each copy, then an incremental rebuild (no -E: the files are the page's dependencies).
-    text = (src / "assets" / "efficiency.csv").read_text()
-    assert text.count(zivid_random_model["ratio"]) == 1
-    (src / "assets" / "efficiency.csv").write_text(text.replace(zivid_random_model["ratio"], "1.23456"))
+    # (the ratio field of that row only: the complete bound's ratio equals it where the two bounds are the same)
+    with (src / "assets" / "efficiency.csv").open(newline="") as f:
+        reader = csv.DictReader(f)
+        fields, table = reader.fieldnames, list(reader)
+    for r in table:
+        if r["camera"] == "zivid-one-plus-m" and r["noise"] == "camera random" and r["estimator"] == "model":
+            r["ratio"] = "1.23456"
+    with (src / "assets" / "efficiency.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(table)
     summary["coverage_95"] = 0.5
     (src / "assets" / "summary.json").write_text(json.dumps(summary))
     for name in ("efficiency.csv", "summary.json"):
