@@ -14,8 +14,6 @@ import json
 from collections import defaultdict
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 DRIFT = ROOT / "assets" / "drift"
 CAMERAS = ("zivid-one-plus-m", "kinect360")
@@ -63,7 +61,9 @@ def test_the_committed_drift_study_meets_the_zivids_goals() -> None:
     assert sizes and sizes[0] == s["cameras"]["zivid-one-plus-m"]["smallest_translation_detected_95_mm"]
 
 
-@pytest.mark.xfail(strict=True, reason="issue 31 open: the Kinect's unmoved checks said 'moved' in 2 of 20 (the shift test: 4.18 and 3.42 mm "
-                   "against bounds of 3.40 and 3.42 mm) and 33 of 300 estimates missed the true move by more than their bound")
 def test_the_committed_drift_study_meets_the_kinects_goals() -> None:
     _camera_goals("kinect360")
+    s, _, by = _checked()
+    # Reported, as the issue asks: the smallest turn seen in 95 % of checks (its shifts are not, up to 5 mm: a coarse check).
+    turns = sorted(d for (c, t, d) in by if c == "kinect360" and t == 0.0 and d > 0 and sum(by[(c, t, d)]) >= 0.95 * len(by[(c, t, d)]))
+    assert turns and turns[0] == s["cameras"]["kinect360"]["smallest_rotation_detected_95_deg"]

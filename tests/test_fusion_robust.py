@@ -1,6 +1,6 @@
 """KinectFusion keeps track at any noise the Kinect can have, and a scan it cannot fuse is a result, not a crash.
 
-The twin's own Kinect scans (24 frames, every error on) at 0.5 to 3 times the profile's noise, two seeds
+The twin's own Kinect scans (the default 12 frames, every error on) at 0.5 to 3 times the profile's noise, two seeds
 each, and at 1.5 m (a UR10, the one arm of the zoo that reaches that view): no frame may be dropped and the
 tracking may drift by at most a quarter of the scan's own motion. The fusion never sees the noise scale: its
 tracking tests scale the datasheet's sigma(z, theta) by the size it estimates from the first frame, and that
@@ -86,14 +86,14 @@ def test_a_scan_that_cannot_be_fused_is_a_refused_sweep_row_and_a_one_line_cli_e
     cell = {"camera": "kinect360", "robot": "lrmate200id", "noise_scale": 1.0, "touch_sigma_mm": 0.05, "repeatability_sigma_mm": 0.01,
             "tcp_error_mm": 0.0}
     row = run_trial({"cell": cell, "trial": 0, "seed": 1, "vertex_ids": None})
-    assert row["status"].startswith("setup: KinectFusion lost track of 13 of 24 frames"), row["status"]  # the twin's scan, not the calibrator
+    assert row["status"].startswith("setup: KinectFusion lost track of 7 of 12 frames"), row["status"]  # the twin's scan, not the calibrator
     assert np.isnan(row["work_volume_rms_mm"]) and row["verdict"] == "fail"
 
     out = tmp_path / "demo"
     assert main(["demo", "--camera", "kinect360", "--out", str(out)]) == 2
     err = capfd.readouterr().err.strip().splitlines()  # progress lines ([cubecal] ...), then the error
     errors = [line for line in err if not line.startswith("[cubecal]")]
-    assert len(errors) == 1 and errors[0].startswith("cubecal demo: error: KinectFusion lost track of 13 of 24 frames"), err
+    assert len(errors) == 1 and errors[0].startswith("cubecal demo: error: KinectFusion lost track of 7 of 12 frames"), err
     assert "Traceback" not in "\n".join(err)
     assert not out.exists() or not any(out.iterdir())
 

@@ -154,10 +154,13 @@ def test_three_planes_one_per_direction_are_refused_as_ambiguous() -> None:
     """A Kinect scan at three times its noise where planar patches leave only three faces measured, one per direction:
     they fit several corners of the piece equally, and the labelling took one 173 mm from the true one; every vertex
     then follows consistently, so the touches fit (residual RMS 0.08 mm, verdict ok) and nothing downstream can see
-    it. The calibrator refuses; RANSAC on the same cloud measures more faces and calibrates."""
+    it. The calibrator refuses; RANSAC on the same cloud measures more faces and calibrates. The cloud is the one the
+    trust study found this in: a 24-frame scan (the default before it became 12; the same seed's 12-frame scan is another
+    cloud, which patches does not read as three such faces)."""
+    from sim.twin.capture import ScanOptions
     from sim.twin.run import TwinConfig, simulate_cell
 
-    cell, sim_cell = simulate_cell(TwinConfig(camera="kinect360", seed=3964924996, noise_scale=3.0, unseen_poses=0))
+    cell, sim_cell = simulate_cell(TwinConfig(camera="kinect360", seed=3964924996, noise_scale=3.0, unseen_poses=0, scan=ScanOptions(frames=24)))
     cloud = sim_cell.capture.cloud_camera
     with pytest.raises(calib.PlaneDetectionError, match="fit several corners of the piece equally well"):
         calib.locate_vertices(cloud, target=cell.target, rng=np.random.default_rng(3964924996), detection=_detect("patches"))

@@ -99,9 +99,15 @@ def test_a_sweep_written_before_the_frames_factor_resumes_without_running_again(
     (old / "trials.jsonl").write_text("\n".join(lines) + "\n")
     calls = []
     monkeypatch.setattr(sweep, "run_trial", lambda s: calls.append(s) or {})
-    run_sweep(SweepSpec(levels={**SPEC.levels, "estimator": ["intersect"], "stacked_fit": ["kabsch"]}, trials=SPEC.trials, seed=SPEC.seed), old,
+    run_sweep(SweepSpec(levels={**SPEC.levels, "frames": [24], "estimator": ["intersect"], "stacked_fit": ["kabsch"]}, trials=SPEC.trials, seed=SPEC.seed), old,
               workers=1, progress=False)
     assert calls == []
+    # At today's default of 12 frames they are other trials: a 24-frame scan's row does not count as a 12-frame one's.
+    monkeypatch.setattr(sweep, "run_trial", lambda s: calls.append(s) or (_ for _ in ()).throw(KeyboardInterrupt))
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(SweepSpec(levels={**SPEC.levels, "estimator": ["intersect"], "stacked_fit": ["kabsch"]}, trials=SPEC.trials, seed=SPEC.seed), old,
+                  workers=1, progress=False)
+    assert len(calls) == 1 and calls[0]["cell"]["frames"] == 12
 
 
 def test_a_different_sweep_in_the_same_folder_is_refused(inline_sweep) -> None:

@@ -54,10 +54,12 @@ def test_the_prior_handed_to_the_calibrator_does_not_follow_the_twins_noise(monk
     for opts in (opts1, opts2, opts3):
         assert opts.camera_model == datasheet and opts.capture_prior is None
     u1, u2 = run1.calibration.uncertainty, run2.calibration.uncertainty
-    # The stated prior is the datasheet's at the vertices' depth (which moves by micrometres between the two clouds).
-    for name in ("rotation_sigma_rad", "scale_sigma"):
+    # The stated prior is the datasheet's at the vertices' depth (which moves by micrometres between the two clouds): its
+    # scale holds the depth offset there (CameraModel.capture_prior).
+    for name in ("rotation_sigma_rad", "translation_sigma_m"):
         assert getattr(u1.prior_stated, name) == getattr(u2.prior_stated, name) == getattr(datasheet, name)
-    assert u1.prior_stated.translation_sigma_m == pytest.approx(u2.prior_stated.translation_sigma_m, rel=1e-4)
+    assert u1.prior_stated.scale_sigma == pytest.approx(u2.prior_stated.scale_sigma, rel=1e-4)
+    assert u1.prior_stated.scale_sigma > datasheet.scale_sigma
     # What the data show: the cloud's noise as the datasheet's at scale 1, twice it at scale 2, and the bound widened so.
     assert u1.noise_ratio == pytest.approx(1.0, rel=NOISE_RATIO_RTOL)
     assert u2.noise_ratio == pytest.approx(2.0, rel=NOISE_RATIO_RTOL)

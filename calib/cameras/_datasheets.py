@@ -16,11 +16,14 @@ A point on a face moves along its ray, so its distance to the face's plane has
 ``step^2 / 12``. A KinectFusion cloud is the fused surface of many frames: its point noise is
 ``fused_noise_factor`` times a single frame's.
 
-The per-capture prior: rotation, shift and scale sigmas of the camera frame (its trueness), the shift
-including the depth offset that the disparity field's constant term makes at the working depth,
-``dz = z^2 / (f b) * d_px``, spread over three axes. A fused cloud turns more than its camera frame does: the
+The per-capture prior: rotation, shift and scale sigmas of the camera frame (its trueness), the scale
+including the depth offset that the disparity field's constant term makes: ``dz = z^2 / (f b) * d_px`` moves each
+point along its own ray, ``p -> p (1 + dz / z)``, a scale of ``z / (f b) * d_px`` about the camera's origin at the
+working depth ``z`` (not a shift spread over three axes: it moves a point at the working depth by ``dz`` along the
+ray and by nothing across it). A fused cloud turns more than its camera frame does: the
 tracking's drift bends the fused model, which turns the target in it about the target itself. Its total rotation
-``fused_rotation_sigma_rad`` is the camera frame's and that scene's turn together (``CapturePrior.local_rotation_sigma_rad``).
+``fused_rotation_sigma_rad`` is the camera frame's and that scene's turn together (``CapturePrior.local_rotation_sigma_rad``);
+the drift shifts the model too, by ``fused_shift_sigma_m`` beyond the camera frame's shift.
 
 The table is the one source of these facts: the twin (``sim.sensors``) builds its camera profiles, structured-light
 sensor models and 2D cameras from it, and adds only its own hidden settings (lateral noise, edges, grazing limits,
@@ -80,11 +83,18 @@ class CameraModel:
         The cloud is a KinectFusion scan (several frames fused), else a single shot.
     fused_noise_factor : float
         The cloud's point noise over a single frame's (1 for a single shot).
+    fused_frames : int or None
+        The frames of the KinectFusion scan that ``fused_noise_factor`` and ``fused_rotation_sigma_rad`` are measured
+        for (the twin's default scan); None for a single shot. Another scan length is allowed; these terms hold for this one.
     fused_rotation_sigma_rad : float or None, radians
         A fused cloud's per-capture rotation of the target, per axis, the camera frame's (``rotation_sigma_rad``, about
         its origin) and the fusion's (about the target) together; None: the camera frame's alone. The prior puts the
         difference, ``sqrt(fused^2 - rotation^2)``, as the scene's own turn (:meth:`capture_prior`). A twin's camera
         draws only ``rotation_sigma_rad``; its fusion adds the rest.
+    fused_shift_sigma_m : float or None, metres
+        A fused cloud's own shift of the target, per axis, beyond the camera frame's (``translation_sigma_m``): the
+        tracking's drift moves the fused model as it bends it. The prior adds it to the shift in quadrature
+        (:meth:`capture_prior`); None: none. A twin's camera draws only ``translation_sigma_m``; its fusion adds this.
     color_intrinsics : CameraIntrinsics or None
         The 2D (colour) camera's pinhole intrinsics, pixels; None: the 2D image comes from the depth camera itself
         (``intrinsics``).
@@ -121,7 +131,9 @@ class CameraModel:
     scale_sigma: float = 0.0
     fusion: bool = False
     fused_noise_factor: float = 1.0
+    fused_frames: int | None = None
     fused_rotation_sigma_rad: float | None = None
+    fused_shift_sigma_m: float | None = None
     color_intrinsics: CameraIntrinsics | None = None
     color_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     source: str = ""
@@ -159,10 +171,15 @@ class CameraModel:
         """The per-capture prior at working depth ``depth_m`` (metres): the datasheet's trueness, nothing drawn."""
         if not (np.isfinite(depth_m) and depth_m > 0):
             raise InputError(f"camera model {self.name}: the working depth must be a positive number of metres, got {depth_m}")
-        dz = depth_m**2 / (self.focal_px * self.baseline_m) * self.disparity_offset_sigma_px
         local = 0.0 if self.fused_rotation_sigma_rad is None else float(np.sqrt(max(self.fused_rotation_sigma_rad**2 - self.rotation_sigma_rad**2, 0.0)))
-        return CapturePrior(rotation_sigma_rad=self.rotation_sigma_rad, translation_sigma_m=float(np.sqrt(self.translation_sigma_m**2 + dz**2 / 3.0)),
-                            scale_sigma=self.scale_sigma, local_rotation_sigma_rad=local)
+        shift = float(np.hypot(self.translation_sigma_m, self.fused_shift_sigma_m or 0.0))
+        return CapturePrior(rotation_sigma_rad=self.rotation_sigma_rad, translation_sigma_m=shift,
+                            scale_sigma=float(np.hypot(self.scale_sigma, self.depth_offset_scale(depth_m))), local_rotation_sigma_rad=local)
+
+    def depth_offset_scale(self, depth_m: float) -> float:
+        """The disparity offset's depth error at ``depth_m`` (metres) as the relative scale about the camera's origin it makes
+        there (dimensionless): ``dz / z = z / (f b) * disparity_offset_sigma_px``."""
+        return float(depth_m / (self.focal_px * self.baseline_m) * self.disparity_offset_sigma_px)
 
     def as_dict(self) -> dict:
         """JSON-ready, lengths in mm and angles in degrees."""
@@ -170,8 +187,9 @@ class CameraModel:
                 "noise_z0_mm": self.noise_z0_m * 1e3, "noise_grazing_mm": self.noise_grazing_m * 1e3, "focal_px": self.focal_px,
                 "baseline_mm": self.baseline_m * 1e3, "disparity_step_px": self.disparity_step_px, "disparity_offset_sigma_px": self.disparity_offset_sigma_px,
                 "rotation_sigma_deg": float(np.degrees(self.rotation_sigma_rad)), "translation_sigma_mm": self.translation_sigma_m * 1e3,
-                "scale_sigma_ppm": self.scale_sigma * 1e6, "scale_trueness_ppm": None if self.scale_trueness is None else self.scale_trueness * 1e6, "fused_noise_factor": self.fused_noise_factor,
-                "fused_rotation_sigma_deg": None if self.fused_rotation_sigma_rad is None else float(np.degrees(self.fused_rotation_sigma_rad)), "source": self.source}
+                "scale_sigma_ppm": self.scale_sigma * 1e6, "scale_trueness_ppm": None if self.scale_trueness is None else self.scale_trueness * 1e6, "fused_noise_factor": self.fused_noise_factor, "fused_frames": self.fused_frames,
+                "fused_rotation_sigma_deg": None if self.fused_rotation_sigma_rad is None else float(np.degrees(self.fused_rotation_sigma_rad)),
+                "fused_shift_sigma_mm": None if self.fused_shift_sigma_m is None else self.fused_shift_sigma_m * 1e3, "source": self.source}
 
 
 #: The presets of ``--camera-model``, and the twin's cameras. Their values and sources are in README.md ("Camera models",
@@ -189,13 +207,13 @@ CAMERA_MODELS: dict[str, CameraModel] = {
         source="Zivid ONE+ M datasheet: point precision 60 um at 0.6 m, trueness < 0.2 % of distance, 1920x1200, baseline 135 mm; see README",
         scale_trueness=0.002),
     "kinect360": CameraModel(
-        name="kinect360", description="Microsoft Kinect 360 (v1), KinectFusion scan of 24 frames",
+        name="kinect360", description="Microsoft Kinect 360 (v1), KinectFusion scan of 12 frames",
         intrinsics=CameraIntrinsics(640, 480, 575.8, 575.8, 314.5, 235.5), min_range_m=0.8, max_range_m=4.0, depth_scale_m=1e-3,
         noise_a_m=1.2e-3, noise_b_per_m=1.9e-3, noise_z0_m=0.4, noise_grazing_m=0.1e-3, baseline_m=0.075,
         disparity_step_px=1.0 / 8.0, disparity_offset_sigma_px=0.045, rotation_sigma_rad=0.6e-3, translation_sigma_m=0.4e-3,
-        fusion=True, fused_noise_factor=0.18, fused_rotation_sigma_rad=1.2e-3, noise_ratio_limit=2.5,
+        fusion=True, fused_noise_factor=0.24, fused_frames=12, fused_rotation_sigma_rad=1.2e-3, fused_shift_sigma_m=0.45e-3, noise_ratio_limit=2.5,
         color_intrinsics=CameraIntrinsics(640, 480, 525.0, 525.0, 319.5, 239.5), color_offset_m=(0.025, 0.0, 0.0),
-        source="Khoshelham & Elberink 2012 and Nguyen et al. 2012 (noise, 1/8 px disparity step, 75 mm baseline); fused factor: cubecal's KinectFusion at 24 frames; fused rotation: the model fit's rotation error over 12 scans of the default cell at 24 frames, 0.070 deg per axis RMS (tests/test_fused_rotation_prior.py checks it on 8 others); see README"),
+        source="Khoshelham & Elberink 2012 and Nguyen et al. 2012 (noise, 1/8 px disparity step, 75 mm baseline); fused factor: cubecal's KinectFusion at 12 frames (0.18, its value at 24 frames, times the median ratio of the fused faces' fit RMS to it, 1.33 over seeds 0-10); fused rotation and shift: the model fit's target pose error over 24 scans of the default cell at 12 frames, 1.23 mrad per axis RMS, and the centroid's shift 0.47 mm per axis beyond the prior's other terms (tests/test_fused_rotation_prior.py checks both on 7 others); see README"),
 }
 
 

@@ -78,15 +78,16 @@ def _solve_options(args: argparse.Namespace, vertex_ids) -> SolveOptions:
         raise InputError("--camera-rotation-sigma-deg, --camera-translation-sigma-mm and --camera-scale-sigma-ppm must be numbers >= 0")
     model, prior = None, None
     if getattr(args, "camera_model", None):
-        # The datasheet's preset; an explicit sigma replaces its value (the shift's replaces the depth offset's share too).
+        # The datasheet's preset; an explicit sigma replaces its value (the scale's replaces the depth offset's share too: the
+        # prior states the offset as a scale, CameraModel.capture_prior).
         model = camera_model(args.camera_model)
         changes = {}
         if prior_args[0] is not None:
             changes["rotation_sigma_rad"] = float(np.radians(prior_args[0]))
         if prior_args[1] is not None:
-            changes.update(translation_sigma_m=prior_args[1] * 1e-3, disparity_offset_sigma_px=0.0)
+            changes["translation_sigma_m"] = prior_args[1] * 1e-3
         if prior_args[2] is not None:
-            changes["scale_sigma"] = prior_args[2] * 1e-6
+            changes.update(scale_sigma=prior_args[2] * 1e-6, disparity_offset_sigma_px=0.0)
         model = replace(model, **changes)
     elif any(v is not None for v in prior_args):
         prior = CapturePrior(rotation_sigma_rad=float(np.radians(prior_args[0] or 0.0)), translation_sigma_m=(prior_args[1] or 0.0) * 1e-3,

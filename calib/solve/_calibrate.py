@@ -600,9 +600,8 @@ def capture_prior_for(located: list[LocatedVertices], options: SolveOptions, *, 
         assumptions.append("the touches' errors are independent between vertices: an error common to every touch (a TCP offset, the arm's absolute "
                            "accuracy at the target) moves the result without a trace in the residuals and is not in the bound: the arm is taken as exact "
                            "(state its accuracy with --robot-accuracy-mm or --arm-kinematics)")
-    # What the prior explains of an apparent scale: its scale sigma, and its depth offset dz over the depth (a range offset is a scale over a small target).
-    offset_rel = depth_m / (model.focal_px * model.baseline_m) * model.disparity_offset_sigma_px if model is not None and options.capture_prior is None else 0.0
-    expected = float(np.hypot(stated.scale_sigma * inflation, offset_rel * inflation))
+    # What the prior explains of an apparent scale: its scale sigma, which holds the datasheet's depth offset (CameraModel.capture_prior).
+    expected = float(stated.scale_sigma * inflation)
     scales = tuple(replace(loc.scale_check, expected=expected) for loc in located if loc.scale_check is not None)
     measured, bias = 0.0, 0.0
     corrected = [c for c in scales if c.corrected]

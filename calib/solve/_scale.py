@@ -50,8 +50,8 @@ class ScaleCheck:
     corrected : bool
         The cloud was rescaled by ``1 / (1 + scale_error)`` before the calibration (``--fit-scale``).
     expected : float
-        The apparent scale error the camera's prior explains (its scale sigma, and a depth offset's ``dz / z``, which
-        over a small target is a scale about the camera's origin); 0 until compared with a prior.
+        The apparent scale error the camera's prior explains (its scale sigma, which holds a depth offset's ``dz / z``:
+        each point moves along its ray, a scale about the camera's origin); 0 until compared with a prior.
     """
 
     scale_error: float

@@ -235,7 +235,7 @@ def run_bench(*, repeats: int = 3, only: set[str] | None = None) -> list[dict]:
             render_depth_o3d(scene, invert_transform(world_from_camera), kinect.intrinsics, max_range_m=kinect.max_range_m)
             rows.append(_emit("render_open3d_rays_per_s", px / (time.perf_counter() - t0), "rays/s", pixels=px))
         if not only or "fusion" in only:
-            # The default 24-frame scan: the render and the sensor model per frame, then each stage of the fusion per frame
+            # The default scan (ScanOptions().frames): the render and the sensor model per frame, then each stage of the fusion per frame
             # (its compiled kernels are warmed up by a 2-frame scan first, as every scan after the first in a process finds them).
             capture(scene, kinect, q, rng=np.random.default_rng(1), scan=ScanOptions(frames=2, static_frames=1))
             frames = ScanOptions().frames

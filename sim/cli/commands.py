@@ -14,6 +14,8 @@ import calib
 from calib import DEFAULT_ESTIMATOR, DEFAULT_STACKED_FIT, ESTIMATORS, STACKED_FITS, CalibrationError, InputError
 from calib.cli import FORCE_FILES_HELP, CommandParser, add_calibrator_commands, refusal_text
 
+from ..twin.scan_frames import SCAN_FRAMES
+
 #: --force of a command that writes a folder; ``what``: whose files it replaces.
 FORCE_FOLDER_HELP = ("replace the files in --out that {what} wrote there, as its cubecal-manifest.json lists them; a file cubecal did not "
                      "write (or one changed since) is never replaced: with one there, the command refuses, --force or not")
@@ -432,7 +434,7 @@ def build_parser() -> argparse.ArgumentParser:
     cap.add_argument("--camera", choices=sorted(PROFILES), required=True, help="camera profile to capture with")
     cap.add_argument("--out", required=True, help="cloud to write (PLY, camera optical frame, metres)")
     cap.add_argument("--depth-out", help="16-bit depth PNG of the (first) raw frame; its intrinsics and depth scale go to the same name with .json")
-    cap.add_argument("--frames", type=int, default=24, help="frames of a KinectFusion scan (default 24)")
+    cap.add_argument("--frames", type=int, default=SCAN_FRAMES, help=f"frames of a KinectFusion scan (default {SCAN_FRAMES})")
     cap.add_argument("--no-fusion", action="store_true", help="a single raw frame, for the Kinect too")
     cap.add_argument("--volume-margin-mm", type=float,
                      help="a KinectFusion scan renders, senses and fuses only the pixels that see the target's bounding box grown by this "

@@ -13,9 +13,11 @@ from pathlib import Path
 
 from calib import DEFAULT_ESTIMATOR, DEFAULT_STACKED_FIT, ESTIMATORS, STACKED_FITS, CalibrationError
 
+from ..twin.scan_frames import SCAN_FRAMES
+
 #: Trial counts of ``cubecal study all`` by default and with --quick (the wall times are in the README).
-ALL_DEFAULTS = {"captures": 7, "repetitions": 10, "budget_trials": 5, "frames": 24}
-ALL_QUICK = {"captures": 3, "repetitions": 10, "budget_trials": 2, "frames": 12}
+ALL_DEFAULTS = {"captures": 7, "repetitions": 10, "budget_trials": 5, "frames": SCAN_FRAMES}
+ALL_QUICK = {"captures": 3, "repetitions": 10, "budget_trials": 2, "frames": 6}  # half the default scan, as before
 
 
 def _say(msg: str) -> None:
@@ -274,7 +276,7 @@ def _run_study(args: argparse.Namespace) -> int:
         _check_workers(args)
         poses = QUICK["poses"] if args.quick and args.poses is None else _counts(args.poses, "--poses", POSE_COUNTS)
         trials = _count(args, "trials", QUICK, 10)
-        frames = _count(args, "frames", QUICK, 24)
+        frames = _count(args, "frames", QUICK, SCAN_FRAMES)
         cameras = tuple(c.strip() for c in args.cameras.split(",") if c.strip())
         if not cameras or any(c not in PEER_CAMERAS for c in cameras):
             raise CalibrationError(f"--cameras {args.cameras!r}: expected a comma list of {', '.join(PEER_CAMERAS)}")
@@ -327,7 +329,7 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
         add_robot(p)
         add_target(p)
         if scan:
-            p.add_argument("--frames", type=int, default=24, help="frames per KinectFusion scan (Kinect; default 24)")
+            p.add_argument("--frames", type=int, default=SCAN_FRAMES, help=f"frames per KinectFusion scan (Kinect; default {SCAN_FRAMES})")
             p.add_argument("--voxel-mm", type=float, default=2.0, help="TSDF voxel size of the KinectFusion scans (default 2 mm)")
         p.set_defaults(func=run_study)
 
@@ -461,12 +463,12 @@ def add_study_commands(sub, *, cameras: list[str], add_robot_error_options) -> N
                                      f"{CUBECAL_CAPTURES}, a ChArUco board seen from each pose count through OpenCV's calibrateHandEye (tsai, park, "
                                      "horaud, andreff, daniilidis) and calibrateRobotWorldHandEye (shah, li), and the touch-free variant (the piece's "
                                      "pose in each capture by the model fit, the same 7 solvers). Writes peers.csv, summary.json and peers.png.")
-    pe.add_argument("--quick", action="store_true", help=f"poses {QUICK_PEERS['poses']}, {QUICK_PEERS['trials']} trial per camera, {QUICK_PEERS['frames']}-frame Kinect scans")
+    pe.add_argument("--quick", action="store_true", help=f"poses {QUICK_PEERS['poses']}, {QUICK_PEERS['trials']} trial per camera")
     pe.add_argument("--no-noise", action="store_true", help="every error source off: what each method recovers from perfect data")
     pe.add_argument("--poses", help=f"pose counts of the board and touch-free methods (default {','.join(map(str, POSE_COUNTS))})")
     pe.add_argument("--trials", type=int, help="cells per camera (default 10)")
     pe.add_argument("--cameras", default="zivid-one-plus-m,kinect360", help="cameras (default both)")
-    pe.add_argument("--frames", type=int, help="frames per KinectFusion scan (default 24; 12 with --quick)")
+    pe.add_argument("--frames", type=int, help=f"frames per KinectFusion scan (default {SCAN_FRAMES})")
     trial_common(pe, default_out="cubecal-peers", target=False)
 
     every = ssub.add_parser("all", help="every study for both cameras (compare-cameras, then the error budget per camera)",

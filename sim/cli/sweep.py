@@ -8,6 +8,8 @@ from pathlib import Path
 
 from calib import CalibrationError
 
+from ..twin.scan_frames import SCAN_FRAMES
+
 __all__ = ["add_sweep_command"]
 
 _FLAGS = {  # CLI flag -> factor
@@ -95,7 +97,7 @@ def add_sweep_command(sub: "argparse._SubParsersAction") -> None:
     p.add_argument("--target-yaw-deg", help="target yaws about the vertical")
     p.add_argument("--detect-voxel-mm", help="the calibrator's detection voxels (its refits always use every point; default the target's diagonal / 160)")
     p.add_argument("--captures", help="numbers of captures from different J1-J3 poses, fitted as one mount_from_camera (e.g. 1,2,4,8)")
-    p.add_argument("--frames", help="frames of a KinectFusion scan (fused cameras only; default 24), e.g. 6,12,24,48")
+    p.add_argument("--frames", help=f"frames of a KinectFusion scan (fused cameras only; default {SCAN_FRAMES}), e.g. 6,12,24,48")
     p.add_argument("--estimator", help="the calibrator's vertex estimators: model (default: the joint model fit), intersect (the paper's), or both")
     p.add_argument("--stacked-fit", help="several captures' fits: auto (default: gls for the Kinect, kabsch for the Zivid), kabsch, gls (each capture's own camera error estimated too), or a list")
     p.add_argument("--table-candidates", help="planes the calibrator may take for the table, largest first: 1 (default), or e.g. 1,3 (README 'Past the wall')")

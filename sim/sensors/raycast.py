@@ -12,13 +12,31 @@ exact to float32 rounding (< 0.1 um at 1 m). ``sim.twin.render.render_depth``
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from calib import o3d
 
 from .structured_light import row_norms
 
-__all__ = ["RaycastWorld"]
+__all__ = ["RaycastWorld", "ray_threads"]
+
+
+def ray_threads() -> int:
+    """Threads for Embree's ray queries: the process's ``OMP_NUM_THREADS`` when it is set to a positive count, else 0
+    (Open3D's automatic: a thread per core the process may use).
+
+    A sweep's pool worker sets it to 1 and is pinned to a core (``sim.sweeps.trial.init_worker``); a Dask worker is not
+    pinned, but its nanny sets ``OMP_NUM_THREADS`` to 1 (Dask's ``distributed.nanny.pre-spawn-environ``), so without this
+    its queries ran a thread per core of the machine, two workers four busy threads on two cores. Each ray is answered
+    alone, on the same BVH, so the thread count changes no result.
+    """
+    try:
+        n = int(os.environ.get("OMP_NUM_THREADS", "0"))
+    except ValueError:
+        return 0
+    return max(n, 0)
 
 
 class RaycastWorld:
@@ -38,6 +56,7 @@ class RaycastWorld:
         for vertices_world, triangles, body in meshes:
             self._add(vertices_world, triangles, body)
         self._lookup = np.array(self._bodies + [-1])
+        self._threads = ray_threads()
 
     def _add(self, vertices_world: np.ndarray, triangles: np.ndarray, body: int) -> None:
         f = self._frame_from_world
@@ -67,7 +86,7 @@ class RaycastWorld:
         for s in range(0, n, self.BLOCK_RAYS):
             e = min(s + self.BLOCK_RAYS, n)
             rays, tensor = self._rays(origins[s:e], directions[s:e])
-            ans = self.rc.cast_rays(tensor, nthreads=0)
+            ans = self.rc.cast_rays(tensor, nthreads=self._threads)
             t[s:e] = ans["t_hit"].numpy()
             normals[s:e] = ans["primitive_normals"].numpy()
             # A miss has the invalid geometry id (2^32 - 1): the lookup's last entry, -1, stands for it.
@@ -92,9 +111,9 @@ class RaycastWorld:
         for s in range(0, n, self.BLOCK_RAYS):
             e = min(s + self.BLOCK_RAYS, n)
             rays, tensor = self._rays(origin, directions[s:e])
-            maybe = np.flatnonzero(self.rc.test_occlusions(tensor, tnear=0.0, tfar=t_far, nthreads=0).numpy())
+            maybe = np.flatnonzero(self.rc.test_occlusions(tensor, tnear=0.0, tfar=t_far, nthreads=self._threads).numpy())
             if len(maybe):
                 sub = np.ascontiguousarray(rays[maybe])
-                t = self.rc.cast_rays(o3d.core.Tensor.from_numpy(sub), nthreads=0)["t_hit"].numpy().astype(float)
+                t = self.rc.cast_rays(o3d.core.Tensor.from_numpy(sub), nthreads=self._threads)["t_hit"].numpy().astype(float)
                 blocked[s + maybe] = np.isfinite(t) & ((1.0 - t) * length[s + maybe] > margin_m)
         return blocked

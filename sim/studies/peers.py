@@ -52,6 +52,8 @@ import numpy as np
 
 from calib import InputError
 
+from ..twin.scan_frames import SCAN_FRAMES
+
 __all__ = ["PEER_CAMERAS", "POSE_COUNTS", "CUBECAL_CAPTURES", "UNSEEN_POSES", "QUICK", "CSV_COLUMNS", "peer_robot_errors", "peers_trial",
            "run_peers", "print_peers"]
 
@@ -62,8 +64,8 @@ POSE_COUNTS = (5, 10, 20)
 CUBECAL_CAPTURES = 4
 #: Poses no method saw, for the unseen-pose error (the twin's default).
 UNSEEN_POSES = 5
-#: ``--quick``: fewer pose counts, one trial per camera, 12-frame Kinect scans.
-QUICK = {"poses": (5, 10), "trials": 1, "frames": 12}
+#: ``--quick``: fewer pose counts, one trial per camera (the default Kinect scan).
+QUICK = {"poses": (5, 10), "trials": 1, "frames": SCAN_FRAMES}
 CSV_COLUMNS = ("method", "family", "solver", "camera", "poses", "used", "trial", "seed", "touches", "captures", "images", "status",
                "rotation_error_deg", "translation_error_mm", "work_volume_error_rms_mm", "unseen_pose_error_rms_mm", "closure_rms_mm", "time_s")
 
@@ -209,7 +211,7 @@ def peers_trial(spec: dict) -> list[dict]:
 
 
 def run_peers(out: Path, *, trials: int = 10, poses: tuple[int, ...] = POSE_COUNTS, cameras: tuple[str, ...] = PEER_CAMERAS, seed: int = 0,
-              noise: bool = True, frames: int = 24, workers: int = 1, progress: bool = True) -> dict:
+              noise: bool = True, frames: int = SCAN_FRAMES, workers: int = 1, progress: bool = True) -> dict:
     """Run the study into ``out``: ``peers.csv``, ``peers.png`` and ``summary.json`` (module docstring).
 
     Parameters

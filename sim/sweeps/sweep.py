@@ -27,6 +27,7 @@ import numpy as np
 
 from calib import InputError
 
+from ..twin.scan_frames import SCAN_FRAMES
 from .trial import LATER_FACTORS, init_worker, run_trial, trial_key
 
 __all__ = ["SweepSpec", "FACTORS", "build_trials", "executor_map", "run_sweep", "replot_sweep", "summarise", "load_config", "trial_seed"]
@@ -48,7 +49,7 @@ FACTORS: dict[str, tuple[type, object]] = {
     "detect_voxel_mm": (float, None),
     "captures": (int, 1),
     "absolute_accuracy": (int, 0),
-    "frames": (int, 24),
+    "frames": (int, SCAN_FRAMES),  # rows written before the default became 12 frames ran 24 (trial.LATER_FACTORS)
     "estimator": (str, "model"),  # calib.DEFAULT_ESTIMATOR (a test checks they agree); rows written before issue 13 ran "intersect"
     "target": (str, None),
     "stacked_fit": (str, "auto"),  # several captures' fit (calib.STACKED_FITS; calib.DEFAULT_STACKED_FIT, a test checks they agree); rows before issue 29 ran "kabsch"

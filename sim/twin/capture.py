@@ -19,6 +19,7 @@ from calib import InputError, invert_transform
 
 from ..sensors.camera import CameraProfile, cloud_from_depth
 from .render import raycast_world
+from .scan_frames import SCAN_FRAMES
 from ..cell.scene import Scene
 from ..sensors.structured_light import PixelWindow, SensedFrame, StructuredLightModel, draw_capture, sense_frame
 
@@ -58,7 +59,7 @@ class ScanOptions:
         32 mm (8 mm with the whole image), and 0.05 m drifted 8 mm at the datasheet's noise. So it is not the default.
     """
 
-    frames: int = 24
+    frames: int = SCAN_FRAMES  # the fused camera's datasheet terms hold for it (sim.twin.scan_frames)
     sweep_deg: float = 2.5
     voxel_m: float = 0.002
     static_frames: int = 4  # the arm rests at the capture pose for the first frames, as scans start
@@ -75,7 +76,7 @@ class ScanProgress:
     """Per-frame progress of a scan, as the ``progress(stage, i, n)`` callback of :func:`capture`.
 
     On a terminal, a tqdm bar per stage ("render", "fuse") advances with every frame. Elsewhere (a log, a pipe),
-    it stays line-based and quiet: ``say`` gets one line as each stage starts, e.g. "fusing 24 frames".
+    it stays line-based and quiet: ``say`` gets one line as each stage starts, e.g. "fusing 12 frames".
     """
 
     _WORDS = {"render": "rendering", "fuse": "fusing"}
