@@ -39,9 +39,9 @@ def test_the_committed_sweep_runs_the_defaults_and_its_summary_is_its_rows() -> 
     for cell in summary["cells"]:
         key = (cell["cell"]["camera"], cell["cell"]["captures"])
         assert abs(cell["unseen_pose_rms_mm"]["median"] - medians[key]) < 1e-12, key
-    # Every factor but the two varied at its default: the defaults' fit (auto), estimator (model), 24 frames.
+    # Every factor but the two varied at its default: the defaults' fit (auto), estimator (model), 12 frames.
     fixed = (SWEEPS / "captures_defaults_summary.md").read_text()
-    for line in ("- stacked_fit: auto (default)", "- estimator: model (default)", "- frames: 24 (default)", "- table_candidates: 1 (default)"):
+    for line in ("- stacked_fit: auto (default)", "- estimator: model (default)", "- frames: 12 (default)", "- table_candidates: 1 (default)"):
         assert line in fixed, line
 
 
