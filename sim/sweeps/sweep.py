@@ -7,7 +7,8 @@
   same arguments skips the trials it already has. ``DIR/sweep.json`` records the arguments, and a
   different sweep in the same folder is refused.
 - **Executors.** ``workers=1`` runs in this process; more use a process pool (spawned workers, each
-  pinned to a core of its own with one native thread, ``init_worker``); ``executor="dask"`` sends the same trial function to an existing Dask cluster. The rows do
+  pinned to a core of its own with one native thread, ``init_worker``); ``executor="dask"`` sends the same trial function to an existing Dask cluster, whose workers it pins likewise
+  (``sim.sweeps.dask_workers``). The rows do
   not depend on the executor or the worker count, except ``wall_s``.
 - **Output.** ``DIR/trials.parquet`` (``trials.csv`` with ``csv=True``), one row per trial; ``summary.json``
   and ``summary.md`` per cell (medians, 10-90 % bands, refusals, and the share of trials whose true error at
@@ -266,7 +267,10 @@ def executor_map(specs: list[dict], *, workers: int, executor: str = "process", 
     if executor == "dask":
         from dask.distributed import Client, as_completed
 
+        from .dask_workers import pin_cluster_workers
+
         with Client(scheduler) as client:
+            pin_cluster_workers(client)  # as the pool's workers are: cores of their own (sim.sweeps.dask_workers)
             futures = client.map(fn, specs, pure=False)
             for fut in as_completed(futures):
                 yield client.gather(fut)
