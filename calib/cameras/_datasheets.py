@@ -84,8 +84,8 @@ class CameraModel:
     fused_noise_factor : float
         The cloud's point noise over a single frame's (1 for a single shot).
     fused_frames : int or None
-        The frames of the KinectFusion scan that ``fused_noise_factor`` and ``fused_rotation_sigma_rad`` are measured
-        for (the twin's default scan); None for a single shot. Another scan length is allowed; these terms hold for this one.
+        The frames of the KinectFusion scan that ``fused_noise_factor``, ``fused_rotation_sigma_rad`` and ``fused_shift_sigma_m``
+        are measured for (the twin's default scan); None for a single shot. Another scan length is allowed; these terms hold for this one.
     fused_rotation_sigma_rad : float or None, radians
         A fused cloud's per-capture rotation of the target, per axis, the camera frame's (``rotation_sigma_rad``, about
         its origin) and the fusion's (about the target) together; None: the camera frame's alone. The prior puts the

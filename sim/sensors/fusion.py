@@ -125,7 +125,7 @@ hold its +-truncation band more tightly than 16^3 blocks did, and Open3D's
 integration, whose cost is per voxel of the frame's blocks, took 50 ms per
 frame instead of 86 (a scratch measurement of the twin's scan). A block with
 float32 tsdf and weight takes 4 kB; the default 16 384 blocks (64 MB) hold the
-twin's default scan (12 frames) and its 48-frame one.
+twin's default scan.
 """
 
 from __future__ import annotations

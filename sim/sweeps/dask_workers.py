@@ -1,10 +1,10 @@
 """A Dask cluster's workers set up as a sweep's pool workers are (``sim.sweeps.trial.init_worker``): each worker pinned to
 cores of its own on its host, as many as its threads, with its native thread pools capped to them.
 
-Unpinned, a worker's libraries size their thread pools by the cores the machine has: Dask's nanny caps BLAS and OpenMP
-to one thread (``distributed.nanny.pre-spawn-environ``), but Open3D's and numba's pools still saw both cores of this
-machine, and a trial took 4.383 s in a Dask worker against 2.574 s in a pinned pool worker (``cubecal bench``'s
-``sweep_trials_per_min_dask_2w``). Imported only when a sweep runs on Dask (``distributed`` is a twin dependency).
+Unpinned, a worker's libraries may size their thread pools by the cores the machine has (Dask's nanny caps only BLAS
+and OpenMP, ``distributed.nanny.pre-spawn-environ``). ``cubecal bench``'s ``sweep_trials_per_min_dask_2w`` printed a
+trial of 4.383 s in a Dask worker against 2.574 s in a pinned pool worker before this, and 3.805 against 2.382 s with it:
+the rest of the gap is not this. Imported only when a sweep runs on Dask (``distributed`` is a twin dependency).
 """
 
 from __future__ import annotations
