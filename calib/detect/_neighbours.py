@@ -147,6 +147,8 @@ class _Neighbours:
 
     #: Voxels searched on each side of a point's voxel for its k nearest neighbours.
     BLOCK_VOXELS = 3
+    #: Voxels searched first, on each side (``knn``).
+    FIRST_BLOCK_VOXELS = 2
     #: At most this many point-to-point distances per brute-force search.
     BRUTE_FORCE_PAIRS = 4_000_000
 
@@ -188,9 +190,15 @@ class _Neighbours:
         todo = np.argsort(self.keys[rows], kind="stable")  # in key order, the searches stay local
         # Skip the grid where the points are too sparse for k of them to lie within its block.
         if self.median_nearest_distance() < 0.8 * self.voxel_m:
-            nearest, decided = self._grid_knn(rows[todo], k, radius)
-            out[todo[decided]] = nearest[decided]
-            todo = todo[~decided]
+            # The smaller block first (a fifth of the candidates): it decides most rows of a dense cloud; the rows it
+            # does not decide go to the full block. The k nearest a block decides are the cloud's k nearest, whichever
+            # block decided them.
+            for r in (self.FIRST_BLOCK_VOXELS, radius):
+                if not len(todo):
+                    break
+                nearest, decided = self._grid_knn(rows[todo], k, r)
+                out[todo[decided]] = nearest[decided]
+                todo = todo[~decided]
         if len(todo):
             out[todo] = self._exhaustive_knn(rows[todo], k)
         return out

@@ -38,6 +38,7 @@ Pipeline (all in the camera optical frame, x right, y down, z forward, metres):
 
 from __future__ import annotations
 
+import os
 import threading
 from dataclasses import dataclass
 from functools import partial
@@ -243,19 +244,59 @@ def _orient_to_camera(normal: np.ndarray, offset: float) -> tuple[np.ndarray, fl
 _SCORE_POINTS = 1024
 
 
-def _count_within(pc: np.ndarray, normals: np.ndarray, offsets: np.ndarray, threshold_m: float) -> np.ndarray:
-    """(k,) number of rows of ``pc`` within ``threshold_m`` of each plane ``normals[j] . x = offsets[j]``."""
-    if len(pc) <= _SCORE_POINTS:
-        return (np.abs(pc @ normals.T - offsets) < threshold_m).sum(axis=0)
+def _count_blocks(pc: np.ndarray, normals: np.ndarray, offsets: np.ndarray, threshold_m: float, start: int, stop: int) -> np.ndarray:
+    """``_count_within`` over the rows ``start:stop`` of ``pc`` (``start`` a multiple of ``_SCORE_POINTS``)."""
     counts = np.zeros(len(normals), np.intp)
     pt, column = pc.T, offsets[:, None]
     block = np.empty((len(normals), _SCORE_POINTS))
-    for s in range(0, len(pc), _SCORE_POINTS):
-        dist = np.matmul(normals, pt[:, s:s + _SCORE_POINTS], out=block[:, :min(_SCORE_POINTS, len(pc) - s)])
+    for s in range(start, stop, _SCORE_POINTS):
+        dist = np.matmul(normals, pt[:, s:s + _SCORE_POINTS], out=block[:, :min(_SCORE_POINTS, stop - s)])
         dist -= column
         np.abs(dist, out=dist)
         counts += np.count_nonzero(dist < threshold_m, axis=1)
     return counts
+
+
+#: Rows from which ``_count_within`` scores in two threads (``scoring_threads``): below it, waking a thread costs more
+#: than it saves.
+_THREADED_SCORE_POINTS = 1 << 16
+_SCORE_POOL: list = []
+_SCORE_POOL_LOCK = threading.Lock()
+
+
+def scoring_threads() -> int:
+    """Threads ``_count_within`` scores a large point set in: 2 if the process may run on two cores or more, else 1
+    (a sweep's worker pinned to one core scores in its own thread)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # no affinity on this platform (macOS, Windows)
+        cores = os.cpu_count() or 1
+    return 2 if cores >= 2 else 1
+
+
+def _score_pool():
+    from concurrent.futures import ThreadPoolExecutor
+    with _SCORE_POOL_LOCK:
+        if not _SCORE_POOL:
+            _SCORE_POOL.append(ThreadPoolExecutor(max_workers=1, thread_name_prefix="cubecal-ransac"))
+        return _SCORE_POOL[0]
+
+
+def _count_within(pc: np.ndarray, normals: np.ndarray, offsets: np.ndarray, threshold_m: float) -> np.ndarray:
+    """(k,) number of rows of ``pc`` within ``threshold_m`` of each plane ``normals[j] . x = offsets[j]``.
+
+    A large ``pc`` is scored in two halves at once, the second in a helper thread (numpy's products and comparisons
+    release the GIL). Each block of ``_SCORE_POINTS`` rows is the same block either way, and integer counts add exactly:
+    the counts are those of one thread, to the bit.
+    """
+    if len(pc) <= _SCORE_POINTS:
+        return (np.abs(pc @ normals.T - offsets) < threshold_m).sum(axis=0)
+    if len(pc) < _THREADED_SCORE_POINTS or scoring_threads() < 2:
+        return _count_blocks(pc, normals, offsets, threshold_m, 0, len(pc))
+    middle = (len(pc) // _SCORE_POINTS // 2) * _SCORE_POINTS
+    second = _score_pool().submit(_count_blocks, pc, normals, offsets, threshold_m, middle, len(pc))
+    first = _count_blocks(pc, normals, offsets, threshold_m, 0, middle)
+    return first + second.result()
 
 
 def _score_batch_numpy(pc: np.ndarray, threshold_m: float, rng: np.random.Generator, k: int) -> tuple[int, np.ndarray, float, None]:
