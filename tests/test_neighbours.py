@@ -7,6 +7,8 @@ computations: brute force over every pair, Open3D's own nearest-neighbour distan
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -84,3 +86,32 @@ def test_ransac_scoring_counts_every_point_once(n_points: int, monkeypatch) -> N
     np.testing.assert_array_equal(counts, expected)
     monkeypatch.setattr(planes, "scoring_threads", lambda: 1)
     np.testing.assert_array_equal(planes._count_within(pc, normals, offsets, 0.01), counts)
+
+
+def _score_in_child(queue) -> None:
+    rng = np.random.default_rng(3)
+    pc = rng.normal(0.0, 0.1, (100_000, 3))
+    normals = np.tile([0.0, 0.0, 1.0], (4, 1))
+    queue.put(planes._count_within(pc, normals, np.zeros(4), 0.01).tolist())
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="fork is POSIX's")
+def test_ransac_scoring_works_in_a_child_forked_after_its_helper_thread_started() -> None:
+    """A child forked after the scoring's helper thread started has no such thread: it starts its own, instead of
+    waiting forever for the parent's."""
+    import multiprocessing as mp
+
+    rng = np.random.default_rng(3)
+    pc = rng.normal(0.0, 0.1, (100_000, 3))
+    normals = np.tile([0.0, 0.0, 1.0], (4, 1))
+    expected = planes._count_within(pc, normals, np.zeros(4), 0.01).tolist()  # the parent's helper thread runs
+    context = mp.get_context("fork")
+    queue = context.Queue()
+    child = context.Process(target=_score_in_child, args=(queue,))
+    child.start()
+    child.join(timeout=60)
+    alive = child.is_alive()
+    if alive:
+        child.kill()
+    assert not alive, "the forked child's scoring never finished"
+    assert queue.get(timeout=5) == expected

@@ -282,6 +282,17 @@ def _score_pool():
         return _SCORE_POOL[0]
 
 
+def _forget_score_pool() -> None:
+    """In a forked child: the parent's helper thread did not come along, so its pool would never run a task."""
+    global _SCORE_POOL_LOCK
+    _SCORE_POOL.clear()
+    _SCORE_POOL_LOCK = threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_score_pool)
+
+
 def _count_within(pc: np.ndarray, normals: np.ndarray, offsets: np.ndarray, threshold_m: float) -> np.ndarray:
     """(k,) number of rows of ``pc`` within ``threshold_m`` of each plane ``normals[j] . x = offsets[j]``.
 
