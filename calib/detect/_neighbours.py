@@ -190,7 +190,7 @@ class _Neighbours:
         todo = np.argsort(self.keys[rows], kind="stable")  # in key order, the searches stay local
         # Skip the grid where the points are too sparse for k of them to lie within its block.
         if self.median_nearest_distance() < 0.8 * self.voxel_m:
-            # The smaller block first (a fifth of the candidates): it decides most rows of a dense cloud; the rows it
+            # The smaller block first (125 voxels, not 343): it decides most rows of a dense cloud; the rows it
             # does not decide go to the full block. The k nearest a block decides are the cloud's k nearest, whichever
             # block decided them.
             for r in (self.FIRST_BLOCK_VOXELS, radius):
