@@ -8,16 +8,20 @@ import csv
 import json
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 TRUST = ROOT / "assets" / "trust"
+#: The same study at today's defaults: 12-frame Kinect scans (issue 30) and the prior of issue 31.
+TRUST_12_FRAMES = ROOT / "assets" / "trust_12frames"
 
 
-def _summary() -> dict:
-    return json.loads((TRUST / "summary.json").read_text())
+def _summary(folder: Path = TRUST) -> dict:
+    return json.loads((folder / "summary.json").read_text())
 
 
-def _rows() -> list[dict]:
-    with (TRUST / "trust.csv").open(newline="") as f:
+def _rows(folder: Path = TRUST) -> list[dict]:
+    with (folder / "trust.csv").open(newline="") as f:
         return list(csv.DictReader(f))
 
 
@@ -27,8 +31,8 @@ def test_the_committed_study_is_the_one_issue_29_asks_for() -> None:
     assert "setup_redraws" in s and "sharpness" in s and s["goals"]["levels_of"] == ["camera", "robot", "absolute_accuracy", "noise_scale"]
 
 
-def test_the_committed_study_meets_the_goals() -> None:
-    s, rows = _summary(), _rows()
+def _assert_goals(folder: Path) -> None:
+    s, rows = _summary(folder), _rows(folder)
     assert len(rows) == s["trials"]
     ok = [r for r in rows if r["status"] == "ok"]
     refused = len(rows) - len(ok)
@@ -45,3 +49,24 @@ def test_the_committed_study_meets_the_goals() -> None:
                 assert d["coverage"] >= 0.90, (name, level, d)
     assert s["goals_met"] is True
     assert s["sharpness"]["all"]["bound95_median_mm"] > 0
+
+
+def test_the_committed_study_meets_the_goals() -> None:
+    _assert_goals(TRUST)
+
+
+def test_the_same_study_at_todays_defaults_is_that_command() -> None:
+    s = _summary(TRUST_12_FRAMES)
+    assert s["trials"] == 500 and s["seed"] == _summary()["seed"]
+    rows = [json.loads(line) for line in (TRUST_12_FRAMES / "trust.jsonl").read_text().splitlines()]
+    assert len(rows) == 500
+    assert {r["frames"] for r in rows if r["camera"] == "kinect360"} == {12}
+    before = [json.loads(line) for line in (TRUST / "trust.jsonl").read_text().splitlines()]
+    assert {r["frames"] for r in before if r["camera"] == "kinect360"} == {24}  # the study above: 24-frame scans
+
+
+@pytest.mark.xfail(strict=True, reason="issue 30's 12-frame Kinect scans: 19 of 500 trials refused (3.8 %, goal under 2 %), 18 of them Kinect "
+                   "scans at 2.4-3 times the datasheet's noise, and 97.1 % within the 95 % bound (goal 93-97 %); the 24-frame study "
+                   "above met every goal. Strict: once a change meets the goals again, this fails and the docs must follow.")
+def test_the_same_study_at_todays_defaults_meets_the_goals() -> None:
+    _assert_goals(TRUST_12_FRAMES)
