@@ -65,7 +65,7 @@ def test_the_same_study_at_todays_defaults_is_that_command() -> None:
     assert {r["frames"] for r in before if r["camera"] == "kinect360"} == {24}  # the study above: 24-frame scans
 
 
-@pytest.mark.xfail(strict=True, reason="issue 30's 12-frame Kinect scans: 19 of 500 trials refused (3.8 %, goal under 2 %), 18 of them Kinect "
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="issue 30's 12-frame Kinect scans: 19 of 500 trials refused (3.8 %, goal under 2 %), 18 of them Kinect "
                    "scans at 2.4-3 times the datasheet's noise, and 97.1 % within the 95 % bound (goal 93-97 %); the 24-frame study "
                    "above met every goal. Strict: once a change meets the goals again, this fails and the docs must follow.")
 def test_the_same_study_at_todays_defaults_meets_the_goals() -> None:
