@@ -10,7 +10,8 @@ by hand turns off glibc's dynamic mmap threshold, so that every array over 128 K
 when first written. A trial allocates many image-sized temporaries; a cProfile of the same four Zivid trials in each
 (scratch ``dask_prof.py``) put ``_squared_distances`` at 1.076 s in the Dask worker against 0.213 s in the pool's, and
 array copies at 0.559 against 0.123 s. :func:`reuse_freed_blocks` sets the thresholds where glibc's dynamic rule would
-take them for such a program, and the same trials took 2.50 s each in the Dask worker against 2.70 s in a pool worker.
+take them for such a program: the committed bench run printed a trial of 2.558 s in a Dask worker against 2.445 s in a
+pool worker (``sweep_dask_over_pool_2w`` 0.951).
 Imported only when a sweep runs on Dask (``distributed`` is a twin dependency).
 """
 
