@@ -9,15 +9,18 @@ estimate is checked against the scaled model's own expected sigma (an independen
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from calib import InputError
+
 from sim.cell.scene import Scene
 from sim.sensors.camera import PROFILES
 from sim.sensors.fusion import DepthNoise, TrackingLostError
-from sim.twin.capture import capture
+from sim.twin.capture import ScanOptions, capture
 from sim.twin.run import TwinConfig, sensor_model
 from sim.twin.views import resolve_cell
 
@@ -29,11 +32,11 @@ MAX_DRIFT_DEG = 1.0
 NOISE_ESTIMATE_TOLERANCE = 0.15
 
 
-def _scan(config: TwinConfig, seed: int):
+def _scan(config: TwinConfig, seed: int, scan: ScanOptions = ScanOptions()):
     cell = resolve_cell(config)
     model = sensor_model(KINECT, noise_scale=config.noise_scale)
     with Scene(cell.robot, cell.target, cell.placement) as scene:
-        return capture(scene, KINECT, cell.capture_joints_rad, rng=np.random.default_rng(seed), model=model)
+        return capture(scene, KINECT, cell.capture_joints_rad, rng=np.random.default_rng(seed), model=model, scan=scan)
 
 
 def _expected_scale(noise_scale: float, depth_m: np.ndarray) -> float:
@@ -58,6 +61,41 @@ def test_scans_keep_track_at_any_noise_the_sensor_can_have(noise_scale: float, s
     assert abs(s["noise_scale_estimated"] / expected - 1.0) < NOISE_ESTIMATE_TOLERANCE, (s["noise_scale_estimated"], expected)
     # The truncation follows the noise: at least 3 expected sigmas at the first frame's median depth, never below 4 voxels.
     assert s["sdf_trunc_mm"] >= 8.0 - 1e-9
+    # A first frame noisier than twice the datasheet makes the scan twice as long (ScanOptions.noisy_frames), from the
+    # estimate the fusion then uses.
+    options = ScanOptions()
+    assert s["frames"] == (options.noisy_frames if s["noise_scale_estimated"] > options.noisy_above else options.frames), s
+    assert s["frames_planned"] == options.frames and len(cap.first_from_frame_true) == s["frames"]
+    if noise_scale >= 3.0:
+        assert s["frames"] == options.noisy_frames
+    if noise_scale <= 1.0:
+        assert s["frames"] == options.frames
+
+
+@pytest.mark.parametrize("noise_scale,grows", [(3.0, True), (1.0, False)])
+def test_a_scan_that_grows_is_the_longer_scan_bit_for_bit(noise_scale: float, grows: bool) -> None:
+    """A 3-frame scan that may grow to 5: at three times the datasheet's noise it does, and its frames, poses and fused
+    cloud are those of a 5-frame scan of the same seed, bit for bit; at the datasheet's noise it does not, and they are the
+    3-frame scan's."""
+    config = TwinConfig(camera="kinect360", noise_scale=noise_scale)
+    short = ScanOptions(frames=3, static_frames=1, noisy_frames=None)
+    adaptive = replace(short, noisy_frames=5)
+    cap = _scan(config, 4, adaptive)
+    expected = _scan(config, 4, replace(short, frames=5) if grows else short)
+    assert cap.stats["frames"] == (5 if grows else 3) and cap.stats["frames_planned"] == 3
+    assert (cap.stats["noise_scale_estimated"] > adaptive.noisy_above) == grows, cap.stats["noise_scale_estimated"]
+    np.testing.assert_array_equal(cap.first_from_frame_true, expected.first_from_frame_true)
+    np.testing.assert_array_equal(cap.cloud_camera, expected.cloud_camera)
+    np.testing.assert_array_equal(cap.depth_m, expected.depth_m)
+
+
+def test_scan_options_refuse_a_noisy_length_that_is_not_a_count() -> None:
+    for bad in (0, -3, 2.5):
+        with pytest.raises(InputError, match="noisy_frames must be a whole number"):
+            ScanOptions(noisy_frames=bad)
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(InputError, match="noisy_above must be a finite noise scale"):
+            ScanOptions(noisy_above=bad)
 
 
 def test_a_scan_at_one_and_a_half_metres_keeps_track() -> None:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from calib import CalibrationError
 
-from ..twin.scan_frames import SCAN_FRAMES
+from ..twin.scan_frames import NOISY_ABOVE, NOISY_FRAMES, SCAN_FRAMES
 
 __all__ = ["add_sweep_command"]
 
@@ -17,7 +17,7 @@ _FLAGS = {  # CLI flag -> factor
     "touch_sigma_mm": "touch_sigma_mm", "repeatability_sigma_mm": "repeatability_sigma_mm", "tcp_error_mm": "tcp_error_mm",
     "vertices": "vertices", "target_x_mm": "target_x_mm", "target_y_mm": "target_y_mm", "target_yaw_deg": "target_yaw_deg",
     "detect_voxel_mm": "detect_voxel_mm", "captures": "captures", "absolute_accuracy": "absolute_accuracy",
-    "frames": "frames", "estimator": "estimator", "target": "target", "stacked_fit": "stacked_fit", "table_candidates": "table_candidates",
+    "frames": "frames", "noisy_frames": "noisy_frames", "estimator": "estimator", "target": "target", "stacked_fit": "stacked_fit", "table_candidates": "table_candidates",
     "arm": "arm", "robot_accuracy_mm": "robot_accuracy_mm", "scale_error_ppm": "scale_error_ppm",
 }
 
@@ -98,6 +98,8 @@ def add_sweep_command(sub: "argparse._SubParsersAction") -> None:
     p.add_argument("--detect-voxel-mm", help="the calibrator's detection voxels (its refits always use every point; default the target's diagonal / 160)")
     p.add_argument("--captures", help="numbers of captures from different J1-J3 poses, fitted as one mount_from_camera (e.g. 1,2,4,8)")
     p.add_argument("--frames", help=f"frames of a KinectFusion scan (fused cameras only; default {SCAN_FRAMES}), e.g. 6,12,24,48")
+    p.add_argument("--noisy-frames", help=f"frames of a scan whose first frame is more than {NOISY_ABOVE:g} times noisier than the "
+                                          f"datasheet (default {NOISY_FRAMES}; 0: as long as --frames says), e.g. 0,24")
     p.add_argument("--estimator", help="the calibrator's vertex estimators: model (default: the joint model fit), intersect (the paper's), or both")
     p.add_argument("--stacked-fit", help="several captures' fits: auto (default: gls for the Kinect, kabsch for the Zivid), kabsch, gls (each capture's own camera error estimated too), or a list")
     p.add_argument("--table-candidates", help="planes the calibrator may take for the table, largest first: 1 (default), or e.g. 1,3 (README 'Past the wall')")

@@ -143,7 +143,7 @@ from ._fusion_kernels import (clear_blocks, despeckle, icp_pass, integrate, norm
                               upsample_depth, vertex_map)
 from .camera import CameraIntrinsics
 
-__all__ = ["DepthNoise", "FusionOptions", "FusionResult", "FusionError", "TrackingLostError", "estimate_noise_scale", "fuse_depth_frames", "fuse_at_known_poses"]
+__all__ = ["DepthNoise", "FusionOptions", "FusionResult", "FusionError", "TrackingLostError", "estimate_noise_scale", "first_frame_noise_scale", "fuse_depth_frames", "fuse_at_known_poses"]
 
 _O3C = o3d.core
 
@@ -776,6 +776,31 @@ def estimate_noise_scale(depth_m: np.ndarray, noise: DepthNoise = DepthNoise()) 
     return float(np.sqrt(np.mean(kept) / _NOISE_TRIM_FACTOR))
 
 
+def _quiet_first_frame(depth: np.ndarray, options: FusionOptions) -> np.ndarray:
+    """The first frame as its noise is estimated from: despeckled at the datasheet's noise (the scan's noise is not known yet)."""
+    return _despeckle(depth, _despeckle_threshold(depth, options, 1.0)) if options.despeckle_m > 0 else depth
+
+
+def first_frame_noise_scale(depth_m: np.ndarray, intrinsics: CameraIntrinsics, options: FusionOptions = FusionOptions()) -> float:
+    """The noise scale a scan's fusion will estimate from its first frame (:func:`fuse_depth_frames`), before it is fused.
+
+    The same checks, despeckling and estimate (:func:`estimate_noise_scale` against ``options.noise``) as the fusion's own,
+    so that a scan can decide its length from its first frame (``sim.twin.capture.ScanOptions.noisy_frames``) on the value
+    its fusion then uses.
+
+    Raises
+    ------
+    FusionError
+        The frame has no valid depth.
+    ValueError
+        The frame is not a float image of ``intrinsics``' size.
+    """
+    depth = _check_depth(0, depth_m, intrinsics, options.depth_max_m)
+    if not np.any(depth > 0):
+        raise FusionError(f"depth frame 0 has no valid depth in [{_DEPTH_MIN_M}, {options.depth_max_m}] m; the first frame defines the scan's frame")
+    return estimate_noise_scale(_quiet_first_frame(depth, options), options.noise)
+
+
 def fuse_depth_frames(
     depth_frames_m: Sequence[np.ndarray],
     intrinsics: CameraIntrinsics,
@@ -915,7 +940,7 @@ def _fuse(depth_frames_m, intrinsics, *, options, progress, known_first_from_fra
                 raise FusionError(f"depth frame 0 has no valid depth in [{_DEPTH_MIN_M}, {options.depth_max_m}] m; the first frame defines the scan's frame")
             # The noise's size, and from it the truncation, from the first frame (despeckled at the datasheet's size first).
             t0 = time.perf_counter()
-            quiet = _despeckle(depth, _despeckle_threshold(depth, options, 1.0)) if options.despeckle_m > 0 else depth
+            quiet = _quiet_first_frame(depth, options)
             noise_scale = estimate_noise_scale(quiet, options.noise)
             median_z = float(np.median(quiet[quiet > 0])) if np.any(quiet > 0) else float(np.median(depth[depth > 0]))
             sdf_trunc_m = max(options.trunc_voxels * options.voxel_m, _TRUNC_SIGMAS * float(options.noise.sigma_m(median_z, noise_scale)))

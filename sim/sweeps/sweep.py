@@ -28,7 +28,7 @@ import numpy as np
 
 from calib import InputError
 
-from ..twin.scan_frames import SCAN_FRAMES
+from ..twin.scan_frames import NOISY_FRAMES, SCAN_FRAMES
 from .trial import LATER_FACTORS, init_worker, run_trial, trial_key
 
 __all__ = ["SweepSpec", "FACTORS", "build_trials", "executor_map", "run_sweep", "replot_sweep", "summarise", "load_config", "trial_seed"]
@@ -51,6 +51,7 @@ FACTORS: dict[str, tuple[type, object]] = {
     "captures": (int, 1),
     "absolute_accuracy": (int, 0),
     "frames": (int, SCAN_FRAMES),  # rows written before the default became 12 frames ran 24 (trial.LATER_FACTORS)
+    "noisy_frames": (int, NOISY_FRAMES),  # a scan whose first frame is noisy goes on to this many frames; 0: never (ScanOptions.noisy_frames)
     "estimator": (str, "model"),  # calib.DEFAULT_ESTIMATOR (a test checks they agree); rows written before issue 13 ran "intersect"
     "target": (str, None),
     "stacked_fit": (str, "auto"),  # several captures' fit (calib.STACKED_FITS; calib.DEFAULT_STACKED_FIT, a test checks they agree); rows before issue 29 ran "kabsch"
@@ -142,6 +143,8 @@ def check_levels(levels: dict) -> dict:
             raise InputError(f"factor table_candidates: levels must be at least 1, got {vals}")
         if name == "captures" and any(not 1 <= v <= 64 for v in vals):
             raise InputError(f"factor captures: levels must lie in 1..64, got {vals}")
+        if name == "noisy_frames" and any(v != 0 and not 2 <= v <= 96 for v in vals):
+            raise InputError(f"factor noisy_frames: levels must be 0 (a scan as long as frames says) or lie in 2..96 (frames of a scan whose first frame is noisy), got {vals}")
         if name == "frames" and any(not 2 <= v <= 96 for v in vals):
             raise InputError(f"factor frames: levels must lie in 2..96 (frames of a KinectFusion scan), got {vals}")
         if name == "absolute_accuracy" and any(v not in (0, 1) for v in vals):
@@ -521,7 +524,7 @@ FACTOR_LABELS = {"camera": "camera", "robot": "robot", "distance_mm": "camera di
                  "repeatability_sigma_mm": "robot repeatability per axis, sigma (mm)", "tcp_error_mm": "TCP error (mm)", "vertices": "touched vertices",
                  "target_x_mm": "target x (mm)", "target_y_mm": "target y (mm)", "target_yaw_deg": "target yaw (deg)",
                  "detect_voxel_mm": "detection voxel (mm)", "captures": "captures", "absolute_accuracy": "arm's absolute-accuracy errors (0 off, 1 on)",
-                 "frames": "frames per KinectFusion scan", "estimator": "vertex estimator", "target": "target", "stacked_fit": "fit of several captures",
+                 "frames": "frames per KinectFusion scan", "noisy_frames": "frames of a scan whose first frame is noisy", "estimator": "vertex estimator", "target": "target", "stacked_fit": "fit of several captures",
                  "table_candidates": "table candidates"}
 
 

@@ -42,7 +42,7 @@ def init_worker(counter, threads: int = 1) -> None:
 
 #: Factors added after sweep folders were first written, with their defaults: at the default they are left out of a trial's
 #: key, so that a folder written before them resumes instead of running every trial again.
-LATER_FACTORS = {"frames": 24, "estimator": "intersect", "target": None, "stacked_fit": "kabsch", "table_candidates": 1, "arm": None,
+LATER_FACTORS = {"frames": 24, "noisy_frames": 0, "estimator": "intersect", "target": None, "stacked_fit": "kabsch", "table_candidates": 1, "arm": None,
                  "robot_accuracy_mm": None, "scale_error_ppm": 0.0}
 
 
@@ -108,10 +108,15 @@ def run_trial(spec: dict) -> dict:
             errors_model = RobotErrorModel.of_arm(cell["arm"], **magnitudes)
         else:
             errors_model = RobotErrorModel.from_mm(absolute_accuracy=bool(cell.get("absolute_accuracy", 0)), **magnitudes)
-        if cell.get("frames") is not None:
+        if cell.get("frames") is not None or cell.get("noisy_frames") is not None:
             from ..twin.capture import ScanOptions
 
-            kwargs["scan"] = replace(ScanOptions(), frames=int(cell["frames"]), static_frames=min(ScanOptions().static_frames, int(cell["frames"]) - 1))
+            scan = ScanOptions()
+            if cell.get("frames") is not None:
+                scan = replace(scan, frames=int(cell["frames"]), static_frames=min(scan.static_frames, int(cell["frames"]) - 1))
+            # A cell without the factor (a row written before it) scanned as long as its frames said: LATER_FACTORS.
+            noisy = int(cell.get("noisy_frames", LATER_FACTORS["noisy_frames"]))
+            kwargs["scan"] = replace(scan, noisy_frames=noisy or None)
         config = TwinConfig(camera=cell["camera"], robot=cell["robot"], seed=spec["seed"], robot_errors=errors_model, noise_scale=cell["noise_scale"],
                             vertex_ids=tuple(spec["vertex_ids"]) if spec["vertex_ids"] else None, detection_voxel_mm=cell.get("detect_voxel_mm"),
                             captures=int(cell.get("captures", 1)), estimator=cell.get("estimator", LATER_FACTORS["estimator"]), target_path=cell.get("target"),

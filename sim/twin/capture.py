@@ -11,7 +11,7 @@ small frame-to-frame jitter of the distortion field.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -19,7 +19,7 @@ from calib import InputError, invert_transform
 
 from ..sensors.camera import CameraProfile, cloud_from_depth
 from .render import raycast_world
-from .scan_frames import SCAN_FRAMES
+from .scan_frames import NOISY_ABOVE, NOISY_FRAMES, SCAN_FRAMES
 from ..cell.scene import Scene
 from ..sensors.structured_light import PixelWindow, SensedFrame, StructuredLightModel, draw_capture, sense_frame
 
@@ -57,6 +57,19 @@ class ScanOptions:
         capture's time (10.0 to 5.2 s, median) at the same error at unseen poses (1.46 and 1.31 mm RMS, median), but
         its tracking has less of the cell to hold on to: at three times the Kinect's noise one of two seeds drifted
         32 mm (8 mm with the whole image), and 0.05 m drifted 8 mm at the datasheet's noise. So it is not the default.
+    noisy_frames : int or None
+        A scan whose first frame is noisier than ``noisy_above`` times the camera's datasheet (the noise scale its fusion
+        estimates from that frame, :func:`sim.sensors.fusion.first_frame_noise_scale`) goes on to this many frames, over the
+        same loop, as an operator who sees a noisy first frame scans longer; None (or at most ``frames``): never. The frames
+        then are those of a scan of ``noisy_frames`` (the same poses and noise draws, in the same order), the window
+        (``volume_margin_m``) that of ``frames``. Measured with 12 frames: ``cubecal sweep --camera kinect360 --noise-scale
+        2,2.75 --frames 12,24 --trials 20 --seed 5`` refused none of 20 trials at twice the datasheet's noise with either
+        length, and 11 of 20 at 2.75 times with 12 frames against 1 with 24; the trust study at 12 frames
+        (``assets/trust_12frames``) refused 19 of 500 trials, 18 of them Kinect scans 2.4 to 3 times noisier than the datasheet.
+    noisy_above : float
+        The first frame's noise scale (over the datasheet's) beyond which the scan is ``noisy_frames`` long: 2, where the
+        sweep above saw no refusal with 12 frames, and below the 2.4 times where the trust study's refusals began (the
+        first frame's estimate of the twin's drawn scale was within 0.90-1.18 of it there, 5th-95th percentile).
     """
 
     frames: int = SCAN_FRAMES  # the fused camera's datasheet terms hold for it (sim.twin.scan_frames)
@@ -66,8 +79,14 @@ class ScanOptions:
     depth_max_m: float = 1.6  # the fused volume's depth limit
     icp_max_pair_m: float = 0.05  # ICP pairs farther apart are rejected
     volume_margin_m: float | None = None  # a fused volume: the target's box grown by this; None (default): the whole image
+    noisy_frames: int | None = NOISY_FRAMES  # a scan whose first frame is noisier than noisy_above x the datasheet goes on to this many frames
+    noisy_above: float = NOISY_ABOVE
 
     def __post_init__(self) -> None:
+        if self.noisy_frames is not None and not (isinstance(self.noisy_frames, int) and self.noisy_frames >= 1):
+            raise InputError(f"noisy_frames must be a whole number of frames >= 1 or None, got {self.noisy_frames!r}")
+        if not (np.isfinite(self.noisy_above) and self.noisy_above > 0):
+            raise InputError(f"noisy_above must be a finite noise scale > 0 (times the datasheet's noise), got {self.noisy_above!r}")
         if self.volume_margin_m is not None and not (np.isfinite(self.volume_margin_m) and self.volume_margin_m >= 0):
             raise InputError(f"volume_margin_m must be a finite number >= 0 (metres) or None, got {self.volume_margin_m!r}")
 
@@ -88,6 +107,7 @@ class ScanProgress:
         self.stream = stream if stream is not None else sys.stderr
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self.stage: str | None = None
+        self.n: int | None = None
         self.bar = None
 
     def __call__(self, stage: str, i: int, n: int) -> None:
@@ -100,6 +120,13 @@ class ScanProgress:
                 self.bar = tqdm(total=n, desc=f"{self._WORDS.get(stage, stage)} {n} frames", unit="frame", file=self.stream, leave=False, dynamic_ncols=True)
             else:
                 self.say(f"{self._WORDS.get(stage, stage)} {n} frames")
+        elif self.n is not None and n != self.n:  # the scan grew (ScanOptions.noisy_frames)
+            if self.bar is not None:
+                self.bar.total = n
+                self.bar.set_description(f"{self._WORDS.get(stage, stage)} {n} frames")
+            else:
+                self.say(f"the first frame is noisy: {self._WORDS.get(stage, stage)} {n} frames")
+        self.n = n
         if self.bar is not None:
             self.bar.update(i - self.bar.n)
         if i >= n:
@@ -298,18 +325,30 @@ def capture(
         cloud, _ = cloud_from_depth(frame.depth_m, profile.intrinsics)
         return Capture(profile, frame.depth_m, frame.body, cloud, world_from_camera, frame, stats=dict(frame.stats))
 
-    from ..sensors.fusion import DepthNoise, FusionOptions, fuse_at_known_poses, fuse_depth_frames
+    from ..sensors.fusion import DepthNoise, FusionOptions, first_frame_noise_scale, fuse_at_known_poses, fuse_depth_frames
 
-    joints = scan_joints(q_capture_rad, scan)
+    # The tracking's noise model is the camera's datasheet (the profile's sensor), never the twin's scaled one: the
+    # fusion estimates the noise's size from the first frame, as a real scan must.
+    fusion_options = FusionOptions(voxel_m=scan.voxel_m, depth_max_m=min(model.max_range_m, scan.depth_max_m), depth_outlier_trunc_m=scan.icp_max_pair_m,
+                                   noise=DepthNoise.from_sensor(profile.sensor, profile.intrinsics.fx_px))
+
+    def loop(options: ScanOptions) -> tuple[np.ndarray, list]:
+        joints = scan_joints(q_capture_rad, options)
+        poses = []
+        for q in joints:
+            scene.set_joints(q)
+            poses.append(camera_at(q))
+        return joints, poses
+
+    joints, world_from_frames = loop(scan)
     depths, poses, frames = [], [], []
     clock = {"pose_s": 0.0, "world_s": 0.0, "raycast_s": 0.0, "sensor_s": 0.0}
-    world_from_frames = []
-    for q in joints:
-        scene.set_joints(q)
-        world_from_frames.append(camera_at(q))
     window = scan_window(scene, profile.intrinsics, np.array(world_from_frames), scan.volume_margin_m)
     intrinsics = profile.intrinsics if window is None else window.intrinsics_of(profile.intrinsics)
-    for i, q in enumerate(joints):
+    first_noise_scale = None
+    i = 0
+    while i < len(joints):
+        q = joints[i]
         t0 = time.perf_counter()
         scene.set_joints(q)
         world_from_frame = world_from_frames[i]
@@ -324,14 +363,17 @@ def capture(
         depths.append(fr.depth_m)
         frames.append(fr)
         poses.append(invert_transform(world_from_camera) @ world_from_frame)
+        if i == 0 and scan.noisy_frames is not None and scan.noisy_frames > len(joints):
+            # The scan's length from its first frame's noise, the estimate its fusion will make (a frame without depth is
+            # left to the fusion to refuse).
+            first_noise_scale = first_frame_noise_scale(fr.depth_m, intrinsics, fusion_options) if np.any(fr.depth_m > 0) else None
+            if first_noise_scale is not None and first_noise_scale > scan.noisy_above:
+                joints, world_from_frames = loop(replace(scan, frames=scan.noisy_frames))
+        i += 1
         if progress is not None:
-            progress("render", i + 1, len(joints))
+            progress("render", i, len(joints))
     scene.set_joints(q_capture_rad)
     first_from_frame_true = np.array(poses)
-    # The tracking's noise model is the camera's datasheet (the profile's sensor), never the twin's scaled one: the
-    # fusion estimates the noise's size from the first frame, as a real scan must.
-    fusion_options = FusionOptions(voxel_m=scan.voxel_m, depth_max_m=min(model.max_range_m, scan.depth_max_m), depth_outlier_trunc_m=scan.icp_max_pair_m,
-                                   noise=DepthNoise.from_sensor(profile.sensor, profile.intrinsics.fx_px))
     if tracking == "true":
         fused = fuse_at_known_poses(depths, intrinsics, first_from_frame_true, options=fusion_options)
     else:
@@ -342,7 +384,8 @@ def capture(
         oracle = np.asarray(fuse_at_known_poses(depths, intrinsics, first_from_frame_true, options=fusion_options).points_camera, float)
     drift = fused.drift(first_from_frame_true)
     stats = {
-        "frames": scan.frames,
+        "frames": len(joints),  # noisy_frames when the first frame was noisier than noisy_above, else frames
+        "frames_planned": scan.frames,
         "voxel_mm": scan.voxel_m * 1e3,
         "tracking_rmse_mm_mean": float(np.mean(fused.tracking_rmse_m[1:][fused.tracked[1:]]) * 1e3) if fused.tracked[1:].any() else 0.0,
         "drift_translation_mm_max": float(drift["max_translation_m"] * 1e3),
