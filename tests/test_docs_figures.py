@@ -76,7 +76,7 @@ SWEEP_FIGURES = {
     "captures_defaults.png": ("captures_defaults", "captures", "sweep --camera zivid-one-plus-m,kinect360 --captures 1,2,4,8 --trials 20 --seed 1 --workers 2"),
     "captures_kinect_zivid.png": ("captures_kinect_zivid", "captures", "sweep --camera zivid-one-plus-m,kinect360 --captures 1,2,4,8 --stacked-fit auto,kabsch,gls --trials 6 --seed 1 --workers 2"),
     "kinect_frames.png": ("kinect_frames", "frames", "sweep --camera kinect360 --frames 6,12,24,48 --trials 10 --workers 2 --seed 0"),
-    "kinect_frames_noise.png": ("kinect_frames_noise", "frames", "sweep --camera kinect360 --noise-scale 2,2.75 --frames 12,24 --trials 20 --seed 5 --workers 2"),
+    "kinect_frames_noise.png": ("kinect_frames_noise", "frames", "sweep --camera kinect360 --noise-scale 2,2.75 --frames 12,24 --noisy-frames 0 --trials 20 --seed 5 --workers 2"),
     "kinect_noise_scale.png": ("kinect_noise", "noise_scale", "sweep --camera kinect360 --noise-scale 0.5,1,2,3 --estimator intersect --trials 5 --workers 2 --seed 0"),
     "detect_voxel.png": ("detect_voxel", "detect_voxel_mm", "sweep --detect-voxel-mm 0.5,1,2,4 --estimator intersect --trials 10 --seed 2"),
     "wall_kinect.png": ("wall_kinect", "table_candidates", "sweep --camera kinect360 --captures 2,4 --absolute-accuracy 0,1 --table-candidates 1,3 --estimator intersect --trials 10 --workers 2"),

@@ -81,9 +81,9 @@ def test_an_interrupted_sweep_resumes_and_skips_what_it_has(inline_sweep, tmp_pa
 
 
 def test_a_sweep_written_before_the_frames_factor_resumes_without_running_again(inline_sweep, tmp_path: Path, monkeypatch) -> None:
-    """Rows written before ``frames``, ``estimator`` and ``target`` existed have no such columns and were keyed without them:
-    they still count as done for the sweep that names their levels then (24 frames, ``--estimator intersect``, the default
-    target, ``--stacked-fit kabsch``), in the folder whose ``sweep.json`` does not name them."""
+    """Rows written before ``frames``, ``noisy_frames``, ``estimator`` and ``target`` existed have no such columns and were keyed
+    without them: they still count as done for the sweep that names their levels then (24 frames, ``--noisy-frames 0``,
+    ``--estimator intersect``, the default target, ``--stacked-fit kabsch``), in the folder whose ``sweep.json`` does not name them."""
     out, rows = inline_sweep
     old = tmp_path / "old"
     old.mkdir()
@@ -99,9 +99,16 @@ def test_a_sweep_written_before_the_frames_factor_resumes_without_running_again(
     (old / "trials.jsonl").write_text("\n".join(lines) + "\n")
     calls = []
     monkeypatch.setattr(sweep, "run_trial", lambda s: calls.append(s) or {})
-    run_sweep(SweepSpec(levels={**SPEC.levels, "frames": [24], "estimator": ["intersect"], "stacked_fit": ["kabsch"]}, trials=SPEC.trials, seed=SPEC.seed), old,
-              workers=1, progress=False)
+    run_sweep(SweepSpec(levels={**SPEC.levels, "frames": [24], "noisy_frames": [0], "estimator": ["intersect"], "stacked_fit": ["kabsch"]}, trials=SPEC.trials,
+                        seed=SPEC.seed), old, workers=1, progress=False)
     assert calls == []
+    # A scan that grows when its first frame is noisy (today's noisy_frames) is another trial than one that never does.
+    monkeypatch.setattr(sweep, "run_trial", lambda s: calls.append(s) or (_ for _ in ()).throw(KeyboardInterrupt))
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(SweepSpec(levels={**SPEC.levels, "frames": [24], "estimator": ["intersect"], "stacked_fit": ["kabsch"]}, trials=SPEC.trials, seed=SPEC.seed), old,
+                  workers=1, progress=False)
+    assert len(calls) == 1 and calls[0]["cell"]["noisy_frames"] == 24
+    calls.clear()
     # At today's default of 12 frames they are other trials: a 24-frame scan's row does not count as a 12-frame one's.
     monkeypatch.setattr(sweep, "run_trial", lambda s: calls.append(s) or (_ for _ in ()).throw(KeyboardInterrupt))
     with pytest.raises(KeyboardInterrupt):
