@@ -241,6 +241,9 @@ def _run_capture(args: argparse.Namespace) -> int:
             "capture_joints_rad": q.tolist(), "capture_stats": cap.stats,
         })
     kind = f"KinectFusion scan of {cap.stats['frames']} frames" if cap.fusion is not None else "single frame"
+    if cap.fusion is not None and cap.stats["frames"] != cap.stats["frames_planned"]:
+        kind += (f" (not {cap.stats['frames_planned']}: the first frame was {cap.stats['noise_scale_estimated']:.2f} times noisier than the datasheet, "
+                 f"beyond {ScanOptions().noisy_above:g})")
     print(f"{profile.name}: {kind}, {len(cap.cloud_camera)} points written to {args.out}")
     for k, v in cap.stats.items():
         print(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}")
