@@ -1,7 +1,7 @@
 """KinectFusion keeps track at any noise the Kinect can have, and a scan it cannot fuse is a result, not a crash.
 
-The twin's own Kinect scans (the default 12 frames, every error on) at 0.5 to 3 times the profile's noise, two seeds
-each, and at 1.5 m (a UR10, the one arm of the zoo that reaches that view): no frame may be dropped and the
+The twin's own Kinect scans (the default 12 frames, grown to 24 where the first frame is noisy; every error on) at 0.5 to 3
+times the profile's noise (two seeds each at 2 and 3 times), and at 1.5 m (a UR10, the one arm of the zoo that reaches that view): no frame may be dropped and the
 tracking may drift by at most a quarter of the scan's own motion. The fusion never sees the noise scale: its
 tracking tests scale the datasheet's sigma(z, theta) by the size it estimates from the first frame, and that
 estimate is checked against the scaled model's own expected sigma (an independent, analytic value).
@@ -49,9 +49,10 @@ def _expected_scale(noise_scale: float, depth_m: np.ndarray) -> float:
     return true_sigma / float(datasheet.sigma_m(z))
 
 
-# One seed per noise level in the default run; the second seed of each (slow) doubles the draws.
-@pytest.mark.parametrize("noise_scale,seed", [(0.5, 1), pytest.param(0.5, 2, marks=pytest.mark.slow), (1.0, 1), pytest.param(1.0, 2, marks=pytest.mark.slow),
-                                              (2.0, 9), pytest.param(2.0, 10, marks=pytest.mark.slow), (3.0, 9), pytest.param(3.0, 10, marks=pytest.mark.slow)])
+# One seed per noise level in the default run; a second seed (slow) doubles the draws at 2 and 3 times the noise, where the
+# tracking is tried hardest and the scan grows (at the datasheet's noise every Kinect test of the suite scans).
+@pytest.mark.parametrize("noise_scale,seed", [(0.5, 1), (1.0, 1), (2.0, 9), pytest.param(2.0, 10, marks=pytest.mark.slow), (3.0, 9),
+                                              pytest.param(3.0, 10, marks=pytest.mark.slow)])
 def test_scans_keep_track_at_any_noise_the_sensor_can_have(noise_scale: float, seed: int) -> None:
     cap = _scan(TwinConfig(camera="kinect360", noise_scale=noise_scale), seed)
     s = cap.stats
