@@ -137,6 +137,36 @@ def test_a_scan_that_cannot_be_fused_is_a_refused_sweep_row_and_a_one_line_cli_e
     assert not out.exists() or not any(out.iterdir())
 
 
+def test_a_refused_trials_row_still_says_how_long_its_scan_was(monkeypatch) -> None:
+    """A study's rows keep each trial's scan (``scan_frames``, ``scan_noise_scale``), the refused ones too: where the
+    calibrator refuses is where a study asks whether the scan grew. A short scan (3 frames, 4 if its first frame is noisy)
+    at 2.75 times the noise grows; the calibrator is made to refuse it; the row's figures are the capture's own."""
+    import calib
+    import sim.twin.run as twin_run
+    from sim.sweeps.trial import run_trial
+
+    seen = []
+    real = twin_run._touch_and_capture
+
+    def kept(*args, **kwargs):
+        cell = real(*args, **kwargs)
+        seen.append(cell.captures[0].stats)
+        return cell
+
+    def refuse(*args, **kwargs):
+        raise calib.CalibrationError("refused on purpose")
+
+    monkeypatch.setattr(twin_run, "_touch_and_capture", kept)
+    monkeypatch.setattr(calib, "calibrate", refuse)
+    cell = {"camera": "kinect360", "robot": "lrmate200id", "noise_scale": 2.75, "touch_sigma_mm": 0.05, "repeatability_sigma_mm": 0.01,
+            "tcp_error_mm": 0.0, "frames": 3, "noisy_frames": 4}
+    row = run_trial({"cell": cell, "trial": 0, "seed": 1, "vertex_ids": None})
+    assert row["status"] == "refused: refused on purpose", row["status"]
+    (stats,) = seen
+    assert stats["noise_scale_estimated"] > ScanOptions().noisy_above and stats["frames"] == 4, stats
+    assert row["scan_frames"] == 4 and row["scan_noise_scale"] == stats["noise_scale_estimated"], row
+
+
 def test_a_programming_error_in_the_fusion_still_crashes(monkeypatch) -> None:
     import sim.sensors.fusion as fusion
     from sim.sweeps.trial import run_trial

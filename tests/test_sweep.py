@@ -117,6 +117,34 @@ def test_a_sweep_written_before_the_frames_factor_resumes_without_running_again(
     assert len(calls) == 1 and calls[0]["cell"]["frames"] == 12
 
 
+def test_rows_written_before_a_result_column_resume_with_it_empty(inline_sweep, tmp_path: Path, monkeypatch) -> None:
+    """A row resumed from a folder written before a result column existed (``scan_frames``, ``scan_noise_scale``) lacks it:
+    the table holds every column of every row, the old row's empty, wherever it stands among the rows."""
+    import pyarrow.parquet as pq
+
+    out, rows = inline_sweep
+    newer = ("scan_frames", "scan_noise_scale", "capture_s")
+    for csv in (False, True):
+        old = tmp_path / f"old-{csv}"
+        old.mkdir()
+        (old / "sweep.json").write_text((out / "sweep.json").read_text())
+        lines = (out / "trials.jsonl").read_text().splitlines()
+        second = {k: v for k, v in json.loads(lines[1]).items() if k not in newer}  # the second row from before those columns
+        (old / "trials.jsonl").write_text("\n".join([lines[0], json.dumps(second)]) + "\n")
+        monkeypatch.setattr(sweep, "run_trial", lambda s: pytest.fail("a done trial was run again"))
+        run_sweep(SPEC, old, workers=1, progress=False, csv=csv)
+        if csv:
+            import csv as csv_mod
+
+            with (old / "trials.csv").open(newline="") as f:
+                table = list(csv_mod.DictReader(f))
+            assert table[0]["capture_s"] == str(rows[0]["capture_s"]) and table[1]["capture_s"] == ""
+        else:
+            table = pq.read_table(old / "trials.parquet").to_pylist()
+            assert table[0]["capture_s"] == rows[0]["capture_s"] and table[1]["capture_s"] is None
+        assert all(name in table[0] for name in newer) and str(table[1]["trial"]) == str(rows[1]["trial"])
+
+
 def test_a_different_sweep_in_the_same_folder_is_refused(inline_sweep) -> None:
     out, _ = inline_sweep
     with pytest.raises(ValueError, match="holds a different sweep"):

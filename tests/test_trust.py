@@ -160,6 +160,7 @@ def test_a_small_trust_runs_bound_holds_on_calibrated_and_uncalibrated_arms(tmp_
     assert s["ok_beyond_3sigma"] == 0, s["ok_beyond_3sigma_trials"]
     rows = [json.loads(line) for line in (tmp_path / "trust.jsonl").read_text().splitlines()]
     assert all(r["robot_accuracy_stated_mm"] > 0 for r in rows if r["status"] == "ok")  # the arm's accuracy is in every bound
+    assert all(r["scan_frames"] is None and r["scan_noise_scale"] is None for r in rows)  # single shots: no fused scan
     assert s["setup_redraws"]["redraws"] == sum(r["redraws"] for r in rows)
     for name in ("trust.csv", "summary.json", "reliability.png", "coverage_noise.png"):
         assert (tmp_path / name).stat().st_size > 0

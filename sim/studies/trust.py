@@ -250,7 +250,7 @@ def run_trust(out: Path, *, trials: int, seed: int = 0, workers: int = 1, execut
 
 #: The columns of trust.csv, in order: the drawn factors, the truth, the calibrator's prediction and the verdict.
 CSV_COLUMNS = ("trial", "seed", "camera", "robot", "noise_scale", "touch_sigma_mm", "vertices", "vertex_ids", "view", "distance_mm", "elevation_deg",
-               "absolute_accuracy", "arm", "scale_error_ppm", "captures", "redraws", "status", "robot_accuracy_stated_mm", "predicted_bound95_without_arm_mm",
+               "absolute_accuracy", "arm", "scale_error_ppm", "captures", "scan_frames", "scan_noise_scale", "redraws", "status", "robot_accuracy_stated_mm", "predicted_bound95_without_arm_mm",
                "dominant_term", "scale_measured_ppm", "scale_sigma_ppm", "error_at_working_point_mm", "work_volume_rms_mm", "work_volume_max_mm",
                "predicted_sigma_mm", "predicted_bound95_mm", *(f"predicted_bound{int(round(q * 100))}_mm" for q in TRUST_LEVELS if q != 0.95),
                "within_bound95", "predicted_bound95_arm_mm", "within_bound95_arm", "verdict", "residual_rms_mm", "prior_inflation", "cloud_noise_over_datasheet", "captures_used", "wall_s")
@@ -375,6 +375,8 @@ def summarise_trust(rows: list[dict]) -> dict:
         p95 = float(np.percentile([r["error_at_working_point_mm"] for r in chosen], 95))
         return {"n": len(chosen), "bound95_median_mm": bound, "true_error_p95_mm": p95, "ratio": bound / p95 if p95 > 0 else None}
 
+    scans = [r for r in rows if r.get("scan_frames") is not None]  # fused scans (rows written before scan_frames have none)
+    grown = [r for r in scans if r["scan_frames"] > r["frames"]]
     goals_met = (bool(ok) and 0.93 <= float(np.mean(inside)) <= 0.97 and len(beyond) == 0
                  and all(d["coverage"] >= 0.90 for name in GOAL_FACTORS for d in by_factor[name].values())
                  and len(refused) < 0.02 * max(len(rows), 1))
@@ -387,6 +389,10 @@ def summarise_trust(rows: list[dict]) -> dict:
                       "what": "the predicted 95 % bound's median against the true error's 95th percentile: a bound that covers by being huge has a ratio well above 1"},
         "coverage_95_without_arm": float(np.mean([r["error_at_working_point_mm"] <= r["predicted_bound95_without_arm_mm"] for r in without_arm])) if without_arm else None,
         "goals_met": goals_met,
+        "scans": {"fused": len(scans), "grown": len(grown), "refused": sum(r["status"] != "ok" for r in scans),
+                  "refused_grown": sum(r["status"] != "ok" for r in grown),
+                  "what": "trials with KinectFusion scans: those whose longest scan grew past its frames (its first frame noisier than noisy_above), "
+                          "and the calibrator's refusals among both"},
         "trials": len(rows), "calibrated": len(ok), "refused": len(refused), "refusal_reasons": reasons,
         "coverage_95": float(np.mean(inside)) if ok else None, "coverage_95_interval": _wilson(int(sum(inside)), len(inside)),
         "coverage_by_factor": by_factor,
@@ -435,6 +441,10 @@ def print_trust(s: dict, out: Path | None = None) -> None:
                     print(f"  sharpness, {c}: bound95 median {d['bound95_median_mm']:.3f} mm, true error p95 {d['true_error_p95_mm']:.3f} mm (ratio {d['ratio']:.2f})")
             if s.get("coverage_95_without_arm") is not None:
                 print(f"  coverage had the arm's accuracy been left out of the bound: {100 * s['coverage_95_without_arm']:.1f} %")
+            if s.get("scans", {}).get("fused"):
+                g = s["scans"]
+                print(f"  fused scans: {g['grown']} of {g['fused']} trials grew past their frames (first frame noisy); refused {g['refused_grown']} of "
+                      f"those, {g['refused']} of all {g['fused']}")
             print(f"  goals met: {'yes' if s['goals_met'] else 'no'}")
         for c, q in s["noise_seen_over_true_scale"].items():
             if q["n"]:

@@ -373,13 +373,15 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int = 1, executor: str = "
 def _write_table(out: Path, rows: list[dict], *, csv: bool) -> None:
     from calib import atomic_write
 
-    columns = list(rows[0]) if rows else []
+    # Every key of every row, in the order they first appear: rows resumed from a folder written before a key was added
+    # lack it (an empty value), as the newer rows lack none.
+    columns = list(dict.fromkeys(k for r in rows for k in r))
     if csv:
         import csv as csv_mod
 
         def write(tmp: Path) -> None:
             with open(tmp, "w", newline="") as fh:
-                w = csv_mod.DictWriter(fh, fieldnames=columns)
+                w = csv_mod.DictWriter(fh, fieldnames=columns, restval="")
                 w.writeheader()
                 w.writerows(rows)
 
@@ -388,7 +390,7 @@ def _write_table(out: Path, rows: list[dict], *, csv: bool) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pa.table({c: [r[c] for r in rows] for c in columns})
+    table = pa.table({c: [r.get(c) for r in rows] for c in columns})
     atomic_write(out / "trials.parquet", lambda tmp: pq.write_table(table, tmp))
 
 

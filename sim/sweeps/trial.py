@@ -88,6 +88,7 @@ def run_trial(spec: dict) -> dict:
 
     cell = spec["cell"]
     row: dict = {**cell, "trial": spec["trial"], "seed": spec["seed"], "vertex_ids": ",".join(map(str, spec["vertex_ids"])) if spec["vertex_ids"] else "all"}
+    row.update(_scans(()))  # filled in once the twin has captured (run_twin's on_simulated), a refused trial's too
     t0 = time.perf_counter()
     try:
         kwargs: dict = {}
@@ -122,7 +123,7 @@ def run_trial(spec: dict) -> dict:
                             captures=int(cell.get("captures", 1)), estimator=cell.get("estimator", LATER_FACTORS["estimator"]), target_path=cell.get("target"),
                             stacked_fit=cell.get("stacked_fit", LATER_FACTORS["stacked_fit"]), table_candidates=int(cell.get("table_candidates", LATER_FACTORS["table_candidates"])),
                             robot_accuracy_mm=cell.get("robot_accuracy_mm"), scale_error_ppm=float(cell.get("scale_error_ppm") or 0.0), **kwargs)
-        result = run_twin(config, capture_cache=spec.get("capture_cache"))
+        result = run_twin(config, capture_cache=spec.get("capture_cache"), on_simulated=lambda sim_cell: row.update(_scans(sim_cell.captures)))
         cal, mounted = result.calibration, result.mounted
         u = cal.uncertainty if mounted is None else mounted.uncertainty
         work = np.array([[0.0, 0.0, u.working_distance_m]])
@@ -161,6 +162,15 @@ def run_trial(spec: dict) -> dict:
         _failed(row, "refused: " + (str(exc).splitlines()[0] if str(exc) else type(exc).__name__))
     row["wall_s"] = time.perf_counter() - t0
     return row
+
+
+def _scans(captures) -> dict:
+    """What a trial's KinectFusion scans were, from their captures' ``stats``: ``scan_frames``, the frames of its longest scan
+    (its ``frames``, or ``noisy_frames`` where the first frame was noisier than ``noisy_above``), and ``scan_noise_scale``,
+    the largest noise scale a scan measured (its fusion's estimate from its first frame); both None for a single shot."""
+    frames = [c.stats["frames"] for c in captures if "frames" in c.stats]
+    noise = [c.stats["noise_scale_estimated"] for c in captures if "noise_scale_estimated" in c.stats]
+    return {"scan_frames": max(frames) if frames else None, "scan_noise_scale": max(noise) if noise else None}
 
 
 def _failed(row: dict, status: str) -> None:

@@ -563,7 +563,7 @@ def simulate_cell(config: TwinConfig, *, progress=None, capture_cache: str | Pat
 
 
 def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: bool = False, progress=None, capture_cache: str | Path | None = None,
-             recording_points: int | None = None) -> TwinResult:
+             recording_points: int | None = None, on_simulated=None) -> TwinResult:
     """Run the whole twin once.
 
     With ``out_dir``, writes ``points.txt``, ``cloud.ply``, ``base_from_camera.txt``,
@@ -592,6 +592,9 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
         seed once for every level; see ``_cached_capture``). A cached capture has no fusion object or first frame.
     recording_points : int, optional
         At most this many cloud points in the recording (default ``sim.twin.recording.MAX_LOGGED_POINTS``).
+    on_simulated : callable(SimulatedCell), optional
+        Called with the touches, the captures and the truth as soon as they are made, before the calibrator runs: a study
+        records what its scans were (``capture.stats``) even where the calibrator then refuses.
 
     Returns
     -------
@@ -623,6 +626,8 @@ def run_twin(config: TwinConfig, *, out_dir: str | Path | None = None, record: b
         check_default_view(cell, scene)
         sim_cell = _touch_and_capture(config, cell, scene, touch_ss, sensor_ss, step=step, progress=progress,
                                       capture_cache=None if capture_cache is None else Path(capture_cache))
+        if on_simulated is not None:
+            on_simulated(sim_cell)
         touch, cap, q_capture = sim_cell.touch, sim_cell.capture, sim_cell.capture_joints_rad
         vertices_camera_true = sim_cell.vertices_camera_true
         timings.update(sim_cell.timings_s)
