@@ -12,8 +12,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 TRUST = ROOT / "assets" / "trust"
-#: The same study at today's defaults: 12-frame Kinect scans (issue 30) and the prior of issue 31.
+#: The same study with 12-frame Kinect scans (issue 30) and the prior of issue 31, before a noisy scan grew.
 TRUST_12_FRAMES = ROOT / "assets" / "trust_12frames"
+#: The same study at today's defaults: 12-frame Kinect scans that grow to 24 frames when the first frame is noisy.
+TRUST_GROWN = ROOT / "assets" / "trust_grown"
 
 
 def _summary(folder: Path = TRUST) -> dict:
@@ -55,7 +57,7 @@ def test_the_committed_study_meets_the_goals() -> None:
     _assert_goals(TRUST)
 
 
-def test_the_same_study_at_todays_defaults_is_that_command() -> None:
+def test_the_same_study_with_12_frame_scans_is_that_command() -> None:
     s = _summary(TRUST_12_FRAMES)
     assert s["trials"] == 500 and s["seed"] == _summary()["seed"]
     rows = [json.loads(line) for line in (TRUST_12_FRAMES / "trust.jsonl").read_text().splitlines()]
@@ -65,8 +67,36 @@ def test_the_same_study_at_todays_defaults_is_that_command() -> None:
     assert {r["frames"] for r in before if r["camera"] == "kinect360"} == {24}  # the study above: 24-frame scans
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="issue 30's 12-frame Kinect scans: 19 of 500 trials refused (3.8 %, goal under 2 %), 18 of them Kinect "
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="issue 30's 12-frame Kinect scans, before a noisy scan grew: 19 of 500 trials refused (3.8 %, goal under 2 %), 18 of them Kinect "
                    "scans at 2.4-3 times the datasheet's noise, and 97.1 % within the 95 % bound (goal 93-97 %); the 24-frame study "
                    "above met every goal. Strict: once a change meets the goals again, this fails and the docs must follow.")
-def test_the_same_study_at_todays_defaults_meets_the_goals() -> None:
+def test_the_same_study_with_12_frame_scans_meets_the_goals() -> None:
     _assert_goals(TRUST_12_FRAMES)
+
+
+def test_the_same_study_at_todays_defaults_is_that_command_with_scans_that_grow() -> None:
+    """The same seed and cells as the studies above (each trial's camera, noise scale and arm), 12-frame Kinect scans
+    that go on to 24 frames exactly where the first frame measured more than twice the datasheet's noise (the rows'
+    ``scan_frames`` and ``scan_noise_scale``, the refused trials' too), and the summary's count of them recomputed."""
+    from sim.twin.capture import ScanOptions
+
+    s = _summary(TRUST_GROWN)
+    assert s["trials"] == 500 and s["seed"] == _summary()["seed"]
+    rows = [json.loads(line) for line in (TRUST_GROWN / "trust.jsonl").read_text().splitlines()]
+    before = {r["trial"]: r for r in (json.loads(line) for line in (TRUST_12_FRAMES / "trust.jsonl").read_text().splitlines())}
+    assert len(rows) == 500 and all((r["camera"], r["noise_scale"], r["absolute_accuracy"]) == (before[r["trial"]]["camera"], before[r["trial"]]["noise_scale"],
+                                                                                           before[r["trial"]]["absolute_accuracy"]) for r in rows)
+    scan = ScanOptions()
+    kinect = [r for r in rows if r["camera"] == "kinect360"]
+    assert {(r["frames"], r["noisy_frames"]) for r in kinect} == {(scan.frames, scan.noisy_frames)}
+    for r in kinect:
+        assert r["scan_frames"] == (scan.noisy_frames if r["scan_noise_scale"] > scan.noisy_above else scan.frames), r["trial"]
+    assert all(r["scan_frames"] is None for r in rows if r["camera"] != "kinect360")
+    grown = [r for r in kinect if r["scan_frames"] > r["frames"]]
+    assert 0 < len(grown) < len(kinect)
+    assert s["scans"]["fused"] == len(kinect) and s["scans"]["grown"] == len(grown)
+    assert s["scans"]["refused_grown"] == sum(r["status"] != "ok" for r in grown)
+
+
+def test_the_same_study_at_todays_defaults_meets_the_goals() -> None:
+    _assert_goals(TRUST_GROWN)
