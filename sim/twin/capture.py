@@ -66,7 +66,7 @@ class ScanOptions:
         2,2.75 --frames 12,24 --trials 20 --seed 5`` refused none of 20 trials at twice the datasheet's noise with either
         length, and 11 of 20 at 2.75 times with 12 frames against 1 with 24; the trust study at 12 frames
         (``assets/trust_12frames``) refused 19 of 500 trials, 18 of them Kinect scans 2.4 to 3 times noisier than the datasheet;
-        with 24 frames where the first frame is noisy (``assets/trust_grown``: 99 of its 238 Kinect scans grew) it refused 6,
+        with 24 frames where the first frame is noisy (``assets/trust_grown``: a scan grew in 99 of its 238 Kinect trials) it refused 6,
         and met every goal of issue 29.
     noisy_above : float
         The first frame's noise scale (over the datasheet's) beyond which the scan is ``noisy_frames`` long: 2, where the
