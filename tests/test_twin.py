@@ -297,6 +297,18 @@ def test_capture_command_writes_cloud_depth_and_truth(tmp_path, capsys):
     assert main(["capture", "--camera", "kinect360", "--no-fusion", "--out", str(out)]) == 2
 
 
+def test_capture_command_says_when_its_scan_grew_and_by_which_limit(tmp_path, capsys, monkeypatch):
+    """A scan that grows (its first frame noisier than its ``noisy_above``) is reported with its planned length, the noise
+    its first frame measured and the scan's own limit: a limit set low here, so that a datasheet-noise scan of 3 frames grows to 4."""
+    import sim.twin.capture as twin_capture
+
+    real = twin_capture.ScanOptions
+    monkeypatch.setattr(twin_capture, "ScanOptions", lambda **kw: real(**kw, noisy_frames=4, noisy_above=0.05))  # what the command builds
+    assert main(["capture", "--camera", "kinect360", "--frames", "3", "--out", str(tmp_path / "c.ply")]) == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("kinect360:"))
+    assert "KinectFusion scan of 4 frames (not 3: the first frame was " in line and "beyond 0.05)" in line, line
+
+
 def test_bench_prints_one_json_line_per_figure(capsys):
     """`cubecal bench --only sensor --repeats 1`: the benchmark runs and prints its figures (never asserted on their values)."""
     assert main(["bench", "--only", "sensor", "--repeats", "1"]) == 0

@@ -216,6 +216,7 @@ def _run_capture(args: argparse.Namespace) -> int:
     if args.volume_margin_mm is not None and not (np.isfinite(args.volume_margin_mm) and args.volume_margin_mm >= 0):
         raise CalibrationError(f"--volume-margin-mm must be a number >= 0 (millimetres), got {args.volume_margin_mm}")
     margin_m = None if args.volume_margin_mm is None else args.volume_margin_mm * 1e-3
+    scan = ScanOptions(frames=args.frames, voxel_m=args.voxel_mm * 1e-3, volume_margin_m=margin_m)
     profile = get_profile(args.camera)
     cell = resolve_cell(TwinConfig(camera=profile.name, robot=args.robot, target_path=args.target))
     robot, target, placement, q = cell.robot, cell.target, cell.placement, cell.capture_joints_rad
@@ -223,7 +224,7 @@ def _run_capture(args: argparse.Namespace) -> int:
         check_view_range(scene, q, profile.name)
 
         cap = capture(scene, profile, q, rng=np.random.default_rng(args.seed), fusion=False if args.no_fusion else None,
-                      scan=ScanOptions(frames=args.frames, voxel_m=args.voxel_mm * 1e-3, volume_margin_m=margin_m), progress=ScanProgress(_progress))
+                      scan=scan, progress=ScanProgress(_progress))
         base_from_camera = calib.invert_transform(scene.world_from_base) @ cap.world_from_camera
         vertices_camera = calib.apply_transform(calib.invert_transform(cap.world_from_camera) @ scene.world_from_target, target.vertices_target)
     calib.write_cloud(args.out, cap.cloud_camera)
@@ -243,7 +244,7 @@ def _run_capture(args: argparse.Namespace) -> int:
     kind = f"KinectFusion scan of {cap.stats['frames']} frames" if cap.fusion is not None else "single frame"
     if cap.fusion is not None and cap.stats["frames"] != cap.stats["frames_planned"]:
         kind += (f" (not {cap.stats['frames_planned']}: the first frame was {cap.stats['noise_scale_estimated']:.2f} times noisier than the datasheet, "
-                 f"beyond {ScanOptions().noisy_above:g})")
+                 f"beyond {scan.noisy_above:g})")
     print(f"{profile.name}: {kind}, {len(cap.cloud_camera)} points written to {args.out}")
     for k, v in cap.stats.items():
         print(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}")
